@@ -1,0 +1,34 @@
+# softcontact — the two commands a new user needs: `make benchmark` and `make test`.
+# Each creates .venv on first use and re-installs only when pyproject.toml or
+# constraints.txt changed (the stamp file .venv/.installed tracks that).
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: benchmark test test-slow lint perf clean-venv
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
+	touch $(STAMP)
+
+benchmark: $(STAMP)
+	$(BIN)/python -m softcontact_env.demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+perf: $(STAMP)
+	$(BIN)/python -m softcontact_env.perf all
+
+clean-venv:
+	rm -rf $(VENV)

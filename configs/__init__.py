@@ -1,0 +1,1 @@
+"""Shipped YAML configs (installed as the package ``softcontact_env.configs``)."""

@@ -1,0 +1,268 @@
+"""Backends: the batched step of the force-tracking task, and the reduced 1-DOF robot.
+
+:class:`Backend` holds everything both simulations share -- the physics core, the admittance
+controller, the action mapping, the episode bookkeeping, observation and reward -- and runs a
+step as T ticks of::
+
+    robot follows the delayed reference  ->  contact forces  ->  sensor + filters
+        ->  admittance law  ->  new reference into the latency line
+
+Subclasses supply only the robot: :class:`ReducedBackend` (a 2nd-order lag along the normal,
+exact zero-order-hold discretisation, N environments at once) and the PyBullet arm
+(:mod:`softcontact_env.pybullet_backend`, N = 1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import expm
+
+from softcontact_env.config import ScenarioConfig
+from softcontact_env.physics import ContactPhysics, ContactState, StepPlan
+from softcontact_env.scenarios import draw_tissue
+from softcontact_env.task import ActionMapper, AdmittanceController, ForceTrackingTask, StepTrace
+
+__all__ = ["Backend", "ReducedBackend", "robot_discretisation"]
+
+
+def robot_discretisation(
+    omega_rad_s: float, zeta: float, dt_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation of ``z'' = w^2 (z_ref - z) - 2 zeta w z'``.
+
+    Returns ``(Phi, Gamma)`` with ``[z, z']_{k+1} = Phi [z, z']_k + Gamma z_ref_k``.
+    """
+    a = np.array([[0.0, 1.0], [-(omega_rad_s**2), -2.0 * zeta * omega_rad_s]])
+    b = np.array([[0.0], [omega_rad_s**2]])
+    # exact ZOH via the augmented matrix exponential: expm([[A, B], [0, 0]] dt)
+    m = np.zeros((3, 3))
+    m[:2, :2] = a
+    m[:2, 2:] = b
+    e = expm(m * dt_s)
+    return e[:2, :2], e[:2, 2]
+
+
+class Backend:
+    """The batched force-tracking step; subclasses provide the robot (see module docstring)."""
+
+    name = "abstract"
+
+    def __init__(self, scenario: ScenarioConfig, n_envs: int = 1, action_mode: str = "gains"):
+        if not (isinstance(n_envs, (int, np.integer)) and n_envs >= 1):
+            raise ValueError(f"num_envs={n_envs!r}: must be an integer >= 1")
+        self.scenario = scenario
+        self.n_envs = int(n_envs)
+        t = scenario.task
+        self.dt = t.dt_s
+        self.ticks = t.decision_ticks
+        self.physics = ContactPhysics(scenario, self.n_envs)
+        self.mapper = ActionMapper(scenario, action_mode)
+        self.controller = AdmittanceController(self.n_envs, scenario)
+        self.task = ForceTrackingTask(
+            scenario,
+            self.mapper,
+            self.physics.sensor.bound_n,
+            self.physics.probe_filter.gain_bound,
+            self.physics.control_filter.gain_bound,
+        )
+        n = self.n_envs
+        self.latency = max(scenario.control_latency_ticks, 1)
+        self._delay = np.zeros((n, self.latency))
+        self._delay_pos = 0
+        self.time_s = np.zeros(n)
+        self.step_count = np.zeros(n, dtype=np.int64)
+        self.had_contact = np.zeros(n, dtype=bool)
+        self.last_contact_s = np.zeros(n)
+        self.slide_start_s = np.full(n, np.inf)
+        self.error_integral = np.zeros(n)
+        self.last_action = np.zeros((n, self.mapper.dim))
+        path = np.asarray(t.path_end_m) - np.asarray(t.path_start_m)
+        self.path_length_m = float(np.hypot(*path))
+        self._path_dir = path / self.path_length_m if self.path_length_m > 0 else np.zeros(2)
+        self._path_start = np.asarray(t.path_start_m, dtype=float)
+        self._tick_offsets = self.dt * np.arange(1, self.ticks + 1)
+        self.tissue_configs = [scenario.tissue] * n
+        self.motion_configs = [scenario.motion] * n
+
+    # -- robot interface (subclasses) -----------------------------------------------------
+    def _reset_robot(self, i: int, z0_m: float) -> None:
+        raise NotImplementedError
+
+    def _robot_tick(
+        self, plan: StepPlan, k: int, reference_m: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, object | None]:
+        """Advance the robot one tick towards ``reference_m``; return ``(z, z', field)`` where
+        ``field`` is the tissue field at the measured tool position (or None for the plan's)."""
+        raise NotImplementedError
+
+    def _wrist_force(self, contact: ContactState) -> np.ndarray:
+        """The normal force the wrist sensor feels (before the sensor model), N."""
+        return contact.force_n
+
+    # -- episode ---------------------------------------------------------------------------
+    def start_height_m(self, i: int) -> float:
+        """Initial tool-face height: ``start_height`` above the highest the surface reaches."""
+        return (
+            self.scenario.task.start_height_m
+            + self.motion_configs[i].max_amplitude_m()
+            + self.scenario.probe.protrusion_m
+            + self.scenario.probe.amplitude_m
+        )
+
+    def reset(self, i: int, rng: np.random.Generator) -> np.ndarray:
+        """Reset environment ``i`` drawing from ``rng``; returns its first observation (obs_dim,)."""
+        tissue, motion = draw_tissue(self.scenario, rng)
+        self.tissue_configs[i] = tissue
+        self.motion_configs[i] = motion
+        procedural = self.scenario.random_tissue is not None
+        self.physics.reset(i, rng, tissue=tissue if procedural else None, motion=motion)
+        z0 = self.start_height_m(i)
+        self._reset_robot(i, z0)
+        self.controller.reset(i, z0)
+        self._delay[i] = z0
+        self.time_s[i] = 0.0
+        self.step_count[i] = 0
+        self.had_contact[i] = False
+        self.last_contact_s[i] = 0.0
+        self.slide_start_s[i] = np.inf
+        self.error_integral[i] = 0.0
+        self.last_action[i] = 0.0
+        return self.task.initial_observation(1, self.last_action[i : i + 1])[0]
+
+    def lateral_distance(self, time_s: np.ndarray) -> np.ndarray:
+        """Distance along the path at ``time_s`` (N, ...), m: still until the slide starts."""
+        v = self.scenario.task.slide_speed_m_s
+        idx = (slice(None),) + (None,) * (np.ndim(time_s) - 1)
+        moving = np.clip(time_s - self.slide_start_s[idx], 0.0, None)
+        return np.minimum(v * np.nan_to_num(moving, posinf=0.0), self.path_length_m)
+
+    def step(
+        self, action: np.ndarray, active: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Advance every environment by one decision (T ticks).
+
+        ``active`` (N,) bool marks the environments whose noise streams advance; the others
+        (about to be reset by a vector env) are stepped on stale noise and their results are
+        discarded.
+
+        Returns ``(obs (N, D), reward (N,), terminated (N,), truncated (N,), info)`` with
+        ``info`` a dict of arrays of shape (N,) (and ``(N, T)`` for ``*_ticks`` traces).
+        """
+        n, T = self.n_envs, self.ticks
+        a = self.mapper.check(action, n)
+        k_hat, kp, ki, vff = self.mapper.to_params(a)
+        self.controller.set_gains(k_hat, kp, ki, vff)
+        times = self.time_s[:, None] + self._tick_offsets[None, :]
+        s = self.lateral_distance(times)
+        x = self._path_start[0] + self._path_dir[0] * s
+        y = self._path_start[1] + self._path_dir[1] * s
+        plan = self.physics.prepare(times, x, y, active)
+        tr = StepTrace.empty(n, T)
+        tr.lateral_position[:] = s
+        tr.surface_position[:] = plan.surface_m
+        delay = self._delay
+        for k in range(T):
+            # the reference computed `latency` ticks ago reaches the robot now
+            u = delay[:, self._delay_pos]
+            z, v, field = self._robot_tick(plan, k, u)
+            c = self.physics.contact(plan, k, z, v, field)
+            raw, bp_disp, bp_force, lp = self.physics.sense(plan, k, self._wrist_force(c))
+            delay[:, self._delay_pos] = self.controller.tick(lp)
+            self._delay_pos = (self._delay_pos + 1) % self.latency
+            tr.force_true[:, k] = c.force_n
+            tr.force_raw[:, k] = raw
+            tr.force_filtered[:, k] = lp
+            tr.stiffness_tool[:, k] = c.stiffness_tool_n_per_m
+            tr.stiffness_probe[:, k] = c.stiffness_probe_n_per_m
+            tr.indentation[:, k] = c.indentation_m
+            tr.tool_position[:, k] = z
+            tr.tool_velocity[:, k] = v
+            tr.probe_displacement[:, k] = bp_disp
+            tr.probe_force[:, k] = bp_force
+        return self._finish_step(tr, a, times, plan)
+
+    def _finish_step(self, tr: StepTrace, a: np.ndarray, times: np.ndarray, plan: StepPlan):
+        t = self.scenario.task
+        dt = self.dt
+        self.time_s = times[:, -1].copy()
+        self.step_count += 1
+        # error integral of the measured (low-passed) force, N s
+        self.error_integral += (t.force_desired_n - tr.force_filtered).sum(axis=1) * dt
+        # contact bookkeeping, vectorised over ticks: time of the latest contact at each tick
+        contact = tr.force_true > 0.0
+        prev_had = self.had_contact
+        last = np.maximum.accumulate(np.where(contact, times, -np.inf), axis=1)
+        last = np.maximum(last, np.where(prev_had, self.last_contact_s, -np.inf)[:, None])
+        had = prev_had[:, None] | np.logical_or.accumulate(contact, axis=1)
+        lost = had & ((times - last) > t.contact_loss_timeout_s)
+        first_now = ~prev_had & contact.any(axis=1)
+        first_time = times[np.arange(self.n_envs), np.argmax(contact, axis=1)]
+        step_dt = t.step_dt_s
+        # the slide starts on the first decision boundary after contact + slide_delay
+        start = np.ceil((first_time + t.slide_delay_s) / step_dt - 1e-9) * step_dt
+        self.slide_start_s = np.where(first_now, np.maximum(start, self.time_s), self.slide_start_s)
+        self.had_contact = had[:, -1]
+        self.last_contact_s = np.where(np.isfinite(last[:, -1]), last[:, -1], 0.0)
+        finite = np.isfinite(tr.force_true).all(1) & np.isfinite(tr.tool_position).all(1)
+        over = (tr.force_true > t.force_max_n).any(axis=1)
+        unsafe = over | lost.any(axis=1) | ~finite
+        terminated = unsafe
+        truncated = ~terminated & (self.step_count >= t.max_episode_steps)
+        terms = self.task.reward_terms(tr, a, self.last_action, unsafe)
+        reward = sum(terms.values())
+        obs = self.task.observe(tr, self.error_integral, a)
+        self.last_action = a
+        info = {
+            "force": tr.force_raw[:, -1],
+            "force_filtered": tr.force_filtered[:, -1],
+            "force_true": tr.force_true[:, -1],
+            "force_desired": np.full(self.n_envs, t.force_desired_n),
+            "stiffness_tool_true": tr.stiffness_tool[:, -1],
+            "stiffness_probe_true": tr.stiffness_probe[:, -1],
+            "surface_position": tr.surface_position[:, -1],
+            "indentation": tr.indentation[:, -1],
+            "tool_position": tr.tool_position[:, -1],
+            "lateral_position": tr.lateral_position[:, -1],
+            "time": self.time_s.copy(),
+            "in_contact": tr.force_true[:, -1] > 0,
+            "unsafe": unsafe,
+            "unsafe_overforce": over,
+            "unsafe_contact_loss": lost.any(axis=1),
+            "unsafe_nonfinite": ~finite,
+            "force_true_ticks": tr.force_true,
+            "force_ticks": tr.force_raw,
+            "stiffness_probe_true_ticks": tr.stiffness_probe,
+            "stiffness_tool_true_ticks": tr.stiffness_tool,
+            "surface_position_ticks": tr.surface_position,
+            "surface_velocity_ticks": plan.surface_rate_m_s,
+        }
+        for name, value in terms.items():
+            info[f"reward_{name}"] = value
+        return obs, reward, terminated, truncated, info
+
+
+class ReducedBackend(Backend):
+    """Reduced-order robot: the tool face follows its reference through a 2nd-order lag
+    (``omega = 300 rad/s``, ``zeta = 0.9``; paper Fig. 3), N environments at once."""
+
+    name = "reduced"
+
+    def __init__(self, scenario: ScenarioConfig, n_envs: int = 1, action_mode: str = "gains"):
+        super().__init__(scenario, n_envs, action_mode)
+        r = scenario.robot
+        phi, gamma = robot_discretisation(r.natural_frequency_rad_s, r.damping_ratio, self.dt)
+        (self._p00, self._p01), (self._p10, self._p11) = phi
+        self._g0, self._g1 = gamma
+        self.z = np.zeros(self.n_envs)
+        self.v = np.zeros(self.n_envs)
+
+    def _reset_robot(self, i: int, z0_m: float) -> None:
+        self.z[i] = z0_m
+        self.v[i] = 0.0
+
+    def _robot_tick(self, plan, k, reference_m):
+        # [z, z']_{k+1} = Phi [z, z']_k + Gamma z_ref
+        z = self._p00 * self.z + self._p01 * self.v + self._g0 * reference_m
+        self.v = self._p10 * self.z + self._p11 * self.v + self._g1 * reference_m
+        self.z = z
+        return z, self.v, None

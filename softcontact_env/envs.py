@@ -1,0 +1,295 @@
+"""Gymnasium environments: :class:`SoftContactEnv` (one environment, either backend) and
+:class:`SoftContactVectorEnv` (the batched reduced backend as a native ``VectorEnv``)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from softcontact_env.backend import Backend, ReducedBackend
+from softcontact_env.config import ScenarioConfig, load_scenario
+from softcontact_env.task import ACTION_MODES
+
+__all__ = ["SoftContactEnv", "SoftContactVectorEnv", "make_backend", "BACKENDS"]
+
+BACKENDS = ("reduced", "pybullet")
+DEFAULT_BACKEND = "pybullet"
+
+
+def _scenario(
+    scenario: str | ScenarioConfig, overrides: Mapping[str, Any] | None, **typed: Any
+) -> ScenarioConfig:
+    changes = {k: v for k, v in typed.items() if v is not None}
+    if overrides:
+        if not isinstance(overrides, Mapping):
+            raise ValueError(f"overrides={overrides!r}: must be a mapping of dotted keys")
+        changes.update(overrides)
+    return load_scenario(scenario, **changes)
+
+
+def make_backend(
+    scenario: ScenarioConfig,
+    backend: str,
+    n_envs: int,
+    action_mode: str,
+    render_mode: str | None = None,
+) -> Backend:
+    """Construct the named backend for ``n_envs`` environments."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r}: must be one of {BACKENDS}")
+    if action_mode not in ACTION_MODES:
+        raise ValueError(f"action_mode={action_mode!r}: must be one of {ACTION_MODES}")
+    if backend == "reduced":
+        return ReducedBackend(scenario, n_envs, action_mode)
+    if n_envs != 1:
+        raise ValueError(
+            f"num_envs={n_envs}: the pybullet backend runs one environment per "
+            "physics client; use gymnasium's AsyncVectorEnv or SB3's SubprocVecEnv"
+        )
+    from softcontact_env.pybullet_backend import PyBulletBackend
+
+    return PyBulletBackend(scenario, action_mode=action_mode, render_mode=render_mode)
+
+
+_DOC_TABLE = """
+    ## Description
+    A tool carrying a stiffness probe presses on a soft surface with stiffness patches and
+    tracks a desired normal force ``F_d`` while sliding along a path; the surface may pulsate.
+    A 1 kHz inner loop runs the paper's PI admittance law (``softcontact_env.task``); the agent
+    schedules its gains every ``decision_ticks`` ticks (default 20 = 50 Hz).
+
+    ## Action space
+    ``Box(-1, 1, (3,))`` (``action_mode="gains"``) or ``(4,)`` (``"gains_ff"``):
+
+    | index | meaning | unit | mapping |
+    |---|---|---|---|
+    | 0 | probe stiffness estimate ``K_hat`` (compliance ``C = 1/(c K_hat)``, ``c = R/r``) | N/m | log-uniform over ``task.stiffness_range_n_per_m`` |
+    | 1 | multiplier of the nominal ``K_P`` | - | log-uniform over ``task.gain_multiplier_range`` |
+    | 2 | multiplier of the nominal ``K_I`` | - | same |
+    | 3 | feed-forward normal velocity (``gains_ff`` only) | m/s | linear over ``+/- task.ff_velocity_limit_m_s`` |
+
+    A constant action is the paper's fixed-gain controller. Out-of-range actions are clipped;
+    a non-finite action raises ``ValueError`` and changes nothing.
+
+    ## Observation space
+    ``Box`` of ``float32``, shape ``(5 + A + 2 T,)`` (A = action size, T = ticks per step):
+
+    | index | observation | unit |
+    |---|---|---|
+    | 0 | low-passed (8 Hz FIR) sensor normal force ``F`` | N |
+    | 1 | force error ``F_d - F`` | N |
+    | 2 | integral of the force error since reset | N s |
+    | 3 | raw sensor normal force | N |
+    | 4 | tool normal velocity (+ away from the tissue) | m/s |
+    | 5 .. 5+A-1 | the last action | - |
+    | next T | band-passed probe shaft displacement, every tick of the step | m |
+    | next T | band-passed sensor force, every tick of the step | N |
+
+    Everything a real robot measures, nothing else: the ground truth is in ``info``.
+
+    ## Rewards
+    Per step, ``reward = reward_tracking + reward_overshoot + reward_action_rate +
+    reward_unsafe`` (each in ``info``): ``-mean |F_d - F_true| / F_d`` over the step's ticks;
+    ``-w_o mean max(0, F_true - F_d - tol) / F_d``; ``-w_a mean (a - a_prev)^2``; ``-w_u`` on
+    the step that ends the episode unsafely.
+
+    ## Episode end
+    Terminated (``info["unsafe"] = True``) when the true force exceeds ``task.force_max_n``
+    (15 N), when contact is lost for longer than ``task.contact_loss_timeout_s`` (0.25 s) after
+    first contact, or when the state is not finite. Truncated after ``task.duration_s``.
+
+    ## Info
+    ``force`` (sensor, N), ``force_filtered``, ``force_true``, ``force_desired``,
+    ``stiffness_tool_true`` / ``stiffness_probe_true`` (local dF/dd, N/m),
+    ``surface_position`` (m), ``indentation`` (m, tool), ``tool_position``,
+    ``lateral_position`` (m along the path), ``time`` (s), ``in_contact``, ``unsafe`` (+ its
+    cause), ``reward_<term>``, and per-tick traces ``*_ticks`` of shape (T,).
+
+    ## Arguments
+    | argument | default | meaning |
+    |---|---|---|
+    | ``scenario`` | per ID | shipped name (``"static_cubes"``) or path to a YAML file |
+    | ``backend`` | ``"pybullet"`` | ``"pybullet"`` (KUKA iiwa) or ``"reduced"`` (1-DOF, fast) |
+    | ``action_mode`` | ``"gains"`` | ``"gains"`` or ``"gains_ff"`` |
+    | ``force_desired_n`` | scenario (5 N) | desired force, N |
+    | ``duration_s`` | scenario | episode length, s (pass ``max_episode_steps`` to ``gym.make`` too) |
+    | ``decision_ticks`` | scenario (20) | 1 kHz ticks per agent step |
+    | ``overrides`` | ``None`` | any config field by dotted key, e.g. ``{"sensor.noise_std_n": 0.0}`` |
+    | ``render_mode`` | ``None`` | ``"rgb_array"`` or ``"human"`` (pybullet backend) |
+
+    ## Version history
+    * v0: initial release.
+"""
+
+
+class SoftContactEnv(gym.Env):
+    __doc__ = "Force tracking on soft, moving tissue with a stiffness probe." + _DOC_TABLE
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
+
+    def __init__(
+        self,
+        scenario: str | ScenarioConfig = "static_cubes",
+        backend: str = DEFAULT_BACKEND,
+        action_mode: str = "gains",
+        force_desired_n: float | None = None,
+        duration_s: float | None = None,
+        decision_ticks: int | None = None,
+        overrides: Mapping[str, Any] | None = None,
+        render_mode: str | None = None,
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode={render_mode!r}: must be one of "
+                f"{self.metadata['render_modes']} or None"
+            )
+        self.scenario = _scenario(
+            scenario,
+            overrides,
+            **{
+                "task.force_desired_n": force_desired_n,
+                "task.duration_s": duration_s,
+                "task.decision_ticks": decision_ticks,
+            },
+        )
+        self.render_mode = render_mode
+        self.backend_name = backend
+        self.sim = make_backend(self.scenario, backend, 1, action_mode, render_mode)
+        self.action_space = self.sim.mapper.space
+        self.observation_space = self.sim.task.observation_space
+        self.metadata = {
+            **self.metadata,
+            "render_fps": int(round(1.0 / self.scenario.task.step_dt_s)),
+        }
+
+    @property
+    def mapper(self):
+        """The action mapping (``mapper.from_params(K_hat, kp_mult, ki_mult)`` builds actions)."""
+        return self.sim.mapper
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs = self.sim.reset(0, self.np_random)
+        return obs, self._reset_info()
+
+    def _reset_info(self) -> dict[str, Any]:
+        return {"tissue": self.sim.tissue_configs[0], "motion": self.sim.motion_configs[0]}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.sim.step(action)
+        info = {k: (v[0].item() if v.ndim == 1 else v[0]) for k, v in info.items()}
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        render = getattr(self.sim, "render", None)
+        if render is None:
+            raise ValueError(f"backend={self.backend_name!r}: rendering needs the pybullet backend")
+        return render()
+
+    def close(self):
+        close = getattr(self.sim, "close", None)
+        if close is not None:
+            close()
+        super().close()
+
+
+class SoftContactVectorEnv(VectorEnv):
+    __doc__ = (
+        "The batched reduced backend as a native vector env (no subprocess per environment).\n\n"
+        "    ``num_envs`` environments step in one set of numpy operations; sub-environment ``i``\n"
+        "    equals ``SoftContactEnv(backend='reduced')`` reset with seed ``seed + i``. Autoreset\n"
+        "    is NEXT_STEP: the step after an episode ends resets that sub-environment.\n"
+        + _DOC_TABLE
+    )
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: str | ScenarioConfig = "static_cubes",
+        backend: str = "reduced",
+        action_mode: str = "gains",
+        force_desired_n: float | None = None,
+        duration_s: float | None = None,
+        decision_ticks: int | None = None,
+        overrides: Mapping[str, Any] | None = None,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+    ):
+        if backend != "reduced":
+            raise ValueError(
+                f"backend={backend!r}: the native vector env runs the 'reduced' "
+                "backend; for pybullet use vectorization_mode='async'"
+            )
+        if render_mode is not None:
+            raise ValueError(f"render_mode={render_mode!r}: the reduced vector env does not render")
+        self.scenario = _scenario(
+            scenario,
+            overrides,
+            **{
+                "task.force_desired_n": force_desired_n,
+                "task.duration_s": duration_s,
+                "task.decision_ticks": decision_ticks,
+            },
+        )
+        self.sim = make_backend(self.scenario, backend, num_envs, action_mode)
+        self.num_envs = self.sim.n_envs
+        self.max_episode_steps = max_episode_steps
+        self.single_action_space = self.sim.mapper.space
+        self.single_observation_space = self.sim.task.observation_space
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.render_mode = None
+        self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        self._obs = np.zeros((self.num_envs, self.single_observation_space.shape[0]), np.float32)
+
+    @property
+    def mapper(self):
+        return self.sim.mapper
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(
+                    f"seed has {len(seeds)} entries: expected num_envs={self.num_envs}"
+                )
+        mask = None if options is None else options.get("reset_mask")
+        for i in range(self.num_envs):
+            if mask is not None and not mask[i]:
+                continue
+            if seeds[i] is not None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
+            self._obs[i] = self.sim.reset(i, self._rngs[i])
+        self._needs_reset[:] = False
+        return self._obs.copy(), {}
+
+    def step(self, actions):
+        # sub-environments about to be reset do not draw noise, so each one's generator sees
+        # exactly what a single environment's would
+        obs, reward, terminated, truncated, info = self.sim.step(actions, active=~self._needs_reset)
+        if self.max_episode_steps is not None:
+            truncated = truncated | (~terminated & (self.sim.step_count >= self.max_episode_steps))
+        # NEXT_STEP autoreset: sub-environments that ended last step are reset now
+        for i in np.flatnonzero(self._needs_reset):
+            obs[i] = self.sim.reset(i, self._rngs[i])
+            reward[i] = 0.0
+            terminated[i] = False
+            truncated[i] = False
+        self._needs_reset = terminated | truncated
+        return obs, reward, terminated, truncated, info

@@ -1,0 +1,149 @@
+"""The engine-agnostic physics of one step, shared by both backends.
+
+:class:`ContactPhysics` owns the tissue, surface motion, probe, force sensor, noise and the two
+FIR filters for a batch of N environments, and exposes the three things a backend's 1 kHz
+loop does with them:
+
+* :meth:`ContactPhysics.prepare` -- once per step, everything that does not depend on the
+  loop: surface position and velocity, probe command, and the tissue field along the tool's
+  lateral path for all T ticks (one vectorised evaluation instead of T);
+* :meth:`ContactPhysics.contact` -- the tool and probe contact forces and local stiffnesses at
+  the current normal position of the tool face;
+* :meth:`ContactPhysics.sense` -- the sensor reading and the band-passed probe channel and
+  low-passed control channel.
+
+Geometry along the surface normal (+z out of the tissue; SI units): the surface rest height is
+0 and it moves as ``z_s(t)``; the tool face is at height ``z``; the probe tip protrudes ``p(t)``
+beyond the face. Indentations: tool ``d_t = z_s - z``, probe ``d_p = z_s - z + p``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from softcontact_env.config import ScenarioConfig
+from softcontact_env.filters import StreamingFIR, bandpass_taps, lowpass_taps
+from softcontact_env.motion import SurfaceMotion
+from softcontact_env.probe import ProbeExcitation
+from softcontact_env.sensor import ForceSensor, NoiseStream
+from softcontact_env.tissue import FieldSample, Tissue
+
+__all__ = ["ContactPhysics", "StepPlan", "ContactState"]
+
+
+@dataclass
+class StepPlan:
+    """What is known at the start of a step, each (N, T)."""
+
+    time_s: np.ndarray
+    surface_m: np.ndarray
+    surface_rate_m_s: np.ndarray
+    probe_m: np.ndarray
+    probe_rate_m_s: np.ndarray
+    probe_measured_m: np.ndarray
+    field: FieldSample
+    noise: np.ndarray
+
+
+@dataclass
+class ContactState:
+    """Contact at one tick, each (N,)."""
+
+    force_tool_n: np.ndarray
+    force_probe_n: np.ndarray
+    stiffness_tool_n_per_m: np.ndarray
+    stiffness_probe_n_per_m: np.ndarray
+    indentation_m: np.ndarray
+
+    @property
+    def force_n(self) -> np.ndarray:
+        return self.force_tool_n + self.force_probe_n
+
+
+class ContactPhysics:
+    """Tissue + probe + sensor + filters for N environments (see the module docstring)."""
+
+    def __init__(self, scenario: ScenarioConfig, n_envs: int, rngs=None):
+        self.scenario = scenario
+        self.n_envs = n_envs
+        fs = 1.0 / scenario.task.dt_s
+        self.tissue = Tissue([scenario.tissue] * n_envs)
+        self.motion = SurfaceMotion([scenario.motion] * n_envs)
+        self.probe = ProbeExcitation(scenario.probe)
+        self.sensor = ForceSensor(scenario.sensor)
+        f = scenario.filters
+        self.probe_filter = StreamingFIR(
+            bandpass_taps(f.probe_numtaps, f.probe_band_hz, fs), n_envs, channels=2, fs_hz=fs
+        )
+        self.control_filter = StreamingFIR(
+            lowpass_taps(f.control_numtaps, f.control_cutoff_hz, fs), n_envs, channels=1, fs_hz=fs
+        )
+        if rngs is None:
+            rngs = [np.random.default_rng(i) for i in range(n_envs)]
+        self.noise = NoiseStream(rngs, block=max(1000, scenario.task.decision_ticks))
+        self.tool_radius_m = scenario.tool.radius_m
+        self.probe_radius_m = scenario.probe.radius_m
+        self._x = np.empty(2)
+
+    def reset(self, i: int, rng: np.random.Generator, tissue=None, motion=None) -> None:
+        """Reset environment ``i``: new tissue/motion if given, filters at rest, noise from ``rng``."""
+        if tissue is not None:
+            self.tissue.set_config(i, tissue)
+        self.motion.set_config(i, motion if motion is not None else self.scenario.motion, rng)
+        self.noise.reset(i, rng)
+        p0 = self.probe.measure(self.probe.command(np.zeros(1))[0])[0]
+        self.probe_filter.reset(np.array([p0, 0.0]), env=i)
+        self.control_filter.reset(np.array([0.0]), env=i)
+
+    def prepare(
+        self, time_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, active: np.ndarray | None = None
+    ) -> StepPlan:
+        """The step's loop-independent signals at tick times ``time_s`` (N, T) and lateral
+        positions ``x_m``, ``y_m`` (N, T) of the tool."""
+        zs, vs = self.motion.evaluate(time_s)
+        p, pr = self.probe.command(time_s)
+        return StepPlan(
+            time_s=time_s,
+            surface_m=zs,
+            surface_rate_m_s=vs,
+            probe_m=p,
+            probe_rate_m_s=pr,
+            probe_measured_m=self.probe.measure(p),
+            field=self.tissue.field(x_m, y_m),
+            noise=self.noise.take(time_s.shape[1], active),
+        )
+
+    def contact(
+        self,
+        plan: StepPlan,
+        k: int,
+        z_m: np.ndarray,
+        v_m_s: np.ndarray,
+        field: FieldSample | None = None,
+    ) -> ContactState:
+        """Contact forces at tick ``k`` of the plan for tool-face height ``z_m`` and velocity
+        ``v_m_s`` (N,). ``field`` overrides the planned field (e.g. at a measured position)."""
+        sample = plan.field.at(k) if field is None else field
+        # d_t = z_s - z ;  d_p = d_t + p
+        d_tool = plan.surface_m[:, k] - z_m
+        r_tool = plan.surface_rate_m_s[:, k] - v_m_s
+        f_t, k_t = self.tissue.force(d_tool, r_tool, self.tool_radius_m, sample)
+        f_p, k_p = self.tissue.force(
+            d_tool + plan.probe_m[:, k],
+            r_tool + plan.probe_rate_m_s[:, k],
+            self.probe_radius_m,
+            sample,
+        )
+        return ContactState(f_t, f_p, k_t, k_p, d_tool)
+
+    def sense(
+        self, plan: StepPlan, k: int, force_n: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Sensor reading for the force the wrist feels (N); returns ``(raw, probe
+        displacement band-passed, probe force band-passed, force low-passed)``, each (N,)."""
+        raw = self.sensor.measure(force_n, plan.noise[:, k])
+        bp = self.probe_filter.step(np.stack((plan.probe_measured_m[:, k], raw)))
+        lp = self.control_filter.step(raw[None])
+        return raw, bp[0], bp[1], lp[0]

@@ -1,0 +1,308 @@
+"""The soft tissue: a Young's-modulus field ``E(x, y)``, its depth structure, and contact laws.
+
+Batched: every array has a leading axis of N environments. Each environment may have its own
+tissue (the procedural scenario draws one per reset); patches are stored in *slots* (one
+shape per slot, shared by all environments) with a per-environment ``active`` flag, so the
+field is evaluated with one numpy expression per slot and no loop over environments.
+
+Two stages, because the lateral position of the tool changes slowly and is known a step
+ahead, while the indentation changes every tick:
+
+1. :meth:`Tissue.field` evaluates the surface modulus and the depth terms at lateral positions
+   (any trailing shape, e.g. ``(N, T)`` for the ``T`` ticks of a step).
+2. :meth:`Tissue.force` evaluates a contact law at the current indentation and rate, given one
+   tick's column of that field, returning the force and the exact local stiffness ``dF/dd``.
+
+Depth structure (phenomenological, not FEM): with ``u = d / h`` for an interface or nodule at
+depth ``h``, the effective modulus is::
+
+    E_eff(d) = E_s + sum_q  dE_q * u_q^2 / (1 + u_q^2)
+
+where ``E_s`` is the surface modulus, ``dE_q = E_q - E_s`` for a layer interface (``E_q - E_prev``
+for deeper interfaces) and ``g(x, y) (E_nodule - E_s)`` for a nodule of in-plane footprint ``g``.
+The stiffer layer thus "shows through" smoothly as the indentation approaches its depth, which
+is the paper's remark that lumped stiffness varies with indentation depth (``K_2``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from softcontact_env.config import PATCH_SHAPES, TissueConfig
+
+__all__ = ["Tissue", "FieldSample", "smoothstep", "depth_weight"]
+
+_TINY_WIDTH = 1e-300  # an edge width of 0 becomes a numerically exact step
+
+
+def smoothstep(distance_m: np.ndarray, width_m: np.ndarray) -> np.ndarray:
+    """C1 ramp from 0 (``distance <= -width/2``) to 1 (``distance >= +width/2``).
+
+    ``distance`` is the signed distance inside the edge, m; a width of 0 gives a step (0.5 on
+    the edge itself). The steepest slope is ``1.5 / width`` per metre.
+    """
+    w = np.maximum(width_m, _TINY_WIDTH)
+    # t = clip(d / w + 1/2, 0, 1);  s = t^2 (3 - 2 t)
+    t = np.clip(distance_m / w + 0.5, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def depth_weight(depth_m: np.ndarray, interface_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Blend ``w(u) = u^2 / (1 + u^2)`` with ``u = d / h`` and its derivative ``dw/dd`` (1/m)."""
+    u = np.maximum(depth_m, 0.0) / interface_m
+    den = 1.0 + u * u
+    # dw/dd = 2 u / (h (1 + u^2)^2)
+    return u * u / den, 2.0 * u / (interface_m * den * den)
+
+
+@dataclass
+class FieldSample:
+    """The tissue field at some lateral positions.
+
+    Attributes
+    ----------
+    modulus_pa : ndarray, shape (N, ...)
+        Surface Young's modulus ``E_s``, Pa.
+    depth_gain_pa : ndarray, shape (N, ..., Q)
+        ``dE_q`` of each depth term, Pa (Q = layers + nodules; Q may be 0).
+    """
+
+    modulus_pa: np.ndarray
+    depth_gain_pa: np.ndarray
+
+    def at(self, k: int) -> FieldSample:
+        """Column ``k`` of a (N, T) sample: the field at tick ``k`` of a step."""
+        return FieldSample(self.modulus_pa[:, k], self.depth_gain_pa[:, k])
+
+
+class Tissue:
+    """A batch of tissues (one per environment) and their contact law.
+
+    Parameters
+    ----------
+    configs : sequence of TissueConfig
+        One per environment (N = len(configs)). The contact law, Poisson's ratio and damping
+        parameters must agree across the batch.
+    """
+
+    def __init__(self, configs: Sequence[TissueConfig]):
+        if not configs:
+            raise ValueError("configs=[]: need at least one TissueConfig")
+        first = configs[0]
+        for i, c in enumerate(configs):
+            for name in (
+                "contact_law",
+                "poisson_ratio",
+                "damping_time_constant_s",
+                "hunt_crossley_alpha_s_per_m",
+            ):
+                if getattr(c, name) != getattr(first, name):
+                    raise ValueError(
+                        f"configs[{i}].{name}={getattr(c, name)!r}: must equal configs[0]'s "
+                        f"{getattr(first, name)!r} within one batch"
+                    )
+        self.n_envs = len(configs)
+        self.contact_law = first.contact_law
+        self.poisson_ratio = first.poisson_ratio
+        self.damping_time_constant_s = first.damping_time_constant_s
+        self.hunt_crossley_alpha_s_per_m = first.hunt_crossley_alpha_s_per_m
+        # 1 / (1 - nu^2), the plane-strain factor of both laws
+        self._plane = 1.0 / (1.0 - self.poisson_ratio**2)
+        self._slots: list[str] = []
+        self._n_layers = 0
+        self._n_nodules = 0
+        self.configs: list[TissueConfig] = list(configs)
+        self._build()
+
+    # -- construction -------------------------------------------------------------------
+    def _build(self) -> None:
+        n = self.n_envs
+        # One slot per (patch index); a slot's shape is fixed across the batch.
+        n_slots = max(len(c.patches) for c in self.configs)
+        shapes: list[str] = []
+        for s in range(n_slots):
+            kinds = {c.patches[s].shape for c in self.configs if len(c.patches) > s}
+            if len(kinds) != 1:
+                raise ValueError(
+                    f"patches[{s}].shape: environments in one batch disagree ({sorted(kinds)}); "
+                    "give every environment the same shape at the same patch index"
+                )
+            shapes.append(kinds.pop())
+        self._slots = shapes
+        self._n_layers = max(len(c.layers) for c in self.configs)
+        self._n_nodules = max(len(c.nodules) for c in self.configs)
+        z = lambda *shape: np.zeros((n, *shape))  # noqa: E731
+        self.background_pa = z()
+        self.patch_center = z(n_slots, 2)
+        self.patch_half = np.ones((n, n_slots, 2))
+        self.patch_modulus = z(n_slots)
+        self.patch_width = z(n_slots)
+        self.patch_active = z(n_slots)
+        self.layer_depth = np.ones((n, self._n_layers))
+        self.layer_modulus = z(self._n_layers)
+        self.layer_active = z(self._n_layers)
+        self.nodule_center = z(self._n_nodules, 2)
+        self.nodule_radius = np.ones((n, self._n_nodules))
+        self.nodule_depth = np.ones((n, self._n_nodules))
+        self.nodule_modulus = z(self._n_nodules)
+        self.nodule_width = z(self._n_nodules)
+        self.nodule_active = z(self._n_nodules)
+        for i, c in enumerate(self.configs):
+            self._write(i, c)
+        self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
+
+    def _write(self, i: int, c: TissueConfig) -> None:
+        self.background_pa[i] = c.background_youngs_modulus_pa
+        self.patch_active[i] = 0.0
+        for s, p in enumerate(c.patches):
+            self.patch_center[i, s] = p.center_m
+            half = 0.5 if p.shape != "gaussian" else 1.0
+            self.patch_half[i, s] = (p.size_m[0] * half, p.size_m[1] * half)
+            self.patch_modulus[i, s] = p.youngs_modulus_pa
+            self.patch_width[i, s] = p.edge_width_m
+            self.patch_active[i, s] = 1.0
+        self.layer_active[i] = 0.0
+        self.layer_depth[i] = 1.0
+        for j, layer in enumerate(c.layers):
+            self.layer_depth[i, j] = layer.depth_m
+            self.layer_modulus[i, j] = layer.youngs_modulus_pa
+            self.layer_active[i, j] = 1.0
+        self.nodule_active[i] = 0.0
+        self.nodule_depth[i] = 1.0
+        for j, nod in enumerate(c.nodules):
+            self.nodule_center[i, j] = nod.center_m
+            self.nodule_radius[i, j] = nod.radius_m
+            self.nodule_depth[i, j] = nod.depth_m
+            self.nodule_modulus[i, j] = nod.youngs_modulus_pa
+            self.nodule_width[i, j] = nod.edge_width_m
+            self.nodule_active[i, j] = 1.0
+
+    def set_config(self, i: int, config: TissueConfig) -> None:
+        """Give environment ``i`` a new tissue (used at reset by the procedural scenario)."""
+        for name in (
+            "contact_law",
+            "poisson_ratio",
+            "damping_time_constant_s",
+            "hunt_crossley_alpha_s_per_m",
+        ):
+            if getattr(config, name) != getattr(self, name):
+                raise ValueError(
+                    f"config.{name}={getattr(config, name)!r}: must stay "
+                    f"{getattr(self, name)!r} within one batch"
+                )
+        self.configs[i] = config
+        fits = (
+            len(config.patches) <= len(self._slots)
+            and all(p.shape == self._slots[s] for s, p in enumerate(config.patches))
+            and len(config.layers) <= self._n_layers
+            and len(config.nodules) <= self._n_nodules
+        )
+        if fits:
+            self._write(i, config)
+            self._depths[i] = np.concatenate([self.layer_depth[i], self.nodule_depth[i]])
+        else:
+            self._build()
+
+    # -- stage 1: the field at lateral positions -----------------------------------------
+    def field(self, x_m: np.ndarray, y_m: np.ndarray) -> FieldSample:
+        """Surface modulus and depth gains at lateral positions ``(x, y)``, each shape (N, ...)."""
+        x = np.asarray(x_m, dtype=float)
+        y = np.asarray(y_m, dtype=float)
+        extra = (None,) * (x.ndim - 1)
+        idx = (slice(None),) + extra
+        e = np.broadcast_to(self.background_pa[idx], x.shape).copy()
+        for s, shape in enumerate(self._slots):
+            cx, cy = self.patch_center[:, s, 0][idx], self.patch_center[:, s, 1][idx]
+            hx, hy = self.patch_half[:, s, 0][idx], self.patch_half[:, s, 1][idx]
+            dx, dy = x - cx, y - cy
+            if shape == "rectangle":
+                width = self.patch_width[:, s][idx]
+                # w = s(hx - |dx|) s(hy - |dy|): separable smooth box
+                w = smoothstep(hx - np.abs(dx), width) * smoothstep(hy - np.abs(dy), width)
+            elif shape == "ellipse":
+                width = self.patch_width[:, s][idx]
+                rho = np.sqrt((dx / hx) ** 2 + (dy / hy) ** 2)
+                # signed distance inside the rim, exact for a circle: (1 - rho) min(a, b)
+                w = smoothstep((1.0 - rho) * np.minimum(hx, hy), width)
+            else:  # gaussian, size = (sigma_x, sigma_y)
+                w = np.exp(-0.5 * ((dx / hx) ** 2 + (dy / hy) ** 2))
+            w = w * self.patch_active[:, s][idx]
+            # painter's order: E <- E + w (E_p - E)
+            e += w * (self.patch_modulus[:, s][idx] - e)
+        gains = []
+        prev = e
+        for j in range(self._n_layers):
+            ej = self.layer_modulus[:, j][idx]
+            act = self.layer_active[:, j][idx]
+            gains.append(act * (ej - prev))
+            prev = np.where(act > 0, ej, prev)
+        for j in range(self._n_nodules):
+            dx = x - self.nodule_center[:, j, 0][idx]
+            dy = y - self.nodule_center[:, j, 1][idx]
+            g = smoothstep(
+                self.nodule_radius[:, j][idx] - np.hypot(dx, dy), self.nodule_width[:, j][idx]
+            )
+            gains.append(self.nodule_active[:, j][idx] * g * (self.nodule_modulus[:, j][idx] - e))
+        if gains:
+            depth_gain = np.stack(gains, axis=-1)
+        else:
+            depth_gain = np.zeros((*x.shape, 0))
+        return FieldSample(e, depth_gain)
+
+    def modulus(self, sample: FieldSample, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Effective modulus ``E_eff(d)`` (Pa) and ``dE_eff/dd`` (Pa/m) at one tick, shape (N,)."""
+        if sample.depth_gain_pa.shape[-1] == 0:
+            return sample.modulus_pa, np.zeros_like(sample.modulus_pa)
+        w, dw = depth_weight(depth_m[:, None], self._depths)
+        gain = sample.depth_gain_pa
+        return sample.modulus_pa + (gain * w).sum(-1), (gain * dw).sum(-1)
+
+    # -- stage 2: the contact law at one tick ----------------------------------------------
+    def force(
+        self,
+        depth_m: np.ndarray,
+        rate_m_s: np.ndarray,
+        radius_m: float,
+        sample: FieldSample,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Normal force (N) and local stiffness ``dF/dd`` (N/m) of one indentor, shape (N,).
+
+        ``depth_m`` is the indentation ``d`` (positive into the tissue), ``rate_m_s`` its rate
+        ``d'``. Out of contact (``d <= 0``), or where damping would pull, the force is 0 and so
+        is the stiffness: the tissue never pulls on the tool.
+        """
+        e, de = self.modulus(sample, depth_m)
+        d = np.maximum(depth_m, 0.0)
+        inside = depth_m > 0.0
+        if self.contact_law == "linear":
+            # K = 2 a E / (1 - nu^2)  (flat punch);  D = tau K;  F = K d + D d'
+            k = 2.0 * radius_m * self._plane * e
+            dk = 2.0 * radius_m * self._plane * de
+            tau = self.damping_time_constant_s
+            f = k * d + tau * k * rate_m_s
+            # dF/dd = K + K' (d + tau d')
+            dfdd = k + dk * (d + tau * rate_m_s)
+        else:
+            # Hertz: F_h = 4 sqrt(a) E d^1.5 / (3 (1 - nu^2))   (paper eq. hertz_model)
+            c = 4.0 / 3.0 * np.sqrt(radius_m) * self._plane
+            sd = np.sqrt(d)
+            f = c * e * d * sd
+            # dF_h/dd = 2 sqrt(a) E sqrt(d) / (1 - nu^2) + F_h E'/E   (the paper's "A" delta)
+            dfdd = 1.5 * c * e * sd + c * de * d * sd
+            if self.contact_law == "hunt_crossley":
+                # F = F_h (1 + 1.5 alpha d')
+                damp = 1.0 + 1.5 * self.hunt_crossley_alpha_s_per_m * rate_m_s
+                f = f * damp
+                dfdd = dfdd * damp
+        active = inside & (f > 0.0)
+        return np.where(active, f, 0.0), np.where(active, dfdd, 0.0)
+
+    @property
+    def patch_shapes(self) -> tuple[str, ...]:
+        return tuple(self._slots)
+
+
+assert set(PATCH_SHAPES) == {"rectangle", "ellipse", "gaussian"}

@@ -1,0 +1,232 @@
+"""The registered environments on the reduced backend: API, determinism, rewards, vector env."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import softcontact_env
+from softcontact_env.envs import SoftContactEnv
+
+IDS = softcontact_env.ENV_IDS
+
+
+def test_ids_registered():
+    assert set(IDS) == {
+        "SoftContact/StaticCubes-v0",
+        "SoftContact/PulsatingMembrane-v0",
+        "SoftContact/Cardiac-v0",
+        "SoftContact/RandomTissue-v0",
+    }
+    for env_id in IDS:
+        spec = gym.spec(env_id)
+        assert spec.max_episode_steps == 450
+        assert isinstance(spec.entry_point, str)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_gymnasium_check_env(env_id):
+    env = gym.make(env_id, backend="reduced", duration_s=1.0)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_sb3_check_env(env_id):
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = SoftContactEnv(softcontact_env.SCENARIO_IDS[env_id], backend="reduced", duration_s=1.0)
+    sb3_check(env, warn=True)
+
+
+def _rollout(env, seed, n_steps, action_fn):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for k in range(n_steps):
+        obs, r, term, trunc, info = env.step(action_fn(k))
+        out.append(np.concatenate([obs, [r, info["force_true"], info["stiffness_probe_true"]]]))
+        if term or trunc:
+            break
+    return out
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_same_seed_same_rollout(env_id):
+    space = gym.spaces.Box(-1, 1, (3,), np.float32)
+    space.seed(3)
+    actions = [space.sample() for _ in range(60)]
+    a = _rollout(gym.make(env_id, backend="reduced"), 7, 60, lambda k: actions[k])
+    b = _rollout(gym.make(env_id, backend="reduced"), 7, 60, lambda k: actions[k])
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x, y)
+    c = _rollout(gym.make(env_id, backend="reduced"), 8, 60, lambda k: actions[k])
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c, strict=False))
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_reward_terms_sum_to_reward(env_id):
+    env = gym.make(env_id, backend="reduced", duration_s=2.0)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        obs, reward, term, trunc, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+        terms = [v for k, v in info.items() if k.startswith("reward_")]
+        assert len(terms) == 4
+        assert reward == pytest.approx(sum(terms), abs=1e-12)
+        assert env.observation_space.contains(obs)
+        if term or trunc:
+            break
+
+
+@pytest.mark.parametrize("env_id", ["SoftContact/StaticCubes-v0", "SoftContact/RandomTissue-v0"])
+def test_vector_env_equals_single_envs(env_id):
+    n, steps = 5, 40
+    venv = gym.make_vec(
+        env_id,
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        backend="reduced",
+        duration_s=0.5,
+    )
+    assert isinstance(venv.unwrapped, gym.vector.VectorEnv)
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, (steps, n, 3)).astype(np.float32)
+    obs_v, _ = venv.reset(seed=100)
+    trace_v = [obs_v]
+    rewards_v, dones_v = [], []
+    for k in range(steps):
+        o, r, te, tr, _ = venv.step(actions[k])
+        trace_v.append(o)
+        rewards_v.append(r)
+        dones_v.append(te | tr)
+    for i in range(n):
+        env = gym.make(env_id, backend="reduced", duration_s=0.5)
+        o, _ = env.reset(seed=100 + i)
+        assert np.array_equal(o, trace_v[0][i])
+        need_reset = False
+        for k in range(steps):
+            if need_reset:  # NEXT_STEP autoreset: this step's action is ignored
+                o, _ = env.reset()
+                r = 0.0
+                need_reset = False
+            else:
+                o, r, te, tr, _ = env.step(actions[k, i])
+                need_reset = te or tr
+                assert dones_v[k][i] == need_reset
+            assert np.array_equal(o, trace_v[k + 1][i]), (i, k)
+            assert r == rewards_v[k][i]
+
+
+def _oracle_episode(env_id, **kw):
+    env = gym.make(env_id, backend="reduced", **kw)
+    base = env.unwrapped
+    obs, info = env.reset(seed=0)
+    k_true = 500.0
+    rows = []
+    while True:
+        obs, r, term, trunc, info = env.step(base.mapper.from_params(k_true))
+        if info["stiffness_probe_true"] > 0:
+            k_true = info["stiffness_probe_true"]
+        rows.append((info["time"], info["lateral_position"], info["force_true"], info["unsafe"]))
+        if term or trunc:
+            return np.array(rows, dtype=float)
+
+
+def test_true_stiffness_settles_within_5_percent_on_static_cubes():
+    rows = _oracle_episode("SoftContact/StaticCubes-v0")
+    assert not rows[:, 3].any()
+    fd = 5.0
+    # just before each cube edge (x = 20, 40, 60 mm from the start at 5 mm) and at the end
+    for edge in (0.015, 0.035, 0.055, 0.070):
+        k = np.flatnonzero(rows[:, 1] <= edge - 0.002)[-1]
+        assert abs(rows[k, 2] - fd) < 0.05 * fd, (edge, rows[k])
+
+
+@pytest.mark.parametrize("bad", [[np.nan, 0, 0], [0, np.inf, 0]])
+def test_non_finite_action_raises_and_changes_nothing(bad):
+    env = gym.make("SoftContact/StaticCubes-v0", backend="reduced")
+    env.reset(seed=0)
+    env.step(np.zeros(3, np.float32))
+    before = env.unwrapped.sim.time_s.copy(), env.unwrapped.sim.controller.reference_m.copy()
+    with pytest.raises(ValueError, match="action"):
+        env.step(np.array(bad, dtype=np.float32))
+    assert np.array_equal(env.unwrapped.sim.time_s, before[0])
+    assert np.array_equal(env.unwrapped.sim.controller.reference_m, before[1])
+
+
+def test_out_of_range_action_is_clipped():
+    a = _rollout(
+        gym.make("SoftContact/StaticCubes-v0", backend="reduced"),
+        0,
+        30,
+        lambda k: np.array([5.0, -9.0, 1.0], np.float32),
+    )
+    b = _rollout(
+        gym.make("SoftContact/StaticCubes-v0", backend="reduced"),
+        0,
+        30,
+        lambda k: np.array([1.0, -1.0, 1.0], np.float32),
+    )
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x, y)
+
+
+def test_wrong_action_shape_raises():
+    env = gym.make("SoftContact/StaticCubes-v0", backend="reduced")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action.shape"):
+        env.step(np.zeros(4, np.float32))
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"backend": "mujoco"}, "backend"),
+        ({"action_mode": "torque"}, "action_mode"),
+        ({"force_desired_n": -1.0}, "task.force_desired_n"),
+        ({"scenario": "no_such"}, "scenario"),
+        ({"overrides": {"tissue.poisson_ratio": 0.7}}, "tissue.poisson_ratio"),
+        ({"overrides": {"tissue.colour": 1}}, "colour"),
+        ({"render_mode": "ascii"}, "render_mode"),
+    ],
+)
+def test_bad_kwargs_raise_value_error(kwargs, match):
+    kw = {"backend": "reduced", **kwargs}
+    with pytest.raises(ValueError, match=match):
+        SoftContactEnv(**kw)
+
+
+def test_gains_ff_mode_has_a_fourth_action():
+    env = gym.make("SoftContact/PulsatingMembrane-v0", backend="reduced", action_mode="gains_ff")
+    assert env.action_space.shape == (4,)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == env.observation_space.shape
+    obs, *_ = env.step(np.zeros(4, np.float32))
+    assert env.observation_space.contains(obs)
+
+
+def test_random_tissue_draws_from_the_seed():
+    env = gym.make("SoftContact/RandomTissue-v0", backend="reduced")
+    _, i1 = env.reset(seed=1)
+    _, i2 = env.reset(seed=2)
+    _, i3 = env.reset(seed=1)
+    assert i1["tissue"] == i3["tissue"] and i1["tissue"] != i2["tissue"]
+    rt = env.unwrapped.scenario.random_tissue
+    assert rt.train_seeds[1] <= rt.test_seeds[0]
+
+
+def test_excess_force_terminates_as_unsafe():
+    env = gym.make(
+        "SoftContact/StaticCubes-v0", backend="reduced", overrides={"task.force_max_n": 6.0}
+    )
+    env.reset(seed=0)
+    # a badly under-estimated stiffness with aggressive gains rams the tissue
+    a = env.unwrapped.mapper.from_params(50.0, 4.0, 4.0)
+    for _ in range(450):
+        obs, r, term, trunc, info = env.step(a)
+        if term:
+            break
+    assert term and info["unsafe"] and info["unsafe_overforce"]
+    assert info["reward_unsafe"] < 0
+    assert np.all(np.isfinite(obs))

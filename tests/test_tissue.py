@@ -1,0 +1,185 @@
+"""Tissue field and contact laws against closed forms and finite differences."""
+
+import numpy as np
+import pytest
+
+from softcontact_env.config import LayerConfig, NoduleConfig, PatchConfig, TissueConfig, replace
+from softcontact_env.tissue import Tissue
+
+R, r = 6e-3, 2e-3
+
+
+def _tissue(law="linear", **kw):
+    cfg = TissueConfig(background_youngs_modulus_pa=80e3, contact_law=law, **kw)
+    return Tissue([cfg])
+
+
+def _sample(tissue, x=0.0, y=0.0):
+    return tissue.field(np.array([x]), np.array([y]))
+
+
+def test_hertz_matches_closed_form():
+    t = _tissue("hertz")
+    nu, e = 0.5, 80e3
+    depth = np.array([1e-4, 1e-3, 4e-3])
+    for d in depth:
+        f, k = t.force(np.array([d]), np.array([0.0]), R, _sample(t))
+        # F = 4 sqrt(R) E d^1.5 / (3 (1 - nu^2)); dF/dd = 2 sqrt(R) E sqrt(d) / (1 - nu^2)
+        assert f[0] == pytest.approx(4 * np.sqrt(R) * e * d**1.5 / (3 * (1 - nu**2)), rel=1e-12)
+        assert k[0] == pytest.approx(2 * np.sqrt(R) * e * np.sqrt(d) / (1 - nu**2), rel=1e-12)
+
+
+LAYERED = dict(
+    layers=(LayerConfig(depth_m=5e-3, youngs_modulus_pa=300e3),),
+    nodules=(
+        NoduleConfig(
+            center_m=(0.0, 0.0),
+            radius_m=4e-3,
+            depth_m=2e-3,
+            youngs_modulus_pa=500e3,
+            edge_width_m=1e-3,
+        ),
+    ),
+)
+
+
+@pytest.mark.parametrize("law", ["linear", "hertz", "hunt_crossley"])
+@pytest.mark.parametrize("layered", [False, True])
+def test_local_stiffness_is_the_derivative(law, layered):
+    t = _tissue(law, **(LAYERED if layered else {}))
+    s = _sample(t, 0.001, 0.0)
+    rate = np.array([0.003])
+    for d in (2e-4, 1.5e-3, 3e-3, 6e-3):
+        h = 1e-8
+        fp, _ = t.force(np.array([d + h]), rate, R, s)
+        fm, _ = t.force(np.array([d - h]), rate, R, s)
+        _, k = t.force(np.array([d]), rate, R, s)
+        assert k[0] == pytest.approx((fp[0] - fm[0]) / (2 * h), rel=1e-5)
+
+
+@pytest.mark.parametrize("law", ["linear", "hertz", "hunt_crossley"])
+def test_no_tensile_force(law):
+    t = _tissue(law)
+    s = _sample(t)
+    s3 = type(s)(np.repeat(s.modulus_pa, 3), np.repeat(s.depth_gain_pa, 3, axis=0))
+    f, k = t.force(np.array([-1e-3, 0.0, 1e-3]), np.array([0.0, 0.0, -10.0]), R, s3)
+    assert np.all(f >= 0)
+    assert f[0] == 0 and k[0] == 0 and f[1] == 0
+    if law == "hertz":
+        assert f[2] > 0  # no damping: indented means pushed
+    else:
+        assert f[2] == 0  # pulling away fast: damping would pull, the tissue lets go
+
+
+def test_layer_stiffens_with_depth():
+    t = _tissue("linear", layers=(LayerConfig(depth_m=4e-3, youngs_modulus_pa=400e3),))
+    s = _sample(t)
+    ks = [t.force(np.array([d]), np.array([0.0]), R, s)[1][0] for d in (1e-4, 2e-3, 4e-3, 8e-3)]
+    assert np.all(np.diff(ks) > 0)
+    k_surface = 2 * R * 80e3 / 0.75
+    assert ks[0] == pytest.approx(k_surface, rel=1e-2)  # u = d/h = 0.025: the layer barely shows
+
+
+def test_probe_to_tool_ratio_is_R_over_r_for_the_linear_law():
+    t = _tissue("linear")
+    s = _sample(t)
+    d = np.array([2e-3])
+    _, k_tool = t.force(d, np.zeros(1), R, s)
+    _, k_probe = t.force(d, np.zeros(1), r, s)
+    assert k_tool[0] / k_probe[0] == pytest.approx(R / r, rel=1e-12)
+
+
+def test_probe_to_tool_ratio_for_hertz_is_sqrt_R_over_r_at_equal_depth():
+    # Hertz: dF/dd = 2 sqrt(a d) E / (1 - nu^2), so at equal depth the ratio is sqrt(R/r);
+    # the paper's c = R/r holds for the contact radius sqrt(a d), i.e. when the probe is
+    # indented R/r times deeper than the tool.
+    t = _tissue("hertz")
+    s = _sample(t)
+    d = np.array([2e-3])
+    k_tool = t.force(d, np.zeros(1), R, s)[1][0]
+    assert k_tool / t.force(d, np.zeros(1), r, s)[1][0] == pytest.approx(np.sqrt(R / r))
+    assert k_tool / t.force(d * R / r, np.zeros(1), r, s)[1][0] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("width", [0.0, 2e-3, 5e-3])
+def test_crossing_an_edge_at_10_mm_per_s(width):
+    e_in, e_out = 200e3, 50e3
+    patch = PatchConfig(
+        shape="rectangle",
+        center_m=(0.03, 0.0),
+        size_m=(0.02, 0.05),
+        youngs_modulus_pa=e_in,
+        edge_width_m=width,
+    )
+    t = Tissue([TissueConfig(background_youngs_modulus_pa=e_out, patches=(patch,))])
+    dt, v, d = 1e-3, 0.01, 2e-3
+    x = np.arange(0.0, 0.03, v * dt)[None, :]  # 10 mm/s for 30 ms... to the patch centre
+    s = t.field(x, np.zeros_like(x))
+    f = np.array([t.force(np.array([d]), np.zeros(1), R, s.at(k))[0][0] for k in range(x.shape[1])])
+    jump = np.abs(np.diff(f)).max()
+    df_total = 2 * R * (e_in - e_out) / 0.75 * d
+    assert f[-1] - f[0] == pytest.approx(df_total, rel=1e-9)
+    if width == 0:
+        assert jump == pytest.approx(df_total, rel=1e-9)  # one tick: the step
+    else:
+        # smoothstep's steepest slope is 1.5/width: per tick at most 1.5 v dt / width of it
+        assert jump <= 1.5 * v * dt / width * df_total * (1 + 1e-6)
+        assert jump < 0.02 * df_total * 5e-3 / width * 1.01
+
+
+def test_field_shapes_and_painter_order():
+    a = PatchConfig(
+        shape="ellipse", center_m=(0.0, 0.0), size_m=(0.02, 0.02), youngs_modulus_pa=1e5
+    )
+    b = PatchConfig(
+        shape="gaussian", center_m=(0.0, 0.0), size_m=(0.003, 0.003), youngs_modulus_pa=3e5
+    )
+    t = Tissue([TissueConfig(background_youngs_modulus_pa=5e4, patches=(a, b))])
+    s = t.field(np.array([[0.0, 0.005, 0.02]]), np.zeros((1, 3)))
+    assert s.modulus_pa[0, 0] == pytest.approx(3e5)  # the later (gaussian) patch on top
+    assert 1e5 < s.modulus_pa[0, 1] < 3e5
+    assert s.modulus_pa[0, 2] == pytest.approx(5e4)
+
+
+def test_batch_equals_single_runs(rng):
+    cfgs = []
+    for _ in range(7):
+        cfgs.append(
+            TissueConfig(
+                background_youngs_modulus_pa=float(rng.uniform(3e4, 1e5)),
+                contact_law="hunt_crossley",
+                patches=(
+                    PatchConfig(
+                        shape="rectangle",
+                        center_m=(float(rng.uniform(0, 0.05)), 0.0),
+                        size_m=(0.01, 0.02),
+                        youngs_modulus_pa=float(rng.uniform(5e4, 3e5)),
+                        edge_width_m=float(rng.uniform(0, 3e-3)),
+                    ),
+                ),
+                **LAYERED,
+            )
+        )
+    batch = Tissue(cfgs)
+    x = rng.uniform(0, 0.06, size=(7, 5))
+    y = rng.uniform(-0.01, 0.01, size=(7, 5))
+    d = rng.uniform(-1e-3, 6e-3, size=7)
+    v = rng.uniform(-0.01, 0.01, size=7)
+    sb = batch.field(x, y)
+    fb, kb = batch.force(d, v, R, sb.at(2))
+    for i, c in enumerate(cfgs):
+        one = Tissue([c])
+        s1 = one.field(x[i : i + 1], y[i : i + 1])
+        f1, k1 = one.force(d[i : i + 1], v[i : i + 1], R, s1.at(2))
+        assert f1[0] == fb[i] and k1[0] == kb[i]
+        assert np.array_equal(s1.modulus_pa[0], sb.modulus_pa[i])
+
+
+def test_set_config_replaces_one_environment():
+    base = TissueConfig()
+    t = Tissue([base, base])
+    stiffer = replace(base, background_youngs_modulus_pa=2e5)
+    t.set_config(1, stiffer)
+    s = t.field(np.zeros((2, 1)), np.zeros((2, 1)))
+    assert s.modulus_pa[0, 0] == base.background_youngs_modulus_pa
+    assert s.modulus_pa[1, 0] == 2e5
