@@ -166,7 +166,7 @@ class Backend:
             u = delay[:, self._delay_pos]
             z, v, field = self._robot_tick(plan, k, u)
             c = self.physics.contact(plan, k, z, v, field)
-            raw, bp_disp, bp_force, lp = self.physics.sense(plan, k, self._wrist_force(c))
+            raw, lp = self.physics.sense(plan, k, self._wrist_force(c))
             delay[:, self._delay_pos] = self.controller.tick(lp)
             self._delay_pos = (self._delay_pos + 1) % self.latency
             tr.force_true[:, k] = c.force_n
@@ -177,13 +177,16 @@ class Backend:
             tr.indentation[:, k] = c.indentation_m
             tr.tool_position[:, k] = z
             tr.tool_velocity[:, k] = v
-            tr.probe_displacement[:, k] = bp_disp
-            tr.probe_force[:, k] = bp_force
+        tr.probe_displacement, tr.probe_force = self.physics.probe_channel(plan, tr.force_raw)
         return self._finish_step(tr, a, times, plan)
 
     def _finish_step(self, tr: StepTrace, a: np.ndarray, times: np.ndarray, plan: StepPlan):
         t = self.scenario.task
         dt = self.dt
+        # sums over a step's ticks run on contiguous rows, so each environment's sum is the
+        # same whatever the batch size (numpy's summation order depends on the layout)
+        tr.force_true = np.ascontiguousarray(tr.force_true)
+        tr.force_filtered = np.ascontiguousarray(tr.force_filtered)
         self.time_s = times[:, -1].copy()
         self.step_count += 1
         # error integral of the measured (low-passed) force, N s

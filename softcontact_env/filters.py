@@ -58,6 +58,8 @@ class StreamingFIR:
         # window w[k] = x_{t-L+1+k}, so y = w @ h[::-1]
         self._h = np.ascontiguousarray(taps[::-1])
         self._buf = np.zeros((channels, self._rows, 2 * self._L))
+        # one 2-D view, so each tick is a single BLAS gemv over all channels
+        self._flat = self._buf.reshape(channels * self._rows, 2 * self._L)
         self._pos = 0
 
     @property
@@ -87,5 +89,102 @@ class StreamingFIR:
         b[:, : self.n_envs, p] = x
         b[:, : self.n_envs, p + self._L] = x
         # y = sum_j h_j x_{t-j}: one contiguous window times the reversed taps
-        y = b[:, :, p + 1 : p + 1 + self._L] @ self._h
-        return y[:, : self.n_envs]
+        y = self._flat[:, p + 1 : p + 1 + self._L] @ self._h
+        return y.reshape(self.channels, self._rows)[:, : self.n_envs]
+
+
+class BlockFIR:
+    """A bank of identical FIR filters run a block of T samples at a time, with state.
+
+    For a signal whose block is known only after it has been produced (the probe channel,
+    which nothing inside the step feeds back on), filtering T samples at once is a single
+    matrix product per 64 rows against the banded Toeplitz matrix of the taps::
+
+        y[t] = sum_j h_j x[t - j]   for t = 0..T-1   ==   [history | block] @ H
+
+    reading the data once per block instead of once per tick (~3x faster than
+    :class:`StreamingFIR` at N = 1024). Rows are processed in fixed chunks of 64 so every row
+    goes through the same BLAS code path: a batch of N gives bit-identical outputs to N single
+    filters. The output equals ``scipy.signal.lfilter(taps, 1, x, zi=...)`` run block by block.
+
+    Parameters
+    ----------
+    taps : array, shape (L,)
+    n_envs, channels : int
+    block : int
+        Samples per call, T.
+    fs_hz : float
+        Sample rate, Hz (for :attr:`group_delay_s`).
+    """
+
+    CHUNK = 64
+
+    def __init__(
+        self,
+        taps: np.ndarray,
+        n_envs: int,
+        channels: int = 1,
+        block: int = 20,
+        fs_hz: float = 1000.0,
+    ):
+        taps = np.asarray(taps, dtype=float)
+        if taps.ndim != 1 or taps.size < 1:
+            raise ValueError(f"taps.shape={taps.shape}: must be a non-empty 1-D array")
+        if n_envs < 1 or channels < 1 or block < 1:
+            raise ValueError(f"n_envs={n_envs}, channels={channels}, block={block}: must be >= 1")
+        self.taps = taps
+        self.n_envs = n_envs
+        self.channels = channels
+        self.block = block
+        self.fs_hz = fs_hz
+        L = self._L = taps.size
+        self._rows = -(-n_envs // self.CHUNK) * self.CHUNK
+        # H[t + m, t] = h[L - 1 - m]: column t is the reversed taps shifted down by t
+        h = np.zeros((L - 1 + block, block))
+        for t in range(block):
+            h[t : t + L, t] = taps[::-1]
+        self._H = h
+        # room for many blocks after the history, so the history is moved back only once
+        # every `_blocks` calls instead of on every call
+        self._blocks = 16
+        width = L - 1 + self._blocks * block
+        self._x = np.zeros((channels, self._rows, width))
+        self._flat = self._x.reshape(channels * self._rows, width)
+        self._start = 0
+        self._y = np.zeros((channels * self._rows, block))
+
+    @property
+    def group_delay_s(self) -> float:
+        """Group delay of the linear-phase filter, ``(L - 1) / (2 fs)``, s."""
+        return (self._L - 1) / 2.0 / self.fs_hz
+
+    @property
+    def gain_bound(self) -> float:
+        """``sum |h|``: the largest ratio |output| / max |input|."""
+        return float(np.abs(self.taps).sum())
+
+    def reset(self, initial: np.ndarray | float = 0.0, env: int | None = None) -> None:
+        """History as if the input had always been ``initial`` ((channels,) or scalar)."""
+        vals = np.broadcast_to(np.asarray(initial, dtype=float), (self.channels,))
+        hist = slice(self._start, self._start + self._L - 1)
+        if env is None:
+            self._x[:, :, hist] = vals[:, None, None]
+        else:
+            self._x[:, env, hist] = vals[:, None]
+
+    def run(self, x: np.ndarray) -> np.ndarray:
+        """Filter one block per signal, ``x`` shape (channels, N, T); returns the same shape."""
+        L, T, n = self._L, self.block, self.n_envs
+        if self._start + L - 1 + T > self._x.shape[2]:
+            # out of room: move the history back to the front
+            hist = self._x[:, :, self._start : self._start + L - 1].copy()
+            self._x[:, :, : L - 1] = hist
+            self._start = 0
+        a = self._start
+        self._x[:, :n, a + L - 1 : a + L - 1 + T] = x
+        window = self._flat[:, a : a + L - 1 + T]
+        c = self.CHUNK
+        for s in range(0, window.shape[0], c):
+            np.matmul(window[s : s + c], self._H, out=self._y[s : s + c])
+        self._start = a + T  # the last L - 1 samples are the next block's history
+        return self._y.reshape(self.channels, self._rows, T)[:, :n].copy()

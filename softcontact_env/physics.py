@@ -9,8 +9,9 @@ loop does with them:
   lateral path for all T ticks (one vectorised evaluation instead of T);
 * :meth:`ContactPhysics.contact` -- the tool and probe contact forces and local stiffnesses at
   the current normal position of the tool face;
-* :meth:`ContactPhysics.sense` -- the sensor reading and the band-passed probe channel and
-  low-passed control channel.
+* :meth:`ContactPhysics.sense` -- the sensor reading and the low-passed control channel;
+* :meth:`ContactPhysics.probe_channel` -- once per step, the band-passed probe displacement and
+  force of the step's ticks (nothing inside the step feeds back on them).
 
 Geometry along the surface normal (+z out of the tissue; SI units): the surface rest height is
 0 and it moves as ``z_s(t)``; the tool face is at height ``z``; the probe tip protrudes ``p(t)``
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from softcontact_env.config import ScenarioConfig
-from softcontact_env.filters import StreamingFIR, bandpass_taps, lowpass_taps
+from softcontact_env.filters import BlockFIR, StreamingFIR, bandpass_taps, lowpass_taps
 from softcontact_env.motion import SurfaceMotion
 from softcontact_env.probe import ProbeExcitation
 from softcontact_env.sensor import ForceSensor, NoiseStream
@@ -44,7 +45,9 @@ class StepPlan:
     probe_rate_m_s: np.ndarray
     probe_measured_m: np.ndarray
     field: FieldSample
-    noise: np.ndarray
+    sensor_offset_n: np.ndarray  # bias + noise of the sensor at each tick
+    indentor_offset_m: np.ndarray  # (2, N, T): 0 for the tool, the protrusion p for the probe
+    indentor_rate_m_s: np.ndarray  # (2, N, T): surface rate (+ p' for the probe)
 
 
 @dataclass
@@ -74,8 +77,13 @@ class ContactPhysics:
         self.probe = ProbeExcitation(scenario.probe)
         self.sensor = ForceSensor(scenario.sensor)
         f = scenario.filters
-        self.probe_filter = StreamingFIR(
-            bandpass_taps(f.probe_numtaps, f.probe_band_hz, fs), n_envs, channels=2, fs_hz=fs
+        # the probe channel feeds nothing inside a step: filtered a step at a time
+        self.probe_filter = BlockFIR(
+            bandpass_taps(f.probe_numtaps, f.probe_band_hz, fs),
+            n_envs,
+            channels=2,
+            block=scenario.task.decision_ticks,
+            fs_hz=fs,
         )
         self.control_filter = StreamingFIR(
             lowpass_taps(f.control_numtaps, f.control_cutoff_hz, fs), n_envs, channels=1, fs_hz=fs
@@ -85,7 +93,8 @@ class ContactPhysics:
         self.noise = NoiseStream(rngs, block=max(1000, scenario.task.decision_ticks))
         self.tool_radius_m = scenario.tool.radius_m
         self.probe_radius_m = scenario.probe.radius_m
-        self._x = np.empty(2)
+        # tool and probe are evaluated as one (2, N) batch of indentors
+        self._radii = np.array([[self.tool_radius_m], [self.probe_radius_m]])
 
     def reset(self, i: int, rng: np.random.Generator, tissue=None, motion=None) -> None:
         """Reset environment ``i``: new tissue/motion if given, filters at rest, noise from ``rng``."""
@@ -104,6 +113,8 @@ class ContactPhysics:
         positions ``x_m``, ``y_m`` (N, T) of the tool."""
         zs, vs = self.motion.evaluate(time_s)
         p, pr = self.probe.command(time_s)
+        offset = np.zeros((2, *time_s.shape))
+        offset[1] = p
         return StepPlan(
             time_s=time_s,
             surface_m=zs,
@@ -112,7 +123,9 @@ class ContactPhysics:
             probe_rate_m_s=pr,
             probe_measured_m=self.probe.measure(p),
             field=self.tissue.field(x_m, y_m),
-            noise=self.noise.take(time_s.shape[1], active),
+            sensor_offset_n=self.sensor.offset(self.noise.take(time_s.shape[1], active)),
+            indentor_offset_m=offset,
+            indentor_rate_m_s=np.stack((vs, vs + pr)),
         )
 
     def contact(
@@ -126,24 +139,21 @@ class ContactPhysics:
         """Contact forces at tick ``k`` of the plan for tool-face height ``z_m`` and velocity
         ``v_m_s`` (N,). ``field`` overrides the planned field (e.g. at a measured position)."""
         sample = plan.field.at(k) if field is None else field
-        # d_t = z_s - z ;  d_p = d_t + p
+        # d_t = z_s - z ;  d_p = d_t + p  (rows: tool, probe)
         d_tool = plan.surface_m[:, k] - z_m
-        r_tool = plan.surface_rate_m_s[:, k] - v_m_s
-        f_t, k_t = self.tissue.force(d_tool, r_tool, self.tool_radius_m, sample)
-        f_p, k_p = self.tissue.force(
-            d_tool + plan.probe_m[:, k],
-            r_tool + plan.probe_rate_m_s[:, k],
-            self.probe_radius_m,
-            sample,
-        )
-        return ContactState(f_t, f_p, k_t, k_p, d_tool)
+        depth = d_tool + plan.indentor_offset_m[:, :, k]
+        rate = plan.indentor_rate_m_s[:, :, k] - v_m_s
+        f, stiff = self.tissue.force(depth, rate, self._radii, sample)
+        return ContactState(f[0], f[1], stiff[0], stiff[1], d_tool)
 
-    def sense(
-        self, plan: StepPlan, k: int, force_n: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Sensor reading for the force the wrist feels (N); returns ``(raw, probe
-        displacement band-passed, probe force band-passed, force low-passed)``, each (N,)."""
-        raw = self.sensor.measure(force_n, plan.noise[:, k])
-        bp = self.probe_filter.step(np.stack((plan.probe_measured_m[:, k], raw)))
-        lp = self.control_filter.step(raw[None])
-        return raw, bp[0], bp[1], lp[0]
+    def sense(self, plan: StepPlan, k: int, force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sensor reading for the force the wrist feels, ``force_n`` (N,); returns
+        ``(raw, low-passed)`` readings (N)."""
+        raw = self.sensor.measure(force_n, offset_n=plan.sensor_offset_n[:, k])
+        return raw, self.control_filter.step(raw[None])[0]
+
+    def probe_channel(self, plan: StepPlan, raw_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Band-passed probe displacement (m) and sensor force (N) for the step's ticks, from
+        the step's raw readings ``raw_n`` (N, T); each (N, T)."""
+        y = self.probe_filter.run(np.stack((plan.probe_measured_m, raw_n)))
+        return y[0], y[1]

@@ -85,10 +85,21 @@ class ForceSensor:
     def __init__(self, cfg: SensorConfig):
         self.cfg = cfg
 
-    def measure(self, force_n: np.ndarray, noise: np.ndarray) -> np.ndarray:
-        """Reading (N) for true force ``force_n`` (N) and standard-normal ``noise``."""
+    def offset(self, noise: np.ndarray) -> np.ndarray:
+        """Additive part ``b + sigma n`` (N) for standard-normal ``noise`` (any shape)."""
         c = self.cfg
-        f = force_n + c.bias_n + c.noise_std_n * noise if c.noise_std_n else force_n + c.bias_n
+        return c.bias_n + c.noise_std_n * noise
+
+    def measure(
+        self,
+        force_n: np.ndarray,
+        noise: np.ndarray | None = None,
+        offset_n: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Reading (N) for true force ``force_n`` (N) and standard-normal ``noise`` (or the
+        precomputed :meth:`offset` ``offset_n``)."""
+        c = self.cfg
+        f = force_n + (self.offset(noise) if offset_n is None else offset_n)
         if c.resolution_n:
             f = np.round(f / c.resolution_n) * c.resolution_n
         if c.saturation_n:

@@ -171,7 +171,9 @@ class StepTrace:
 
     @classmethod
     def empty(cls, n: int, t: int) -> StepTrace:
-        return cls(*(np.zeros((n, t)) for _ in range(12)))
+        # stored tick-major (T, N) so the 1 kHz loop writes contiguous rows; the fields are
+        # (N, T) views of that storage
+        return cls(*(np.zeros((t, n)).T for _ in range(12)))
 
 
 class ForceTrackingTask:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from softcontact_env.config import PATCH_SHAPES, TissueConfig
+from softcontact_env.config import TissueConfig
 
 __all__ = ["Tissue", "FieldSample", "smoothstep", "depth_weight"]
 
@@ -44,6 +44,9 @@ def smoothstep(distance_m: np.ndarray, width_m: np.ndarray) -> np.ndarray:
     ``distance`` is the signed distance inside the edge, m; a width of 0 gives a step (0.5 on
     the edge itself). The steepest slope is ``1.5 / width`` per metre.
     """
+    if not np.any(width_m):
+        # sharp edge: the step (0.5 on the edge)
+        return np.heaviside(distance_m, 0.5)
     w = np.maximum(width_m, _TINY_WIDTH)
     # t = clip(d / w + 1/2, 0, 1);  s = t^2 (3 - 2 t)
     t = np.clip(distance_m / w + 0.5, 0.0, 1.0)
@@ -256,7 +259,7 @@ class Tissue:
         """Effective modulus ``E_eff(d)`` (Pa) and ``dE_eff/dd`` (Pa/m) at one tick, shape (N,)."""
         if sample.depth_gain_pa.shape[-1] == 0:
             return sample.modulus_pa, np.zeros_like(sample.modulus_pa)
-        w, dw = depth_weight(depth_m[:, None], self._depths)
+        w, dw = depth_weight(depth_m[..., None], self._depths)
         gain = sample.depth_gain_pa
         return sample.modulus_pa + (gain * w).sum(-1), (gain * dw).sum(-1)
 
@@ -265,26 +268,35 @@ class Tissue:
         self,
         depth_m: np.ndarray,
         rate_m_s: np.ndarray,
-        radius_m: float,
+        radius_m: float | np.ndarray,
         sample: FieldSample,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Normal force (N) and local stiffness ``dF/dd`` (N/m) of one indentor, shape (N,).
+        """Normal force (N) and local stiffness ``dF/dd`` (N/m) of indentors, shape (N,).
 
         ``depth_m`` is the indentation ``d`` (positive into the tissue), ``rate_m_s`` its rate
         ``d'``. Out of contact (``d <= 0``), or where damping would pull, the force is 0 and so
-        is the stiffness: the tissue never pulls on the tool.
+        is the stiffness: the tissue never pulls on the tool. Several indentors at once: give
+        ``depth_m`` and ``rate_m_s`` of shape (I, N) and ``radius_m`` of shape (I, 1).
         """
+        inside = depth_m > 0.0
+        if self.contact_law == "linear" and sample.depth_gain_pa.shape[-1] == 0:
+            # fast path, uniform in depth: K = 2 a E / (1 - nu^2); F = K (d + tau d')
+            k = (2.0 * self._plane) * radius_m * sample.modulus_pa
+            f = k * (depth_m + self.damping_time_constant_s * rate_m_s)
+            active = inside & (f > 0.0)
+            return np.where(active, f, 0.0), np.where(active, k, 0.0)
         e, de = self.modulus(sample, depth_m)
         d = np.maximum(depth_m, 0.0)
-        inside = depth_m > 0.0
         if self.contact_law == "linear":
             # K = 2 a E / (1 - nu^2)  (flat punch);  D = tau K;  F = K d + D d'
             k = 2.0 * radius_m * self._plane * e
             dk = 2.0 * radius_m * self._plane * de
-            tau = self.damping_time_constant_s
-            f = k * d + tau * k * rate_m_s
+            # F = K (d + tau d'): the same expression as the fast path, so results agree bit
+            # for bit whether or not another environment in the batch has depth terms
+            arm = d + self.damping_time_constant_s * rate_m_s
+            f = k * arm
             # dF/dd = K + K' (d + tau d')
-            dfdd = k + dk * (d + tau * rate_m_s)
+            dfdd = k + dk * arm
         else:
             # Hertz: F_h = 4 sqrt(a) E d^1.5 / (3 (1 - nu^2))   (paper eq. hertz_model)
             c = 4.0 / 3.0 * np.sqrt(radius_m) * self._plane
@@ -303,6 +315,3 @@ class Tissue:
     @property
     def patch_shapes(self) -> tuple[str, ...]:
         return tuple(self._slots)
-
-
-assert set(PATCH_SHAPES) == {"rectangle", "ellipse", "gaussian"}

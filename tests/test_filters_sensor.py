@@ -181,3 +181,39 @@ def test_motion_jitter_needs_and_uses_the_generator():
     # harmonics stay harmonics of the jittered heart rate
     f = a.frequency_hz[0]
     assert f[1] == pytest.approx(2 * f[0]) and f[2] == pytest.approx(3 * f[0])
+
+
+def test_block_fir_equals_lfilter_with_state(rng):
+    from softcontact_env.filters import BlockFIR
+
+    taps = bandpass_taps(201, (8.0, 18.0), FS)
+    x = rng.standard_normal((2, 3, 20 * 30))
+    fir = BlockFIR(taps, n_envs=3, channels=2, block=20, fs_hz=FS)
+    fir.reset(np.array([0.7, -0.2]))
+    y = np.concatenate([fir.run(x[:, :, s : s + 20]) for s in range(0, x.shape[2], 20)], axis=-1)
+    # lfilter started from the steady state of the initial values
+    zi = signal.lfilter_zi(taps, [1.0])
+    ref = np.stack(
+        [
+            signal.lfilter(
+                taps, [1.0], x[c], axis=-1, zi=np.outer([0.7, -0.2][c] * np.ones(3), zi)
+            )[0]
+            for c in range(2)
+        ]
+    )
+    assert np.max(np.abs(y - ref)) < 1e-12
+    assert fir.group_delay_s == pytest.approx(0.1)
+
+
+def test_block_fir_batch_equals_single_filters_exactly(rng):
+    from softcontact_env.filters import BlockFIR
+
+    taps = bandpass_taps(201, (8.0, 18.0), FS)
+    n = 70  # more than one 64-row chunk
+    x = rng.standard_normal((2, n, 200))
+    batch = BlockFIR(taps, n, channels=2, block=20, fs_hz=FS)
+    yb = np.concatenate([batch.run(x[:, :, s : s + 20]) for s in range(0, 200, 20)], -1)
+    for i in (0, 33, 64, 69):
+        one = BlockFIR(taps, 1, channels=2, block=20, fs_hz=FS)
+        y1 = np.concatenate([one.run(x[:, i : i + 1, s : s + 20]) for s in range(0, 200, 20)], -1)
+        assert np.array_equal(y1[:, 0], yb[:, i])

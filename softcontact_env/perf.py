@@ -1,0 +1,161 @@
+"""Performance benchmarks, one JSON line per figure.
+
+Run as ``python -m softcontact_env.perf core|reduced|pybullet|all [--seconds S]``. Each figure
+is measured on one thread (BLAS limited to one thread with threadpoolctl) and printed as
+``{"name": ..., "value": ..., "unit": ..., "N": ...}``. Figures measured side by side in one
+run are comparable (the machine may be shared and noisy); compare ratios, not absolutes
+across runs.
+
+* ``core``: one 1 kHz tick of tissue (tool + probe contact) + sensor + both FIR filters, with
+  the step's loop-independent work (surface motion, probe command, tissue field along the
+  path for the step's 20 ticks) amortised over its ticks; and, for comparison, the same tick
+  with the tissue field evaluated every tick.
+* ``reduced``: the reduced vector env stepped with a constant action at N = 1, 64, 1024.
+* ``pybullet``: the PyBullet env stepped with a constant action, and a bare
+  ``stepSimulation`` loop of the same URDF, and their ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from softcontact_env.config import load_scenario
+
+__all__ = ["main", "bench_core", "bench_reduced"]
+
+
+def _emit(name: str, value: float, unit: str, n: int | None = None, **extra) -> dict:
+    row = {"name": name, "value": float(f"{value:.6g}"), "unit": unit, "N": n, **extra}
+    print(json.dumps(row), flush=True)
+    return row
+
+
+def _time(fn: Callable[[], None], min_seconds: float, repeats: int = 3) -> float:
+    """Best-of-``repeats`` seconds per call of ``fn``, each repeat lasting ``min_seconds``."""
+    fn()  # warm-up
+    best = np.inf
+    for _ in range(repeats):
+        calls, t0 = 0, time.perf_counter()
+        while True:
+            fn()
+            calls += 1
+            dt = time.perf_counter() - t0
+            if dt >= min_seconds:
+                break
+        best = min(best, dt / calls)
+    return best
+
+
+def bench_core(seconds: float = 1.0, scenario: str = "static_cubes") -> list[dict]:
+    from softcontact_env.physics import ContactPhysics
+
+    scen = load_scenario(scenario)
+    T = scen.task.decision_ticks
+    rows = []
+    for n in (1, 1024):
+        phys = ContactPhysics(scen, n)
+        rng = np.random.default_rng(0)
+        for i in range(n):
+            phys.reset(i, rng)
+        t0 = np.zeros((n, 1))
+        times = t0 + scen.task.dt_s * np.arange(1, T + 1)[None]
+        x = np.linspace(0.0, 0.08, n)[:, None] + 1e-5 * np.arange(T)[None]
+        y = np.zeros_like(x)
+        z = np.full(n, -2e-3)
+        v = np.zeros(n)
+
+        raw = np.empty((n, T))
+
+        def step_block(per_tick_field: bool = False) -> None:
+            plan = phys.prepare(times, x, y)
+            for k in range(T):
+                field = phys.tissue.field(x[:, k], y[:, k]) if per_tick_field else None
+                c = phys.contact(plan, k, z, v, field)
+                raw[:, k] = phys.sense(plan, k, c.force_n)[0]
+            phys.probe_channel(plan, raw)
+
+        per_step = _time(step_block, seconds)
+        per_step_field = _time(lambda: step_block(True), seconds)
+        tick_us = per_step / T * 1e6
+        if n == 1:
+            rows.append(_emit("core_tick", tick_us, "us/tick", n, target="<= 25"))
+        rows.append(
+            _emit(
+                "core_env_ticks_per_s",
+                n * T / per_step,
+                "env-ticks/s",
+                n,
+                **({"target": ">= 5e6 (aim 1e7)"} if n == 1024 else {}),
+            )
+        )
+        rows.append(_emit("core_tick_field_every_tick", per_step_field / T * 1e6, "us/tick", n))
+    return rows
+
+
+def bench_reduced(seconds: float = 1.0, scenario: str = "static_cubes") -> list[dict]:
+    from softcontact_env.envs import SoftContactVectorEnv
+
+    rows = []
+    for n in (1, 64, 1024):
+        env = SoftContactVectorEnv(num_envs=n, scenario=scenario, backend="reduced")
+        env.reset(seed=0)
+        action = np.tile(env.mapper.from_params(530.0), (n, 1))
+        per_step = _time(lambda env=env, action=action: env.step(action), seconds)
+        ticks = env.scenario.task.decision_ticks
+        rows.append(
+            _emit(
+                "reduced_env_ticks_per_s",
+                n * ticks / per_step,
+                "env-ticks/s",
+                n,
+                **({"target": ">= 3e6 (aim 1e7)"} if n == 1024 else {}),
+            )
+        )
+        rows.append(_emit("reduced_step", per_step * 1e3, "ms/step", n))
+    return rows
+
+
+def bench_pybullet(seconds: float = 2.0, scenario: str = "static_cubes") -> list[dict]:
+    from softcontact_env.pybullet_backend import bench_bare_step, bench_env_tick
+
+    env_us = bench_env_tick(scenario, seconds)
+    bare_us = bench_bare_step(seconds)
+    return [
+        _emit("pybullet_env_tick", env_us, "us/tick", 1, target="<= 66"),
+        _emit("pybullet_bare_step", bare_us, "us/tick", 1),
+        _emit("pybullet_ratio_to_bare", env_us / bare_us, "x", 1, target="<= 2 (aim)"),
+        _emit("pybullet_real_time_factor", 1e3 / env_us, "x real time", 1, target=">= 15"),
+    ]
+
+
+BENCHES = {"core": bench_core, "reduced": bench_reduced, "pybullet": bench_pybullet}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m softcontact_env.perf", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("which", nargs="?", default="all", choices=[*BENCHES, "all"])
+    parser.add_argument("--seconds", type=float, default=1.0, help="seconds per timing repeat")
+    parser.add_argument("--scenario", default="static_cubes")
+    args = parser.parse_args(argv)
+    if args.seconds <= 0:
+        print(f"perf: --seconds={args.seconds}: must be > 0", file=sys.stderr)
+        return 2
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        for name, bench in BENCHES.items():
+            if args.which in (name, "all"):
+                bench(args.seconds, args.scenario)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
