@@ -156,7 +156,7 @@ class Backend:
         s = self.lateral_distance(times)
         x = self._path_start[0] + self._path_dir[0] * s
         y = self._path_start[1] + self._path_dir[1] * s
-        plan = self.physics.prepare(times, x, y, active)
+        plan = self.physics.prepare(self.time_s, x, y, active)
         tr = StepTrace.empty(n, T)
         tr.lateral_position[:] = s
         tr.surface_position[:] = plan.surface_m

@@ -100,6 +100,9 @@ class SurfaceMotion:
 
     def evaluate(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Surface position (m) and velocity (m/s) at times ``t_s`` of shape (N, ...)."""
+        if not self.amplitude_m.any():  # static everywhere
+            z = np.zeros(np.shape(t_s))
+            return z, z.copy()
         t = np.asarray(t_s, dtype=float)[..., None]
         idx = (slice(None),) + (None,) * (t.ndim - 2) + (slice(None),)
         w = TWO_PI * self.frequency_hz[idx]

@@ -52,6 +52,23 @@ def _time(fn: Callable[[], None], min_seconds: float, repeats: int = 3) -> float
     return best
 
 
+def _core_step(phys, per_tick_field: bool) -> None:
+    """One step of the physics core: plan, T ticks of contact + sensor + control filter, and
+    the step's probe channel. The tool sits 2 mm deep, sliding across the patches."""
+    n, T = phys.n_envs, phys.scenario.task.decision_ticks
+    x = np.linspace(0.0, 0.08, n)[:, None] + 1e-5 * np.arange(T)[None]
+    y = np.zeros_like(x)
+    z = np.full(n, -2e-3)
+    v = np.zeros(n)
+    raw = np.empty((n, T))
+    plan = phys.prepare(np.zeros(n), x, y)
+    for k in range(T):
+        field = phys.tissue.field(x[:, k], y[:, k]) if per_tick_field else None
+        c = phys.contact(plan, k, z, v, field)
+        raw[:, k] = phys.sense(plan, k, c.force_n)[0]
+    phys.probe_channel(plan, raw)
+
+
 def bench_core(seconds: float = 1.0, scenario: str = "static_cubes") -> list[dict]:
     from softcontact_env.physics import ContactPhysics
 
@@ -63,37 +80,12 @@ def bench_core(seconds: float = 1.0, scenario: str = "static_cubes") -> list[dic
         rng = np.random.default_rng(0)
         for i in range(n):
             phys.reset(i, rng)
-        t0 = np.zeros((n, 1))
-        times = t0 + scen.task.dt_s * np.arange(1, T + 1)[None]
-        x = np.linspace(0.0, 0.08, n)[:, None] + 1e-5 * np.arange(T)[None]
-        y = np.zeros_like(x)
-        z = np.full(n, -2e-3)
-        v = np.zeros(n)
-
-        raw = np.empty((n, T))
-
-        def step_block(per_tick_field: bool = False) -> None:
-            plan = phys.prepare(times, x, y)
-            for k in range(T):
-                field = phys.tissue.field(x[:, k], y[:, k]) if per_tick_field else None
-                c = phys.contact(plan, k, z, v, field)
-                raw[:, k] = phys.sense(plan, k, c.force_n)[0]
-            phys.probe_channel(plan, raw)
-
-        per_step = _time(step_block, seconds)
-        per_step_field = _time(lambda: step_block(True), seconds)
-        tick_us = per_step / T * 1e6
+        per_step = _time(lambda phys=phys: _core_step(phys, False), seconds)
+        per_step_field = _time(lambda phys=phys: _core_step(phys, True), seconds)
         if n == 1:
-            rows.append(_emit("core_tick", tick_us, "us/tick", n, target="<= 25"))
-        rows.append(
-            _emit(
-                "core_env_ticks_per_s",
-                n * T / per_step,
-                "env-ticks/s",
-                n,
-                **({"target": ">= 5e6 (aim 1e7)"} if n == 1024 else {}),
-            )
-        )
+            rows.append(_emit("core_tick", per_step / T * 1e6, "us/tick", n, target="<= 25"))
+        target = {"target": ">= 5e6 (aim 1e7)"} if n == 1024 else {}
+        rows.append(_emit("core_env_ticks_per_s", n * T / per_step, "env-ticks/s", n, **target))
         rows.append(_emit("core_tick_field_every_tick", per_step_field / T * 1e6, "us/tick", n))
     return rows
 

@@ -95,6 +95,8 @@ class ContactPhysics:
         self.probe_radius_m = scenario.probe.radius_m
         # tool and probe are evaluated as one (2, N) batch of indentors
         self._radii = np.array([[self.tool_radius_m], [self.probe_radius_m]])
+        #: times of a step's ticks after its start, s
+        self._offsets_s = scenario.task.dt_s * np.arange(1, scenario.task.decision_ticks + 1)
 
     def reset(self, i: int, rng: np.random.Generator, tissue=None, motion=None) -> None:
         """Reset environment ``i``: new tissue/motion if given, filters at rest, noise from ``rng``."""
@@ -107,12 +109,17 @@ class ContactPhysics:
         self.control_filter.reset(np.array([0.0]), env=i)
 
     def prepare(
-        self, time_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, active: np.ndarray | None = None
+        self,
+        start_s: np.ndarray,
+        x_m: np.ndarray,
+        y_m: np.ndarray,
+        active: np.ndarray | None = None,
     ) -> StepPlan:
-        """The step's loop-independent signals at tick times ``time_s`` (N, T) and lateral
-        positions ``x_m``, ``y_m`` (N, T) of the tool."""
+        """The step's loop-independent signals for the ticks after ``start_s`` (N,), s, at
+        the tool's lateral positions ``x_m``, ``y_m`` (N, T)."""
+        time_s = start_s[:, None] + self._offsets_s[None, :]
         zs, vs = self.motion.evaluate(time_s)
-        p, pr = self.probe.command(time_s)
+        p, pr = self.probe.command_block(start_s, self._offsets_s)
         offset = np.zeros((2, *time_s.shape))
         offset[1] = p
         return StepPlan(

@@ -27,6 +27,16 @@ class ProbeExcitation:
         # p = p0 + a sin(w t);  p' = a w cos(w t)
         return self.cfg.protrusion_m + a * np.sin(self._w * t), a * self._w * np.cos(self._w * t)
 
+    def command_block(
+        self, start_s: np.ndarray, offsets_s: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`command` at ``start_s[:, None] + offsets_s[None, :]`` (N, T), by angle
+        addition: ``sin(w (t0 + tau)) = sin(w t0) cos(w tau) + cos(w t0) sin(w tau)``."""
+        a, w = self.cfg.amplitude_m, self._w
+        s0, c0 = np.sin(w * start_s)[:, None], np.cos(w * start_s)[:, None]
+        st, ct = np.sin(w * offsets_s)[None, :], np.cos(w * offsets_s)[None, :]
+        return self.cfg.protrusion_m + a * (s0 * ct + c0 * st), (a * w) * (c0 * ct - s0 * st)
+
     def measure(self, protrusion_m: np.ndarray) -> np.ndarray:
         """The shaft encoder's reading of a protrusion (quantised by ``encoder_resolution_m``)."""
         res = self.cfg.encoder_resolution_m

@@ -101,9 +101,9 @@ class ForceSensor:
         c = self.cfg
         f = force_n + (self.offset(noise) if offset_n is None else offset_n)
         if c.resolution_n:
-            f = np.round(f / c.resolution_n) * c.resolution_n
+            f = np.rint(f / c.resolution_n) * c.resolution_n
         if c.saturation_n:
-            f = np.clip(f, -c.saturation_n, c.saturation_n)
+            f = np.minimum(np.maximum(f, -c.saturation_n), c.saturation_n)
         return f
 
     @property

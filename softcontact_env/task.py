@@ -142,11 +142,8 @@ class AdmittanceController:
         # e_k = F_d - F_k
         e = self.force_desired - force_n
         # dz = -C (K_P (e_k - e_{k-1}) + K_I e_k dt) + v_ff dt, limited to max_speed * dt
-        dz = np.clip(
-            self._ffdt - self._ckp * (e - self.error_prev) - self._ckidt * e,
-            -self.max_step,
-            self.max_step,
-        )
+        dz = self._ffdt - self._ckp * (e - self.error_prev) - self._ckidt * e
+        dz = np.minimum(np.maximum(dz, -self.max_step), self.max_step)
         self.error_prev = e
         self.reference_m = self.reference_m + dz
         return self.reference_m

@@ -156,6 +156,7 @@ class Tissue:
         for i, c in enumerate(self.configs):
             self._write(i, c)
         self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
+        self._slot_full = self.patch_active.all(axis=0)
 
     def _write(self, i: int, c: TissueConfig) -> None:
         self.background_pa[i] = c.background_youngs_modulus_pa
@@ -205,6 +206,7 @@ class Tissue:
         )
         if fits:
             self._write(i, config)
+            self._slot_full = self.patch_active.all(axis=0)
             self._depths[i] = np.concatenate([self.layer_depth[i], self.nodule_depth[i]])
         else:
             self._build()
@@ -232,7 +234,8 @@ class Tissue:
                 w = smoothstep((1.0 - rho) * np.minimum(hx, hy), width)
             else:  # gaussian, size = (sigma_x, sigma_y)
                 w = np.exp(-0.5 * ((dx / hx) ** 2 + (dy / hy) ** 2))
-            w = w * self.patch_active[:, s][idx]
+            if not self._slot_full[s]:
+                w = w * self.patch_active[:, s][idx]
             # painter's order: E <- E + w (E_p - E)
             e += w * (self.patch_modulus[:, s][idx] - e)
         gains = []
@@ -278,13 +281,14 @@ class Tissue:
         is the stiffness: the tissue never pulls on the tool. Several indentors at once: give
         ``depth_m`` and ``rate_m_s`` of shape (I, N) and ``radius_m`` of shape (I, 1).
         """
-        inside = depth_m > 0.0
         if self.contact_law == "linear" and sample.depth_gain_pa.shape[-1] == 0:
             # fast path, uniform in depth: K = 2 a E / (1 - nu^2); F = K (d + tau d')
-            k = (2.0 * self._plane) * radius_m * sample.modulus_pa
+            k = (2.0 * self._plane * radius_m) * sample.modulus_pa
             f = k * (depth_m + self.damping_time_constant_s * rate_m_s)
-            active = inside & (f > 0.0)
+            # in contact (d > 0) and pushing (F > 0)
+            active = np.minimum(depth_m, f) > 0.0
             return np.where(active, f, 0.0), np.where(active, k, 0.0)
+        inside = depth_m > 0.0
         e, de = self.modulus(sample, depth_m)
         d = np.maximum(depth_m, 0.0)
         if self.contact_law == "linear":
