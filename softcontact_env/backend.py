@@ -90,9 +90,11 @@ class Backend:
 
     def _robot_tick(
         self, plan: StepPlan, k: int, reference_m: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, object | None]:
-        """Advance the robot one tick towards ``reference_m``; return ``(z, z', field)`` where
-        ``field`` is the tissue field at the measured tool position (or None for the plan's)."""
+    ) -> tuple[np.ndarray, np.ndarray, object | None, tuple | None]:
+        """Advance the robot one tick towards the normal reference ``reference_m`` (m); return
+        ``(z, z', field, probe)``: tool-face height (m) and velocity (m/s), the tissue field at
+        the measured lateral position (None: the plan's), and the measured probe protrusion and
+        its rate (None: the commanded ones)."""
         raise NotImplementedError
 
     def _wrist_force(self, contact: ContactState) -> np.ndarray:
@@ -164,8 +166,8 @@ class Backend:
         for k in range(T):
             # the reference computed `latency` ticks ago reaches the robot now
             u = delay[:, self._delay_pos]
-            z, v, field = self._robot_tick(plan, k, u)
-            c = self.physics.contact(plan, k, z, v, field)
+            z, v, field, probe = self._robot_tick(plan, k, u)
+            c = self.physics.contact(plan, k, z, v, field, probe)
             raw, lp = self.physics.sense(plan, k, self._wrist_force(c))
             delay[:, self._delay_pos] = self.controller.tick(lp)
             self._delay_pos = (self._delay_pos + 1) % self.latency
@@ -238,6 +240,7 @@ class Backend:
             "stiffness_tool_true_ticks": tr.stiffness_tool,
             "surface_position_ticks": tr.surface_position,
             "surface_velocity_ticks": plan.surface_rate_m_s,
+            "probe_shaft_ticks": plan.probe_measured_m,
         }
         for name, value in terms.items():
             info[f"reward_{name}"] = value
@@ -268,4 +271,4 @@ class ReducedBackend(Backend):
         z = self._p00 * self.z + self._p01 * self.v + self._g0 * reference_m
         self.v = self._p10 * self.z + self._p11 * self.v + self._g1 * reference_m
         self.z = z
-        return z, self.v, None
+        return z, self.v, None, None

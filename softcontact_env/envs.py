@@ -109,7 +109,8 @@ _DOC_TABLE = """
     ``stiffness_tool_true`` / ``stiffness_probe_true`` (local dF/dd, N/m),
     ``surface_position`` (m), ``indentation`` (m, tool), ``tool_position``,
     ``lateral_position`` (m along the path), ``time`` (s), ``in_contact``, ``unsafe`` (+ its
-    cause), ``reward_<term>``, and per-tick traces ``*_ticks`` of shape (T,).
+    cause), ``reward_<term>``, and per-tick traces ``*_ticks`` of shape (T,), among them
+    ``probe_shaft_ticks``: the measured (unfiltered) probe shaft displacement, m.
 
     ## Arguments
     | argument | default | meaning |

@@ -95,6 +95,8 @@ class ContactPhysics:
         self.probe_radius_m = scenario.probe.radius_m
         # tool and probe are evaluated as one (2, N) batch of indentors
         self._radii = np.array([[self.tool_radius_m], [self.probe_radius_m]])
+        self._depth2 = np.zeros((2, n_envs))
+        self._rate2 = np.zeros((2, n_envs))
         #: times of a step's ticks after its start, s
         self._offsets_s = scenario.task.dt_s * np.arange(1, scenario.task.decision_ticks + 1)
 
@@ -142,14 +144,24 @@ class ContactPhysics:
         z_m: np.ndarray,
         v_m_s: np.ndarray,
         field: FieldSample | None = None,
+        probe: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> ContactState:
         """Contact forces at tick ``k`` of the plan for tool-face height ``z_m`` and velocity
-        ``v_m_s`` (N,). ``field`` overrides the planned field (e.g. at a measured position)."""
+        ``v_m_s`` (N,). ``field`` overrides the planned field (e.g. at a measured position),
+        ``probe`` the commanded protrusion and its rate (e.g. by the measured ones), m, m/s."""
         sample = plan.field.at(k) if field is None else field
         # d_t = z_s - z ;  d_p = d_t + p  (rows: tool, probe)
         d_tool = plan.surface_m[:, k] - z_m
-        depth = d_tool + plan.indentor_offset_m[:, :, k]
-        rate = plan.indentor_rate_m_s[:, :, k] - v_m_s
+        if probe is None:
+            depth = d_tool + plan.indentor_offset_m[:, :, k]
+            rate = plan.indentor_rate_m_s[:, :, k] - v_m_s
+        else:  # the measured protrusion and its rate (PyBullet's probe slide)
+            p, pr = probe
+            depth, rate = self._depth2, self._rate2
+            depth[0] = d_tool
+            depth[1] = d_tool + p
+            rate[0] = plan.surface_rate_m_s[:, k] - v_m_s
+            rate[1] = rate[0] + pr
         f, stiff = self.tissue.force(depth, rate, self._radii, sample)
         return ContactState(f[0], f[1], stiff[0], stiff[1], d_tool)
 

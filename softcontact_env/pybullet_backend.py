@@ -1,0 +1,427 @@
+"""The full-arm backend: a KUKA LBR iiwa in PyBullet carrying the wrist sensor, tool and probe.
+
+The only module of the project that imports ``pybullet``. Each backend owns its own physics
+client (``DIRECT``, or ``GUI`` for ``render_mode="human"``), so several environments in one
+process do not interfere, and it runs inside SubprocVecEnv.
+
+The model
+---------
+``pybullet_data``'s ``kuka_iiwa/model.urdf`` (an LBR iiwa 14 R820-like kinematic chain from
+the ``lbr_iiwa`` xacro; the paper used the LBR iiwa R820) extended by the shipped template
+``assets/iiwa_probe.urdf.template``: a fixed flange mount carrying the wrist F/T sensor (read
+with ``enableJointForceTorqueSensor``), a tool whose link frame sits on its face, and a
+prismatic probe slide whose link frame sits on the tip. Differences from the paper's robot:
+the URDF's masses and inertias are rough (link 0 is massless, fixed base), joint friction and
+the KUKA's own joint-impedance loop are not modelled (PyBullet's position motors are stiff
+constraints), and the arm's collision shapes are removed -- contact with the tissue is the
+physics core's analytic law applied with ``applyExternalForce``.
+
+The 1 kHz loop (like KUKA FRI)
+------------------------------
+1. apply the contact forces of the current state to the tool face and probe tip
+   (``applyExternalForce`` is cleared after every step);
+2. joint references: resolved rate on the Cartesian reference of the tool face (lateral:
+   the scenario's path; normal: the admittance law's delayed reference; orientation: tool
+   axis along the surface normal), ``dq = pinv(J) dx`` (paper, joint-control equation) with
+   a small correction of the measured Cartesian error, integrated; the probe slide gets its
+   20 Hz command with velocity feed-forward;
+3. ``stepSimulation``; read joint states, the tool and tip frames, and the wrist sensor, tared
+   for the tool's weight like a real sensor.
+
+The Jacobian (``calculateJacobian`` needs every movable joint, the probe slide included) and
+its damped pseudo-inverse are refreshed every ``jacobian_every`` ticks (default 10): the tool
+moves ~0.1 mm in that time, and the correction term removes what the linearisation misses.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import time
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pybullet
+import pybullet_data
+from pybullet_utils import bullet_client
+
+from softcontact_env.backend import Backend
+from softcontact_env.config import ScenarioConfig, load_scenario
+from softcontact_env.physics import ContactState, StepPlan
+
+__all__ = ["PyBulletBackend", "robot_urdf", "bench_env_tick", "bench_bare_step"]
+
+ARM_JOINTS = tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 8))
+TOOL_LENGTH_M = 0.06
+TOOL_MASS_KG = 0.1
+SENSOR_THICKNESS_M = 0.0157
+#: world position of the surface's origin (scenario (0, 0) at rest height 0)
+SURFACE_ORIGIN_M = (0.5, 0.0, 0.2)
+#: a joint configuration near the work area, the seed of the first inverse kinematics
+Q_SEED = (0.0, 0.6, 0.0, -1.4, 0.0, 1.15, 0.0)
+
+
+def robot_urdf(scenario: ScenarioConfig) -> str:
+    """Path of the extended iiwa URDF for the scenario's tool and probe radii.
+
+    The shipped template's mesh paths are resolved to ``pybullet_data`` and the result is
+    written once per distinct content to the temporary folder.
+    """
+    template = resources.files("softcontact_env") / "assets" / "iiwa_probe.urdf.template"
+    text = template.read_text().format(
+        meshes=os.path.join(pybullet_data.getDataPath(), "kuka_iiwa", "meshes"),
+        tool_radius=scenario.tool.radius_m,
+        tool_length=TOOL_LENGTH_M,
+        tool_offset=SENSOR_THICKNESS_M + TOOL_LENGTH_M,
+        tool_visual_z=-TOOL_LENGTH_M / 2,
+        tool_mass=TOOL_MASS_KG,
+        probe_radius=scenario.probe.radius_m,
+    )
+    digest = hashlib.sha1(text.encode()).hexdigest()[:12]
+    path = Path(tempfile.gettempdir()) / f"softcontact_iiwa_probe_{digest}.urdf"
+    if not path.exists():
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)  # atomic: concurrent processes never read a partial file
+    return str(path)
+
+
+class PyBulletBackend(Backend):
+    """The KUKA iiwa backend (N = 1); see the module docstring."""
+
+    name = "pybullet"
+
+    def __init__(
+        self,
+        scenario: ScenarioConfig,
+        n_envs: int = 1,
+        action_mode: str = "gains",
+        render_mode: str | None = None,
+        jacobian_every: int = 10,
+        cartesian_gain: float = 0.05,
+        lateral_tolerance_m: float = 5e-5,
+    ):
+        if n_envs != 1:
+            raise ValueError(f"n_envs={n_envs}: the pybullet backend runs one environment")
+        if not (isinstance(jacobian_every, int) and jacobian_every >= 1):
+            raise ValueError(f"jacobian_every={jacobian_every!r}: must be an integer >= 1")
+        if not 0 <= cartesian_gain < 1:
+            raise ValueError(f"cartesian_gain={cartesian_gain!r}: must lie in [0, 1)")
+        super().__init__(scenario, 1, action_mode)
+        self.render_mode = render_mode
+        self.jacobian_every = jacobian_every
+        self.cartesian_gain = cartesian_gain
+        self.lateral_tolerance_m = lateral_tolerance_m
+        mode = pybullet.GUI if render_mode == "human" else pybullet.DIRECT
+        self._p = bullet_client.BulletClient(connection_mode=mode)
+        self._closed = False
+        p = self._p
+        p.setTimeStep(self.dt)
+        p.setGravity(0.0, 0.0, -9.81)
+        self.robot = p.loadURDF(robot_urdf(scenario), useFixedBase=True)
+        names = {
+            p.getJointInfo(self.robot, j)[1].decode(): j for j in range(p.getNumJoints(self.robot))
+        }
+        self.arm = [names[n] for n in ARM_JOINTS]
+        self.ft_joint = names["ft_mount"]
+        self.tool_link = names["tool_mount"]  # a joint's index is its child link's index
+        self.probe_joint = names["probe_slide"]
+        self.movable = self.arm + [self.probe_joint]
+        self._read_joints = self.movable + [self.ft_joint]
+        self._cid = p._client
+        self._zeros8 = [0.0] * 8
+        p.enableJointForceTorqueSensor(self.robot, self.ft_joint, 1)
+        # the KUKA's own position loop is stiff; the probe slide needs positionGain ~1 and
+        # velocity feed-forward to follow 20 Hz x 0.05 mm (DESIGN.md, measured)
+        self._gains_pos = [0.3] * 7 + [1.0]
+        self._gains_vel = [1.0] * 8
+        self._forces = [300.0] * 7 + [50.0]
+        self.origin = np.asarray(SURFACE_ORIGIN_M, dtype=float)
+        self._surface_body = None
+        self._pending = (0.0, 0.0)
+        self._bias = np.zeros(6)
+        self._reading = np.zeros(1)
+        self._q_cmd = np.zeros(7)
+        self._tick = 0
+
+    # -- setup ---------------------------------------------------------------------------
+    def _face_target(self, x_m: float, y_m: float, z_m: float) -> np.ndarray:
+        return self.origin + np.array([x_m, y_m, z_m])
+
+    def _reset_robot(self, i: int, z0_m: float) -> None:
+        p = self._p
+        start = self._path_start
+        target = self._face_target(start[0], start[1], z0_m)
+        down = p.getQuaternionFromEuler((np.pi, 0.0, 0.0))  # tool axis along world -z
+        for j, q in zip(self.arm, Q_SEED, strict=True):
+            p.resetJointState(self.robot, j, q, 0.0)
+        p0, _ = self.physics.probe.command(np.zeros(1))
+        p.resetJointState(self.robot, self.probe_joint, float(p0[0]), 0.0)
+        for _ in range(20):
+            sol = p.calculateInverseKinematics(
+                self.robot,
+                self.tool_link,
+                target.tolist(),
+                down,
+                maxNumIterations=100,
+                residualThreshold=1e-9,
+            )
+            for j, q in zip(self.arm, sol[:7], strict=True):
+                p.resetJointState(self.robot, j, q, 0.0)
+        self._q_cmd = np.array([p.getJointState(self.robot, j)[0] for j in self.arm])
+        self._bias = np.zeros(6)
+        self._read_state()
+        self._orientation = self._face_rot.copy()
+        self._x_ref_prev = np.asarray(self._face)
+        self._pending = (0.0, 0.0)
+        # tare: hold still, let the sensor settle, take its mean as the bias
+        self._command(self._x_ref_prev, float(p0[0]), 0.0, refresh=True)
+        readings = []
+        for n in range(100):
+            p.stepSimulation()
+            if n >= 50:
+                readings.append(p.getJointState(self.robot, self.ft_joint)[2])
+        self._bias = np.mean(readings, axis=0)
+        self._tick = 0
+        self._read_state()
+
+    def _read_state(self) -> None:
+        pb, cid = pybullet, self._cid
+        states = pb.getJointStates(self.robot, self._read_joints, physicsClientId=cid)
+        self._q = [s[0] for s in states[:8]]
+        self._qd = [s[1] for s in states[:8]]
+        tool = pb.getLinkState(
+            self.robot,
+            self.tool_link,
+            computeLinkVelocity=1,
+            computeForwardKinematics=1,
+            physicsClientId=cid,
+        )
+        self._face = tool[4]
+        self._face_rot = np.asarray(pb.getMatrixFromQuaternion(tool[5])).reshape(3, 3)
+        self._face_vel = tool[6]
+        # wrist F/T in the mount frame (tool axis +z into the tissue): after taring, a push
+        # of the tissue on the tool reads as +Fz (checked against applied forces in the tests)
+        self._reading = np.array([states[8][2][2] - self._bias[2]])
+
+    def _command(
+        self, x_ref: np.ndarray, probe_m: float, probe_rate_m_s: float, refresh: bool
+    ) -> None:
+        """Resolved-rate joint references towards the tool-face reference ``x_ref`` (world),
+        from the state read after the last step."""
+        pb, cid = pybullet, self._cid
+        if refresh:
+            lin, ang = pb.calculateJacobian(
+                self.robot,
+                self.tool_link,
+                [0.0, 0.0, 0.0],
+                self._q,
+                self._zeros8,
+                self._zeros8,
+                physicsClientId=cid,
+            )
+            jac = np.vstack((np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]))
+            # damped pseudo-inverse J^T (J J^T + l^2 I)^-1
+            self._jpinv = jac.T @ np.linalg.inv(jac @ jac.T + 1e-8 * np.eye(6))
+        # orientation error e_o = 1/2 sum_i r_i x r_d,i (columns of the measured and the held,
+        # tool-down attitude), via M = R R_d^T: sum_i r_i x d_i = (M12 - M21, M20 - M02, M01 - M10)
+        m = self._face_rot @ self._orientation.T
+        e_o = 0.5 * np.array([m[1, 2] - m[2, 1], m[2, 0] - m[0, 2], m[0, 1] - m[1, 0]])
+        g = self.cartesian_gain
+        dx = np.empty(6)
+        # dx = feed-forward of the reference + a fraction of the measured error
+        dx[:3] = x_ref - self._x_ref_prev + g * (x_ref - self._face)
+        dx[3:] = g * e_o
+        # dq = pinv(J) dx  (paper: dq = J^+ C dF), integrated into the joint references
+        dq = self._jpinv @ dx
+        self._q_cmd = self._q_cmd + dq
+        self._x_ref_prev = x_ref
+        targets = self._q_cmd.tolist()
+        targets.append(probe_m)
+        rates = (dq * (1.0 / self.dt)).tolist()
+        rates.append(probe_rate_m_s)
+        pb.setJointMotorControlArray(
+            self.robot,
+            self.movable,
+            pybullet.POSITION_CONTROL,
+            targetPositions=targets,
+            targetVelocities=rates,
+            positionGains=self._gains_pos,
+            velocityGains=self._gains_vel,
+            forces=self._forces,
+            physicsClientId=cid,
+        )
+
+    # -- the 1 kHz tick --------------------------------------------------------------------
+    def _robot_tick(self, plan: StepPlan, k: int, reference_m: np.ndarray):
+        pb, cid = pybullet, self._cid
+        f_tool, f_probe = self._pending
+        face = self._face
+        if f_tool:
+            pb.applyExternalForce(
+                self.robot,
+                self.tool_link,
+                [0.0, 0.0, f_tool],
+                face,
+                pybullet.WORLD_FRAME,
+                physicsClientId=cid,
+            )
+        if f_probe:
+            # the tip sits the slide's travel along the tool axis (third column of R)
+            axis = self._face_rot[:, 2] * self._q[7]
+            tip = [face[0] + axis[0], face[1] + axis[1], face[2] + axis[2]]
+            pb.applyExternalForce(
+                self.robot,
+                self.probe_joint,
+                [0.0, 0.0, f_probe],
+                tip,
+                pybullet.WORLD_FRAME,
+                physicsClientId=cid,
+            )
+        s = self._last_lateral[0, k]
+        x = self._path_start[0] + self._path_dir[0] * s
+        y = self._path_start[1] + self._path_dir[1] * s
+        o = self.origin
+        target = np.array([o[0] + x, o[1] + y, o[2] + reference_m[0]])
+        self._command(
+            target,
+            plan.probe_m[0, k],
+            plan.probe_rate_m_s[0, k],
+            refresh=self._tick % self.jacobian_every == 0,
+        )
+        pb.stepSimulation(physicsClientId=cid)
+        self._tick += 1
+        self._read_state()
+        face = self._face
+        # the measured protrusion (slide encoder) feeds the probe channel and the contact
+        q_probe = self._q[7]
+        res = self.physics.probe.cfg.encoder_resolution_m
+        plan.probe_measured_m[0, k] = round(q_probe / res) * res if res else q_probe
+        field = None
+        dxl, dyl = face[0] - o[0] - x, face[1] - o[1] - y
+        if dxl * dxl + dyl * dyl > self.lateral_tolerance_m**2:
+            field = self.physics.tissue.field(
+                np.array([face[0] - o[0]]), np.array([face[1] - o[1]])
+            )
+        return (
+            np.array([face[2] - o[2]]),
+            np.array([self._face_vel[2]]),
+            field,
+            (np.array([q_probe]), np.array([self._qd[7]])),
+        )
+
+    def _wrist_force(self, contact: ContactState) -> np.ndarray:
+        # this tick's contact is applied during the next step; the sensor read now felt the
+        # previous tick's contact (plus the tool's inertia)
+        self._pending = (float(contact.force_tool_n[0]), float(contact.force_probe_n[0]))
+        return self._reading
+
+    def step(self, action, active=None):
+        times = self.time_s[:, None] + self._tick_offsets[None, :]
+        self._last_lateral = self.lateral_distance(times)
+        return super().step(action, active)
+
+    # -- pictures ---------------------------------------------------------------------------
+    def _ensure_surface(self) -> None:
+        if self._surface_body is not None:
+            return
+        from softcontact_env.render import stiffness_texture
+
+        p = self._p
+        start, end = self._path_start, self._path_start + self._path_dir * self.path_length_m
+        lo = np.minimum(start, end) - np.array([0.01, 0.03])
+        hi = np.maximum(start, end) + np.array([0.01, 0.03])
+        png = stiffness_texture(self.physics.tissue, lo, hi)
+        hx, hy = (hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2
+        # a textured quad (two triangles) with explicit UVs, image row 0 at +y
+        vis = p.createVisualShape(
+            pybullet.GEOM_MESH,
+            vertices=[[-hx, -hy, 0.0], [hx, -hy, 0.0], [hx, hy, 0.0], [-hx, hy, 0.0]],
+            indices=[0, 1, 2, 0, 2, 3],
+            uvs=[[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]],
+            normals=[[0.0, 0.0, 1.0]] * 4,
+        )
+        self._surface_center = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0])
+        self._surface_body = p.createMultiBody(
+            baseMass=0,
+            baseVisualShapeIndex=vis,
+            basePosition=(self.origin + self._surface_center).tolist(),
+        )
+        tex = p.loadTexture(png)
+        p.changeVisualShape(self._surface_body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
+
+    def render(self, width: int = 480, height: int = 360) -> np.ndarray | None:
+        """An RGB frame (H, W, 3) of arm, probe and surface (the surface moves with its motion)."""
+        self._ensure_surface()
+        p = self._p
+        zs, _ = self.physics.motion.evaluate(self.time_s[:, None])
+        pos = self.origin + self._surface_center + np.array([0.0, 0.0, zs[0, 0]])
+        p.resetBasePositionAndOrientation(self._surface_body, pos.tolist(), [0, 0, 0, 1])
+        if self.render_mode == "human":
+            return None
+        target = (self.origin + self._surface_center + np.array([0.0, 0.0, 0.03])).tolist()
+        view = p.computeViewMatrixFromYawPitchRoll(target, 0.42, 35.0, -30.0, 0.0, 2)
+        proj = p.computeProjectionMatrixFOV(45.0, width / height, 0.01, 5.0)
+        img = p.getCameraImage(width, height, view, proj, renderer=pybullet.ER_TINY_RENDERER)
+        rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))
+        return rgba[:, :, :3].copy()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            try:
+                self._p.disconnect()
+            except pybullet.error:  # already gone
+                pass
+
+    def __del__(self):  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+# -- benchmarks ----------------------------------------------------------------------------
+def bench_env_tick(scenario: str = "static_cubes", seconds: float = 2.0) -> float:
+    """Microseconds per 1 kHz tick of the whole env stepped with a constant action."""
+    from softcontact_env.envs import SoftContactEnv
+
+    env = SoftContactEnv(scenario, backend="pybullet")
+    env.reset(seed=0)
+    action = env.mapper.from_params(530.0)
+    ticks = env.scenario.task.decision_ticks
+    for _ in range(25):  # make contact first
+        env.step(action)
+    best = np.inf
+    for _ in range(3):
+        n, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            _, _, term, trunc, _ = env.step(action)
+            n += 1
+            if term or trunc:
+                env.reset(seed=0)
+        best = min(best, (time.perf_counter() - t0) / (n * ticks))
+    env.close()
+    return best * 1e6
+
+
+def bench_bare_step(seconds: float = 2.0) -> float:
+    """Microseconds per bare ``stepSimulation`` of the same URDF (no control, no contact)."""
+    p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+    p.setTimeStep(1e-3)
+    p.setGravity(0, 0, -9.81)
+    robot = p.loadURDF(robot_urdf(load_scenario("static_cubes")), useFixedBase=True)
+    for j, q in enumerate(Q_SEED):  # joints 0-6 are the arm's
+        p.resetJointState(robot, j, q)
+    best = np.inf
+    for _ in range(3):
+        n, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            for _ in range(100):
+                p.stepSimulation()
+            n += 100
+        best = min(best, (time.perf_counter() - t0) / n)
+    p.disconnect()
+    return best * 1e6

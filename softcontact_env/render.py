@@ -1,0 +1,103 @@
+"""Pictures: the stiffness map of a tissue, and recording an episode to GIF or MP4.
+
+``python -m softcontact_env.render --scenario pulsating_membrane --out episode.gif`` records
+one episode of the PyBullet arm with the fixed-gain controller (imageio; MP4 needs the
+``imageio-ffmpeg`` package).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["stiffness_texture", "stiffness_image", "record_episode", "main"]
+
+
+def stiffness_image(tissue, lo_m, hi_m, pixels_per_m: float = 4000.0, env: int = 0) -> np.ndarray:
+    """RGB image (H, W, 3) uint8 of environment ``env``'s surface modulus over the rectangle
+    ``lo_m``..``hi_m`` (x, y in m), coloured with matplotlib's ``viridis`` on a log scale."""
+    from matplotlib import colormaps
+
+    nx = max(2, int((hi_m[0] - lo_m[0]) * pixels_per_m))
+    ny = max(2, int((hi_m[1] - lo_m[1]) * pixels_per_m))
+    xs = np.linspace(lo_m[0], hi_m[0], nx)
+    ys = np.linspace(hi_m[1], lo_m[1], ny)  # image rows from +y down
+    gx, gy = np.meshgrid(xs, ys)
+    sub = type(tissue)([tissue.configs[env]])
+    e = sub.field(gx.reshape(1, -1), gy.reshape(1, -1)).modulus_pa.reshape(ny, nx)
+    lo, hi = np.log(e.min()), np.log(e.max())
+    u = (np.log(e) - lo) / (hi - lo) if hi > lo else np.zeros_like(e)
+    return (colormaps["viridis"](u)[:, :, :3] * 255).astype(np.uint8)
+
+
+def stiffness_texture(tissue, lo_m, hi_m, env: int = 0) -> str:
+    """:func:`stiffness_image` written to a temporary PNG; returns its path."""
+    from PIL import Image
+
+    img = stiffness_image(tissue, lo_m, hi_m, env=env)
+    path = Path(tempfile.mkstemp(prefix="softcontact_stiffness_", suffix=".png")[1])
+    Image.fromarray(img).save(path)
+    return str(path)
+
+
+def record_episode(
+    scenario: str, out: str, seed: int = 0, every: int = 5, max_steps: int | None = None
+) -> int:
+    """Record one fixed-gain episode on the PyBullet arm; a frame every ``every`` steps."""
+    import imageio.v2 as imageio
+
+    from softcontact_env.envs import SoftContactEnv
+
+    env = SoftContactEnv(scenario, backend="pybullet", render_mode="rgb_array")
+    env.reset(seed=seed)
+    moduli = [env.scenario.tissue.background_youngs_modulus_pa] + [
+        p.youngs_modulus_pa for p in env.scenario.tissue.patches
+    ]
+    k = 2 * env.scenario.probe.radius_m * max(moduli) / (1 - env.scenario.tissue.poisson_ratio**2)
+    action = env.mapper.from_params(k)
+    frames, steps = [env.render()], 0
+    done = False
+    while not done and (max_steps is None or steps < max_steps):
+        _, _, term, trunc, _ = env.step(action)
+        steps += 1
+        done = term or trunc
+        if steps % every == 0:
+            frames.append(env.render())
+    env.close()
+    fps = max(1, int(round(env.metadata["render_fps"] / every)))
+    if out.endswith(".gif"):
+        imageio.mimsave(out, frames, duration=1.0 / fps, loop=0)
+    else:
+        imageio.mimsave(out, frames, fps=fps)
+    return len(frames)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m softcontact_env.render",
+        description="Record an episode of the PyBullet arm.",
+    )
+    parser.add_argument("--scenario", default="pulsating_membrane")
+    parser.add_argument("--out", default="episode.gif", help=".gif or .mp4")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--every", type=int, default=5, help="record every Nth step")
+    parser.add_argument("--max-steps", type=int, default=None)
+    args = parser.parse_args(argv)
+    if not args.out.endswith((".gif", ".mp4")):
+        print(f"render: --out={args.out!r}: must end in .gif or .mp4", file=sys.stderr)
+        return 2
+    try:
+        n = record_episode(args.scenario, args.out, args.seed, args.every, args.max_steps)
+    except ValueError as exc:
+        print(f"render: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {n} frames to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
