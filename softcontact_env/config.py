@@ -455,8 +455,9 @@ class FilterConfig:
         Taps of the band-pass (odd). Default 201 (group delay 100 ms at 1 kHz). With 201
         Hamming taps the transition bands are about +/-8 Hz wide: the gain is within 1 dB of
         0 dB only over 10.7–15.3 Hz, -4.5 dB at the nominal 8 and 18 Hz edges, -9 dB at the
-        20 Hz excitation, and about -40 dB at DC and the 0.5 Hz pulsation (more taps sharpen
-        the band at the cost of delay; see tests/test_filters_sensor.py).
+        20 Hz excitation, -53 dB at the 0.5 Hz pulsation, and DC is nulled exactly
+        (:func:`softcontact_env.filters.bandpass_taps`). More taps sharpen the band at the
+        cost of delay; see tests/test_filters_sensor.py.
     control_cutoff_hz : float
         Control channel low-pass cut-off, Hz. Default 8 Hz (paper).
     control_numtaps : int

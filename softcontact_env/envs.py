@@ -174,6 +174,11 @@ class SoftContactEnv(gym.Env):
         """The action mapping (``mapper.from_params(K_hat, kp_mult, ki_mult)`` builds actions)."""
         return self.sim.mapper
 
+    @property
+    def obs_layout(self) -> dict[str, slice]:
+        """Slices of the observation vector by name (``"probe_force"``, ...)."""
+        return self.sim.task.layout
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         obs = self.sim.reset(0, self.np_random)
@@ -258,6 +263,10 @@ class SoftContactVectorEnv(VectorEnv):
     @property
     def mapper(self):
         return self.sim.mapper
+
+    @property
+    def obs_layout(self) -> dict[str, slice]:
+        return self.sim.task.layout
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         if seed is None:

@@ -29,6 +29,7 @@ __all__ = [
     "StepTrace",
     "ForceTrackingTask",
     "OBS_SCALARS",
+    "obs_layout",
 ]
 
 ACTION_MODES = ("gains", "gains_ff")
@@ -173,6 +174,16 @@ class StepTrace:
         return cls(*(np.zeros((t, n)).T for _ in range(12)))
 
 
+def obs_layout(action_dim: int, ticks: int) -> dict[str, slice]:
+    """Where each observation component sits in the observation vector (see the env docs)."""
+    a0 = len(OBS_SCALARS)
+    names = {name: slice(i, i + 1) for i, name in enumerate(OBS_SCALARS)}
+    names["last_action"] = slice(a0, a0 + action_dim)
+    names["probe_displacement"] = slice(a0 + action_dim, a0 + action_dim + ticks)
+    names["probe_force"] = slice(a0 + action_dim + ticks, a0 + action_dim + 2 * ticks)
+    return names
+
+
 class ForceTrackingTask:
     """Observation, reward and termination of the force-tracking task (batched)."""
 
@@ -202,6 +213,7 @@ class ForceTrackingTask:
             ]
         ).astype(np.float32)
         self.obs_high = high
+        self.layout = obs_layout(mapper.dim, T)
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
         self.obs_dim = high.size
 

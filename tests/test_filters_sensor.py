@@ -27,12 +27,15 @@ def test_bandpass_passband_and_stopband():
         assert abs(_gain_db(taps, f)) < 1.0
     for f in (8.0, 18.0):
         assert _gain_db(taps, f) == pytest.approx(-4.5, abs=0.5)
-    # beyond the transition bands: the Hamming window's > 50 dB; DC and the 0.5 Hz pulsation
-    # sit at the foot of the lower transition band (> 38 dB)
+    # beyond the transition bands: the Hamming window's > 50 dB; DC is nulled exactly and the
+    # 0.5 Hz pulsation, at the foot of the lower transition band, is down > 50 dB
     for f in (30.0, 40.0, 100.0, 300.0):
         assert _gain_db(taps, f) < -50.0
-    for f in (0.0, 0.5):
-        assert _gain_db(taps, f) < -38.0
+    assert abs(taps.sum()) < 1e-15
+    assert _gain_db(taps, 0.5) < -50.0
+    # a ramp (a force rising steadily) is rejected exactly, as the taps are symmetric
+    ramp = signal.lfilter(taps, [1.0], np.arange(1000.0))
+    assert np.max(np.abs(ramp[300:])) < 1e-9
     # the paper's 20 Hz excitation sits in the upper transition band (documented)
     assert _gain_db(taps, 20.0) == pytest.approx(-9.2, abs=0.5)
     centred = bandpass_taps(201, (12.0, 28.0), FS)

@@ -1,0 +1,524 @@
+"""Online stiffness estimators for the probe channel (the paper's Sec. IV-B/C and standard
+alternatives).
+
+All share the paper's discrete model: the bilinear (Tustin) transform of ``F = K d + D d'``,
+
+    F_k + F_{k-1} = A d_k + B d_{k-1},   A = (2D + T K) / T,   B = (-2D + T K) / T
+    =>  K = (A + B) / 2,   D = T (A - B) / 4
+
+in regressor form ``y_k = phi_k theta`` with ``phi_k = [d_k, d_{k-1}]``, ``y_k = F_k + F_{k-1}``,
+``theta = [A, B]``. ``d`` is the band-passed probe shaft displacement (m) and ``F`` the
+band-passed wrist force (N), one sample per tick of period ``T = dt`` (s).
+
+Units. The probe moves ~5e-5 m, so ``phi^T phi`` is ~1e-9 m^2 and a covariance of order 1
+barely moves the estimate (measured: plain RLS with ``P0 = 1e6`` reaches 1 109 of 2 000 N/m
+after 0.5 s). The estimators therefore work on a normalised regressor ``phi / d_s`` and output
+``y / F_s`` (``d_s = displacement_scale_m``, ``F_s = force_scale_n``), in which ``P0``, ``g J``
+and ``e0`` have sensible magnitudes; ``theta`` is mapped back to SI on output. With both scales
+1 the equations are the paper's verbatim (preset ``"paper"``).
+
+Every estimator is constructed with ``dt`` first, takes ``update(delta, force)`` one tick at a
+time, and exposes ``stiffness`` (N/m), ``damping`` (N s/m), ``theta`` (SI), ``covariance``
+(normalised units), ``stiffness_variance`` ((N/m)^2), ``forgetting`` (the current factor) and
+``error`` (the last a-priori residual, N). Updates accept arrays with a leading batch shape
+for the RLS variants (one estimator per environment, no Python loop).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+__all__ = [
+    "RLSAdaptiveForgetting",
+    "RLSExponentialForgetting",
+    "KalmanRandomWalk",
+    "BatchLeastSquares",
+    "PRESETS",
+    "make_estimator",
+    "ESTIMATORS",
+    "theta_to_kd",
+    "balanced_j",
+]
+
+#: Named parameter sets of :class:`RLSAdaptiveForgetting`.
+PRESETS = {
+    # the paper's literal values on raw SI signals: mu_k = tanh(|e_k|) with e0 = 1 N,
+    # P0 = 1e6 I, g = 1e3, J = I. On a 0.05 mm probe this freezes the estimate (the residual
+    # is ~0.02 N, so mu ~ 0.02 and P collapses to g J, whose gain g phi^T phi ~ 1e-6 is nil).
+    "paper": dict(displacement_scale_m=1.0, force_scale_n=1.0, p0=1e6, g=1e3, e0=1.0),
+    # normalised: residuals above ~5 mN (a few times the band-passed sensor noise) switch
+    # forgetting on; g J (balanced J, see balanced_j) sets a memory of ~0.1 s
+    "default": dict(displacement_scale_m=1e-5, force_scale_n=1e-2, p0=1e3, g=2e-3, e0=0.005),
+}
+
+
+def theta_to_kd(theta: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``K = (A + B) / 2`` (N/m) and ``D = T (A - B) / 4`` (N s/m) from ``theta = [A, B]``."""
+    a, b = theta[..., 0], theta[..., 1]
+    return (a + b) / 2.0, dt * (a - b) / 4.0
+
+
+def balanced_j(excitation_hz: float, dt: float) -> np.ndarray:
+    """``J`` that adapts both parameter directions at the same rate.
+
+    At ``f`` Hz sampled every ``T`` s consecutive displacements are nearly equal, so the
+    regressor ``[d_k, d_{k-1}]`` excites ``[1, 1]`` (the stiffness ``A + B``) strongly and
+    ``[1, -1]`` (the damping) only by ``tan^2(w T / 2)``, ``w = 2 pi f``. With ``J = I`` the
+    damping direction then adapts ~250x slower at 20 Hz / 1 kHz and its error ripples into
+    the stiffness estimate; ``J = s s^T + w w^T / tan^2(w T / 2)`` (``s, w`` the unit vectors
+    along ``[1, 1]`` and ``[1, -1]``) evens that out. Measured on noiseless 20 Hz data: 1 %
+    of K after a doubling of K in 0.18 s instead of > 1 s with ``J = I``.
+    """
+    s = np.array([1.0, 1.0]) / np.sqrt(2.0)
+    w = np.array([1.0, -1.0]) / np.sqrt(2.0)
+    half = np.pi * excitation_hz * dt
+    return np.outer(s, s) + np.outer(w, w) / np.tan(half) ** 2
+
+
+def _check_positive(name: str, value: float) -> None:
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{name}={value!r}: must be a finite number > 0")
+
+
+class _RLSBase:
+    """Shared state and bookkeeping of the recursive least-squares estimators."""
+
+    def __init__(
+        self,
+        dt: float,
+        p0: float,
+        displacement_scale_m: float,
+        force_scale_n: float,
+        batch_shape: tuple[int, ...],
+        theta0: tuple[float, float] | None,
+    ):
+        _check_positive("dt", dt)
+        _check_positive("p0", p0)
+        _check_positive("displacement_scale_m", displacement_scale_m)
+        _check_positive("force_scale_n", force_scale_n)
+        self.dt = float(dt)
+        self.p0 = float(p0)
+        self.d_s = float(displacement_scale_m)
+        self.f_s = float(force_scale_n)
+        self.batch_shape = tuple(batch_shape)
+        self._theta0 = (
+            np.zeros(2) if theta0 is None else np.asarray(theta0, float) * self.d_s / self.f_s
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        shape = self.batch_shape
+        self._theta = np.broadcast_to(self._theta0, (*shape, 2)).copy()
+        self.P = np.broadcast_to(self.p0 * np.eye(2), (*shape, 2, 2)).copy()
+        self._d_prev = np.zeros(shape)
+        self._f_prev = np.zeros(shape)
+        self.error = np.zeros(shape)
+        self.forgetting = np.ones(shape)
+        self._e2 = np.full(shape, 1.0)
+        self.n_updates = 0
+
+    def _regress(self, delta: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        delta = np.asarray(delta, dtype=float)
+        force = np.asarray(force, dtype=float)
+        # phi_k = [d_k, d_{k-1}] / d_s ;  y_k = (F_k + F_{k-1}) / F_s
+        phi = np.stack((delta, self._d_prev), axis=-1) / self.d_s
+        y = (force + self._f_prev) / self.f_s
+        self._d_prev = delta
+        self._f_prev = force
+        return phi, y
+
+    def _gain_step(self, phi: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The RLS measurement update; returns the a-priori error and ``P_bar``."""
+        P = self.P
+        # e_k = y_k - phi_k theta_k   (a-priori residual)
+        e = y - np.einsum("...i,...i->...", phi, self._theta)
+        # P_bar = (P^-1 + phi^T phi)^-1 = P - P phi^T phi P / (1 + phi P phi^T)   (inversion lemma)
+        p_phi = np.einsum("...ij,...j->...i", P, phi)
+        denom = 1.0 + np.einsum("...i,...i->...", phi, p_phi)
+        p_bar = P - p_phi[..., :, None] * p_phi[..., None, :] / denom[..., None, None]
+        # theta_{k+1} = theta_k + P_bar phi^T e_k
+        self._theta = self._theta + np.einsum("...ij,...j->...i", p_bar, phi) * e[..., None]
+        self.error = e * self.f_s
+        self._e2 = 0.99 * self._e2 + 0.01 * e * e
+        self.n_updates += 1
+        return e, p_bar
+
+    @property
+    def theta(self) -> np.ndarray:
+        """``[A, B]`` in SI units (N/m)."""
+        return self._theta * (self.f_s / self.d_s)
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        """Estimated probe stiffness ``K`` (N/m)."""
+        return theta_to_kd(self.theta, self.dt)[0]
+
+    @property
+    def damping(self) -> np.ndarray:
+        """Estimated probe damping ``D`` (N s/m)."""
+        return theta_to_kd(self.theta, self.dt)[1]
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """``P`` in normalised units (shape batch + (2, 2))."""
+        return self.P
+
+    @property
+    def stiffness_variance(self) -> np.ndarray:
+        """Uncertainty of ``K``, (N/m)^2: ``s^2 w^T P w sigma_e^2`` with ``w = [1/2, 1/2]``,
+        ``s = F_s / d_s`` and ``sigma_e^2`` a running mean of the squared residual."""
+        w = np.array([0.5, 0.5])
+        wpw = np.einsum("i,...ij,j->...", w, self.P, w)
+        return (self.f_s / self.d_s) ** 2 * wpw * self._e2
+
+
+class RLSAdaptiveForgetting(_RLSBase):
+    """The paper's estimator: RLS with an adaptive forgetting factor (paper Sec. IV-B/C).
+
+    ::
+
+        P_bar_{k+1} = (P_k^-1 + phi_k^T phi_k)^-1
+        theta_{k+1} = theta_k + P_bar_{k+1} phi_k^T (y_k - phi_k theta_k)
+        P_{k+1}     = mu_k P_bar_{k+1} + g J,      mu_k = tanh(|y_k - phi_k theta_k| / e0)
+
+    Small residuals give ``mu ~ 0``: ``P`` shrinks to ``g J`` and the estimate averages with
+    a memory set by ``g J``; large residuals (a stiffness change) give ``mu ~ 1``: ``P`` grows
+    and the estimate re-converges fast. ``mu`` is clipped to ``mu_bounds`` (``0 < mu < 1``
+    keeps ``P`` bounded, Milek 1995); ``mu_bounds=(1, 1)`` with ``g=0`` is plain RLS.
+
+    Parameters
+    ----------
+    dt : float
+        Sample period ``T``, s.
+    p0 : float
+        Initial covariance ``P_0 = p0 I`` (normalised units).
+    g : float
+        Covariance floor gain ``g`` (``0 <= g``; the paper's ``g_k < g_bar``).
+    J : array (2, 2) or "balanced", optional
+        Positive-definite ``J``. Default ``"balanced"`` (:func:`balanced_j` for
+        ``excitation_hz``) with the ``"default"`` preset, ``I`` with ``"paper"``.
+    excitation_hz : float
+        Probe excitation frequency for the balanced ``J``, Hz (paper: 20 Hz).
+    e0 : float
+        Residual scale of the forgetting law, N. The paper uses ``tanh(|e|)``, i.e. 1 N.
+    mu_bounds : (float, float)
+        Clip of ``mu_k``, ``0 <= low <= high <= 1``.
+    displacement_scale_m, force_scale_n : float
+        Normalisation ``d_s`` (m) and ``F_s`` (N); 1 and 1 are the paper's raw signals.
+    preset : {"default", "paper"}, optional
+        Start from a named parameter set (:data:`PRESETS`); explicit keywords override it.
+    batch_shape : tuple
+        Leading shape of a batch of independent estimators.
+    theta0 : (float, float), optional
+        Initial ``[A, B]`` in N/m.
+    """
+
+    def __init__(
+        self,
+        dt: float,
+        p0: float | None = None,
+        g: float | None = None,
+        J: np.ndarray | str | None = None,
+        e0: float | None = None,
+        mu_bounds: tuple[float, float] = (1e-6, 0.999),
+        displacement_scale_m: float | None = None,
+        force_scale_n: float | None = None,
+        preset: str = "default",
+        batch_shape: tuple[int, ...] = (),
+        theta0: tuple[float, float] | None = None,
+        excitation_hz: float = 20.0,
+    ):
+        if preset not in PRESETS:
+            raise ValueError(f"preset={preset!r}: must be one of {sorted(PRESETS)}")
+        base = PRESETS[preset]
+        p0 = base["p0"] if p0 is None else p0
+        g = base["g"] if g is None else g
+        e0 = base["e0"] if e0 is None else e0
+        d_s = base["displacement_scale_m"] if displacement_scale_m is None else displacement_scale_m
+        f_s = base["force_scale_n"] if force_scale_n is None else force_scale_n
+        if not (np.isfinite(g) and g >= 0):
+            raise ValueError(f"g={g!r}: must be a finite number >= 0")
+        _check_positive("e0", e0)
+        lo, hi = mu_bounds
+        if not (0.0 <= lo <= hi <= 1.0):
+            raise ValueError(f"mu_bounds={mu_bounds!r}: must satisfy 0 <= low <= high <= 1")
+        if J is None:
+            J = "balanced" if preset == "default" else np.eye(2)
+        if isinstance(J, str):
+            if J != "balanced":
+                raise ValueError(f"J={J!r}: must be a 2x2 matrix or 'balanced'")
+            _check_positive("excitation_hz", excitation_hz)
+            if excitation_hz >= 0.5 / dt:
+                raise ValueError(f"excitation_hz={excitation_hz!r}: must be below 1/(2 dt)")
+            J = balanced_j(excitation_hz, dt)
+        J = np.asarray(J, dtype=float)
+        if J.shape != (2, 2) or not np.allclose(J, J.T) or np.any(np.linalg.eigvalsh(J) <= 0):
+            raise ValueError(f"J={J.tolist()!r}: must be a symmetric positive-definite 2x2 matrix")
+        self.g = float(g)
+        self.J = J
+        self.e0 = float(e0)
+        self.mu_bounds = (float(lo), float(hi))
+        super().__init__(dt, p0, d_s, f_s, batch_shape, theta0)
+
+    def update(self, delta, force):
+        """One tick: band-passed probe displacement ``delta`` (m) and force ``force`` (N)."""
+        phi, y = self._regress(delta, force)
+        e, p_bar = self._gain_step(phi, y)
+        # mu_k = tanh(|e_k| / e0), clipped to the bounds   (e0 in N: e is normalised by F_s)
+        mu = np.clip(np.tanh(np.abs(e) * self.f_s / self.e0), *self.mu_bounds)
+        self.forgetting = mu
+        # P_{k+1} = mu_k P_bar_{k+1} + g J
+        self.P = mu[..., None, None] * p_bar + self.g * self.J
+        return self.stiffness
+
+
+class RLSExponentialForgetting(_RLSBase):
+    """RLS with a fixed exponential forgetting factor ``lambda``::
+
+        P_{k+1} = P_bar_{k+1} / lambda
+
+    with the trace of ``P`` capped at ``p_max`` (without excitation ``P`` would otherwise grow
+    as ``lambda^-k``: covariance wind-up).
+    """
+
+    def __init__(
+        self,
+        dt: float,
+        lam: float = 0.995,
+        p0: float = 1e3,
+        p_max: float = 1e4,
+        displacement_scale_m: float = 1e-5,
+        force_scale_n: float = 1e-2,
+        batch_shape: tuple[int, ...] = (),
+        theta0: tuple[float, float] | None = None,
+    ):
+        if not (0.0 < lam <= 1.0):
+            raise ValueError(f"lam={lam!r}: must lie in (0, 1]")
+        _check_positive("p_max", p_max)
+        self.lam = float(lam)
+        self.p_max = float(p_max)
+        super().__init__(dt, p0, displacement_scale_m, force_scale_n, batch_shape, theta0)
+        self.forgetting = np.full(self.batch_shape, self.lam)
+
+    def update(self, delta, force):
+        phi, y = self._regress(delta, force)
+        _, p_bar = self._gain_step(phi, y)
+        # P_{k+1} = P_bar_{k+1} / lambda, trace capped at p_max
+        P = p_bar / self.lam
+        trace = np.trace(P, axis1=-2, axis2=-1)
+        scale = np.minimum(1.0, self.p_max / np.maximum(trace, 1e-300))
+        self.P = P * scale[..., None, None]
+        self.forgetting = np.full(self.batch_shape, self.lam)
+        return self.stiffness
+
+
+class KalmanRandomWalk:
+    """Kalman filter on ``theta`` as a random walk (``filterpy.kalman.KalmanFilter``)::
+
+        theta_{k+1} = theta_k + w_k,  w ~ N(0, q I);   y_k = phi_k theta_k + v_k,  v ~ N(0, r)
+
+    in normalised units; ``P`` is capped at trace ``p_max`` so it stays bounded without
+    excitation. One stream (no batch).
+
+    Parameters
+    ----------
+    dt : float
+        Sample period, s.
+    q : float
+        Process noise of the parameters per tick (normalised units).
+    r : float
+        Measurement noise variance of ``y`` (normalised units).
+    p0, p_max : float
+        Initial covariance ``p0 I`` and the cap on its trace.
+    """
+
+    def __init__(
+        self,
+        dt: float,
+        q: float = 2e-3,
+        r: float = 0.5,
+        p0: float = 1e3,
+        p_max: float = 1e4,
+        displacement_scale_m: float = 1e-5,
+        force_scale_n: float = 1e-2,
+        theta0: tuple[float, float] | None = None,
+    ):
+        for name, v in (
+            ("dt", dt),
+            ("q", q),
+            ("r", r),
+            ("p0", p0),
+            ("p_max", p_max),
+            ("displacement_scale_m", displacement_scale_m),
+            ("force_scale_n", force_scale_n),
+        ):
+            _check_positive(name, v)
+        self.dt = float(dt)
+        self.q, self.r, self.p0, self.p_max = float(q), float(r), float(p0), float(p_max)
+        self.d_s, self.f_s = float(displacement_scale_m), float(force_scale_n)
+        self._theta0 = (
+            np.zeros(2) if theta0 is None else np.asarray(theta0, float) * self.d_s / self.f_s
+        )
+        self.batch_shape = ()
+        self.reset()
+
+    def reset(self) -> None:
+        kf = KalmanFilter(dim_x=2, dim_z=1)
+        kf.x = self._theta0.reshape(2, 1).copy()
+        kf.F = np.eye(2)
+        kf.Q = self.q * np.eye(2)
+        kf.R = np.array([[self.r]])
+        kf.P = self.p0 * np.eye(2)
+        self.kf = kf
+        self._d_prev = 0.0
+        self._f_prev = 0.0
+        self.error = np.zeros(())
+        self.forgetting = np.ones(())
+        self.n_updates = 0
+
+    def update(self, delta, force):
+        delta, force = float(delta), float(force)
+        # phi_k = [d_k, d_{k-1}] / d_s ;  y_k = (F_k + F_{k-1}) / F_s
+        phi = np.array([[delta, self._d_prev]]) / self.d_s
+        y = (force + self._f_prev) / self.f_s
+        self._d_prev, self._f_prev = delta, force
+        # predict: theta_{k+1|k} = theta_k, P += Q
+        self.kf.predict()
+        trace = np.trace(self.kf.P)
+        if trace > self.p_max:
+            self.kf.P *= self.p_max / trace
+        # update with the time-varying measurement row H = phi_k
+        self.kf.update(np.array([[y]]), H=phi)
+        self.error = np.asarray(float(self.kf.y[0, 0]) * self.f_s)
+        self.n_updates += 1
+        return self.stiffness
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.kf.x[:, 0] * (self.f_s / self.d_s)
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        return np.asarray(theta_to_kd(self.theta, self.dt)[0])
+
+    @property
+    def damping(self) -> np.ndarray:
+        return np.asarray(theta_to_kd(self.theta, self.dt)[1])
+
+    @property
+    def covariance(self) -> np.ndarray:
+        return self.kf.P
+
+    @property
+    def stiffness_variance(self) -> np.ndarray:
+        """``w^T P w`` in (N/m)^2 (``P`` of the filter, mapped to SI)."""
+        w = np.array([0.5, 0.5])
+        return np.asarray((self.f_s / self.d_s) ** 2 * w @ self.kf.P @ w)
+
+
+class BatchLeastSquares:
+    """Least squares over a sliding window of ``window`` samples -- the paper's ground-truth
+    method (least squares on a recorded cyclic-indentation record).
+
+    ``update`` stores a sample and refits every ``refit_every`` ticks; :meth:`fit` fits a
+    whole record at once. With a rank-deficient window (no excitation) the last estimate is
+    kept.
+    """
+
+    def __init__(self, dt: float, window: int = 500, refit_every: int = 20):
+        _check_positive("dt", dt)
+        if not (isinstance(window, int) and window >= 3):
+            raise ValueError(f"window={window!r}: must be an integer >= 3")
+        if not (isinstance(refit_every, int) and refit_every >= 1):
+            raise ValueError(f"refit_every={refit_every!r}: must be an integer >= 1")
+        self.dt = float(dt)
+        self.window = window
+        self.refit_every = refit_every
+        self.batch_shape = ()
+        self.reset()
+
+    def reset(self) -> None:
+        self._d = deque(maxlen=self.window + 1)
+        self._f = deque(maxlen=self.window + 1)
+        self._theta = np.zeros(2)
+        self._cov = np.full((2, 2), np.inf)
+        self.error = np.zeros(())
+        self.forgetting = np.ones(())
+        self.n_updates = 0
+
+    @staticmethod
+    def regress(delta: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The regressor rows ``[d_k, d_{k-1}]`` and targets ``F_k + F_{k-1}`` of a record."""
+        d = np.asarray(delta, dtype=float)
+        f = np.asarray(force, dtype=float)
+        return np.column_stack((d[1:], d[:-1])), f[1:] + f[:-1]
+
+    @classmethod
+    def fit(cls, delta: np.ndarray, force: np.ndarray, dt: float) -> dict[str, float]:
+        """Least-squares ``K`` (N/m), ``D`` (N s/m), ``theta`` and its covariance on a record."""
+        phi, y = cls.regress(delta, force)
+        theta, *_ = np.linalg.lstsq(phi, y, rcond=None)
+        resid = y - phi @ theta
+        dof = max(len(y) - 2, 1)
+        cov = np.linalg.pinv(phi.T @ phi) * (resid @ resid) / dof
+        k, d = theta_to_kd(theta, dt)
+        w = np.array([0.5, 0.5])
+        return {
+            "stiffness": float(k),
+            "damping": float(d),
+            "theta": theta,
+            "covariance": cov,
+            "stiffness_std": float(np.sqrt(max(w @ cov @ w, 0.0))),
+        }
+
+    def update(self, delta, force):
+        self._d.append(float(delta))
+        self._f.append(float(force))
+        self.n_updates += 1
+        if len(self._d) >= 3 and self.n_updates % self.refit_every == 0:
+            phi, y = self.regress(np.array(self._d), np.array(self._f))
+            if np.linalg.matrix_rank(phi) == 2:
+                r = self.fit(np.array(self._d), np.array(self._f), self.dt)
+                self._theta, self._cov = r["theta"], r["covariance"]
+                self.error = np.asarray(float(y[-1] - phi[-1] @ self._theta))
+        return self.stiffness
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self._theta
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        return np.asarray(theta_to_kd(self._theta, self.dt)[0])
+
+    @property
+    def damping(self) -> np.ndarray:
+        return np.asarray(theta_to_kd(self._theta, self.dt)[1])
+
+    @property
+    def covariance(self) -> np.ndarray:
+        return self._cov
+
+    @property
+    def stiffness_variance(self) -> np.ndarray:
+        w = np.array([0.5, 0.5])
+        v = w @ self._cov @ w
+        return np.asarray(v if np.isfinite(v) else 1e12)
+
+
+ESTIMATORS = {
+    "rls": RLSAdaptiveForgetting,
+    "rls_exp": RLSExponentialForgetting,
+    "kf": KalmanRandomWalk,
+    "batch": BatchLeastSquares,
+}
+
+
+def make_estimator(name: str, dt: float, **kwargs):
+    """Construct an estimator by short name (``rls``, ``rls_exp``, ``kf``, ``batch``)."""
+    if name not in ESTIMATORS:
+        raise ValueError(f"estimator={name!r}: must be one of {sorted(ESTIMATORS)}")
+    return ESTIMATORS[name](dt, **kwargs)

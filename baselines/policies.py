@@ -1,0 +1,283 @@
+"""The classical reference policies: plain objects with ``reset(info=None)`` and
+``act(obs, info) -> action``, built with :func:`make_policy`.
+
+=================== ===========================================================================
+name                what it does
+=================== ===========================================================================
+``fixed``           the paper's non-adaptive controller: constant gains, ``K_hat`` = the
+                    stiffest operating stiffness along the path (stable everywhere)
+``adaptive_rls``    the paper's method: ``K_hat`` from :class:`RLSAdaptiveForgetting` on the
+                    probe channel, PI gains critically damped for ``K_hat = K``
+``adaptive_rls_exp`` the same with exponential-forgetting RLS
+``adaptive_kf``     the same with a random-walk Kalman filter (filterpy)
+``oracle``          PRIVILEGED upper bound: ``K_hat`` from the true stiffness in ``info``
+``adaptive_rls_ff`` beyond the paper (its future work): ``adaptive_rls`` plus a Kalman filter
+                    on force and tool motion estimating the surface velocity, fed forward
+                    (needs ``action_mode="gains_ff"``)
+=================== ===========================================================================
+
+The adaptive policies hold the fixed policy's safe ``K_hat`` until the tool has been in
+contact for ``warmup_s`` (the estimate needs the probe's force response), then use the
+estimate, clipped to the action's range, except on steps where the estimator's residual
+exceeded ``gate_n`` (its model does not explain the probe channel, e.g. while the band-pass
+rings after a sharp stiffness edge): those hold the last accepted estimate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from baselines.estimators import make_estimator
+from baselines.stability import LoopModel, critically_damped_gains
+from softcontact_env.groundtruth import operating_stiffness
+
+__all__ = ["Policy", "make_policy", "POLICIES"]
+
+
+class Policy:
+    """Base class: reads the env's action mapping and observation layout once."""
+
+    name = "policy"
+    privileged = False
+
+    def __init__(self, env, kp: float | None = None, ki: float | None = None):
+        base = env.unwrapped
+        self.env = base
+        self.scenario = base.scenario
+        self.mapper = base.mapper
+        self.layout = base.obs_layout
+        self.dt = self.scenario.task.dt_s
+        self.step_dt = self.scenario.task.step_dt_s
+        self.c = self.scenario.stiffness_scale
+        t = self.scenario.task
+        model = LoopModel.from_scenario(self.scenario)
+        tuned_kp, tuned_ki = critically_damped_gains(model, t.kp_nominal)
+        self.kp = tuned_kp if kp is None else kp
+        self.ki = tuned_ki if ki is None else ki
+        self.kp_mult = self.kp / t.kp_nominal
+        self.ki_mult = self.ki / t.ki_nominal
+        self.k_range = t.stiffness_range_n_per_m
+        self._tissue = None
+        self.k_safe = self._stiffest(None)
+
+    def _stiffest(self, tissue) -> float:
+        """The stiffest probe stiffness along the path at the operating depth (N/m)."""
+        op = operating_stiffness(self.scenario, tissue)
+        return float(np.max(op["stiffness_probe_n_per_m"]))
+
+    def reset(self, info: dict | None = None) -> None:
+        tissue = None if info is None else info.get("tissue")
+        if tissue is not None and tissue is not self._tissue:
+            self._tissue = tissue
+            self.k_safe = self._stiffest(tissue)
+
+    def _action(self, k_hat: float, vff: float = 0.0) -> np.ndarray:
+        k = float(np.clip(k_hat, *self.k_range))
+        return self.mapper.from_params(k, self.kp_mult, self.ki_mult, vff)
+
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+        raise NotImplementedError
+
+
+class FixedGains(Policy):
+    """The paper's non-adaptive controller: ``K_hat`` tuned for the stiffest patch."""
+
+    name = "fixed"
+
+    def act(self, obs, info=None):
+        return self._action(self.k_safe)
+
+
+class Oracle(Policy):
+    """PRIVILEGED: ``K_hat = (K_tool + K_probe) / c`` from ``info``, so ``C K = 1`` exactly."""
+
+    name = "oracle"
+    privileged = True
+
+    def act(self, obs, info=None):
+        if not info or info.get("stiffness_tool_true", 0.0) <= 0.0:
+            return self._action(self.k_safe)
+        loop = float(info["stiffness_tool_true"]) + float(info["stiffness_probe_true"])
+        return self._action(loop / self.c)
+
+
+class AdaptiveStiffness(Policy):
+    """``K_hat`` from an online estimator on the probe channel (paper Sec. IV-B/C)."""
+
+    name = "adaptive_rls"
+    estimator_name = "rls"
+
+    def __init__(
+        self,
+        env,
+        kp=None,
+        ki=None,
+        warmup_s: float = 0.3,
+        contact_force_n: float | None = None,
+        gate_n: float = 0.015,
+        **estimator_kwargs,
+    ):
+        super().__init__(env, kp, ki)
+        if warmup_s < 0:
+            raise ValueError(f"warmup_s={warmup_s!r}: must be >= 0")
+        if not gate_n > 0:
+            raise ValueError(f"gate_n={gate_n!r}: must be > 0")
+        self.warmup_s = warmup_s
+        self.gate_n = gate_n
+        self.contact_force_n = (
+            0.2 * self.scenario.task.force_desired_n if contact_force_n is None else contact_force_n
+        )
+        self.estimator = make_estimator(self.estimator_name, self.dt, **estimator_kwargs)
+        self.reset()
+
+    def reset(self, info=None):
+        super().reset(info)
+        self.estimator.reset()
+        self.contact_time_s = 0.0
+        self.k_hat = self.k_safe
+
+    def update_estimate(self, obs) -> float:
+        """Run the estimator on the step's probe channel; return the ``K_hat`` to use."""
+        disp = obs[self.layout["probe_displacement"]]
+        force = obs[self.layout["probe_force"]]
+        worst = 0.0
+        for d, f in zip(disp, force, strict=True):
+            self.estimator.update(d, f)
+            worst = max(worst, abs(float(self.estimator.error)))
+        in_contact = obs[self.layout["force_filtered"]][0] > self.contact_force_n
+        self.contact_time_s = self.contact_time_s + self.step_dt if in_contact else 0.0
+        est = float(self.estimator.stiffness)
+        # gate: a residual above gate_n means the model does not explain the probe channel
+        # (e.g. the band-pass ringing after a sharp stiffness edge): hold the last estimate
+        self.gated = worst > self.gate_n
+        if self.contact_time_s >= self.warmup_s and not self.gated and np.isfinite(est) and est > 0:
+            self.k_hat = est
+        elif not in_contact:
+            self.k_hat = self.k_safe
+        return self.k_hat
+
+    def act(self, obs, info=None):
+        return self._action(self.update_estimate(obs))
+
+
+class AdaptiveRLSExp(AdaptiveStiffness):
+    name = "adaptive_rls_exp"
+    estimator_name = "rls_exp"
+
+
+class AdaptiveKF(AdaptiveStiffness):
+    name = "adaptive_kf"
+    estimator_name = "kf"
+
+
+class AdaptiveFeedForward(AdaptiveStiffness):
+    """``adaptive_rls`` plus surface-motion feed-forward (the paper's future work).
+
+    A linear Kalman filter (filterpy) at the decision rate with the state of the paper's
+    commented-out EKF, ``X = [F, z, z', x, x']`` (contact force N, surface and tool positions
+    m, velocities m/s), relative to the tool's start::
+
+        F_{k+1} = K (z - x)_{k+1} + D (z' - x')_{k+1}   (with z, x advanced by one step)
+        z_{k+1} = z + z' h,   z'_{k+1} = z' + w_z      (random-walk surface velocity)
+        x_{k+1} = x + x' h,   x'_{k+1} = x' + w_x
+
+    measuring the raw wrist force, the tool velocity, and the tool position integrated from
+    it. ``K, D`` are the tool's (``c`` times the probe estimate). The estimated ``z'`` is the
+    feed-forward normal velocity.
+    """
+
+    name = "adaptive_rls_ff"
+    estimator_name = "rls"
+
+    def __init__(
+        self,
+        env,
+        kp=None,
+        ki=None,
+        warmup_s: float = 0.3,
+        accel_std_m_s2: float = 0.05,
+        force_std_n: float = 0.05,
+        velocity_std_m_s: float = 2e-4,
+        **estimator_kwargs,
+    ):
+        if env.unwrapped.mapper.dim != 4:
+            raise ValueError(
+                "adaptive_rls_ff needs the feed-forward action: make the env with "
+                "action_mode='gains_ff'"
+            )
+        self.accel_std = accel_std_m_s2
+        self.force_std = force_std_n
+        self.velocity_std = velocity_std_m_s
+        super().__init__(env, kp, ki, warmup_s, **estimator_kwargs)
+
+    def reset(self, info=None):
+        super().reset(info)
+        h = self.step_dt
+        kf = KalmanFilter(dim_x=5, dim_z=3)
+        kf.x = np.zeros((5, 1))
+        kf.P = np.diag([1.0, 1e-4, 1e-4, 1e-4, 1e-4])
+        qa = (self.accel_std * h) ** 2
+        kf.Q = np.diag([self.force_std**2, 0.25 * qa * h * h, qa, 0.25 * qa * h * h, qa])
+        kf.R = np.diag([self.force_std**2, 1e-8, self.velocity_std**2])
+        kf.H = np.array([[1.0, 0, 0, 0, 0], [0, 0, 0, 1.0, 0], [0, 0, 0, 0, 1.0]])
+        self.kf = kf
+        self.tool_position = 0.0
+        self.tracking = False
+
+    def _transition(self, k: float, d: float) -> np.ndarray:
+        h = self.step_dt
+        f = np.eye(5)
+        f[1, 2] = h
+        f[3, 4] = h
+        f[0] = [0.0, k, k * h + d, -k, -(k * h + d)]
+        return f
+
+    def act(self, obs, info=None):
+        k_probe = self.update_estimate(obs)
+        force = float(obs[self.layout["force_raw"]][0])
+        v_tool = float(obs[self.layout["tool_velocity"]][0])
+        self.tool_position += v_tool * self.step_dt
+        vff = 0.0
+        in_contact = self.contact_time_s >= self.warmup_s
+        if in_contact:
+            k_tool = self.c * k_probe
+            d_tool = max(self.c * float(self.estimator.damping), 0.0)
+            if not self.tracking:  # start the filter at the current contact state
+                self.kf.x = np.array(
+                    [
+                        [force],
+                        [self.tool_position + force / k_tool],
+                        [0.0],
+                        [self.tool_position],
+                        [v_tool],
+                    ]
+                )
+                self.tracking = True
+            self.kf.predict(F=self._transition(k_tool, d_tool))
+            self.kf.update(np.array([[force], [self.tool_position], [v_tool]]))
+            vff = float(self.kf.x[2, 0])
+        else:
+            self.tracking = False
+        vff = float(np.clip(vff, -self.mapper.ff_limit, self.mapper.ff_limit))
+        return self._action(k_probe, vff)
+
+
+POLICIES = {
+    cls.name: cls
+    for cls in (
+        FixedGains,
+        AdaptiveStiffness,
+        AdaptiveRLSExp,
+        AdaptiveKF,
+        Oracle,
+        AdaptiveFeedForward,
+    )
+}
+
+
+def make_policy(name: str, env, **kwargs) -> Policy:
+    """Build a reference policy by name (see the module docstring) for ``env``."""
+    if name not in POLICIES:
+        raise ValueError(f"policy={name!r}: must be one of {sorted(POLICIES)}")
+    return POLICIES[name](env, **kwargs)

@@ -1,0 +1,91 @@
+"""Episode metrics: the one implementation used by the paper reproduction, the leaderboard
+and the tests.
+
+Feed :class:`EpisodeMetrics` every step's ``info`` (single env); :meth:`EpisodeMetrics.summary`
+returns plain floats. Errors are of the *true* contact force against ``F_d``, per 1 kHz tick.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["EpisodeMetrics", "force_metrics"]
+
+
+def force_metrics(
+    force_n: np.ndarray, desired_n: float, dt_s: float, settle_s: float = 1.0
+) -> dict[str, float]:
+    """Tracking metrics of a per-tick force trace (N), from the first contact on.
+
+    * ``rmse_n``: RMS error after first contact + ``settle_s`` (the approach transient left
+      out); ``rmse_all_n``: RMS error from first contact;
+    * ``mae_n``: mean absolute error over the same window as ``rmse_n``;
+    * ``max_overshoot_n``: ``max(F) - F_d`` after first contact (0 if never above);
+    * ``time_in_band``: fraction of the ``rmse_n`` window within +/-10 % of ``F_d``;
+    * ``first_contact_s``: time of the first tick with force (NaN if never).
+    """
+    f = np.asarray(force_n, dtype=float)
+    contact = np.flatnonzero(f > 0)
+    if contact.size == 0:
+        nan = float("nan")
+        return {
+            "rmse_n": nan,
+            "rmse_all_n": nan,
+            "mae_n": nan,
+            "max_overshoot_n": nan,
+            "time_in_band": 0.0,
+            "first_contact_s": nan,
+        }
+    k0 = contact[0]
+    k1 = min(k0 + int(round(settle_s / dt_s)), f.size - 1)
+    err_all = f[k0:] - desired_n
+    err = f[k1:] - desired_n
+    return {
+        "rmse_n": float(np.sqrt(np.mean(err**2))),
+        "rmse_all_n": float(np.sqrt(np.mean(err_all**2))),
+        "mae_n": float(np.mean(np.abs(err))),
+        "max_overshoot_n": float(max(0.0, err_all.max())),
+        "time_in_band": float(np.mean(np.abs(err) <= 0.1 * desired_n)),
+        "first_contact_s": float((k0 + 1) * dt_s),
+    }
+
+
+class EpisodeMetrics:
+    """Accumulates one episode of a single environment's ``info`` dicts."""
+
+    def __init__(self, dt_s: float, settle_s: float = 1.0):
+        self.dt_s = dt_s
+        self.settle_s = settle_s
+        self.force: list[np.ndarray] = []
+        self.stiffness_probe: list[np.ndarray] = []
+        self.rewards: list[float] = []
+        self.desired = None
+        self.unsafe = False
+        self.cause = ""
+
+    def add(self, reward: float, info: dict) -> None:
+        self.force.append(np.atleast_1d(info["force_true_ticks"]))
+        self.stiffness_probe.append(np.atleast_1d(info["stiffness_probe_true_ticks"]))
+        self.rewards.append(float(reward))
+        self.desired = float(info["force_desired"])
+        if info.get("unsafe"):
+            self.unsafe = True
+            for cause in ("overforce", "contact_loss", "nonfinite"):
+                if info.get(f"unsafe_{cause}"):
+                    self.cause = cause
+
+    @property
+    def force_trace(self) -> np.ndarray:
+        return np.concatenate(self.force) if self.force else np.zeros(0)
+
+    def summary(self) -> dict[str, float]:
+        out = force_metrics(self.force_trace, self.desired or 0.0, self.dt_s, self.settle_s)
+        out.update(
+            {
+                "return": float(np.sum(self.rewards)),
+                "steps": len(self.rewards),
+                "unsafe": bool(self.unsafe),
+                "unsafe_cause": self.cause,
+            }
+        )
+        return out
