@@ -233,6 +233,7 @@ class RLSAdaptiveForgetting(_RLSBase):
     ):
         if preset not in PRESETS:
             raise ValueError(f"preset={preset!r}: must be one of {sorted(PRESETS)}")
+        _check_positive("dt", dt)
         base = PRESETS[preset]
         p0 = base["p0"] if p0 is None else p0
         g = base["g"] if g is None else g
