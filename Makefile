@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: benchmark test test-slow lint perf clean-venv
+.PHONY: benchmark repro test test-slow lint perf clean-venv
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,8 +15,13 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
 	touch $(STAMP)
 
+# until the leaderboard exists: the paper's experiments in quick mode (reduced backend)
 benchmark: $(STAMP)
-	$(BIN)/python -m softcontact_env.demo
+	$(BIN)/softcontact-repro --quick --out results/paper-quick
+
+# the paper's experiments in full (PyBullet arm, 5 trials) and the README tables
+repro: $(STAMP)
+	$(BIN)/softcontact-repro --update-readme
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

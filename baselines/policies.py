@@ -10,7 +10,8 @@ name                what it does
                     probe channel, PI gains critically damped for ``K_hat = K``
 ``adaptive_rls_exp`` the same with exponential-forgetting RLS
 ``adaptive_kf``     the same with a random-walk Kalman filter (filterpy)
-``oracle``          PRIVILEGED upper bound: ``K_hat`` from the true stiffness in ``info``
+``oracle``          PRIVILEGED: ``adaptive_rls`` with a perfect estimator (``K_hat`` = the
+                    true probe stiffness from ``info``)
 ``adaptive_rls_ff`` beyond the paper (its future work): ``adaptive_rls`` plus a Kalman filter
                     on force and tool motion estimating the surface velocity, fed forward
                     (needs ``action_mode="gains_ff"``)
@@ -18,9 +19,12 @@ name                what it does
 
 The adaptive policies hold the fixed policy's safe ``K_hat`` until the tool has been in
 contact for ``warmup_s`` (the estimate needs the probe's force response), then use the
-estimate, clipped to the action's range, except on steps where the estimator's residual
-exceeded ``gate_n`` (its model does not explain the probe channel, e.g. while the band-pass
-rings after a sharp stiffness edge): those hold the last accepted estimate.
+estimate, clipped to the action's range, with three safeguards that the paper does not
+describe but its stability analysis motivates (under-estimation destabilises, over-estimation
+only slows): an estimate is accepted only after ``clean_steps`` steps whose residuals stayed
+below ``gate_n`` (the model explains the probe channel -- not so while the band-pass rings
+after a sharp stiffness edge); ``K_hat`` rises at once but falls by at most ``max_drop`` per
+step; after ``fallback_s`` without a clean step it returns to the safe value.
 """
 
 from __future__ import annotations
@@ -90,16 +94,18 @@ class FixedGains(Policy):
 
 
 class Oracle(Policy):
-    """PRIVILEGED: ``K_hat = (K_tool + K_probe) / c`` from ``info``, so ``C K = 1`` exactly."""
+    """PRIVILEGED: the adaptive controller with a perfect estimator, ``K_hat`` = the true
+    probe stiffness from ``info`` (what ``adaptive_rls`` would use if its estimate were
+    exact and instantaneous). An upper bound on what stiffness *estimation* can give; not on
+    tracking, which other gains or a feed-forward can improve."""
 
     name = "oracle"
     privileged = True
 
     def act(self, obs, info=None):
-        if not info or info.get("stiffness_tool_true", 0.0) <= 0.0:
+        if not info or info.get("stiffness_probe_true", 0.0) <= 0.0:
             return self._action(self.k_safe)
-        loop = float(info["stiffness_tool_true"]) + float(info["stiffness_probe_true"])
-        return self._action(loop / self.c)
+        return self._action(float(info["stiffness_probe_true"]))
 
 
 class AdaptiveStiffness(Policy):
@@ -116,11 +122,21 @@ class AdaptiveStiffness(Policy):
         warmup_s: float = 0.3,
         contact_force_n: float | None = None,
         gate_n: float = 0.015,
+        clean_steps: int = 3,
+        max_drop: float = 0.15,
+        fallback_s: float = 0.5,
         **estimator_kwargs,
     ):
         super().__init__(env, kp, ki)
         if warmup_s < 0:
             raise ValueError(f"warmup_s={warmup_s!r}: must be >= 0")
+        if not 0 < max_drop < 1:
+            raise ValueError(f"max_drop={max_drop!r}: must lie in (0, 1)")
+        probe = self.scenario.probe
+        self.inertia_n_per_m = probe.mass_kg * (2 * np.pi * probe.frequency_hz) ** 2
+        self.clean_steps = int(clean_steps)
+        self.max_drop = max_drop
+        self.fallback_s = fallback_s
         if not gate_n > 0:
             raise ValueError(f"gate_n={gate_n!r}: must be > 0")
         self.warmup_s = warmup_s
@@ -136,6 +152,9 @@ class AdaptiveStiffness(Policy):
         self.estimator.reset()
         self.contact_time_s = 0.0
         self.k_hat = self.k_safe
+        self.gated = False
+        self._clean = 0
+        self._gated_s = 0.0
 
     def update_estimate(self, obs) -> float:
         """Run the estimator on the step's probe channel; return the ``K_hat`` to use."""
@@ -147,14 +166,29 @@ class AdaptiveStiffness(Policy):
             worst = max(worst, abs(float(self.estimator.error)))
         in_contact = obs[self.layout["force_filtered"]][0] > self.contact_force_n
         self.contact_time_s = self.contact_time_s + self.step_dt if in_contact else 0.0
-        est = float(self.estimator.stiffness)
+        # F = K d + D d' has no mass term, so the probe's own inertia m p'' = -m w^2 p reads as
+        # a stiffness lower by m w^2 at the excitation frequency: add it back (the probe's
+        # mass is a property of the instrument, known to its user)
+        est = float(self.estimator.stiffness) + self.inertia_n_per_m
         # gate: a residual above gate_n means the model does not explain the probe channel
         # (e.g. the band-pass ringing after a sharp stiffness edge): hold the last estimate
         self.gated = worst > self.gate_n
-        if self.contact_time_s >= self.warmup_s and not self.gated and np.isfinite(est) and est > 0:
-            self.k_hat = est
-        elif not in_contact:
+        self._clean = 0 if self.gated else self._clean + 1
+        self._gated_s = self._gated_s + self.step_dt if self.gated else 0.0
+        if not in_contact:
             self.k_hat = self.k_safe
+        elif self._gated_s > self.fallback_s:
+            # the estimator has not been trusted for a while: fall back to the safe side
+            self.k_hat = max(self.k_hat, self.k_safe)
+        elif (
+            self.contact_time_s >= self.warmup_s
+            and self._clean >= self.clean_steps
+            and np.isfinite(est)
+            and est > 0
+        ):
+            # under-estimating destabilises, over-estimating only slows: rise at once, fall
+            # by at most max_drop per step
+            self.k_hat = max(est, (1.0 - self.max_drop) * self.k_hat)
         return self.k_hat
 
     def act(self, obs, info=None):

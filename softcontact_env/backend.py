@@ -97,9 +97,10 @@ class Backend:
         its rate (None: the commanded ones)."""
         raise NotImplementedError
 
-    def _wrist_force(self, contact: ContactState) -> np.ndarray:
-        """The normal force the wrist sensor feels (before the sensor model), N."""
-        return contact.force_n
+    def _wrist_force(self, plan: StepPlan, k: int, contact: ContactState) -> np.ndarray:
+        """The normal force the wrist sensor feels (before the sensor model), N: the contact
+        forces plus the force that accelerates the probe slide, ``m_p p''``."""
+        return contact.force_n + plan.probe_inertia_n[:, k]
 
     # -- episode ---------------------------------------------------------------------------
     def start_height_m(self, i: int) -> float:
@@ -168,7 +169,7 @@ class Backend:
             u = delay[:, self._delay_pos]
             z, v, field, probe = self._robot_tick(plan, k, u)
             c = self.physics.contact(plan, k, z, v, field, probe)
-            raw, lp = self.physics.sense(plan, k, self._wrist_force(c))
+            raw, lp = self.physics.sense(plan, k, self._wrist_force(plan, k, c))
             delay[:, self._delay_pos] = self.controller.tick(lp)
             self._delay_pos = (self._delay_pos + 1) % self.latency
             tr.force_true[:, k] = c.force_n

@@ -370,6 +370,11 @@ class ProbeConfig:
         tip in contact whenever the tool is).
     encoder_resolution_m : float
         Quantisation of the measured shaft displacement, m. Default 0 (ideal encoder).
+    mass_kg : float
+        Moving mass of the probe shaft and tip, kg. Default 1 g (chosen: the paper's probe is
+        "low-inertia"). The wrist sensor feels ``m p''`` on top of the contact force, so at
+        20 Hz the probe's apparent stiffness is lower by ``m (2 pi f)^2`` (16 N/m for 1 g):
+        the estimator's ``F = K d + D d'`` has no mass term.
     """
 
     radius_m: float = 2e-3
@@ -377,9 +382,11 @@ class ProbeConfig:
     amplitude_m: float = 5e-5
     protrusion_m: float = 3e-4
     encoder_resolution_m: float = 0.0
+    mass_kg: float = 1e-3
 
     def validate(self, path: str) -> None:
         _positive(f"{path}.radius_m", self.radius_m)
+        _positive(f"{path}.mass_kg", self.mass_kg)
         _positive(f"{path}.frequency_hz", self.frequency_hz)
         _non_negative(f"{path}.amplitude_m", self.amplitude_m)
         _non_negative(f"{path}.protrusion_m", self.protrusion_m)
@@ -618,7 +625,12 @@ class RandomTissueConfig:
     num_patches : (int, int)
         Inclusive range of the number of patches.
     youngs_modulus_range_pa : (float, float)
-        Log-uniform range of patch and background moduli, Pa.
+        Log-uniform range of the background modulus, Pa (patches are clipped to it).
+    patch_ratio_max : float
+        A patch's modulus is the background's times a log-uniform factor in
+        ``[1/ratio, ratio]``. Default 2: crossing a patch edge faster than the loop can react
+        multiplies the force by up to that ratio, and ``F_d x ratio`` must stay below
+        ``F_max`` for the episode to be feasible at all.
     patch_size_range_m : (float, float)
         Uniform range of patch sizes, m.
     edge_width_range_m : (float, float)
@@ -633,8 +645,9 @@ class RandomTissueConfig:
 
     num_patches: tuple[int, int] = (2, 6)
     youngs_modulus_range_pa: tuple[float, float] = (20e3, 250e3)
+    patch_ratio_max: float = 2.0
     patch_size_range_m: tuple[float, float] = (0.008, 0.03)
-    edge_width_range_m: tuple[float, float] = (0.0, 0.006)
+    edge_width_range_m: tuple[float, float] = (0.001, 0.006)
     layer_probability: float = 0.3
     nodule_probability: float = 0.3
     motion_kinds: tuple[str, ...] = ("static", "sinusoid", "physiological")
@@ -646,6 +659,9 @@ class RandomTissueConfig:
         if not (isinstance(lo, int) and isinstance(hi, int) and 0 <= lo <= hi):
             _fail(f"{path}.num_patches", self.num_patches, "must be integers 0 <= low <= high")
         _range(f"{path}.youngs_modulus_range_pa", self.youngs_modulus_range_pa)
+        _positive(f"{path}.patch_ratio_max", self.patch_ratio_max)
+        if self.patch_ratio_max < 1:
+            _fail(f"{path}.patch_ratio_max", self.patch_ratio_max, "must be >= 1")
         _range(f"{path}.patch_size_range_m", self.patch_size_range_m)
         _range(f"{path}.edge_width_range_m", self.edge_width_range_m, positive=False)
         _non_negative(f"{path}.edge_width_range_m[0]", self.edge_width_range_m[0])

@@ -43,6 +43,7 @@ class StepPlan:
     surface_rate_m_s: np.ndarray
     probe_m: np.ndarray
     probe_rate_m_s: np.ndarray
+    probe_inertia_n: np.ndarray  # m_p p'': the force that accelerates the probe slide
     probe_measured_m: np.ndarray
     field: FieldSample
     sensor_offset_n: np.ndarray  # bias + noise of the sensor at each tick
@@ -96,6 +97,10 @@ class ContactPhysics:
         # tool and probe are evaluated as one (2, N) batch of indentors
         self._radii = np.array([[self.tool_radius_m], [self.probe_radius_m]])
         self._depth2 = np.zeros((2, n_envs))
+        # -m_p w^2: the wrist feels m_p p'' = -m_p w^2 (p - p0) of the probe's inertia
+        self._probe_inertia = (
+            -scenario.probe.mass_kg * (2 * np.pi * scenario.probe.frequency_hz) ** 2
+        )
         self._rate2 = np.zeros((2, n_envs))
         #: times of a step's ticks after its start, s
         self._offsets_s = scenario.task.dt_s * np.arange(1, scenario.task.decision_ticks + 1)
@@ -130,6 +135,8 @@ class ContactPhysics:
             surface_rate_m_s=vs,
             probe_m=p,
             probe_rate_m_s=pr,
+            # p'' = -w^2 (p - p0) for the sinusoidal command
+            probe_inertia_n=self._probe_inertia * (p - self.scenario.probe.protrusion_m),
             probe_measured_m=self.probe.measure(p),
             field=self.tissue.field(x_m, y_m),
             sensor_offset_n=self.sensor.offset(self.noise.take(time_s.shape[1], active)),

@@ -78,6 +78,7 @@ def robot_urdf(scenario: ScenarioConfig) -> str:
         tool_visual_z=-TOOL_LENGTH_M / 2,
         tool_mass=TOOL_MASS_KG,
         probe_radius=scenario.probe.radius_m,
+        probe_mass=scenario.probe.mass_kg,
     )
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
     path = Path(tempfile.gettempdir()) / f"softcontact_iiwa_probe_{digest}.urdf"
@@ -312,9 +313,9 @@ class PyBulletBackend(Backend):
             (np.array([q_probe]), np.array([self._qd[7]])),
         )
 
-    def _wrist_force(self, contact: ContactState) -> np.ndarray:
+    def _wrist_force(self, plan: StepPlan, k: int, contact: ContactState) -> np.ndarray:
         # this tick's contact is applied during the next step; the sensor read now felt the
-        # previous tick's contact (plus the tool's inertia)
+        # previous tick's contact (plus the tool's and the probe slide's inertia)
         self._pending = (float(contact.force_tool_n[0]), float(contact.force_probe_n[0]))
         return self._reading
 

@@ -38,6 +38,8 @@ def draw_tissue(
     e_lo, e_hi = rt.youngs_modulus_range_pa
     start = np.asarray(scenario.task.path_start_m)
     end = np.asarray(scenario.task.path_end_m)
+    background = _log_uniform(rng, e_lo, e_hi)
+    ratio = rt.patch_ratio_max
     n = int(rng.integers(rt.num_patches[0], rt.num_patches[1] + 1))
     patches = []
     for i in range(n):
@@ -48,37 +50,38 @@ def draw_tissue(
         size = rng.uniform(*rt.patch_size_range_m, size=2)
         if shape == "gaussian":
             size = size / 2.5  # sigma, so the blob is about as wide as the other shapes
+        # within patch_ratio_max of the background either way (and within the modulus range)
+        modulus = float(np.clip(background * _log_uniform(rng, 1 / ratio, ratio), e_lo, e_hi))
         patches.append(
             PatchConfig(
                 shape=shape,
                 center_m=(float(center[0]), float(center[1])),
                 size_m=(float(size[0]), float(size[1])),
-                youngs_modulus_pa=_log_uniform(rng, e_lo, e_hi),
+                youngs_modulus_pa=modulus,
                 edge_width_m=float(rng.uniform(*rt.edge_width_range_m)),
                 name=f"P{i + 1}",
             )
         )
     layers: tuple[LayerConfig, ...] = ()
     nodules: tuple[NoduleConfig, ...] = ()
-    layer_depth = float(rng.uniform(0.004, 0.01))
+    layer_depth = float(rng.uniform(0.006, 0.012))
     if rng.uniform() < rt.layer_probability:
-        layers = (
-            LayerConfig(depth_m=layer_depth, youngs_modulus_pa=_log_uniform(rng, e_hi, 3 * e_hi)),
-        )
+        modulus = background * float(rng.uniform(1.5, 3.0))
+        layers = (LayerConfig(depth_m=layer_depth, youngs_modulus_pa=modulus),)
     if rng.uniform() < rt.nodule_probability:
         c = start + rng.uniform(0.2, 0.8) * (end - start)
         nodules = (
             NoduleConfig(
                 center_m=(float(c[0]), float(c[1])),
                 radius_m=float(rng.uniform(0.003, 0.008)),
-                depth_m=float(rng.uniform(0.001, 0.9 * layer_depth)),
-                youngs_modulus_pa=_log_uniform(rng, 2 * e_hi, 6 * e_hi),
-                edge_width_m=0.002,
+                depth_m=float(rng.uniform(0.5, 0.9) * layer_depth),
+                youngs_modulus_pa=background * float(rng.uniform(1.5, 3.0)),
+                edge_width_m=0.004,
             ),
         )
     tissue = replace(
         scenario.tissue,
-        background_youngs_modulus_pa=_log_uniform(rng, e_lo, e_hi),
+        background_youngs_modulus_pa=background,
         patches=tuple(patches),
         layers=layers,
         nodules=nodules,
