@@ -133,6 +133,11 @@ class PyBulletBackend(Backend):
         self._read_joints = self.movable + [self.ft_joint]
         self._cid = p._client
         self._zeros8 = [0.0] * 8
+        self._dx = np.zeros(3)
+        self._out = [np.zeros(1) for _ in range(4)]
+        self._reading = np.zeros(1)
+        self._encoder = scenario.probe.encoder_resolution_m
+        self._lateral_tol2 = lateral_tolerance_m**2
         p.enableJointForceTorqueSensor(self.robot, self.ft_joint, 1)
         # the KUKA's own position loop is stiff; the probe slide needs positionGain ~1 and
         # velocity feed-forward to follow 20 Hz x 0.05 mm (DESIGN.md, measured)
@@ -143,7 +148,6 @@ class PyBulletBackend(Backend):
         self._surface_body = None
         self._pending = (0.0, 0.0)
         self._bias = np.zeros(6)
-        self._reading = np.zeros(1)
         self._q_cmd = np.zeros(7)
         self._tick = 0
 
@@ -173,12 +177,13 @@ class PyBulletBackend(Backend):
                 p.resetJointState(self.robot, j, q, 0.0)
         self._q_cmd = np.array([p.getJointState(self.robot, j)[0] for j in self.arm])
         self._bias = np.zeros(6)
-        self._read_state()
+        self._read_state(rotation=True)
         self._orientation = self._face_rot.copy()
-        self._x_ref_prev = np.asarray(self._face)
+        self._x_ref_prev = tuple(self._face)
         self._pending = (0.0, 0.0)
         # tare: hold still, let the sensor settle, take its mean as the bias
-        self._command(self._x_ref_prev, float(p0[0]), 0.0, refresh=True)
+        self._refresh_jacobian()
+        self._command(*self._face, float(p0[0]), 0.0)
         readings = []
         for n in range(100):
             p.stepSimulation()
@@ -186,9 +191,12 @@ class PyBulletBackend(Backend):
                 readings.append(p.getJointState(self.robot, self.ft_joint)[2])
         self._bias = np.mean(readings, axis=0)
         self._tick = 0
-        self._read_state()
+        self._read_state(rotation=True)
 
-    def _read_state(self) -> None:
+    def _read_state(self, rotation: bool = False) -> None:
+        """Joint states, tool-face pose and velocity, and the tared wrist reading; the face's
+        rotation matrix only when ``rotation`` (it changes slowly; refreshed with the
+        Jacobian)."""
         pb, cid = pybullet, self._cid
         states = pb.getJointStates(self.robot, self._read_joints, physicsClientId=cid)
         self._q = [s[0] for s in states[:8]]
@@ -201,49 +209,58 @@ class PyBulletBackend(Backend):
             physicsClientId=cid,
         )
         self._face = tool[4]
-        self._face_rot = np.asarray(pb.getMatrixFromQuaternion(tool[5])).reshape(3, 3)
+        if rotation:
+            self._face_rot = np.asarray(pb.getMatrixFromQuaternion(tool[5])).reshape(3, 3)
         self._face_vel = tool[6]
         # wrist F/T in the mount frame (tool axis +z into the tissue): after taring, a push
         # of the tissue on the tool reads as +Fz (checked against applied forces in the tests)
-        self._reading = np.array([states[8][2][2] - self._bias[2]])
+        self._reading[0] = states[8][2][2] - self._bias[2]
 
-    def _command(
-        self, x_ref: np.ndarray, probe_m: float, probe_rate_m_s: float, refresh: bool
-    ) -> None:
-        """Resolved-rate joint references towards the tool-face reference ``x_ref`` (world),
-        from the state read after the last step."""
+    def _refresh_jacobian(self) -> None:
+        """``pinv(J)`` at the current joints, and the joint increment that corrects the
+        orientation error (both held for ``jacobian_every`` ticks)."""
         pb, cid = pybullet, self._cid
-        if refresh:
-            lin, ang = pb.calculateJacobian(
-                self.robot,
-                self.tool_link,
-                [0.0, 0.0, 0.0],
-                self._q,
-                self._zeros8,
-                self._zeros8,
-                physicsClientId=cid,
-            )
-            jac = np.vstack((np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]))
-            # damped pseudo-inverse J^T (J J^T + l^2 I)^-1
-            self._jpinv = jac.T @ np.linalg.inv(jac @ jac.T + 1e-8 * np.eye(6))
+        lin, ang = pb.calculateJacobian(
+            self.robot,
+            self.tool_link,
+            [0.0, 0.0, 0.0],
+            self._q,
+            self._zeros8,
+            self._zeros8,
+            physicsClientId=cid,
+        )
+        jac = np.vstack((np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]))
+        # damped pseudo-inverse J^T (J J^T + l^2 I)^-1
+        jpinv = jac.T @ np.linalg.inv(jac @ jac.T + 1e-8 * np.eye(6))
+        self._jpinv_pos = np.ascontiguousarray(jpinv[:, :3])
         # orientation error e_o = 1/2 sum_i r_i x r_d,i (columns of the measured and the held,
         # tool-down attitude), via M = R R_d^T: sum_i r_i x d_i = (M12 - M21, M20 - M02, M01 - M10)
         m = self._face_rot @ self._orientation.T
         e_o = 0.5 * np.array([m[1, 2] - m[2, 1], m[2, 0] - m[0, 2], m[0, 1] - m[1, 0]])
+        # spread over the ticks until the next refresh
+        self._dq_orientation = jpinv[:, 3:] @ (self.cartesian_gain * e_o)
+        self._tip_axis = self._face_rot[:, 2].tolist()
+
+    def _command(self, x: float, y: float, z: float, probe_m: float, probe_rate_m_s: float) -> None:
+        """Resolved-rate joint references towards the tool-face reference ``(x, y, z)``
+        (world, m), from the state read after the last step."""
         g = self.cartesian_gain
-        dx = np.empty(6)
+        px, py, pz = self._x_ref_prev
+        fx, fy, fz = self._face
         # dx = feed-forward of the reference + a fraction of the measured error
-        dx[:3] = x_ref - self._x_ref_prev + g * (x_ref - self._face)
-        dx[3:] = g * e_o
+        dx = self._dx
+        dx[0] = x - px + g * (x - fx)
+        dx[1] = y - py + g * (y - fy)
+        dx[2] = z - pz + g * (z - fz)
         # dq = pinv(J) dx  (paper: dq = J^+ C dF), integrated into the joint references
-        dq = self._jpinv @ dx
-        self._q_cmd = self._q_cmd + dq
-        self._x_ref_prev = x_ref
+        dq = self._jpinv_pos @ dx + self._dq_orientation
+        self._q_cmd += dq
+        self._x_ref_prev = (x, y, z)
         targets = self._q_cmd.tolist()
         targets.append(probe_m)
         rates = (dq * (1.0 / self.dt)).tolist()
         rates.append(probe_rate_m_s)
-        pb.setJointMotorControlArray(
+        pybullet.setJointMotorControlArray(
             self.robot,
             self.movable,
             pybullet.POSITION_CONTROL,
@@ -252,7 +269,7 @@ class PyBulletBackend(Backend):
             positionGains=self._gains_pos,
             velocityGains=self._gains_vel,
             forces=self._forces,
-            physicsClientId=cid,
+            physicsClientId=self._cid,
         )
 
     # -- the 1 kHz tick --------------------------------------------------------------------
@@ -270,9 +287,9 @@ class PyBulletBackend(Backend):
                 physicsClientId=cid,
             )
         if f_probe:
-            # the tip sits the slide's travel along the tool axis (third column of R)
-            axis = self._face_rot[:, 2] * self._q[7]
-            tip = [face[0] + axis[0], face[1] + axis[1], face[2] + axis[2]]
+            # the tip sits the slide's travel along the tool axis
+            a, q7 = self._tip_axis, self._q[7]
+            tip = [face[0] + a[0] * q7, face[1] + a[1] * q7, face[2] + a[2] * q7]
             pb.applyExternalForce(
                 self.robot,
                 self.probe_joint,
@@ -281,37 +298,32 @@ class PyBulletBackend(Backend):
                 pybullet.WORLD_FRAME,
                 physicsClientId=cid,
             )
-        s = self._last_lateral[0, k]
-        x = self._path_start[0] + self._path_dir[0] * s
-        y = self._path_start[1] + self._path_dir[1] * s
+        refresh = self._tick % self.jacobian_every == 0
+        if refresh:
+            self._refresh_jacobian()
+        x, y = self._targets_x[k], self._targets_y[k]
         o = self.origin
-        target = np.array([o[0] + x, o[1] + y, o[2] + reference_m[0]])
-        self._command(
-            target,
-            plan.probe_m[0, k],
-            plan.probe_rate_m_s[0, k],
-            refresh=self._tick % self.jacobian_every == 0,
-        )
+        self._command(x, y, o[2] + float(reference_m[0]), self._probe_cmd[k], self._probe_rate[k])
         pb.stepSimulation(physicsClientId=cid)
         self._tick += 1
-        self._read_state()
+        self._read_state(rotation=self._tick % self.jacobian_every == 0)
         face = self._face
         # the measured protrusion (slide encoder) feeds the probe channel and the contact
         q_probe = self._q[7]
-        res = self.physics.probe.cfg.encoder_resolution_m
+        res = self._encoder
         plan.probe_measured_m[0, k] = round(q_probe / res) * res if res else q_probe
         field = None
-        dxl, dyl = face[0] - o[0] - x, face[1] - o[1] - y
-        if dxl * dxl + dyl * dyl > self.lateral_tolerance_m**2:
+        dxl, dyl = face[0] - x, face[1] - y
+        if dxl * dxl + dyl * dyl > self._lateral_tol2:
             field = self.physics.tissue.field(
                 np.array([face[0] - o[0]]), np.array([face[1] - o[1]])
             )
-        return (
-            np.array([face[2] - o[2]]),
-            np.array([self._face_vel[2]]),
-            field,
-            (np.array([q_probe]), np.array([self._qd[7]])),
-        )
+        out = self._out
+        out[0][0] = face[2] - o[2]
+        out[1][0] = self._face_vel[2]
+        out[2][0] = q_probe
+        out[3][0] = self._qd[7]
+        return out[0], out[1], field, (out[2], out[3])
 
     def _wrist_force(self, plan: StepPlan, k: int, contact: ContactState) -> np.ndarray:
         # this tick's contact is applied during the next step; the sensor read now felt the
@@ -321,7 +333,13 @@ class PyBulletBackend(Backend):
 
     def step(self, action, active=None):
         times = self.time_s[:, None] + self._tick_offsets[None, :]
-        self._last_lateral = self.lateral_distance(times)
+        s = self.lateral_distance(times)[0]
+        # this step's Cartesian targets and probe commands as plain floats for the 1 kHz loop
+        self._targets_x = (self.origin[0] + self._path_start[0] + self._path_dir[0] * s).tolist()
+        self._targets_y = (self.origin[1] + self._path_start[1] + self._path_dir[1] * s).tolist()
+        p, pr = self.physics.probe.command_block(self.time_s, self.physics._offsets_s)
+        self._probe_cmd = p[0].tolist()
+        self._probe_rate = pr[0].tolist()
         return super().step(action, active)
 
     # -- pictures ---------------------------------------------------------------------------
