@@ -7,7 +7,8 @@ Writes ``results/paper/`` (or ``--out``):
    least squares on a simulated cyclic 0.1 mm indentation, as the paper did with an
    INSTRON, and the model's exact local stiffness), the mean estimate over the cube's second
    half, its error, and the convergence time after each transition (until the estimate,
-   averaged over 0.1 s, stays within 10 % of the model's value); ``stiffness.png``.
+   averaged over the trailing 0.2 s, stays within 10 % of the model's value);
+   ``stiffness.png``.
 2. **Force tracking on the static slider** at 5 N (Sec. V-B, Fig. 8): ``fixed`` vs
    ``adaptive_rls``; ``force_static.png`` and RMSE / overshoot per policy.
 3. **Force tracking on the pulsating membrane** (0.5 Hz, Sec. V-C, Fig. 9), plus
@@ -127,8 +128,8 @@ def stiffness_validation(trials: int, backend: str, out: Path) -> dict:
         for r in runs:
             s = r["steps"]
             x = s[:, 1]
-            # the estimate averaged over 0.1 s (5 steps), as a scope would show it
-            est = np.convolve(s[:, 3], np.ones(5) / 5, mode="same")
+            # the estimate averaged over 0.2 s (10 steps, trailing), as a display would show it
+            est = np.convolve(s[:, 3], np.ones(10) / 10)[: s.shape[0]]
             half = (x >= c["from_m"] + 0.5 * (c["to_m"] - c["from_m"])) & (x <= c["to_m"])
             means.append(float(np.mean(est[half])))
             inside = np.flatnonzero((x > c["from_m"]) & (x <= c["to_m"]))
@@ -148,6 +149,7 @@ def stiffness_validation(trials: int, backend: str, out: Path) -> dict:
         c["error_pct"] = 100.0 * (c["estimate_mean_n_per_m"] / c["model_exact_n_per_m"] - 1.0)
         conv = [v for v in convs if np.isfinite(v)]
         c["convergence_s"] = float(np.mean(conv)) if conv and c["from_m"] > 0 else None
+        c["converged_trials"] = len(conv)
     _plot_stiffness(runs, cubes, out / "stiffness.png")
     return {"trials": trials, "backend": backend, "cubes": cubes}
 
@@ -248,7 +250,12 @@ def summary_markdown(summary: dict) -> str:
         "|---|---|---|---|---|---|",
     ]
     for c in v["cubes"]:
-        conv = "—" if c["convergence_s"] is None else f"{c['convergence_s']:.2f} s"
+        if c["from_m"] <= 0:
+            conv = "(first cube)"
+        elif c["convergence_s"] is None:
+            conv = f"not within 10 % by the end (0/{v['trials']})"
+        else:
+            conv = f"{c['convergence_s']:.2f} s ({c['converged_trials']}/{v['trials']} trials)"
         lines.append(
             f"| {c['name']} | {c['ground_truth_ls_n_per_m']:.0f} | {c['model_exact_n_per_m']:.0f} | "
             f"{c['estimate_mean_n_per_m']:.0f} ± {c['estimate_std_n_per_m']:.0f} | "
