@@ -17,7 +17,8 @@ Writes ``results/paper/`` (or ``--out``):
 4. **Stability analysis** (Sec. IV-A, Fig. 4): margins vs ``K_hat/K``, ``bode.png``.
 
 ``summary.json`` holds every number of ``summary.md``'s tables; ``--update-readme`` replaces
-the block between ``<!-- repro:begin -->`` and ``<!-- repro:end -->`` in README.md with it.
+the block between ``<!-- repro:begin -->`` and ``<!-- repro:end -->`` in README.md with it and
+copies the figures to ``docs/paper/``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -372,6 +374,11 @@ def main(argv: list[str] | None = None) -> int:
     (out / "summary.md").write_text(md + "\n")
     print(md)
     if args.update_readme:
+        # the README shows the figures: keep a copy next to it in docs/paper/
+        docs = Path("docs") / "paper"
+        docs.mkdir(parents=True, exist_ok=True)
+        for name in ("stiffness.png", "force_static.png", "force_pulsating.png", "bode.png"):
+            shutil.copyfile(out / name, docs / name)
         update_readme(Path("README.md"), md)
     print(f"wrote {out}/ in {summary['seconds']:.0f} s")
     return 0
