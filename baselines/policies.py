@@ -208,17 +208,22 @@ class AdaptiveKF(AdaptiveStiffness):
 class AdaptiveFeedForward(AdaptiveStiffness):
     """``adaptive_rls`` plus surface-motion feed-forward (the paper's future work).
 
-    A linear Kalman filter (filterpy) at the decision rate with the state of the paper's
-    commented-out EKF, ``X = [F, z, z', x, x']`` (contact force N, surface and tool positions
-    m, velocities m/s), relative to the tool's start::
+    A linear Kalman filter (filterpy) at the decision rate on the state of the paper's
+    commented-out EKF extended by the surface acceleration, ``X = [F, z, z', z'', x, x']``
+    (contact force N; surface and tool positions m, relative to the tool at first contact;
+    velocities m/s; acceleration m/s^2)::
 
-        F_{k+1} = K (z - x)_{k+1} + D (z' - x')_{k+1}   (with z, x advanced by one step)
-        z_{k+1} = z + z' h,   z'_{k+1} = z' + w_z      (random-walk surface velocity)
-        x_{k+1} = x + x' h,   x'_{k+1} = x' + w_x
+        F_{k+1}   = K (z - x)_{k+1} + D (z' - x')_{k+1}     (with z, x advanced one step)
+        z_{k+1}   = z + z' h + z'' h^2 / 2,   z'_{k+1} = z' + z'' h,   z''_{k+1} = z'' + w
+        x_{k+1}   = x + x' h,                 x'_{k+1} = x' + w_x
 
     measuring the raw wrist force, the tool velocity, and the tool position integrated from
-    it. ``K, D`` are the tool's (``c`` times the probe estimate). The estimated ``z'`` is the
-    feed-forward normal velocity.
+    it. ``K, D`` are what the wrist feels, tool + probe: ``(c + 1)`` times the probe estimate
+    (linear law). The feed-forward is the surface velocity predicted ``lead_s`` ahead,
+    ``z' + z'' lead``: a command takes the loop's latency to reach the tool, but with this
+    filter a lead of the loop latency made tracking worse on pulsating_membrane and cardiac
+    (the acceleration estimate is too noisy), so the default is 0 -- try
+    ``make_policy("adaptive_rls_ff", env, lead_s=0.06)``.
     """
 
     name = "adaptive_rls_ff"
@@ -230,9 +235,10 @@ class AdaptiveFeedForward(AdaptiveStiffness):
         kp=None,
         ki=None,
         warmup_s: float = 0.3,
-        accel_std_m_s2: float = 0.05,
+        jerk_std_m_s3: float = 0.5,
         force_std_n: float = 0.05,
         velocity_std_m_s: float = 2e-4,
+        lead_s: float = 0.0,
         **estimator_kwargs,
     ):
         if env.unwrapped.mapper.dim != 4:
@@ -240,31 +246,50 @@ class AdaptiveFeedForward(AdaptiveStiffness):
                 "adaptive_rls_ff needs the feed-forward action: make the env with "
                 "action_mode='gains_ff'"
             )
-        self.accel_std = accel_std_m_s2
+        self.jerk_std = jerk_std_m_s3
         self.force_std = force_std_n
         self.velocity_std = velocity_std_m_s
         super().__init__(env, kp, ki, warmup_s, **estimator_kwargs)
+        self.lead_s = float(lead_s)
+        if self.lead_s < 0:
+            raise ValueError(f"lead_s={lead_s!r}: must be >= 0")
 
     def reset(self, info=None):
         super().reset(info)
         h = self.step_dt
-        kf = KalmanFilter(dim_x=5, dim_z=3)
-        kf.x = np.zeros((5, 1))
-        kf.P = np.diag([1.0, 1e-4, 1e-4, 1e-4, 1e-4])
-        qa = (self.accel_std * h) ** 2
-        kf.Q = np.diag([self.force_std**2, 0.25 * qa * h * h, qa, 0.25 * qa * h * h, qa])
+        kf = KalmanFilter(dim_x=6, dim_z=3)
+        kf.x = np.zeros((6, 1))
+        kf.P = np.diag([1.0, 1e-4, 1e-4, 1e-2, 1e-4, 1e-4])
+        # white jerk on the surface, white acceleration on the tool (discrete Wiener models)
+        qj = self.jerk_std**2
+        surf = qj * np.array(
+            [
+                [h**5 / 20, h**4 / 8, h**3 / 6],
+                [h**4 / 8, h**3 / 3, h**2 / 2],
+                [h**3 / 6, h**2 / 2, h],
+            ]
+        )
+        qa = (10 * self.velocity_std) ** 2 / h
+        tool = qa * np.array([[h**3 / 3, h**2 / 2], [h**2 / 2, h]])
+        q = np.zeros((6, 6))
+        q[0, 0] = self.force_std**2
+        q[1:4, 1:4] = surf
+        q[4:, 4:] = tool
+        kf.Q = q
         kf.R = np.diag([self.force_std**2, 1e-8, self.velocity_std**2])
-        kf.H = np.array([[1.0, 0, 0, 0, 0], [0, 0, 0, 1.0, 0], [0, 0, 0, 0, 1.0]])
+        kf.H = np.zeros((3, 6))
+        kf.H[0, 0] = kf.H[1, 4] = kf.H[2, 5] = 1.0
         self.kf = kf
         self.tool_position = 0.0
         self.tracking = False
 
     def _transition(self, k: float, d: float) -> np.ndarray:
         h = self.step_dt
-        f = np.eye(5)
-        f[1, 2] = h
-        f[3, 4] = h
-        f[0] = [0.0, k, k * h + d, -k, -(k * h + d)]
+        f = np.eye(6)
+        f[1, 2], f[1, 3], f[2, 3] = h, 0.5 * h * h, h
+        f[4, 5] = h
+        # F_{k+1} = K (z_{k+1} - x_{k+1}) + D (z'_{k+1} - x'_{k+1}), in the current state
+        f[0] = [0.0, k, k * h + d, 0.5 * k * h * h + d * h, -k, -(k * h + d)]
         return f
 
     def act(self, obs, info=None):
@@ -273,24 +298,25 @@ class AdaptiveFeedForward(AdaptiveStiffness):
         v_tool = float(obs[self.layout["tool_velocity"]][0])
         self.tool_position += v_tool * self.step_dt
         vff = 0.0
-        in_contact = self.contact_time_s >= self.warmup_s
-        if in_contact:
-            k_tool = self.c * k_probe
-            d_tool = max(self.c * float(self.estimator.damping), 0.0)
+        if self.contact_time_s >= self.warmup_s:
+            # the wrist feels tool + probe: (c + 1) K_probe for the linear law
+            k_total = (self.c + 1.0) * k_probe
+            d_total = max((self.c + 1.0) * float(self.estimator.damping), 0.0)
             if not self.tracking:  # start the filter at the current contact state
-                self.kf.x = np.array(
-                    [
-                        [force],
-                        [self.tool_position + force / k_tool],
-                        [0.0],
-                        [self.tool_position],
-                        [v_tool],
-                    ]
-                )
+                x0 = [
+                    force,
+                    self.tool_position + force / k_total,
+                    0.0,
+                    0.0,
+                    self.tool_position,
+                    v_tool,
+                ]
+                self.kf.x = np.array(x0, dtype=float).reshape(6, 1)
                 self.tracking = True
-            self.kf.predict(F=self._transition(k_tool, d_tool))
+            self.kf.predict(F=self._transition(k_total, d_total))
             self.kf.update(np.array([[force], [self.tool_position], [v_tool]]))
-            vff = float(self.kf.x[2, 0])
+            # z' + z'' lead: the surface velocity when the command reaches the tool
+            vff = float(self.kf.x[2, 0] + self.kf.x[3, 0] * self.lead_s)
         else:
             self.tracking = False
         vff = float(np.clip(vff, -self.mapper.ff_limit, self.mapper.ff_limit))

@@ -150,7 +150,7 @@ def bode_figure(
         mag, phase, w = ct.frequency_response(L, omega)
         m = margins(kp, ki, r, model)
         label = (
-            f"K_hat/K = {r:g}: GM {20 * np.log10(m['gain_margin']):.1f} dB, "
+            f"K_hat/K = {r:.3g}: GM {20 * np.log10(m['gain_margin']):.1f} dB, "
             f"PM {m['phase_margin_deg']:.0f} deg"
         )
         ax_mag.semilogx(w, 20 * np.log10(np.abs(mag)), label=label)
