@@ -129,7 +129,23 @@ _DOC_TABLE = """
 """
 
 
-class SoftContactEnv(gym.Env):
+class _SimAccess:
+    """What policies read off an env: its action mapping and observation layout."""
+
+    sim: Backend
+
+    @property
+    def mapper(self):
+        """The action mapping (``mapper.from_params(K_hat, kp_mult, ki_mult)`` builds actions)."""
+        return self.sim.mapper
+
+    @property
+    def obs_layout(self) -> dict[str, slice]:
+        """Slices of the observation vector by name (``"probe_force"``, ...)."""
+        return self.sim.task.layout
+
+
+class SoftContactEnv(_SimAccess, gym.Env):
     __doc__ = "Force tracking on soft, moving tissue with a stiffness probe." + _DOC_TABLE
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
@@ -169,16 +185,6 @@ class SoftContactEnv(gym.Env):
             "render_fps": int(round(1.0 / self.scenario.task.step_dt_s)),
         }
 
-    @property
-    def mapper(self):
-        """The action mapping (``mapper.from_params(K_hat, kp_mult, ki_mult)`` builds actions)."""
-        return self.sim.mapper
-
-    @property
-    def obs_layout(self) -> dict[str, slice]:
-        """Slices of the observation vector by name (``"probe_force"``, ...)."""
-        return self.sim.task.layout
-
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         obs = self.sim.reset(0, self.np_random)
@@ -208,7 +214,7 @@ class SoftContactEnv(gym.Env):
         super().close()
 
 
-class SoftContactVectorEnv(VectorEnv):
+class SoftContactVectorEnv(_SimAccess, VectorEnv):
     __doc__ = (
         "The batched reduced backend as a native vector env (no subprocess per environment).\n\n"
         "    ``num_envs`` environments step in one set of numpy operations; sub-environment ``i``\n"
@@ -259,14 +265,6 @@ class SoftContactVectorEnv(VectorEnv):
         self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._obs = np.zeros((self.num_envs, self.single_observation_space.shape[0]), np.float32)
-
-    @property
-    def mapper(self):
-        return self.sim.mapper
-
-    @property
-    def obs_layout(self) -> dict[str, slice]:
-        return self.sim.task.layout
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         if seed is None:

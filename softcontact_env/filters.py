@@ -39,7 +39,33 @@ def lowpass_taps(numtaps: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
     return signal.firwin(numtaps, cutoff_hz, fs=fs_hz)
 
 
-class StreamingFIR:
+class _FIR:
+    """What every FIR bank here shares: validated taps, group delay, gain bound."""
+
+    def __init__(self, taps: np.ndarray, n_envs: int, channels: int, fs_hz: float):
+        taps = np.asarray(taps, dtype=float)
+        if taps.ndim != 1 or taps.size < 1:
+            raise ValueError(f"taps.shape={taps.shape}: must be a non-empty 1-D array")
+        if n_envs < 1 or channels < 1:
+            raise ValueError(f"n_envs={n_envs}, channels={channels}: must be >= 1")
+        self.taps = taps
+        self.n_envs = n_envs
+        self.channels = channels
+        self.fs_hz = fs_hz
+        self._L = taps.size
+
+    @property
+    def group_delay_s(self) -> float:
+        """Group delay of the linear-phase filter, ``(L - 1) / (2 fs)``, s."""
+        return (self._L - 1) / 2.0 / self.fs_hz
+
+    @property
+    def gain_bound(self) -> float:
+        """``sum |h|``: the largest ratio |output| / max |input|."""
+        return float(np.abs(self.taps).sum())
+
+
+class StreamingFIR(_FIR):
     """A bank of identical FIR filters over ``channels x n_envs`` signals, run one tick at a time.
 
     Parameters
@@ -54,16 +80,8 @@ class StreamingFIR:
     """
 
     def __init__(self, taps: np.ndarray, n_envs: int, channels: int = 1, fs_hz: float = 1000.0):
-        taps = np.asarray(taps, dtype=float)
-        if taps.ndim != 1 or taps.size < 1:
-            raise ValueError(f"taps.shape={taps.shape}: must be a non-empty 1-D array")
-        if n_envs < 1 or channels < 1:
-            raise ValueError(f"n_envs={n_envs}, channels={channels}: must be >= 1")
-        self.taps = taps
-        self.n_envs = n_envs
-        self.channels = channels
-        self.fs_hz = fs_hz
-        self._L = taps.size
+        super().__init__(taps, n_envs, channels, fs_hz)
+        taps = self.taps
         self._rows = -(-n_envs // _ROW_ALIGN) * _ROW_ALIGN
         # window w[k] = x_{t-L+1+k}, so y = w @ h[::-1]
         self._h = np.ascontiguousarray(taps[::-1])
@@ -71,16 +89,6 @@ class StreamingFIR:
         # one 2-D view, so each tick is a single BLAS gemv over all channels
         self._flat = self._buf.reshape(channels * self._rows, 2 * self._L)
         self._pos = 0
-
-    @property
-    def group_delay_s(self) -> float:
-        """Group delay of the linear-phase filter, ``(L - 1) / (2 fs)``, s."""
-        return (self._L - 1) / 2.0 / self.fs_hz
-
-    @property
-    def gain_bound(self) -> float:
-        """``sum |h|``: the largest ratio |output| / max |input|."""
-        return float(np.abs(self.taps).sum())
 
     def reset(self, initial: np.ndarray | float = 0.0, env: int | None = None) -> None:
         """Fill the history with ``initial`` (shape (channels, N) or scalar) as if it had always
@@ -103,7 +111,7 @@ class StreamingFIR:
         return y.reshape(self.channels, self._rows)[:, : self.n_envs]
 
 
-class BlockFIR:
+class BlockFIR(_FIR):
     """A bank of identical FIR filters run a block of T samples at a time, with state.
 
     For a signal whose block is known only after it has been produced (the probe channel,
@@ -137,17 +145,11 @@ class BlockFIR:
         block: int = 20,
         fs_hz: float = 1000.0,
     ):
-        taps = np.asarray(taps, dtype=float)
-        if taps.ndim != 1 or taps.size < 1:
-            raise ValueError(f"taps.shape={taps.shape}: must be a non-empty 1-D array")
-        if n_envs < 1 or channels < 1 or block < 1:
-            raise ValueError(f"n_envs={n_envs}, channels={channels}, block={block}: must be >= 1")
-        self.taps = taps
-        self.n_envs = n_envs
-        self.channels = channels
+        super().__init__(taps, n_envs, channels, fs_hz)
+        if block < 1:
+            raise ValueError(f"block={block}: must be >= 1")
+        taps, L = self.taps, self._L
         self.block = block
-        self.fs_hz = fs_hz
-        L = self._L = taps.size
         self._rows = -(-n_envs // self.CHUNK) * self.CHUNK
         # H[t + m, t] = h[L - 1 - m]: column t is the reversed taps shifted down by t
         h = np.zeros((L - 1 + block, block))
@@ -162,16 +164,6 @@ class BlockFIR:
         self._flat = self._x.reshape(channels * self._rows, width)
         self._start = 0
         self._y = np.zeros((channels * self._rows, block))
-
-    @property
-    def group_delay_s(self) -> float:
-        """Group delay of the linear-phase filter, ``(L - 1) / (2 fs)``, s."""
-        return (self._L - 1) / 2.0 / self.fs_hz
-
-    @property
-    def gain_bound(self) -> float:
-        """``sum |h|``: the largest ratio |output| / max |input|."""
-        return float(np.abs(self.taps).sum())
 
     def reset(self, initial: np.ndarray | float = 0.0, env: int | None = None) -> None:
         """History as if the input had always been ``initial`` ((channels,) or scalar)."""

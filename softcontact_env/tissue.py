@@ -61,6 +61,24 @@ def depth_weight(depth_m: np.ndarray, interface_m: np.ndarray) -> tuple[np.ndarr
     return u * u / den, 2.0 * u / (interface_m * den * den)
 
 
+#: Contact-law parameters that every environment of one batch shares.
+SHARED_FIELDS = (
+    "contact_law",
+    "poisson_ratio",
+    "damping_time_constant_s",
+    "hunt_crossley_alpha_s_per_m",
+)
+
+
+def _check_shared(config: TissueConfig, reference: TissueConfig, label: str) -> None:
+    for name in SHARED_FIELDS:
+        if getattr(config, name) != getattr(reference, name):
+            raise ValueError(
+                f"{label}.{name}={getattr(config, name)!r}: must equal "
+                f"{getattr(reference, name)!r} within one batch"
+            )
+
+
 @dataclass
 class FieldSample:
     """The tissue field at some lateral positions.
@@ -96,17 +114,7 @@ class Tissue:
             raise ValueError("configs=[]: need at least one TissueConfig")
         first = configs[0]
         for i, c in enumerate(configs):
-            for name in (
-                "contact_law",
-                "poisson_ratio",
-                "damping_time_constant_s",
-                "hunt_crossley_alpha_s_per_m",
-            ):
-                if getattr(c, name) != getattr(first, name):
-                    raise ValueError(
-                        f"configs[{i}].{name}={getattr(c, name)!r}: must equal configs[0]'s "
-                        f"{getattr(first, name)!r} within one batch"
-                    )
+            _check_shared(c, first, f"configs[{i}]")
         self.n_envs = len(configs)
         self.contact_law = first.contact_law
         self.poisson_ratio = first.poisson_ratio
@@ -186,17 +194,7 @@ class Tissue:
 
     def set_config(self, i: int, config: TissueConfig) -> None:
         """Give environment ``i`` a new tissue (used at reset by the procedural scenario)."""
-        for name in (
-            "contact_law",
-            "poisson_ratio",
-            "damping_time_constant_s",
-            "hunt_crossley_alpha_s_per_m",
-        ):
-            if getattr(config, name) != getattr(self, name):
-                raise ValueError(
-                    f"config.{name}={getattr(config, name)!r}: must stay "
-                    f"{getattr(self, name)!r} within one batch"
-                )
+        _check_shared(config, self.configs[0], "config")
         self.configs[i] = config
         fits = (
             len(config.patches) <= len(self._slots)
