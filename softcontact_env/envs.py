@@ -23,8 +23,18 @@ DEFAULT_BACKEND = "pybullet"
 
 
 def _scenario(
-    scenario: str | ScenarioConfig, overrides: Mapping[str, Any] | None, **typed: Any
+    scenario: str | ScenarioConfig,
+    overrides: Mapping[str, Any] | None,
+    force_desired_n: float | None,
+    duration_s: float | None,
+    decision_ticks: int | None,
 ) -> ScenarioConfig:
+    """The scenario with the env's typed keyword arguments and dotted ``overrides`` applied."""
+    typed = {
+        "task.force_desired_n": force_desired_n,
+        "task.duration_s": duration_s,
+        "task.decision_ticks": decision_ticks,
+    }
     changes = {k: v for k, v in typed.items() if v is not None}
     if overrides:
         if not isinstance(overrides, Mapping):
@@ -166,15 +176,7 @@ class SoftContactEnv(_SimAccess, gym.Env):
                 f"render_mode={render_mode!r}: must be one of "
                 f"{self.metadata['render_modes']} or None"
             )
-        self.scenario = _scenario(
-            scenario,
-            overrides,
-            **{
-                "task.force_desired_n": force_desired_n,
-                "task.duration_s": duration_s,
-                "task.decision_ticks": decision_ticks,
-            },
-        )
+        self.scenario = _scenario(scenario, overrides, force_desired_n, duration_s, decision_ticks)
         self.render_mode = render_mode
         self.backend_name = backend
         self.sim = make_backend(self.scenario, backend, 1, action_mode, render_mode)
@@ -245,15 +247,7 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
             )
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r}: the reduced vector env does not render")
-        self.scenario = _scenario(
-            scenario,
-            overrides,
-            **{
-                "task.force_desired_n": force_desired_n,
-                "task.duration_s": duration_s,
-                "task.decision_ticks": decision_ticks,
-            },
-        )
+        self.scenario = _scenario(scenario, overrides, force_desired_n, duration_s, decision_ticks)
         self.sim = make_backend(self.scenario, backend, num_envs, action_mode)
         self.num_envs = self.sim.n_envs
         self.max_episode_steps = max_episode_steps
