@@ -157,6 +157,10 @@ class PyBulletBackend(Backend):
 
     def _reset_robot(self, i: int, z0_m: float) -> None:
         p = self._p
+        if self._surface_body is not None and self.scenario.random_tissue is not None:
+            # a new procedural tissue: redraw its stiffness map on the next render
+            p.removeBody(self._surface_body)
+            self._surface_body = None
         start = self._path_start
         target = self._face_target(start[0], start[1], z0_m)
         down = p.getQuaternionFromEuler((np.pi, 0.0, 0.0))  # tool axis along world -z
