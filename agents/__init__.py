@@ -1,1 +1,1 @@
-
+"""Learned gain-scheduling agents (stable-baselines3) on the softcontact environments."""

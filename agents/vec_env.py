@@ -1,0 +1,95 @@
+"""stable-baselines3 view of the batched reduced backend: N environments in one process.
+
+:class:`BatchedVecEnv` is an SB3 ``VecEnv`` over :class:`softcontact_env.backend.ReducedBackend`,
+so SAC/PPO/TD3 train on 1 024 environments stepped by numpy, without a subprocess per
+environment. SB3's conventions: an environment that ends is reset in the same step, its last
+observation goes into ``infos[i]["terminal_observation"]`` and a time-limit end sets
+``infos[i]["TimeLimit.truncated"]``. Sub-environment ``i`` is seeded ``seed + i`` like
+gymnasium's vector envs, so it equals ``SoftContactEnv(backend="reduced")`` reset with that
+seed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from softcontact_env.backend import ReducedBackend
+from softcontact_env.config import load_scenario
+
+__all__ = ["BatchedVecEnv"]
+
+
+class BatchedVecEnv(VecEnv):
+    """SB3 ``VecEnv`` over the batched reduced backend.
+
+    Parameters
+    ----------
+    scenario : str
+        Shipped scenario name or path to a YAML file.
+    num_envs : int
+    action_mode : {"gains", "gains_ff"}
+    overrides : mapping, optional
+        Dotted config keys, as for ``gym.make``.
+    """
+
+    def __init__(
+        self,
+        scenario: str = "static_cubes",
+        num_envs: int = 64,
+        action_mode: str = "gains",
+        overrides: Mapping[str, Any] | None = None,
+    ):
+        cfg = load_scenario(scenario, **dict(overrides or {}))
+        self.sim = ReducedBackend(cfg, num_envs, action_mode)
+        self.render_mode = None
+        super().__init__(num_envs, self.sim.task.observation_space, self.sim.mapper.space)
+        self.scenario = cfg
+        self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
+        self._actions = np.zeros((num_envs, self.sim.mapper.dim), dtype=np.float32)
+
+    def reset(self) -> np.ndarray:
+        seeds = getattr(self, "_seeds", [None] * self.num_envs)
+        obs = np.zeros((self.num_envs, self.observation_space.shape[0]), dtype=np.float32)
+        for i in range(self.num_envs):
+            if seeds[i] is not None:
+                self._rngs[i], _ = seeding.np_random(int(seeds[i]))
+            obs[i] = self.sim.reset(i, self._rngs[i])
+        self._reset_seeds()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
+
+    def step_wait(self):
+        obs, reward, terminated, truncated, info = self.sim.step(self._actions)
+        infos: list[dict] = [{} for _ in range(self.num_envs)]
+        done = terminated | truncated
+        for i in np.flatnonzero(done):
+            infos[i]["terminal_observation"] = obs[i].copy()
+            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            infos[i]["unsafe"] = bool(info["unsafe"][i])
+            obs[i] = self.sim.reset(i, self._rngs[i])
+        return obs, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        pass
+
+    def _indices(self, indices) -> Sequence[int]:
+        return self._get_indices(indices)
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self, attr_name) for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
+        return [getattr(self, method_name)(*args, **kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._indices(indices)]
