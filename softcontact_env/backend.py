@@ -175,8 +175,8 @@ class Backend:
             tr.force_true[:, k] = c.force_n
             tr.force_raw[:, k] = raw
             tr.force_filtered[:, k] = lp
-            tr.stiffness_tool[:, k] = c.stiffness_tool_n_per_m
-            tr.stiffness_probe[:, k] = c.stiffness_probe_n_per_m
+            tr.stiffness_tool[:, k] = c.stiffness_rows[0]
+            tr.stiffness_probe[:, k] = c.stiffness_rows[1]
             tr.indentation[:, k] = c.indentation_m
             tr.tool_position[:, k] = z
             tr.tool_velocity[:, k] = v

@@ -51,19 +51,36 @@ class StepPlan:
     indentor_rate_m_s: np.ndarray  # (2, N, T): surface rate (+ p' for the probe)
 
 
-@dataclass
 class ContactState:
-    """Contact at one tick, each (N,)."""
+    """Contact at one tick: rows tool, probe of ``force_n_rows`` (N) and
+    ``stiffness_rows`` (N/m), each (2, N); their sum ``force_n`` (N) and the tool's
+    ``indentation_m`` (m), each (N,)."""
 
-    force_tool_n: np.ndarray
-    force_probe_n: np.ndarray
-    stiffness_tool_n_per_m: np.ndarray
-    stiffness_probe_n_per_m: np.ndarray
-    indentation_m: np.ndarray
+    __slots__ = ("force_n_rows", "stiffness_rows", "force_n", "indentation_m")
+
+    def __init__(
+        self, force_rows: np.ndarray, stiffness_rows: np.ndarray, indentation_m: np.ndarray
+    ):
+        self.force_n_rows = force_rows
+        self.stiffness_rows = stiffness_rows
+        self.force_n = force_rows[0] + force_rows[1]
+        self.indentation_m = indentation_m
 
     @property
-    def force_n(self) -> np.ndarray:
-        return self.force_tool_n + self.force_probe_n
+    def force_tool_n(self) -> np.ndarray:
+        return self.force_n_rows[0]
+
+    @property
+    def force_probe_n(self) -> np.ndarray:
+        return self.force_n_rows[1]
+
+    @property
+    def stiffness_tool_n_per_m(self) -> np.ndarray:
+        return self.stiffness_rows[0]
+
+    @property
+    def stiffness_probe_n_per_m(self) -> np.ndarray:
+        return self.stiffness_rows[1]
 
 
 class ContactPhysics:
@@ -170,7 +187,7 @@ class ContactPhysics:
             rate[0] = plan.surface_rate_m_s[:, k] - v_m_s
             rate[1] = rate[0] + pr
         f, stiff = self.tissue.force(depth, rate, self._radii, sample)
-        return ContactState(f[0], f[1], stiff[0], stiff[1], d_tool)
+        return ContactState(f, stiff, d_tool)
 
     def sense(self, plan: StepPlan, k: int, force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sensor reading for the force the wrist feels, ``force_n`` (N,); returns

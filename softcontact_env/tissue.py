@@ -79,7 +79,7 @@ def _check_shared(config: TissueConfig, reference: TissueConfig, label: str) -> 
             )
 
 
-@dataclass
+@dataclass(slots=True)
 class FieldSample:
     """The tissue field at some lateral positions.
 
