@@ -51,13 +51,12 @@ def record_episode(
     import imageio.v2 as imageio
 
     from softcontact_env.envs import SoftContactEnv
+    from softcontact_env.groundtruth import operating_stiffness
 
     env = SoftContactEnv(scenario, backend="pybullet", render_mode="rgb_array")
     env.reset(seed=seed)
-    moduli = [env.scenario.tissue.background_youngs_modulus_pa] + [
-        p.youngs_modulus_pa for p in env.scenario.tissue.patches
-    ]
-    k = 2 * env.scenario.probe.radius_m * max(moduli) / (1 - env.scenario.tissue.poisson_ratio**2)
+    # the paper's fixed gains: the stiffest probe stiffness along the path
+    k = float(operating_stiffness(env.scenario)["stiffness_probe_n_per_m"].max())
     action = env.mapper.from_params(k)
     frames, steps = [env.render()], 0
     done = False

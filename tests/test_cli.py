@@ -104,3 +104,19 @@ def test_wheel_ships_the_configs(tmp_path):
     for scenario in ("static_cubes", "pulsating_membrane", "cardiac", "random_tissue"):
         assert f"softcontact_env/configs/scenarios/{scenario}.yaml" in names
     assert "softcontact_env/assets/iiwa_probe.urdf.template" in names
+
+
+def test_record_episode_writes_a_gif(tmp_path):
+    import imageio.v2 as imageio
+
+    from softcontact_env.render import main as render_main
+
+    out = tmp_path / "episode.gif"
+    assert (
+        render_main(
+            ["--scenario", "static_cubes", "--out", str(out), "--every", "2", "--max-steps", "4"]
+        )
+        == 0
+    )
+    frames = imageio.mimread(out)
+    assert len(frames) == 3 and frames[0].shape == (360, 480, 3)
