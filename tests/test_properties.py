@@ -12,7 +12,7 @@ finite = st.floats(min_value=-1e-2, max_value=2e-2, allow_nan=False)
 rates = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(
     law=st.sampled_from(LAWS),
     depth=finite,
@@ -64,7 +64,7 @@ values = st.one_of(
 )
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(leaf=st.sampled_from(LEAVES), value=values)
 def test_any_config_value_either_loads_or_raises_value_error_naming_it(leaf, value):
     data = to_dict(load_scenario("cardiac"))
