@@ -83,6 +83,11 @@ class ContactState:
         return self.stiffness_rows[1]
 
 
+def _tick_major(a: np.ndarray) -> np.ndarray:
+    """``a`` (N, T) as an (N, T) view of (T, N) storage: column ``[:, k]`` is contiguous."""
+    return np.ascontiguousarray(a.T).T
+
+
 class ContactPhysics:
     """Tissue + probe + sensor + filters for N environments (see the module docstring)."""
 
@@ -144,21 +149,34 @@ class ContactPhysics:
         time_s = start_s[:, None] + self._offsets_s[None, :]
         zs, vs = self.motion.evaluate(time_s)
         p, pr = self.probe.command_block(start_s, self._offsets_s)
-        offset = np.zeros((2, *time_s.shape))
-        offset[1] = p
+        t = time_s.shape[1]
+        # everything the 1 kHz loop reads is stored tick-major, so that tick k's column is
+        # contiguous; the fields are (N, T) (or (2, N, T)) views of that storage
+        indentor = np.zeros((t, 2, self.n_envs))
+        indentor[:, 1] = p.T
+        rate = np.empty((t, 2, self.n_envs))
+        rate[:, 0] = vs.T
+        rate[:, 1] = (vs + pr).T
+        field = self.tissue.field(x_m, y_m)
+        field = FieldSample(
+            _tick_major(field.modulus_pa),
+            np.ascontiguousarray(field.depth_gain_pa.transpose(1, 0, 2)).transpose(1, 0, 2),
+        )
         return StepPlan(
             time_s=time_s,
-            surface_m=zs,
-            surface_rate_m_s=vs,
+            surface_m=_tick_major(zs),
+            surface_rate_m_s=_tick_major(vs),
             probe_m=p,
             probe_rate_m_s=pr,
             # p'' = -w^2 (p - p0) for the sinusoidal command
-            probe_inertia_n=self._probe_inertia * (p - self.scenario.probe.protrusion_m),
-            probe_measured_m=self.probe.measure(p),
-            field=self.tissue.field(x_m, y_m),
-            sensor_offset_n=self.sensor.offset(self.noise.take(time_s.shape[1], active)),
-            indentor_offset_m=offset,
-            indentor_rate_m_s=np.stack((vs, vs + pr)),
+            probe_inertia_n=_tick_major(
+                self._probe_inertia * (p - self.scenario.probe.protrusion_m)
+            ),
+            probe_measured_m=_tick_major(self.probe.measure(p)),
+            field=field,
+            sensor_offset_n=_tick_major(self.sensor.offset(self.noise.take(t, active))),
+            indentor_offset_m=indentor.transpose(1, 2, 0),
+            indentor_rate_m_s=rate.transpose(1, 2, 0),
         )
 
     def contact(
