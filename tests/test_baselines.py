@@ -291,3 +291,19 @@ def test_stiffness_estimate_wrapper():
         obs, *_ = env.step(np.zeros(3, np.float32))
     assert env.observation_space.contains(obs)
     assert np.exp(obs[-3]) == pytest.approx(266.7, rel=0.1)  # the first cube's probe stiffness
+
+
+def test_estimate_record_on_raw_data_with_a_static_force_and_slow_motion():
+    from baselines.estimators import estimate_record
+
+    t = np.arange(0, 3.0, DT)
+    k, d = 600.0, 1.2
+    p = 3e-4 + 5e-5 * np.sin(2 * np.pi * 20 * t)  # probe shaft, raw (with its mean protrusion)
+    rate = 5e-5 * 2 * np.pi * 20 * np.cos(2 * np.pi * 20 * t)
+    # raw wrist force: 5 N static contact + 2 N of 0.5 Hz motion + the probe's response + noise
+    force = 5.0 + 2.0 * np.sin(2 * np.pi * 0.5 * t) + k * (p - 3e-4) + d * rate
+    force += 0.002 * np.random.default_rng(0).standard_normal(t.size)
+    out = estimate_record(p, force, DT)
+    assert np.median(out["stiffness"][-1000:]) == pytest.approx(k, rel=0.03)
+    with pytest.raises(ValueError, match="shape"):
+        estimate_record(p[:10], force[:11], DT)
