@@ -190,10 +190,17 @@ def _plot_stiffness(runs, cubes, path):
             s[:, 3],
             color="tab:red",
             lw=0.8,
-            alpha=0.6,
-            label="estimate (5 trials)" if i == 0 else None,
+            alpha=0.5,
+            label=f"raw RLS estimate ({len(runs)} trials)" if i == 0 else None,
         )
     s = runs[0]["steps"]
+    ax.plot(
+        1e3 * s[:, 1],
+        s[:, 4],
+        color="tab:green",
+        lw=1.2,
+        label="K_hat used by the controller (trial 1)",
+    )
     ax.plot(1e3 * s[:, 1], s[:, 2], color="tab:blue", lw=1.5, label="model exact")
     for c in cubes:
         ax.hlines(
@@ -209,7 +216,7 @@ def _plot_stiffness(runs, cubes, path):
     ax.set_xlabel("distance along the path (mm)")
     ax.set_ylabel("probe stiffness (N/m)")
     ax.set_title("Stiffness validation on the static cube slider (paper Fig. 7)", fontsize=9)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
