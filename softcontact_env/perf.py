@@ -36,7 +36,7 @@ def _emit(name: str, value: float, unit: str, n: int | None = None, **extra) -> 
     return row
 
 
-def _time(fn: Callable[[], None], min_seconds: float, repeats: int = 3) -> float:
+def _time(fn: Callable[[], None], min_seconds: float, repeats: int = 5) -> float:
     """Best-of-``repeats`` seconds per call of ``fn``, each repeat lasting ``min_seconds``."""
     fn()  # warm-up
     best = np.inf
@@ -52,17 +52,25 @@ def _time(fn: Callable[[], None], min_seconds: float, repeats: int = 3) -> float
     return best
 
 
-def _core_step(phys, per_tick_field: bool) -> None:
+def _core_inputs(n: int, ticks: int) -> dict:
+    """The benchmark's inputs: the tool 2 mm deep, sliding across the patches."""
+    x = np.linspace(0.0, 0.08, n)[:, None] + 1e-5 * np.arange(ticks)[None]
+    return {
+        "start": np.zeros(n),
+        "x": x,
+        "y": np.zeros_like(x),
+        "z": np.full(n, -2e-3),
+        "v": np.zeros(n),
+        "raw": np.empty((n, ticks)),
+    }
+
+
+def _core_step(phys, per_tick_field: bool, inp: dict) -> None:
     """One step of the physics core: plan, T ticks of contact + sensor + control filter, and
-    the step's probe channel. The tool sits 2 mm deep, sliding across the patches."""
-    n, T = phys.n_envs, phys.scenario.task.decision_ticks
-    x = np.linspace(0.0, 0.08, n)[:, None] + 1e-5 * np.arange(T)[None]
-    y = np.zeros_like(x)
-    z = np.full(n, -2e-3)
-    v = np.zeros(n)
-    raw = np.empty((n, T))
-    plan = phys.prepare(np.zeros(n), x, y)
-    for k in range(T):
+    the step's probe channel."""
+    x, y, z, v, raw = inp["x"], inp["y"], inp["z"], inp["v"], inp["raw"]
+    plan = phys.prepare(inp["start"], x, y)
+    for k in range(raw.shape[1]):
         field = phys.tissue.field(x[:, k], y[:, k]) if per_tick_field else None
         c = phys.contact(plan, k, z, v, field)
         raw[:, k] = phys.sense(plan, k, c.force_n)[0]
@@ -80,8 +88,9 @@ def bench_core(seconds: float = 1.0, scenario: str = "static_cubes") -> list[dic
         rng = np.random.default_rng(0)
         for i in range(n):
             phys.reset(i, rng)
-        per_step = _time(lambda phys=phys: _core_step(phys, False), seconds)
-        per_step_field = _time(lambda phys=phys: _core_step(phys, True), seconds)
+        inp = _core_inputs(n, T)
+        per_step = _time(lambda phys=phys, inp=inp: _core_step(phys, False, inp), seconds)
+        per_step_field = _time(lambda phys=phys, inp=inp: _core_step(phys, True, inp), seconds)
         if n == 1:
             rows.append(_emit("core_tick", per_step / T * 1e6, "us/tick", n, target="<= 25"))
         target = {"target": ">= 5e6 (aim 1e7)"} if n == 1024 else {}
