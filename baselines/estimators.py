@@ -42,6 +42,7 @@ __all__ = [
     "theta_to_kd",
     "balanced_j",
     "estimate_record",
+    "scale_to_tool",
 ]
 
 #: Named parameter sets of :class:`RLSAdaptiveForgetting`.
@@ -60,6 +61,14 @@ def theta_to_kd(theta: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """``K = (A + B) / 2`` (N/m) and ``D = T (A - B) / 4`` (N s/m) from ``theta = [A, B]``."""
     a, b = theta[..., 0], theta[..., 1]
     return (a + b) / 2.0, dt * (a - b) / 4.0
+
+
+def scale_to_tool(stiffness_probe_n_per_m, tool_radius_m: float, probe_radius_m: float):
+    """The paper's scaling of the probe's stiffness to the tool: ``K_tool = (R / r) K_probe``
+    (exact for the linear law; for Hertz the ratio is ``sqrt(R / r)`` at equal depth)."""
+    _check_positive("tool_radius_m", tool_radius_m)
+    _check_positive("probe_radius_m", probe_radius_m)
+    return np.asarray(stiffness_probe_n_per_m) * (tool_radius_m / probe_radius_m)
 
 
 def balanced_j(excitation_hz: float, dt: float) -> np.ndarray:

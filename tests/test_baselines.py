@@ -307,3 +307,11 @@ def test_estimate_record_on_raw_data_with_a_static_force_and_slow_motion():
     assert np.median(out["stiffness"][-1000:]) == pytest.approx(k, rel=0.03)
     with pytest.raises(ValueError, match="shape"):
         estimate_record(p[:10], force[:11], DT)
+
+
+def test_scale_to_tool_is_the_papers_c():
+    from baselines.estimators import scale_to_tool
+
+    assert scale_to_tool(400.0, 6e-3, 2e-3) == pytest.approx(1200.0)
+    with pytest.raises(ValueError, match="probe_radius_m"):
+        scale_to_tool(400.0, 6e-3, 0.0)
