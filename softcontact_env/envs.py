@@ -294,4 +294,5 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
             terminated[i] = False
             truncated[i] = False
         self._needs_reset = terminated | truncated
+        self._obs[:] = obs  # a partial reset returns the others' latest observations
         return obs, reward, terminated, truncated, info

@@ -230,3 +230,23 @@ def test_excess_force_terminates_as_unsafe():
     assert term and info["unsafe"] and info["unsafe_overforce"]
     assert info["reward_unsafe"] < 0
     assert np.all(np.isfinite(obs))
+
+
+def test_vector_env_partial_reset_with_mask():
+    venv = gym.make_vec(
+        "SoftContact/StaticCubes-v0",
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        backend="reduced",
+    )
+    obs0, _ = venv.reset(seed=0)
+    for _ in range(10):
+        obs, *_ = venv.step(np.zeros((3, 3), np.float32))
+    mask = np.array([False, True, False])
+    obs2, _ = venv.reset(options={"reset_mask": mask})
+    sim = venv.unwrapped.sim
+    assert sim.step_count.tolist() == [10, 0, 10]
+    assert np.array_equal(obs2[1], obs0[1])  # a fresh start from rest
+    assert np.array_equal(obs2[0], obs[0]) and np.array_equal(obs2[2], obs[2])
+    with pytest.raises(ValueError, match="seed"):
+        venv.reset(seed=[1, 2])
