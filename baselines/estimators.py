@@ -79,8 +79,9 @@ def balanced_j(excitation_hz: float, dt: float) -> np.ndarray:
     ``[1, -1]`` (the damping) only by ``tan^2(w T / 2)``, ``w = 2 pi f``. With ``J = I`` the
     damping direction then adapts ~250x slower at 20 Hz / 1 kHz and its error ripples into
     the stiffness estimate; ``J = s s^T + w w^T / tan^2(w T / 2)`` (``s, w`` the unit vectors
-    along ``[1, 1]`` and ``[1, -1]``) evens that out. Measured on noiseless 20 Hz data: 1 %
-    of K after a doubling of K in 0.18 s instead of > 1 s with ``J = I``.
+    along ``[1, 1]`` and ``[1, -1]``) evens that out: on noiseless 20 Hz data K is back within
+    1 % of a doubled K in 0.35 s, against still off after 1 s with ``J = I``
+    (``tests/test_baselines.py::test_balanced_j_adapts_faster_than_identity_after_a_stiffness_step``).
     """
     s = np.array([1.0, 1.0]) / np.sqrt(2.0)
     w = np.array([1.0, -1.0]) / np.sqrt(2.0)

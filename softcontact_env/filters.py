@@ -25,8 +25,7 @@ def bandpass_taps(numtaps: int, band_hz: tuple[float, float], fs_hz: float) -> n
 
     ``firwin`` alone leaves the DC gain of a 201-tap 8-18 Hz design at -41 dB, so a 5 N
     contact force leaks ~0.045 N into the probe channel -- ten times the probe's own 20 Hz
-    response -- and biases the stiffness fit (measured: least squares on the filtered
-    channel read 1 010 N/m for a true 267 N/m). Subtracting the taps' mean makes their sum
+    response -- and biases the stiffness fit several-fold. Subtracting the taps' mean makes their sum
     zero: constants and, the filter being symmetric, ramps are rejected exactly, and 0.5 Hz
     drops from -39 to -53 dB; the band itself is unchanged (< 0.1 dB).
     """

@@ -315,3 +315,18 @@ def test_scale_to_tool_is_the_papers_c():
     assert scale_to_tool(400.0, 6e-3, 2e-3) == pytest.approx(1200.0)
     with pytest.raises(ValueError, match="probe_radius_m"):
         scale_to_tool(400.0, 6e-3, 0.0)
+
+
+def test_balanced_j_adapts_faster_than_identity_after_a_stiffness_step():
+    k = np.where(T < 1.0, 500.0, 1000.0)
+    disp, force = spring_damper(k, 0.002 * k)
+
+    def time_to_1_percent(est):
+        ks, _ = run(est, disp, force)
+        bad = np.flatnonzero(np.abs(ks[1000:] / 1000.0 - 1) > 0.01)
+        return (bad[-1] + 1) * DT if bad.size else 0.0
+
+    balanced = time_to_1_percent(RLSAdaptiveForgetting(DT))
+    identity = time_to_1_percent(RLSAdaptiveForgetting(DT, J=np.eye(2)))
+    assert balanced < 0.5  # 0.35 s measured
+    assert identity > 2 * balanced  # J = I: still off by more than 1 % a second later

@@ -250,3 +250,20 @@ def test_vector_env_partial_reset_with_mask():
     assert np.array_equal(obs2[0], obs[0]) and np.array_equal(obs2[2], obs[2])
     with pytest.raises(ValueError, match="seed"):
         venv.reset(seed=[1, 2])
+
+
+def test_random_tissue_draws_are_feasible_for_the_oracle_gains():
+    # every procedural draw must be trackable safely with the true stiffness: K_hat = the
+    # true probe stiffness, the env's nominal gains
+    env = gym.make("SoftContact/RandomTissue-v0", backend="reduced")
+    base = env.unwrapped
+    for seed in range(10):
+        env.reset(seed=seed)
+        k = 500.0
+        while True:
+            _, _, term, trunc, info = env.step(base.mapper.from_params(k))
+            if info["stiffness_probe_true"] > 0:
+                k = info["stiffness_probe_true"]
+            if term or trunc:
+                break
+        assert not info["unsafe"], seed

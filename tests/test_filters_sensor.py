@@ -220,3 +220,11 @@ def test_block_fir_batch_equals_single_filters_exactly(rng):
         one = BlockFIR(taps, 1, channels=2, block=20, fs_hz=FS)
         y1 = np.concatenate([one.run(x[:, i : i + 1, s : s + 20]) for s in range(0, 200, 20)], -1)
         assert np.array_equal(y1[:, 0], yb[:, i])
+
+
+def test_plain_firwin_band_pass_leaks_dc_which_the_null_removes():
+    # the reason for bandpass_taps' DC null: firwin alone passes DC at about -41 dB, i.e. 0.045 N
+    # of a 5 N contact force -- about ten times the probe's 20 Hz response (~5 mN band-passed)
+    plain = signal.firwin(201, [8.0, 18.0], pass_zero=False, fs=FS)
+    assert _gain_db(plain, 0.0) == pytest.approx(-41.0, abs=1.0)
+    assert abs(bandpass_taps(201, (8.0, 18.0), FS).sum()) < 1e-15
