@@ -67,8 +67,7 @@ class Backend:
         )
         n = self.n_envs
         self.latency = max(scenario.control_latency_ticks, 1)
-        # the latency line, one row per tick of delay (rows contiguous over environments)
-        self._delay = np.zeros((self.latency, n))
+        self._delay = np.zeros((n, self.latency))
         self._delay_pos = 0
         self.time_s = np.zeros(n)
         self.step_count = np.zeros(n, dtype=np.int64)
@@ -83,8 +82,6 @@ class Backend:
         self._path_start = np.asarray(t.path_start_m, dtype=float)
         self._tick_offsets = self.dt * np.arange(1, self.ticks + 1)
         self.tissue_configs = [scenario.tissue] * n
-        #: run steps as blocks (:meth:`_step_block`); set by backends that can
-        self.block_step = False
         self.motion_configs = [scenario.motion] * n
 
     # -- robot interface (subclasses) -----------------------------------------------------
@@ -125,7 +122,7 @@ class Backend:
         z0 = self.start_height_m(i)
         self._reset_robot(i, z0)
         self.controller.reset(i, z0)
-        self._delay[:, i] = z0
+        self._delay[i] = z0
         self.time_s[i] = 0.0
         self.step_count[i] = 0
         self.had_contact[i] = False
@@ -166,16 +163,14 @@ class Backend:
         tr = StepTrace.empty(n, T)
         tr.lateral_position[:] = s
         tr.surface_position[:] = plan.surface_m
-        if self.block_step:
-            return self._step_block(plan, tr, a, times)
         delay = self._delay
         for k in range(T):
             # the reference computed `latency` ticks ago reaches the robot now
-            u = delay[self._delay_pos]
+            u = delay[:, self._delay_pos]
             z, v, field, probe = self._robot_tick(plan, k, u)
             c = self.physics.contact(plan, k, z, v, field, probe)
             raw, lp = self.physics.sense(plan, k, self._wrist_force(plan, k, c))
-            delay[self._delay_pos] = self.controller.tick(lp)
+            delay[:, self._delay_pos] = self.controller.tick(lp)
             self._delay_pos = (self._delay_pos + 1) % self.latency
             tr.force_true[:, k] = c.force_n
             tr.force_raw[:, k] = raw
@@ -187,38 +182,6 @@ class Backend:
             tr.tool_velocity[:, k] = v
         tr.probe_displacement, tr.probe_force = self.physics.probe_channel(plan, tr.force_raw)
         return self._finish_step(tr, a, times, plan)
-
-    def _step_block(self, plan: StepPlan, tr: StepTrace, a: np.ndarray, times: np.ndarray):
-        """The same step computed a step at a time: the command latency (``L`` ticks) is at
-        least the step (``T`` ticks), so every reference the robot follows during the step
-        was sent before it began. Robot, contact, sensor and low-pass then run on (N, T)
-        blocks; only the 2nd-order robot and the admittance law loop over the ticks."""
-        T = self.ticks
-        slots = (self._delay_pos + np.arange(T)) % self.latency
-        # (N, T) view of tick-major storage, like the plan
-        z, v = self._robot_block(self._delay[slots].T)
-        f, stiff, d_tool = self.physics.contact_block(plan, z, v)
-        force = f[0] + f[1]
-        raw, lp = self.physics.sense_block(plan, force + plan.probe_inertia_n)
-        for k in range(T):
-            # each slot is read (above) before the new reference overwrites it
-            self._delay[slots[k]] = self.controller.tick(lp[:, k])
-        self._delay_pos = int((self._delay_pos + T) % self.latency)
-        tr.force_true[:] = force
-        tr.force_raw[:] = raw
-        tr.force_filtered[:] = lp
-        tr.stiffness_tool[:] = stiff[0]
-        tr.stiffness_probe[:] = stiff[1]
-        tr.indentation[:] = d_tool
-        tr.tool_position[:] = z
-        tr.tool_velocity[:] = v
-        tr.probe_displacement, tr.probe_force = self.physics.probe_channel(plan, raw)
-        return self._finish_step(tr, a, times, plan)
-
-    def _robot_block(self, references_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The robot over a step's references (N, T); only backends that set
-        ``block_step`` implement it."""
-        raise NotImplementedError
 
     def _finish_step(self, tr: StepTrace, a: np.ndarray, times: np.ndarray, plan: StepPlan):
         t = self.scenario.task
@@ -299,16 +262,6 @@ class ReducedBackend(Backend):
         self._g0, self._g1 = gamma
         self.z = np.zeros(self.n_envs)
         self.v = np.zeros(self.n_envs)
-        # with the latency covering a step, the step runs as blocks (see Backend._step_block)
-        self.block_step = self.latency >= self.ticks
-
-    def _robot_block(self, references_m):
-        # tick-major storage, (N, T) views
-        z = np.empty(references_m.shape[::-1]).T
-        v = np.empty(references_m.shape[::-1]).T
-        for k in range(references_m.shape[1]):
-            z[:, k], v[:, k], _, _ = self._robot_tick(None, k, references_m[:, k])
-        return z, v
 
     def _reset_robot(self, i: int, z0_m: float) -> None:
         self.z[i] = z0_m

@@ -111,14 +111,6 @@ class ContactPhysics:
         self.control_filter = StreamingFIR(
             lowpass_taps(f.control_numtaps, f.control_cutoff_hz, fs), n_envs, channels=1, fs_hz=fs
         )
-        # the same low-pass a step at a time, for backends that know a whole step in advance
-        self.control_block = BlockFIR(
-            lowpass_taps(f.control_numtaps, f.control_cutoff_hz, fs),
-            n_envs,
-            channels=1,
-            block=scenario.task.decision_ticks,
-            fs_hz=fs,
-        )
         if rngs is None:
             rngs = [np.random.default_rng(i) for i in range(n_envs)]
         self.noise = NoiseStream(rngs, block=max(1000, scenario.task.decision_ticks))
@@ -144,7 +136,6 @@ class ContactPhysics:
         p0 = self.probe.measure(self.probe.command(np.zeros(1))[0])[0]
         self.probe_filter.reset(np.array([p0, 0.0]), env=i)
         self.control_filter.reset(np.array([0.0]), env=i)
-        self.control_block.reset(np.array([0.0]), env=i)
 
     def prepare(
         self,
@@ -221,24 +212,6 @@ class ContactPhysics:
         ``(raw, low-passed)`` readings (N)."""
         raw = self.sensor.measure(force_n, offset_n=plan.sensor_offset_n[:, k])
         return raw, self.control_filter.step(raw[None])[0]
-
-    def contact_block(
-        self, plan: StepPlan, z_m: np.ndarray, v_m_s: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`contact` for all ticks of the step at once, for tool heights ``z_m`` and
-        velocities ``v_m_s`` (N, T): forces (2, N, T) N, stiffnesses (2, N, T) N/m (rows
-        tool, probe) and the tool's indentation (N, T) m."""
-        # d_t = z_s - z ;  d_p = d_t + p  (rows: tool, probe)
-        d_tool = plan.surface_m - z_m
-        depth = d_tool[None] + plan.indentor_offset_m
-        rate = plan.indentor_rate_m_s - v_m_s[None]
-        f, stiff = self.tissue.force(depth, rate, self._radii[:, :, None], plan.field)
-        return f, stiff, d_tool
-
-    def sense_block(self, plan: StepPlan, force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`sense` for all ticks of the step at once (``force_n`` (N, T))."""
-        raw = self.sensor.measure(force_n, offset_n=plan.sensor_offset_n)
-        return raw, self.control_block.run(raw[None])[0]
 
     def probe_channel(self, plan: StepPlan, raw_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Band-passed probe displacement (m) and sensor force (N) for the step's ticks, from

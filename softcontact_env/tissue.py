@@ -257,14 +257,10 @@ class Tissue:
         return FieldSample(e, depth_gain)
 
     def modulus(self, sample: FieldSample, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Effective modulus ``E_eff(d)`` (Pa) and ``dE_eff/dd`` (Pa/m) at the sample's points."""
+        """Effective modulus ``E_eff(d)`` (Pa) and ``dE_eff/dd`` (Pa/m) at one tick, shape (N,)."""
         if sample.depth_gain_pa.shape[-1] == 0:
             return sample.modulus_pa, np.zeros_like(sample.modulus_pa)
-        # the interface depths (N, Q), aligned with the sample's env axis and trailing axes
-        depths = self._depths.reshape(
-            self.n_envs, *([1] * (sample.modulus_pa.ndim - 1)), self._depths.shape[-1]
-        )
-        w, dw = depth_weight(depth_m[..., None], depths)
+        w, dw = depth_weight(depth_m[..., None], self._depths)
         gain = sample.depth_gain_pa
         return sample.modulus_pa + (gain * w).sum(-1), (gain * dw).sum(-1)
 
