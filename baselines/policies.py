@@ -232,15 +232,14 @@ class AdaptiveFeedForward(AdaptiveStiffness):
     def __init__(
         self,
         env,
-        kp=None,
-        ki=None,
-        warmup_s: float = 0.3,
         jerk_std_m_s3: float = 0.5,
         force_std_n: float = 0.05,
         velocity_std_m_s: float = 2e-4,
         lead_s: float = 0.0,
-        **estimator_kwargs,
+        **kwargs,
     ):
+        """The motion filter's noise levels and lead; ``kwargs`` go to
+        :class:`AdaptiveStiffness` (gains, safeguards, estimator parameters)."""
         if env.unwrapped.mapper.dim != 4:
             raise ValueError(
                 "adaptive_rls_ff needs the feed-forward action: make the env with "
@@ -249,7 +248,7 @@ class AdaptiveFeedForward(AdaptiveStiffness):
         self.jerk_std = jerk_std_m_s3
         self.force_std = force_std_n
         self.velocity_std = velocity_std_m_s
-        super().__init__(env, kp, ki, warmup_s, **estimator_kwargs)
+        super().__init__(env, **kwargs)
         self.lead_s = float(lead_s)
         if self.lead_s < 0:
             raise ValueError(f"lead_s={lead_s!r}: must be >= 0")
