@@ -94,7 +94,23 @@ def _check_positive(name: str, value: float) -> None:
         raise ValueError(f"{name}={value!r}: must be a finite number > 0")
 
 
-class _RLSBase:
+class _Estimator:
+    """``K`` and ``D`` from ``theta = [A, B]`` (every estimator here defines ``theta``, SI)."""
+
+    dt: float
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        """Estimated probe stiffness ``K = (A + B) / 2`` (N/m)."""
+        return np.asarray(theta_to_kd(self.theta, self.dt)[0])
+
+    @property
+    def damping(self) -> np.ndarray:
+        """Estimated probe damping ``D = T (A - B) / 4`` (N s/m)."""
+        return np.asarray(theta_to_kd(self.theta, self.dt)[1])
+
+
+class _RLSBase(_Estimator):
     """Shared state and bookkeeping of the recursive least-squares estimators."""
 
     def __init__(
@@ -161,16 +177,6 @@ class _RLSBase:
     def theta(self) -> np.ndarray:
         """``[A, B]`` in SI units (N/m)."""
         return self._theta * (self.f_s / self.d_s)
-
-    @property
-    def stiffness(self) -> np.ndarray:
-        """Estimated probe stiffness ``K`` (N/m)."""
-        return theta_to_kd(self.theta, self.dt)[0]
-
-    @property
-    def damping(self) -> np.ndarray:
-        """Estimated probe damping ``D`` (N s/m)."""
-        return theta_to_kd(self.theta, self.dt)[1]
 
     @property
     def covariance(self) -> np.ndarray:
@@ -327,7 +333,7 @@ class RLSExponentialForgetting(_RLSBase):
         return self.stiffness
 
 
-class KalmanRandomWalk:
+class KalmanRandomWalk(_Estimator):
     """Kalman filter on ``theta`` as a random walk (``filterpy.kalman.KalmanFilter``)::
 
         theta_{k+1} = theta_k + w_k,  w ~ N(0, q I);   y_k = phi_k theta_k + v_k,  v ~ N(0, r)
@@ -413,14 +419,6 @@ class KalmanRandomWalk:
         return self.kf.x[:, 0] * (self.f_s / self.d_s)
 
     @property
-    def stiffness(self) -> np.ndarray:
-        return np.asarray(theta_to_kd(self.theta, self.dt)[0])
-
-    @property
-    def damping(self) -> np.ndarray:
-        return np.asarray(theta_to_kd(self.theta, self.dt)[1])
-
-    @property
     def covariance(self) -> np.ndarray:
         return self.kf.P
 
@@ -431,7 +429,7 @@ class KalmanRandomWalk:
         return np.asarray((self.f_s / self.d_s) ** 2 * w @ self.kf.P @ w)
 
 
-class BatchLeastSquares:
+class BatchLeastSquares(_Estimator):
     """Least squares over a sliding window of ``window`` samples -- the paper's ground-truth
     method (least squares on a recorded cyclic-indentation record).
 
@@ -501,14 +499,6 @@ class BatchLeastSquares:
     @property
     def theta(self) -> np.ndarray:
         return self._theta
-
-    @property
-    def stiffness(self) -> np.ndarray:
-        return np.asarray(theta_to_kd(self._theta, self.dt)[0])
-
-    @property
-    def damping(self) -> np.ndarray:
-        return np.asarray(theta_to_kd(self._theta, self.dt)[1])
 
     @property
     def covariance(self) -> np.ndarray:

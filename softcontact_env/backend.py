@@ -137,7 +137,7 @@ class Backend:
         v = self.scenario.task.slide_speed_m_s
         idx = (slice(None),) + (None,) * (np.ndim(time_s) - 1)
         moving = np.clip(time_s - self.slide_start_s[idx], 0.0, None)
-        return np.minimum(v * np.nan_to_num(moving, posinf=0.0), self.path_length_m)
+        return np.minimum(v * moving, self.path_length_m)
 
     def step(
         self, action: np.ndarray, active: np.ndarray | None = None
