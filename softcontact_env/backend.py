@@ -163,8 +163,14 @@ class Backend:
         tr = StepTrace.empty(n, T)
         tr.lateral_position[:] = s
         tr.surface_position[:] = plan.surface_m
+        self._ticks(plan, tr)
+        tr.probe_displacement, tr.probe_force = self.physics.probe_channel(plan, tr.force_raw)
+        return self._finish_step(tr, a, times, plan)
+
+    def _ticks(self, plan: StepPlan, tr: StepTrace) -> None:
+        """The step's T ticks, everything tick by tick, batched over the N environments."""
         delay = self._delay
-        for k in range(T):
+        for k in range(self.ticks):
             # the reference computed `latency` ticks ago reaches the robot now
             u = delay[:, self._delay_pos]
             z, v, field, probe = self._robot_tick(plan, k, u)
@@ -180,8 +186,6 @@ class Backend:
             tr.indentation[:, k] = c.indentation_m
             tr.tool_position[:, k] = z
             tr.tool_velocity[:, k] = v
-        tr.probe_displacement, tr.probe_force = self.physics.probe_channel(plan, tr.force_raw)
-        return self._finish_step(tr, a, times, plan)
 
     def _finish_step(self, tr: StepTrace, a: np.ndarray, times: np.ndarray, plan: StepPlan):
         t = self.scenario.task

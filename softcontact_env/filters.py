@@ -109,6 +109,26 @@ class StreamingFIR(_FIR):
         y = self._flat[:, p + 1 : p + 1 + self._L] @ self._h
         return y.reshape(self.channels, self._rows)[:, : self.n_envs]
 
+    def run_block(self, x: np.ndarray) -> np.ndarray:
+        """Push T samples per signal at once, ``x`` shape (channels, N, T); returns the T
+        outputs, same shape -- what T calls of :meth:`step` return (up to the last bits of the
+        sums, which BLAS may order differently), for a block known in full before it is
+        filtered."""
+        x = np.asarray(x, dtype=float)
+        L, n, p = self._L, self.n_envs, self._pos
+        t = x.shape[-1]
+        b = self._buf
+        # the last L - 1 samples, oldest first, then the block: y[t] = seq[t : t + L] @ h
+        seq = np.concatenate((b[:, :n, p + 2 : p + 1 + L], x), axis=-1)
+        y = np.lib.stride_tricks.sliding_window_view(seq, L, axis=-1) @ self._h
+        # the ring holds the last L samples at positions p + 1 .. p + t (mod L), twice
+        keep = min(t, L)
+        pos = (p + 1 + np.arange(t - keep, t)) % L
+        b[:, :n, pos] = x[..., t - keep :]
+        b[:, :n, pos + L] = x[..., t - keep :]
+        self._pos = (p + t) % L
+        return y
+
 
 class BlockFIR(_FIR):
     """A bank of identical FIR filters run a block of T samples at a time, with state.

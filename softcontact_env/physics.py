@@ -9,7 +9,8 @@ loop does with them:
   lateral path for all T ticks (one vectorised evaluation instead of T);
 * :meth:`ContactPhysics.contact` -- the tool and probe contact forces and local stiffnesses at
   the current normal position of the tool face;
-* :meth:`ContactPhysics.sense` -- the sensor reading and the low-passed control channel;
+* :meth:`ContactPhysics.sense` -- the sensor reading and the low-passed control channel
+  (:meth:`ContactPhysics.sense_block`: the same for a whole step at once);
 * :meth:`ContactPhysics.probe_channel` -- once per step, the band-passed probe displacement and
   force of the step's ticks (nothing inside the step feeds back on them).
 
@@ -207,11 +208,52 @@ class ContactPhysics:
         f, stiff = self.tissue.force(depth, rate, self._radii, sample)
         return ContactState(f, stiff, d_tool)
 
+    def contact_at(
+        self,
+        env: int,
+        surface_m: float,
+        surface_rate_m_s: float,
+        z_m: float,
+        v_m_s: float,
+        probe_m: float,
+        probe_rate_m_s: float,
+        modulus_pa: float,
+        depth_gain_pa: np.ndarray | None = None,
+    ) -> tuple[float, float, float, float, float]:
+        """:meth:`contact` for one environment at one tick, in plain floats (a loop over one
+        environment, where numpy calls on 1-element arrays would cost more than the
+        arithmetic): surface height and rate, tool-face height and velocity, measured
+        protrusion and its rate, surface modulus (Pa) and depth gains ((Q,) Pa, or None).
+
+        Returns ``(F_tool, F_probe, K_tool, K_probe, d_tool)`` in N, N/m and m."""
+        # d_t = z_s - z ;  d_p = d_t + p  (as in contact())
+        d_tool = surface_m - z_m
+        d_probe = d_tool + probe_m
+        r_tool = surface_rate_m_s - v_m_s
+        r_probe = r_tool + probe_rate_m_s
+        law, tissue = self.tissue.law, self.tissue
+        if depth_gain_pa is None:
+            f_t, k_t = law(d_tool, r_tool, self.tool_radius_m, modulus_pa)
+            f_p, k_p = law(d_probe, r_probe, self.probe_radius_m, modulus_pa)
+        else:
+            e, de = tissue.modulus_at(env, modulus_pa, depth_gain_pa, d_tool)
+            f_t, k_t = law(d_tool, r_tool, self.tool_radius_m, e, de)
+            e, de = tissue.modulus_at(env, modulus_pa, depth_gain_pa, d_probe)
+            f_p, k_p = law(d_probe, r_probe, self.probe_radius_m, e, de)
+        return f_t, f_p, k_t, k_p, d_tool
+
     def sense(self, plan: StepPlan, k: int, force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sensor reading for the force the wrist feels, ``force_n`` (N,); returns
         ``(raw, low-passed)`` readings (N)."""
         raw = self.sensor.measure(force_n, offset_n=plan.sensor_offset_n[:, k])
         return raw, self.control_filter.step(raw[None])[0]
+
+    def sense_block(self, plan: StepPlan, force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`sense` for all the step's ticks at once, ``force_n`` (N, T), N: for a loop
+        in which nothing reads the readings before the step ends; returns ``(raw,
+        low-passed)`` (N, T)."""
+        raw = self.sensor.measure(force_n, offset_n=plan.sensor_offset_n)
+        return raw, self.control_filter.run_block(raw[None])[0]
 
     def probe_channel(self, plan: StepPlan, raw_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Band-passed probe displacement (m) and sensor force (N) for the step's ticks, from

@@ -103,6 +103,7 @@ class PyBulletBackend(Backend):
         jacobian_every: int = 10,
         cartesian_gain: float = 0.05,
         lateral_tolerance_m: float = 5e-5,
+        solver_iterations: int = 10,
     ):
         if n_envs != 1:
             raise ValueError(f"n_envs={n_envs}: the pybullet backend runs one environment")
@@ -120,6 +121,7 @@ class PyBulletBackend(Backend):
         self._closed = False
         p = self._p
         p.setTimeStep(self.dt)
+        p.setPhysicsEngineParameter(numSolverIterations=solver_iterations)
         p.setGravity(0.0, 0.0, -9.81)
         self.robot = p.loadURDF(robot_urdf(scenario), useFixedBase=True)
         names = {
@@ -134,8 +136,7 @@ class PyBulletBackend(Backend):
         self._cid = p._client
         self._zeros8 = [0.0] * 8
         self._dx = np.zeros(3)
-        self._out = [np.zeros(1) for _ in range(4)]
-        self._reading = np.zeros(1)
+        self._wrist_n = 0.0
         self._encoder = scenario.probe.encoder_resolution_m
         self._lateral_tol2 = lateral_tolerance_m**2
         p.enableJointForceTorqueSensor(self.robot, self.ft_joint, 1)
@@ -147,7 +148,7 @@ class PyBulletBackend(Backend):
         self.origin = np.asarray(SURFACE_ORIGIN_M, dtype=float)
         self._surface_body = None
         self._pending = (0.0, 0.0)
-        self._bias = np.zeros(6)
+        self._bias = [0.0] * 6
         self._q_cmd = np.zeros(7)
         self._tick = 0
 
@@ -180,7 +181,7 @@ class PyBulletBackend(Backend):
             for j, q in zip(self.arm, sol[:7], strict=True):
                 p.resetJointState(self.robot, j, q, 0.0)
         self._q_cmd = np.array([p.getJointState(self.robot, j)[0] for j in self.arm])
-        self._bias = np.zeros(6)
+        self._bias = [0.0] * 6
         self._read_state(rotation=True)
         self._orientation = self._face_rot.copy()
         self._x_ref_prev = tuple(self._face)
@@ -193,7 +194,7 @@ class PyBulletBackend(Backend):
             p.stepSimulation()
             if n >= 50:
                 readings.append(p.getJointState(self.robot, self.ft_joint)[2])
-        self._bias = np.mean(readings, axis=0)
+        self._bias = np.mean(readings, axis=0).tolist()
         self._tick = 0
         self._read_state(rotation=True)
 
@@ -218,7 +219,7 @@ class PyBulletBackend(Backend):
         self._face_vel = tool[6]
         # wrist F/T in the mount frame (tool axis +z into the tissue): after taring, a push
         # of the tissue on the tool reads as +Fz (checked against applied forces in the tests)
-        self._reading[0] = states[8][2][2] - self._bias[2]
+        self._wrist_n = states[8][2][2] - self._bias[2]
 
     def _refresh_jacobian(self) -> None:
         """``pinv(J)`` at the current joints, and the joint increment that corrects the
@@ -277,7 +278,9 @@ class PyBulletBackend(Backend):
         )
 
     # -- the 1 kHz tick --------------------------------------------------------------------
-    def _robot_tick(self, plan: StepPlan, k: int, reference_m: np.ndarray):
+    def _arm_tick(self, k: int, z_ref_world_m: float) -> None:
+        """Apply the pending contact forces, command the joints towards tick ``k``'s face
+        reference (normal height ``z_ref_world_m``, world frame, m), step, read the state."""
         pb, cid = pybullet, self._cid
         f_tool, f_probe = self._pending
         face = self._face
@@ -302,38 +305,95 @@ class PyBulletBackend(Backend):
                 pybullet.WORLD_FRAME,
                 physicsClientId=cid,
             )
-        refresh = self._tick % self.jacobian_every == 0
-        if refresh:
+        if self._tick % self.jacobian_every == 0:
             self._refresh_jacobian()
         x, y = self._targets_x[k], self._targets_y[k]
-        o = self.origin
-        self._command(x, y, o[2] + float(reference_m[0]), self._probe_cmd[k], self._probe_rate[k])
+        self._command(x, y, z_ref_world_m, self._probe_cmd[k], self._probe_rate[k])
         pb.stepSimulation(physicsClientId=cid)
         self._tick += 1
         self._read_state(rotation=self._tick % self.jacobian_every == 0)
-        face = self._face
-        # the measured protrusion (slide encoder) feeds the probe channel and the contact
+
+    def _measure(self, plan: StepPlan, k: int):
+        """After tick ``k``: tool-face height and velocity along the normal, the slide's
+        travel and rate (floats; m, m/s), and the tissue field at the measured lateral
+        position (None while the face is on the planned path). Stores the slide encoder's
+        reading in the plan (it feeds the probe channel)."""
+        face, o = self._face, self.origin
         q_probe = self._q[7]
         res = self._encoder
         plan.probe_measured_m[0, k] = round(q_probe / res) * res if res else q_probe
         field = None
-        dxl, dyl = face[0] - x, face[1] - y
+        dxl, dyl = face[0] - self._targets_x[k], face[1] - self._targets_y[k]
         if dxl * dxl + dyl * dyl > self._lateral_tol2:
             field = self.physics.tissue.field(
                 np.array([face[0] - o[0]]), np.array([face[1] - o[1]])
             )
-        out = self._out
-        out[0][0] = face[2] - o[2]
-        out[1][0] = self._face_vel[2]
-        out[2][0] = q_probe
-        out[3][0] = self._qd[7]
-        return out[0], out[1], field, (out[2], out[3])
+        return face[2] - o[2], self._face_vel[2], q_probe, self._qd[7], field
+
+    def _ticks(self, plan: StepPlan, tr) -> None:
+        """The step's ticks for the one environment. When the command latency covers the
+        step (the default: 50 ticks of latency, 20 per step), every reference the arm follows
+        in this step was computed before it, so only the arm and the contact run tick by tick,
+        in plain floats (``ContactPhysics.contact_at``); the sensor model, the control
+        low-pass and the admittance law then run once on the step's block
+        (``sense_block``, ``AdmittanceController.run``): the same equations as the batched
+        loop, without ~20 numpy calls on 1-element arrays per tick."""
+        T, L = self.ticks, self.latency
+        if L < T:
+            return super()._ticks(plan, tr)
+        slots = (self._delay_pos + np.arange(T)) % L
+        z_ref = (self.origin[2] + self._delay[0, slots]).tolist()
+        surface = plan.surface_m[0].tolist()
+        surface_rate = plan.surface_rate_m_s[0].tolist()
+        modulus = plan.field.modulus_pa[0].tolist()
+        gains = plan.field.depth_gain_pa[0] if plan.field.depth_gain_pa.shape[-1] else None
+        contact_at = self.physics.contact_at
+        rows = []
+        for k in range(T):
+            self._arm_tick(k, z_ref[k])
+            # the sensor read now felt the previous tick's contact (this tick's is applied
+            # during the next step), plus the tool's and the probe slide's inertia
+            wrist = self._wrist_n
+            z, v, q, qd, field = self._measure(plan, k)
+            if field is None:
+                e, g = modulus[k], None if gains is None else gains[k]
+            else:
+                e = float(field.modulus_pa[0])
+                g = field.depth_gain_pa[0] if gains is not None else None
+            f_t, f_p, k_t, k_p, d_t = contact_at(0, surface[k], surface_rate[k], z, v, q, qd, e, g)
+            self._pending = (f_t, f_p)
+            rows.append((f_t + f_p, wrist, k_t, k_p, d_t, z, v))
+        cols = np.array(rows).T
+        for name, col in zip(
+            (
+                "force_true",
+                "force_raw",
+                "stiffness_tool",
+                "stiffness_probe",
+                "indentation",
+                "tool_position",
+                "tool_velocity",
+            ),
+            cols,
+            strict=True,
+        ):
+            getattr(tr, name)[0] = col
+        tr.force_raw[:], tr.force_filtered[:] = self.physics.sense_block(plan, tr.force_raw)
+        # the new references enter the latency line where this step's were read
+        self._delay[:, slots] = self.controller.run(tr.force_filtered)
+        self._delay_pos = (self._delay_pos + T) % L
+
+    def _robot_tick(self, plan: StepPlan, k: int, reference_m: np.ndarray):
+        # the batched loop of Backend (used when the latency is shorter than a step)
+        self._arm_tick(k, self.origin[2] + float(reference_m[0]))
+        z, v, q, qd, field = self._measure(plan, k)
+        return np.array([z]), np.array([v]), field, (np.array([q]), np.array([qd]))
 
     def _wrist_force(self, plan: StepPlan, k: int, contact: ContactState) -> np.ndarray:
         # this tick's contact is applied during the next step; the sensor read now felt the
         # previous tick's contact (plus the tool's and the probe slide's inertia)
         self._pending = (float(contact.force_tool_n[0]), float(contact.force_probe_n[0]))
-        return self._reading
+        return np.array([self._wrist_n])
 
     def step(self, action, active=None):
         times = self.time_s[:, None] + self._tick_offsets[None, :]

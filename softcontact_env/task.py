@@ -138,16 +138,34 @@ class AdmittanceController:
         self._ckidt = compliance * ki * self.dt
         self._ffdt = vff * self.dt
 
+    def _increment(self, e, e_prev, ckp, ckidt, ffdt) -> np.ndarray:
+        # dz = -C (K_P (e_k - e_{k-1}) + K_I e_k dt) + v_ff dt, limited to max_speed * dt
+        dz = ffdt - ckp * (e - e_prev) - ckidt * e
+        return np.minimum(np.maximum(dz, -self.max_step), self.max_step)
+
     def tick(self, force_n: np.ndarray) -> np.ndarray:
         """One 1 kHz update from the low-passed force (N); returns the new reference (m)."""
         # e_k = F_d - F_k
         e = self.force_desired - force_n
-        # dz = -C (K_P (e_k - e_{k-1}) + K_I e_k dt) + v_ff dt, limited to max_speed * dt
-        dz = self._ffdt - self._ckp * (e - self.error_prev) - self._ckidt * e
-        dz = np.minimum(np.maximum(dz, -self.max_step), self.max_step)
+        dz = self._increment(e, self.error_prev, self._ckp, self._ckidt, self._ffdt)
         self.error_prev = e
         self.reference_m = self.reference_m + dz
         return self.reference_m
+
+    def run(self, force_n: np.ndarray) -> np.ndarray:
+        """T updates at once from the low-passed forces ``force_n`` (N, T), N; returns the T
+        references (N, T), m -- equal to T calls of :meth:`tick` bit for bit. Possible because
+        the law's increment depends only on the measured forces, not on the reference."""
+        e = self.force_desired - force_n
+        e_prev = np.concatenate((self.error_prev[:, None], e[:, :-1]), axis=1)
+        dz = self._increment(
+            e, e_prev, self._ckp[:, None], self._ckidt[:, None], self._ffdt[:, None]
+        )
+        # z_k = z_{k-1} + dz_k, summed in the same order as tick by tick
+        z = np.cumsum(np.concatenate((self.reference_m[:, None], dz), axis=1), axis=1)[:, 1:]
+        self.error_prev = e[:, -1].copy()
+        self.reference_m = z[:, -1].copy()
+        return z
 
 
 @dataclass

@@ -264,6 +264,14 @@ class Tissue:
         gain = sample.depth_gain_pa
         return sample.modulus_pa + (gain * w).sum(-1), (gain * dw).sum(-1)
 
+    def modulus_at(
+        self, env: int, modulus_pa: float, depth_gain_pa: np.ndarray, depth_m: float
+    ) -> tuple[float, float]:
+        """:meth:`modulus` of environment ``env`` for one indentation (floats): ``E_eff`` (Pa)
+        and ``dE_eff/dd`` (Pa/m)."""
+        w, dw = depth_weight(depth_m, self._depths[env])
+        return float(modulus_pa + (depth_gain_pa * w).sum()), float((depth_gain_pa * dw).sum())
+
     # -- stage 2: the contact law at one tick ----------------------------------------------
     def force(
         self,
@@ -279,40 +287,46 @@ class Tissue:
         is the stiffness: the tissue never pulls on the tool. Several indentors at once: give
         ``depth_m`` and ``rate_m_s`` of shape (I, N) and ``radius_m`` of shape (I, 1).
         """
-        if self.contact_law == "linear" and sample.depth_gain_pa.shape[-1] == 0:
-            # fast path, uniform in depth: K = 2 a E / (1 - nu^2); F = K (d + tau d')
-            k = (2.0 * self._plane * radius_m) * sample.modulus_pa
-            f = k * (depth_m + self.damping_time_constant_s * rate_m_s)
-            # in contact (d > 0) and pushing (F > 0)
-            active = np.minimum(depth_m, f) > 0.0
-            return np.where(active, f, 0.0), np.where(active, k, 0.0)
-        inside = depth_m > 0.0
+        if sample.depth_gain_pa.shape[-1] == 0:
+            return self.law(depth_m, rate_m_s, radius_m, sample.modulus_pa)
         e, de = self.modulus(sample, depth_m)
-        d = np.maximum(depth_m, 0.0)
+        return self.law(depth_m, rate_m_s, radius_m, e, de)
+
+    def law(self, depth_m, rate_m_s, radius_m, modulus_pa, modulus_slope_pa_per_m=None):
+        """The contact law for the effective modulus ``E`` (Pa) and its slope ``dE/dd``
+        (Pa/m; None: uniform in depth): ``(F, dF/dd)`` in N and N/m.
+
+        Written with arithmetic operators only, so the same lines serve numpy batches and
+        plain floats (the single-environment PyBullet loop, where a numpy call costs more than
+        the arithmetic). Zero out of contact or where damping would pull.
+        """
+        e, de = modulus_pa, modulus_slope_pa_per_m
+        inside = depth_m > 0.0
         if self.contact_law == "linear":
-            # K = 2 a E / (1 - nu^2)  (flat punch);  D = tau K;  F = K d + D d'
-            k = 2.0 * radius_m * self._plane * e
-            dk = 2.0 * radius_m * self._plane * de
-            # F = K (d + tau d'): the same expression as the fast path, so results agree bit
-            # for bit whether or not another environment in the batch has depth terms
-            arm = d + self.damping_time_constant_s * rate_m_s
+            # K = 2 a E / (1 - nu^2)  (flat punch);  D = tau K;  F = K d + D d' = K (d + tau d')
+            coef = 2.0 * self._plane * radius_m
+            k = coef * e
+            arm = depth_m + self.damping_time_constant_s * rate_m_s
             f = k * arm
             # dF/dd = K + K' (d + tau d')
-            dfdd = k + dk * arm
+            dfdd = k if de is None else k + coef * de * arm
         else:
             # Hertz: F_h = 4 sqrt(a) E d^1.5 / (3 (1 - nu^2))   (paper eq. hertz_model)
-            c = 4.0 / 3.0 * np.sqrt(radius_m) * self._plane
-            sd = np.sqrt(d)
+            c = 4.0 / 3.0 * radius_m**0.5 * self._plane
+            d = depth_m * inside  # max(d, 0)
+            sd = d**0.5
             f = c * e * d * sd
             # dF_h/dd = 2 sqrt(a) E sqrt(d) / (1 - nu^2) + F_h E'/E   (the paper's "A" delta)
-            dfdd = 1.5 * c * e * sd + c * de * d * sd
+            dfdd = 1.5 * c * e * sd
+            if de is not None:
+                dfdd = dfdd + c * de * d * sd
             if self.contact_law == "hunt_crossley":
                 # F = F_h (1 + 1.5 alpha d')
                 damp = 1.0 + 1.5 * self.hunt_crossley_alpha_s_per_m * rate_m_s
                 f = f * damp
                 dfdd = dfdd * damp
         active = inside & (f > 0.0)
-        return np.where(active, f, 0.0), np.where(active, dfdd, 0.0)
+        return f * active, dfdd * active
 
     @property
     def patch_shapes(self) -> tuple[str, ...]:

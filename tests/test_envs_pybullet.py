@@ -181,3 +181,45 @@ def test_runs_inside_sb3_subproc_vec_env():
         obs, rewards, dones, infos = venv.step(np.zeros((2, 3), np.float32))
     assert obs.shape == (2, 48) and np.all(np.isfinite(obs))
     venv.close()
+
+
+def test_blocked_loop_equals_the_batched_loop():
+    # the float loop that runs sensor, low-pass and admittance law once per step gives what
+    # the generic tick-by-tick loop of Backend gives (up to the last bits of the FIR sums)
+    from softcontact_env.backend import Backend
+
+    def rollout(generic):
+        env = SoftContactEnv("cardiac", backend="pybullet")
+        if generic:
+            env.sim._ticks = lambda plan, tr: Backend._ticks(env.sim, plan, tr)
+        env.reset(seed=3)
+        rows = []
+        for k in range(40):
+            obs, r, _, _, info = env.step(np.array([0.1, -0.2, 0.3]) * np.sin(k))
+            rows.append(np.concatenate([obs, [r], info["force_true_ticks"]]))
+        env.close()
+        return np.array(rows)
+
+    np.testing.assert_allclose(rollout(False), rollout(True), rtol=0, atol=1e-7)
+
+
+def test_solver_iterations_default_matches_fifty():
+    # the default 10 solver iterations (PyBullet's default is 50) change the contact force by
+    # far less than the sensor noise
+    from softcontact_env.pybullet_backend import PyBulletBackend
+
+    forces = []
+    for iterations in (10, 50):
+        env = SoftContactEnv("static_cubes", backend="pybullet")
+        env.sim.close()
+        env.sim = PyBulletBackend(env.scenario, solver_iterations=iterations)
+        env.reset(seed=0)
+        action = env.mapper.from_params(533.0)
+        trace = []
+        for _ in range(150):
+            _, _, _, _, info = env.step(action)
+            trace.append(info["force_true_ticks"])
+        env.close()
+        forces.append(np.concatenate(trace))
+    rms = np.sqrt(np.mean((forces[0] - forces[1]) ** 2))
+    assert rms < 0.1 * env.scenario.sensor.noise_std_n, rms

@@ -267,3 +267,28 @@ def test_random_tissue_draws_are_feasible_for_the_oracle_gains():
             if term or trunc:
                 break
         assert not info["unsafe"], seed
+
+
+def test_admittance_law_run_on_a_block_equals_tick_by_tick():
+    from softcontact_env.config import load_scenario
+    from softcontact_env.task import AdmittanceController
+
+    sc = load_scenario("static_cubes")
+    one, blk = AdmittanceController(3, sc), AdmittanceController(3, sc)
+    rng = np.random.default_rng(2)
+    for c in (one, blk):
+        for i in range(3):
+            c.reset(i, 0.01 * i)
+    for _ in range(5):
+        gains = (
+            rng.uniform(200, 5000, 3),
+            rng.uniform(0, 1, 3),
+            rng.uniform(0, 10, 3),
+            rng.normal(0, 1e-3, 3),
+        )
+        one.set_gains(*gains)
+        blk.set_gains(*gains)
+        # forces far from F_d too, so the speed limit clips some increments
+        f = rng.normal(5.0, 20.0, (3, 20))
+        ticks = np.stack([one.tick(f[:, k]).copy() for k in range(20)], axis=1)
+        assert np.array_equal(blk.run(f), ticks)

@@ -228,3 +228,22 @@ def test_plain_firwin_band_pass_leaks_dc_which_the_null_removes():
     plain = signal.firwin(201, [8.0, 18.0], pass_zero=False, fs=FS)
     assert _gain_db(plain, 0.0) == pytest.approx(-41.0, abs=1.0)
     assert abs(bandpass_taps(201, (8.0, 18.0), FS).sum()) < 1e-15
+
+
+@pytest.mark.parametrize(("numtaps", "block"), [(101, 20), (5, 12)])
+def test_run_block_equals_tick_by_tick(numtaps, block):
+    # a block at a time (the PyBullet loop) gives what the same samples give one at a time,
+    # also when the block is longer than the filter
+    taps = lowpass_taps(numtaps, 8.0, FS)
+    one, blk = StreamingFIR(taps, 3), StreamingFIR(taps, 3)
+    for f in (one, blk):
+        f.reset(np.array([[1.0, 2.0, 3.0]]))
+    x = np.random.default_rng(0).normal(size=(1, 3, 7 * block))
+    ticks = np.stack([one.step(x[:, :, k]) for k in range(x.shape[2])], axis=-1)
+    blocks = np.concatenate(
+        [blk.run_block(x[:, :, s : s + block]) for s in range(0, x.shape[2], block)], axis=-1
+    )
+    np.testing.assert_allclose(blocks, ticks, rtol=0, atol=1e-12)
+    # and the two leave the same state behind
+    nxt = np.ones((1, 3))
+    np.testing.assert_allclose(blk.step(nxt), one.step(nxt), rtol=0, atol=1e-12)

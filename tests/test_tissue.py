@@ -183,3 +183,36 @@ def test_set_config_replaces_one_environment():
     s = t.field(np.zeros((2, 1)), np.zeros((2, 1)))
     assert s.modulus_pa[0, 0] == base.background_youngs_modulus_pa
     assert s.modulus_pa[1, 0] == 2e5
+
+
+@pytest.mark.parametrize("scenario", ["static_cubes", "cardiac"])
+def test_contact_at_in_floats_equals_the_batched_contact(scenario):
+    # the PyBullet loop's float path and the batched path compute the same contact
+    from softcontact_env.config import load_scenario
+    from softcontact_env.physics import ContactPhysics
+
+    sc = load_scenario(scenario)
+    phys = ContactPhysics(sc, 1)
+    rng = np.random.default_rng(1)
+    x = rng.uniform(0.0, 0.07, (1, 20))
+    plan = phys.prepare(np.array([0.3]), x, np.zeros((1, 20)))
+    for k in range(20):
+        z = plan.surface_m[:, k] - rng.uniform(-1e-3, 5e-3, 1)
+        v = rng.normal(0.0, 0.01, 1)
+        p, pr = rng.uniform(0, 1e-3, 1), rng.normal(0.0, 0.01, 1)
+        c = phys.contact(plan, k, z, v, None, (p, pr))
+        gains = plan.field.depth_gain_pa[0, k]
+        got = phys.contact_at(
+            0,
+            float(plan.surface_m[0, k]),
+            float(plan.surface_rate_m_s[0, k]),
+            float(z[0]),
+            float(v[0]),
+            float(p[0]),
+            float(pr[0]),
+            float(plan.field.modulus_pa[0, k]),
+            gains if gains.size else None,
+        )
+        want = (*c.force_n_rows[:, 0], *c.stiffness_rows[:, 0], c.indentation_m[0])
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=0)
+        assert all(isinstance(g, float) for g in got)
