@@ -135,7 +135,8 @@ class PyBulletBackend(Backend):
         self._read_joints = self.movable + [self.ft_joint]
         self._cid = p._client
         self._zeros8 = [0.0] * 8
-        self._dx = np.zeros(3)
+        self._dx = np.array([0.0, 0.0, 0.0, 1.0])  # [dx; 1], m
+        self._resolved_rate = np.zeros((14, 4))
         self._wrist_n = 0.0
         self._encoder = scenario.probe.encoder_resolution_m
         self._lateral_tol2 = lateral_tolerance_m**2
@@ -204,8 +205,10 @@ class PyBulletBackend(Backend):
         Jacobian)."""
         pb, cid = pybullet, self._cid
         states = pb.getJointStates(self.robot, self._read_joints, physicsClientId=cid)
-        self._q = [s[0] for s in states[:8]]
-        self._qd = [s[1] for s in states[:8]]
+        self._states = states
+        # every tick needs only the probe slide's travel and rate; the arm's joints only
+        # when the Jacobian is refreshed (:attr:`_q`)
+        self._q7, self._qd7 = states[7][0], states[7][1]
         tool = pb.getLinkState(
             self.robot,
             self.tool_link,
@@ -220,6 +223,11 @@ class PyBulletBackend(Backend):
         # wrist F/T in the mount frame (tool axis +z into the tissue): after taring, a push
         # of the tissue on the tool reads as +Fz (checked against applied forces in the tests)
         self._wrist_n = states[8][2][2] - self._bias[2]
+
+    @property
+    def _q(self) -> list[float]:
+        """Positions of the movable joints (arm, then probe slide), rad and m."""
+        return [s[0] for s in self._states[:8]]
 
     def _refresh_jacobian(self) -> None:
         """``pinv(J)`` at the current joints, and the joint increment that corrects the
@@ -237,13 +245,18 @@ class PyBulletBackend(Backend):
         jac = np.vstack((np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]))
         # damped pseudo-inverse J^T (J J^T + l^2 I)^-1
         jpinv = jac.T @ np.linalg.inv(jac @ jac.T + 1e-8 * np.eye(6))
-        self._jpinv_pos = np.ascontiguousarray(jpinv[:, :3])
         # orientation error e_o = 1/2 sum_i r_i x r_d,i (columns of the measured and the held,
         # tool-down attitude), via M = R R_d^T: sum_i r_i x d_i = (M12 - M21, M20 - M02, M01 - M10)
         m = self._face_rot @ self._orientation.T
         e_o = 0.5 * np.array([m[1, 2] - m[2, 1], m[2, 0] - m[0, 2], m[0, 1] - m[1, 0]])
         # spread over the ticks until the next refresh
-        self._dq_orientation = jpinv[:, 3:] @ (self.cartesian_gain * e_o)
+        dq_orientation = jpinv[:, 3:] @ (self.cartesian_gain * e_o)
+        # one product per tick gives the joint increments and their rates:
+        # [dq; dq / dt] = [[J+_pos, dq_o]; [J+_pos, dq_o] / dt] [dx; 1]
+        rr = self._resolved_rate
+        rr[:7, :3] = jpinv[:, :3]
+        rr[:7, 3] = dq_orientation
+        rr[7:] = rr[:7] * (1.0 / self.dt)
         self._tip_axis = self._face_rot[:, 2].tolist()
 
     def _command(self, x: float, y: float, z: float, probe_m: float, probe_rate_m_s: float) -> None:
@@ -258,12 +271,12 @@ class PyBulletBackend(Backend):
         dx[1] = y - py + g * (y - fy)
         dx[2] = z - pz + g * (z - fz)
         # dq = pinv(J) dx  (paper: dq = J^+ C dF), integrated into the joint references
-        dq = self._jpinv_pos @ dx + self._dq_orientation
-        self._q_cmd += dq
+        out = self._resolved_rate @ dx
+        self._q_cmd += out[:7]
         self._x_ref_prev = (x, y, z)
         targets = self._q_cmd.tolist()
         targets.append(probe_m)
-        rates = (dq * (1.0 / self.dt)).tolist()
+        rates = out[7:].tolist()
         rates.append(probe_rate_m_s)
         pybullet.setJointMotorControlArray(
             self.robot,
@@ -295,7 +308,7 @@ class PyBulletBackend(Backend):
             )
         if f_probe:
             # the tip sits the slide's travel along the tool axis
-            a, q7 = self._tip_axis, self._q[7]
+            a, q7 = self._tip_axis, self._q7
             tip = [face[0] + a[0] * q7, face[1] + a[1] * q7, face[2] + a[2] * q7]
             pb.applyExternalForce(
                 self.robot,
@@ -319,7 +332,7 @@ class PyBulletBackend(Backend):
         position (None while the face is on the planned path). Stores the slide encoder's
         reading in the plan (it feeds the probe channel)."""
         face, o = self._face, self.origin
-        q_probe = self._q[7]
+        q_probe = self._q7
         res = self._encoder
         plan.probe_measured_m[0, k] = round(q_probe / res) * res if res else q_probe
         field = None
@@ -328,7 +341,7 @@ class PyBulletBackend(Backend):
             field = self.physics.tissue.field(
                 np.array([face[0] - o[0]]), np.array([face[1] - o[1]])
             )
-        return face[2] - o[2], self._face_vel[2], q_probe, self._qd[7], field
+        return face[2] - o[2], self._face_vel[2], q_probe, self._qd7, field
 
     def _ticks(self, plan: StepPlan, tr) -> None:
         """The step's ticks for the one environment. When the command latency covers the

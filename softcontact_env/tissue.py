@@ -79,6 +79,24 @@ def _check_shared(config: TissueConfig, reference: TissueConfig, label: str) -> 
             )
 
 
+def _reach(patch) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Corners (m) of the box outside which a patch's weight is exactly 0: the half-size plus
+    half the edge width (an ellipse's rim scaled by ``1 + w / (2 min(a, b))``), widened by a
+    margin against rounding; infinite for a Gaussian."""
+    if patch.shape == "gaussian":
+        return (-np.inf, -np.inf), (np.inf, np.inf)
+    hx, hy = patch.size_m[0] / 2, patch.size_m[1] / 2
+    w = patch.edge_width_m
+    if patch.shape == "rectangle":
+        rx, ry = hx + w / 2, hy + w / 2
+    else:  # ellipse: smoothstep((1 - rho) m, w) = 0 once rho >= 1 + w / (2 m)
+        scale = 1.0 + w / (2.0 * min(hx, hy))
+        rx, ry = hx * scale, hy * scale
+    rx, ry = rx * (1 + 1e-9) + 1e-12, ry * (1 + 1e-9) + 1e-12
+    cx, cy = patch.center_m
+    return (cx - rx, cy - ry), (cx + rx, cy + ry)
+
+
 @dataclass(slots=True)
 class FieldSample:
     """The tissue field at some lateral positions.
@@ -161,6 +179,10 @@ class Tissue:
         self.nodule_modulus = z(self._n_nodules)
         self.nodule_width = z(self._n_nodules)
         self.nodule_active = z(self._n_nodules)
+        # the box outside which a slot's weight is exactly 0, per environment (m); inactive
+        # slots reach nowhere, Gaussian ones everywhere
+        self._reach_lo = np.full((n, n_slots, 2), np.inf)
+        self._reach_hi = np.full((n, n_slots, 2), -np.inf)
         for i, c in enumerate(self.configs):
             self._write(i, c)
         self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
@@ -169,6 +191,7 @@ class Tissue:
     def _write(self, i: int, c: TissueConfig) -> None:
         self.background_pa[i] = c.background_youngs_modulus_pa
         self.patch_active[i] = 0.0
+        self._reach_lo[i], self._reach_hi[i] = np.inf, -np.inf
         for s, p in enumerate(c.patches):
             self.patch_center[i, s] = p.center_m
             half = 0.5 if p.shape != "gaussian" else 1.0
@@ -176,6 +199,7 @@ class Tissue:
             self.patch_modulus[i, s] = p.youngs_modulus_pa
             self.patch_width[i, s] = p.edge_width_m
             self.patch_active[i, s] = 1.0
+            self._reach_lo[i, s], self._reach_hi[i, s] = _reach(p)
         self.layer_active[i] = 0.0
         self.layer_depth[i] = 1.0
         for j, layer in enumerate(c.layers):
@@ -217,7 +241,8 @@ class Tissue:
         extra = (None,) * (x.ndim - 1)
         idx = (slice(None),) + extra
         e = np.broadcast_to(self.background_pa[idx], x.shape).copy()
-        for s, shape in enumerate(self._slots):
+        for s in self._reached(x, y):
+            shape = self._slots[s]
             cx, cy = self.patch_center[:, s, 0][idx], self.patch_center[:, s, 1][idx]
             hx, hy = self.patch_half[:, s, 0][idx], self.patch_half[:, s, 1][idx]
             dx, dy = x - cx, y - cy
@@ -255,6 +280,22 @@ class Tissue:
         else:
             depth_gain = np.zeros((*x.shape, 0))
         return FieldSample(e, depth_gain)
+
+    def _reached(self, x: np.ndarray, y: np.ndarray) -> list[int]:
+        """The slots whose weight is nonzero at some of the positions (N, ...): the others
+        add exactly nothing to the field and are skipped."""
+        if not self._slots:
+            return []
+        n = self.n_envs
+        xs, ys = x.reshape(n, -1), y.reshape(n, -1)
+        lo, hi = self._reach_lo, self._reach_hi
+        reach = (
+            (xs.max(axis=1)[:, None] >= lo[:, :, 0])
+            & (xs.min(axis=1)[:, None] <= hi[:, :, 0])
+            & (ys.max(axis=1)[:, None] >= lo[:, :, 1])
+            & (ys.min(axis=1)[:, None] <= hi[:, :, 1])
+        )
+        return np.flatnonzero(reach.any(axis=0)).tolist()
 
     def modulus(self, sample: FieldSample, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Effective modulus ``E_eff(d)`` (Pa) and ``dE_eff/dd`` (Pa/m) at one tick, shape (N,)."""

@@ -216,3 +216,28 @@ def test_contact_at_in_floats_equals_the_batched_contact(scenario):
         want = (*c.force_n_rows[:, 0], *c.stiffness_rows[:, 0], c.indentation_m[0])
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=0)
         assert all(isinstance(g, float) for g in got)
+
+
+@pytest.mark.parametrize("shape", ["rectangle", "ellipse"])
+@pytest.mark.parametrize("edge_m", [0.0, 2e-3])
+def test_skipping_patches_out_of_reach_changes_nothing(shape, edge_m):
+    # the field skips patches whose weight is exactly 0 at every position asked for; with
+    # every patch evaluated the field is the same bit for bit, also right at the edges
+    patches = tuple(
+        PatchConfig(shape, (0.01 * k, 0.002 * k), (0.01, 0.006), 40e3 + 20e3 * k, edge_m)
+        for k in range(4)
+    )
+    t = _tissue(patches=patches)
+    every = _tissue(patches=patches)
+    every._reached = lambda x, y: list(range(len(patches)))
+    rng = np.random.default_rng(4)
+    for p in patches:
+        # points just inside, on and just outside the reach of each patch, along x and y
+        hx = p.size_m[0] / 2 + edge_m / 2
+        for dx in (-hx - 1e-9, -hx, 0.0, hx, hx + 1e-9, hx * 1.4):
+            x = np.full((1, 5), p.center_m[0] + dx) + rng.uniform(-1e-4, 1e-4, (1, 5))
+            y = np.full((1, 5), p.center_m[1]) + rng.uniform(-4e-3, 4e-3, (1, 5))
+            a, b = t.field(x, y), every.field(x, y)
+            assert np.array_equal(a.modulus_pa, b.modulus_pa)
+    # and far from every patch nothing is evaluated
+    assert t._reached(np.array([[1.0]]), np.array([[1.0]])) == []
