@@ -109,6 +109,16 @@ class StreamingFIR(_FIR):
         y = self._flat[:, p + 1 : p + 1 + self._L] @ self._h
         return y.reshape(self.channels, self._rows)[:, : self.n_envs]
 
+    def _toeplitz(self, t: int) -> np.ndarray:
+        """``H`` (L - 1 + t, t) with ``H[j + m, j] = h[L - 1 - m]``, cached per block length."""
+        cache = self.__dict__.setdefault("_toeplitz_cache", {})
+        if t not in cache:
+            h = np.zeros((self._L - 1 + t, t))
+            for j in range(t):
+                h[j : j + self._L, j] = self._h
+            cache[t] = h
+        return cache[t]
+
     def run_block(self, x: np.ndarray) -> np.ndarray:
         """Push T samples per signal at once, ``x`` shape (channels, N, T); returns the T
         outputs, same shape -- what T calls of :meth:`step` return (up to the last bits of the
@@ -118,9 +128,10 @@ class StreamingFIR(_FIR):
         L, n, p = self._L, self.n_envs, self._pos
         t = x.shape[-1]
         b = self._buf
-        # the last L - 1 samples, oldest first, then the block: y[t] = seq[t : t + L] @ h
+        # the last L - 1 samples, oldest first, then the block: y[t] = seq[t : t + L] @ h,
+        # i.e. seq @ H with H the banded Toeplitz matrix of the reversed taps
         seq = np.concatenate((b[:, :n, p + 2 : p + 1 + L], x), axis=-1)
-        y = np.lib.stride_tricks.sliding_window_view(seq, L, axis=-1) @ self._h
+        y = seq @ self._toeplitz(t)
         # the ring holds the last L samples at positions p + 1 .. p + t (mod L), twice
         keep = min(t, L)
         pos = (p + 1 + np.arange(t - keep, t)) % L

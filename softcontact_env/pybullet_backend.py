@@ -132,7 +132,7 @@ class PyBulletBackend(Backend):
         self.tool_link = names["tool_mount"]  # a joint's index is its child link's index
         self.probe_joint = names["probe_slide"]
         self.movable = self.arm + [self.probe_joint]
-        self._read_joints = self.movable + [self.ft_joint]
+        self._read_joints = [self.probe_joint, self.ft_joint]
         self._cid = p._client
         self._zeros8 = [0.0] * 8
         self._dx = np.array([0.0, 0.0, 0.0, 1.0])  # [dx; 1], m
@@ -152,6 +152,9 @@ class PyBulletBackend(Backend):
         self._bias = [0.0] * 6
         self._q_cmd = np.zeros(7)
         self._tick = 0
+        #: run the float loop of :meth:`_ticks` (possible when the latency covers a step);
+        #: False runs the batched loop of :class:`Backend`
+        self.blocked = self.latency >= self.ticks
 
     # -- setup ---------------------------------------------------------------------------
     def _face_target(self, x_m: float, y_m: float, z_m: float) -> np.ndarray:
@@ -204,11 +207,10 @@ class PyBulletBackend(Backend):
         rotation matrix only when ``rotation`` (it changes slowly; refreshed with the
         Jacobian)."""
         pb, cid = pybullet, self._cid
-        states = pb.getJointStates(self.robot, self._read_joints, physicsClientId=cid)
-        self._states = states
-        # every tick needs only the probe slide's travel and rate; the arm's joints only
+        # every tick needs only the probe slide and the wrist sensor; the arm's joints only
         # when the Jacobian is refreshed (:attr:`_q`)
-        self._q7, self._qd7 = states[7][0], states[7][1]
+        slide, wrist = pb.getJointStates(self.robot, self._read_joints, physicsClientId=cid)
+        self._q7, self._qd7 = slide[0], slide[1]
         tool = pb.getLinkState(
             self.robot,
             self.tool_link,
@@ -222,12 +224,13 @@ class PyBulletBackend(Backend):
         self._face_vel = tool[6]
         # wrist F/T in the mount frame (tool axis +z into the tissue): after taring, a push
         # of the tissue on the tool reads as +Fz (checked against applied forces in the tests)
-        self._wrist_n = states[8][2][2] - self._bias[2]
+        self._wrist_n = wrist[2][2] - self._bias[2]
 
     @property
     def _q(self) -> list[float]:
         """Positions of the movable joints (arm, then probe slide), rad and m."""
-        return [s[0] for s in self._states[:8]]
+        states = pybullet.getJointStates(self.robot, self.arm, physicsClientId=self._cid)
+        return [s[0] for s in states] + [self._q7]
 
     def _refresh_jacobian(self) -> None:
         """``pinv(J)`` at the current joints, and the joint increment that corrects the
@@ -352,7 +355,8 @@ class PyBulletBackend(Backend):
         (``sense_block``, ``AdmittanceController.run``): the same equations as the batched
         loop, without ~20 numpy calls on 1-element arrays per tick."""
         T, L = self.ticks, self.latency
-        if L < T:
+        self._load_step(plan, tr)
+        if not self.blocked:
             return super()._ticks(plan, tr)
         slots = (self._delay_pos + np.arange(T)) % L
         z_ref = (self.origin[2] + self._delay[0, slots]).tolist()
@@ -408,16 +412,13 @@ class PyBulletBackend(Backend):
         self._pending = (float(contact.force_tool_n[0]), float(contact.force_probe_n[0]))
         return np.array([self._wrist_n])
 
-    def step(self, action, active=None):
-        times = self.time_s[:, None] + self._tick_offsets[None, :]
-        s = self.lateral_distance(times)[0]
-        # this step's Cartesian targets and probe commands as plain floats for the 1 kHz loop
+    def _load_step(self, plan: StepPlan, tr) -> None:
+        """This step's Cartesian targets (world, m) and probe commands as plain floats."""
+        s = tr.lateral_position[0]
         self._targets_x = (self.origin[0] + self._path_start[0] + self._path_dir[0] * s).tolist()
         self._targets_y = (self.origin[1] + self._path_start[1] + self._path_dir[1] * s).tolist()
-        p, pr = self.physics.probe.command_block(self.time_s, self.physics._offsets_s)
-        self._probe_cmd = p[0].tolist()
-        self._probe_rate = pr[0].tolist()
-        return super().step(action, active)
+        self._probe_cmd = plan.probe_m[0].tolist()
+        self._probe_rate = plan.probe_rate_m_s[0].tolist()
 
     # -- pictures ---------------------------------------------------------------------------
     def _ensure_surface(self) -> None:

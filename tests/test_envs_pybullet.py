@@ -186,12 +186,10 @@ def test_runs_inside_sb3_subproc_vec_env():
 def test_blocked_loop_equals_the_batched_loop():
     # the float loop that runs sensor, low-pass and admittance law once per step gives what
     # the generic tick-by-tick loop of Backend gives (up to the last bits of the FIR sums)
-    from softcontact_env.backend import Backend
-
-    def rollout(generic):
+    def rollout(blocked):
         env = SoftContactEnv("cardiac", backend="pybullet")
-        if generic:
-            env.sim._ticks = lambda plan, tr: Backend._ticks(env.sim, plan, tr)
+        assert env.sim.blocked
+        env.sim.blocked = blocked
         env.reset(seed=3)
         rows = []
         for k in range(40):
@@ -200,7 +198,7 @@ def test_blocked_loop_equals_the_batched_loop():
         env.close()
         return np.array(rows)
 
-    np.testing.assert_allclose(rollout(False), rollout(True), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(rollout(True), rollout(False), rtol=0, atol=1e-7)
 
 
 def test_solver_iterations_default_matches_fifty():
