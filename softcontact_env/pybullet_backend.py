@@ -29,8 +29,9 @@ The 1 kHz loop (like KUKA FRI)
    for the tool's weight like a real sensor.
 
 The Jacobian (``calculateJacobian`` needs every movable joint, the probe slide included) and
-its damped pseudo-inverse are refreshed every ``jacobian_every`` ticks (default 10): the tool
-moves ~0.1 mm in that time, and the correction term removes what the linearisation misses.
+its damped pseudo-inverse are refreshed every ``jacobian_every`` ticks (default 20, one step):
+the tool moves ~0.2 mm in that time, and the correction term removes what the linearisation
+misses (the lateral tracking error stays ~11 um, as with 10).
 """
 
 from __future__ import annotations
@@ -100,7 +101,7 @@ class PyBulletBackend(Backend):
         n_envs: int = 1,
         action_mode: str = "gains",
         render_mode: str | None = None,
-        jacobian_every: int = 10,
+        jacobian_every: int = 20,
         cartesian_gain: float = 0.05,
         lateral_tolerance_m: float = 5e-5,
         solver_iterations: int = 10,
@@ -147,6 +148,8 @@ class PyBulletBackend(Backend):
         self._gains_vel = [1.0] * 8
         self._forces = [300.0] * 7 + [50.0]
         self.origin = np.asarray(SURFACE_ORIGIN_M, dtype=float)
+        # the 1 kHz loop computes in plain floats (numpy scalars would cost ~10x as much)
+        self._origin_floats = tuple(float(c) for c in SURFACE_ORIGIN_M)
         self._surface_body = None
         self._pending = (0.0, 0.0)
         self._bias = [0.0] * 6
@@ -245,15 +248,19 @@ class PyBulletBackend(Backend):
             self._zeros8,
             physicsClientId=cid,
         )
-        jac = np.vstack((np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]))
-        # damped pseudo-inverse J^T (J J^T + l^2 I)^-1
-        jpinv = jac.T @ np.linalg.inv(jac @ jac.T + 1e-8 * np.eye(6))
+        jac = np.array(lin + ang)[:, :7]
+        # damped pseudo-inverse J^T (J J^T + l^2 I)^-1 = (solve(J J^T + l^2 I, J))^T
+        jjt = jac @ jac.T
+        jjt.flat[::7] += 1e-8
+        jpinv = np.linalg.solve(jjt, jac).T
         # orientation error e_o = 1/2 sum_i r_i x r_d,i (columns of the measured and the held,
         # tool-down attitude), via M = R R_d^T: sum_i r_i x d_i = (M12 - M21, M20 - M02, M01 - M10)
         m = self._face_rot @ self._orientation.T
         e_o = 0.5 * np.array([m[1, 2] - m[2, 1], m[2, 0] - m[0, 2], m[0, 1] - m[1, 0]])
-        # spread over the ticks until the next refresh
-        dq_orientation = jpinv[:, 3:] @ (self.cartesian_gain * e_o)
+        # half the error corrected by the next refresh, spread over the ticks until then (a
+        # per-tick gain that ignored the refresh interval made the attitude loop unstable
+        # once it exceeded 2 per interval: jacobian_every = 40 with 0.05 per tick diverged)
+        dq_orientation = jpinv[:, 3:] @ ((0.5 / self.jacobian_every) * e_o)
         # one product per tick gives the joint increments and their rates:
         # [dq; dq / dt] = [[J+_pos, dq_o]; [J+_pos, dq_o] / dt] [dx; 1]
         rr = self._resolved_rate
@@ -334,7 +341,7 @@ class PyBulletBackend(Backend):
         travel and rate (floats; m, m/s), and the tissue field at the measured lateral
         position (None while the face is on the planned path). Stores the slide encoder's
         reading in the plan (it feeds the probe channel)."""
-        face, o = self._face, self.origin
+        face, o = self._face, self._origin_floats
         q_probe = self._q7
         res = self._encoder
         plan.probe_measured_m[0, k] = round(q_probe / res) * res if res else q_probe

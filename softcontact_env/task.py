@@ -231,6 +231,8 @@ class ForceTrackingTask:
             ]
         ).astype(np.float32)
         self.obs_high = high
+        self._obs_high64 = high.astype(float)
+        self._obs_low64 = -self._obs_high64
         self.layout = obs_layout(mapper.dim, T)
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
         self.obs_dim = high.size
@@ -254,8 +256,9 @@ class ForceTrackingTask:
             ],
             axis=1,
         )
-        obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
-        return np.clip(obs, -self.obs_high, self.obs_high).astype(np.float32)
+        # non-finite entries (a diverged state) read 0; the rest clipped into the Box
+        obs = np.where(np.isfinite(obs), obs, 0.0)
+        return np.minimum(np.maximum(obs, self._obs_low64), self._obs_high64).astype(np.float32)
 
     def initial_observation(self, n: int, last_action: np.ndarray) -> np.ndarray:
         T = self.t.decision_ticks
@@ -274,7 +277,9 @@ class ForceTrackingTask:
         * ``unsafe``: ``-w_u`` on the step that ends the episode as unsafe, else 0.
         """
         t = self.t
-        f = np.nan_to_num(trace.force_true, nan=t.force_max_n * 10, posinf=t.force_max_n * 10)
+        # a non-finite force (diverged state) counts as 10 F_max (forces are never negative)
+        f = trace.force_true
+        f = np.where(np.isfinite(f), f, t.force_max_n * 10)
         fd = t.force_desired_n
         return {
             "tracking": -np.abs(fd - f).mean(axis=1) / fd,

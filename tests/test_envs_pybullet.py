@@ -221,3 +221,23 @@ def test_solver_iterations_default_matches_fifty():
         forces.append(np.concatenate(trace))
     rms = np.sqrt(np.mean((forces[0] - forces[1]) ** 2))
     assert rms < 0.1 * env.scenario.sensor.noise_std_n, rms
+
+
+@pytest.mark.parametrize("jacobian_every", [1, 80])
+def test_the_tool_stays_normal_and_on_path_for_any_jacobian_refresh(jacobian_every):
+    # the attitude correction is spread over the refresh interval, so a rare refresh does not
+    # destabilise it (with a fixed per-tick gain, every 40 ticks diverged)
+    from softcontact_env.pybullet_backend import PyBulletBackend
+
+    env = SoftContactEnv("static_cubes", backend="pybullet")
+    env.sim.close()
+    env.sim = PyBulletBackend(env.scenario, jacobian_every=jacobian_every)
+    env.reset(seed=0)
+    sim, action = env.sim, env.mapper.from_params(533.0)
+    for _ in range(150):
+        _, _, term, _, _ = env.step(action)
+        assert not term
+        lateral = np.hypot(sim._face[0] - sim._targets_x[-1], sim._face[1] - sim._targets_y[-1])
+        assert lateral < 5e-5
+        assert -sim._face_rot[2, 2] > np.cos(np.radians(0.01))  # tool axis along -z
+    env.close()
