@@ -46,6 +46,8 @@ class Backend:
     """The batched force-tracking step; subclasses provide the robot (see module docstring)."""
 
     name = "abstract"
+    #: batches give bit-identical results to single environments (costs padding at N = 1)
+    batch_exact = True
 
     def __init__(self, scenario: ScenarioConfig, n_envs: int = 1, action_mode: str = "gains"):
         if not (isinstance(n_envs, (int, np.integer)) and n_envs >= 1):
@@ -55,7 +57,7 @@ class Backend:
         t = scenario.task
         self.dt = t.dt_s
         self.ticks = t.decision_ticks
-        self.physics = ContactPhysics(scenario, self.n_envs)
+        self.physics = ContactPhysics(scenario, self.n_envs, batch_exact=self.batch_exact)
         self.mapper = ActionMapper(scenario, action_mode)
         self.controller = AdmittanceController(self.n_envs, scenario)
         self.task = ForceTrackingTask(

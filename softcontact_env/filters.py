@@ -163,6 +163,9 @@ class BlockFIR(_FIR):
         Samples per call, T.
     fs_hz : float
         Sample rate, Hz (for :attr:`group_delay_s`).
+    chunk : int or None
+        Rows per matrix product (default 64); None: all rows in one product, fastest for a
+        single environment, which then has no batch to agree with bit for bit.
     """
 
     CHUNK = 64
@@ -174,13 +177,17 @@ class BlockFIR(_FIR):
         channels: int = 1,
         block: int = 20,
         fs_hz: float = 1000.0,
+        chunk: int | None = CHUNK,
     ):
         super().__init__(taps, n_envs, channels, fs_hz)
         if block < 1:
             raise ValueError(f"block={block}: must be >= 1")
+        if chunk is not None and chunk < 1:
+            raise ValueError(f"chunk={chunk}: must be >= 1 or None")
         taps, L = self.taps, self._L
         self.block = block
-        self._rows = -(-n_envs // self.CHUNK) * self.CHUNK
+        self._chunk = chunk
+        self._rows = n_envs if chunk is None else -(-n_envs // chunk) * chunk
         # H[t + m, t] = h[L - 1 - m]: column t is the reversed taps shifted down by t
         h = np.zeros((L - 1 + block, block))
         for t in range(block):
@@ -215,7 +222,7 @@ class BlockFIR(_FIR):
         a = self._start
         self._x[:, :n, a + L - 1 : a + L - 1 + T] = x
         window = self._flat[:, a : a + L - 1 + T]
-        c = self.CHUNK
+        c = window.shape[0] if self._chunk is None else self._chunk
         for s in range(0, window.shape[0], c):
             np.matmul(window[s : s + c], self._H, out=self._y[s : s + c])
         self._start = a + T  # the last L - 1 samples are the next block's history

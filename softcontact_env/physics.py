@@ -92,7 +92,7 @@ def _tick_major(a: np.ndarray) -> np.ndarray:
 class ContactPhysics:
     """Tissue + probe + sensor + filters for N environments (see the module docstring)."""
 
-    def __init__(self, scenario: ScenarioConfig, n_envs: int, rngs=None):
+    def __init__(self, scenario: ScenarioConfig, n_envs: int, rngs=None, batch_exact: bool = True):
         self.scenario = scenario
         self.n_envs = n_envs
         fs = 1.0 / scenario.task.dt_s
@@ -108,6 +108,8 @@ class ContactPhysics:
             channels=2,
             block=scenario.task.decision_ticks,
             fs_hz=fs,
+            # fixed row chunks make a batch equal N single environments bit for bit
+            chunk=BlockFIR.CHUNK if batch_exact else None,
         )
         self.control_filter = StreamingFIR(
             lowpass_taps(f.control_numtaps, f.control_cutoff_hz, fs), n_envs, channels=1, fs_hz=fs

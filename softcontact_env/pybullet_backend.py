@@ -94,6 +94,7 @@ class PyBulletBackend(Backend):
     """The KUKA iiwa backend (N = 1); see the module docstring."""
 
     name = "pybullet"
+    batch_exact = False  # one environment per physics client: no batch to agree with
 
     def __init__(
         self,

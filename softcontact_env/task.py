@@ -189,7 +189,8 @@ class StepTrace:
     def empty(cls, n: int, t: int) -> StepTrace:
         # stored tick-major (T, N) so the 1 kHz loop writes contiguous rows; the fields are
         # (N, T) views of that storage
-        return cls(*(np.zeros((t, n)).T for _ in range(12)))
+        buf = np.zeros((12, t, n))
+        return cls(*(b.T for b in buf))
 
 
 def obs_layout(action_dim: int, ticks: int) -> dict[str, slice]:

@@ -186,12 +186,13 @@ def test_motion_jitter_needs_and_uses_the_generator():
     assert f[1] == pytest.approx(2 * f[0]) and f[2] == pytest.approx(3 * f[0])
 
 
-def test_block_fir_equals_lfilter_with_state(rng):
+@pytest.mark.parametrize("chunk", [64, None])
+def test_block_fir_equals_lfilter_with_state(rng, chunk):
     from softcontact_env.filters import BlockFIR
 
     taps = bandpass_taps(201, (8.0, 18.0), FS)
     x = rng.standard_normal((2, 3, 20 * 30))
-    fir = BlockFIR(taps, n_envs=3, channels=2, block=20, fs_hz=FS)
+    fir = BlockFIR(taps, n_envs=3, channels=2, block=20, fs_hz=FS, chunk=chunk)
     fir.reset(np.array([0.7, -0.2]))
     y = np.concatenate([fir.run(x[:, :, s : s + 20]) for s in range(0, x.shape[2], 20)], axis=-1)
     # lfilter started from the steady state of the initial values
