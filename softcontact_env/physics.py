@@ -30,7 +30,7 @@ from softcontact_env.filters import BlockFIR, StreamingFIR, bandpass_taps, lowpa
 from softcontact_env.motion import SurfaceMotion
 from softcontact_env.probe import ProbeExcitation
 from softcontact_env.sensor import ForceSensor, NoiseStream
-from softcontact_env.tissue import FieldSample, Tissue
+from softcontact_env.tissue import FLOAT_OPS, FieldSample, Tissue
 
 __all__ = ["ContactPhysics", "StepPlan", "ContactState"]
 
@@ -233,15 +233,15 @@ class ContactPhysics:
         d_probe = d_tool + probe_m
         r_tool = surface_rate_m_s - v_m_s
         r_probe = r_tool + probe_rate_m_s
-        law, tissue = self.tissue.law, self.tissue
+        law, tissue, ops = self.tissue.law, self.tissue, FLOAT_OPS
         if depth_gain_pa is None:
-            f_t, k_t = law(d_tool, r_tool, self.tool_radius_m, modulus_pa)
-            f_p, k_p = law(d_probe, r_probe, self.probe_radius_m, modulus_pa)
+            f_t, k_t = law(d_tool, r_tool, self.tool_radius_m, modulus_pa, None, ops)
+            f_p, k_p = law(d_probe, r_probe, self.probe_radius_m, modulus_pa, None, ops)
         else:
             e, de = tissue.modulus_at(env, modulus_pa, depth_gain_pa, d_tool)
-            f_t, k_t = law(d_tool, r_tool, self.tool_radius_m, e, de)
+            f_t, k_t = law(d_tool, r_tool, self.tool_radius_m, e, de, ops)
             e, de = tissue.modulus_at(env, modulus_pa, depth_gain_pa, d_probe)
-            f_p, k_p = law(d_probe, r_probe, self.probe_radius_m, e, de)
+            f_p, k_p = law(d_probe, r_probe, self.probe_radius_m, e, de, ops)
         return f_t, f_p, k_t, k_p, d_tool
 
     def sense(self, plan: StepPlan, k: int, force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -26,6 +26,7 @@ is the paper's remark that lumped stiffness varies with indentation depth (``K_2
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -33,7 +34,7 @@ import numpy as np
 
 from softcontact_env.config import TissueConfig
 
-__all__ = ["Tissue", "FieldSample", "smoothstep", "depth_weight"]
+__all__ = ["Tissue", "FieldSample", "FLOAT_OPS", "smoothstep", "depth_weight"]
 
 _TINY_WIDTH = 1e-300  # an edge width of 0 becomes a numerically exact step
 
@@ -95,6 +96,18 @@ def _reach(patch) -> tuple[tuple[float, float], tuple[float, float]]:
     rx, ry = rx * (1 + 1e-9) + 1e-12, ry * (1 + 1e-9) + 1e-12
     cx, cy = patch.center_m
     return (cx - rx, cy - ry), (cx + rx, cy + ry)
+
+
+class FLOAT_OPS:  # noqa: N801 - used like the numpy module it stands in for
+    """The numpy functions :meth:`Tissue.law` uses, for plain floats."""
+
+    minimum = staticmethod(min)
+    maximum = staticmethod(max)
+    sqrt = staticmethod(math.sqrt)
+
+    @staticmethod
+    def where(condition, x, y):
+        return x if condition else y
 
 
 @dataclass(slots=True)
@@ -187,6 +200,7 @@ class Tissue:
             self._write(i, c)
         self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
         self._slot_full = self.patch_active.all(axis=0)
+        self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
 
     def _write(self, i: int, c: TissueConfig) -> None:
         self.background_pa[i] = c.background_youngs_modulus_pa
@@ -229,6 +243,7 @@ class Tissue:
         if fits:
             self._write(i, config)
             self._slot_full = self.patch_active.all(axis=0)
+            self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
             self._depths[i] = np.concatenate([self.layer_depth[i], self.nodule_depth[i]])
         else:
             self._build()
@@ -282,20 +297,16 @@ class Tissue:
         return FieldSample(e, depth_gain)
 
     def _reached(self, x: np.ndarray, y: np.ndarray) -> list[int]:
-        """The slots whose weight is nonzero at some of the positions (N, ...): the others
-        add exactly nothing to the field and are skipped."""
+        """The slots whose weight may be nonzero at some of the positions: the others add
+        exactly nothing to the field and are skipped. Tested on the bounding box of all
+        positions against each slot's reach over the batch (whole-array reductions: per-row
+        ones cost more than they save at N = 1 024)."""
         if not self._slots:
             return []
-        n = self.n_envs
-        xs, ys = x.reshape(n, -1), y.reshape(n, -1)
-        lo, hi = self._reach_lo, self._reach_hi
-        reach = (
-            (xs.max(axis=1)[:, None] >= lo[:, :, 0])
-            & (xs.min(axis=1)[:, None] <= hi[:, :, 0])
-            & (ys.max(axis=1)[:, None] >= lo[:, :, 1])
-            & (ys.min(axis=1)[:, None] <= hi[:, :, 1])
-        )
-        return np.flatnonzero(reach.any(axis=0)).tolist()
+        lo, hi = self._reach_box  # (S, 2) each
+        xmin, xmax, ymin, ymax = x.min(), x.max(), y.min(), y.max()
+        reach = (xmax >= lo[:, 0]) & (xmin <= hi[:, 0]) & (ymax >= lo[:, 1]) & (ymin <= hi[:, 1])
+        return np.flatnonzero(reach).tolist()
 
     def modulus(self, sample: FieldSample, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Effective modulus ``E_eff(d)`` (Pa) and ``dE_eff/dd`` (Pa/m) at one tick, shape (N,)."""
@@ -333,16 +344,16 @@ class Tissue:
         e, de = self.modulus(sample, depth_m)
         return self.law(depth_m, rate_m_s, radius_m, e, de)
 
-    def law(self, depth_m, rate_m_s, radius_m, modulus_pa, modulus_slope_pa_per_m=None):
+    def law(self, depth_m, rate_m_s, radius_m, modulus_pa, modulus_slope_pa_per_m=None, xp=np):
         """The contact law for the effective modulus ``E`` (Pa) and its slope ``dE/dd``
-        (Pa/m; None: uniform in depth): ``(F, dF/dd)`` in N and N/m.
+        (Pa/m; None: uniform in depth): ``(F, dF/dd)`` in N and N/m, zero out of contact or
+        where damping would pull.
 
-        Written with arithmetic operators only, so the same lines serve numpy batches and
-        plain floats (the single-environment PyBullet loop, where a numpy call costs more than
-        the arithmetic). Zero out of contact or where damping would pull.
+        ``xp`` is the namespace of the few array functions used: numpy for batches, or
+        :data:`FLOAT_OPS` for plain floats (the single-environment PyBullet loop, where a
+        numpy call costs more than the arithmetic) -- one set of equations for both.
         """
         e, de = modulus_pa, modulus_slope_pa_per_m
-        inside = depth_m > 0.0
         if self.contact_law == "linear":
             # K = 2 a E / (1 - nu^2)  (flat punch);  D = tau K;  F = K d + D d' = K (d + tau d')
             coef = 2.0 * self._plane * radius_m
@@ -351,11 +362,13 @@ class Tissue:
             f = k * arm
             # dF/dd = K + K' (d + tau d')
             dfdd = k if de is None else k + coef * de * arm
+            # in contact (d > 0) and pushing (F > 0)
+            active = xp.minimum(depth_m, f) > 0.0
         else:
             # Hertz: F_h = 4 sqrt(a) E d^1.5 / (3 (1 - nu^2))   (paper eq. hertz_model)
-            c = 4.0 / 3.0 * radius_m**0.5 * self._plane
-            d = depth_m * inside  # max(d, 0)
-            sd = d**0.5
+            c = 4.0 / 3.0 * xp.sqrt(radius_m) * self._plane
+            d = xp.maximum(depth_m, 0.0)
+            sd = xp.sqrt(d)
             f = c * e * d * sd
             # dF_h/dd = 2 sqrt(a) E sqrt(d) / (1 - nu^2) + F_h E'/E   (the paper's "A" delta)
             dfdd = 1.5 * c * e * sd
@@ -366,8 +379,8 @@ class Tissue:
                 damp = 1.0 + 1.5 * self.hunt_crossley_alpha_s_per_m * rate_m_s
                 f = f * damp
                 dfdd = dfdd * damp
-        active = inside & (f > 0.0)
-        return f * active, dfdd * active
+            active = (depth_m > 0.0) & (f > 0.0)
+        return xp.where(active, f, 0.0), xp.where(active, dfdd, 0.0)
 
     @property
     def patch_shapes(self) -> tuple[str, ...]:
