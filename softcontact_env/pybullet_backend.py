@@ -31,7 +31,13 @@ The 1 kHz loop (like KUKA FRI)
 The Jacobian (``calculateJacobian`` needs every movable joint, the probe slide included) and
 its damped pseudo-inverse are refreshed every ``jacobian_every`` ticks (default 20, one step):
 the tool moves ~0.2 mm in that time, and the correction term removes what the linearisation
-misses (the lateral tracking error stays ~11 um, as with 10).
+misses (the lateral tracking error stays below 50 um for any interval from 1 to 80 ticks,
+tested).
+
+PyBullet's constraint solver runs ``solver_iterations`` (default 10; PyBullet's default is
+50): the position motors of the chain converge well before that (the contact force differs
+from a 50-iteration run by less than a tenth of the sensor noise, tested), and the step is
+cheaper.
 """
 
 from __future__ import annotations
@@ -91,7 +97,26 @@ def robot_urdf(scenario: ScenarioConfig) -> str:
 
 
 class PyBulletBackend(Backend):
-    """The KUKA iiwa backend (N = 1); see the module docstring."""
+    """The KUKA iiwa backend (N = 1); see the module docstring.
+
+    Parameters
+    ----------
+    scenario : ScenarioConfig
+    n_envs : int
+        Must be 1 (one environment per physics client).
+    action_mode : {"gains", "gains_ff"}
+    render_mode : {None, "rgb_array", "human"}
+        ``"human"`` opens PyBullet's GUI client.
+    jacobian_every : int
+        Ticks between Jacobian refreshes (default 20, one step).
+    cartesian_gain : float
+        Fraction of the measured Cartesian position error corrected per tick, in [0, 1).
+    lateral_tolerance_m : float
+        Lateral distance of the tool face from its planned path (m) beyond which the tissue
+        field is evaluated at the measured position instead of the planned one.
+    solver_iterations : int
+        PyBullet constraint-solver iterations per step (default 10).
+    """
 
     name = "pybullet"
     batch_exact = False  # one environment per physics client: no batch to agree with
@@ -111,6 +136,8 @@ class PyBulletBackend(Backend):
             raise ValueError(f"n_envs={n_envs}: the pybullet backend runs one environment")
         if not (isinstance(jacobian_every, int) and jacobian_every >= 1):
             raise ValueError(f"jacobian_every={jacobian_every!r}: must be an integer >= 1")
+        if not (isinstance(solver_iterations, int) and solver_iterations >= 1):
+            raise ValueError(f"solver_iterations={solver_iterations!r}: must be an integer >= 1")
         if not 0 <= cartesian_gain < 1:
             raise ValueError(f"cartesian_gain={cartesian_gain!r}: must lie in [0, 1)")
         super().__init__(scenario, 1, action_mode)

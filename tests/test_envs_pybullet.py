@@ -148,6 +148,12 @@ def test_bad_input_and_close_twice():
         from softcontact_env.envs import make_backend
 
         make_backend(env.scenario, "pybullet", 2, "gains")
+    from softcontact_env.pybullet_backend import PyBulletBackend
+
+    for kwargs in ({"solver_iterations": 0}, {"jacobian_every": 2.5}, {"cartesian_gain": 1.0}):
+        name = next(iter(kwargs))
+        with pytest.raises(ValueError, match=name):
+            PyBulletBackend(env.scenario, **kwargs)
 
 
 def test_rgb_array_frames():
