@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: benchmark repro test test-slow lint perf clean-venv
+.PHONY: benchmark benchmark-quick repro test test-slow lint perf clean-venv
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,9 +15,15 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
 	touch $(STAMP)
 
-# until the leaderboard exists: the paper's experiments in quick mode (reduced backend)
+# the leaderboard: trains the agents that are missing (results/agents/), then every policy x
+# scenario x seed on both backends -> results/leaderboard/, LEADERBOARD.md, docs/leaderboard/
 benchmark: $(STAMP)
-	$(BIN)/softcontact-repro --quick --out results/paper-quick
+	$(BIN)/softcontact-bench --config default
+
+# the same pipeline in about a minute (2 scenarios, short episodes, a tiny agent)
+benchmark-quick: $(STAMP)
+	$(BIN)/softcontact-bench --config quick --out results/leaderboard-quick \
+		--agents-dir results/agents-quick --markdown '' --figures ''
 
 # the paper's experiments in full (PyBullet arm, 5 trials) and the README tables
 repro: $(STAMP)

@@ -58,3 +58,58 @@ def test_sac_trains_a_few_hundred_steps_on_the_batched_backend(tmp_path):
     obs = venv.reset()
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (8, 3) and np.all(np.abs(action) <= 1)
+
+
+def test_train_script_smoke_and_learned_policy_acts(tmp_path):
+    # the real training script for a few hundred steps in a temporary folder (rl-zoo style)
+    from agents.policy import LearnedPolicy
+    from agents.train import main
+
+    out = tmp_path / "ppo-seed0"
+    args = ["--algo", "ppo", "--seed", "0", "--out", str(out)]
+    sets = ["total_timesteps=256", "n_envs=4", "n_steps=32", "batch_size=64", "n_eval_episodes=1"]
+    assert main(args + [x for s in sets for x in ("--set", s)]) == 0
+    for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "train.json"):
+        assert (out / name).is_file()
+    env = SoftContactEnv("static_cubes", backend="reduced", duration_s=0.3)
+    policy = LearnedPolicy(env, out)
+    obs, info = env.reset(seed=0)
+    policy.reset(info)
+    first = policy.act(obs, info)
+    assert first.shape == (3,) and np.all(np.abs(first) <= 1)
+    # deterministic: the same observation gives the same action
+    assert np.array_equal(policy.act(obs, info), first)
+    # a gains_ff env does not fit an agent trained on gains
+    with pytest.raises(ValueError, match="action_mode"):
+        LearnedPolicy(
+            SoftContactEnv("static_cubes", backend="reduced", action_mode="gains_ff"), out
+        )
+
+
+def test_train_rejects_bad_settings(tmp_path, capsys):
+    from agents.train import load_hyperparams, main
+
+    with pytest.raises(ValueError, match="no_such_key"):
+        load_hyperparams("sac", overrides={"no_such_key": 1})
+    with pytest.raises(ValueError, match="total_timesteps"):
+        load_hyperparams("sac", overrides={"total_timesteps": 0})
+    with pytest.raises(ValueError, match="algo"):
+        load_hyperparams("a2c")
+    assert main(["--algo", "sac", "--set", "nokey", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("softcontact-train:")
+    from agents.policy import LearnedPolicy
+
+    with pytest.raises(ValueError, match="run_dir"):
+        LearnedPolicy(SoftContactEnv("static_cubes", backend="reduced"), tmp_path)
+
+
+def test_training_seeds_stay_inside_the_train_split():
+    from agents.train import _train_seed
+    from softcontact_env.config import load_scenario
+
+    cfg = load_scenario("random_tissue")
+    lo, hi = cfg.random_tissue.train_seeds
+    assert _train_seed(cfg, 3, 16) == lo + 48
+    with pytest.raises(ValueError, match="train_seeds"):
+        _train_seed(cfg, hi // 16, 16)

@@ -1,0 +1,19 @@
+# The leaderboard (`make benchmark`, `softcontact-bench`): every policy x scenario x seed, on
+# both backends. Episode seeds are 0..seeds-1, except random_tissue, whose episodes use its
+# held-out test seeds (the agents train on its train seeds).
+scenarios: [static_cubes, pulsating_membrane, cardiac, random_tissue]
+backends:
+  reduced: {seeds: 10}
+  pybullet: {seeds: 3}
+# the classical policies of baselines.policies (oracle is privileged: shown, not ranked)
+policies: [fixed, adaptive_rls, adaptive_rls_exp, adaptive_kf, adaptive_rls_ff, oracle]
+# learned gain-scheduling agents, trained by softcontact-train when their run folder is missing
+agents:
+  algos: [ppo, sac, td3]
+  seeds: [0, 1]
+  hyperparams: null  # null: the shipped configs/training/agents.yaml
+  overrides: {}
+# dotted scenario keys applied to every evaluation episode (none: the shipped scenarios)
+scenario_overrides: {}
+# RMSE and time in band are measured from first contact + settle_s
+settle_s: 1.0

@@ -1,0 +1,502 @@
+"""The leaderboard (``softcontact-bench``, ``make benchmark``).
+
+Every policy x scenario x seed on both backends: the classical reference policies of
+:mod:`baselines.policies` and the learned gain-scheduling agents of :mod:`agents` (trained
+first by ``softcontact-train`` when their run folder is missing). One episode is one task;
+tasks run in parallel processes (``--jobs``). Writes::
+
+    results/leaderboard/episodes.csv   one row per episode (the raw results)
+    results/leaderboard/summary.csv    mean, spread and 95 % interval per policy/scenario/backend
+    results/leaderboard/summary.json   the same, with the ranking and the run's settings
+    LEADERBOARD.md                     the tables (``--markdown``)
+    docs/leaderboard/*.png             the figures (``--figures``)
+
+Every file is written atomically (temporary file, then rename), so an interrupted run never
+leaves a half-written table; ``--resume`` reuses the episodes already in ``episodes.csv`` that
+were run under the same settings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from leaderboard.suite import BenchmarkConfig, EpisodeTask, load_benchmark
+
+__all__ = ["run_episode", "run_tasks", "aggregate", "ranking", "markdown", "main"]
+
+#: the per-episode columns of episodes.csv, in order
+COLUMNS = (
+    "policy",
+    "kind",
+    "scenario",
+    "backend",
+    "seed",
+    "rmse_n",
+    "mae_n",
+    "max_overshoot_n",
+    "time_in_band",
+    "k_hat_error",
+    "return",
+    "steps",
+    "unsafe",
+    "unsafe_cause",
+    "first_contact_s",
+    "wall_s",
+    "config",
+)
+#: the metrics aggregated over seeds
+METRICS = ("rmse_n", "mae_n", "max_overshoot_n", "time_in_band", "k_hat_error", "return")
+
+
+def _limit_threads() -> None:
+    # one process per core: keep BLAS and torch to one thread each
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def _make_policy(task: EpisodeTask, env):
+    if task.agent_dir is not None:
+        from agents.policy import LearnedPolicy
+
+        return LearnedPolicy(env, task.agent_dir), "learned"
+    from baselines.policies import make_policy
+
+    policy = make_policy(task.policy, env)
+    return policy, "privileged" if policy.privileged else "reference"
+
+
+def run_episode(task: EpisodeTask) -> dict:
+    """One episode; returns its row of ``episodes.csv`` (see :data:`COLUMNS`).
+
+    ``k_hat_error`` is the median of ``|K_hat / K_probe - 1|`` over the steps in contact
+    after the settling time, ``K_hat`` being the stiffness the action selects and ``K_probe``
+    the true probe stiffness -- how well the policy's gain schedule knows the tissue."""
+    from softcontact_env.envs import SoftContactEnv
+    from softcontact_env.metrics import EpisodeMetrics
+
+    mode = "gains_ff" if task.policy.endswith("_ff") else "gains"
+    env = SoftContactEnv(
+        task.scenario,
+        backend=task.backend,
+        action_mode=mode,
+        overrides=dict(task.scenario_overrides),
+    )
+    t0 = time.perf_counter()
+    try:
+        policy, kind = _make_policy(task, env)
+        obs, info = env.reset(seed=task.seed)
+        policy.reset(info)
+        metrics = EpisodeMetrics(env.scenario.task.dt_s, task.settle_s)
+        ratios, first = [], None
+        while True:
+            action = policy.act(obs, info)
+            obs, reward, term, trunc, info = env.step(action)
+            metrics.add(reward, info)
+            k_true = info["stiffness_probe_true"]
+            if first is None and info["in_contact"]:
+                first = info["time"]
+            if k_true > 0 and first is not None and info["time"] >= first + task.settle_s:
+                k_hat = float(env.mapper.stiffness(np.clip(action[:1], -1.0, 1.0))[0])
+                ratios.append(abs(k_hat / k_true - 1.0))
+            if term or trunc:
+                break
+    finally:
+        env.close()
+    row = {
+        "policy": task.policy,
+        "kind": kind,
+        "scenario": task.scenario,
+        "backend": task.backend,
+        "seed": task.seed,
+        **metrics.summary(),
+        "k_hat_error": float(np.median(ratios)) if ratios else float("nan"),
+        "wall_s": time.perf_counter() - t0,
+    }
+    return {c: row.get(c, "") for c in COLUMNS if c != "config"}
+
+
+def run_tasks(tasks: list[EpisodeTask], jobs: int = 1, progress: bool = True) -> list[dict]:
+    """Run episodes, in ``jobs`` processes when > 1; rows in the order of ``tasks``."""
+    from tqdm import tqdm
+
+    if jobs <= 1:
+        _limit_threads()
+        return [run_episode(t) for t in tqdm(tasks, disable=not progress, desc="episodes")]
+    # spawn: torch and PyBullet are not fork-safe once initialised
+    with ProcessPoolExecutor(
+        jobs, mp_context=get_context("spawn"), initializer=_limit_threads
+    ) as ex:
+        it = ex.map(run_episode, tasks, chunksize=1)
+        return list(tqdm(it, total=len(tasks), disable=not progress, desc="episodes"))
+
+
+def _train_missing(cfg: BenchmarkConfig, agents_dir: Path, jobs: int, retrain: bool) -> None:
+    from agents.train import TrainArgs, train
+
+    todo = [
+        TrainArgs(
+            algo,
+            seed,
+            agents_dir / f"{algo}-seed{seed}",
+            cfg.agents.get("hyperparams"),
+            dict(cfg.agents.get("overrides") or {}),
+        )
+        for algo, seed in cfg.agent_runs
+        if retrain or not (agents_dir / f"{algo}-seed{seed}" / "model.zip").is_file()
+    ]
+    if not todo:
+        return
+    print(f"training {len(todo)} agent(s) into {agents_dir}/ ...", flush=True)
+    if jobs <= 1 or len(todo) == 1:
+        _limit_threads()
+        for args in todo:
+            train(args, _train_command(args))
+        return
+    with ProcessPoolExecutor(
+        min(jobs, len(todo)), mp_context=get_context("spawn"), initializer=_limit_threads
+    ) as ex:
+        list(ex.map(train, todo, [_train_command(a) for a in todo]))
+
+
+def _train_command(args) -> str:
+    sets = " ".join(f"--set {k}={v}" for k, v in args.overrides.items())
+    return (
+        f"softcontact-train --algo {args.algo} --seed {args.seed} --out {args.out} {sets}".strip()
+    )
+
+
+# -- aggregation --------------------------------------------------------------------------
+def _entry(policy: str) -> str:
+    """Agents are reported per algorithm, over their training seeds."""
+    name, sep, seed = policy.rpartition("-seed")
+    return name if sep and seed.isdigit() else policy
+
+
+def _ci95(values: np.ndarray) -> float:
+    """Half-width of the 95 % t-interval of the mean (0 for one value)."""
+    n = values.size
+    if n < 2:
+        return 0.0
+    return float(stats.t.ppf(0.975, n - 1) * values.std(ddof=1) / np.sqrt(n))
+
+
+def aggregate(rows: list[dict]) -> list[dict]:
+    """Mean, standard deviation and 95 % interval of each metric per (entry, scenario,
+    backend), with the number of episodes and of unsafe ones. Unsafe episodes end early; their
+    force metrics still count (over the time they lasted) and ``unsafe`` says how many."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((_entry(r["policy"]), r["scenario"], r["backend"]), []).append(r)
+    out = []
+    for (entry, scenario, backend), rs in groups.items():
+        g = {
+            "policy": entry,
+            "kind": rs[0]["kind"],
+            "scenario": scenario,
+            "backend": backend,
+            "episodes": len(rs),
+            "unsafe": int(sum(_truthy(r["unsafe"]) for r in rs)),
+        }
+        for m in METRICS:
+            v = np.array([float(r[m]) for r in rs], dtype=float)
+            v = v[np.isfinite(v)]
+            g[f"{m}_mean"] = float(v.mean()) if v.size else float("nan")
+            g[f"{m}_std"] = float(v.std(ddof=1)) if v.size > 1 else 0.0
+            g[f"{m}_ci95"] = _ci95(v)
+        out.append(g)
+    return out
+
+
+def _truthy(v) -> bool:
+    return v is True or str(v).lower() in ("true", "1")
+
+
+def ranking(summary: list[dict], backend: str, scenarios: list[str]) -> list[dict]:
+    """Entries of one backend ranked by unsafe episodes (fewer first), then by the mean over
+    scenarios of the force RMSE (lower first). Privileged entries are listed, not ranked."""
+    by: dict[str, dict] = {}
+    for g in summary:
+        if g["backend"] != backend:
+            continue
+        e = by.setdefault(
+            g["policy"],
+            {"policy": g["policy"], "kind": g["kind"], "unsafe": 0, "episodes": 0, "rmse": {}},
+        )
+        e["unsafe"] += g["unsafe"]
+        e["episodes"] += g["episodes"]
+        e["rmse"][g["scenario"]] = (g["rmse_n_mean"], g["rmse_n_ci95"])
+    table = []
+    for e in by.values():
+        vals = [e["rmse"][s][0] for s in scenarios if s in e["rmse"]]
+        e["mean_rmse_n"] = float(np.mean(vals)) if vals else float("nan")
+        table.append(e)
+    ranked = sorted(
+        (e for e in table if e["kind"] != "privileged"),
+        key=lambda e: (e["unsafe"], e["mean_rmse_n"]),
+    )
+    for i, e in enumerate(ranked, 1):
+        e["rank"] = i
+    return ranked + [e for e in table if e["kind"] == "privileged"]
+
+
+# -- writing --------------------------------------------------------------------------------
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _csv_text(rows: list[dict], columns) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({c: _fmt_cell(r.get(c, "")) for c in columns})
+    return buf.getvalue()
+
+
+def _fmt_cell(v):
+    return f"{v:.6g}" if isinstance(v, float) else v
+
+
+def _read_episodes(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _pm(mean: float, ci: float) -> str:
+    return "–" if not np.isfinite(mean) else f"{mean:.2f} ± {ci:.2f}"
+
+
+def markdown(
+    cfg: BenchmarkConfig,
+    summary: list[dict],
+    agents: list[dict],
+    command: str,
+    figure_link: str | None = None,
+) -> str:
+    """LEADERBOARD.md: the ranking per backend, the secondary metrics, the agents' training;
+    ``figure_link`` is the RMSE figure's path relative to the Markdown file."""
+    sc = cfg.scenarios
+    lines = [
+        "# softcontact leaderboard",
+        "",
+        "<!-- generated by softcontact-bench; do not edit by hand -->",
+        "",
+        f"Generated by `{command}` (benchmark `{cfg.name}`, settings digest `{cfg.digest()}`).",
+        "Force RMSE in N of the true contact force against F_d = 5 N, per 1 kHz tick, from "
+        f"first contact + {cfg.settle_s:g} s; mean ± 95 % t-interval over the episodes. Ranked by "
+        "unsafe episodes (over-force, contact loss, divergence), then by the mean RMSE over the "
+        "scenarios. Episode seeds: "
+        + ", ".join(f"{b} {s['seeds']}" for b, s in cfg.backends.items())
+        + " per scenario (random_tissue: its held-out test seeds). The oracle reads the true "
+        "stiffness: privileged, shown for reference, not ranked.",
+        "",
+    ]
+    for backend in cfg.backends:
+        rank = ranking(summary, backend, sc)
+        lines += [f"## Backend `{backend}`", ""]
+        head = "| rank | policy | kind | mean RMSE (N) | unsafe | " + " | ".join(sc) + " |"
+        lines += [head, "|" + "---|" * (5 + len(sc))]
+        for e in rank:
+            cells = [_pm(*e["rmse"].get(s, (float("nan"), 0.0))) for s in sc]
+            lines.append(
+                f"| {e.get('rank', '†')} | `{e['policy']}` | {e['kind']} | "
+                f"{e['mean_rmse_n']:.2f} | {e['unsafe']}/{e['episodes']} | "
+                + " | ".join(cells)
+                + " |"
+            )
+        lines.append("")
+        lines += [
+            f"Secondary metrics on `{backend}` (mean over scenarios and episodes): time within "
+            "±10 % of F_d, max overshoot (N), median |K_hat/K − 1| of the selected stiffness.",
+            "",
+            "| policy | time in band | max overshoot (N) | K_hat error |",
+            "|---|---|---|---|",
+        ]
+        for e in rank:
+            gs = [g for g in summary if g["backend"] == backend and g["policy"] == e["policy"]]
+            band = np.nanmean([g["time_in_band_mean"] for g in gs])
+            over = np.nanmean([g["max_overshoot_n_mean"] for g in gs])
+            kerr = [g["k_hat_error_mean"] for g in gs if np.isfinite(g["k_hat_error_mean"])]
+            k = f"{100 * np.mean(kerr):.0f} %" if kerr else "–"
+            lines.append(f"| `{e['policy']}` | {band:.2f} | {over:.2f} | {k} |")
+        lines.append("")
+    if agents:
+        lines += [
+            "## Learned agents",
+            "",
+            "Trained by `softcontact-train` on the batched reduced backend over `random_tissue`'s "
+            "train seeds (hyperparameters: `configs/training/agents.yaml`); evaluated "
+            "deterministically. Final evaluation return: the mean return of the agent's held-out "
+            "evaluation episodes after training (reduced backend; the periodic ones are in the "
+            "run folder's `evaluations.npz`).",
+            "",
+            "| agent | timesteps | training wall time (s) | final evaluation return |",
+            "|---|---|---|---|",
+        ]
+        for a in agents:
+            lines.append(
+                f"| `{a['name']}` | {a['timesteps']} | {a['seconds']:.0f} | "
+                f"{a['final_eval_return']:.1f} |"
+            )
+        lines.append("")
+    lines += [
+        "## What this is not",
+        "",
+        "A simulation benchmark: the tissue is an analytic contact law over a stiffness field, "
+        "not FEM, and the arm is PyBullet's iiwa model with rough inertias (README, *Physics "
+        "and its sources*). The agents' budgets are small (minutes on two CPU cores); their "
+        "ranks say what such a budget buys against the classical reference, not what RL can "
+        "reach. A few seeds per cell: read the intervals before the ranks.",
+        "",
+    ]
+    if figure_link:
+        lines += [f"![force RMSE per scenario and policy]({figure_link})", ""]
+    return "\n".join(lines)
+
+
+def figure(cfg: BenchmarkConfig, summary: list[dict], path: Path) -> None:
+    """Grouped bars: force RMSE per scenario and policy, one panel per backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    backends = list(cfg.backends)
+    entries = [e["policy"] for e in ranking(summary, backends[0], cfg.scenarios)]
+    fig, axes = plt.subplots(1, len(backends), figsize=(6.5 * len(backends), 4), squeeze=False)
+    width = 0.8 / max(len(entries), 1)
+    for ax, backend in zip(axes[0], backends, strict=True):
+        for j, entry in enumerate(entries):
+            m, ci = [], []
+            for s in cfg.scenarios:
+                g = next(
+                    (
+                        g
+                        for g in summary
+                        if (g["policy"], g["scenario"], g["backend"]) == (entry, s, backend)
+                    ),
+                    None,
+                )
+                m.append(g["rmse_n_mean"] if g else np.nan)
+                ci.append(g["rmse_n_ci95"] if g else 0.0)
+            x = np.arange(len(cfg.scenarios)) + (j - (len(entries) - 1) / 2) * width
+            ax.bar(x, m, width, yerr=ci, label=entry, capsize=2)
+        ax.set_xticks(np.arange(len(cfg.scenarios)), cfg.scenarios, rotation=15)
+        ax.set_ylabel("force RMSE (N)")
+        ax.set_title(f"backend: {backend}")
+        ax.grid(axis="y", alpha=0.3)
+    axes[0][-1].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def _agent_table(cfg: BenchmarkConfig, agents_dir: Path) -> list[dict]:
+    out = []
+    for algo, seed in cfg.agent_runs:
+        info = json.loads((agents_dir / f"{algo}-seed{seed}" / "train.json").read_text())
+        out.append({"name": f"{algo}-seed{seed}", **info})
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="softcontact-bench", description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default="default", help="default, quick, or a YAML file")
+    parser.add_argument("--out", default="results/leaderboard")
+    parser.add_argument("--agents-dir", default="results/agents")
+    parser.add_argument("--markdown", default="LEADERBOARD.md", help="'' to skip")
+    parser.add_argument("--figures", default="docs/leaderboard", help="'' to skip")
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--resume", action="store_true", help="reuse episodes.csv rows")
+    parser.add_argument("--retrain", action="store_true", help="train the agents again")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    command = " ".join(["softcontact-bench", *(argv if argv is not None else sys.argv[1:])])
+    try:
+        if args.jobs < 1:
+            raise ValueError(f"--jobs={args.jobs}: must be >= 1")
+        cfg = load_benchmark(args.config)
+    except ValueError as exc:
+        print(f"softcontact-bench: {exc}", file=sys.stderr)
+        return 2
+    out, agents_dir = Path(args.out), Path(args.agents_dir)
+    t0 = time.perf_counter()
+    _train_missing(cfg, agents_dir, args.jobs, args.retrain)
+    tasks = cfg.tasks(agents_dir)
+    digest = cfg.digest()
+    done = {}
+    if args.resume:
+        for r in _read_episodes(out / "episodes.csv"):
+            if r.get("config") == digest:
+                done[(r["policy"], r["scenario"], r["backend"], int(r["seed"]))] = r
+    todo = [t for t in tasks if t.key not in done]
+    print(
+        f"{len(tasks)} episodes ({len(tasks) - len(todo)} reused), {args.jobs} job(s)", flush=True
+    )
+    fresh = dict(
+        zip([t.key for t in todo], run_tasks(todo, args.jobs, not args.no_progress), strict=True)
+    )
+    rows = [dict(fresh.get(t.key) or done[t.key], config=digest) for t in tasks]
+    _write_atomic(out / "episodes.csv", _csv_text(rows, COLUMNS))
+    summary = aggregate(rows)
+    cols = list(summary[0])
+    _write_atomic(out / "summary.csv", _csv_text(summary, cols))
+    agents = _agent_table(cfg, agents_dir)
+    result = {
+        "command": command,
+        "config": {
+            "name": cfg.name,
+            "digest": digest,
+            "scenarios": cfg.scenarios,
+            "backends": cfg.backends,
+            "policies": cfg.policies,
+            "agents": cfg.agents,
+            "scenario_overrides": cfg.scenario_overrides,
+            "settle_s": cfg.settle_s,
+        },
+        "ranking": {b: ranking(summary, b, cfg.scenarios) for b in cfg.backends},
+        "summary": summary,
+        "agents": agents,
+    }
+    _write_atomic(out / "summary.json", json.dumps(result, indent=2, default=float))
+    fig = Path(args.figures) / "rmse.png" if args.figures else None
+    if fig is not None:
+        figure(cfg, summary, fig)
+    for path in [out / "LEADERBOARD.md"] + ([Path(args.markdown)] if args.markdown else []):
+        link = os.path.relpath(fig, path.parent) if fig is not None else None
+        md = markdown(cfg, summary, agents, command, link)
+        _write_atomic(path, md + "\n")
+    print(md)
+    print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

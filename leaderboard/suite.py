@@ -1,0 +1,159 @@
+"""What the leaderboard runs: the benchmark configuration and its episode tasks."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from agents.train import ALGOS
+from baselines.policies import POLICIES
+from softcontact_env.config import load_scenario, scenario_names
+
+__all__ = ["BenchmarkConfig", "EpisodeTask", "load_benchmark", "episode_seeds"]
+
+BACKENDS = ("reduced", "pybullet")
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One evaluation episode: a policy (a classical name, or ``algo-seedK`` with the run
+    folder of a trained agent) on a scenario, backend and seed."""
+
+    policy: str
+    scenario: str
+    backend: str
+    seed: int
+    agent_dir: str | None = None
+    scenario_overrides: tuple = ()
+    settle_s: float = 1.0
+
+    @property
+    def key(self) -> tuple[str, str, str, int]:
+        return (self.policy, self.scenario, self.backend, self.seed)
+
+
+@dataclass
+class BenchmarkConfig:
+    """The leaderboard's settings (``configs/benchmark/*.yaml``; see ``default.yaml``).
+
+    Attributes
+    ----------
+    scenarios : list of str
+        Shipped scenario names.
+    backends : dict
+        ``{"reduced": {"seeds": n}, "pybullet": {"seeds": m}}``: episodes per scenario and
+        policy on each backend (either may be left out).
+    policies : list of str
+        Names of :data:`baselines.policies.POLICIES`.
+    agents : dict
+        ``algos`` (of ``sac``, ``ppo``, ``td3``), training ``seeds``, ``hyperparams`` (YAML
+        path or None) and ``overrides`` for ``softcontact-train``.
+    scenario_overrides : dict
+        Dotted scenario keys applied to every evaluation episode.
+    settle_s : float
+        Start of the RMSE window after first contact, s.
+    """
+
+    scenarios: list[str]
+    backends: dict[str, dict[str, int]]
+    policies: list[str]
+    agents: dict[str, Any] = field(default_factory=dict)
+    scenario_overrides: dict[str, Any] = field(default_factory=dict)
+    settle_s: float = 1.0
+    name: str = "custom"
+
+    def __post_init__(self):
+        for s in self.scenarios:
+            if s not in scenario_names():
+                raise ValueError(f"scenarios: {s!r} is not one of {sorted(scenario_names())}")
+        if not self.scenarios:
+            raise ValueError("scenarios=[]: need at least one")
+        for b, spec in self.backends.items():
+            if b not in BACKENDS:
+                raise ValueError(f"backends: {b!r} is not one of {BACKENDS}")
+            seeds = spec.get("seeds") if isinstance(spec, dict) else None
+            if not (isinstance(seeds, int) and seeds >= 1) or set(spec) != {"seeds"}:
+                raise ValueError(f"backends.{b}={spec!r}: expected {{seeds: <int >= 1>}}")
+        if not self.backends:
+            raise ValueError("backends={}: need reduced and/or pybullet")
+        for p in self.policies:
+            if p not in POLICIES:
+                raise ValueError(f"policies: {p!r} is not one of {sorted(POLICIES)}")
+        unknown = set(self.agents) - {"algos", "seeds", "hyperparams", "overrides"}
+        if unknown:
+            raise ValueError(f"agents: unknown keys {sorted(unknown)}")
+        for a in self.agents.get("algos", []):
+            if a not in ALGOS:
+                raise ValueError(f"agents.algos: {a!r} is not one of {ALGOS}")
+        for s in self.agents.get("seeds", []):
+            if not (isinstance(s, int) and s >= 0):
+                raise ValueError(f"agents.seeds: {s!r} must be an integer >= 0")
+        if not self.settle_s >= 0:
+            raise ValueError(f"settle_s={self.settle_s!r}: must be >= 0")
+        for s in self.scenarios:  # bad overrides fail here, not in a worker
+            load_scenario(s, **self.scenario_overrides)
+
+    @property
+    def agent_runs(self) -> list[tuple[str, int]]:
+        """``(algo, training seed)`` of every agent."""
+        return [(a, s) for a in self.agents.get("algos", []) for s in self.agents.get("seeds", [])]
+
+    def digest(self) -> str:
+        """A short hash of the settings (results computed under other settings differ)."""
+        blob = json.dumps(asdict(self), sort_keys=True, default=str).encode()
+        return hashlib.sha1(blob).hexdigest()[:10]
+
+    def tasks(self, agents_dir: Path) -> list[EpisodeTask]:
+        """Every episode, policies first, then agents."""
+        overrides = tuple(sorted(self.scenario_overrides.items()))
+        entries = [(p, None) for p in self.policies] + [
+            (f"{a}-seed{s}", str(agents_dir / f"{a}-seed{s}")) for a, s in self.agent_runs
+        ]
+        out = []
+        for backend, spec in self.backends.items():
+            for scenario in self.scenarios:
+                for seed in episode_seeds(scenario, spec["seeds"]):
+                    for policy, run in entries:
+                        out.append(
+                            EpisodeTask(
+                                policy, scenario, backend, seed, run, overrides, self.settle_s
+                            )
+                        )
+        return out
+
+
+def episode_seeds(scenario: str, n: int) -> list[int]:
+    """The evaluation seeds: the held-out test seeds for a procedural scenario, else 0..n-1."""
+    rt = load_scenario(scenario).random_tissue
+    if rt is None:
+        return list(range(n))
+    lo, hi = rt.test_seeds
+    if n > hi - lo:
+        raise ValueError(f"seeds={n}: {scenario} has only {hi - lo} test seeds")
+    return list(range(lo, lo + n))
+
+
+def load_benchmark(name_or_path: str) -> BenchmarkConfig:
+    """A shipped benchmark (``default``, ``quick``) or a YAML file; unknown keys raise."""
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml"):
+        if not path.is_file():
+            raise ValueError(f"config={name_or_path!r}: no such file")
+        text, name = path.read_text(), path.stem
+    else:
+        res = resources.files("softcontact_env.configs") / "benchmark" / f"{name_or_path}.yaml"
+        if not res.is_file():
+            raise ValueError(f"config={name_or_path!r}: not a shipped benchmark (default, quick)")
+        text, name = res.read_text(), name_or_path
+    data = yaml.safe_load(text) or {}
+    known = {"scenarios", "backends", "policies", "agents", "scenario_overrides", "settle_s"}
+    unknown = set(data) - known
+    if unknown:
+        raise ValueError(f"config={name_or_path!r}: unknown keys {sorted(unknown)}")
+    return BenchmarkConfig(**data, name=name)

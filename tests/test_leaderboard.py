@@ -1,0 +1,146 @@
+"""The leaderboard: settings, aggregation, ranking, and a quick end-to-end run."""
+
+import csv
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from leaderboard.run import aggregate, main, ranking
+from leaderboard.suite import BenchmarkConfig, episode_seeds, load_benchmark
+
+
+def _cfg(**kw):
+    base = dict(
+        scenarios=["static_cubes"],
+        backends={"reduced": {"seeds": 2}},
+        policies=["fixed"],
+    )
+    base.update(kw)
+    return BenchmarkConfig(**base)
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"scenarios": ["nope"]}, "scenarios"),
+        ({"backends": {"mujoco": {"seeds": 1}}}, "backends"),
+        ({"backends": {"reduced": {"seeds": 0}}}, "backends.reduced"),
+        ({"policies": ["random"]}, "policies"),
+        ({"agents": {"algos": ["a2c"]}}, "agents.algos"),
+        ({"agents": {"algo": ["sac"]}}, "agents"),
+        ({"scenario_overrides": {"task.no_such_key": 1}}, "no_such_key"),
+        ({"settle_s": -1.0}, "settle_s"),
+    ],
+)
+def test_bad_settings_raise_naming_the_field(kw, match):
+    with pytest.raises(ValueError, match=match):
+        _cfg(**kw)
+
+
+def test_shipped_configs_load_and_unknown_keys_raise(tmp_path):
+    for name in ("default", "quick"):
+        assert load_benchmark(name).tasks(tmp_path)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        "scenarios: [static_cubes]\nbackends: {reduced: {seeds: 1}}\npolicies: []\nx: 1\n"
+    )
+    with pytest.raises(ValueError, match="unknown keys"):
+        load_benchmark(str(bad))
+    with pytest.raises(ValueError, match="shipped"):
+        load_benchmark("nope")
+
+
+def test_procedural_scenarios_are_evaluated_on_their_test_seeds():
+    assert episode_seeds("static_cubes", 3) == [0, 1, 2]
+    seeds = episode_seeds("random_tissue", 3)
+    assert seeds == [1_000_000, 1_000_001, 1_000_002]
+
+
+def _row(policy, scenario, rmse, unsafe=False, kind="reference", backend="reduced"):
+    return {
+        "policy": policy,
+        "kind": kind,
+        "scenario": scenario,
+        "backend": backend,
+        "seed": 0,
+        "rmse_n": rmse,
+        "mae_n": rmse,
+        "max_overshoot_n": 0.0,
+        "time_in_band": 0.5,
+        "k_hat_error": float("nan"),
+        "return": -1.0,
+        "unsafe": unsafe,
+    }
+
+
+def test_aggregate_and_rank():
+    rows = [
+        _row("a", "s1", 1.0),
+        _row("a", "s1", 2.0),
+        _row("a", "s2", 0.5),
+        # lower RMSE but one unsafe episode: ranked after every safe entry
+        _row("b", "s1", 0.1, unsafe=True),
+        _row("b", "s2", 0.1),
+        # agents: training seeds pooled under the algorithm's name
+        _row("sac-seed0", "s1", 0.8, kind="learned"),
+        _row("sac-seed1", "s1", 1.2, kind="learned"),
+        _row("sac-seed0", "s2", 0.6, kind="learned"),
+        _row("oracle", "s1", 0.0, kind="privileged"),
+    ]
+    summary = aggregate(rows)
+    a1 = next(g for g in summary if (g["policy"], g["scenario"]) == ("a", "s1"))
+    assert a1["episodes"] == 2 and a1["rmse_n_mean"] == pytest.approx(1.5)
+    half = stats.t.ppf(0.975, 1) * np.std([1.0, 2.0], ddof=1) / np.sqrt(2)
+    assert a1["rmse_n_ci95"] == pytest.approx(half)
+    sac = next(g for g in summary if (g["policy"], g["scenario"]) == ("sac", "s1"))
+    assert sac["episodes"] == 2
+    rank = ranking(summary, "reduced", ["s1", "s2"])
+    assert [e["policy"] for e in rank] == ["sac", "a", "b", "oracle"]
+    assert [e.get("rank") for e in rank] == [1, 2, 3, None]
+    assert rank[0]["mean_rmse_n"] == pytest.approx((1.0 + 0.6) / 2)
+
+
+def test_quick_benchmark_end_to_end_and_resume(tmp_path, capsys):
+    out, agents = tmp_path / "lb", tmp_path / "agents"
+    md, figs = tmp_path / "LB.md", tmp_path / "figs"
+    args = [
+        "--config",
+        "quick",
+        "--out",
+        str(out),
+        "--agents-dir",
+        str(agents),
+        "--markdown",
+        str(md),
+        "--figures",
+        str(figs),
+        "--jobs",
+        "2",
+        "--no-progress",
+    ]
+    assert main(args) == 0
+    cfg = load_benchmark("quick")
+    n_entries = len(cfg.policies) + len(cfg.agent_runs)
+    n_seeds = sum(b["seeds"] for b in cfg.backends.values())
+    with open(out / "episodes.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == n_entries * n_seeds * len(cfg.scenarios)
+    assert {r["backend"] for r in rows} == {"reduced", "pybullet"}
+    assert all(np.isfinite(float(r["rmse_n"])) for r in rows)
+    text = md.read_text()
+    assert "## Backend `reduced`" in text and "## Backend `pybullet`" in text
+    assert "`ppo`" in text and "(figs/rmse.png)" in text
+    assert (figs / "rmse.png").stat().st_size > 10_000
+    assert (agents / "ppo-seed0" / "model.zip").is_file()
+    capsys.readouterr()
+    # a second run reuses every episode and the trained agent, and writes the same tables
+    assert main(args + ["--resume"]) == 0
+    assert f"({len(rows)} reused)" in capsys.readouterr().out
+    assert md.read_text() == text.replace("--no-progress", "--no-progress --resume")
+
+
+def test_cli_user_error_is_one_line(capsys):
+    assert main(["--config", "nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("softcontact-bench:")
