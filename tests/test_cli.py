@@ -104,6 +104,11 @@ def test_wheel_ships_the_configs(tmp_path):
     for scenario in ("static_cubes", "pulsating_membrane", "cardiac", "random_tissue"):
         assert f"softcontact_env/configs/scenarios/{scenario}.yaml" in names
     assert "softcontact_env/assets/iiwa_probe.urdf.template" in names
+    assert "softcontact_env/configs/training/agents.yaml" in names
+    for bench in ("default", "quick"):
+        assert f"softcontact_env/configs/benchmark/{bench}.yaml" in names
+    for package in ("baselines", "agents", "leaderboard"):
+        assert f"{package}/__init__.py" in names
 
 
 def test_record_episode_writes_a_gif(tmp_path):
