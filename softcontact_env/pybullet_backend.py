@@ -42,8 +42,11 @@ cheaper.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import hashlib
 import os
+import sys
 import tempfile
 import time
 from importlib import resources
@@ -68,6 +71,30 @@ SENSOR_THICKNESS_M = 0.0157
 SURFACE_ORIGIN_M = (0.5, 0.0, 0.2)
 #: a joint configuration near the work area, the seed of the first inverse kinematics
 Q_SEED = (0.0, 0.6, 0.0, -1.4, 0.0, 1.15, 0.0)
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence the C-level stdout (PyBullet prints ``argv[0]=`` on every new client:
+    bullet3 issue #4514), restoring it afterwards; does nothing if stdout has no descriptor."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # e.g. pytest's capture, a notebook
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            try:
+                yield
+            finally:
+                libc = ctypes.CDLL(None)
+                libc.fflush(None)  # what the C library buffered goes to /dev/null too
+                os.dup2(saved, fd)
+    finally:
+        os.close(saved)
 
 
 def robot_urdf(scenario: ScenarioConfig) -> str:
@@ -145,8 +172,11 @@ class PyBulletBackend(Backend):
         self.jacobian_every = jacobian_every
         self.cartesian_gain = cartesian_gain
         self.lateral_tolerance_m = lateral_tolerance_m
-        mode = pybullet.GUI if render_mode == "human" else pybullet.DIRECT
-        self._p = bullet_client.BulletClient(connection_mode=mode)
+        if render_mode == "human":
+            self._p = bullet_client.BulletClient(connection_mode=pybullet.GUI)
+        else:
+            with _quiet_stdout():
+                self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self._closed = False
         p = self._p
         p.setTimeStep(self.dt)
@@ -541,7 +571,8 @@ def bench_env_tick(scenario: str = "static_cubes", seconds: float = 2.0) -> floa
 
 def bench_bare_step(seconds: float = 2.0) -> float:
     """Microseconds per bare ``stepSimulation`` of the same URDF (no control, no contact)."""
-    p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+    with _quiet_stdout():
+        p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
     p.setTimeStep(1e-3)
     p.setGravity(0, 0, -9.81)
     robot = p.loadURDF(robot_urdf(load_scenario("static_cubes")), useFixedBase=True)
