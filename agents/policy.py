@@ -38,7 +38,8 @@ class LearnedPolicy:
         from agents.train import _algo_class
 
         run = Path(run_dir)
-        for name in ("model.zip", "vecnormalize.pkl", "config.yaml"):
+        # train.json is written last: without it the run did not finish
+        for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "train.json"):
             if not (run / name).is_file():
                 raise ValueError(f"run_dir={str(run)!r}: no {name} (not a softcontact-train run)")
         meta = yaml.safe_load((run / "config.yaml").read_text())

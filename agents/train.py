@@ -12,7 +12,8 @@ A run folder holds everything needed to reuse and to audit the agent::
     vecnormalize.pkl   the observation statistics the policy was trained with
     config.yaml        the resolved hyperparameters, the command line and the versions
     evaluations.npz    EvalCallback's periodic evaluations (held-out seeds, deterministic)
-    train.json         wall time, timesteps, final evaluation
+    train.json         wall time, timesteps, final evaluation (written last: a folder
+                       without it is an interrupted run, which the leaderboard retrains)
 
 Hyperparameters come from ``configs/training/agents.yaml`` (``default`` block + one block per
 algorithm, as rl-baselines3-zoo does); ``--set key=value`` overrides single keys.
@@ -128,12 +129,6 @@ def _train_seed(cfg, seed: int, n_envs: int) -> int:
     return first
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + f".{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def train(args: TrainArgs, command: str | None = None) -> Path:
     """Train one agent; returns its run folder (see the module docstring)."""
     import stable_baselines3
@@ -145,6 +140,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
 
     from agents.vec_env import BatchedVecEnv
     from softcontact_env.config import load_scenario
+    from softcontact_env.io import write_text_atomic
 
     hp = load_hyperparams(args.algo, args.hyperparams, args.overrides)
     run = {k: hp.pop(k) for k in RUN_KEYS if k in hp}
@@ -198,11 +194,11 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
             "numpy": np.__version__,
         },
     }
-    _write_atomic(out / "config.yaml", yaml.safe_dump(meta, sort_keys=False))
+    write_text_atomic(out / "config.yaml", yaml.safe_dump(meta, sort_keys=False))
     # a last evaluation with the final statistics, whatever eval_freq was
     sync_envs_normalization(venv, eval_env)
     final, _ = evaluate_policy(model, eval_env, n_eval_episodes=n_eval, deterministic=True)
-    _write_atomic(
+    write_text_atomic(
         out / "train.json",
         json.dumps(
             {

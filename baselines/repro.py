@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
 import sys
 import time
@@ -39,6 +38,7 @@ from baselines.stability import LoopModel, analysis, bode_figure
 from softcontact_env.config import load_scenario
 from softcontact_env.envs import SoftContactEnv
 from softcontact_env.groundtruth import operating_stiffness
+from softcontact_env.io import write_text_atomic
 from softcontact_env.metrics import EpisodeMetrics
 from softcontact_env.tissue import Tissue
 
@@ -312,9 +312,7 @@ def update_readme(readme: Path, block: str) -> None:
         raise ValueError(f"{readme}: has no {begin} ... {end} block")
     head, rest = text.split(begin, 1)
     _, tail = rest.split(end, 1)
-    tmp = readme.with_suffix(".md.tmp")
-    tmp.write_text(f"{head}{begin}\n{block}\n{end}{tail}")
-    os.replace(tmp, readme)
+    write_text_atomic(readme, f"{head}{begin}\n{block}\n{end}{tail}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -374,11 +372,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     summary["stability"] = stab
     summary["seconds"] = time.perf_counter() - t0
-    tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2))
-    os.replace(tmp, out / "summary.json")
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2))
     md = summary_markdown(summary)
-    (out / "summary.md").write_text(md + "\n")
+    write_text_atomic(out / "summary.md", md + "\n")
     print(md)
     if args.update_readme:
         # the README shows the figures: keep a copy next to it in docs/paper/

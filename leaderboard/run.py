@@ -33,6 +33,7 @@ import numpy as np
 from scipy import stats
 
 from leaderboard.suite import BenchmarkConfig, EpisodeTask, load_benchmark
+from softcontact_env.io import atomic_output, write_text_atomic
 
 __all__ = ["run_episode", "run_tasks", "aggregate", "ranking", "markdown", "main"]
 
@@ -161,7 +162,8 @@ def _train_missing(cfg: BenchmarkConfig, agents_dir: Path, jobs: int, retrain: b
             dict(cfg.agents.get("overrides") or {}),
         )
         for algo, seed in cfg.agent_runs
-        if retrain or not (agents_dir / f"{algo}-seed{seed}" / "model.zip").is_file()
+        # train.json is written last: a run folder without it is an interrupted run
+        if retrain or not (agents_dir / f"{algo}-seed{seed}" / "train.json").is_file()
     ]
     if not todo:
         return
@@ -259,13 +261,6 @@ def ranking(summary: list[dict], backend: str, scenarios: list[str]) -> list[dic
 
 
 # -- writing --------------------------------------------------------------------------------
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _csv_text(rows: list[dict], columns) -> str:
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
@@ -411,11 +406,9 @@ def figure(cfg: BenchmarkConfig, summary: list[dict], path: Path) -> None:
         ax.grid(axis="y", alpha=0.3)
     axes[0][-1].legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def _agent_table(cfg: BenchmarkConfig, agents_dir: Path) -> list[dict]:
@@ -464,10 +457,10 @@ def main(argv: list[str] | None = None) -> int:
         zip([t.key for t in todo], run_tasks(todo, args.jobs, not args.no_progress), strict=True)
     )
     rows = [dict(fresh.get(t.key) or done[t.key], config=digest) for t in tasks]
-    _write_atomic(out / "episodes.csv", _csv_text(rows, COLUMNS))
+    write_text_atomic(out / "episodes.csv", _csv_text(rows, COLUMNS))
     summary = aggregate(rows)
     cols = list(summary[0])
-    _write_atomic(out / "summary.csv", _csv_text(summary, cols))
+    write_text_atomic(out / "summary.csv", _csv_text(summary, cols))
     agents = _agent_table(cfg, agents_dir)
     result = {
         "command": command,
@@ -485,14 +478,14 @@ def main(argv: list[str] | None = None) -> int:
         "summary": summary,
         "agents": agents,
     }
-    _write_atomic(out / "summary.json", json.dumps(result, indent=2, default=float))
+    write_text_atomic(out / "summary.json", json.dumps(result, indent=2, default=float))
     fig = Path(args.figures) / "rmse.png" if args.figures else None
     if fig is not None:
         figure(cfg, summary, fig)
     for path in [out / "LEADERBOARD.md"] + ([Path(args.markdown)] if args.markdown else []):
         link = os.path.relpath(fig, path.parent) if fig is not None else None
         md = markdown(cfg, summary, agents, command, link)
-        _write_atomic(path, md + "\n")
+        write_text_atomic(path, md + "\n")
     print(md)
     print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
     return 0

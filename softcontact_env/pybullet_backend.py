@@ -59,6 +59,7 @@ from pybullet_utils import bullet_client
 
 from softcontact_env.backend import Backend
 from softcontact_env.config import ScenarioConfig, load_scenario
+from softcontact_env.io import write_text_atomic
 from softcontact_env.physics import ContactState, StepPlan
 
 __all__ = ["PyBulletBackend", "robot_urdf", "bench_env_tick", "bench_bare_step"]
@@ -117,9 +118,7 @@ def robot_urdf(scenario: ScenarioConfig) -> str:
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
     path = Path(tempfile.gettempdir()) / f"softcontact_iiwa_probe_{digest}.urdf"
     if not path.exists():
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(text)
-        os.replace(tmp, path)  # atomic: concurrent processes never read a partial file
+        write_text_atomic(path, text)  # concurrent processes never read a partial file
     return str(path)
 
 
