@@ -32,7 +32,13 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from leaderboard.suite import BenchmarkConfig, EpisodeTask, load_benchmark
+from leaderboard.suite import (
+    BenchmarkConfig,
+    EpisodeTask,
+    load_benchmark,
+    load_user_policy,
+    policy_label,
+)
 from softcontact_env.io import atomic_output, write_text_atomic
 
 __all__ = ["run_episode", "run_tasks", "aggregate", "ranking", "markdown", "main"]
@@ -79,6 +85,9 @@ def _make_policy(task: EpisodeTask, env):
         from agents.policy import LearnedPolicy
 
         return LearnedPolicy(env, task.agent_dir), "learned"
+    if ":" in task.policy:
+        policy = load_user_policy(task.policy)(env)
+        return policy, "privileged" if getattr(policy, "privileged", False) else "user"
     from baselines.policies import make_policy
 
     policy = make_policy(task.policy, env)
@@ -123,7 +132,7 @@ def run_episode(task: EpisodeTask) -> dict:
     finally:
         env.close()
     row = {
-        "policy": task.policy,
+        "policy": policy_label(task.policy),
         "kind": kind,
         "scenario": task.scenario,
         "backend": task.backend,
@@ -427,6 +436,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--markdown", default="LEADERBOARD.md", help="'' to skip")
     parser.add_argument("--figures", default="docs/leaderboard", help="'' to skip")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument(
+        "--policy",
+        action="append",
+        default=[],
+        metavar="MODULE:CLASS",
+        help="add your own policy class to the run (repeatable)",
+    )
     parser.add_argument("--resume", action="store_true", help="reuse episodes.csv rows")
     parser.add_argument("--retrain", action="store_true", help="train the agents again")
     parser.add_argument("--no-progress", action="store_true")
@@ -436,6 +452,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.jobs < 1:
             raise ValueError(f"--jobs={args.jobs}: must be >= 1")
         cfg = load_benchmark(args.config)
+        if args.policy:
+            cfg = BenchmarkConfig(**{**vars(cfg), "policies": [*cfg.policies, *args.policy]})
     except ValueError as exc:
         print(f"softcontact-bench: {exc}", file=sys.stderr)
         return 2

@@ -15,7 +15,14 @@ from agents.train import ALGOS
 from baselines.policies import POLICIES
 from softcontact_env.config import load_scenario, scenario_names
 
-__all__ = ["BenchmarkConfig", "EpisodeTask", "load_benchmark", "episode_seeds"]
+__all__ = [
+    "BenchmarkConfig",
+    "EpisodeTask",
+    "load_benchmark",
+    "load_user_policy",
+    "policy_label",
+    "episode_seeds",
+]
 
 BACKENDS = ("reduced", "pybullet")
 
@@ -35,7 +42,8 @@ class EpisodeTask:
 
     @property
     def key(self) -> tuple[str, str, str, int]:
-        return (self.policy, self.scenario, self.backend, self.seed)
+        """(reported policy name, scenario, backend, seed): the row it fills."""
+        return (policy_label(self.policy), self.scenario, self.backend, self.seed)
 
 
 @dataclass
@@ -50,7 +58,8 @@ class BenchmarkConfig:
         ``{"reduced": {"seeds": n}, "pybullet": {"seeds": m}}``: episodes per scenario and
         policy on each backend (either may be left out).
     policies : list of str
-        Names of :data:`baselines.policies.POLICIES`.
+        Names of :data:`baselines.policies.POLICIES`, or ``module:Class`` of your own policy
+        (see :func:`load_user_policy`).
     agents : dict
         ``algos`` (of ``sac``, ``ppo``, ``td3``), training ``seeds``, ``hyperparams`` (YAML
         path or None) and ``overrides`` for ``softcontact-train``.
@@ -83,8 +92,12 @@ class BenchmarkConfig:
         if not self.backends:
             raise ValueError("backends={}: need reduced and/or pybullet")
         for p in self.policies:
-            if p not in POLICIES:
-                raise ValueError(f"policies: {p!r} is not one of {sorted(POLICIES)}")
+            if ":" in p:
+                load_user_policy(p)  # raises ValueError naming the entry
+            elif p not in POLICIES:
+                raise ValueError(
+                    f"policies: {p!r} is not one of {sorted(POLICIES)} nor 'module:Class'"
+                )
         unknown = set(self.agents) - {"algos", "seeds", "hyperparams", "overrides"}
         if unknown:
             raise ValueError(f"agents: unknown keys {sorted(unknown)}")
@@ -126,6 +139,28 @@ class BenchmarkConfig:
                             )
                         )
         return out
+
+
+def load_user_policy(spec: str):
+    """The class (or factory) ``module:attr`` names: called with the env, it returns an
+    object with ``reset(info)`` and ``act(obs, info) -> action``, like the reference
+    policies. The module must be importable by the worker processes (installed, or on
+    ``PYTHONPATH``)."""
+    import importlib
+
+    module, _, attr = spec.partition(":")
+    try:
+        obj = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"policies: {spec!r} cannot be imported ({exc})") from None
+    if not callable(obj):
+        raise ValueError(f"policies: {spec!r} is not a class or factory")
+    return obj
+
+
+def policy_label(spec: str) -> str:
+    """The name a policy entry is reported under (``module:Class`` -> ``Class``)."""
+    return spec.rpartition(":")[2] if ":" in spec else spec
 
 
 def episode_seeds(scenario: str, n: int) -> list[int]:

@@ -27,6 +27,8 @@ def _cfg(**kw):
         ({"backends": {"mujoco": {"seeds": 1}}}, "backends"),
         ({"backends": {"reduced": {"seeds": 0}}}, "backends.reduced"),
         ({"policies": ["random"]}, "policies"),
+        ({"policies": ["no_such_module:Policy"]}, "cannot be imported"),
+        ({"policies": ["baselines.policies:NoSuchClass"]}, "cannot be imported"),
         ({"agents": {"algos": ["a2c"]}}, "agents.algos"),
         ({"agents": {"algo": ["sac"]}}, "agents"),
         ({"scenario_overrides": {"task.no_such_key": 1}}, "no_such_key"),
@@ -144,3 +146,35 @@ def test_cli_user_error_is_one_line(capsys):
     assert main(["--config", "nope"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("softcontact-bench:")
+
+
+def test_your_own_policy_class_joins_the_run(tmp_path):
+    # any importable class taking the env, with reset/act, is ranked beside the others
+    out = tmp_path / "lb"
+    cfg = tmp_path / "mine.yaml"
+    cfg.write_text(
+        "scenarios: [static_cubes]\nbackends: {reduced: {seeds: 1}}\npolicies: [fixed]\n"
+        "scenario_overrides: {task.duration_s: 1.0}\nsettle_s: 0.2\n"
+    )
+    args = [
+        "--config",
+        str(cfg),
+        "--out",
+        str(out),
+        "--markdown",
+        "",
+        "--figures",
+        "",
+        "--jobs",
+        "1",
+        "--no-progress",
+        "--policy",
+        "baselines.policies:FixedGains",
+    ]
+    assert main(args) == 0
+    with open(out / "episodes.csv", newline="") as f:
+        rows = {r["policy"]: r for r in csv.DictReader(f)}
+    assert rows["FixedGains"]["kind"] == "user"
+    # the same controller as `fixed`, so the same episode
+    assert rows["FixedGains"]["rmse_n"] == rows["fixed"]["rmse_n"]
+    assert "`FixedGains` | user" in (out / "LEADERBOARD.md").read_text()
