@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib.util
 import io
 import json
 import os
@@ -41,7 +42,15 @@ from leaderboard.suite import (
 )
 from softcontact_env.io import atomic_output, write_text_atomic
 
-__all__ = ["run_episode", "run_tasks", "aggregate", "ranking", "markdown", "main"]
+__all__ = [
+    "run_episode",
+    "run_tasks",
+    "parallel_map",
+    "aggregate",
+    "ranking",
+    "markdown",
+    "main",
+]
 
 #: the per-episode columns of episodes.csv, in order
 COLUMNS = (
@@ -144,22 +153,88 @@ def run_episode(task: EpisodeTask) -> dict:
     return {c: row.get(c, "") for c in COLUMNS if c != "config"}
 
 
-def run_tasks(tasks: list[EpisodeTask], jobs: int = 1, progress: bool = True) -> list[dict]:
-    """Run episodes, in ``jobs`` processes when > 1; rows in the order of ``tasks``."""
+def _call(fn, args):
+    return fn(*args)
+
+
+def _call_limited(fn, args):
+    _limit_threads()
+    return fn(*args)
+
+
+def parallel_map(
+    fn,
+    args_list: list[tuple],
+    jobs: int = 1,
+    ray_address: str | None = None,
+    desc: str = "tasks",
+    progress: bool = True,
+) -> list:
+    """``fn(*args)`` for every tuple of ``args_list``, results in order.
+
+    Locally: in this process (``jobs`` = 1) or in ``jobs`` spawned processes (torch and
+    PyBullet are not fork-safe once initialised). With ``ray_address``: as Ray tasks of one
+    CPU each, on the cluster at that address (``"auto"``: the one this machine belongs to;
+    ``"local"``: start one here). On a cluster, every node needs softcontact installed and
+    the results and agents folders on a shared file system.
+    """
     from tqdm import tqdm
 
+    bar = tqdm(total=len(args_list), disable=not progress, desc=desc)
+    if ray_address is not None:
+        try:
+            import ray
+        except ImportError:
+            raise ValueError(
+                "--ray: ray is not installed (pip install 'softcontact[ray]')"
+            ) from None
+        if not ray.is_initialized():
+            address = None if ray_address == "local" else ray_address
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        remote = ray.remote(num_cpus=1)(_call_limited)
+        refs = [remote.remote(fn, args) for args in args_list]
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            bar.update(len(ready))
+        bar.close()
+        return ray.get(refs)
     if jobs <= 1:
         _limit_threads()
-        return [run_episode(t) for t in tqdm(tasks, disable=not progress, desc="episodes")]
-    # spawn: torch and PyBullet are not fork-safe once initialised
+        out = []
+        for args in args_list:
+            out.append(fn(*args))
+            bar.update()
+        bar.close()
+        return out
     with ProcessPoolExecutor(
         jobs, mp_context=get_context("spawn"), initializer=_limit_threads
     ) as ex:
-        it = ex.map(run_episode, tasks, chunksize=1)
-        return list(tqdm(it, total=len(tasks), disable=not progress, desc="episodes"))
+        out = []
+        for r in ex.map(_call, [fn] * len(args_list), args_list, chunksize=1):
+            out.append(r)
+            bar.update()
+        bar.close()
+        return out
 
 
-def _train_missing(cfg: BenchmarkConfig, agents_dir: Path, jobs: int, retrain: bool) -> None:
+def run_tasks(
+    tasks: list[EpisodeTask],
+    jobs: int = 1,
+    progress: bool = True,
+    ray_address: str | None = None,
+) -> list[dict]:
+    """Run episodes (see :func:`parallel_map`); rows in the order of ``tasks``."""
+    return parallel_map(run_episode, [(t,) for t in tasks], jobs, ray_address, "episodes", progress)
+
+
+def _train_missing(
+    cfg: BenchmarkConfig,
+    agents_dir: Path,
+    jobs: int,
+    retrain: bool,
+    ray_address: str | None = None,
+) -> None:
     from agents.train import TrainArgs, train
 
     todo = [
@@ -177,15 +252,8 @@ def _train_missing(cfg: BenchmarkConfig, agents_dir: Path, jobs: int, retrain: b
     if not todo:
         return
     print(f"training {len(todo)} agent(s) into {agents_dir}/ ...", flush=True)
-    if jobs <= 1 or len(todo) == 1:
-        _limit_threads()
-        for args in todo:
-            train(args, _train_command(args))
-        return
-    with ProcessPoolExecutor(
-        min(jobs, len(todo)), mp_context=get_context("spawn"), initializer=_limit_threads
-    ) as ex:
-        list(ex.map(train, todo, [_train_command(a) for a in todo]))
+    args = [(a, _train_command(a)) for a in todo]
+    parallel_map(train, args, min(jobs, len(todo)), ray_address, "training", progress=False)
 
 
 def _train_command(args) -> str:
@@ -443,6 +511,12 @@ def main(argv: list[str] | None = None) -> int:
         metavar="MODULE:CLASS",
         help="add your own policy class to the run (repeatable)",
     )
+    parser.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS",
+        help="run on a Ray cluster ('auto', an address, or 'local' to start one here)",
+    )
     parser.add_argument("--resume", action="store_true", help="reuse episodes.csv rows")
     parser.add_argument("--retrain", action="store_true", help="train the agents again")
     parser.add_argument("--no-progress", action="store_true")
@@ -451,6 +525,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.jobs < 1:
             raise ValueError(f"--jobs={args.jobs}: must be >= 1")
+        if args.ray is not None and importlib.util.find_spec("ray") is None:
+            raise ValueError("--ray: ray is not installed (pip install 'softcontact[ray]')")
         cfg = load_benchmark(args.config)
         if args.policy:
             cfg = BenchmarkConfig(**{**vars(cfg), "policies": [*cfg.policies, *args.policy]})
@@ -459,7 +535,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out, agents_dir = Path(args.out), Path(args.agents_dir)
     t0 = time.perf_counter()
-    _train_missing(cfg, agents_dir, args.jobs, args.retrain)
+    _train_missing(cfg, agents_dir, args.jobs, args.retrain, args.ray)
     tasks = cfg.tasks(agents_dir)
     digest = cfg.digest()
     done = {}
@@ -472,7 +548,11 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(tasks)} episodes ({len(tasks) - len(todo)} reused), {args.jobs} job(s)", flush=True
     )
     fresh = dict(
-        zip([t.key for t in todo], run_tasks(todo, args.jobs, not args.no_progress), strict=True)
+        zip(
+            [t.key for t in todo],
+            run_tasks(todo, args.jobs, not args.no_progress, args.ray),
+            strict=True,
+        )
     )
     rows = [dict(fresh.get(t.key) or done[t.key], config=digest) for t in tasks]
     write_text_atomic(out / "episodes.csv", _csv_text(rows, COLUMNS))

@@ -178,3 +178,35 @@ def test_your_own_policy_class_joins_the_run(tmp_path):
     # the same controller as `fixed`, so the same episode
     assert rows["FixedGains"]["rmse_n"] == rows["fixed"]["rmse_n"]
     assert "`FixedGains` | user" in (out / "LEADERBOARD.md").read_text()
+
+
+def test_runs_on_a_local_ray_cluster_like_in_processes(tmp_path):
+    ray = pytest.importorskip("ray")
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(
+        "scenarios: [static_cubes]\nbackends: {reduced: {seeds: 2}}\n"
+        "policies: [fixed, adaptive_rls]\nscenario_overrides: {task.duration_s: 1.0}\n"
+        "settle_s: 0.2\n"
+    )
+    tables = {}
+    for how in (["--jobs", "2"], ["--ray", "local"]):
+        out = tmp_path / how[0]
+        args = [
+            "--config",
+            str(cfg),
+            "--out",
+            str(out),
+            "--markdown",
+            "",
+            "--figures",
+            "",
+            "--no-progress",
+            *how,
+        ]
+        assert main(args) == 0
+        with open(out / "episodes.csv", newline="") as f:
+            tables[how[0]] = [
+                {k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)
+            ]
+    ray.shutdown()
+    assert tables["--ray"] == tables["--jobs"]
