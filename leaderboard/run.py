@@ -426,7 +426,7 @@ def markdown(
             "evaluation episodes after training (reduced backend; the periodic ones are in the "
             "run folder's `evaluations.npz`).",
             "",
-            "| agent | timesteps | training wall time (s) | final evaluation return |",
+            "| agent | timesteps | training wall time (s, this machine) | final evaluation return |",
             "|---|---|---|---|",
         ]
         for a in agents:
@@ -496,6 +496,22 @@ def _agent_table(cfg: BenchmarkConfig, agents_dir: Path) -> list[dict]:
     return out
 
 
+def _result_command(argv: list[str]) -> str:
+    """The command line that reproduces the results: without the options that change only
+    how they are computed (``--jobs``, ``--ray``, ``--resume``, ``--no-progress``)."""
+    keep, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a in ("--jobs", "--ray"):
+            skip = True
+        elif a.startswith(("--jobs=", "--ray=")) or a in ("--resume", "--no-progress"):
+            continue
+        else:
+            keep.append(a)
+    return " ".join(["softcontact-bench", *keep])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="softcontact-bench", description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="default", help="default, quick, or a YAML file")
@@ -521,7 +537,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--retrain", action="store_true", help="train the agents again")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
-    command = " ".join(["softcontact-bench", *(argv if argv is not None else sys.argv[1:])])
+    command = _result_command(argv if argv is not None else sys.argv[1:])
     try:
         if args.jobs < 1:
             raise ValueError(f"--jobs={args.jobs}: must be >= 1")

@@ -139,7 +139,7 @@ def test_quick_benchmark_end_to_end_and_resume(tmp_path, capsys):
     # a second run reuses every episode and the trained agent, and writes the same tables
     assert main(args + ["--resume"]) == 0
     assert f"({len(rows)} reused)" in capsys.readouterr().out
-    assert md.read_text() == text.replace("--no-progress", "--no-progress --resume")
+    assert md.read_text() == text  # the command shown leaves out --resume, --jobs, ...
 
 
 def test_cli_user_error_is_one_line(capsys):
