@@ -117,9 +117,10 @@ class BenchmarkConfig:
         """``(algo, training seed)`` of every agent."""
         return [(a, s) for a in self.agents.get("algos", []) for s in self.agents.get("seeds", [])]
 
-    def digest(self) -> str:
-        """A short hash of the settings (results computed under other settings differ)."""
-        blob = json.dumps(asdict(self), sort_keys=True, default=str).encode()
+    def digest(self, columns: tuple = ()) -> str:
+        """A short hash of the settings and of the result ``columns`` (rows computed under
+        other settings, or before a metric was added, are not reused)."""
+        blob = json.dumps([asdict(self), list(columns)], sort_keys=True, default=str).encode()
         return hashlib.sha1(blob).hexdigest()[:10]
 
     def tasks(self, agents_dir: Path) -> list[EpisodeTask]:

@@ -8,12 +8,17 @@ returns plain floats. Errors are of the *true* contact force against ``F_d``, pe
 from __future__ import annotations
 
 import numpy as np
+from scipy import signal
 
 __all__ = ["EpisodeMetrics", "force_metrics"]
 
 
 def force_metrics(
-    force_n: np.ndarray, desired_n: float, dt_s: float, settle_s: float = 1.0
+    force_n: np.ndarray,
+    desired_n: float,
+    dt_s: float,
+    settle_s: float = 1.0,
+    ripple_hz: float = 5.0,
 ) -> dict[str, float]:
     """Tracking metrics of a per-tick force trace (N), from the first contact on.
 
@@ -22,6 +27,9 @@ def force_metrics(
     * ``mae_n``: mean absolute error over the same window as ``rmse_n``;
     * ``max_overshoot_n``: ``max(F) - F_d`` after first contact (0 if never above);
     * ``time_in_band``: fraction of the ``rmse_n`` window within +/-10 % of ``F_d``;
+    * ``ripple_n``: RMS of the force above ``ripple_hz`` (zero-phase 4th-order Butterworth
+      high-pass) over the ``rmse_n`` window: chatter of the gain schedule, on top of the
+      probe's own 20 Hz ripple (NaN if the window is shorter than 0.1 s);
     * ``first_contact_s``: time of the first tick with force (NaN if never).
     """
     f = np.asarray(force_n, dtype=float)
@@ -34,6 +42,7 @@ def force_metrics(
             "mae_n": nan,
             "max_overshoot_n": nan,
             "time_in_band": 0.0,
+            "ripple_n": nan,
             "first_contact_s": nan,
         }
     k0 = contact[0]
@@ -46,8 +55,17 @@ def force_metrics(
         "mae_n": float(np.mean(np.abs(err))),
         "max_overshoot_n": float(max(0.0, err_all.max())),
         "time_in_band": float(np.mean(np.abs(err) <= 0.1 * desired_n)),
+        "ripple_n": _ripple(f[k1:], dt_s, ripple_hz),
         "first_contact_s": float((k0 + 1) * dt_s),
     }
+
+
+def _ripple(force_n: np.ndarray, dt_s: float, cutoff_hz: float) -> float:
+    """RMS of the force above ``cutoff_hz`` (N)."""
+    if force_n.size * dt_s < 0.1:
+        return float("nan")
+    sos = signal.butter(4, cutoff_hz, btype="highpass", fs=1.0 / dt_s, output="sos")
+    return float(np.sqrt(np.mean(signal.sosfiltfilt(sos, force_n) ** 2)))
 
 
 class EpisodeMetrics:

@@ -70,6 +70,7 @@ def _row(policy, scenario, rmse, unsafe=False, kind="reference", backend="reduce
         "mae_n": rmse,
         "max_overshoot_n": 0.0,
         "time_in_band": 0.5,
+        "ripple_n": 0.01,
         "k_hat_error": float("nan"),
         "return": -1.0,
         "unsafe": unsafe,
