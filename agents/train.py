@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import hashlib
 import json
 import os
 import sys
@@ -42,7 +43,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-__all__ = ["ALGOS", "TrainArgs", "load_hyperparams", "train", "main"]
+__all__ = ["ALGOS", "TrainArgs", "hyperparams_digest", "load_hyperparams", "train", "main"]
 
 #: the stable-baselines3 algorithms the agents can use
 ALGOS = ("sac", "ppo", "td3")
@@ -91,6 +92,12 @@ def load_hyperparams(
         if not (isinstance(hp.get(key), int) and hp[key] >= 1):
             raise ValueError(f"{key}={hp.get(key)!r}: must be an integer >= 1")
     return hp
+
+
+def hyperparams_digest(algo: str, seed: int, hyperparams: dict) -> str:
+    """A short hash of what defines a run: algorithm, seed and resolved hyperparameters."""
+    blob = json.dumps({"algo": algo, "seed": seed, **hyperparams}, sort_keys=True, default=str)
+    return hashlib.sha1(blob.encode()).hexdigest()[:10]
 
 
 @dataclass
@@ -143,6 +150,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     from softcontact_env.io import write_text_atomic
 
     hp = load_hyperparams(args.algo, args.hyperparams, args.overrides)
+    digest = hyperparams_digest(args.algo, args.seed, hp)
     run = {k: hp.pop(k) for k in RUN_KEYS if k in hp}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -202,6 +210,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         out / "train.json",
         json.dumps(
             {
+                "hyperparams_digest": digest,
                 "seconds": seconds,
                 "timesteps": int(model.num_timesteps),
                 "final_eval_return": float(final),

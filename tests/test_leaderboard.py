@@ -1,6 +1,7 @@
 """The leaderboard: settings, aggregation, ranking, and a quick end-to-end run."""
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -211,3 +212,17 @@ def test_runs_on_a_local_ray_cluster_like_in_processes(tmp_path):
             ]
     ray.shutdown()
     assert tables["--ray"] == tables["--jobs"]
+
+
+def test_agents_trained_with_other_hyperparameters_are_stale(tmp_path):
+    from agents.train import TrainArgs, hyperparams_digest, load_hyperparams
+    from leaderboard.run import agent_is_stale
+
+    args = TrainArgs("ppo", 0, tmp_path / "ppo-seed0", None, {"total_timesteps": 64})
+    assert agent_is_stale(args)  # no run yet
+    args.out.mkdir()
+    digest = hyperparams_digest("ppo", 0, load_hyperparams("ppo", None, args.overrides))
+    (args.out / "train.json").write_text(json.dumps({"hyperparams_digest": digest}))
+    assert not agent_is_stale(args)
+    args.overrides["total_timesteps"] = 128  # the YAML or an override changed
+    assert agent_is_stale(args)
