@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 from typing import Any
 
@@ -49,13 +50,22 @@ def make_backend(
     n_envs: int,
     action_mode: str,
     render_mode: str | None = None,
+    backend_options: Mapping[str, Any] | None = None,
 ) -> Backend:
-    """Construct the named backend for ``n_envs`` environments."""
+    """Construct the named backend for ``n_envs`` environments; ``backend_options`` are the
+    PyBullet backend's keyword arguments (``solver_iterations``, ``jacobian_every``, ...;
+    see :class:`softcontact_env.pybullet_backend.PyBulletBackend`)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r}: must be one of {BACKENDS}")
     if action_mode not in ACTION_MODES:
         raise ValueError(f"action_mode={action_mode!r}: must be one of {ACTION_MODES}")
+    options = dict(backend_options or {})
     if backend == "reduced":
+        if options:
+            raise ValueError(
+                f"backend_options={options!r}: the reduced backend takes none "
+                "(its robot is set in the scenario's robot section)"
+            )
         return ReducedBackend(scenario, n_envs, action_mode)
     if n_envs != 1:
         raise ValueError(
@@ -64,7 +74,16 @@ def make_backend(
         )
     from softcontact_env.pybullet_backend import PyBulletBackend
 
-    return PyBulletBackend(scenario, action_mode=action_mode, render_mode=render_mode)
+    allowed = set(inspect.signature(PyBulletBackend).parameters) - {
+        "scenario",
+        "n_envs",
+        "action_mode",
+        "render_mode",
+    }
+    for key in options:
+        if key not in allowed:
+            raise ValueError(f"backend_options.{key}: not an option (one of {sorted(allowed)})")
+    return PyBulletBackend(scenario, action_mode=action_mode, render_mode=render_mode, **options)
 
 
 _DOC_TABLE = """
@@ -133,6 +152,7 @@ _DOC_TABLE = """
     | ``decision_ticks`` | scenario (20) | 1 kHz ticks per agent step |
     | ``overrides`` | ``None`` | any config field by dotted key, e.g. ``{"sensor.noise_std_n": 0.0}`` |
     | ``render_mode`` | ``None`` | ``"rgb_array"`` or ``"human"`` (pybullet backend) |
+    | ``backend_options`` | ``None`` | the PyBullet backend's settings, e.g. ``{"solver_iterations": 50}`` |
 
     ## Version history
     * v0: initial release.
@@ -170,6 +190,7 @@ class SoftContactEnv(_SimAccess, gym.Env):
         decision_ticks: int | None = None,
         overrides: Mapping[str, Any] | None = None,
         render_mode: str | None = None,
+        backend_options: Mapping[str, Any] | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -179,7 +200,9 @@ class SoftContactEnv(_SimAccess, gym.Env):
         self.scenario = _scenario(scenario, overrides, force_desired_n, duration_s, decision_ticks)
         self.render_mode = render_mode
         self.backend_name = backend
-        self.sim = make_backend(self.scenario, backend, 1, action_mode, render_mode)
+        self.sim = make_backend(
+            self.scenario, backend, 1, action_mode, render_mode, backend_options
+        )
         self.action_space = self.sim.mapper.space
         self.observation_space = self.sim.task.observation_space
         self.metadata = {

@@ -154,6 +154,10 @@ def test_bad_input_and_close_twice():
         name = next(iter(kwargs))
         with pytest.raises(ValueError, match=name):
             PyBulletBackend(env.scenario, **kwargs)
+    with pytest.raises(ValueError, match="backend_options.solver_iter"):
+        SoftContactEnv(backend="pybullet", backend_options={"solver_iter": 5})
+    with pytest.raises(ValueError, match="backend_options"):
+        SoftContactEnv(backend="reduced", backend_options={"solver_iterations": 5})
 
 
 def test_rgb_array_frames():
@@ -210,13 +214,11 @@ def test_blocked_loop_equals_the_batched_loop():
 def test_solver_iterations_default_matches_fifty():
     # the default 10 solver iterations (PyBullet's default is 50) change the contact force by
     # far less than the sensor noise
-    from softcontact_env.pybullet_backend import PyBulletBackend
-
     forces = []
     for iterations in (10, 50):
-        env = SoftContactEnv("static_cubes", backend="pybullet")
-        env.sim.close()
-        env.sim = PyBulletBackend(env.scenario, solver_iterations=iterations)
+        env = SoftContactEnv(
+            "static_cubes", backend="pybullet", backend_options={"solver_iterations": iterations}
+        )
         env.reset(seed=0)
         action = env.mapper.from_params(533.0)
         trace = []
