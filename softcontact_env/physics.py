@@ -8,7 +8,8 @@ loop does with them:
   loop: surface position and velocity, probe command, and the tissue field along the tool's
   lateral path for all T ticks (one vectorised evaluation instead of T);
 * :meth:`ContactPhysics.contact` -- the tool and probe contact forces and local stiffnesses at
-  the current normal position of the tool face;
+  the current normal position of the tool face (:meth:`ContactPhysics.contact_at`: the same
+  for one environment in plain floats);
 * :meth:`ContactPhysics.sense` -- the sensor reading and the low-passed control channel
   (:meth:`ContactPhysics.sense_block`: the same for a whole step at once);
 * :meth:`ContactPhysics.probe_channel` -- once per step, the band-passed probe displacement and

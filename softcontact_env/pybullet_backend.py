@@ -445,6 +445,7 @@ class PyBulletBackend(Backend):
             self._pending = (f_t, f_p)
             rows.append((f_t + f_p, wrist, k_t, k_p, d_t, z, v))
         cols = np.array(rows).T
+        # force_raw holds the force the wrist felt until the sensor model reads it below
         for name, col in zip(
             (
                 "force_true",
