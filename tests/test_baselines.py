@@ -330,3 +330,19 @@ def test_balanced_j_adapts_faster_than_identity_after_a_stiffness_step():
     identity = time_to_1_percent(RLSAdaptiveForgetting(DT, J=np.eye(2)))
     assert balanced < 0.5  # 0.35 s measured
     assert identity > 2 * balanced  # J = I: still off by more than 1 % a second later
+
+
+def test_ff_diagnostics_reports_the_feed_forward_against_the_surface(capsys):
+    import json
+
+    from baselines.ff_diagnostics import main
+
+    assert main(["--scenario", "pulsating_membrane", "--velocity-std", "1e-3"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r["policy"] for r in rows] == ["adaptive_rls", "adaptive_rls_ff"]
+    ref, ff = rows
+    # without feed-forward the "error" is the surface velocity itself
+    assert ref["vff_error_rms_m_s"] == pytest.approx(ref["surface_velocity_rms_m_s"])
+    assert ff["surface_velocity_rms_m_s"] > 1e-3  # the membrane moves
+    assert np.isfinite(ff["vff_surface_corr"]) and np.isfinite(ff["ripple_n"])
+    assert main(["--velocity-std", "-1"]) == 2
