@@ -52,27 +52,6 @@ __all__ = [
     "main",
 ]
 
-#: the per-episode columns of episodes.csv, in order
-COLUMNS = (
-    "policy",
-    "kind",
-    "scenario",
-    "backend",
-    "seed",
-    "rmse_n",
-    "mae_n",
-    "max_overshoot_n",
-    "time_in_band",
-    "ripple_n",
-    "k_hat_error",
-    "return",
-    "steps",
-    "unsafe",
-    "unsafe_cause",
-    "first_contact_s",
-    "wall_s",
-    "config",
-)
 #: the metrics aggregated over seeds
 METRICS = (
     "rmse_n",
@@ -82,6 +61,21 @@ METRICS = (
     "ripple_n",
     "k_hat_error",
     "return",
+)
+#: the per-episode columns of episodes.csv, in order
+COLUMNS = (
+    "policy",
+    "kind",
+    "scenario",
+    "backend",
+    "seed",
+    *METRICS,
+    "steps",
+    "unsafe",
+    "unsafe_cause",
+    "first_contact_s",
+    "wall_s",
+    "config",
 )
 
 

@@ -38,6 +38,16 @@ def lowpass_taps(numtaps: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
     return signal.firwin(numtaps, cutoff_hz, fs=fs_hz)
 
 
+def _toeplitz(taps: np.ndarray, block: int) -> np.ndarray:
+    """``H`` (L - 1 + block, block) with ``[last L - 1 samples | block] @ H`` the block's FIR
+    outputs: ``H[t + m, t] = h[L - 1 - m]``, column t the reversed taps shifted down by t."""
+    L = taps.size
+    h = np.zeros((L - 1 + block, block))
+    for t in range(block):
+        h[t : t + L, t] = taps[::-1]
+    return h
+
+
 class _FIR:
     """What every FIR bank here shares: validated taps, group delay, gain bound."""
 
@@ -110,13 +120,10 @@ class StreamingFIR(_FIR):
         return y.reshape(self.channels, self._rows)[:, : self.n_envs]
 
     def _toeplitz(self, t: int) -> np.ndarray:
-        """``H`` (L - 1 + t, t) with ``H[j + m, j] = h[L - 1 - m]``, cached per block length."""
+        """:func:`_toeplitz` of the taps, cached per block length."""
         cache = self.__dict__.setdefault("_toeplitz_cache", {})
         if t not in cache:
-            h = np.zeros((self._L - 1 + t, t))
-            for j in range(t):
-                h[j : j + self._L, j] = self._h
-            cache[t] = h
+            cache[t] = _toeplitz(self.taps, t)
         return cache[t]
 
     def run_block(self, x: np.ndarray) -> np.ndarray:
@@ -188,11 +195,7 @@ class BlockFIR(_FIR):
         self.block = block
         self._chunk = chunk
         self._rows = n_envs if chunk is None else -(-n_envs // chunk) * chunk
-        # H[t + m, t] = h[L - 1 - m]: column t is the reversed taps shifted down by t
-        h = np.zeros((L - 1 + block, block))
-        for t in range(block):
-            h[t : t + L, t] = taps[::-1]
-        self._H = h
+        self._H = _toeplitz(taps, block)
         # room for many blocks after the history, so the history is moved back only once
         # every `_blocks` calls instead of on every call
         self._blocks = 16

@@ -150,32 +150,30 @@ def test_cli_user_error_is_one_line(capsys):
     assert len(err) == 1 and err[0].startswith("softcontact-bench:")
 
 
+TINY = (
+    "scenarios: [static_cubes]\nbackends: {{reduced: {{seeds: {seeds}}}}}\n"
+    "policies: [{policies}]\nscenario_overrides: {{task.duration_s: 1.0}}\nsettle_s: 0.2\n"
+)
+
+
+def _tiny_run(tmp_path, name, *extra, seeds=1, policies="fixed"):
+    """Run a one-scenario, one-second benchmark into ``tmp_path/name``; returns its
+    episodes.csv rows and the output folder."""
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(TINY.format(seeds=seeds, policies=policies))
+    out = tmp_path / name
+    args = ["--config", str(cfg), "--out", str(out), "--markdown", "", "--figures", ""]
+    assert main([*args, "--no-progress", *extra]) == 0
+    with open(out / "episodes.csv", newline="") as f:
+        return list(csv.DictReader(f)), out
+
+
 def test_your_own_policy_class_joins_the_run(tmp_path):
     # any importable class taking the env, with reset/act, is ranked beside the others
-    out = tmp_path / "lb"
-    cfg = tmp_path / "mine.yaml"
-    cfg.write_text(
-        "scenarios: [static_cubes]\nbackends: {reduced: {seeds: 1}}\npolicies: [fixed]\n"
-        "scenario_overrides: {task.duration_s: 1.0}\nsettle_s: 0.2\n"
+    rows, out = _tiny_run(
+        tmp_path, "mine", "--jobs", "1", "--policy", "baselines.policies:FixedGains"
     )
-    args = [
-        "--config",
-        str(cfg),
-        "--out",
-        str(out),
-        "--markdown",
-        "",
-        "--figures",
-        "",
-        "--jobs",
-        "1",
-        "--no-progress",
-        "--policy",
-        "baselines.policies:FixedGains",
-    ]
-    assert main(args) == 0
-    with open(out / "episodes.csv", newline="") as f:
-        rows = {r["policy"]: r for r in csv.DictReader(f)}
+    rows = {r["policy"]: r for r in rows}
     assert rows["FixedGains"]["kind"] == "user"
     # the same controller as `fixed`, so the same episode
     assert rows["FixedGains"]["rmse_n"] == rows["fixed"]["rmse_n"]
@@ -184,34 +182,12 @@ def test_your_own_policy_class_joins_the_run(tmp_path):
 
 def test_runs_on_a_local_ray_cluster_like_in_processes(tmp_path):
     ray = pytest.importorskip("ray")
-    cfg = tmp_path / "tiny.yaml"
-    cfg.write_text(
-        "scenarios: [static_cubes]\nbackends: {reduced: {seeds: 2}}\n"
-        "policies: [fixed, adaptive_rls]\nscenario_overrides: {task.duration_s: 1.0}\n"
-        "settle_s: 0.2\n"
-    )
     tables = {}
-    for how in (["--jobs", "2"], ["--ray", "local"]):
-        out = tmp_path / how[0]
-        args = [
-            "--config",
-            str(cfg),
-            "--out",
-            str(out),
-            "--markdown",
-            "",
-            "--figures",
-            "",
-            "--no-progress",
-            *how,
-        ]
-        assert main(args) == 0
-        with open(out / "episodes.csv", newline="") as f:
-            tables[how[0]] = [
-                {k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)
-            ]
+    for name, how in (("jobs", ["--jobs", "2"]), ("ray", ["--ray", "local"])):
+        rows, _ = _tiny_run(tmp_path, name, *how, seeds=2, policies="fixed, adaptive_rls")
+        tables[name] = [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
     ray.shutdown()
-    assert tables["--ray"] == tables["--jobs"]
+    assert tables["ray"] == tables["jobs"]
 
 
 def test_agents_trained_with_other_hyperparameters_are_stale(tmp_path):
