@@ -63,6 +63,12 @@ class LearnedPolicy:
                 f"observation shape {env.observation_space.shape}: the agent expects {expected}"
             )
 
+    @staticmethod
+    def action_mode_of(run_dir: str | Path) -> str:
+        """The ``action_mode`` the agent in ``run_dir`` was trained with."""
+        meta = yaml.safe_load((Path(run_dir) / "config.yaml").read_text())
+        return meta["hyperparams"]["action_mode"]
+
     def reset(self, info: dict | None = None) -> None:
         """Nothing to reset: the agent is a function of the observation."""
 

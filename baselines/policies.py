@@ -44,6 +44,8 @@ class Policy:
 
     name = "policy"
     privileged = False
+    #: the env's ``action_mode`` the policy acts in
+    action_mode = "gains"
 
     def __init__(self, env, kp: float | None = None, ki: float | None = None):
         base = env.unwrapped
@@ -227,6 +229,7 @@ class AdaptiveFeedForward(AdaptiveStiffness):
     """
 
     name = "adaptive_rls_ff"
+    action_mode = "gains_ff"
     estimator_name = "rls"
 
     def __init__(

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines.estimators import BatchLeastSquares
-from baselines.policies import make_policy
+from baselines.policies import POLICIES, make_policy
 from baselines.stability import LoopModel, analysis, bode_figure
 from softcontact_env.config import load_scenario
 from softcontact_env.envs import SoftContactEnv
@@ -47,8 +47,7 @@ __all__ = ["main", "run_episode", "cyclic_indentation_ground_truth"]
 
 def run_episode(scenario: str, policy: str, seed: int, backend: str) -> dict:
     """One episode; returns per-tick force, per-step estimate/truth/position, and metrics."""
-    mode = "gains_ff" if policy.endswith("_ff") else "gains"
-    env = SoftContactEnv(scenario, backend=backend, action_mode=mode)
+    env = SoftContactEnv(scenario, backend=backend, action_mode=POLICIES[policy].action_mode)
     pol = make_policy(policy, env)
     obs, info = env.reset(seed=seed)
     pol.reset(info)

@@ -92,6 +92,20 @@ def _limit_threads() -> None:
         pass
 
 
+def _action_mode(task: EpisodeTask) -> str:
+    """The action mode the task's policy acts in: its class's ``action_mode`` (default
+    ``"gains"``), or the one an agent was trained with."""
+    if task.agent_dir is not None:
+        from agents.policy import LearnedPolicy
+
+        return LearnedPolicy.action_mode_of(task.agent_dir)
+    if ":" in task.policy:
+        return getattr(load_user_policy(task.policy), "action_mode", "gains")
+    from baselines.policies import POLICIES
+
+    return POLICIES[task.policy].action_mode
+
+
 def _make_policy(task: EpisodeTask, env):
     if task.agent_dir is not None:
         from agents.policy import LearnedPolicy
@@ -116,11 +130,10 @@ def run_episode(task: EpisodeTask, with_trace: bool = False):
     from softcontact_env.envs import SoftContactEnv
     from softcontact_env.metrics import EpisodeMetrics
 
-    mode = "gains_ff" if task.policy.endswith("_ff") else "gains"
     env = SoftContactEnv(
         task.scenario,
         backend=task.backend,
-        action_mode=mode,
+        action_mode=_action_mode(task),
         overrides=dict(task.scenario_overrides),
     )
     t0 = time.perf_counter()

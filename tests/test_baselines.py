@@ -233,7 +233,7 @@ def test_bode_figure_written(tmp_path):
 
 # -- policies ------------------------------------------------------------------------------
 def _episode(policy_name, scenario="static_cubes", seed=0, **env_kw):
-    mode = "gains_ff" if policy_name.endswith("_ff") else "gains"
+    mode = POLICIES[policy_name].action_mode
     env = SoftContactEnv(scenario, backend="reduced", action_mode=mode, **env_kw)
     pol = make_policy(policy_name, env)
     obs, info = env.reset(seed=seed)
