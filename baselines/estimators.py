@@ -26,6 +26,7 @@ for the RLS variants (one estimator per environment, no Python loop).
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 
 import numpy as np
@@ -90,7 +91,10 @@ def balanced_j(excitation_hz: float, dt: float) -> np.ndarray:
 
 
 def _check_positive(name: str, value: float) -> None:
-    if not (np.isfinite(value) and value > 0):
+    number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+    if not (number and np.isfinite(value) and value > 0):
         raise ValueError(f"{name}={value!r}: must be a finite number > 0")
 
 
@@ -110,8 +114,50 @@ class _Estimator:
         return np.asarray(theta_to_kd(self.theta, self.dt)[1])
 
 
+def _skip_nonfinite(update):
+    """Wrap an RLS ``update`` so that a non-finite sample leaves the estimate as it was.
+
+    Where ``delta`` or ``force`` is NaN or infinite the estimator's state (``theta``, ``P``,
+    ``error``, ``forgetting``) is kept, the sample is counted in ``n_skipped`` and the next
+    sample only refills the regressor's previous value (``phi_k = [d_k, d_{k-1}]`` needs two
+    good samples in a row). One bad sample otherwise turns ``K`` into NaN for good."""
+
+    @functools.wraps(update)
+    def wrapper(self, delta, force):
+        d = np.asarray(delta, dtype=float)
+        f = np.asarray(force, dtype=float)
+        bad = ~(np.isfinite(d) & np.isfinite(f))
+        hold = bad | self._stale
+        if not hold.any():
+            return update(self, d, f)
+        hold = np.broadcast_to(hold, self.batch_shape)
+        bad = np.broadcast_to(bad, self.batch_shape)
+        kept = {k: np.array(getattr(self, k), copy=True) for k in _RLSBase._STATE}
+        update(self, np.where(bad, 0.0, d), np.where(bad, 0.0, f))
+        for k, old in kept.items():
+            new = np.asarray(getattr(self, k))
+            mask = hold.reshape(hold.shape + (1,) * (new.ndim - hold.ndim))
+            setattr(self, k, np.where(mask, old, new))
+        self.n_skipped = self.n_skipped + bad
+        self._stale = bad.copy()
+        return self.stiffness
+
+    return wrapper
+
+
 class _RLSBase(_Estimator):
-    """Shared state and bookkeeping of the recursive least-squares estimators."""
+    """Shared state and bookkeeping of the recursive least-squares estimators.
+
+    Every subclass's ``update`` skips non-finite samples (:func:`_skip_nonfinite`); how many
+    each estimator of the batch skipped is ``n_skipped``."""
+
+    #: the state a skipped sample leaves unchanged
+    _STATE = ("_theta", "P", "error", "forgetting", "_e2")
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "update" in cls.__dict__:
+            cls.update = _skip_nonfinite(cls.__dict__["update"])
 
     def __init__(
         self,
@@ -146,6 +192,8 @@ class _RLSBase(_Estimator):
         self.forgetting = np.ones(shape)
         self._e2 = np.full(shape, 1.0)
         self.n_updates = 0
+        self.n_skipped = np.zeros(shape, dtype=int)
+        self._stale = np.zeros(shape, dtype=bool)
 
     def _regress(self, delta: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         delta = np.asarray(delta, dtype=float)
@@ -396,9 +444,20 @@ class KalmanRandomWalk(_Estimator):
         self.error = np.zeros(())
         self.forgetting = np.ones(())
         self.n_updates = 0
+        self.n_skipped = 0
+        self._stale = False
 
     def update(self, delta, force):
+        """One tick (m, N). A non-finite sample is skipped (counted in ``n_skipped``) and the
+        next one only refills the regressor's previous value."""
         delta, force = float(delta), float(force)
+        if not (np.isfinite(delta) and np.isfinite(force)):
+            self.n_skipped += 1
+            self._stale = True
+            return self.stiffness
+        if self._stale:
+            self._d_prev, self._f_prev, self._stale = delta, force, False
+            return self.stiffness
         # phi_k = [d_k, d_{k-1}] / d_s ;  y_k = (F_k + F_{k-1}) / F_s
         phi = np.array([[delta, self._d_prev]]) / self.d_s
         y = (force + self._f_prev) / self.f_s
@@ -435,7 +494,8 @@ class BatchLeastSquares(_Estimator):
 
     ``update`` stores a sample and refits every ``refit_every`` ticks; :meth:`fit` fits a
     whole record at once. With a rank-deficient window (no excitation) the last estimate is
-    kept.
+    kept. Non-finite samples are counted in ``n_skipped`` and the regressor rows that touch
+    them left out of the fit.
     """
 
     def __init__(self, dt: float, window: int = 500, refit_every: int = 20):
@@ -458,6 +518,7 @@ class BatchLeastSquares(_Estimator):
         self.error = np.zeros(())
         self.forgetting = np.ones(())
         self.n_updates = 0
+        self.n_skipped = 0
 
     @staticmethod
     def regress(delta: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -485,14 +546,22 @@ class BatchLeastSquares(_Estimator):
         }
 
     def update(self, delta, force):
-        self._d.append(float(delta))
-        self._f.append(float(force))
+        delta, force = float(delta), float(force)
+        if not (np.isfinite(delta) and np.isfinite(force)):
+            self.n_skipped += 1
+            delta = force = float("nan")  # kept in the window so that pairs stay consecutive
+        self._d.append(delta)
+        self._f.append(force)
         self.n_updates += 1
         if len(self._d) >= 3 and self.n_updates % self.refit_every == 0:
             phi, y = self.regress(np.array(self._d), np.array(self._f))
-            if np.linalg.matrix_rank(phi) == 2:
-                r = self.fit(np.array(self._d), np.array(self._f), self.dt)
-                self._theta, self._cov = r["theta"], r["covariance"]
+            good = np.all(np.isfinite(phi), axis=1) & np.isfinite(y)
+            phi, y = phi[good], y[good]
+            if len(y) >= 2 and np.linalg.matrix_rank(phi) == 2:
+                theta, *_ = np.linalg.lstsq(phi, y, rcond=None)
+                resid = y - phi @ theta
+                cov = np.linalg.pinv(phi.T @ phi) * (resid @ resid) / max(len(y) - 2, 1)
+                self._theta, self._cov = theta, cov
                 self.error = np.asarray(float(y[-1] - phi[-1] @ self._theta))
         return self.stiffness
 
@@ -551,12 +620,18 @@ def estimate_record(
 
     from softcontact_env.filters import bandpass_taps
 
-    d = np.asarray(displacement_m, dtype=float)
-    f = np.asarray(force_n, dtype=float)
+    _check_positive("dt", dt)
+    try:
+        d = np.asarray(displacement_m, dtype=float)
+        f = np.asarray(force_n, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError("displacement_m/force_n: must be 1-D arrays of numbers") from None
     if d.shape != f.shape or d.ndim != 1:
         raise ValueError(
             f"displacement_m.shape={d.shape}, force_n.shape={f.shape}: must be equal 1-D shapes"
         )
+    if d.size < 2:
+        raise ValueError(f"displacement_m.size={d.size}: a record needs at least 2 samples")
     if not (np.all(np.isfinite(d)) and np.all(np.isfinite(f))):
         raise ValueError("displacement_m/force_n: must be finite")
     taps = bandpass_taps(numtaps, band_hz, 1.0 / dt)
