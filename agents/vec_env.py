@@ -63,7 +63,13 @@ class BatchedVecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
+        """``actions`` of shape ``(num_envs, action dim)`` exactly: anything else (a transposed
+        or flattened array) would scramble actions across environments."""
+        a = np.asarray(actions, dtype=np.float32)
+        expected = (self.num_envs, self.sim.mapper.dim)
+        if a.shape != expected:
+            raise ValueError(f"actions.shape={a.shape}: must be (num_envs, dim) = {expected}")
+        self._actions = a
 
     def step_wait(self):
         obs, reward, terminated, truncated, info = self.sim.step(self._actions)

@@ -9,6 +9,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -213,12 +214,16 @@ class SoftContactEnv(_SimAccess, gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         obs = self.sim.reset(0, self.np_random)
+        self._has_reset = True
         return obs, self._reset_info()
 
     def _reset_info(self) -> dict[str, Any]:
         return {"tissue": self.sim.tissue_configs[0], "motion": self.sim.motion_configs[0]}
 
     def step(self, action):
+        if not getattr(self, "_has_reset", False):
+            # the error gym.make's OrderEnforcing raises, for envs built directly too
+            raise ResetNeeded("Cannot call env.step() before calling env.reset()")
         obs, reward, terminated, truncated, info = self.sim.step(action)
         info = {k: (v[0].item() if v.ndim == 1 else v[0]) for k, v in info.items()}
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
