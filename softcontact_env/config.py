@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import re
 import types
 import typing
@@ -67,32 +68,111 @@ _Loader.add_implicit_resolver(
 )
 
 
-def load_yaml(text: str):
-    """Parse YAML text safely (no object construction), reading exponents as floats."""
-    return yaml.load(text, Loader=_Loader)
+def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False):
+    # a key given twice is an error, not "the last one wins"
+    loader.flatten_mapping(node)
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            duplicate = key in seen
+        except TypeError:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"unhashable key {key!r}", key_node.start_mark
+            ) from None
+        if duplicate:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r}", key_node.start_mark
+            )
+        seen.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def load_yaml(text: str, source: str = "YAML"):
+    """Parse YAML text safely (no object construction), reading exponents as floats.
+
+    Raises
+    ------
+    ValueError
+        On a syntax error or a key given twice in one mapping, naming ``source`` and the line.
+    """
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark is not None else ""
+        what = getattr(exc, "problem", None) or str(exc)
+        raise ValueError(f"{source}{where}: {' '.join(str(what).split())}") from None
+
+
+def read_yaml_file(path: str | Path, field_name: str = "file") -> Any:
+    """Parse a YAML file with :func:`load_yaml`; ``ValueError`` naming ``field_name`` and the
+    file if it is missing, binary, not UTF-8, or not valid YAML."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"{field_name}={str(path)!r}: cannot be read ({exc.strerror})") from None
+    if b"\x00" in raw:
+        raise ValueError(f"{field_name}={str(path)!r}: a binary file, not YAML text")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{field_name}={str(path)!r}: not UTF-8 text (byte {raw[exc.start]:#04x} at "
+            f"offset {exc.start})"
+        ) from None
+    return load_yaml(text, f"{field_name}={str(path)!r}")
 
 
 PATCH_SHAPES = ("rectangle", "ellipse", "gaussian")
 MOTION_KINDS = ("static", "sinusoid", "physiological")
 
 
+#: plausibility bounds (chosen): beyond them the analytic contact laws and the 1 kHz loop
+#: describe nothing physical. 1 GPa is stiffer than any soft tissue or silicone (cortical
+#: bone is ~10-20 GPa); 5 cm is above the largest respiratory organ motion (1-3 cm).
+YOUNGS_MODULUS_MAX_PA = 1e9
+AMPLITUDE_MAX_M = 0.05
+
+
 def _fail(path: str, value: Any, why: str) -> None:
     raise ValueError(f"{path}={value!r}: {why}")
 
 
+def _is_number(value: Any) -> bool:
+    """A real number (Python or numpy scalar), never a boolean."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
 def _positive(path: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+    if not (_is_number(value) and math.isfinite(value) and value > 0):
         _fail(path, value, "must be a finite number > 0")
 
 
 def _non_negative(path: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+    if not (_is_number(value) and math.isfinite(value) and value >= 0):
         _fail(path, value, "must be a finite number >= 0")
 
 
 def _finite(path: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value)):
+    if not (_is_number(value) and math.isfinite(value)):
         _fail(path, value, "must be a finite number")
+
+
+def _modulus(path: str, value: float) -> None:
+    _positive(path, value)
+    if value > YOUNGS_MODULUS_MAX_PA:
+        _fail(path, value, f"must be <= {YOUNGS_MODULUS_MAX_PA:g} Pa (no soft tissue is stiffer)")
+
+
+def _amplitude(path: str, value: float) -> None:
+    _non_negative(path, value)
+    if value > AMPLITUDE_MAX_M:
+        _fail(path, value, f"must be <= {AMPLITUDE_MAX_M:g} m (larger than any organ motion)")
 
 
 def _pair(path: str, value: Any) -> None:
@@ -150,7 +230,7 @@ class PatchConfig:
         _pair(f"{path}.size_m", self.size_m)
         for i, s in enumerate(self.size_m):
             _positive(f"{path}.size_m[{i}]", s)
-        _positive(f"{path}.youngs_modulus_pa", self.youngs_modulus_pa)
+        _modulus(f"{path}.youngs_modulus_pa", self.youngs_modulus_pa)
         _non_negative(f"{path}.edge_width_m", self.edge_width_m)
 
 
@@ -175,7 +255,7 @@ class LayerConfig:
 
     def validate(self, path: str) -> None:
         _positive(f"{path}.depth_m", self.depth_m)
-        _positive(f"{path}.youngs_modulus_pa", self.youngs_modulus_pa)
+        _modulus(f"{path}.youngs_modulus_pa", self.youngs_modulus_pa)
 
 
 @dataclass(frozen=True)
@@ -206,7 +286,7 @@ class NoduleConfig:
         _pair(f"{path}.center_m", self.center_m)
         _positive(f"{path}.radius_m", self.radius_m)
         _positive(f"{path}.depth_m", self.depth_m)
-        _positive(f"{path}.youngs_modulus_pa", self.youngs_modulus_pa)
+        _modulus(f"{path}.youngs_modulus_pa", self.youngs_modulus_pa)
         _non_negative(f"{path}.edge_width_m", self.edge_width_m)
 
 
@@ -245,9 +325,9 @@ class TissueConfig:
     nodules: tuple[NoduleConfig, ...] = ()
 
     def validate(self, path: str) -> None:
-        _positive(f"{path}.background_youngs_modulus_pa", self.background_youngs_modulus_pa)
+        _modulus(f"{path}.background_youngs_modulus_pa", self.background_youngs_modulus_pa)
         nu = self.poisson_ratio
-        if not (isinstance(nu, (int, float)) and 0.0 < nu <= 0.5):
+        if not (_is_number(nu) and 0.0 < nu <= 0.5):
             _fail(f"{path}.poisson_ratio", nu, "must lie in (0, 0.5]")
         if self.contact_law not in CONTACT_LAWS:
             _fail(f"{path}.contact_law", self.contact_law, f"must be one of {CONTACT_LAWS}")
@@ -335,17 +415,19 @@ class MotionConfig:
     def validate(self, path: str) -> None:
         if self.kind not in MOTION_KINDS:
             _fail(f"{path}.kind", self.kind, f"must be one of {MOTION_KINDS}")
-        for name in (
-            "amplitude_m",
-            "cardiac_amplitude_m",
-            "respiration_amplitude_m",
-            "frequency_hz",
-            "cardiac_rate_hz",
-            "respiration_rate_hz",
-        ):
+        for name in ("amplitude_m", "cardiac_amplitude_m", "respiration_amplitude_m"):
+            _amplitude(f"{path}.{name}", getattr(self, name))
+        for name in ("frequency_hz", "cardiac_rate_hz", "respiration_rate_hz"):
             _non_negative(f"{path}.{name}", getattr(self, name))
         for i, h in enumerate(self.cardiac_harmonics):
             _non_negative(f"{path}.cardiac_harmonics[{i}]", h)
+        if self.max_amplitude_m() > AMPLITUDE_MAX_M:
+            _fail(
+                f"{path}.kind",
+                self.kind,
+                f"the motion's largest excursion {self.max_amplitude_m():g} m exceeds "
+                f"{AMPLITUDE_MAX_M:g} m",
+            )
         for name in ("rate_jitter", "amplitude_jitter"):
             v = getattr(self, name)
             _non_negative(f"{path}.{name}", v)
@@ -388,7 +470,7 @@ class ProbeConfig:
         _positive(f"{path}.radius_m", self.radius_m)
         _positive(f"{path}.mass_kg", self.mass_kg)
         _positive(f"{path}.frequency_hz", self.frequency_hz)
-        _non_negative(f"{path}.amplitude_m", self.amplitude_m)
+        _amplitude(f"{path}.amplitude_m", self.amplitude_m)
         _non_negative(f"{path}.protrusion_m", self.protrusion_m)
         _non_negative(f"{path}.encoder_resolution_m", self.encoder_resolution_m)
         if self.amplitude_m > self.protrusion_m:
@@ -659,6 +741,7 @@ class RandomTissueConfig:
         if not (isinstance(lo, int) and isinstance(hi, int) and 0 <= lo <= hi):
             _fail(f"{path}.num_patches", self.num_patches, "must be integers 0 <= low <= high")
         _range(f"{path}.youngs_modulus_range_pa", self.youngs_modulus_range_pa)
+        _modulus(f"{path}.youngs_modulus_range_pa[1]", self.youngs_modulus_range_pa[1])
         _positive(f"{path}.patch_ratio_max", self.patch_ratio_max)
         if self.patch_ratio_max < 1:
             _fail(f"{path}.patch_ratio_max", self.patch_ratio_max, "must be >= 1")
@@ -667,7 +750,7 @@ class RandomTissueConfig:
         _non_negative(f"{path}.edge_width_range_m[0]", self.edge_width_range_m[0])
         for name in ("layer_probability", "nodule_probability"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+            if not (_is_number(v) and 0 <= v <= 1):
                 _fail(f"{path}.{name}", v, "must lie in [0, 1]")
         for i, k in enumerate(self.motion_kinds):
             if k not in MOTION_KINDS:
@@ -745,15 +828,23 @@ class ScenarioConfig:
 # --------------------------------------------------------------------------------------------
 # Building from dictionaries / YAML
 # --------------------------------------------------------------------------------------------
+def _unwrap_optional(tp: Any) -> Any:
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        (inner,) = [a for a in typing.get_args(tp) if a is not type(None)]
+        return inner
+    return tp
+
+
 def _convert(tp: Any, value: Any, path: str) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
-        (inner,) = [a for a in args if a is not type(None)]
-        return _convert(inner, value, path)
+        return _convert(_unwrap_optional(tp), value, path)
     if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            value = to_dict(value)
         return from_dict(tp, value, path)
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
@@ -766,13 +857,14 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
             _convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True))
         )
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        # numpy scalars are numbers; booleans are not
+        if not _is_number(value):
             _fail(path, value, "must be a number")
         return float(value)
     if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             _fail(path, value, "must be an integer")
-        return value
+        return int(value)
     if tp is str:
         if not isinstance(value, str):
             _fail(path, value, "must be a string")
@@ -786,25 +878,28 @@ def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
     Raises
     ------
     ValueError
-        On an unknown key, a value of the wrong type, or any value that fails validation; the
-        message names the field as a dotted path.
+        On an unknown or missing key, a value of the wrong type, or any value that fails
+        validation; the message names the field as a dotted path.
     """
     if data is None:
         data = {}
     if not isinstance(data, Mapping):
         _fail(path or cls.__name__, data, "must be a mapping")
     hints = typing.get_type_hints(cls)
-    fields = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - fields)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    where = f"{path}." if path else ""
+    unknown = [k for k in data if k not in fields]
     if unknown:
-        where = f"{path}." if path else ""
         raise ValueError(
             f"unknown key '{where}{unknown[0]}' for {cls.__name__}; valid keys: {sorted(fields)}"
         )
+    for name, f in fields.items():
+        required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        if required and name not in data:
+            raise ValueError(f"{where}{name}: missing (required by {cls.__name__})")
     kwargs = {}
     for key, value in data.items():
-        sub = f"{path}.{key}" if path else key
-        kwargs[key] = _convert(hints[key], value, sub)
+        kwargs[key] = _convert(hints[key], value, f"{where}{key}")
     return cls(**kwargs)
 
 
@@ -812,34 +907,67 @@ def to_dict(cfg: Any) -> dict[str, Any]:
     """The plain-dictionary (YAML-ready) form of a config, inverse of :func:`from_dict`."""
 
     def conv(v: Any) -> Any:
-        if dataclasses.is_dataclass(v):
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
             return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
-        if isinstance(v, tuple):
+        if isinstance(v, (tuple, list)):
             return [conv(x) for x in v]
+        if isinstance(v, Mapping):
+            return {k: conv(x) for k, x in v.items()}
         return v
 
     return conv(cfg)
 
 
-def replace(cfg: Any, **changes: Any) -> Any:
-    """``dataclasses.replace`` that accepts dotted keys, e.g. ``replace(s, **{"task.dt_s": 2e-3})``."""
-    nested: dict[str, dict[str, Any]] = {}
-    flat: dict[str, Any] = {}
-    for key, value in changes.items():
-        head, _, rest = key.partition(".")
-        if rest:
-            nested.setdefault(head, {})[rest] = value
+def _set_dotted(data: dict, cls: type, key: Any, value: Any, prefix: str) -> None:
+    """Set the dotted ``key`` of the plain form ``data`` of ``cls`` to ``value``; a mapping
+    given for a section is merged key by key."""
+    if not isinstance(key, str) or not key:
+        raise ValueError(f"override key {key!r} at '{prefix or 'top level'}': must be a string")
+    parts = key.split(".")
+    node, tp = data, cls
+    for i, part in enumerate(parts):
+        done = ".".join(filter(None, [prefix, *parts[:i]]))
+        here = ".".join(filter(None, [prefix, *parts[: i + 1]]))
+        if not dataclasses.is_dataclass(tp):
+            raise ValueError(f"unknown key '{here}': {done} holds a value, not a section with keys")
+        names = {f.name for f in dataclasses.fields(tp)}
+        if part not in names:
+            raise ValueError(f"unknown key '{here}' for {tp.__name__}; valid keys: {sorted(names)}")
+        sub = _unwrap_optional(typing.get_type_hints(tp)[part])
+        if i < len(parts) - 1:
+            if not isinstance(node.get(part), dict):
+                node[part] = {}  # an unset optional section (random_tissue: null)
+            node, tp = node[part], sub
+            continue
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            value = to_dict(value)
+        elif isinstance(value, (tuple, list)):
+            value = to_dict(value)
+        if dataclasses.is_dataclass(sub) and isinstance(value, Mapping):
+            if not isinstance(node.get(part), dict):
+                node[part] = {}
+            for k, v in value.items():
+                _set_dotted(node[part], sub, k, v, here)
         else:
-            flat[key] = value
-    names = {f.name for f in dataclasses.fields(cfg)}
-    for head, sub in nested.items():
-        if head not in names:
-            raise ValueError(f"unknown key {head!r} for {type(cfg).__name__}")
-        flat[head] = replace(getattr(cfg, head), **sub)
-    bad = sorted(set(flat) - names)
-    if bad:
-        raise ValueError(f"unknown key {bad[0]!r} for {type(cfg).__name__}; valid: {sorted(names)}")
-    return dataclasses.replace(cfg, **flat)
+            node[part] = value
+
+
+def replace(cfg: Any, **changes: Any) -> Any:
+    """A copy of ``cfg`` with ``changes``, validated like a file: dotted keys
+    (``replace(s, **{"task.dt_s": 2e-3})``), a mapping for a section merged into it
+    (``{"tissue": {"poisson_ratio": 0.45}}``), lists of mappings for tuples of sections
+    (``{"tissue.patches": [{...}]}``).
+
+    Raises
+    ------
+    ValueError
+        Naming the dotted path of an unknown key, of a key below a plain value
+        (``task.duration_s.x``), or of a value that fails validation.
+    """
+    data = to_dict(cfg)
+    for key, value in changes.items():
+        _set_dotted(data, type(cfg), key, value, "")
+    return from_dict(type(cfg), data)
 
 
 def scenario_dir() -> Path:
@@ -879,7 +1007,7 @@ def load_scenario(name_or_path: str | Path | ScenarioConfig, **overrides: Any) -
                 )
         elif not path.exists():
             raise ValueError(f"scenario={text!r}: file not found")
-        data = load_yaml(path.read_text()) or {}
+        data = read_yaml_file(path, "scenario") or {}
         if not isinstance(data, dict):
             raise ValueError(f"scenario={text!r}: the YAML file must hold a mapping")
         data.setdefault("name", path.stem)
