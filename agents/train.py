@@ -9,7 +9,9 @@ stable-baselines3 algorithm (SAC, PPO or TD3) on the batched reduced backend
 A run folder holds everything needed to reuse and to audit the agent::
 
     model.zip          the SB3 model
-    vecnormalize.pkl   the observation statistics the policy was trained with
+    vecnormalize.npz   the observation statistics the policy was trained with (plain
+                       arrays, no pickle: :class:`agents.policy.LearnedPolicy` loads them
+                       into a ``VecNormalize``)
     config.yaml        the resolved hyperparameters, the command line and the versions
     evaluations.npz    EvalCallback's periodic evaluations (held-out seeds, deterministic)
     train.json         wall time, timesteps, final evaluation (written last: a folder
@@ -32,6 +34,7 @@ import argparse
 import copy
 import hashlib
 import json
+import math
 import os
 import sys
 import time
@@ -67,30 +70,120 @@ def _algo_class(algo: str):
     return {"sac": SAC, "ppo": PPO, "td3": TD3}[algo]
 
 
+#: VecNormalize's arguments that ``normalize`` may set, with their types
+NORMALIZE_KEYS = {
+    "norm_obs": bool,
+    "norm_reward": bool,
+    "clip_obs": float,
+    "clip_reward": float,
+    "gamma": float,
+    "epsilon": float,
+}
+
+#: open/closed bounds of numeric hyperparameters: (low, high, low included, high included)
+BOUNDS = {
+    "gamma": (0.0, 1.0, False, True),
+    "gae_lambda": (0.0, 1.0, True, True),
+    "tau": (0.0, 1.0, False, True),
+    "learning_rate": (0.0, math.inf, False, False),
+    "clip_range": (0.0, math.inf, False, False),
+    "ent_coef": (0.0, math.inf, True, False),
+    "action_noise_std": (0.0, math.inf, True, False),
+    "batch_size": (1, math.inf, True, False),
+    "buffer_size": (1, math.inf, True, False),
+    "n_steps": (1, math.inf, True, False),
+    "n_epochs": (1, math.inf, True, False),
+    "learning_starts": (0, math.inf, True, False),
+    "train_freq": (1, math.inf, True, False),
+    "n_envs": (1, math.inf, True, False),
+    "total_timesteps": (1, math.inf, True, False),
+    "eval_freq": (1, math.inf, True, False),
+    "n_eval_episodes": (1, math.inf, True, False),
+}
+
+
+def _typed(where: str, value: Any, like: Any) -> Any:
+    """``value`` with the type of ``like`` (an int is a float where a float is meant; a bool
+    is never a number); ``ValueError`` naming ``where`` otherwise."""
+    if like is None:
+        return value
+    if isinstance(like, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(like, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    elif isinstance(like, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, type(like))
+    if not ok:
+        raise ValueError(f"{where}={value!r}: must be a {type(like).__name__} like {like!r}")
+    return value
+
+
+def _check_hyperparams(hp: dict) -> None:
+    """Types and ranges of the hyperparameters SB3 would otherwise take silently."""
+    for key, (lo, hi, lo_in, hi_in) in BOUNDS.items():
+        if key not in hp:
+            continue
+        v = hp[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            if key == "ent_coef" and isinstance(v, str) and v.startswith("auto"):
+                continue  # SAC's learned entropy coefficient
+            raise ValueError(f"{key}={v!r}: must be a finite number")
+        if isinstance(lo, int) and not isinstance(v, int):
+            raise ValueError(f"{key}={v!r}: must be an integer")
+        if (v < lo or (v == lo and not lo_in)) or (v > hi or (v == hi and not hi_in)):
+            interval = f"{'[' if lo_in else '('}{lo}, {hi}{']' if hi_in else ')'}"
+            raise ValueError(f"{key}={v!r}: must lie in {interval}")
+    norm = hp.get("normalize", {})
+    if not isinstance(norm, dict):
+        raise ValueError(f"normalize={norm!r}: must be a mapping of VecNormalize arguments")
+    for key, value in norm.items():
+        if key not in NORMALIZE_KEYS:
+            raise ValueError(f"normalize.{key}: unknown; valid: {sorted(NORMALIZE_KEYS)}")
+        _typed(f"normalize.{key}", value, NORMALIZE_KEYS[key]())
+    for key in ("policy_kwargs",):
+        if key in hp and not isinstance(hp[key], dict):
+            raise ValueError(f"{key}={hp[key]!r}: must be a mapping")
+    for key in ("scenario", "action_mode", "policy"):
+        if key in hp and not isinstance(hp[key], str):
+            raise ValueError(f"{key}={hp[key]!r}: must be a string")
+
+
 def load_hyperparams(
     algo: str, path: str | os.PathLike | None = None, overrides: dict | None = None
 ) -> dict[str, Any]:
     """The resolved hyperparameters of ``algo``: the file's ``default`` block updated by the
-    algorithm's block, then by ``overrides`` (unknown override keys raise ``ValueError``)."""
+    algorithm's block, then by ``overrides``. An override takes the type of the value it
+    replaces; unknown keys, values of the wrong type and values out of range (``gamma`` in
+    (0, 1], ...) raise ``ValueError`` naming the key."""
+    from softcontact_env.config import read_yaml_file
+
     if algo not in ALGOS:
         raise ValueError(f"algo={algo!r}: must be one of {ALGOS}")
     if path is None:
-        text = (resources.files("softcontact_env.configs") / "training" / "agents.yaml").read_text()
-    else:
-        text = Path(path).read_text()
-    data = yaml.safe_load(text) or {}
+        res = resources.files("softcontact_env.configs") / "training" / "agents.yaml"
+        path = Path(str(res))
+    data = read_yaml_file(path, "hyperparams") or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"hyperparams={str(path)!r}: the YAML file must hold a mapping")
     unknown = set(data) - {"default", *ALGOS}
     if unknown:
         raise ValueError(f"hyperparameter file: unknown blocks {sorted(unknown)}")
+    for block in ("default", algo):
+        if not isinstance(data.get(block, {}), dict):
+            raise ValueError(f"hyperparams={str(path)!r}: block {block!r} must be a mapping")
     hp = copy.deepcopy(data.get("default", {}))
     hp.update(copy.deepcopy(data.get(algo, {})))
     for key, value in (overrides or {}).items():
         if key not in hp:
             raise ValueError(f"--set {key}={value!r}: no such hyperparameter of {algo}")
-        hp[key] = value
+        hp[key] = _typed(f"--set {key}", value, hp[key])
     for key in ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes"):
         if not (isinstance(hp.get(key), int) and hp[key] >= 1):
             raise ValueError(f"{key}={hp.get(key)!r}: must be an integer >= 1")
+    _check_hyperparams(hp)
     return hp
 
 
@@ -153,7 +246,6 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     digest = hyperparams_digest(args.algo, args.seed, hp)
     run = {k: hp.pop(k) for k in RUN_KEYS if k in hp}
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     cfg = load_scenario(run["scenario"])
     n = run["n_envs"]
     torch.set_num_threads(1)
@@ -185,12 +277,21 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         kwargs["action_noise"] = NormalActionNoise(
             np.zeros(dim), run["action_noise_std"] * np.ones(dim)
         )
-    model = _algo_class(args.algo)(policy, venv, seed=args.seed, device="cpu", verbose=0, **kwargs)
+    try:
+        model = _algo_class(args.algo)(
+            policy, venv, seed=args.seed, device="cpu", verbose=0, **kwargs
+        )
+    except (TypeError, ValueError, KeyError, AssertionError) as exc:
+        # SB3 and torch reject bad policy_kwargs, policies, ... with many exception types
+        msg = " ".join(str(exc).split())
+        raise ValueError(f"{args.algo} hyperparameters: {type(exc).__name__}: {msg}") from None
+    # the run folder exists only once everything was accepted
+    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     model.learn(total_timesteps=run["total_timesteps"], callback=callback)
     seconds = time.perf_counter() - t0
     model.save(out / "model.zip")
-    venv.save(str(out / "vecnormalize.pkl"))
+    save_normalization(venv, out / "vecnormalize.npz")
     resolved = {"algo": args.algo, "seed": args.seed, **run, **hp}
     meta = {
         "command": command or f"softcontact-train --algo {args.algo} --seed {args.seed}",
@@ -224,6 +325,24 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     return out
 
 
+def save_normalization(venv, path: Path) -> None:
+    """The observation statistics of a ``VecNormalize`` as plain arrays (``.npz``, written
+    atomically): what :class:`agents.policy.LearnedPolicy` needs, without a pickle."""
+    from softcontact_env.io import atomic_output
+
+    rms = venv.obs_rms
+    with atomic_output(path) as tmp:
+        np.savez(
+            tmp,
+            obs_mean=np.asarray(rms.mean, dtype=np.float64),
+            obs_var=np.asarray(rms.var, dtype=np.float64),
+            obs_count=np.float64(rms.count),
+            clip_obs=np.float64(venv.clip_obs),
+            epsilon=np.float64(venv.epsilon),
+            norm_obs=np.bool_(venv.norm_obs),
+        )
+
+
 def _obs_only(normalize: dict) -> dict:
     return {k: v for k, v in normalize.items() if k in ("norm_obs", "clip_obs")}
 
@@ -238,12 +357,20 @@ def _version() -> str:
 
 
 def _parse_set(items: list[str]) -> dict:
+    """``key=value`` pairs, each value a YAML scalar or collection (``1e-3`` is a float);
+    :func:`load_hyperparams` then gives it the type of the value it replaces."""
+    from softcontact_env.config import load_yaml
+
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise ValueError(f"--set {item!r}: expected key=value")
-        out[key] = yaml.safe_load(value)
+        try:
+            out[key] = load_yaml(value)
+        except yaml.YAMLError as exc:
+            msg = " ".join(str(exc).split())
+            raise ValueError(f"--set {item!r}: not a YAML value ({msg})") from None
     return out
 
 

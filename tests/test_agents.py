@@ -69,7 +69,7 @@ def test_train_script_smoke_and_learned_policy_acts(tmp_path):
     args = ["--algo", "ppo", "--seed", "0", "--out", str(out)]
     sets = ["total_timesteps=256", "n_envs=4", "n_steps=32", "batch_size=64", "n_eval_episodes=1"]
     assert main(args + [x for s in sets for x in ("--set", s)]) == 0
-    for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "train.json"):
+    for name in ("model.zip", "vecnormalize.npz", "config.yaml", "train.json"):
         assert (out / name).is_file()
     env = SoftContactEnv("static_cubes", backend="reduced", duration_s=0.3)
     policy = LearnedPolicy(env, out)
