@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
+import math
+import numbers
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from agents.train import ALGOS
 from baselines.policies import POLICIES
-from softcontact_env.config import load_scenario, scenario_names
+from softcontact_env.config import load_scenario, read_yaml_file, scenario_names
 
 __all__ = [
     "BenchmarkConfig",
@@ -78,6 +79,7 @@ class BenchmarkConfig:
     name: str = "custom"
 
     def __post_init__(self):
+        self._check_types()
         for s in self.scenarios:
             if s not in scenario_names():
                 raise ValueError(f"scenarios: {s!r} is not one of {sorted(scenario_names())}")
@@ -87,7 +89,7 @@ class BenchmarkConfig:
             if b not in BACKENDS:
                 raise ValueError(f"backends: {b!r} is not one of {BACKENDS}")
             seeds = spec.get("seeds") if isinstance(spec, dict) else None
-            if not (isinstance(seeds, int) and seeds >= 1) or set(spec) != {"seeds"}:
+            if not (_is_int(seeds) and seeds >= 1) or set(spec) != {"seeds"}:
                 raise ValueError(f"backends.{b}={spec!r}: expected {{seeds: <int >= 1>}}")
         if not self.backends:
             raise ValueError("backends={}: need reduced and/or pybullet")
@@ -105,12 +107,40 @@ class BenchmarkConfig:
             if a not in ALGOS:
                 raise ValueError(f"agents.algos: {a!r} is not one of {ALGOS}")
         for s in self.agents.get("seeds", []):
-            if not (isinstance(s, int) and s >= 0):
+            if not (_is_int(s) and s >= 0):
                 raise ValueError(f"agents.seeds: {s!r} must be an integer >= 0")
         if not self.settle_s >= 0:
             raise ValueError(f"settle_s={self.settle_s!r}: must be >= 0")
         for s in self.scenarios:  # bad overrides fail here, not in a worker
             load_scenario(s, **self.scenario_overrides)
+
+    def _check_types(self) -> None:
+        """The shape of each setting (a YAML file can hold anything): ``ValueError`` naming
+        it, before any value is looked at."""
+
+        def str_list(name, value):
+            if not (isinstance(value, list) and all(isinstance(v, str) for v in value)):
+                raise ValueError(f"{name}={value!r}: must be a list of names, e.g. [a, b]")
+
+        str_list("scenarios", self.scenarios)
+        str_list("policies", self.policies)
+        for name in ("backends", "agents", "scenario_overrides"):
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"{name}={getattr(self, name)!r}: must be a mapping")
+        if not all(isinstance(k, str) for k in self.scenario_overrides):
+            raise ValueError(f"scenario_overrides={self.scenario_overrides!r}: keys are strings")
+        if isinstance(self.settle_s, bool) or not isinstance(self.settle_s, numbers.Real):
+            raise ValueError(f"settle_s={self.settle_s!r}: must be a number of seconds")
+        if not math.isfinite(self.settle_s):
+            raise ValueError(f"settle_s={self.settle_s!r}: must be finite")
+        for key in ("algos", "seeds"):
+            if not isinstance(self.agents.get(key, []), list):
+                raise ValueError(f"agents.{key}={self.agents[key]!r}: must be a list")
+        hp = self.agents.get("hyperparams")
+        if hp is not None and not isinstance(hp, str):
+            raise ValueError(f"agents.hyperparams={hp!r}: must be a YAML path or null")
+        if not isinstance(self.agents.get("overrides") or {}, dict):
+            raise ValueError(f"agents.overrides={self.agents['overrides']!r}: must be a mapping")
 
     @property
     def agent_runs(self) -> list[tuple[str, int]]:
@@ -149,6 +179,8 @@ def load_user_policy(spec: str):
     ``PYTHONPATH``)."""
     import importlib
 
+    if not isinstance(spec, str):
+        raise ValueError(f"policies: {spec!r} must be a 'module:Class' string")
     module, _, attr = spec.partition(":")
     try:
         obj = getattr(importlib.import_module(module), attr)
@@ -156,7 +188,25 @@ def load_user_policy(spec: str):
         raise ValueError(f"policies: {spec!r} cannot be imported ({exc})") from None
     if not callable(obj):
         raise ValueError(f"policies: {spec!r} is not a class or factory")
+    if isinstance(obj, type):
+        for method in ("reset", "act"):
+            if not callable(getattr(obj, method, None)):
+                raise ValueError(f"policies: {spec!r} has no {method}() method")
+    try:
+        signature = inspect.signature(obj)
+    except (TypeError, ValueError):  # some builtins have none: the preflight builds it
+        return obj
+    try:
+        signature.bind(object())
+    except TypeError:
+        raise ValueError(
+            f"policies: {spec!r} must take the env as its one argument (signature {signature})"
+        ) from None
     return obj
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def policy_label(spec: str) -> str:
@@ -181,15 +231,19 @@ def load_benchmark(name_or_path: str) -> BenchmarkConfig:
     if path.suffix in (".yaml", ".yml"):
         if not path.is_file():
             raise ValueError(f"config={name_or_path!r}: no such file")
-        text, name = path.read_text(), path.stem
+        name = path.stem
     else:
         res = resources.files("softcontact_env.configs") / "benchmark" / f"{name_or_path}.yaml"
         if not res.is_file():
             raise ValueError(f"config={name_or_path!r}: not a shipped benchmark (default, quick)")
-        text, name = res.read_text(), name_or_path
-    data = yaml.safe_load(text) or {}
+        path, name = Path(str(res)), name_or_path
+    data = read_yaml_file(path, "config")
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ValueError(f"config={name_or_path!r}: must hold a mapping of settings, not {data!r}")
     known = {"scenarios", "backends", "policies", "agents", "scenario_overrides", "settle_s"}
     unknown = set(data) - known
     if unknown:
-        raise ValueError(f"config={name_or_path!r}: unknown keys {sorted(unknown)}")
+        raise ValueError(f"config={name_or_path!r}: unknown keys {sorted(map(str, unknown))}")
     return BenchmarkConfig(**data, name=name)
