@@ -25,14 +25,16 @@ import io
 import json
 import os
 import sys
+import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
+from leaderboard.store import EpisodeStore
 from leaderboard.suite import (
     BenchmarkConfig,
     EpisodeTask,
@@ -49,6 +51,7 @@ __all__ = [
     "aggregate",
     "ranking",
     "markdown",
+    "read_train_json",
     "main",
 ]
 
@@ -75,8 +78,22 @@ COLUMNS = (
     "unsafe_cause",
     "first_contact_s",
     "wall_s",
+    "failed",
     "config",
 )
+#: the type of each episodes.csv column that is not a float
+COLUMN_TYPES = {
+    "policy": str,
+    "kind": str,
+    "scenario": str,
+    "backend": str,
+    "seed": int,
+    "steps": int,
+    "unsafe": bool,
+    "unsafe_cause": str,
+    "failed": str,
+    "config": str,
+}
 
 
 def _limit_threads() -> None:
@@ -113,11 +130,47 @@ def _make_policy(task: EpisodeTask, env):
         return LearnedPolicy(env, task.agent_dir), "learned"
     if ":" in task.policy:
         policy = load_user_policy(task.policy)(env)
+        for method in ("reset", "act"):
+            if not callable(getattr(policy, method, None)):
+                raise ValueError(f"{task.policy}(env) returned {policy!r}: no {method}() method")
         return policy, "privileged" if getattr(policy, "privileged", False) else "user"
     from baselines.policies import make_policy
 
     policy = make_policy(task.policy, env)
     return policy, "privileged" if policy.privileged else "reference"
+
+
+def _kind(task: EpisodeTask) -> str:
+    """The kind of an entry without building it (for the row of an episode that failed)."""
+    if task.agent_dir is not None:
+        return "learned"
+    if ":" in task.policy:
+        try:
+            return (
+                "privileged"
+                if getattr(load_user_policy(task.policy), "privileged", False)
+                else "user"
+            )
+        except ValueError:
+            return "user"
+    from baselines.policies import POLICIES
+
+    return "privileged" if getattr(POLICIES[task.policy], "privileged", False) else "reference"
+
+
+def _one_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:500]
+
+
+def _make_env(task: EpisodeTask):
+    from softcontact_env.envs import SoftContactEnv
+
+    return SoftContactEnv(
+        task.scenario,
+        backend=task.backend,
+        action_mode=_action_mode(task),
+        overrides=dict(task.scenario_overrides),
+    )
 
 
 def run_episode(task: EpisodeTask, with_trace: bool = False):
@@ -126,49 +179,69 @@ def run_episode(task: EpisodeTask, with_trace: bool = False):
 
     ``k_hat_error`` is the median of ``|K_hat / K_probe - 1|`` over the steps in contact
     after the settling time, ``K_hat`` being the stiffness the action selects and ``K_probe``
-    the true probe stiffness -- how well the policy's gain schedule knows the tissue."""
-    from softcontact_env.envs import SoftContactEnv
+    the true probe stiffness -- how well the policy's gain schedule knows the tissue.
+
+    An episode that fails -- the policy or agent cannot be built or loaded, ``act`` raises,
+    returns a non-finite action or one the env rejects -- is a result too: its row has the
+    error in ``failed``, counts as unsafe (``unsafe_cause = "failed"``) and its metrics are
+    NaN. Only ``KeyboardInterrupt`` and ``SystemExit`` propagate."""
     from softcontact_env.metrics import EpisodeMetrics
 
-    env = SoftContactEnv(
-        task.scenario,
-        backend=task.backend,
-        action_mode=_action_mode(task),
-        overrides=dict(task.scenario_overrides),
-    )
     t0 = time.perf_counter()
+    env, kind, failed = None, None, ""
+    metrics, ratios = None, []
     try:
+        env = _make_env(task)
         policy, kind = _make_policy(task, env)
         obs, info = env.reset(seed=task.seed)
         policy.reset(info)
         metrics = EpisodeMetrics(env.scenario.task.dt_s, task.settle_s)
-        ratios, first = [], None
+        first = None
         while True:
             action = policy.act(obs, info)
+            a = np.asarray(action, dtype=float)
+            if not np.all(np.isfinite(a)):
+                raise ValueError(
+                    f"act() returned a non-finite action {a.tolist()} at t={info.get('time', 0.0)} s"
+                )
             obs, reward, term, trunc, info = env.step(action)
             metrics.add(reward, info)
             k_true = info["stiffness_probe_true"]
             if first is None and info["in_contact"]:
                 first = info["time"]
             if k_true > 0 and first is not None and info["time"] >= first + task.settle_s:
-                k_hat = float(env.mapper.stiffness(np.clip(action[:1], -1.0, 1.0))[0])
+                k_hat = float(env.mapper.stiffness(np.clip(a[:1], -1.0, 1.0))[0])
                 ratios.append(abs(k_hat / k_true - 1.0))
             if term or trunc:
                 break
+    except Exception as exc:  # any failure of the policy or its files is recorded
+        failed = _one_line(exc)
     finally:
-        env.close()
-    row = {
-        "policy": policy_label(task.policy),
-        "kind": kind,
-        "scenario": task.scenario,
-        "backend": task.backend,
-        "seed": task.seed,
-        **metrics.summary(),
-        "k_hat_error": float(np.median(ratios)) if ratios else float("nan"),
-        "wall_s": time.perf_counter() - t0,
-    }
-    row = {c: row.get(c, "") for c in COLUMNS if c != "config"}
-    return (row, metrics.force_trace) if with_trace else row
+        if env is not None:
+            env.close()
+    nan = float("nan")
+    if failed:
+        row = {c: nan for c in METRICS}
+        row.update(steps=len(metrics.rewards) if metrics else 0, unsafe=True)
+        row.update(unsafe_cause="failed", first_contact_s=nan)
+    else:
+        row = {
+            **metrics.summary(),
+            "k_hat_error": float(np.median(ratios)) if ratios else nan,
+        }
+    row.update(
+        policy=policy_label(task.policy),
+        kind=kind or _kind(task),
+        scenario=task.scenario,
+        backend=task.backend,
+        seed=task.seed,
+        wall_s=time.perf_counter() - t0,
+        failed=failed,
+    )
+    row = {c: row.get(c, "" if COLUMN_TYPES.get(c, float) is str else nan) for c in COLUMNS}
+    del row["config"]
+    trace = metrics.force_trace if metrics is not None else np.zeros(0)
+    return (row, trace) if with_trace else row
 
 
 def _call(fn, args):
@@ -187,6 +260,7 @@ def parallel_map(
     ray_address: str | None = None,
     desc: str = "tasks",
     progress: bool = True,
+    on_result=None,
 ) -> list:
     """``fn(*args)`` for every tuple of ``args_list``, results in order.
 
@@ -195,9 +269,14 @@ def parallel_map(
     CPU each, on the cluster at that address (``"auto"``: the one this machine belongs to;
     ``"local"``: start one here). On a cluster, every node needs softcontact installed and
     the results and agents folders on a shared file system.
+
+    ``on_result(i, result)`` is called in this process as soon as task ``i`` finishes (in
+    the order they finish), e.g. to save each result before the next one arrives.
     """
     from tqdm import tqdm
 
+    done = on_result if on_result is not None else (lambda i, r: None)
+    out: list = [None] * len(args_list)
     bar = tqdm(total=len(args_list), disable=not progress, desc=desc)
     if ray_address is not None:
         try:
@@ -211,27 +290,37 @@ def parallel_map(
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         remote = ray.remote(num_cpus=1)(_call_limited)
         refs = [remote.remote(fn, args) for args in args_list]
+        index = {ref: i for i, ref in enumerate(refs)}
         pending = list(refs)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
+            for ref in ready:
+                out[index[ref]] = ray.get(ref)
+                done(index[ref], out[index[ref]])
             bar.update(len(ready))
         bar.close()
-        return ray.get(refs)
+        return out
     if jobs <= 1:
         _limit_threads()
-        out = []
-        for args in args_list:
-            out.append(fn(*args))
+        for i, args in enumerate(args_list):
+            out[i] = fn(*args)
+            done(i, out[i])
             bar.update()
         bar.close()
         return out
     with ProcessPoolExecutor(
         jobs, mp_context=get_context("spawn"), initializer=_limit_threads
     ) as ex:
-        out = []
-        for r in ex.map(_call, [fn] * len(args_list), args_list, chunksize=1):
-            out.append(r)
-            bar.update()
+        futures = {ex.submit(_call, fn, args): i for i, args in enumerate(args_list)}
+        try:
+            for fut in as_completed(futures):
+                i = futures[fut]
+                out[i] = fut.result()
+                done(i, out[i])
+                bar.update()
+        except BaseException:
+            ex.shutdown(wait=False, cancel_futures=True)
+            raise
         bar.close()
         return out
 
@@ -241,9 +330,14 @@ def run_tasks(
     jobs: int = 1,
     progress: bool = True,
     ray_address: str | None = None,
+    on_result=None,
 ) -> list[dict]:
-    """Run episodes (see :func:`parallel_map`); rows in the order of ``tasks``."""
-    return parallel_map(run_episode, [(t,) for t in tasks], jobs, ray_address, "episodes", progress)
+    """Run episodes (see :func:`parallel_map`); rows in the order of ``tasks``;
+    ``on_result(task, row)`` as each one finishes."""
+    done = None if on_result is None else (lambda i, row: on_result(tasks[i], row))
+    return parallel_map(
+        run_episode, [(t,) for t in tasks], jobs, ray_address, "episodes", progress, done
+    )
 
 
 def _train_missing(
@@ -273,16 +367,49 @@ def _train_missing(
     parallel_map(train, args, min(jobs, len(todo)), ray_address, "training", progress=False)
 
 
+#: the entries of train.json and their types
+TRAIN_JSON = {
+    "hyperparams_digest": str,
+    "seconds": (int, float),
+    "timesteps": int,
+    "final_eval_return": (int, float),
+}
+
+
+def read_train_json(run_dir: str | os.PathLike, keys=tuple(TRAIN_JSON)) -> dict:
+    """``run_dir/train.json`` (what a finished ``softcontact-train`` run wrote last), with
+    ``keys`` checked; ``ValueError`` naming the file and what is wrong."""
+    path = Path(run_dir) / "train.json"
+    try:
+        info = json.loads(path.read_bytes().decode("utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file (the agent was not trained)") from None
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise ValueError(
+            f"{path}: not valid JSON ({type(exc).__name__}); delete the run folder or pass "
+            "--retrain"
+        ) from None
+    if not isinstance(info, dict):
+        raise ValueError(f"{path}: must hold a JSON object")
+    for key in keys:
+        tp = TRAIN_JSON[key]
+        if not isinstance(info.get(key), tp) or isinstance(info.get(key), bool):
+            raise ValueError(f"{path}: {key}={info.get(key)!r} is missing or of the wrong type")
+    return info
+
+
 def agent_is_stale(args) -> bool:
-    """True if the run folder lacks ``train.json`` (written last: an interrupted or missing
-    run) or was trained with other hyperparameters than ``args`` resolve to now."""
+    """True if the run folder lacks a file of a finished run (``train.json`` is written last:
+    an interrupted or missing run) or was trained with other hyperparameters than ``args``
+    resolve to now. A ``train.json`` that does not parse raises ``ValueError`` naming it."""
+    from agents.policy import RUN_FILES
     from agents.train import hyperparams_digest, load_hyperparams
 
-    path = Path(args.out) / "train.json"
-    if not path.is_file():
+    run = Path(args.out)
+    if not all((run / name).is_file() for name in RUN_FILES):
         return True
     hp = load_hyperparams(args.algo, args.hyperparams, args.overrides)
-    saved = json.loads(path.read_text()).get("hyperparams_digest")
+    saved = read_train_json(run, ("hyperparams_digest",))["hyperparams_digest"]
     return saved != hyperparams_digest(args.algo, args.seed, hp)
 
 
@@ -379,13 +506,6 @@ def _csv_text(rows: list[dict], columns) -> str:
 
 def _fmt_cell(v):
     return f"{v:.6g}" if isinstance(v, float) else v
-
-
-def _read_episodes(path: Path) -> list[dict]:
-    if not path.is_file():
-        return []
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def _pm(mean: float, ci: float) -> str:
@@ -577,7 +697,7 @@ def trace_figure(cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, pa
 
 def _agent_digests(cfg: BenchmarkConfig, agents_dir: Path) -> list[str]:
     return [
-        json.loads((agents_dir / f"{a}-seed{s}" / "train.json").read_text())["hyperparams_digest"]
+        read_train_json(agents_dir / f"{a}-seed{s}")["hyperparams_digest"]
         for a, s in cfg.agent_runs
     ]
 
@@ -585,9 +705,53 @@ def _agent_digests(cfg: BenchmarkConfig, agents_dir: Path) -> list[str]:
 def _agent_table(cfg: BenchmarkConfig, agents_dir: Path) -> list[dict]:
     out = []
     for algo, seed in cfg.agent_runs:
-        info = json.loads((agents_dir / f"{algo}-seed{seed}" / "train.json").read_text())
+        info = read_train_json(agents_dir / f"{algo}-seed{seed}")
         out.append({"name": f"{algo}-seed{seed}", **info})
     return out
+
+
+def _writable(folder: Path) -> str | None:
+    """None if files can be created in ``folder`` (made if missing), else why not."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".softcontact-write-test-"):
+            pass
+    except OSError as exc:
+        return f"{folder}: not writable ({exc.strerror or exc})"
+    return None
+
+
+def _preflight_outputs(args) -> list[str]:
+    folders = [("--out", Path(args.out))]
+    if args.markdown:
+        folders.append(("--markdown", Path(args.markdown).parent))
+    if args.figures:
+        folders.append(("--figures", Path(args.figures)))
+    return [f"{opt} {why}" for opt, folder in folders if (why := _writable(folder))]
+
+
+def preflight(tasks: list[EpisodeTask]) -> list[str]:
+    """One line per entry of ``tasks`` that cannot be built on one of its backends' envs (a
+    user class without ``reset``/``act``, a wrong ``action_mode``, an agent whose files do
+    not load), so that it is found before any episode runs. Each (entry, backend) is built
+    once, on the env of its first task."""
+    problems, seen, envs = [], set(), {}
+    try:
+        for t in tasks:
+            if (t.policy, t.backend) in seen:
+                continue
+            seen.add((t.policy, t.backend))
+            try:
+                key = (t.backend, _action_mode(t), t.scenario, t.scenario_overrides)
+                if key not in envs:
+                    envs[key] = _make_env(t)
+                _make_policy(t, envs[key])
+            except Exception as exc:  # whatever the user's code raises
+                problems.append(f"{policy_label(t.policy)} on {t.backend}: {_one_line(exc)}")
+    finally:
+        for env in envs.values():
+            env.close()
+    return problems
 
 
 def _result_command(argv: list[str]) -> str:
@@ -627,7 +791,11 @@ def main(argv: list[str] | None = None) -> int:
         metavar="ADDRESS",
         help="run on a Ray cluster ('auto', an address, or 'local' to start one here)",
     )
-    parser.add_argument("--resume", action="store_true", help="reuse episodes.csv rows")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted run: reuse the episodes.csv rows of the same settings",
+    )
     parser.add_argument("--retrain", action="store_true", help="train the agents again")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
@@ -645,28 +813,59 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out, agents_dir = Path(args.out), Path(args.agents_dir)
     t0 = time.perf_counter()
-    _train_missing(cfg, agents_dir, args.jobs, args.retrain, args.ray)
     tasks = cfg.tasks(agents_dir)
-    # rows are reusable only under the same settings, columns and agents
-    digest = cfg.digest(COLUMNS + tuple(_agent_digests(cfg, agents_dir)))
-    done = {}
+    # preflight: every output folder writable, every entry buildable, before any episode
+    problems = _preflight_outputs(args) or preflight([t for t in tasks if t.agent_dir is None])
+    if not problems:
+        try:
+            _train_missing(cfg, agents_dir, args.jobs, args.retrain, args.ray)
+            problems = preflight([t for t in tasks if t.agent_dir is not None])
+            # rows are reusable only under the same settings, columns and agents
+            digest = cfg.digest(COLUMNS + tuple(_agent_digests(cfg, agents_dir)))
+        except ValueError as exc:
+            problems = [str(exc)]
+    if problems:
+        for p in problems:
+            print(f"softcontact-bench: {p}", file=sys.stderr)
+        return 2
+    store = EpisodeStore(out / "episodes.csv", COLUMNS, COLUMN_TYPES)
+    keys = {t.key for t in tasks}
+    done: dict[tuple, dict] = {}
     if args.resume:
-        for r in _read_episodes(out / "episodes.csv"):
-            if r.get("config") == digest:
-                done[(r["policy"], r["scenario"], r["backend"], int(r["seed"]))] = r
+        reusable, notes = store.read()
+        for note in notes:
+            print(f"note: {note}", flush=True)
+        for r in reusable:
+            key = (r["policy"], r["scenario"], r["backend"], r["seed"])
+            # failed episodes are run again
+            if r["config"] == digest and not r["failed"] and key in keys:
+                done.setdefault(key, r)
     todo = [t for t in tasks if t.key not in done]
     print(
         f"{len(tasks)} episodes ({len(tasks) - len(todo)} reused), {args.jobs} job(s)", flush=True
     )
-    fresh = dict(
-        zip(
-            [t.key for t in todo],
-            run_tasks(todo, args.jobs, not args.no_progress, args.ray),
-            strict=True,
+    fresh: dict[tuple, dict] = {}
+
+    def save(task: EpisodeTask, row: dict) -> None:
+        # exactly what a resumed run will read back; durable before the next episode lands
+        row = store.roundtrip({**row, "config": digest})
+        store.append(row)
+        fresh[task.key] = row
+
+    store.start([done[t.key] for t in tasks if t.key in done])
+    try:
+        run_tasks(todo, args.jobs, not args.no_progress, args.ray, on_result=save)
+    except KeyboardInterrupt:
+        print(
+            f"softcontact-bench: interrupted; {len(done) + len(fresh)} of {len(tasks)} episodes "
+            f"are in {store.path} (--resume continues from them)",
+            file=sys.stderr,
         )
-    )
-    rows = [dict(fresh.get(t.key) or done[t.key], config=digest) for t in tasks]
-    write_text_atomic(out / "episodes.csv", _csv_text(rows, COLUMNS))
+        return 130
+    finally:
+        store.close()
+    rows = [fresh[t.key] if t.key in fresh else done[t.key] for t in tasks]
+    store.finish(rows)
     summary = aggregate(rows)
     cols = list(summary[0])
     write_text_atomic(out / "summary.csv", _csv_text(summary, cols))
@@ -698,7 +897,14 @@ def main(argv: list[str] | None = None) -> int:
         write_text_atomic(path, md + "\n")
     print(md)
     print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
-    return 0
+    failures = [r for r in rows if r["failed"]]
+    for r in failures:
+        print(
+            f"softcontact-bench: episode failed: {r['policy']} on {r['scenario']} "
+            f"({r['backend']}, seed {r['seed']}): {r['failed']}",
+            file=sys.stderr,
+        )
+    return 1 if failures else 0
 
 
 if __name__ == "__main__":

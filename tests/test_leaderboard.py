@@ -197,6 +197,8 @@ def test_agents_trained_with_other_hyperparameters_are_stale(tmp_path):
     args = TrainArgs("ppo", 0, tmp_path / "ppo-seed0", None, {"total_timesteps": 64})
     assert agent_is_stale(args)  # no run yet
     args.out.mkdir()
+    for name in ("model.zip", "vecnormalize.npz", "config.yaml"):
+        (args.out / name).touch()
     digest = hyperparams_digest("ppo", 0, load_hyperparams("ppo", None, args.overrides))
     (args.out / "train.json").write_text(json.dumps({"hyperparams_digest": digest}))
     assert not agent_is_stale(args)
