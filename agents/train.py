@@ -367,10 +367,9 @@ def _parse_set(items: list[str]) -> dict:
         if not sep or not key:
             raise ValueError(f"--set {item!r}: expected key=value")
         try:
-            out[key] = load_yaml(value)
-        except yaml.YAMLError as exc:
-            msg = " ".join(str(exc).split())
-            raise ValueError(f"--set {item!r}: not a YAML value ({msg})") from None
+            out[key] = load_yaml(value, f"--set {item!r}")
+        except ValueError as exc:
+            raise ValueError(f"{exc} (not a YAML value)") from None
     return out
 
 
