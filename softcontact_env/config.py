@@ -137,6 +137,13 @@ MOTION_KINDS = ("static", "sinusoid", "physiological")
 #: bone is ~10-20 GPa); 5 cm is above the largest respiratory organ motion (1-3 cm).
 YOUNGS_MODULUS_MAX_PA = 1e9
 AMPLITUDE_MAX_M = 0.05
+#: tick, delay and episode-length bounds (chosen): a tick of 1 us to 0.1 s (the paper's is
+#: 1 ms), a loop delay of at most 10 s, an episode of at most a day
+DT_RANGE_S = (1e-6, 0.1)
+DELAY_MAX_S = 10.0
+DURATION_MAX_S = 86400.0
+#: most patches a procedural tissue may draw
+PATCHES_MAX = 1000
 
 
 def _fail(path: str, value: Any, why: str) -> None:
@@ -597,6 +604,8 @@ class RobotConfig:
         _positive(f"{path}.natural_frequency_rad_s", self.natural_frequency_rad_s)
         _positive(f"{path}.damping_ratio", self.damping_ratio)
         _non_negative(f"{path}.total_delay_s", self.total_delay_s)
+        if self.total_delay_s > DELAY_MAX_S:
+            _fail(f"{path}.total_delay_s", self.total_delay_s, f"must be <= {DELAY_MAX_S:g} s")
         _positive(f"{path}.max_speed_m_s", self.max_speed_m_s)
 
 
@@ -673,9 +682,15 @@ class TaskConfig:
 
     def validate(self, path: str) -> None:
         _positive(f"{path}.dt_s", self.dt_s)
+        if not DT_RANGE_S[0] <= self.dt_s <= DT_RANGE_S[1]:
+            _fail(
+                f"{path}.dt_s", self.dt_s, f"must lie in [{DT_RANGE_S[0]:g}, {DT_RANGE_S[1]:g}] s"
+            )
         if not (isinstance(self.decision_ticks, int) and self.decision_ticks >= 1):
             _fail(f"{path}.decision_ticks", self.decision_ticks, "must be an integer >= 1")
         _positive(f"{path}.duration_s", self.duration_s)
+        if self.duration_s > DURATION_MAX_S:
+            _fail(f"{path}.duration_s", self.duration_s, f"must be <= {DURATION_MAX_S:g} s")
         if self.duration_s < self.step_dt_s:
             _fail(f"{path}.duration_s", self.duration_s, "must cover at least one decision")
         _positive(f"{path}.force_desired_n", self.force_desired_n)
@@ -738,8 +753,12 @@ class RandomTissueConfig:
 
     def validate(self, path: str) -> None:
         lo, hi = self.num_patches
-        if not (isinstance(lo, int) and isinstance(hi, int) and 0 <= lo <= hi):
-            _fail(f"{path}.num_patches", self.num_patches, "must be integers 0 <= low <= high")
+        if not (isinstance(lo, int) and isinstance(hi, int) and 0 <= lo <= hi <= PATCHES_MAX):
+            _fail(
+                f"{path}.num_patches",
+                self.num_patches,
+                f"must be integers 0 <= low <= high <= {PATCHES_MAX}",
+            )
         _range(f"{path}.youngs_modulus_range_pa", self.youngs_modulus_range_pa)
         _modulus(f"{path}.youngs_modulus_range_pa[1]", self.youngs_modulus_range_pa[1])
         _positive(f"{path}.patch_ratio_max", self.patch_ratio_max)

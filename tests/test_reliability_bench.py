@@ -122,6 +122,33 @@ def _rows(out):
 
 
 # -- 1 and 3: a SIGKILLed run resumes to the same tables -----------------------------------
+def _interrupt_after_two_episodes(args, out, pythonpath, sig):
+    """Run softcontact-bench in a subprocess; send ``sig`` once two episodes are on disk."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(pythonpath), str(REPO)])}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "leaderboard.run", *args],
+        cwd=out.parent,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    csv_path = out / "episodes.csv"
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if csv_path.is_file() and csv_path.read_bytes().count(b"\n") >= 3:
+                break  # the header and two episodes are on disk
+            time.sleep(0.02)
+        assert proc.poll() is None, "the run ended before it could be interrupted"
+        proc.send_signal(sig)
+    finally:
+        proc.wait(timeout=60)
+    proc.stderr_text = proc.stderr.read()
+    proc.stderr.close()
+    return proc
+
+
 def test_sigkilled_run_resumes_to_the_uninterrupted_tables_byte_for_byte(
     tmp_path, user_policies, capsys
 ):
@@ -134,25 +161,7 @@ def test_sigkilled_run_resumes_to_the_uninterrupted_tables_byte_for_byte(
     assert n_total == 9
     shutil.rmtree(out)
 
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(user_policies), str(REPO)])}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "leaderboard.run", *args],
-        cwd=tmp_path,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    csv_path = out / "episodes.csv"
-    deadline = time.monotonic() + 120
-    try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            if csv_path.is_file() and csv_path.read_bytes().count(b"\n") >= 3:
-                break  # the header and two episodes are on disk
-            time.sleep(0.02)
-        assert proc.poll() is None, "the run ended before it could be killed"
-        proc.send_signal(signal.SIGKILL)
-    finally:
-        proc.wait()
+    proc = _interrupt_after_two_episodes(args, out, user_policies, signal.SIGKILL)
     assert proc.returncode == -signal.SIGKILL
     kept, notes = _rows(out)
     assert 2 <= len(kept) < n_total and not notes  # every finished episode, nothing torn
@@ -163,10 +172,22 @@ def test_sigkilled_run_resumes_to_the_uninterrupted_tables_byte_for_byte(
         assert (out / name).read_bytes() == data, name
 
 
+def test_ctrl_c_keeps_the_finished_episodes_and_says_how_to_resume(tmp_path, user_policies):
+    cfg = _config(tmp_path, "'userpol:Slow'", seeds=6)
+    out = tmp_path / "lb"
+    proc = _interrupt_after_two_episodes(_args(cfg, out), out, user_policies, signal.SIGINT)
+    assert proc.returncode == 130
+    last = proc.stderr_text.strip().splitlines()[-1]
+    kept, notes = _rows(out)
+    assert 2 <= len(kept) < 6 and not notes
+    assert last.startswith("softcontact-bench: interrupted;") and "--resume" in last
+    assert f"{len(kept)} of 6 episodes" in last
+
+
 def test_floats_round_trip_exactly_through_episodes_csv(tmp_path):
     store = EpisodeStore(tmp_path / "e.csv", COLUMNS, COLUMN_TYPES)
     row = {c: 0.1 + 1e-17 * i for i, c in enumerate(COLUMNS)}
-    row.update({c: "x,y \"q\"" for c, t in COLUMN_TYPES.items() if t is str})
+    row.update({c: 'x,y "q"' for c, t in COLUMN_TYPES.items() if t is str})
     row.update(seed=3, steps=np.int64(50), unsafe=np.bool_(True), rmse_n=np.float64(1 / 3))
     row["mae_n"] = float("nan")
     store.start()
@@ -230,7 +251,9 @@ def test_failing_user_policies_are_recorded_and_the_run_exits_non_zero(
     for r in by["Raises"]:
         assert r["failed"] == "RuntimeError: boom in act" and r["kind"] == "user"
     assert all(r["failed"] == "" and np.isfinite(r["rmse_n"]) for r in by["fixed"])
-    assert len(err) == 4 and all(line.startswith("softcontact-bench: episode failed") for line in err)
+    assert len(err) == 4 and all(
+        line.startswith("softcontact-bench: episode failed") for line in err
+    )
     summary = json.loads((out / "summary.json").read_text())["summary"]
     nan_after = next(g for g in summary if g["policy"] == "NanAfter")
     assert nan_after["unsafe"] == 2  # counted unsafe: ranked after every safe entry
@@ -432,7 +455,9 @@ def test_truncated_agent_is_refused_before_any_episode(trained_run, tmp_path, ca
     shutil.copytree(trained_run, agents / "ppo-seed0")
     overrides = ", ".join(s.replace("=", ": ") for s in SETS)
     cfg = _config(
-        tmp_path, "fixed", extra=f"agents: {{algos: [ppo], seeds: [0], overrides: {{{overrides}}}}}\n"
+        tmp_path,
+        "fixed",
+        extra=f"agents: {{algos: [ppo], seeds: [0], overrides: {{{overrides}}}}}\n",
     )
     out = tmp_path / "lb"
     _corrupt(agents / "ppo-seed0", "model.zip", "truncate")
