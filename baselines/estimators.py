@@ -26,7 +26,6 @@ for the RLS variants (one estimator per environment, no Python loop).
 
 from __future__ import annotations
 
-import functools
 from collections import deque
 
 import numpy as np
@@ -114,41 +113,10 @@ class _Estimator:
         return np.asarray(theta_to_kd(self.theta, self.dt)[1])
 
 
-def _skip_nonfinite(update):
-    """Wrap an RLS ``update`` so that a non-finite sample leaves the estimate as it was.
-
-    Where ``delta`` or ``force`` is NaN or infinite the estimator's state (``theta``, ``P``,
-    ``error``, ``forgetting``) is kept, the sample is counted in ``n_skipped`` and the next
-    sample only refills the regressor's previous value (``phi_k = [d_k, d_{k-1}]`` needs two
-    good samples in a row). One bad sample otherwise turns ``K`` into NaN for good."""
-
-    @functools.wraps(update)
-    def wrapper(self, delta, force):
-        d = np.asarray(delta, dtype=float)
-        f = np.asarray(force, dtype=float)
-        bad = ~(np.isfinite(d) & np.isfinite(f))
-        hold = bad | self._stale
-        if not hold.any():
-            return update(self, d, f)
-        hold = np.broadcast_to(hold, self.batch_shape)
-        bad = np.broadcast_to(bad, self.batch_shape)
-        kept = {k: np.array(getattr(self, k), copy=True) for k in _RLSBase._STATE}
-        update(self, np.where(bad, 0.0, d), np.where(bad, 0.0, f))
-        for k, old in kept.items():
-            new = np.asarray(getattr(self, k))
-            mask = hold.reshape(hold.shape + (1,) * (new.ndim - hold.ndim))
-            setattr(self, k, np.where(mask, old, new))
-        self.n_skipped = self.n_skipped + bad
-        self._stale = bad.copy()
-        return self.stiffness
-
-    return wrapper
-
-
 class _RLSBase(_Estimator):
     """Shared state and bookkeeping of the recursive least-squares estimators.
 
-    Every subclass's ``update`` skips non-finite samples (:func:`_skip_nonfinite`); how many
+    Every subclass's ``update`` skips non-finite samples (:meth:`_skip_nonfinite`); how many
     each estimator of the batch skipped is ``n_skipped``."""
 
     #: the state a skipped sample leaves unchanged
@@ -157,7 +125,40 @@ class _RLSBase(_Estimator):
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if "update" in cls.__dict__:
-            cls.update = _skip_nonfinite(cls.__dict__["update"])
+            cls.update = _RLSBase._skip_nonfinite(cls.__dict__["update"])
+
+    @staticmethod
+    def _skip_nonfinite(update):
+        """Wrap an RLS ``update`` so that a non-finite sample leaves the estimate as it was.
+
+        Where ``delta`` or ``force`` is NaN or infinite the estimator's state (``theta``, ``P``,
+        ``error``, ``forgetting``) is kept, the sample is counted in ``n_skipped`` and the next
+        sample only refills the regressor's previous value (``phi_k = [d_k, d_{k-1}]`` needs two
+        good samples in a row). One bad sample otherwise turns ``K`` into NaN for good."""
+
+        import functools
+
+        @functools.wraps(update)
+        def wrapper(self, delta, force):
+            d = np.asarray(delta, dtype=float)
+            f = np.asarray(force, dtype=float)
+            bad = ~(np.isfinite(d) & np.isfinite(f))
+            hold = bad | self._stale
+            if not hold.any():
+                return update(self, d, f)
+            hold = np.broadcast_to(hold, self.batch_shape)
+            bad = np.broadcast_to(bad, self.batch_shape)
+            kept = {k: np.array(getattr(self, k), copy=True) for k in _RLSBase._STATE}
+            update(self, np.where(bad, 0.0, d), np.where(bad, 0.0, f))
+            for k, old in kept.items():
+                new = np.asarray(getattr(self, k))
+                mask = hold.reshape(hold.shape + (1,) * (new.ndim - hold.ndim))
+                setattr(self, k, np.where(mask, old, new))
+            self.n_skipped = self.n_skipped + bad
+            self._stale = bad.copy()
+            return self.stiffness
+
+        return wrapper
 
     def __init__(
         self,

@@ -12,8 +12,16 @@ tasks run in parallel processes (``--jobs``). Writes::
     docs/leaderboard/*.png             the figures (``--figures``)
 
 Every file is written atomically (temporary file, then rename), so an interrupted run never
-leaves a half-written table; ``--resume`` reuses the episodes already in ``episodes.csv`` that
-were run under the same settings.
+leaves a half-written table. ``episodes.csv`` is also a journal (:mod:`leaderboard.store`):
+each episode is appended, flushed and fsynced as it finishes, so a killed run loses only the
+episodes in flight, and ``--resume`` reuses the rows run under the same settings (floats are
+written exactly: the resumed tables equal an uninterrupted run's).
+
+An episode that fails (the policy raises or returns a non-finite action, an agent's files do
+not load) is recorded with its error in the ``failed`` column and counted as unsafe; the run
+goes on and exits 1 at the end with one line per failure on stderr. Before any episode, a
+preflight checks that the output folders are writable and that every policy and agent builds
+on each backend's env (exit 2 with one line per problem).
 """
 
 from __future__ import annotations
@@ -742,7 +750,7 @@ def preflight(tasks: list[EpisodeTask]) -> list[str]:
                 continue
             seen.add((t.policy, t.backend))
             try:
-                key = (t.backend, _action_mode(t), t.scenario, t.scenario_overrides)
+                key = (t.backend, _action_mode(t), t.scenario, repr(t.scenario_overrides))
                 if key not in envs:
                     envs[key] = _make_env(t)
                 _make_policy(t, envs[key])

@@ -516,3 +516,15 @@ def test_bad_set_values_are_one_line_and_leave_no_run_folder(tmp_path, capsys, i
     assert len(err) == 1 and err[0].startswith("softcontact-train:"), err
     assert re.search(match, err[0]), err[0]
     assert not out.exists()
+
+
+def test_nested_scenario_overrides_in_a_benchmark_run(tmp_path):
+    cfg = tmp_path / "nested.yaml"
+    cfg.write_text(
+        "scenarios: [static_cubes]\nbackends: {reduced: {seeds: 1}}\npolicies: [fixed]\n"
+        "scenario_overrides: {task: {duration_s: 0.5}}\nsettle_s: 0.2\n"
+    )
+    out = tmp_path / "lb"
+    assert main(_args(cfg, out)) == 0
+    (row,), _ = _rows(out)
+    assert row["steps"] == 25 and row["failed"] == ""  # 0.5 s at 50 Hz
