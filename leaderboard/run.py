@@ -12,10 +12,11 @@ tasks run in parallel processes (``--jobs``). Writes::
     docs/leaderboard/*.png             the figures (``--figures``)
 
 Every file is written atomically (temporary file, then rename), so an interrupted run never
-leaves a half-written table. ``episodes.csv`` is also a journal (:mod:`leaderboard.store`):
-each episode is appended, flushed and fsynced as it finishes, so a killed run loses only the
-episodes in flight, and ``--resume`` reuses the rows run under the same settings (floats are
-written exactly: the resumed tables equal an uninterrupted run's).
+leaves a half-written table. While it runs, each episode is appended to the journal
+``episodes.partial.csv`` (:mod:`leaderboard.store`), flushed and fsynced as it finishes, so a
+killed run loses only the episodes in flight, and ``--resume`` reuses the rows of both files
+run under the same settings (floats are written exactly: the resumed tables equal an
+uninterrupted run's).
 
 An episode that fails (the policy raises or returns a non-finite action, an agent's files do
 not load) is recorded with its error in the ``failed`` column and counted as unsafe; the run
@@ -866,7 +867,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(
             f"softcontact-bench: interrupted; {len(done) + len(fresh)} of {len(tasks)} episodes "
-            f"are in {store.path} (--resume continues from them)",
+            f"are in {store.journal} (--resume continues from them)",
             file=sys.stderr,
         )
         return 130

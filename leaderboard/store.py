@@ -1,10 +1,12 @@
-"""Durable episode results: ``episodes.csv`` as an append-only journal.
+"""Durable episode results: ``episodes.csv`` and its append-only journal.
 
-A leaderboard run appends every episode to ``episodes.csv`` the moment it finishes, as one
-CSV line, flushed and ``fsync``-ed before the next one is taken: a run that is killed (even
-by SIGKILL or a power cut) loses at most the episodes that were still running, and
-``softcontact-bench --resume`` continues from the rows on disk. At the end of the run the
-file is rewritten atomically in task order (:func:`softcontact_env.io.write_text_atomic`).
+A leaderboard run appends every episode to the journal ``episodes.partial.csv`` the moment
+it finishes, as one CSV line, flushed and ``fsync``-ed before the next one is taken: a run
+that is killed (even by SIGKILL or a power cut) loses at most the episodes that were still
+running, and ``softcontact-bench --resume`` continues from the rows on disk. At the end of
+the run ``episodes.csv`` is written atomically in task order
+(:func:`softcontact_env.io.write_text_atomic`) and the journal removed; until then the
+previous ``episodes.csv`` (and the summaries made from it) stay as they were.
 
 Numbers round-trip exactly: a float is written as its ``repr`` (the shortest string that
 reads back to the same double, ``nan`` and ``inf`` included), so the summary of a resumed run
@@ -38,7 +40,7 @@ class EpisodeStore:
     Parameters
     ----------
     path : path
-        The CSV file.
+        The CSV file of a finished run; the journal is :attr:`journal` beside it.
     columns : sequence of str
         The columns, in order (the header).
     types : mapping of str to type, optional
@@ -52,6 +54,8 @@ class EpisodeStore:
         types: Mapping[str, type] | None = None,
     ):
         self.path = Path(path)
+        #: the journal of the run in progress (``episodes.partial.csv``)
+        self.journal = self.path.with_name(f"{self.path.stem}.partial{self.path.suffix}")
         self.columns = tuple(columns)
         self.types = {c: (types or {}).get(c, float) for c in self.columns}
         for c, tp in self.types.items():
@@ -117,52 +121,62 @@ class EpisodeStore:
 
     # -- the file --------------------------------------------------------------------------
     def read(self) -> tuple[list[dict], list[str]]:
-        """The rows that parse, and one note per line dropped (``"<file> line N: why"``).
+        """The rows that parse, of the finished file then of the journal, and one note per
+        line dropped (``"<file> line N: why"``).
 
         A missing file has no rows; a file whose header is not :attr:`columns` (written by
         another version) gives no rows and one note."""
-        if not self.path.is_file():
+        rows, notes = [], []
+        for path in (self.path, self.journal):
+            r, n = self._read(path)
+            rows += r
+            notes += n
+        return rows, notes
+
+    def _read(self, path: Path) -> tuple[list[dict], list[str]]:
+        if not path.is_file():
             return [], []
-        lines = self.path.read_bytes().split(b"\n")
+        lines = path.read_bytes().split(b"\n")
         if lines and lines[-1] == b"":
             lines.pop()
         if not lines:
             return [], []
         header = lines[0].decode("utf-8", errors="replace").rstrip("\r")
         if header.split(",") != list(self.columns):
-            return [], [f"{self.path}: its header is not {','.join(self.columns)}: rows not reused"]
+            return [], [f"{path}: its header is not {','.join(self.columns)}: rows not reused"]
         rows, notes = [], []
         for n, raw in enumerate(lines[1:], start=2):
             try:
                 text = raw.decode("utf-8")
             except UnicodeDecodeError:
-                notes.append(f"{self.path} line {n}: not UTF-8: dropped")
+                notes.append(f"{path} line {n}: not UTF-8: dropped")
                 continue
             try:
                 rows.append(self.parse_line(text.rstrip("\r")))
             except ValueError as exc:
-                notes.append(f"{self.path} line {n}: {exc}: dropped")
+                notes.append(f"{path} line {n}: {exc}: dropped")
         return rows, notes
 
     def start(self, rows: Iterable[Mapping] = ()) -> None:
-        """Replace the file by the header and ``rows`` (atomically), then open it for
+        """Begin a journal with the header and ``rows`` (written atomically), open for
         :meth:`append`."""
         self.close()
-        write_text_atomic(self.path, self._text(rows))
-        self._file = open(self.path, "a", encoding="utf-8", newline="")
+        write_text_atomic(self.journal, self._text(rows))
+        self._file = open(self.journal, "a", encoding="utf-8", newline="")
 
     def append(self, row: Mapping) -> None:
-        """Append one row and make it durable (flush + fsync) before returning."""
+        """Append one row to the journal and make it durable (flush + fsync)."""
         if self._file is None:
-            raise ValueError(f"{self.path}: call start() before append()")
+            raise ValueError(f"{self.journal}: call start() before append()")
         self._file.write(self.format_line(row))
         self._file.flush()
         os.fsync(self._file.fileno())
 
     def finish(self, rows: Iterable[Mapping]) -> None:
-        """Close the journal and rewrite the file atomically with ``rows`` in their order."""
+        """Write :attr:`path` atomically with ``rows`` in their order; remove the journal."""
         self.close()
         write_text_atomic(self.path, self._text(rows))
+        self.journal.unlink(missing_ok=True)
 
     def close(self) -> None:
         if self._file is not None:

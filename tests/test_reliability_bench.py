@@ -133,7 +133,7 @@ def _interrupt_after_two_episodes(args, out, pythonpath, sig):
         stderr=subprocess.PIPE,
         text=True,
     )
-    csv_path = out / "episodes.csv"
+    csv_path = out / "episodes.partial.csv"
     deadline = time.monotonic() + 120
     try:
         while time.monotonic() < deadline and proc.poll() is None:
@@ -175,10 +175,15 @@ def test_sigkilled_run_resumes_to_the_uninterrupted_tables_byte_for_byte(
 def test_ctrl_c_keeps_the_finished_episodes_and_says_how_to_resume(tmp_path, user_policies):
     cfg = _config(tmp_path, "'userpol:Slow'", seeds=6)
     out = tmp_path / "lb"
+    out.mkdir()
+    (out / "episodes.csv").write_text("a previous run's results\n")
     proc = _interrupt_after_two_episodes(_args(cfg, out), out, user_policies, signal.SIGINT)
     assert proc.returncode == 130
+    # the previous results stay until this run has finished
+    assert (out / "episodes.csv").read_text() == "a previous run's results\n"
     last = proc.stderr_text.strip().splitlines()[-1]
-    kept, notes = _rows(out)
+    store = EpisodeStore(out / "episodes.csv", COLUMNS, COLUMN_TYPES)
+    kept, notes = store._read(store.journal)
     assert 2 <= len(kept) < 6 and not notes
     assert last.startswith("softcontact-bench: interrupted;") and "--resume" in last
     assert f"{len(kept)} of 6 episodes" in last
@@ -186,6 +191,7 @@ def test_ctrl_c_keeps_the_finished_episodes_and_says_how_to_resume(tmp_path, use
 
 def test_floats_round_trip_exactly_through_episodes_csv(tmp_path):
     store = EpisodeStore(tmp_path / "e.csv", COLUMNS, COLUMN_TYPES)
+    store.path.write_text("old results\n")
     row = {c: 0.1 + 1e-17 * i for i, c in enumerate(COLUMNS)}
     row.update({c: 'x,y "q"' for c, t in COLUMN_TYPES.items() if t is str})
     row.update(seed=3, steps=np.int64(50), unsafe=np.bool_(True), rmse_n=np.float64(1 / 3))
@@ -193,7 +199,8 @@ def test_floats_round_trip_exactly_through_episodes_csv(tmp_path):
     store.start()
     store.append(row)
     store.close()
-    (back,), notes = store.read()
+    assert store.path.read_text() == "old results\n"  # until the run finishes
+    (back,), notes = store._read(store.journal)
     assert not notes
     assert back["rmse_n"] == 1 / 3 and back["return"] == row["return"]
     assert np.isnan(back["mae_n"]) and back["unsafe"] is True and back["steps"] == 50
