@@ -865,8 +865,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         run_tasks(todo, args.jobs, not args.no_progress, args.ray, on_result=save)
     except KeyboardInterrupt:
+        store.close()
+        kept = len(store.read_journal()[0])  # what is on disk, wherever the signal landed
         print(
-            f"softcontact-bench: interrupted; {len(done) + len(fresh)} of {len(tasks)} episodes "
+            f"softcontact-bench: interrupted; {kept} of {len(tasks)} episodes "
             f"are in {store.journal} (--resume continues from them)",
             file=sys.stderr,
         )

@@ -133,6 +133,10 @@ class EpisodeStore:
             notes += n
         return rows, notes
 
+    def read_journal(self) -> tuple[list[dict], list[str]]:
+        """Like :meth:`read`, of the journal only."""
+        return self._read(self.journal)
+
     def _read(self, path: Path) -> tuple[list[dict], list[str]]:
         if not path.is_file():
             return [], []

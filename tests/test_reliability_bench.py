@@ -183,7 +183,7 @@ def test_ctrl_c_keeps_the_finished_episodes_and_says_how_to_resume(tmp_path, use
     assert (out / "episodes.csv").read_text() == "a previous run's results\n"
     last = proc.stderr_text.strip().splitlines()[-1]
     store = EpisodeStore(out / "episodes.csv", COLUMNS, COLUMN_TYPES)
-    kept, notes = store._read(store.journal)
+    kept, notes = store.read_journal()
     assert 2 <= len(kept) < 6 and not notes
     assert last.startswith("softcontact-bench: interrupted;") and "--resume" in last
     assert f"{len(kept)} of 6 episodes" in last
@@ -200,7 +200,7 @@ def test_floats_round_trip_exactly_through_episodes_csv(tmp_path):
     store.append(row)
     store.close()
     assert store.path.read_text() == "old results\n"  # until the run finishes
-    (back,), notes = store._read(store.journal)
+    (back,), notes = store.read_journal()
     assert not notes
     assert back["rmse_n"] == 1 / 3 and back["return"] == row["return"]
     assert np.isnan(back["mae_n"]) and back["unsafe"] is True and back["steps"] == 50
