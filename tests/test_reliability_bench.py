@@ -318,7 +318,7 @@ def test_bad_benchmark_yaml_is_a_one_line_error(tmp_path, capsys, text, match):
     keys = {line.split(":")[0] for line in text.splitlines()}
     kept = [ln + "\n" for ln in base.splitlines() if ln.split(":")[0] not in keys]
     cfg.write_text("".join(kept) + text)
-    assert main(["--config", str(cfg), "--out", str(tmp_path / "lb")]) == 2
+    assert main(_args(cfg, tmp_path / "lb")) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("softcontact-bench:") and match in err[0], err
 
@@ -330,7 +330,7 @@ def test_bad_benchmark_yaml_is_a_one_line_error(tmp_path, capsys, text, match):
 def test_benchmark_file_that_is_not_a_yaml_mapping_is_one_line(tmp_path, capsys, content, match):
     cfg = tmp_path / "bad.yaml"
     cfg.write_bytes(content)
-    assert main(["--config", str(cfg)]) == 2
+    assert main(_args(cfg, tmp_path / "lb")) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and match in err[0]
 
