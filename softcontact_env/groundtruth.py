@@ -11,7 +11,7 @@ import numpy as np
 from softcontact_env.config import ScenarioConfig, TissueConfig
 from softcontact_env.tissue import Tissue
 
-__all__ = ["operating_stiffness"]
+__all__ = ["operating_stiffness", "target_trajectory"]
 
 
 def operating_stiffness(
@@ -55,4 +55,37 @@ def operating_stiffness(
         "depth_m": depth[0],
         "stiffness_tool_n_per_m": k_t[0],
         "stiffness_probe_n_per_m": k_p[0],
+    }
+
+
+def target_trajectory(sim, i: int, times_s: np.ndarray, points: int = 2000) -> dict[str, np.ndarray]:
+    """PRIVILEGED ground truth: the tool-face height that gives ``F_d`` at each of ``times_s``.
+
+    ``z*(t) = z_s(t) - d*(s(t))``: the surface height ``z_s`` of environment ``i`` of backend
+    ``sim`` (its drawn motion, phases included) minus the static operating depth ``d*`` (the
+    tool-face indentation at which tool + probe, probe at its mean protrusion, press with
+    ``F_d``; :func:`operating_stiffness`) at the distance ``s(t)`` travelled along the path
+    (the backend's own path law, which is still until the slide has started). SI units.
+
+    Returns ``target_m``, ``surface_m``, ``depth_m``, ``distance_m`` (each shaped like
+    ``times_s``) and ``stiffness_tool_n_per_m``, ``stiffness_probe_n_per_m`` at ``d*``.
+    """
+    times = np.asarray(times_s, dtype=float)
+    op = operating_stiffness(sim.scenario, sim.tissue_configs[i], points)
+    v = sim.scenario.task.slide_speed_m_s
+    # s(t) = min(v max(t - t_slide, 0), L_path)
+    s = np.minimum(v * np.clip(times - sim.slide_start_s[i], 0.0, None), sim.path_length_m)
+    motion = sim.physics.motion
+    a = motion.amplitude_m[i]
+    w = 2.0 * np.pi * motion.frequency_hz[i]
+    # z_s = sum_m A_m sin(w_m t + phi_m)
+    surface = (a * np.sin(w * times[..., None] + motion.phase_rad[i])).sum(-1)
+    depth = np.interp(s, op["distance_m"], op["depth_m"])
+    return {
+        "target_m": surface - depth,
+        "surface_m": surface,
+        "depth_m": depth,
+        "distance_m": s,
+        "stiffness_tool_n_per_m": np.interp(s, op["distance_m"], op["stiffness_tool_n_per_m"]),
+        "stiffness_probe_n_per_m": np.interp(s, op["distance_m"], op["stiffness_probe_n_per_m"]),
     }
