@@ -33,6 +33,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from baselines.estimators import make_estimator
+from baselines.motion import FourierMotionEKF
 from baselines.stability import LoopModel, critically_damped_gains
 from softcontact_env.groundtruth import operating_stiffness, target_trajectory
 
@@ -325,6 +326,185 @@ class AdaptiveFeedForward(AdaptiveStiffness):
         return self._action(k_probe, vff)
 
 
+class PredictiveFeedForward(AdaptiveStiffness):
+    """Motion-compensating force control: the target trajectory estimated, predicted across
+    the loop delay and fed forward (non-privileged: only the observation).
+
+    After Yuen, Perrin, Vasilyev, del Nido and Howe, IEEE T-RO 26(5):888, 2010 ("Force
+    tracking with feed-forward motion estimation for beating heart surgery": a Fourier-series
+    EKF of the tissue motion, predicted across the delay and fed forward, halved the force
+    fluctuation in vivo), with the target depth corrected from the stiffness estimate.
+
+    Every step (``h``, 20 ms) it
+
+    1. reconstructs the admittance reference ``r`` it commanded (relative to its start) from
+       its own actions and the observation: over a step the law adds
+       ``v_ff h - C K_P (e_end - e_start) - C K_I dt sum(e)``, and ``dt sum(e)`` is the change
+       of the observed error integral;
+    2. estimates the tool-face height as the reference that reached the robot,
+       ``z = r(t - T_lat - tau)`` (``T_lat`` the command latency, ``tau`` the robot's lag);
+    3. forms the *target sample* -- the height at which the force would have been ``F_d`` --
+       from the raw force through the estimated wrist stiffness (tool + probe, the paper's
+       scaling: ``K_w = (c + 1) K_probe``)::
+
+           z*_n = z(t_n) + (F_n - F_d) / K_w
+
+       (a stiffness change along the path moves ``z*`` at once: the depth is corrected
+       directly, not through the slow PI loop);
+    4. runs :class:`baselines.motion.FourierMotionEKF` on ``z*`` (heartbeat: the Fourier
+       part; respiration and the depth changes along the path: its trend) and commands the
+       reference onto the prediction across the delay::
+
+           r(t_end) = z*_hat(t_end + T_lat + tau),   v_ff = (r(t_end) - r(t_now)) / h
+
+    This closes a loop like a Smith predictor on absolute positions: each command is
+    computed from where the tool was measured to be, so the commands still in flight are not
+    counted twice; a stiffness estimate ``K_hat`` off by a factor ``g`` scales the
+    correction by ``1/g`` (stable for ``K_hat > K / 2``; over-estimation only slows, like the
+    paper's loop). The PI loop is kept at its lowest gains (it adds little and is read back
+    in step 1). Before ``warmup_s`` of contact, and whenever the contact force drops below
+    ``contact_force_n``, it is the paper's adaptive controller (``adaptive_rls``).
+    Needs ``action_mode="gains_ff"``.
+    """
+
+    name = "predictive_ff"
+    action_mode = "gains_ff"
+    estimator_name = "rls"
+
+    def __init__(
+        self,
+        env,
+        lag_s: float | None = None,
+        harmonics: int = 3,
+        measurement_std_m: float = 1e-5,
+        jerk_std_m_s3: float = 0.01,
+        slope_weight: float = 0.5,
+        correction: float = 0.6,
+        vff_smoothing: float = 0.0,
+        **kwargs,
+    ):
+        """``lag_s``: the robot's lag (default ``2 zeta / omega`` of the scenario's robot,
+        0 on the PyBullet arm); the motion filter's settings; ``kwargs`` go to
+        :class:`AdaptiveStiffness`."""
+        if env.unwrapped.mapper.dim != 4:
+            raise ValueError(
+                f"{self.name} needs the feed-forward action: make the env with "
+                "action_mode='gains_ff'"
+            )
+        self._motion_kwargs = dict(
+            harmonics=harmonics, measurement_std_m=measurement_std_m, jerk_std_m_s3=jerk_std_m_s3
+        )
+        super().__init__(env, **kwargs)
+        robot = self.scenario.robot
+        if lag_s is not None:
+            self.lag_s = float(lag_s)
+        elif getattr(self.env, "backend_name", "") == "pybullet":
+            # the arm's resolved-rate command feeds the reference's rate forward: no lag
+            self.lag_s = 0.0
+        else:
+            # tau = 2 zeta / omega: the delay of the 2nd-order lag for slow references
+            self.lag_s = 2.0 * robot.damping_ratio / robot.natural_frequency_rad_s
+        if not (np.isfinite(self.lag_s) and self.lag_s >= 0):
+            raise ValueError(f"lag_s={lag_s!r}: must be a finite number >= 0")
+        self.latency_s = max(self.scenario.control_latency_ticks, 1) * self.dt
+        self.kp_floor = float(self.scenario.task.gain_multiplier_range[0])
+        self.slope_weight = float(slope_weight)
+        self.correction = float(correction)
+        self.vff_smoothing = float(vff_smoothing)
+        probe = self.scenario.probe
+        self._probe_w = 2.0 * np.pi * probe.frequency_hz
+        self._probe_a = probe.amplitude_m
+
+    def reset(self, info=None):
+        super().reset(info)
+        self.motion = FourierMotionEKF(self.step_dt, **self._motion_kwargs)
+        self.reference_m = 0.0
+        self.time_s = 0.0
+        self._history = [(0.0, 0.0)]
+        self._e_prev = self.scenario.task.force_desired_n
+        self._i_prev = 0.0
+        self._sent = None
+        self.predicting = False
+        self._vff_prev = 0.0
+
+    def _reconstruct(self, obs) -> None:
+        """Step 1: add the reference increment of the step just run (m)."""
+        e = float(obs[self.layout["force_error"]][0])
+        integral = float(obs[self.layout["force_error_integral"]][0])
+        if self._sent is not None:
+            k_hat, kp, ki, vff = (float(v[0]) for v in self.mapper.to_params(self._sent[None]))
+            compliance = 1.0 / (self.c * k_hat)
+            # dr = v_ff h - C K_P (e_end - e_start) - C K_I dt sum(e)
+            self.reference_m += (
+                vff * self.step_dt
+                - compliance * kp * (e - self._e_prev)
+                - compliance * ki * (integral - self._i_prev)
+            )
+            self.time_s += self.step_dt
+            self._history.append((self.time_s, self.reference_m))
+        self._e_prev, self._i_prev = e, integral
+        if len(self._history) > 64:
+            del self._history[:32]
+
+    def _probe_offset(self, t_s: float) -> float:
+        """The probe's commanded excursion ``a sin(w t)`` at ``t_s``, m."""
+        return self._probe_a * float(np.sin(self._probe_w * t_s))
+
+    def _tool_height(self, t_s: float) -> float:
+        """Step 2: the reference that reached the robot at ``t_s`` (linear between steps)."""
+        t, r = zip(*self._history, strict=True)
+        return float(np.interp(t_s - self.latency_s - self.lag_s, t, r))
+
+    def act(self, obs, info=None):
+        self._reconstruct(obs)
+        k_probe = self.update_estimate(obs)
+        force = float(obs[self.layout["force_raw"]][0])
+        fd = self.scenario.task.force_desired_n
+        in_contact = float(obs[self.layout["force_filtered"]][0]) > self.contact_force_n
+        if not (in_contact and self.contact_time_s >= self.warmup_s):
+            self.predicting = False
+            a = self._action(k_probe)
+        else:
+            if not self.predicting:
+                self.motion.reset()
+                self.predicting = True
+            # z*_n = z(t_n) + (F_n - F_d) / K_w,  K_w = (c + 1) K_probe
+            k_w = (self.c + 1.0) * k_probe
+            # the probe's own 20 Hz share of the raw force, (K_probe - m w^2) a sin(w t)
+            # (the probe's command is the instrument's, known to its user)
+            force -= (k_probe - self.inertia_n_per_m) * self._probe_offset(self.time_s)
+            sample = self._tool_height(self.time_s) + (force - fd) / k_w
+            self.motion.update(self.time_s, sample)
+            # r(t_end) = z*_n + z*_hat(t_end + T_lat + tau) - z*_hat(t_n): the level from the
+            # latest sample (no filter lag inside the loop), the motion from the model
+            ahead = self.step_dt + self.latency_s + self.lag_s
+            trend = self.motion.ekf.x.ravel()
+            target = (
+                sample
+                + self.motion.periodic_part(ahead)
+                - self.motion.periodic_part(0.0)
+                + self.slope_weight * float(trend[1]) * ahead
+            )
+            # move a fraction `correction` of the way (the loop's noise and damping): the rest
+            # of the reference follows the predicted motion over the step
+            step_motion = self.motion.periodic_part(
+                self.step_dt + self.latency_s + self.lag_s
+            ) - self.motion.periodic_part(self.latency_s + self.lag_s)
+            target = self.correction * target + (1.0 - self.correction) * (
+                self.reference_m + step_motion
+            )
+            vff = (target - self.reference_m) / self.step_dt
+            # v_ff <- s v_ff_prev + (1 - s) v_ff: less step-to-step chatter
+            vff = self.vff_smoothing * self._vff_prev + (1.0 - self.vff_smoothing) * vff
+            limit = self.mapper.ff_limit
+            vff = float(np.clip(vff, -limit, limit))
+            k = float(np.clip(k_probe, *self.k_range))
+            self._vff_prev = vff
+            a = self.mapper.from_params(k, self.kp_floor, self.kp_floor, vff)
+        self._sent = np.asarray(a, dtype=float)
+        return a
+
+
 def centred_rate_limit(z_m: np.ndarray, max_step_m: float) -> np.ndarray:
     """The sequence ``z_m`` made to move by at most about ``max_step_m`` per sample, centred
     on its jumps: the mean of a forward and a backward rate limiter at twice the step. A
@@ -351,7 +531,8 @@ class Clairvoyant(Policy):
     ``F_d`` (:func:`softcontact_env.groundtruth.target_trajectory`:
     ``z*(t) = z_s(t) - d*(s(t))``), made feasible under the robot's rate limit by centring
     each jump (:func:`centred_rate_limit`: edges are anticipated), and drives the reference
-    onto it through the feed-forward action, across the command latency and the robot's lag::
+    onto it through the feed-forward action, across the command latency and the robot's lag
+    (its ``K_hat`` is the true probe stiffness, like ``oracle``'s)::
 
         r(t_end) = z*(t_end + T_lat + tau),   v_ff = (r(t_end) - r(t_now)) / h
 
@@ -399,13 +580,8 @@ class Clairvoyant(Policy):
             raise ValueError(f"lag_s={lag_s!r}: must be a finite number >= 0")
         self.latency_s = self.sim.latency * self.dt
         self.max_step_m = robot.max_speed_m_s * self.dt
-        self._floor = self.mapper.from_params(
-            self.k_range[1], self.mapper_gain_floor(), self.mapper_gain_floor(), 0.0
-        )
+        self._gain_floor = float(self.scenario.task.gain_multiplier_range[0])
         self.reset()
-
-    def mapper_gain_floor(self) -> float:
-        return float(self.scenario.task.gain_multiplier_range[0])
 
     def reset(self, info=None):
         super().reset(info)
@@ -443,9 +619,12 @@ class Clairvoyant(Policy):
         r_now = float(self.sim.controller.reference_m[0])
         vff = (r_target - r_now) / self.step_dt
         limit = self.mapper.ff_limit
-        a = self._floor.copy()
-        a[3] = np.float32(min(max(vff, -limit), limit) / limit) if limit else 0.0
-        return a
+        vff = min(max(vff, -limit), limit)
+        k_true = float(info.get("stiffness_probe_true", 0.0)) if info else 0.0
+        k = k_true if k_true > 0 else self.k_safe
+        return self.mapper.from_params(
+            float(np.clip(k, *self.k_range)), self._gain_floor, self._gain_floor, vff
+        )
 
 
 POLICIES = {
@@ -458,6 +637,7 @@ POLICIES = {
         Oracle,
         AdaptiveFeedForward,
         Clairvoyant,
+        PredictiveFeedForward,
     )
 }
 

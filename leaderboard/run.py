@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from leaderboard.score import HIGH, LOW, REFERENCE, aggregate_scores, episode_scores
 from leaderboard.suite import (
     BenchmarkConfig,
     EpisodeTask,
@@ -61,6 +62,7 @@ METRICS = (
     "ripple_n",
     "k_hat_error",
     "return",
+    "score",
 )
 #: the per-episode columns of episodes.csv, in order
 COLUMNS = (
@@ -160,7 +162,7 @@ def run_episode(task: EpisodeTask, with_trace: bool = False):
     row = {
         "policy": policy_label(task.policy),
         "kind": kind,
-        "scenario": task.scenario,
+        "scenario": task.reported_scenario,
         "backend": task.backend,
         "seed": task.seed,
         **metrics.summary(),
@@ -339,17 +341,40 @@ def _truthy(v) -> bool:
     return v is True or str(v).lower() in ("true", "1")
 
 
-def ranking(summary: list[dict], backend: str, scenarios: list[str]) -> list[dict]:
-    """Entries of one backend ranked by unsafe episodes (fewer first), then by the mean over
-    scenarios of the force RMSE (lower first). Privileged entries are listed, not ranked."""
+def ranking(
+    summary: list[dict],
+    backend: str,
+    scenarios: list[str],
+    rows: list[dict] | None = None,
+    stress: list[str] = (),
+) -> list[dict]:
+    """Entries of one backend ranked by unsafe episodes (fewer first), then by the aggregate
+    normalised score (higher first; :mod:`leaderboard.score`, from the episode ``rows``), or
+    by the mean force RMSE over the scenarios without rows. Unsafe episodes of the
+    ``stress`` scenarios are counted apart (``stress_unsafe``). Privileged entries are listed,
+    not ranked."""
     by: dict[str, dict] = {}
     for g in summary:
         if g["backend"] != backend:
             continue
         e = by.setdefault(
             g["policy"],
-            {"policy": g["policy"], "kind": g["kind"], "unsafe": 0, "episodes": 0, "rmse": {}},
+            {
+                "policy": g["policy"],
+                "kind": g["kind"],
+                "unsafe": 0,
+                "episodes": 0,
+                "stress_unsafe": 0,
+                "stress_episodes": 0,
+                "rmse": {},
+            },
         )
+        if g["scenario"] in stress:
+            e["stress_unsafe"] += g["unsafe"]
+            e["stress_episodes"] += g["episodes"]
+            continue
+        if g["scenario"] not in scenarios:
+            continue
         e["unsafe"] += g["unsafe"]
         e["episodes"] += g["episodes"]
         e["rmse"][g["scenario"]] = (g["rmse_n_mean"], g["rmse_n_ci95"])
@@ -358,10 +383,17 @@ def ranking(summary: list[dict], backend: str, scenarios: list[str]) -> list[dic
         vals = [e["rmse"][s][0] for s in scenarios if s in e["rmse"]]
         e["mean_rmse_n"] = float(np.mean(vals)) if vals else float("nan")
         table.append(e)
-    ranked = sorted(
-        (e for e in table if e["kind"] != "privileged"),
-        key=lambda e: (e["unsafe"], e["mean_rmse_n"]),
-    )
+    if rows is not None:
+        scored = [dict(r, entry=_entry(r["policy"])) for r in rows if r["backend"] == backend]
+        agg = aggregate_scores(scored, backend, scenarios, [e["policy"] for e in table])
+        for e in table:
+            e["score"] = agg[e["policy"]]
+
+    def key(e):
+        s = e.get("score", {}).get("iqm", float("nan"))
+        return (e["unsafe"], -s if np.isfinite(s) else np.inf, e["mean_rmse_n"])
+
+    ranked = sorted((e for e in table if e["kind"] != "privileged"), key=key)
     for i, e in enumerate(ranked, 1):
         e["rank"] = i
     return ranked + [e for e in table if e["kind"] == "privileged"]
@@ -392,6 +424,20 @@ def _pm(mean: float, ci: float) -> str:
     return "–" if not np.isfinite(mean) else f"{mean:.2f} ± {ci:.2f}"
 
 
+def _score_cell(e: dict) -> str:
+    sc = e.get("score", {})
+    if not np.isfinite(sc.get("iqm", float("nan"))):
+        return "–"
+    return f"{sc['iqm']:.0f} [{sc['iqm_low']:.0f}, {sc['iqm_high']:.0f}]"
+
+
+def _p_cell(e: dict) -> str:
+    sc = e.get("score", {})
+    if not np.isfinite(sc.get("p_improve", float("nan"))):
+        return "–"
+    return f"{sc['p_improve']:.2f} [{sc['p_low']:.2f}, {sc['p_high']:.2f}]"
+
+
 def markdown(
     cfg: BenchmarkConfig,
     summary: list[dict],
@@ -399,38 +445,61 @@ def markdown(
     command: str,
     figure_link: str | None = None,
     digest: str = "",
+    ranks: dict[str, list[dict]] | None = None,
 ) -> str:
     """LEADERBOARD.md: the ranking per backend, the secondary metrics, the agents' training;
     ``figure_link`` is the RMSE figure's path relative to the Markdown file, ``digest`` the
-    run's settings digest."""
+    run's settings digest, ``ranks`` the rankings per backend (:func:`ranking`; computed
+    from ``summary`` alone if not given)."""
     sc = cfg.scenarios
+    stress = cfg.stress_scenarios
+    if ranks is None:
+        ranks = {b: ranking(summary, b, sc, stress=stress) for b in cfg.backends}
     lines = [
         "# softcontact leaderboard",
         "",
         "<!-- generated by softcontact-bench; do not edit by hand -->",
         "",
         f"Generated by `{command}` (benchmark `{cfg.name}`, settings digest `{digest}`).",
+        "**Score**: per episode `100 (RMSE_fixed - RMSE) / (RMSE_fixed - RMSE_clairvoyant)` on "
+        "the same scenario, backend and seed, so 0 is the paper's fixed-gain controller and 100 "
+        "the privileged limit (`clairvoyant`: exact knowledge of tissue, motion and path, fed "
+        "forward across the loop delay); the table gives its interquartile mean over the "
+        "scenarios' episodes with a stratified-bootstrap 95 % interval and the probability of "
+        f"improvement over `{REFERENCE}` (rliable, Agarwal et al. NeurIPS 2021). "
         "Force RMSE in N of the true contact force against F_d = 5 N, per 1 kHz tick, from "
         f"first contact + {cfg.settle_s:g} s; mean ± 95 % t-interval over the episodes. Ranked by "
-        "unsafe episodes (over-force, contact loss, divergence), then by the mean RMSE over the "
-        "scenarios. Episode seeds: "
+        "unsafe episodes (over-force, contact loss, divergence), then by the score. Episode "
+        "seeds: "
         + ", ".join(f"{b} {s['seeds']}" for b, s in cfg.backends.items())
-        + " per scenario (random_tissue: its held-out test seeds). The oracle reads the true "
-        "stiffness: privileged, shown for reference, not ranked.",
+        + " per scenario (random_tissue: its held-out test seeds). `oracle` (true stiffness) "
+        "and `clairvoyant` are privileged: shown for reference, not ranked.",
         "",
     ]
+    if stress:
+        lines += [
+            "**Stress unsafe**: unsafe episodes on the stress setting (`configs/benchmark/"
+            f"{Path(str(cfg.stress)).stem}.yaml`: random_tissue's held-out tissues with a faster "
+            "heartbeat, deeper respiration and a larger pulsation than anything in training); "
+            "not part of the score.",
+            "",
+        ]
     for backend in cfg.backends:
-        rank = ranking(summary, backend, sc)
+        rank = ranks[backend]
         lines += [f"## Backend `{backend}`", ""]
-        head = "| rank | policy | kind | mean RMSE (N) | unsafe | " + " | ".join(sc) + " |"
-        lines += [head, "|" + "---|" * (5 + len(sc))]
+        stress_head = " stress unsafe |" if stress else ""
+        head = (
+            f"| rank | policy | kind | score | P(better than {REFERENCE}) | mean RMSE (N) | "
+            f"unsafe |{stress_head} " + " | ".join(sc) + " |"
+        )
+        lines += [head, "|" + "---|" * (7 + bool(stress) + len(sc))]
         for e in rank:
             cells = [_pm(*e["rmse"].get(s, (float("nan"), 0.0))) for s in sc]
+            stress_cell = f" {e['stress_unsafe']}/{e['stress_episodes']} |" if stress else ""
             lines.append(
-                f"| {e.get('rank', '†')} | `{e['policy']}` | {e['kind']} | "
-                f"{e['mean_rmse_n']:.2f} | {e['unsafe']}/{e['episodes']} | "
-                + " | ".join(cells)
-                + " |"
+                f"| {e.get('rank', '†')} | `{e['policy']}` | {e['kind']} | {_score_cell(e)} | "
+                f"{_p_cell(e)} | {e['mean_rmse_n']:.2f} | {e['unsafe']}/{e['episodes']} |"
+                f"{stress_cell} " + " | ".join(cells) + " |"
             )
         lines.append("")
         lines += [
@@ -443,7 +512,11 @@ def markdown(
             "|---|---|---|---|---|",
         ]
         for e in rank:
-            gs = [g for g in summary if g["backend"] == backend and g["policy"] == e["policy"]]
+            gs = [
+                g
+                for g in summary
+                if g["backend"] == backend and g["policy"] == e["policy"] and g["scenario"] in sc
+            ]
             band = np.nanmean([g["time_in_band_mean"] for g in gs])
             over = np.nanmean([g["max_overshoot_n_mean"] for g in gs])
             kerr = [g["k_hat_error_mean"] for g in gs if np.isfinite(g["k_hat_error_mean"])]
@@ -482,7 +555,10 @@ def markdown(
     ]
     if figure_link:
         traces = str(Path(figure_link).with_name("traces.png"))
+        score = str(Path(figure_link).with_name("score.png"))
         lines += [
+            f"![normalised score per policy with 95 % intervals]({score})",
+            "",
             f"![force RMSE per scenario and policy]({figure_link})",
             "",
             f"![force traces of the best agent, the paper's method and fixed gains]({traces})",
@@ -491,11 +567,48 @@ def markdown(
     return "\n".join(lines)
 
 
+def score_figure(cfg: BenchmarkConfig, ranks: dict[str, list[dict]], path: Path) -> None:
+    """The aggregate normalised score of every entry with its 95 % interval, one panel per
+    backend (0: fixed gains, 100: clairvoyant)."""
+    import matplotlib.pyplot as plt
+
+    backends = list(cfg.backends)
+    fig, axes = plt.subplots(
+        1,
+        len(backends),
+        figsize=(5.5 * len(backends), 0.35 * len(ranks[backends[0]]) + 1.4),
+        squeeze=False,
+    )
+    for ax, backend in zip(axes[0], backends, strict=True):
+        rank = [e for e in ranks[backend] if np.isfinite(e.get("score", {}).get("iqm", np.nan))]
+        y = np.arange(len(rank))[::-1]
+        for yi, e in zip(y, rank, strict=True):
+            sc = e["score"]
+            color = (
+                "0.55" if e["kind"] == "privileged" else ("C1" if e["kind"] == "learned" else "C0")
+            )
+            ax.errorbar(
+                sc["iqm"],
+                yi,
+                xerr=[[sc["iqm"] - sc["iqm_low"]], [sc["iqm_high"] - sc["iqm"]]],
+                fmt="o",
+                color=color,
+                capsize=3,
+            )
+        ax.set_yticks(y, [e["policy"] for e in rank])
+        ax.axvline(0, color="k", lw=0.6, ls=":")
+        ax.axvline(100, color="k", lw=0.6, ls=":")
+        ax.set_xlabel("normalised score (IQM, 95 % CI): 0 fixed gains, 100 clairvoyant")
+        ax.set_title(f"backend: {backend}")
+        ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
 def figure(cfg: BenchmarkConfig, summary: list[dict], path: Path) -> None:
     """Grouped bars: force RMSE per scenario and policy, one panel per backend."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     backends = list(cfg.backends)
@@ -533,9 +646,6 @@ def trace_figure(cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, pa
     """Force against time on each scenario (first episode seed) for the best-ranked learned
     entry, the paper's method and the fixed-gain baseline, on the most faithful backend run
     (PyBullet if present)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from leaderboard.suite import episode_seeds
@@ -543,7 +653,9 @@ def trace_figure(cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, pa
     backend = "pybullet" if "pybullet" in cfg.backends else next(iter(cfg.backends))
     rank = ranking(summary, backend, cfg.scenarios)
     learned = [e["policy"] for e in rank if e["kind"] == "learned"][:1]
-    shown = learned + [p for p in ("adaptive_rls", "fixed") if p in cfg.policies]
+    shown = learned + [
+        p for p in ("clairvoyant", "predictive_ff", "adaptive_rls", "fixed") if p in cfg.policies
+    ]
     # an agent entry is drawn with its first training seed
     runs = {a: f"{a}-seed{s}" for a, s in reversed(cfg.agent_runs)}
     tasks = []
@@ -666,11 +778,16 @@ def main(argv: list[str] | None = None) -> int:
         )
     )
     rows = [dict(fresh.get(t.key) or done[t.key], config=digest) for t in tasks]
+    for r, score in zip(rows, episode_scores(rows), strict=True):
+        r["score"] = score
     write_text_atomic(out / "episodes.csv", _csv_text(rows, COLUMNS))
     summary = aggregate(rows)
     cols = list(summary[0])
     write_text_atomic(out / "summary.csv", _csv_text(summary, cols))
     agents = _agent_table(cfg, agents_dir)
+    ranks = {
+        b: ranking(summary, b, cfg.scenarios, rows, cfg.stress_scenarios) for b in cfg.backends
+    }
     result = {
         "command": command,
         "config": {
@@ -682,19 +799,25 @@ def main(argv: list[str] | None = None) -> int:
             "agents": cfg.agents,
             "scenario_overrides": cfg.scenario_overrides,
             "settle_s": cfg.settle_s,
+            "stress": cfg.stress,
+            "score": {"low": LOW, "high": HIGH, "reference": REFERENCE},
         },
-        "ranking": {b: ranking(summary, b, cfg.scenarios) for b in cfg.backends},
+        "ranking": ranks,
         "summary": summary,
         "agents": agents,
     }
     write_text_atomic(out / "summary.json", json.dumps(result, indent=2, default=float))
     fig = Path(args.figures) / "rmse.png" if args.figures else None
     if fig is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")  # the CLI draws to files (never in library functions)
         figure(cfg, summary, fig)
+        score_figure(cfg, ranks, fig.with_name("score.png"))
         trace_figure(cfg, summary, agents_dir, fig.with_name("traces.png"))
     for path in [out / "LEADERBOARD.md"] + ([Path(args.markdown)] if args.markdown else []):
         link = os.path.relpath(fig, path.parent) if fig is not None else None
-        md = markdown(cfg, summary, agents, command, link, digest)
+        md = markdown(cfg, summary, agents, command, link, digest, ranks)
         write_text_atomic(path, md + "\n")
     print(md)
     print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")

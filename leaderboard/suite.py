@@ -39,11 +39,17 @@ class EpisodeTask:
     agent_dir: str | None = None
     scenario_overrides: tuple = ()
     settle_s: float = 1.0
+    #: the scenario name the row is reported under (default: ``scenario``)
+    label: str | None = None
+
+    @property
+    def reported_scenario(self) -> str:
+        return self.label or self.scenario
 
     @property
     def key(self) -> tuple[str, str, str, int]:
-        """(reported policy name, scenario, backend, seed): the row it fills."""
-        return (policy_label(self.policy), self.scenario, self.backend, self.seed)
+        """(reported policy name, reported scenario, backend, seed): the row it fills."""
+        return (policy_label(self.policy), self.reported_scenario, self.backend, self.seed)
 
 
 @dataclass
@@ -67,6 +73,10 @@ class BenchmarkConfig:
         Dotted scenario keys applied to every evaluation episode.
     settle_s : float
         Start of the RMSE window after first contact, s.
+    stress : str or None
+        A benchmark (name or YAML) whose scenarios, seeds and overrides are run with this
+        benchmark's policies and agents as a safety check: its episodes are reported as
+        ``<scenario>@stress``, counted in the ``stress unsafe`` column, never scored.
     """
 
     scenarios: list[str]
@@ -75,6 +85,7 @@ class BenchmarkConfig:
     agents: dict[str, Any] = field(default_factory=dict)
     scenario_overrides: dict[str, Any] = field(default_factory=dict)
     settle_s: float = 1.0
+    stress: str | None = None
     name: str = "custom"
 
     def __post_init__(self):
@@ -111,6 +122,10 @@ class BenchmarkConfig:
             raise ValueError(f"settle_s={self.settle_s!r}: must be >= 0")
         for s in self.scenarios:  # bad overrides fail here, not in a worker
             load_scenario(s, **self.scenario_overrides)
+        if self.stress is not None:
+            if not isinstance(self.stress, str):
+                raise ValueError(f"stress={self.stress!r}: must be a benchmark name or YAML path")
+            load_benchmark(self.stress)  # raises ValueError naming what is wrong
 
     @property
     def agent_runs(self) -> list[tuple[str, int]]:
@@ -120,26 +135,53 @@ class BenchmarkConfig:
     def digest(self, columns: tuple = ()) -> str:
         """A short hash of the settings and of the result ``columns`` (rows computed under
         other settings, or before a metric was added, are not reused)."""
-        blob = json.dumps([asdict(self), list(columns)], sort_keys=True, default=str).encode()
+        stress = asdict(load_benchmark(self.stress)) if self.stress is not None else None
+        blob = json.dumps(
+            [asdict(self), stress, list(columns)], sort_keys=True, default=str
+        ).encode()
         return hashlib.sha1(blob).hexdigest()[:10]
 
     def tasks(self, agents_dir: Path) -> list[EpisodeTask]:
-        """Every episode, policies first, then agents."""
-        overrides = tuple(sorted(self.scenario_overrides.items()))
+        """Every episode, policies first, then agents; then the stress setting's."""
+        out = self._tasks(self, agents_dir, None)
+        if self.stress is not None:
+            out += self._tasks(load_benchmark(self.stress), agents_dir, "stress")
+        return out
+
+    def _tasks(self, spec_cfg: BenchmarkConfig, agents_dir: Path, tag: str | None) -> list:
+        """This benchmark's entries on ``spec_cfg``'s scenarios, seeds and overrides."""
+        overrides = tuple(sorted(spec_cfg.scenario_overrides.items()))
         entries = [(p, None) for p in self.policies] + [
             (f"{a}-seed{s}", str(agents_dir / f"{a}-seed{s}")) for a, s in self.agent_runs
         ]
         out = []
-        for backend, spec in self.backends.items():
-            for scenario in self.scenarios:
+        for backend, spec in spec_cfg.backends.items():
+            if backend not in self.backends:
+                continue
+            for scenario in spec_cfg.scenarios:
+                label = f"{scenario}@{tag}" if tag else None
                 for seed in episode_seeds(scenario, spec["seeds"]):
                     for policy, run in entries:
                         out.append(
                             EpisodeTask(
-                                policy, scenario, backend, seed, run, overrides, self.settle_s
+                                policy,
+                                scenario,
+                                backend,
+                                seed,
+                                run,
+                                overrides,
+                                self.settle_s,
+                                label,
                             )
                         )
         return out
+
+    @property
+    def stress_scenarios(self) -> list[str]:
+        """The labels the stress setting's episodes are reported under."""
+        if self.stress is None:
+            return []
+        return [f"{s}@stress" for s in load_benchmark(self.stress).scenarios]
 
 
 def load_user_policy(spec: str):
@@ -188,7 +230,15 @@ def load_benchmark(name_or_path: str) -> BenchmarkConfig:
             raise ValueError(f"config={name_or_path!r}: not a shipped benchmark (default, quick)")
         text, name = res.read_text(), name_or_path
     data = yaml.safe_load(text) or {}
-    known = {"scenarios", "backends", "policies", "agents", "scenario_overrides", "settle_s"}
+    known = {
+        "scenarios",
+        "backends",
+        "policies",
+        "agents",
+        "scenario_overrides",
+        "settle_s",
+        "stress",
+    }
     unknown = set(data) - known
     if unknown:
         raise ValueError(f"config={name_or_path!r}: unknown keys {sorted(unknown)}")

@@ -58,7 +58,9 @@ def operating_stiffness(
     }
 
 
-def target_trajectory(sim, i: int, times_s: np.ndarray, points: int = 2000) -> dict[str, np.ndarray]:
+def target_trajectory(
+    sim, i: int, times_s: np.ndarray, points: int = 2000
+) -> dict[str, np.ndarray]:
     """PRIVILEGED ground truth: the tool-face height that gives ``F_d`` at each of ``times_s``.
 
     ``z*(t) = z_s(t) - d*(s(t))``: the surface height ``z_s`` of environment ``i`` of backend

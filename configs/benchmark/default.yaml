@@ -5,8 +5,9 @@ scenarios: [static_cubes, pulsating_membrane, cardiac, random_tissue]
 backends:
   reduced: {seeds: 10}
   pybullet: {seeds: 3}
-# the classical policies of baselines.policies (oracle is privileged: shown, not ranked)
-policies: [fixed, adaptive_rls, adaptive_rls_exp, adaptive_kf, adaptive_rls_ff, oracle]
+# the classical policies of baselines.policies; oracle and clairvoyant are privileged (shown,
+# not ranked); fixed and clairvoyant define the normalised score's 0 and 100
+policies: [fixed, adaptive_rls, adaptive_rls_exp, adaptive_kf, adaptive_rls_ff, predictive_ff, oracle, clairvoyant]
 # learned gain-scheduling agents, trained by softcontact-train when their run folder is missing
 agents:
   algos: [ppo, sac, td3]
@@ -15,5 +16,8 @@ agents:
   overrides: {}
 # dotted scenario keys applied to every evaluation episode (none: the shipped scenarios)
 scenario_overrides: {}
+# every policy and agent also runs the stress setting (wider motion than training's): its
+# unsafe episodes are a column of the leaderboard (configs/benchmark/stress.yaml)
+stress: stress
 # RMSE and time in band are measured from first contact + settle_s
 settle_s: 1.0

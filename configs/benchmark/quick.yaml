@@ -4,7 +4,7 @@ scenarios: [static_cubes, random_tissue]
 backends:
   reduced: {seeds: 2}
   pybullet: {seeds: 1}
-policies: [fixed, adaptive_rls, oracle]
+policies: [fixed, adaptive_rls, oracle, clairvoyant]
 agents:
   algos: [ppo]
   seeds: [0]

@@ -1,0 +1,255 @@
+"""Prediction of quasi-periodic tissue motion: a Fourier-series extended Kalman filter.
+
+After Yuen, Perrin, Vasilyev, del Nido and Howe, "Force tracking with feed-forward motion
+estimation for beating heart surgery", IEEE T-RO 26(5):888-896, 2010: the motion is a Fourier
+series of a slowly varying fundamental (the heart rate) whose phase, rate and coefficients are
+the states of an extended Kalman filter; the filter's model, run forward, predicts the motion
+across the loop delay. Beside the Fourier part this filter carries a local trend (level, slope,
+curvature; white jerk) that takes what is not periodic at the fundamental: respiration (slow
+beside the heartbeat) and, in force control, the change of the target depth where the tissue
+stiffness changes along the path.
+
+State ``x = [c, c', c'', theta, omega, a_1, b_1, ..., a_K, b_K]`` (m, m/s, m/s^2, rad, rad/s,
+m); measurement and dynamics over a sample interval ``h``::
+
+    y      = c + sum_k (a_k sin(k theta) + b_k cos(k theta)) + v,        v ~ N(0, r)
+    c      <- c + c' h + c'' h^2 / 2,   c' <- c' + c'' h,   c'' <- c'' + w_j
+    theta  <- theta + omega h,          omega <- omega + w_omega
+    a_k, b_k <- a_k + w_a, b_k + w_a
+
+The fundamental is acquired by least squares over a frequency grid once ``acquire_s`` of data
+are buffered (the EKF alone only tracks a rate it starts near), and acquired again when the
+residual grows; with no periodic content above the noise the filter stays trend-only.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+__all__ = ["FourierMotionEKF"]
+
+
+class FourierMotionEKF:
+    """Fourier-series EKF with a local trend (see the module docstring).
+
+    Parameters
+    ----------
+    dt : float
+        Sample interval ``h`` of :meth:`update`, s.
+    harmonics : int
+        Number ``K`` of harmonics of the fundamental.
+    frequency_range_hz : (float, float)
+        Range searched for the fundamental, Hz.
+    measurement_std_m : float
+        Standard deviation of the measurement noise ``v``, m.
+    jerk_std_m_s3 : float
+        Trend's white jerk, m/s^3 (how fast level and slope may change).
+    rate_std_rad_s2 : float
+        Random walk of the fundamental's rate, rad/s per sqrt(s).
+    coefficient_std_m : float
+        Random walk of the Fourier coefficients, m per sqrt(s).
+    acquire_s : float
+        Data buffered before the fundamental is acquired, s.
+    """
+
+    def __init__(
+        self,
+        dt: float,
+        harmonics: int = 3,
+        frequency_range_hz: tuple[float, float] = (0.4, 3.0),
+        measurement_std_m: float = 2e-5,
+        jerk_std_m_s3: float = 0.01,
+        rate_std_rad_s2: float = 0.1,
+        coefficient_std_m: float = 1e-5,
+        acquire_s: float = 2.0,
+    ):
+        for name, v in (
+            ("dt", dt),
+            ("measurement_std_m", measurement_std_m),
+            ("jerk_std_m_s3", jerk_std_m_s3),
+            ("acquire_s", acquire_s),
+        ):
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name}={v!r}: must be a finite number > 0")
+        if not (isinstance(harmonics, int) and harmonics >= 1):
+            raise ValueError(f"harmonics={harmonics!r}: must be an integer >= 1")
+        lo, hi = frequency_range_hz
+        if not (0 < lo < hi < 0.5 / dt):
+            raise ValueError(
+                f"frequency_range_hz={frequency_range_hz!r}: must satisfy 0 < low < high < 1/(2 dt)"
+            )
+        self.dt = float(dt)
+        self.harmonics = harmonics
+        self.frequency_range_hz = (float(lo), float(hi))
+        self.r = float(measurement_std_m) ** 2
+        self.jerk_std = float(jerk_std_m_s3)
+        self.rate_std = float(rate_std_rad_s2)
+        self.coef_std = float(coefficient_std_m)
+        self.acquire_s = float(acquire_s)
+        self.dim = 5 + 2 * harmonics
+        self.reset()
+
+    # -- set-up --------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget everything: trend-only until the fundamental is acquired again."""
+        self.buffer: deque[tuple[float, float]] = deque(
+            maxlen=int(round(2 * self.acquire_s / self.dt))
+        )
+        self.periodic = False
+        self.time_s = None
+        self.n_updates = 0
+        self._resid2 = 0.0
+        self.ekf = self._new_filter(np.zeros(self.dim), periodic=False)
+
+    def _process_noise(self, periodic: bool) -> np.ndarray:
+        h = self.dt
+        q = np.zeros((self.dim, self.dim))
+        # discrete white-jerk model of the trend (Bar-Shalom, Li, Kirubarajan 2001, 6.2)
+        q[:3, :3] = self.jerk_std**2 * np.array(
+            [
+                [h**5 / 20, h**4 / 8, h**3 / 6],
+                [h**4 / 8, h**3 / 3, h**2 / 2],
+                [h**3 / 6, h**2 / 2, h],
+            ]
+        )
+        if periodic:
+            q[3:5, 3:5] = self.rate_std**2 * np.array([[h**3 / 3, h**2 / 2], [h**2 / 2, h]])
+            q[5:, 5:] = np.eye(2 * self.harmonics) * self.coef_std**2 * h
+        return q
+
+    def _new_filter(self, x0: np.ndarray, periodic: bool, p0: np.ndarray | None = None):
+        h = self.dt
+        ekf = ExtendedKalmanFilter(dim_x=self.dim, dim_z=1)
+        f = np.eye(self.dim)
+        # c <- c + c' h + c'' h^2 / 2 ; c' <- c' + c'' h ; theta <- theta + omega h
+        f[0, 1], f[0, 2], f[1, 2], f[3, 4] = h, 0.5 * h * h, h, h
+        ekf.F = f
+        ekf.Q = self._process_noise(periodic)
+        ekf.R = np.array([[self.r]])
+        ekf.x = x0.reshape(-1, 1).astype(float)
+        if p0 is None:
+            p0 = np.diag([1e-6, 1e-4, 1e-2] + [0.0] * (self.dim - 3))
+        ekf.P = p0
+        return ekf
+
+    # -- the model -------------------------------------------------------------------------
+    def _hx(self, x: np.ndarray) -> np.ndarray:
+        # y = c + sum_k a_k sin(k theta) + b_k cos(k theta)
+        x = np.ravel(x)
+        k = np.arange(1, self.harmonics + 1)
+        a, b = x[5::2], x[6::2]
+        y = x[0] + (np.sum(a * np.sin(k * x[3]) + b * np.cos(k * x[3])) if self.periodic else 0.0)
+        return np.array([[y]])
+
+    def _jacobian(self, x: np.ndarray) -> np.ndarray:
+        x = np.ravel(x)
+        jac = np.zeros((1, self.dim))
+        jac[0, 0] = 1.0
+        if self.periodic:
+            k = np.arange(1, self.harmonics + 1)
+            s, c = np.sin(k * x[3]), np.cos(k * x[3])
+            a, b = x[5::2], x[6::2]
+            # dy/dtheta = sum_k k (a_k cos(k theta) - b_k sin(k theta))
+            jac[0, 3] = np.sum(k * (a * c - b * s))
+            jac[0, 5::2] = s
+            jac[0, 6::2] = c
+        return jac
+
+    def _design(self, t: np.ndarray, f_hz: float) -> np.ndarray:
+        """Least-squares columns: trend ``1, t, t^2`` and the harmonics of ``f_hz``."""
+        cols = [np.ones_like(t), t, t * t]
+        for k in range(1, self.harmonics + 1):
+            w = 2 * np.pi * k * f_hz
+            cols += [np.sin(w * t), np.cos(w * t)]
+        return np.column_stack(cols)
+
+    def _acquire(self) -> None:
+        """Grid search of the fundamental over the buffer; (re)start the EKF from the best
+        least-squares fit, or stay trend-only if the harmonics explain nothing above the
+        noise."""
+        data = np.array(self.buffer)
+        t = data[:, 0] - data[-1, 0]
+        y = data[:, 1]
+        trend = np.column_stack([np.ones_like(t), t, t * t])
+        base = np.linalg.lstsq(trend, y, rcond=None)[1]
+        base = float(base[0]) if base.size else 0.0
+        span = t[-1] - t[0]
+        lo, hi = self.frequency_range_hz
+        lo = max(lo, 1.0 / max(span, 1e-9))  # at least one period in the buffer
+        best = None
+        if lo < hi:
+            for f in np.arange(lo, hi, 0.2 / max(span, 1e-9) / 4):
+                sol, res, *_ = np.linalg.lstsq(self._design(t, f), y, rcond=None)
+                res = (
+                    float(res[0])
+                    if res.size
+                    else float(np.sum((self._design(t, f) @ sol - y) ** 2))
+                )
+                if best is None or res < best[0]:
+                    best = (res, f, sol)
+        noise = self.r * len(y)
+        if best is None or base - best[0] < 4.0 * noise * self.harmonics or best[0] > 0.5 * base:
+            self.periodic = False
+            x = self.ekf.x.ravel().copy()
+            x[3:] = 0.0
+            self.ekf.Q = self._process_noise(False)
+            self.ekf.x = x.reshape(-1, 1)
+            return
+        res, f, sol = best
+        x = np.zeros(self.dim)
+        # the fit at the latest sample (t = 0): level c0, slope c1, curvature 2 c2
+        x[0], x[1], x[2] = sol[0], sol[1], 2.0 * sol[2]
+        x[3], x[4] = 0.0, 2 * np.pi * f
+        # a sin(k w t) + b cos(k w t) at theta = w t, t = 0: the coefficients as fitted
+        x[5:] = sol[3:]
+        p0 = np.diag(
+            [self.r, 1e-6, 1e-4, 1e-4, (2 * np.pi * 0.05) ** 2] + [self.r] * (2 * self.harmonics)
+        )
+        self.periodic = True
+        self.ekf = self._new_filter(x, periodic=True, p0=p0)
+        self.ekf.x = x.reshape(-1, 1)
+        self.frequency_hz = f
+
+    # -- streaming ---------------------------------------------------------------------------
+    def update(self, t_s: float, y_m: float) -> None:
+        """One sample ``y_m`` (m) at time ``t_s`` (s, spaced ``dt``)."""
+        if self.time_s is None:
+            x = np.zeros(self.dim)
+            x[0] = y_m
+            self.ekf.x = x.reshape(-1, 1)
+        else:
+            self.ekf.predict()
+        self.time_s = float(t_s)
+        innovation = float(y_m - self._hx(self.ekf.x)[0, 0])
+        self.ekf.update(np.array([[y_m]]), self._jacobian, self._hx)
+        # keep theta bounded (it only enters through sin/cos)
+        self.ekf.x[3, 0] = np.mod(self.ekf.x[3, 0], 2 * np.pi)
+        self.buffer.append((self.time_s, float(y_m)))
+        self.n_updates += 1
+        self._resid2 = 0.95 * self._resid2 + 0.05 * innovation * innovation
+        need = int(round(self.acquire_s / self.dt))
+        every = int(round(0.5 * self.acquire_s / self.dt))
+        if len(self.buffer) >= need and (
+            (not self.periodic and self.n_updates % every == 0)
+            or (self.periodic and self._resid2 > 25.0 * self.r and self.n_updates % every == 0)
+        ):
+            self._acquire()
+
+    def predict(self, ahead_s: float) -> float:
+        """The motion ``ahead_s`` seconds after the latest sample (m), from the model."""
+        x = self.ekf.x.ravel().copy()
+        # c(t + a) = c + c' a + c'' a^2 / 2 ;  theta(t + a) = theta + omega a
+        x[0] = x[0] + x[1] * ahead_s + 0.5 * x[2] * ahead_s * ahead_s
+        x[3] = x[3] + x[4] * ahead_s
+        return float(self._hx(x)[0, 0])
+
+    def periodic_part(self, ahead_s: float = 0.0) -> float:
+        """The Fourier part alone ``ahead_s`` after the latest sample (m; 0 if trend-only)."""
+        return self.predict(ahead_s) - self._trend(ahead_s)
+
+    def _trend(self, ahead_s: float) -> float:
+        x = self.ekf.x.ravel()
+        return float(x[0] + x[1] * ahead_s + 0.5 * x[2] * ahead_s * ahead_s)
