@@ -537,9 +537,9 @@ class Clairvoyant(Policy):
         r(t_end) = z*(t_end + T_lat + tau),   v_ff = (r(t_end) - r(t_now)) / h
 
     (``h`` the step, ``T_lat`` the command latency, ``tau`` the robot's lag: ``2 zeta / omega``
-    for the reduced backend's 2nd-order lag, 0 for the PyBullet arm, ``r`` the admittance reference read from the simulator). The PI loop is
-    turned down to its floor (``K_hat`` at the top of its range, multipliers at their
-    minimum): it only sees the 0.1 s-delayed force and would add its noise; what it still
+    for the reduced backend's 2nd-order lag, 0 for the PyBullet arm, ``r`` the admittance
+    reference read from the simulator). The PI loop is turned down to its floor (multipliers
+    at their minimum): it only sees the 0.1 s-delayed force and would add its noise; what it still
     adds is read back from the reference at the next step. What the model leaves (on the
     arm: its compliance; Hunt-Crossley damping) is removed by a slow integral of the true
     force error of each step through the true wrist stiffness (``bias_gain`` per step; the
