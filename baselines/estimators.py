@@ -36,6 +36,7 @@ __all__ = [
     "RLSExponentialForgetting",
     "KalmanRandomWalk",
     "BatchLeastSquares",
+    "LockInEstimator",
     "PRESETS",
     "make_estimator",
     "ESTIMATORS",
@@ -511,11 +512,247 @@ class BatchLeastSquares(_Estimator):
         return np.asarray(v if np.isfinite(v) else 1e12)
 
 
+class LockInEstimator(_Estimator):
+    """Synchronous (lock-in) demodulation at the probe's known excitation frequency, with a
+    polynomial nuisance and residual gating.
+
+    Over a window of ``L`` samples, a whole number of periods of ``f0``, displacement and
+    force are each fitted by least squares with the in-phase and quadrature parts of the
+    excitation plus a polynomial of degree ``detrend`` in time (the slow part the band-pass
+    lets through: the controller's own response, surface motion)::
+
+        x_k = a cos(w tau_k) + b sin(w tau_k) + sum_i c_i tau_k^i,   X = a - j b,
+        w = 2 pi f0
+
+    and for ``F = K d + C d'`` the ratio of the complex amplitudes is the complex stiffness:
+
+        H = X_F / X_d = K + j w C   =>   K = Re H,   C = Im H / w
+
+    (with ``detrend=None`` and a full window this is the plain lock-in: the window's whole
+    periods null DC and the multiples of ``1 / (L T)``). Both channels see the same band-pass,
+    whose complex gain at ``f0`` cancels in the ratio.
+
+    Gating: a stiffness edge sends a broadband force step through the band-pass, a ringing
+    hundreds of times the probe's own response that no short window rejects. Every tick the
+    latest period of force is fitted the same way (degree 1); its residual power is compared
+    with a running clean level, and above ``gate^2`` times that level the window restarts
+    empty and the estimate is held until one clean period has been seen; the window then
+    grows back to ``periods`` periods. The estimate re-converges about one period after the
+    ringing has passed instead of averaging through it.
+
+    Sources: the lock-in amplifier (Meade, *Lock-in amplifiers: principles and
+    applications*, 1983); single-frequency transfer-function estimation with a polynomial
+    trend (Pintelon & Schoukens, *System Identification: A Frequency Domain Approach*, 2nd
+    ed., 2012, ch. 2).
+
+    The fit runs when ``stiffness`` is read (an update only stores the sample), so reading
+    once per step costs one fit. ``error`` is the latest period's residual RMS, N;
+    ``stiffness_variance`` ``sigma_r^2 / (L |X_d|^2 / 2)`` ((N/m)^2; for white noise the
+    least-squares bound ``2 sigma^2 / (L A^2)``).
+
+    Parameters
+    ----------
+    dt : float
+        Sample period ``T``, s.
+    excitation_hz : float
+        Probe excitation frequency ``f0``, Hz (paper: 20 Hz); ``1 / (f0 T)`` must be a whole
+        number of samples.
+    periods : int
+        Whole periods of ``f0`` in the full window (default 8: 0.4 s at 20 Hz; measured by
+        ``python -m baselines.estimator_bench``: 4 periods leave 6.7 % median error on the
+        softest cube, 8 periods 3.8 %, at equal edge re-convergence).
+    detrend : int or None
+        Degree of the polynomial nuisance (None: none).
+    gate : float or None
+        Residual-RMS ratio that restarts the window (None: no gating).
+    noise_floor_n : float
+        Floor of the clean residual level, N (about the band-passed sensor noise).
+    min_displacement_m : float
+        Below this fitted displacement amplitude the estimate is held (no excitation).
+    batch_shape : tuple
+        Leading shape of a batch of independent estimators.
+    """
+
+    def __init__(
+        self,
+        dt: float,
+        excitation_hz: float = 20.0,
+        periods: int = 8,
+        detrend: int | None = 3,
+        gate: float | None = 3.0,
+        noise_floor_n: float = 1e-3,
+        min_displacement_m: float = 1e-7,
+        batch_shape: tuple[int, ...] = (),
+    ):
+        _check_positive("dt", dt)
+        _check_positive("excitation_hz", excitation_hz)
+        if excitation_hz >= 0.5 / dt:
+            raise ValueError(f"excitation_hz={excitation_hz!r}: must be below 1/(2 dt)")
+        period = 1.0 / (excitation_hz * dt)
+        if abs(period - round(period)) > 1e-6 or round(period) < 4:
+            raise ValueError(
+                f"excitation_hz={excitation_hz!r}: a period must be a whole number >= 4 of "
+                f"samples of dt={dt!r} (it is {period:.4g})"
+            )
+        if not (isinstance(periods, (int, np.integer)) and periods >= 1):
+            raise ValueError(f"periods={periods!r}: must be an integer >= 1")
+        if detrend is not None and not (isinstance(detrend, (int, np.integer)) and 0 <= detrend <= 5):
+            raise ValueError(f"detrend={detrend!r}: must be None or an integer 0..5")
+        if gate is not None:
+            _check_positive("gate", gate)
+        _check_positive("noise_floor_n", noise_floor_n)
+        _check_positive("min_displacement_m", min_displacement_m)
+        self.dt = float(dt)
+        self.f0 = float(excitation_hz)
+        self.omega = 2.0 * np.pi * self.f0
+        self.period = int(round(period))
+        self.periods = int(periods)
+        self.window = self.period * self.periods
+        self.detrend = None if detrend is None else int(detrend)
+        self.gate = None if gate is None else float(gate)
+        self.noise_floor_n = float(noise_floor_n)
+        self.min_displacement_m = float(min_displacement_m)
+        self.batch_shape = tuple(batch_shape)
+        self._pinv: dict[tuple[int, int | None], np.ndarray] = {}
+        self.reset()
+
+    def _projector(self, length: int, degree: int | None) -> np.ndarray:
+        """Rows of the least-squares solution for ``[cos, sin, 1, tau, ...]`` over ``length``
+        samples (tau scaled to [-1, 1]); cached."""
+        key = (length, degree)
+        if key not in self._pinv:
+            k = np.arange(length)
+            cols = [np.cos(self.omega * self.dt * k), np.sin(self.omega * self.dt * k)]
+            if degree is not None:
+                tau = 2.0 * k / max(length - 1, 1) - 1.0
+                cols += [tau**i for i in range(degree + 1)]
+            x = np.column_stack(cols)
+            self._pinv[key] = (np.linalg.pinv(x), x)
+        return self._pinv[key]
+
+    def reset(self) -> None:
+        shape, n = self.batch_shape, self.window
+        # doubled rings: the latest L samples are one contiguous slice
+        self._d = np.zeros((*shape, 2 * n))
+        self._f = np.zeros((*shape, 2 * n))
+        self._pos = 0
+        self._h = np.zeros(shape, dtype=complex)
+        self._var = np.full(shape, np.inf)
+        self._clean = np.zeros(shape, dtype=np.int64)
+        self._level = np.full(shape, self.noise_floor_n**2)
+        self._fitted = True
+        self.error = np.zeros(shape)
+        self.forgetting = np.ones(shape)
+        self.gated = np.zeros(shape, dtype=bool)
+        self.n_updates = 0
+        self.n_skipped = 0
+        self.amplitude_m = np.zeros(shape)
+
+    def update(self, delta, force):
+        """One tick: band-passed (or raw) probe displacement ``delta`` (m), force (N)."""
+        d = np.asarray(delta, dtype=float)
+        f = np.asarray(force, dtype=float)
+        if not (np.all(np.isfinite(d)) and np.all(np.isfinite(f))):
+            self.n_skipped += 1
+            return None
+        n, p, pos = self.window, self.period, self._pos
+        self._d[..., pos] = self._d[..., pos + n] = d
+        self._f[..., pos] = self._f[..., pos + n] = f
+        self._pos = (pos + 1) % n
+        self.n_updates += 1
+        end = pos + n + 1
+        if self.n_updates >= p:
+            # residual power of the latest period after its [cos, sin, 1, tau] fit
+            proj, x = self._projector(p, 1)
+            seg = self._f[..., end - p : end]
+            resid = seg - (seg @ proj.T) @ x.T
+            power = np.mean(resid * resid, axis=-1)
+            self.error = np.sqrt(power)
+            if self.gate is not None:
+                self.gated = power > self.gate**2 * self._level
+                # the clean level follows slowly (one full window), never below the floor
+                alpha = 1.0 / n
+                level = np.where(self.gated, self._level, (1 - alpha) * self._level + alpha * power)
+                self._level = np.maximum(level, self.noise_floor_n**2)
+            self._clean = np.where(self.gated, 0, np.minimum(self._clean + 1, n))
+        else:
+            self._clean = np.minimum(self._clean + 1, n)
+        self._fitted = False
+        return None
+
+    def _fit(self) -> None:
+        n, p = self.window, self.period
+        end = (self._pos - 1) % n + n + 1
+        # the window: the clean samples, whole periods, at most `periods` of them
+        length = (self._clean // p) * p
+        h, var, amp = self._h.copy(), self._var.copy(), self.amplitude_m.copy()
+        for m in np.unique(length):
+            m = int(m)
+            if m < p:
+                continue
+            sel = length == m
+            proj, x = self._projector(m, self.detrend)
+            dseg = self._d[..., end - m : end]
+            fseg = self._f[..., end - m : end]
+            bd = dseg @ proj.T
+            bf = fseg @ proj.T
+            # X = a - j b for both channels; H = X_F / X_d = K + j w C
+            xd = bd[..., 0] - 1j * bd[..., 1]
+            xf = bf[..., 0] - 1j * bf[..., 1]
+            a = np.abs(xd)
+            ok = sel & (a > self.min_displacement_m)
+            safe = np.where(ok, xd, 1.0)
+            h = np.where(ok, xf / safe, h)
+            resid = fseg - bf @ x.T
+            dof = max(m - x.shape[1], 1)
+            sig2 = np.sum(resid * resid, axis=-1) / dof
+            # var(Re H) = sigma_r^2 / (m |X_d|^2 / 2)
+            var = np.where(ok, sig2 / (0.5 * m * np.abs(safe) ** 2), var)
+            amp = np.where(sel, a, amp)
+        self._h, self._var, self.amplitude_m = h, var, amp
+        self._fitted = True
+
+    @property
+    def complex_stiffness(self) -> np.ndarray:
+        """``H = K + j w C`` (N/m)."""
+        if not self._fitted:
+            self._fit()
+        return self._h
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        """``K = Re H`` (N/m)."""
+        return np.asarray(np.real(self.complex_stiffness))
+
+    @property
+    def damping(self) -> np.ndarray:
+        """``C = Im H / w`` (N s/m)."""
+        return np.asarray(np.imag(self.complex_stiffness) / self.omega)
+
+    @property
+    def theta(self) -> np.ndarray:
+        """``[A, B]`` of the bilinear model with this ``K`` and ``C`` (N/m):
+        ``A = K + 2 C / T``, ``B = K - 2 C / T``."""
+        k, c = self.stiffness, self.damping
+        return np.stack((k + 2 * c / self.dt, k - 2 * c / self.dt), axis=-1)
+
+    @property
+    def covariance(self) -> np.ndarray:
+        self.complex_stiffness
+        return np.asarray(self._var)
+
+    @property
+    def stiffness_variance(self) -> np.ndarray:
+        self.complex_stiffness
+        return np.asarray(self._var)
+
+
 ESTIMATORS = {
     "rls": RLSAdaptiveForgetting,
     "rls_exp": RLSExponentialForgetting,
     "kf": KalmanRandomWalk,
     "batch": BatchLeastSquares,
+    "lockin": LockInEstimator,
 }
 
 

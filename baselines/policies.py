@@ -208,6 +208,15 @@ class AdaptiveKF(AdaptiveStiffness):
     estimator_name = "kf"
 
 
+class AdaptiveLockIn(AdaptiveStiffness):
+    """``adaptive_rls`` with the gated lock-in estimator
+    (:class:`baselines.estimators.LockInEstimator`): only the probe's 20 Hz content, the
+    window restarted after the ringing of an edge."""
+
+    name = "adaptive_lockin"
+    estimator_name = "lockin"
+
+
 class AdaptiveFeedForward(AdaptiveStiffness):
     """``adaptive_rls`` plus surface-motion feed-forward (the paper's future work).
 
@@ -408,6 +417,8 @@ class PredictiveFeedForward(AdaptiveStiffness):
             raise ValueError(f"lag_s={lag_s!r}: must be a finite number >= 0")
         self.latency_s = max(self.scenario.control_latency_ticks, 1) * self.dt
         self.kp_floor = float(self.scenario.task.gain_multiplier_range[0])
+        # the reference moves at most max_speed per tick: max_speed * h per step
+        self._max_dr = self.scenario.robot.max_speed_m_s * self.step_dt
         self.slope_weight = float(slope_weight)
         self.correction = float(correction)
         self.vff_smoothing = float(vff_smoothing)
@@ -434,12 +445,13 @@ class PredictiveFeedForward(AdaptiveStiffness):
         if self._sent is not None:
             k_hat, kp, ki, vff = (float(v[0]) for v in self.mapper.to_params(self._sent[None]))
             compliance = 1.0 / (self.c * k_hat)
-            # dr = v_ff h - C K_P (e_end - e_start) - C K_I dt sum(e)
-            self.reference_m += (
+            # dr = v_ff h - C K_P (e_end - e_start) - C K_I dt sum(e), within the rate limit
+            dr = (
                 vff * self.step_dt
                 - compliance * kp * (e - self._e_prev)
                 - compliance * ki * (integral - self._i_prev)
             )
+            self.reference_m += min(max(dr, -self._max_dr), self._max_dr)
             self.time_s += self.step_dt
             self._history.append((self.time_s, self.reference_m))
         self._e_prev, self._i_prev = e, integral
@@ -634,6 +646,7 @@ POLICIES = {
         AdaptiveStiffness,
         AdaptiveRLSExp,
         AdaptiveKF,
+        AdaptiveLockIn,
         Oracle,
         AdaptiveFeedForward,
         Clairvoyant,

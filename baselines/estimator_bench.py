@@ -1,0 +1,307 @@
+"""Estimator bench: how fast and how well each stiffness estimator follows the probe's true
+stiffness, against the least-squares (Cramer-Rao) bound.
+
+``python -m baselines.estimator_bench`` records the probe channel of ``static_cubes`` (sharp
+edges) and ``pulsating_membrane`` (smooth patches, moving surface) under the paper's
+fixed-gain controller -- the same trajectory for every estimator -- on each backend, trial and
+condition (nominal; sensor noise x3; probe amplitude halved), then runs every estimator on
+the recorded band-passed channels, exactly as the policies feed them, and reports:
+
+* ``t_5pct_s``: after each sharp edge, the time until the estimate enters and then stays
+  within 5 % of the true probe stiffness for 0.2 s (median over edges and trials);
+* ``edge_err``: the median of ``K_hat`` over the 0.2 s starting 0.3 s after each edge,
+  against the true stiffness there (the worst edge's relative error, median over trials);
+* ``flat_err`` / ``flat_spread``: on the flat of each cube, the median absolute relative error
+  and the relative standard deviation of ``K_hat`` (worst cube);
+* ``bound``: the least-squares bound on the relative spread of an estimate made from 0.2 s
+  of data (``N`` = 200 samples, the lock-in's window), ``sigma / (K A sqrt(N / 2))`` with
+  ``sigma`` the sensor noise and ``A`` the probe amplitude, on the softest cube;
+  ``efficiency = bound / spread`` (1: as good as least squares on 0.2 s of data);
+  ``bound_time_s``: the data the bound needs for 5 % at one sigma there;
+* ``moving_err``: on pulsating_membrane, the median ``|K_hat / K - 1|`` in contact.
+
+``K_hat`` is the estimator's output plus the probe's known inertia ``m (2 pi f)^2`` (as the
+policies use it). The same estimators run on your own records through
+:func:`baselines.estimators.estimate_record`; the bench checks that path too (``record``
+rows: the raw shaft displacement and wrist force through ``estimate_record``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+__all__ = ["record_episode", "evaluate", "least_squares_bound", "bench", "main"]
+
+ESTIMATOR_SET = ("rls", "rls_exp", "kf", "lockin")
+#: the data the bound is evaluated on (the lock-in's default window), s
+BOUND_WINDOW_S = 0.2
+CONDITIONS = {
+    "nominal": {},
+    "noise x3": {"sensor.noise_std_n": 0.03},
+    "amplitude / 2": {"probe.amplitude_m": 0.025e-3},
+}
+
+
+def least_squares_bound(sigma_n: float, k_n_per_m: float, amplitude_m: float, n: int) -> float:
+    """Relative spread bound of a stiffness fitted to ``n`` samples of a sinusoidal
+    displacement of amplitude ``amplitude_m`` under white force noise ``sigma_n``:
+    ``sigma / (K A sqrt(n / 2))`` (least squares is efficient here: the Cramer-Rao bound)."""
+    return float(sigma_n / (k_n_per_m * amplitude_m * np.sqrt(n / 2.0)))
+
+
+def record_episode(
+    scenario: str, backend: str, seed: int, overrides: dict | None = None
+) -> dict[str, np.ndarray]:
+    """One episode of the fixed-gain controller; per tick: the band-passed probe channels the
+    policies see (``disp_bp``, ``force_bp``), the raw shaft displacement and wrist force
+    (``disp_raw``, ``force_raw``), the true probe stiffness (``k_true``, N/m), ``in_contact``;
+    and ``dt``, the probe's ``inertia`` (m w^2, N/m), the band-passed force noise ``sigma``
+    (N) and displacement amplitude ``amplitude`` (m)."""
+    from baselines.policies import make_policy
+    from softcontact_env.envs import SoftContactEnv
+
+    env = SoftContactEnv(scenario, backend=backend, overrides=overrides)
+    try:
+        policy = make_policy("fixed", env)
+        obs, info = env.reset(seed=seed)
+        policy.reset(info)
+        lay = env.obs_layout
+        keys = ("disp_bp", "force_bp", "disp_raw", "force_raw", "k_true", "in_contact")
+        out = {k: [] for k in keys}
+        while True:
+            obs, _, term, trunc, info = env.step(policy.act(obs, info))
+            out["disp_bp"].append(obs[lay["probe_displacement"]].astype(float))
+            out["force_bp"].append(obs[lay["probe_force"]].astype(float))
+            out["disp_raw"].append(np.asarray(info["probe_shaft_ticks"], float))
+            out["force_raw"].append(np.asarray(info["force_ticks"], float))
+            out["k_true"].append(np.asarray(info["stiffness_probe_true_ticks"], float))
+            out["in_contact"].append(np.asarray(info["force_true_ticks"]) > 0)
+            if term or trunc:
+                break
+        sc = env.scenario
+    finally:
+        env.close()
+    rec = {k: np.concatenate(v) for k, v in out.items()}
+    rec["dt"] = sc.task.dt_s
+    rec["inertia"] = sc.probe.mass_kg * (2 * np.pi * sc.probe.frequency_hz) ** 2
+    # the bound's noise and amplitude at the sensor (the band-pass scales both alike at f0)
+    rec["sigma"] = sc.sensor.noise_std_n
+    rec["amplitude"] = sc.probe.amplitude_m
+    rec["excitation_hz"] = sc.probe.frequency_hz
+    return rec
+
+
+def run_estimator(name: str, rec: dict, source: str = "obs") -> np.ndarray:
+    """``K_hat`` per tick (N/m, inertia added) of estimator ``name`` on a record: on the
+    channels the policies see (``source="obs"``) or on the raw channels through
+    :func:`baselines.estimators.estimate_record` (``"record"``)."""
+    from baselines.estimators import estimate_record, make_estimator
+
+    if source == "record":
+        out = estimate_record(rec["disp_raw"], rec["force_raw"], rec["dt"], estimator=name)
+        return out["stiffness"] + rec["inertia"]
+    est = make_estimator(name, rec["dt"])
+    k = np.empty(rec["disp_bp"].size)
+    for i, (d, f) in enumerate(zip(rec["disp_bp"], rec["force_bp"], strict=True)):
+        est.update(d, f)
+        k[i] = float(est.stiffness)
+    return k + rec["inertia"]
+
+
+def _edges(k_true: np.ndarray, contact: np.ndarray) -> np.ndarray:
+    """Ticks where the true stiffness jumps by more than 5 % (sharp edges), in contact."""
+    jump = np.abs(np.diff(k_true)) > 0.05 * np.maximum(k_true[:-1], 1e-9)
+    return np.flatnonzero(jump & contact[1:] & contact[:-1]) + 1
+
+
+def evaluate(k_hat: np.ndarray, rec: dict) -> dict[str, float]:
+    """The bench's metrics of one estimate on one record (see the module docstring)."""
+    dt, k, contact = rec["dt"], rec["k_true"], rec["in_contact"]
+    rel = k_hat / np.where(k > 0, k, np.nan) - 1.0
+    edges = _edges(k, contact)
+    hold = int(round(0.2 / dt))
+    t5, edge_err = [], []
+    for e in edges:
+        stop = min(e + int(round(1.5 / dt)), k.size)
+        inside = np.abs(rel[e:stop]) <= 0.05
+        t = np.nan
+        for j in range(0, stop - e - hold):
+            if inside[j : j + hold].all():
+                t = j * dt
+                break
+        t5.append(t)
+        a, b = e + int(round(0.3 / dt)), e + int(round(0.5 / dt))
+        if b <= k.size:
+            edge_err.append(abs(np.median(k_hat[a:b]) / np.median(k[a:b]) - 1.0))
+    # the flats: between edges (or contact start/end), from 0.6 s after the edge to 0.1 s before the next
+    first = int(np.argmax(contact)) + int(round(0.6 / dt))
+    bounds = [first] + [e + int(round(0.6 / dt)) for e in edges]
+    ends = [e - int(round(0.1 / dt)) for e in edges] + [k.size]
+    flat_err, flat_spread, flat_k = [], [], []
+    for a, b in zip(bounds, ends, strict=True):
+        if b - a > int(round(0.2 / dt)):
+            r = rel[a:b]
+            flat_err.append(float(np.median(np.abs(r))))
+            flat_spread.append(float(np.std(k_hat[a:b]) / np.mean(k[a:b])))
+            flat_k.append(float(np.mean(k[a:b])))
+    med_t5 = float(np.nanmedian(t5)) if np.any(np.isfinite(t5)) else float("nan")
+    out = {
+        "t_5pct_s": med_t5,
+        "edges_converged": int(np.sum(np.isfinite(t5))),
+        "edges": int(len(edges)),
+        "edge_err": float(max(edge_err)) if edge_err else float("nan"),
+        "flat_err": float(max(flat_err)) if flat_err else float("nan"),
+        "flat_spread": float(max(flat_spread)) if flat_spread else float("nan"),
+        "moving_err": float(np.nanmedian(np.abs(rel[contact]))) if contact.any() else float("nan"),
+    }
+    if flat_k and rec["amplitude"] > 0 and rec["sigma"] > 0:
+        # on the softest cube, over BOUND_WINDOW_S of data: sigma / (K A sqrt(N / 2))
+        soft = int(np.argmin(flat_k))
+        n = int(round(BOUND_WINDOW_S / dt))
+        out["bound"] = least_squares_bound(rec["sigma"], flat_k[soft], rec["amplitude"], n)
+        out["efficiency"] = out["bound"] / flat_spread[soft] if flat_spread[soft] > 0 else float("nan")
+        # the data the bound needs for 5 % at one sigma on the softest cube: N = 2 (sigma / (0.05 K A))^2
+        out["bound_time_s"] = 2.0 * (rec["sigma"] / (0.05 * flat_k[soft] * rec["amplitude"])) ** 2 * dt
+    else:
+        out["bound"] = out["efficiency"] = out["bound_time_s"] = float("nan")
+    return out
+
+
+def bench(
+    backends: tuple[str, ...] = ("reduced", "pybullet"),
+    trials: int = 5,
+    estimators: tuple[str, ...] = ESTIMATOR_SET,
+    conditions: dict[str, dict] | None = None,
+    duration_s: float | None = None,
+) -> list[dict]:
+    """Rows of (backend, condition, scenario, estimator, source) with the metrics, medians
+    over ``trials`` seeds (``edges_converged`` summed)."""
+    conditions = CONDITIONS if conditions is None else conditions
+    rows = []
+    for backend in backends:
+        for cname, cov in conditions.items():
+            for scenario in ("static_cubes", "pulsating_membrane"):
+                ov = dict(cov)
+                if duration_s is not None:
+                    ov["task.duration_s"] = duration_s
+                recs = [record_episode(scenario, backend, s, ov) for s in range(trials)]
+                sources = ("obs", "record") if cname == "nominal" else ("obs",)
+                for name in estimators:
+                    for source in sources:
+                        ms = [evaluate(run_estimator(name, r, source), r) for r in recs]
+                        row = {
+                            "backend": backend,
+                            "condition": cname,
+                            "scenario": scenario,
+                            "estimator": name,
+                            "source": source,
+                            "trials": trials,
+                        }
+                        for key in ms[0]:
+                            vals = np.array([m[key] for m in ms], dtype=float)
+                            if key in ("edges_converged", "edges"):
+                                row[key] = int(np.nansum(vals))
+                            else:
+                                row[key] = float(np.nanmedian(vals)) if np.isfinite(vals).any() else float("nan")
+                        rows.append(row)
+    return rows
+
+
+def markdown(rows: list[dict]) -> str:
+    """The sharp-edge table (static_cubes) and the moving-surface column, per backend."""
+    def pct(v):
+        return "–" if not np.isfinite(v) else f"{100 * v:.1f} %"
+
+    def sec(v):
+        return "–" if not np.isfinite(v) else f"{v:.2f} s"
+
+    lines = [
+        "| backend | condition | estimator | input | re-converged (5 %) | edges | K_hat 0.3-0.5 s after edge (worst) | flat error (worst cube) | flat spread | bound | efficiency | pulsating_membrane median error |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    moving = {
+        (r["backend"], r["condition"], r["estimator"], r["source"]): r["moving_err"]
+        for r in rows
+        if r["scenario"] == "pulsating_membrane"
+    }
+    for r in rows:
+        if r["scenario"] != "static_cubes":
+            continue
+        key = (r["backend"], r["condition"], r["estimator"], r["source"])
+        eff = "–" if not np.isfinite(r["efficiency"]) else f"{r['efficiency']:.2f}"
+        lines.append(
+            f"| {r['backend']} | {r['condition']} | `{r['estimator']}` | {r['source']} | "
+            f"{sec(r['t_5pct_s'])} | {r['edges_converged']}/{r['edges']} | {pct(r['edge_err'])} | "
+            f"{pct(r['flat_err'])} | {pct(r['flat_spread'])} | {pct(r['bound'])} | {eff} | "
+            f"{pct(moving.get(key, float('nan')))} |"
+        )
+    return "\n".join(lines)
+
+
+def figure(rec: dict, estimators: tuple[str, ...], path: str) -> None:
+    """True probe stiffness and every estimator's ``K_hat`` along one static_cubes record."""
+    from matplotlib.figure import Figure
+
+    from softcontact_env.io import atomic_output
+
+    fig = Figure(figsize=(9, 3.6))
+    ax = fig.add_subplot()
+    t = np.arange(rec["k_true"].size) * rec["dt"]
+    for name in estimators:
+        ax.plot(t, run_estimator(name, rec), lw=0.8, label=name)
+    ax.plot(t, rec["k_true"], "k", lw=1.2, label="true (probe)")
+    top = 2.0 * float(np.max(rec["k_true"]))
+    ax.set_ylim(0, top)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("probe stiffness (N/m)")
+    ax.set_title("static_cubes: the estimators on the same record (fixed gains)", fontsize=9)
+    ax.legend(fontsize=7, ncol=3, loc="upper left")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m baselines.estimator_bench", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("--backend", default="reduced,pybullet", help="comma-separated")
+    parser.add_argument("--trials", type=int, default=5)
+    parser.add_argument("--estimators", default=",".join(ESTIMATOR_SET))
+    parser.add_argument("--out", default=None, help="write the rows as JSON here")
+    parser.add_argument("--figure", default=None, help="write the estimators figure here")
+    args = parser.parse_args(argv)
+    try:
+        from baselines.estimators import ESTIMATORS
+
+        names = tuple(args.estimators.split(","))
+        for n in names:
+            if n not in ESTIMATORS:
+                raise ValueError(f"--estimators: {n!r} is not one of {sorted(ESTIMATORS)}")
+        if args.trials < 1:
+            raise ValueError(f"--trials={args.trials}: must be >= 1")
+        backends = tuple(args.backend.split(","))
+        for b in backends:
+            if b not in ("reduced", "pybullet"):
+                raise ValueError(f"--backend: {b!r} is not 'reduced' or 'pybullet'")
+    except ValueError as exc:
+        print(f"estimator_bench: {exc}", file=sys.stderr)
+        return 2
+    rows = bench(backends, args.trials, names)
+    print(markdown(rows))
+    if args.out:
+        from softcontact_env.io import write_text_atomic
+
+        write_text_atomic(args.out, json.dumps(rows, indent=2))
+    if args.figure:
+        figure(record_episode("static_cubes", backends[-1], 0), names, args.figure)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
