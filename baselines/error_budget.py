@@ -96,7 +96,7 @@ def error_budget(
 def markdown(rows: list[dict]) -> str:
     """The budget as Markdown tables, one per (backend, scenario)."""
     lines = []
-    for (backend, scenario, policy) in dict.fromkeys(
+    for backend, scenario, policy in dict.fromkeys(
         (r["backend"], r["scenario"], r["policy"]) for r in rows
     ):
         lines += [

@@ -163,9 +163,13 @@ def evaluate(k_hat: np.ndarray, rec: dict) -> dict[str, float]:
         soft = int(np.argmin(flat_k))
         n = int(round(BOUND_WINDOW_S / dt))
         out["bound"] = least_squares_bound(rec["sigma"], flat_k[soft], rec["amplitude"], n)
-        out["efficiency"] = out["bound"] / flat_spread[soft] if flat_spread[soft] > 0 else float("nan")
+        out["efficiency"] = (
+            out["bound"] / flat_spread[soft] if flat_spread[soft] > 0 else float("nan")
+        )
         # the data the bound needs for 5 % at one sigma on the softest cube: N = 2 (sigma / (0.05 K A))^2
-        out["bound_time_s"] = 2.0 * (rec["sigma"] / (0.05 * flat_k[soft] * rec["amplitude"])) ** 2 * dt
+        out["bound_time_s"] = (
+            2.0 * (rec["sigma"] / (0.05 * flat_k[soft] * rec["amplitude"])) ** 2 * dt
+        )
     else:
         out["bound"] = out["efficiency"] = out["bound_time_s"] = float("nan")
     return out
@@ -206,13 +210,18 @@ def bench(
                             if key in ("edges_converged", "edges"):
                                 row[key] = int(np.nansum(vals))
                             else:
-                                row[key] = float(np.nanmedian(vals)) if np.isfinite(vals).any() else float("nan")
+                                row[key] = (
+                                    float(np.nanmedian(vals))
+                                    if np.isfinite(vals).any()
+                                    else float("nan")
+                                )
                         rows.append(row)
     return rows
 
 
 def markdown(rows: list[dict]) -> str:
     """The sharp-edge table (static_cubes) and the moving-surface column, per backend."""
+
     def pct(v):
         return "–" if not np.isfinite(v) else f"{100 * v:.1f} %"
 

@@ -596,7 +596,9 @@ class LockInEstimator(_Estimator):
             )
         if not (isinstance(periods, (int, np.integer)) and periods >= 1):
             raise ValueError(f"periods={periods!r}: must be an integer >= 1")
-        if detrend is not None and not (isinstance(detrend, (int, np.integer)) and 0 <= detrend <= 5):
+        if detrend is not None and not (
+            isinstance(detrend, (int, np.integer)) and 0 <= detrend <= 5
+        ):
             raise ValueError(f"detrend={detrend!r}: must be None or an integer 0..5")
         if gate is not None:
             _check_positive("gate", gate)
@@ -738,12 +740,12 @@ class LockInEstimator(_Estimator):
 
     @property
     def covariance(self) -> np.ndarray:
-        self.complex_stiffness
+        _ = self.complex_stiffness  # fits the window if a sample came in since
         return np.asarray(self._var)
 
     @property
     def stiffness_variance(self) -> np.ndarray:
-        self.complex_stiffness
+        _ = self.complex_stiffness  # fits the window if a sample came in since
         return np.asarray(self._var)
 
 

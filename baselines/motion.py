@@ -59,7 +59,7 @@ class FourierMotionEKF:
         self,
         dt: float,
         harmonics: int = 3,
-        frequency_range_hz: tuple[float, float] = (0.4, 3.0),
+        frequency_range_hz: tuple[float, float] = (0.7, 3.0),
         measurement_std_m: float = 2e-5,
         jerk_std_m_s3: float = 0.01,
         rate_std_rad_s2: float = 0.1,
@@ -188,6 +188,11 @@ class FourierMotionEKF:
                     if res.size
                     else float(np.sum((self._design(t, f) @ sol - y) ** 2))
                 )
+                # a fundamental must carry its series: a sub-harmonic whose higher harmonic
+                # fits the motion (0.4 Hz for a 1.2 Hz heartbeat) is not one
+                amps = np.hypot(sol[3::2], sol[4::2])
+                if amps[0] < 0.5 * amps.max():
+                    continue
                 if best is None or res < best[0]:
                     best = (res, f, sol)
         noise = self.r * len(y)

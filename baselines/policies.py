@@ -390,6 +390,9 @@ class PredictiveFeedForward(AdaptiveStiffness):
         slope_weight: float = 0.5,
         correction: float = 0.6,
         vff_smoothing: float = 0.0,
+        stiffness_margin: float = 0.0,
+        stiffness_smoothing: float = 1.0,
+        level: str = "deadbeat",
         **kwargs,
     ):
         """``lag_s``: the robot's lag (default ``2 zeta / omega`` of the scenario's robot,
@@ -421,6 +424,11 @@ class PredictiveFeedForward(AdaptiveStiffness):
         self._max_dr = self.scenario.robot.max_speed_m_s * self.step_dt
         self.slope_weight = float(slope_weight)
         self.correction = float(correction)
+        self.stiffness_margin = float(stiffness_margin)
+        self.stiffness_smoothing = float(stiffness_smoothing)
+        if level not in ("deadbeat", "pi"):
+            raise ValueError(f"level={level!r}: must be 'deadbeat' or 'pi'")
+        self.level = level
         self.vff_smoothing = float(vff_smoothing)
         probe = self.scenario.probe
         self._probe_w = 2.0 * np.pi * probe.frequency_hz
@@ -437,6 +445,7 @@ class PredictiveFeedForward(AdaptiveStiffness):
         self._sent = None
         self.predicting = False
         self._vff_prev = 0.0
+        self._log_k = None
 
     def _reconstruct(self, obs) -> None:
         """Step 1: add the reference increment of the step just run (m)."""
@@ -481,7 +490,14 @@ class PredictiveFeedForward(AdaptiveStiffness):
                 self.motion.reset()
                 self.predicting = True
             # z*_n = z(t_n) + (F_n - F_d) / K_w,  K_w = (c + 1) K_probe
-            k_w = (self.c + 1.0) * k_probe
+            # under-estimating K_w makes the correction overshoot, and with the loop's delay
+            # ring at ~1 / (2 delay); over-estimating only slows it: err on the stiff side
+            # the estimate jitters step to step; the target sample uses it smoothed (in log,
+            # a fraction stiffness_smoothing of the way per step)
+            if self._log_k is None:
+                self._log_k = float(np.log(k_probe))
+            self._log_k += self.stiffness_smoothing * (float(np.log(k_probe)) - self._log_k)
+            k_w = (self.c + 1.0) * float(np.exp(self._log_k)) * (1.0 + self.stiffness_margin)
             # the probe's own 20 Hz share of the raw force, (K_probe - m w^2) a sin(w t)
             # (the probe's command is the instrument's, known to its user)
             force -= (k_probe - self.inertia_n_per_m) * self._probe_offset(self.time_s)
@@ -506,13 +522,24 @@ class PredictiveFeedForward(AdaptiveStiffness):
                 self.reference_m + step_motion
             )
             vff = (target - self.reference_m) / self.step_dt
+            if self.level == "pi":
+                # only the predicted motion of the target over the step (at its arrival) is fed
+                # forward; the paper's PI loop corrects the level
+                lead = self.latency_s + self.lag_s
+                x = self.motion.ekf.x.ravel()
+                vff = (
+                    self.motion.periodic_part(lead + self.step_dt) - self.motion.periodic_part(lead)
+                ) / self.step_dt + self.slope_weight * float(x[1])
             # v_ff <- s v_ff_prev + (1 - s) v_ff: less step-to-step chatter
             vff = self.vff_smoothing * self._vff_prev + (1.0 - self.vff_smoothing) * vff
             limit = self.mapper.ff_limit
             vff = float(np.clip(vff, -limit, limit))
             k = float(np.clip(k_probe, *self.k_range))
             self._vff_prev = vff
-            a = self.mapper.from_params(k, self.kp_floor, self.kp_floor, vff)
+            if self.level == "deadbeat":
+                a = self.mapper.from_params(k, self.kp_floor, self.kp_floor, vff)
+            else:
+                a = self.mapper.from_params(k, self.kp_mult, self.ki_mult, vff)
         self._sent = np.asarray(a, dtype=float)
         return a
 
@@ -521,8 +548,9 @@ def centred_rate_limit(z_m: np.ndarray, max_step_m: float) -> np.ndarray:
     """The sequence ``z_m`` made to move by at most about ``max_step_m`` per sample, centred
     on its jumps: the mean of a forward and a backward rate limiter at twice the step. A
     jump ``h`` becomes the ramp at ``max_step_m`` per sample from ``h / (2 v)`` before to
-    ``h / (2 v)`` after it (the least-squares optimum under the rate limit); anything slower
-    passes unchanged."""
+    ``h / (2 v)`` after it (the least-squares optimum under the rate limit; at the jump's own
+    sample both limiters move, so that one step is twice as large); anything slower passes
+    unchanged."""
     step = 2.0 * max_step_m
     fwd = np.empty_like(z_m)
     bwd = np.empty_like(z_m)

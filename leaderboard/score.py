@@ -15,6 +15,8 @@ improvement over the paper's method (``adaptive_rls``). An entry's runs are its 
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 __all__ = ["LOW", "HIGH", "REFERENCE", "episode_scores", "score_matrix", "aggregate_scores"]
@@ -79,6 +81,21 @@ def aggregate_scores(
     replications from ``numpy.random.RandomState(seed)``: reproducible). Rows need
     ``entry``, ``policy``, ``scenario``, ``backend``, ``seed`` and ``score``; entries with a
     non-finite score are reported as NaN."""
+    state = np.random.get_state()  # noqa: NPY002 - rliable uses the legacy global generator
+    # rliable 1.2.0 draws its stratified resampling indices from numpy's global generator
+    # (its random_state reaches only arch's own draws): seed it for this call, then restore
+    # the caller's state
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        with warnings.catch_warnings():
+            # arch deprecates the random_state keyword that rliable 1.2.0 passes
+            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+            return _aggregate(rows, backend, scenarios, entries, reference, reps, seed)
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+
+
+def _aggregate(rows, backend, scenarios, entries, reference, reps, seed):
     from rliable import library as rly
     from rliable import metrics
 

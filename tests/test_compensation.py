@@ -1,0 +1,202 @@
+"""The limit and motion compensation: clairvoyant, the motion predictor, the normalised score,
+the error budget."""
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from baselines.error_budget import ABLATIONS, error_budget
+from baselines.motion import FourierMotionEKF
+from baselines.policies import centred_rate_limit, make_policy
+from leaderboard.score import aggregate_scores, episode_scores
+from softcontact_env.envs import SoftContactEnv
+from softcontact_env.metrics import EpisodeMetrics
+
+
+def _rmse(policy: str, scenario: str, seed: int, backend: str = "reduced", **overrides) -> float:
+    from baselines.policies import POLICIES
+
+    env = SoftContactEnv(
+        scenario,
+        backend=backend,
+        action_mode=POLICIES[policy].action_mode,
+        overrides=overrides or None,
+    )
+    try:
+        pol = make_policy(policy, env)
+        obs, info = env.reset(seed=seed)
+        pol.reset(info)
+        m = EpisodeMetrics(env.scenario.task.dt_s, 1.0)
+        while True:
+            obs, r, term, trunc, info = env.step(pol.act(obs, info))
+            m.add(r, info)
+            if term or trunc:
+                break
+    finally:
+        env.close()
+    s = m.summary()
+    assert not s["unsafe"]
+    return s["rmse_n"]
+
+
+@pytest.mark.parametrize("scenario", ["pulsating_membrane", "cardiac", "random_tissue"])
+def test_clairvoyant_beats_oracle_on_every_moving_scenario(scenario):
+    seeds = [0, 1] if scenario != "random_tissue" else [1_000_000, 1_000_001]
+    for seed in seeds:
+        clair = _rmse("clairvoyant", scenario, seed)
+        oracle = _rmse("oracle", scenario, seed)
+        assert clair < 0.5 * oracle, (scenario, seed, clair, oracle)
+    if scenario != "random_tissue":
+        # the limit the leaderboard normalises by: within 0.1 N on the moving scenarios
+        assert clair < 0.1
+
+
+def test_centred_rate_limit_centres_a_jump_at_the_rate_limit():
+    z = np.r_[np.zeros(50), np.ones(50)]
+    out = centred_rate_limit(z, 0.1)
+    # the ramp of slope 0.1 per sample is centred on the jump, 5 samples either side
+    assert np.allclose(out[:45], 0.0) and np.allclose(out[55:], 1.0)
+    steps = np.diff(out[45:55])
+    # 0.1 per sample, except the sample of the jump itself, where both limiters move (0.2)
+    assert np.allclose(np.delete(steps, 4), 0.1) and steps[4] == pytest.approx(0.2)
+    # slow signals pass unchanged
+    slow = np.sin(np.linspace(0, 3, 200))
+    assert np.array_equal(centred_rate_limit(slow, 0.1), slow)
+
+
+def _two_fundamentals(t):
+    # heartbeat 1.3 Hz with two harmonics + respiration 0.22 Hz (m)
+    return (
+        0.4e-3 * np.sin(2 * np.pi * 1.3 * t + 0.3)
+        + 0.16e-3 * np.sin(2 * np.pi * 2.6 * t + 1.0)
+        + 0.06e-3 * np.sin(2 * np.pi * 3.9 * t + 2.0)
+        + 0.8e-3 * np.sin(2 * np.pi * 0.22 * t + 0.5)
+    )
+
+
+@pytest.mark.parametrize("noise_m", [0.0, 3.3e-6])
+def test_motion_prediction_converges_on_two_fundamentals_with_harmonics(noise_m):
+    """Predicting 76 ms ahead (latency + a step + the robot's lag), the error is below 5 % of
+    the heartbeat's amplitude (0.4 mm) from 6 s on -- noiseless, and with the sensor noise
+    (0.01 N) seen through a 3 000 N/m contact (3.3 um)."""
+    rng = np.random.default_rng(0)
+    h, ahead = 0.02, 0.076
+    ekf = FourierMotionEKF(h)
+    err = []
+    for n in range(500):
+        t = n * h
+        ekf.update(t, _two_fundamentals(t) + noise_m * rng.standard_normal())
+        err.append(ekf.predict(ahead) - _two_fundamentals(t + ahead))
+    err = np.abs(np.array(err))
+    assert ekf.periodic and abs(ekf.frequency_hz - 1.3) < 0.05
+    assert np.sqrt(np.mean(err[300:] ** 2)) < 0.05 * 0.4e-3
+    # and the Fourier model is what does it: the trend alone is several times worse
+    trend = FourierMotionEKF(h, acquire_s=100.0)
+    terr = []
+    for n in range(500):
+        t = n * h
+        trend.update(t, _two_fundamentals(t) + noise_m * rng.standard_normal())
+        terr.append(trend.predict(ahead) - _two_fundamentals(t + ahead))
+    assert np.sqrt(np.mean(np.array(terr[300:]) ** 2)) > 3 * np.sqrt(np.mean(err[300:] ** 2))
+
+
+def test_motion_filter_stays_trend_only_without_periodic_content():
+    rng = np.random.default_rng(1)
+    ekf = FourierMotionEKF(0.02)
+    for n in range(400):
+        ekf.update(n * 0.02, 1e-3 * (n * 0.02) + 3e-6 * rng.standard_normal())
+    assert not ekf.periodic
+    # a ramp is predicted by its slope
+    assert abs(ekf.predict(0.1) - 1e-3 * (399 * 0.02 + 0.1)) < 2e-5
+
+
+def _rows(table):
+    out = []
+    for policy, per_scenario in table.items():
+        for scenario, values in per_scenario.items():
+            for seed, v in enumerate(values):
+                out.append(
+                    {
+                        "policy": policy,
+                        "scenario": scenario,
+                        "backend": "reduced",
+                        "seed": seed,
+                        "rmse_n": v,
+                    }
+                )
+    return out
+
+
+def test_score_is_0_for_fixed_and_100_for_clairvoyant_and_matches_rliable():
+    table = {
+        "fixed": {"a": [2.0, 2.2, 1.8, 2.1], "b": [1.0, 1.1, 0.9, 1.2]},
+        "clairvoyant": {"a": [0.1, 0.2, 0.1, 0.1], "b": [0.05, 0.05, 0.1, 0.05]},
+        "adaptive_rls": {"a": [1.5, 1.4, 1.6, 1.3], "b": [0.8, 0.9, 0.7, 1.0]},
+        "mine": {"a": [0.5, 0.9, 0.4, 0.8], "b": [0.3, 1.0, 0.2, 0.5]},
+    }
+    rows = _rows(table)
+    for r, s in zip(rows, episode_scores(rows), strict=True):
+        r["score"] = s
+        r["entry"] = r["policy"]
+    by = {(r["policy"], r["scenario"], r["seed"]): r["score"] for r in rows}
+    assert all(by[("fixed", s, k)] == 0.0 for s in "ab" for k in range(4))
+    assert all(by[("clairvoyant", s, k)] == pytest.approx(100.0) for s in "ab" for k in range(4))
+    # by hand: 100 (RMSE_fixed - RMSE) / (RMSE_fixed - RMSE_clairvoyant), per seed
+    mine_a = [
+        100 * (f - m) / (f - c)
+        for f, m, c in zip(
+            table["fixed"]["a"], table["mine"]["a"], table["clairvoyant"]["a"], strict=True
+        )
+    ]
+    assert [by[("mine", "a", k)] for k in range(4)] == pytest.approx(mine_a)
+    before = np.random.get_state()[1].copy()  # noqa: NPY002 - what rliable touches
+    agg = aggregate_scores(rows, "reduced", ["a", "b"], list(table), reps=500)
+    # the caller's global numpy generator is left as it was
+    assert np.array_equal(np.random.get_state()[1], before)  # noqa: NPY002
+    mat = np.array([[by[("mine", s, k)] for s in "ab"] for k in range(4)])
+    # the IQM is the 25 % trimmed mean of all runs x tasks (rliable's definition)
+    assert agg["mine"]["iqm"] == pytest.approx(stats.trim_mean(mat.ravel(), 0.25))
+    assert agg["mine"]["iqm_low"] <= agg["mine"]["iqm"] <= agg["mine"]["iqm_high"]
+    # P(mine > adaptive_rls): Mann-Whitney per task, averaged
+    ref = np.array([[by[("adaptive_rls", s, k)] for s in "ab"] for k in range(4)])
+    p = np.mean(
+        [stats.mannwhitneyu(mat[:, j], ref[:, j], alternative="greater")[0] / 16 for j in range(2)]
+    )
+    assert agg["mine"]["p_improve"] == pytest.approx(p)
+    # reproducible bootstrap
+    again = aggregate_scores(rows, "reduced", ["a", "b"], list(table), reps=500)
+    assert again["mine"] == agg["mine"]
+
+
+def test_error_budget_switches_each_cause_off_with_the_overrides_it_names():
+    rows = error_budget(
+        "adaptive_rls",
+        ("pulsating_membrane",),
+        "reduced",
+        seeds=1,
+        overrides={"task.duration_s": 3.0},
+    )
+    names = [r["ablation"] for r in rows]
+    assert names == ["full", *ABLATIONS]
+    by = {r["ablation"]: r for r in rows}
+    for name, ov in ABLATIONS.items():
+        assert by[name]["overrides"] == {
+            k: list(v) if isinstance(v, tuple) else v for k, v in ov.items()
+        }
+    # the overrides do what the budget says: a static surface, a uniform tissue
+    env = SoftContactEnv(
+        "pulsating_membrane", backend="reduced", overrides=ABLATIONS["surface motion"]
+    )
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(env.action_space.sample() * 0)
+    assert np.all(info["surface_position_ticks"] == 0.0)
+    env = SoftContactEnv(
+        "pulsating_membrane", backend="reduced", overrides=ABLATIONS["stiffness change"]
+    )
+    assert env.scenario.tissue.patches == ()
+    # removing a cause never makes this policy worse here, and the shares are consistent
+    full = by["full"]["rmse_n"]
+    for name in ABLATIONS:
+        r = by[name]
+        assert r["share_n"] == pytest.approx(np.sqrt(max(full**2 - r["rmse_n"] ** 2, 0.0)))
+    assert by["stiffness change"]["rmse_n"] < full
