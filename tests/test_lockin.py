@@ -1,0 +1,142 @@
+"""Stiffness identification through edges: the lock-in estimator and the estimator bench."""
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from baselines.estimator_bench import evaluate, least_squares_bound
+from baselines.estimators import (
+    BatchLeastSquares,
+    LockInEstimator,
+    estimate_record,
+    make_estimator,
+)
+from softcontact_env.filters import bandpass_taps
+
+DT = 1e-3
+A = 5e-5  # probe amplitude, m
+W = 2 * np.pi * 20.0
+
+
+def _probe_record(k, c, seconds=3.0, noise=0.0, step_n=0.0, t_step=None, seed=0):
+    """Raw displacement and force of F = K d + C d' (+ a force step, + white noise)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(seconds / DT)) * DT
+    d = A * np.sin(W * t + 0.4)
+    dd = A * W * np.cos(W * t + 0.4)
+    kk = np.broadcast_to(k(t) if callable(k) else k, t.shape)
+    f = kk * d + c * dd + 5.0 + noise * rng.standard_normal(t.size)
+    if t_step is not None:
+        f = f + step_n * (t >= t_step)
+    return t, d, f, kk
+
+
+def _bandpassed(d, f):
+    taps = bandpass_taps(201, (8.0, 18.0), 1.0 / DT)
+    zi = signal.lfilter_zi(taps, [1.0])
+    return (
+        signal.lfilter(taps, [1.0], d, zi=zi * d[0])[0],
+        signal.lfilter(taps, [1.0], f, zi=zi * f[0])[0],
+    )
+
+
+def test_lockin_equals_the_analytic_complex_stiffness_on_a_pure_sinusoid():
+    k, c = 800.0, 0.6
+    _, d, f, _ = _probe_record(k, c, seconds=1.0)
+    est = LockInEstimator(DT, detrend=None, gate=None)
+    for x, y in zip(d, f - 5.0, strict=True):
+        est.update(x, y)
+    # H = K + j w C, exactly (a whole number of periods of a pure sinusoid)
+    assert est.complex_stiffness == pytest.approx(k + 1j * W * c, rel=1e-9)
+    assert est.stiffness == pytest.approx(k, rel=1e-9)
+    assert est.damping == pytest.approx(c, rel=1e-9)
+
+
+@pytest.mark.parametrize("name", ["rls", "rls_exp", "kf", "lockin"])
+def test_every_estimator_recovers_k_and_d_on_noisy_spring_damper_data(name):
+    k, c = 1000.0, 0.5
+    _, d, f, _ = _probe_record(k, c, seconds=4.0, noise=0.01)
+    out = estimate_record(d, f, DT, estimator=name)
+    tail = slice(-1500, None)
+    assert np.median(out["stiffness"][tail]) == pytest.approx(k, rel=0.03)
+    assert np.median(out["damping"][tail]) == pytest.approx(c, rel=0.3)
+
+
+def test_batch_least_squares_recovers_k_and_d():
+    k, c = 1000.0, 0.5
+    _, d, f, _ = _probe_record(k, c, seconds=2.0, noise=0.01)
+    db, fb = _bandpassed(d, f)
+    fit = BatchLeastSquares.fit(db[300:], fb[300:], DT)
+    assert fit["stiffness"] == pytest.approx(k, rel=0.02)
+    assert fit["damping"] == pytest.approx(c, rel=0.3)
+
+
+def _time_to_5pct(k_hat, k_true, start):
+    rel = np.abs(k_hat / k_true - 1.0)
+    hold = 200
+    for j in range(start, rel.size - hold):
+        if (rel[j : j + hold] <= 0.05).all():
+            return (j - start) * DT
+    return np.inf
+
+
+def test_after_a_stiffness_step_with_a_force_step_the_lockin_reconverges_faster_than_rls():
+    """K doubles at 1.5 s together with a 2 N force step (a sharp edge); sensor noise 0.01 N."""
+    t, d, f, kk = _probe_record(
+        lambda t: np.where(t < 1.5, 500.0, 1000.0),
+        0.3,
+        seconds=3.5,
+        noise=0.01,
+        step_n=2.0,
+        t_step=1.5,
+    )
+    db, fb = _bandpassed(d, f)
+    times = {}
+    for name in ("rls", "lockin"):
+        est = make_estimator(name, DT)
+        k = np.empty(t.size)
+        for i in range(t.size):
+            est.update(db[i], fb[i])
+            k[i] = float(est.stiffness)
+        times[name] = _time_to_5pct(k, kk, int(1.5 / DT))
+        # the paper's estimator swings far off scale meanwhile; the gated lock-in holds
+        if name == "lockin":
+            assert np.all(k[int(1.5 / DT) : int(1.7 / DT)] < 1.2 * 1000.0)
+    assert times["lockin"] < times["rls"]
+    assert times["lockin"] < 0.8
+
+
+def test_the_bound_matches_a_monte_carlo_spread_of_batch_least_squares():
+    k, n, sigma = 400.0, 200, 0.01
+    ks = []
+    rng = np.random.default_rng(3)
+    t = np.arange(n) * DT
+    d = A * np.sin(W * t)
+    for _ in range(3000):
+        f = k * d + sigma * rng.standard_normal(n)
+        # least squares of F on d alone: the bound's model
+        ks.append(float(d @ f / (d @ d)))
+    spread = np.std(ks) / k
+    assert spread == pytest.approx(least_squares_bound(sigma, k, A, n), rel=0.05)
+
+
+def test_bench_metrics_on_a_synthetic_record():
+    """evaluate() on a hand-made record: a perfect estimate re-converges at once and has no
+    error; one that lags 0.25 s re-converges after 0.25 s."""
+    t = np.arange(4000) * DT
+    k = np.where(t < 2.0, 300.0, 600.0)
+    rec = {
+        "dt": DT,
+        "k_true": k,
+        "in_contact": np.ones(t.size, dtype=bool),
+        "sigma": 0.01,
+        "amplitude": A,
+    }
+    perfect = evaluate(k.copy(), rec)
+    assert perfect["t_5pct_s"] == 0.0 and perfect["edge_err"] == 0.0 and perfect["flat_err"] == 0.0
+    lag = np.r_[np.full(250, 300.0), k[:-250]]
+    late = evaluate(lag, rec)
+    assert late["t_5pct_s"] == pytest.approx(0.25, abs=2e-3)
+    assert late["edges_converged"] == late["edges"] == 1
+    # the bound over 0.2 s on the softest flat (300 N/m)
+    assert late["bound"] == pytest.approx(least_squares_bound(0.01, 300.0, A, 200))
