@@ -717,6 +717,12 @@ class ScenarioConfig:
         ):
             if f >= nyquist:
                 _fail(path, f, f"must be below the Nyquist frequency 1/(2 dt) = {nyquist} Hz")
+        if not math.isfinite(self.robot.total_delay_s / self.task.dt_s):
+            _fail(
+                "task.dt_s",
+                self.task.dt_s,
+                f"is too small: robot.total_delay_s={self.robot.total_delay_s} / dt_s overflows",
+            )
         if self.control_latency_ticks < 0:
             _fail(
                 "robot.total_delay_s",
