@@ -26,14 +26,16 @@ def test_sb3_check_env():
     env.close()
 
 
-def _rollout(env, seed, steps, action):
+def _rollout(env, seed, steps, action, check_reward=None):
     obs, _ = env.reset(seed=seed)
     rows = [obs]
+    prev = np.zeros_like(action)
     for _ in range(steps):
         obs, r, term, trunc, info = env.step(action)
         rows.append(np.concatenate([obs, [r, info["force_true"]]]))
-        terms = sum(v for k, v in info.items() if k.startswith("reward_"))
-        assert r == pytest.approx(terms, abs=1e-12)
+        if check_reward is not None:  # each term against the documented formula
+            check_reward(env, action, prev, r, info)
+        prev = action
         if term or trunc:
             break
     return rows
@@ -45,11 +47,21 @@ def test_default_backend_is_pybullet():
     env.close()
 
 
-def test_same_seed_same_rollout_and_reward_sum():
-    a = _rollout(SoftContactEnv("pulsating_membrane", backend="pybullet"), 3, 40, np.zeros(3))
-    b = _rollout(SoftContactEnv("pulsating_membrane", backend="pybullet"), 3, 40, np.zeros(3))
+def test_same_seed_same_rollout_other_seed_other_rollout_and_reward_formula(check_reward):
+    def rollout(seed, action):
+        env = SoftContactEnv("pulsating_membrane", backend="pybullet")
+        rows = _rollout(env, seed, 40, action, check_reward)
+        env.close()
+        return rows
+
+    # the first step goes from the reset's zero last action to 0.3: the action term is live
+    action = np.array([0.3, -0.2, 0.1])
+    a, b, c = rollout(3, action), rollout(3, action), rollout(4, action)
     for x, y in zip(a, b, strict=True):
         assert np.array_equal(x, y)
+    assert len(c) == len(a)
+    # another seed: another sensor noise (and surface phase) stream, another rollout
+    assert not any(np.array_equal(x, y) for x, y in zip(a[1:], c[1:], strict=True))
 
 
 def test_two_envs_stepped_alternately_equal_each_alone():

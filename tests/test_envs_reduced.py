@@ -6,6 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import softcontact_env
+from softcontact_env.config import load_scenario
 from softcontact_env.envs import SoftContactEnv
 
 IDS = softcontact_env.ENV_IDS
@@ -65,18 +66,47 @@ def test_same_seed_same_rollout(env_id):
 
 
 @pytest.mark.parametrize("env_id", IDS)
-def test_reward_terms_sum_to_reward(env_id):
+def test_reward_terms_follow_the_documented_formula(env_id, check_reward):
+    # each term recomputed from the per-tick true force and the (clipped) actions
     env = gym.make(env_id, backend="reduced", duration_s=2.0)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
+    prev = np.zeros(3)
+    rates = []
     for _ in range(100):
-        obs, reward, term, trunc, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
-        terms = [v for k, v in info.items() if k.startswith("reward_")]
-        assert len(terms) == 4
-        assert reward == pytest.approx(sum(terms), abs=1e-12)
+        action = rng.uniform(-1.5, 1.5, 3).astype(np.float32)  # some out of range: clipped
+        obs, reward, term, trunc, info = env.step(action)
+        terms = check_reward(env, action, prev, reward, info)
+        rates.append(terms["action_rate"])
+        prev = action
         assert env.observation_space.contains(obs)
         if term or trunc:
             break
+    assert min(rates) < 0  # the action term was exercised
+
+
+def test_overshoot_and_unsafe_terms_follow_the_formula_with_other_weights(check_reward):
+    overrides = {
+        "task.force_max_n": 6.0,
+        "task.overshoot_tolerance_n": 0.2,
+        "task.weight_overshoot": 2.5,
+        "task.weight_action_rate": 0.3,
+        "task.weight_unsafe": 7.0,
+    }
+    env = gym.make("SoftContact/StaticCubes-v0", backend="reduced", overrides=overrides)
+    env.reset(seed=0)
+    # a badly under-estimated stiffness with aggressive gains overshoots, then rams the tissue
+    ram = env.unwrapped.mapper.from_params(50.0, 4.0, 4.0)
+    prev, overshoots = np.zeros(3), []
+    for k in range(450):
+        action = ram if k % 2 else 0.9 * ram
+        _, reward, term, _, info = env.step(action)
+        overshoots.append(check_reward(env, action, prev, reward, info)["overshoot"])
+        prev = action
+        if term:
+            break
+    assert term and info["unsafe"] and info["reward_unsafe"] == -7.0
+    assert min(overshoots) < 0
 
 
 @pytest.mark.parametrize("env_id", ["SoftContact/StaticCubes-v0", "SoftContact/RandomTissue-v0"])
@@ -128,12 +158,21 @@ def _oracle_episode(env_id, **kw):
         obs, r, term, trunc, info = env.step(base.mapper.from_params(k_true))
         if info["stiffness_probe_true"] > 0:
             k_true = info["stiffness_probe_true"]
-        rows.append((info["time"], info["lateral_position"], info["force_true"], info["unsafe"]))
+        rows.append(
+            (
+                info["time"],
+                info["lateral_position"],
+                info["force_true"],
+                info["unsafe"],
+                info["stiffness_probe_true"],
+                info["stiffness_tool_true"],
+            )
+        )
         if term or trunc:
             return np.array(rows, dtype=float)
 
 
-def test_true_stiffness_settles_within_5_percent_on_static_cubes():
+def test_oracle_gains_hold_the_force_within_5_percent_before_each_cube_edge():
     rows = _oracle_episode("SoftContact/StaticCubes-v0")
     assert not rows[:, 3].any()
     fd = 5.0
@@ -141,6 +180,146 @@ def test_true_stiffness_settles_within_5_percent_on_static_cubes():
     for edge in (0.015, 0.035, 0.055, 0.070):
         k = np.flatnonzero(rows[:, 1] <= edge - 0.002)[-1]
         assert abs(rows[k, 2] - fd) < 0.05 * fd, (edge, rows[k])
+
+
+def test_true_stiffness_on_each_cube_is_sneddons_closed_form():
+    # the linear law's local stiffness is Sneddon's flat punch K = 2 a E / (1 - nu^2) of the
+    # cube under the tool centre: a = r for the probe, a = R for the tool, whatever the depth
+    rows = _oracle_episode("SoftContact/StaticCubes-v0")
+    sc = load_scenario("static_cubes")
+    nu, r, big_r = sc.tissue.poisson_ratio, sc.probe.radius_m, sc.tool.radius_m
+    x0 = sc.task.path_start_m[0]
+    moduli = {p.name: p.youngs_modulus_pa for p in sc.tissue.patches}
+    # the middle of each cube's flat along the path (cubes 20 mm wide, centres 10..70 mm)
+    for name, x in (("C1", 0.008), ("C2", 0.030), ("C3", 0.050), ("C4", 0.068)):
+        k = np.flatnonzero(np.abs(rows[:, 1] - (x - x0)) < 2e-3)
+        assert k.size >= 5, name
+        e = moduli[name]
+        assert np.allclose(rows[k, 4], 2 * r * e / (1 - nu**2), rtol=1e-9, atol=0), name
+        assert np.allclose(rows[k, 5], 2 * big_r * e / (1 - nu**2), rtol=1e-9, atol=0), name
+    # the README's "model exact" column of the stiffness validation: 267, 533, 1067, 400 N/m
+    assert np.round(2 * r * np.array([50e3, 100e3, 200e3, 75e3]) / (1 - nu**2)).tolist() == [
+        267,
+        533,
+        1067,
+        400,
+    ]
+
+
+def test_contact_loss_terminates_after_the_timeout_and_not_before_first_contact(check_reward):
+    env = gym.make(
+        "SoftContact/StaticCubes-v0",
+        backend="reduced",
+        action_mode="gains_ff",
+        overrides={"task.start_height_m": 0.006},  # an approach longer than the timeout
+    )
+    env.reset(seed=0)
+    m, t = env.unwrapped.mapper, env.unwrapped.scenario.task
+    press = m.from_params(533.0)
+    forces = []
+    prev = np.zeros(4)
+    for _ in range(60):  # 1.2 s: the approach, then contact
+        _, r, term, _, info = env.step(press)
+        assert not term
+        forces.append(info["force_true_ticks"])
+        check_reward(env, press, prev, r, info)
+        prev = press
+    f = np.concatenate(forces)
+    first = np.flatnonzero(f > 0)[0] * t.dt_s
+    assert first > t.contact_loss_timeout_s and f[-1] > 0
+    # then pull away: stiff estimate, weak gains, full feed-forward away from the tissue
+    away = m.from_params(1e9, 1e-9, 1e-9, 1e3)
+    step_end = [info["time"]]
+    while True:
+        _, r, term, trunc, info = env.step(away)
+        forces.append(info["force_true_ticks"])
+        step_end.append(info["time"])
+        check_reward(env, away, prev, r, info)
+        prev = away
+        if term or trunc:
+            break
+    assert term and info["unsafe"] and info["unsafe_contact_loss"]
+    assert not info["unsafe_overforce"] and not info["unsafe_nonfinite"]
+    f = np.concatenate(forces)
+    last_contact = (np.flatnonzero(f > 0)[-1] + 1) * t.dt_s
+    # ended on the step in which the contact had been lost for longer than the timeout
+    assert step_end[-1] - last_contact > t.contact_loss_timeout_s
+    assert step_end[-2] - last_contact <= t.contact_loss_timeout_s + 1e-9
+
+
+@pytest.mark.parametrize("state,value", [("z", np.nan), ("v", -np.inf)])
+def test_a_non_finite_state_terminates_as_unsafe_with_a_finite_observation(
+    state, value, check_reward
+):
+    env = gym.make("SoftContact/StaticCubes-v0", backend="reduced")
+    env.reset(seed=0)
+    action = env.unwrapped.mapper.from_params(533.0)
+    for _ in range(60):
+        _, _, term, _, _ = env.step(action)
+        assert not term
+    # a diverged robot: position NaN (the tissue then reads no contact, no over-force), or
+    # velocity -inf (it plunges: an infinite force)
+    getattr(env.unwrapped.sim, state)[0] = value
+    with np.errstate(invalid="ignore"):
+        obs, r, term, trunc, info = env.step(action)
+    assert term and not trunc and info["unsafe"] and info["unsafe_nonfinite"]
+    assert not np.isfinite(info["tool_position"])
+    assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
+    if state == "z":
+        assert not info["unsafe_overforce"] and not info["unsafe_contact_loss"]
+    else:  # the infinite force counts as 10 F_max in the reward, which stays finite
+        assert not np.all(np.isfinite(info["force_true_ticks"]))
+    terms = check_reward(env, action, action, r, info)
+    assert np.isfinite(r) and terms["unsafe"] < 0
+
+
+def test_observation_is_the_documented_layout_of_measured_signals():
+    # every entry rebuilt from what a real robot measures (the raw sensor force, the probe
+    # shaft encoder, the tool velocity, the actions sent), with the env's filters run as
+    # lfilter from rest: nothing else (no ground truth) can be in the observation
+    from scipy import signal
+
+    from softcontact_env.filters import bandpass_taps, lowpass_taps
+
+    env = gym.make("SoftContact/StaticCubes-v0", backend="reduced")
+    sc = env.unwrapped.scenario
+    t, fl, T = sc.task, sc.filters, sc.task.decision_ticks
+    fs = 1.0 / t.dt_s
+    lp_taps = lowpass_taps(fl.control_numtaps, fl.control_cutoff_hz, fs)
+    bp_taps = bandpass_taps(fl.probe_numtaps, fl.probe_band_hz, fs)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (5 + 3 + 2 * T,)
+    rng = np.random.default_rng(4)
+    raw, shaft = [], []
+    for k in range(40):
+        action = (env.unwrapped.mapper.from_params(533.0) + rng.normal(0, 0.2, 3)).astype(
+            np.float32
+        )
+        obs, _, term, _, info = env.step(action)
+        assert not term
+        raw.append(info["force_ticks"])
+        shaft.append(info["probe_shaft_ticks"])
+        x, p = np.concatenate(raw), np.concatenate(shaft)
+        lp = signal.lfilter(lp_taps, [1.0], x)
+        want = np.concatenate(
+            [
+                [lp[-1], t.force_desired_n - lp[-1], np.sum(t.force_desired_n - lp) * t.dt_s],
+                [x[-1], env.unwrapped.sim.v[0]],
+                np.clip(action, -1, 1),
+                signal.lfilter(bp_taps, [1.0], p)[-T:],
+                signal.lfilter(bp_taps, [1.0], x)[-T:],
+            ]
+        )
+        assert want.size == obs.size
+        # the probe channel's history before reset is the probe at rest: compare once the
+        # band-pass window lies inside the episode
+        check = slice(0, 8 + T) if (k + 1) * T >= bp_taps.size else slice(0, 8)
+        check_f = slice(8 + T, None)
+        for part in (check, check_f):
+            w = want[part].astype(np.float32)
+            np.testing.assert_allclose(obs[part], w, rtol=2e-6, atol=1e-6 * np.abs(w).max())
+    assert obs[1] == pytest.approx(t.force_desired_n - obs[0], abs=1e-5)
+    assert info["force"] != info["force_true"]  # sensor noise: the raw reading is not the truth
 
 
 @pytest.mark.parametrize("bad", [[np.nan, 0, 0], [0, np.inf, 0]])
