@@ -157,10 +157,14 @@ def test_ideal_estimate_stable_strong_underestimate_unstable():
     kp, ki = critically_damped_gains()
     assert closed_loop_stable(kp, ki, 1.0)
     assert margins(kp, ki, 1.0)["phase_margin_deg"] > 45
+    # the README's stability paragraph (softcontact-repro): K_P = 0.1, K_I = 4.84 1/s, unstable
+    # for K_hat / K < 0.280, each to its printed precision
+    assert f"{ki:.3g}" == "4.84"
     r_star = critical_ratio(kp, ki)
-    assert 0.1 < r_star < 0.5  # DESIGN.md: unstable once K exceeds K_hat by ~3-7.5x
-    assert not closed_loop_stable(kp, ki, 0.5 * r_star)
-    assert closed_loop_stable(kp, ki, 1.5 * r_star)
+    assert f"{r_star:.3f}" == "0.280"
+    # and it is the stability boundary
+    assert not closed_loop_stable(kp, ki, 0.98 * r_star)
+    assert closed_loop_stable(kp, ki, 1.02 * r_star)
     # over-estimation never destabilises, it only slows
     assert closed_loop_stable(kp, ki, 20.0)
 
@@ -262,6 +266,22 @@ def test_every_policy_runs_safely_on_static_cubes(name):
     assert pol.privileged == (name == "oracle")
 
 
+@pytest.mark.parametrize("scenario", ["static_cubes", "pulsating_membrane"])
+def test_adaptive_rls_tracks_the_force_better_than_fixed_gains(scenario):
+    # the paper's headline (README tables 2-3, Figs. 8-9): adapting K_hat to the estimated
+    # stiffness lowers the force RMSE and MAE against the gains tuned for the stiffest patch,
+    # on the static slider and on the pulsating membrane; here on the reduced backend, every
+    # seed (measured, seeds 0-2: static 1.18 -> 1.09-1.11 N, pulsating 1.89 -> 1.60-1.67 N)
+    from baselines.repro import run_episode
+
+    for seed in range(3):
+        fixed = run_episode(scenario, "fixed", seed, "reduced")["metrics"]
+        adaptive = run_episode(scenario, "adaptive_rls", seed, "reduced")["metrics"]
+        assert not fixed["unsafe"] and not adaptive["unsafe"]
+        assert adaptive["rmse_n"] < fixed["rmse_n"], (seed, adaptive, fixed)
+        assert adaptive["mae_n"] < fixed["mae_n"], (seed, adaptive, fixed)
+
+
 def test_adaptive_rls_tracks_the_cube_stiffness():
     rows, _ = _episode("adaptive_rls")
     # over the 0.3 s before each cube edge (and before the end) the estimate averages within
@@ -293,7 +313,8 @@ def test_stiffness_estimate_wrapper():
     assert np.exp(obs[-3]) == pytest.approx(266.7, rel=0.1)  # the first cube's probe stiffness
 
 
-def test_estimate_record_on_raw_data_with_a_static_force_and_slow_motion():
+@pytest.mark.parametrize("estimator", ["rls", "rls_exp", "kf"])
+def test_estimate_record_on_raw_data_with_a_static_force_and_slow_motion(estimator):
     from baselines.estimators import estimate_record
 
     t = np.arange(0, 3.0, DT)
@@ -303,8 +324,18 @@ def test_estimate_record_on_raw_data_with_a_static_force_and_slow_motion():
     # raw wrist force: 5 N static contact + 2 N of 0.5 Hz motion + the probe's response + noise
     force = 5.0 + 2.0 * np.sin(2 * np.pi * 0.5 * t) + k * (p - 3e-4) + d * rate
     force += 0.002 * np.random.default_rng(0).standard_normal(t.size)
-    out = estimate_record(p, force, DT)
+    out = estimate_record(p, force, DT, estimator=estimator)
     assert np.median(out["stiffness"][-1000:]) == pytest.approx(k, rel=0.03)
+    assert np.median(out["damping"][-1000:]) == pytest.approx(d, rel=0.1)
+    # the estimator named is the one that ran: its forgetting factor (1 for the random-walk
+    # Kalman filter, a fixed lambda < 1, an adaptive one that moves)
+    mu = out["forgetting"][-1000:]
+    if estimator == "kf":
+        assert np.all(mu == 1.0)
+    elif estimator == "rls_exp":
+        assert np.all(mu == mu[0]) and mu[0] < 1.0
+    else:
+        assert np.ptp(mu) > 0
     with pytest.raises(ValueError, match="shape"):
         estimate_record(p[:10], force[:11], DT)
 
