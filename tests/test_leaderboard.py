@@ -180,6 +180,35 @@ def test_your_own_policy_class_joins_the_run(tmp_path):
     assert "`FixedGains` | user" in (out / "LEADERBOARD.md").read_text()
 
 
+PEEKING = """
+from baselines.policies import Oracle
+
+
+class Peeking(Oracle):
+    \"\"\"A user's policy that reads the true stiffness from info, and says so.\"\"\"
+
+    privileged = True
+"""
+
+
+def test_a_privileged_user_policy_is_listed_but_not_ranked(tmp_path, monkeypatch):
+    (tmp_path / "peeking_policy.py").write_text(PEEKING)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    rows, out = _tiny_run(
+        tmp_path, "peek", "--jobs", "1", "--policy", "peeking_policy:Peeking", seeds=2
+    )
+    kinds = {r["policy"]: r["kind"] for r in rows}
+    assert kinds == {"fixed": "reference", "Peeking": "privileged"}
+    # it tracks better than `fixed`, so ranked it would come first
+    rmse = {p: np.mean([float(r["rmse_n"]) for r in rows if r["policy"] == p]) for p in kinds}
+    assert rmse["Peeking"] < rmse["fixed"]
+    rank = ranking(aggregate(rows), "reduced", ["static_cubes"])
+    assert [(e["policy"], e.get("rank")) for e in rank] == [("fixed", 1), ("Peeking", None)]
+    table = (out / "LEADERBOARD.md").read_text()
+    assert "| 1 | `fixed` | reference |" in table
+    assert "| † | `Peeking` | privileged |" in table
+
+
 def test_runs_on_a_local_ray_cluster_like_in_processes(tmp_path):
     ray = pytest.importorskip("ray")
     tables = {}
