@@ -1,5 +1,7 @@
 """The SB3 view of the batched reduced backend."""
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -53,11 +55,19 @@ def test_sac_trains_a_few_hundred_steps_on_the_batched_backend(tmp_path):
         seed=0,
         device="cpu",
     )
+    probe = venv.reset()
+    before, _ = model.predict(probe, deterministic=True)
     model.learn(total_timesteps=400)
+    # 50 steps per environment = one 1 s episode each: SB3 saw every episode end (the batched
+    # env's done flags and same-step resets reach VecMonitor)
+    lengths = [ep["l"] for ep in model.ep_info_buffer]
+    assert lengths == [50] * 8
+    # the gradient steps changed the policy, and the saved model acts like the trained one
+    after, _ = model.predict(probe, deterministic=True)
+    assert not np.allclose(after, before)
     model.save(tmp_path / "sac")
-    obs = venv.reset()
-    action, _ = model.predict(obs, deterministic=True)
-    assert action.shape == (8, 3) and np.all(np.abs(action) <= 1)
+    again, _ = SAC.load(tmp_path / "sac", device="cpu").predict(probe, deterministic=True)
+    assert np.array_equal(again, after)
 
 
 def test_train_script_smoke_and_learned_policy_acts(tmp_path):
@@ -76,14 +86,77 @@ def test_train_script_smoke_and_learned_policy_acts(tmp_path):
     obs, info = env.reset(seed=0)
     policy.reset(info)
     first = policy.act(obs, info)
-    assert first.shape == (3,) and np.all(np.abs(first) <= 1)
-    # deterministic: the same observation gives the same action
+    assert first.shape == (3,) and first.dtype == np.float32
+    # deterministic: the same observation gives the same action; another, another
     assert np.array_equal(policy.act(obs, info), first)
+    for _ in range(10):
+        obs, *_ = env.step(first)
+    assert not np.array_equal(policy.act(obs, info), first)
     # a gains_ff env does not fit an agent trained on gains
     with pytest.raises(ValueError, match="action_mode"):
         LearnedPolicy(
             SoftContactEnv("static_cubes", backend="reduced", action_mode="gains_ff"), out
         )
+
+
+def _saved_obs_statistics(run):
+    """``(mean, var, clip, epsilon)`` of the observation normalisation a run saved (the
+    arrays of ``vecnormalize.npz``, or SB3's pickled ``vecnormalize.pkl``)."""
+    if (run / "vecnormalize.npz").is_file():
+        with np.load(run / "vecnormalize.npz") as d:
+            return d["obs_mean"], d["obs_var"], float(d["clip_obs"]), float(d["epsilon"])
+    with open(run / "vecnormalize.pkl", "rb") as f:
+        vn = pickle.load(f)  # our own file, just written by the training script
+    return vn.obs_rms.mean, vn.obs_rms.var, float(vn.clip_obs), float(vn.epsilon)
+
+
+def _save_obs_statistics(run, mean, var):
+    if (run / "vecnormalize.npz").is_file():
+        with np.load(run / "vecnormalize.npz") as d:
+            arrays = {k: d[k] for k in d.files}
+        np.savez(run / "vecnormalize.npz", **{**arrays, "obs_mean": mean, "obs_var": var})
+        return
+    with open(run / "vecnormalize.pkl", "rb") as f:
+        vn = pickle.load(f)
+    vn.set_venv(BatchedVecEnv("static_cubes", num_envs=1))  # unpickled without one
+    vn.obs_rms.mean, vn.obs_rms.var = mean, var
+    vn.save(run / "vecnormalize.pkl")
+
+
+def test_learned_policy_normalises_the_observation_with_the_saved_statistics(tmp_path):
+    # the agent acts on (obs - mean) / sqrt(var + eps), clipped, with the statistics the run
+    # saved: its action is the SB3 model's on that, and it follows the saved file
+    from agents.policy import LearnedPolicy
+    from agents.train import main
+
+    out = tmp_path / "ppo-seed0"
+    sets = ["total_timesteps=256", "n_envs=4", "n_steps=32", "batch_size=64", "n_eval_episodes=1"]
+    args = ["--algo", "ppo", "--seed", "0", "--out", str(out)]
+    assert main(args + [x for s in sets for x in ("--set", s)]) == 0
+    env = SoftContactEnv("static_cubes", backend="reduced", duration_s=1.0)
+    obs, info = env.reset(seed=0)
+    for _ in range(20):  # into contact: an observation far from the all-zero start
+        obs, *_ = env.step(env.mapper.from_params(533.0))
+    policy = LearnedPolicy(env, out)
+    mean, var, clip, eps = _saved_obs_statistics(out)
+    assert mean.shape == obs.shape and np.ptp(mean) > 0  # statistics of the training rollouts
+
+    def model_action(mean, var):
+        x = np.clip((obs.astype(np.float64) - mean) / np.sqrt(var + eps), -clip, clip)
+        action, _ = policy.model.predict(x[None].astype(np.float32), deterministic=True)
+        return action[0]
+
+    acted = policy.act(obs, info)
+    np.testing.assert_allclose(acted, model_action(mean, var), rtol=0, atol=1e-6)
+    # without the normalisation the model would act otherwise
+    raw, _ = policy.model.predict(obs[None], deterministic=True)
+    assert np.abs(raw[0] - acted).max() > 1e-3
+    # other saved statistics, other actions: the ones the model takes under them
+    mean2, var2 = mean + 2.0 * np.sqrt(var + eps), 9.0 * var
+    _save_obs_statistics(out, mean2, var2)
+    shifted = LearnedPolicy(env, out).act(obs, info)
+    np.testing.assert_allclose(shifted, model_action(mean2, var2), rtol=0, atol=1e-6)
+    assert np.abs(shifted - acted).max() > 1e-3
 
 
 def test_train_rejects_bad_settings(tmp_path, capsys):
