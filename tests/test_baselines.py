@@ -263,7 +263,7 @@ def test_every_policy_runs_safely_on_static_cubes(name):
     rows, pol = _episode(name)
     assert not rows[:, 4].any()
     assert rows.shape[0] == 450
-    assert pol.privileged == (name == "oracle")
+    assert pol.privileged == (name in {"oracle", "clairvoyant"})  # the two reading the truth
 
 
 @pytest.mark.parametrize("scenario", ["static_cubes", "pulsating_membrane"])

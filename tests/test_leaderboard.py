@@ -73,6 +73,7 @@ def _row(policy, scenario, rmse, unsafe=False, kind="reference", backend="reduce
         "time_in_band": 0.5,
         "ripple_n": 0.01,
         "k_hat_error": float("nan"),
+        "score": float("nan"),  # a per-episode column since the normalised score
         "return": -1.0,
         "unsafe": unsafe,
     }
