@@ -30,7 +30,6 @@ step; after ``fallback_s`` without a clean step it returns to the safe value.
 from __future__ import annotations
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from baselines.estimators import make_estimator
 from baselines.motion import FourierMotionEKF
@@ -217,122 +216,79 @@ class AdaptiveLockIn(AdaptiveStiffness):
     estimator_name = "lockin"
 
 
-class AdaptiveFeedForward(AdaptiveStiffness):
-    """``adaptive_rls`` plus surface-motion feed-forward (the paper's future work).
+def robot_lag_s(env, lag_s: float | None = None) -> float:
+    """The delay with which the robot follows a slowly moving reference, s: ``lag_s`` if
+    given; 0 on the PyBullet arm (its resolved-rate command feeds the reference's rate
+    forward); ``2 zeta / omega`` for the reduced backend's 2nd-order lag."""
+    if lag_s is None:
+        if getattr(env.unwrapped, "backend_name", "") == "pybullet":
+            return 0.0
+        robot = env.unwrapped.scenario.robot
+        return 2.0 * robot.damping_ratio / robot.natural_frequency_rad_s
+    if not (np.isfinite(lag_s) and lag_s >= 0):
+        raise ValueError(f"lag_s={lag_s!r}: must be a finite number >= 0")
+    return float(lag_s)
 
-    A linear Kalman filter (filterpy) at the decision rate on the state of the paper's
-    commented-out EKF extended by the surface acceleration, ``X = [F, z, z', z'', x, x']``
-    (contact force N; surface and tool positions m, relative to the tool at first contact;
-    velocities m/s; acceleration m/s^2)::
 
-        F_{k+1}   = K (z - x)_{k+1} + D (z' - x')_{k+1}     (with z, x advanced one step)
-        z_{k+1}   = z + z' h + z'' h^2 / 2,   z'_{k+1} = z' + z'' h,   z''_{k+1} = z'' + w
-        x_{k+1}   = x + x' h,                 x'_{k+1} = x' + w_x
+class ReferenceTracker:
+    """The admittance reference a policy commanded, rebuilt from its own actions and the
+    observation (relative to its value at reset, m), and the tool-face height it implies.
 
-    measuring the raw wrist force, the tool velocity, and the tool position integrated from
-    it. ``K, D`` are what the wrist feels, tool + probe: ``(c + 1)`` times the probe estimate
-    (linear law). The feed-forward is the surface velocity predicted ``lead_s`` ahead,
-    ``z' + z'' lead``: a command takes the loop's latency to reach the tool, but with this
-    filter a lead of the loop latency made tracking worse on pulsating_membrane and cardiac
-    (the acceleration estimate is too noisy), so the default is 0 -- try
-    ``make_policy("adaptive_rls_ff", env, lead_s=0.06)``.
+    Over a step the admittance law adds ``v_ff h - C K_P (e_end - e_start) - C K_I dt
+    sum(e)`` (``C = 1 / (c K_hat)``); ``dt sum(e)`` is the change of the observed error
+    integral, ``e`` the observed force error, and the rest is in the action sent, so the
+    reference is known exactly up to the rate limit (clipped here to ``max_speed h`` per
+    step) and the float32 rounding of the observation. The tool face follows it after the
+    command latency and the robot's lag: ``z(t) = r(t - T_lat - tau)`` (linear between steps;
+    the whole step's motion, not one velocity sample).
     """
 
-    name = "adaptive_rls_ff"
-    action_mode = "gains_ff"
-    estimator_name = "rls"
+    def __init__(self, env, lag_s: float | None = None):
+        base = env.unwrapped
+        sc = base.scenario
+        self.mapper = base.mapper
+        self.layout = base.obs_layout
+        self.c = sc.stiffness_scale
+        self.step_dt = sc.task.step_dt_s
+        self.latency_s = max(sc.control_latency_ticks, 1) * sc.task.dt_s
+        self.lag_s = robot_lag_s(env, lag_s)
+        self.force_desired = sc.task.force_desired_n
+        # the reference moves at most max_speed per tick: max_speed * h per step
+        self._max_dr = sc.robot.max_speed_m_s * self.step_dt
+        self.reset()
 
-    def __init__(
-        self,
-        env,
-        jerk_std_m_s3: float = 0.5,
-        force_std_n: float = 0.05,
-        velocity_std_m_s: float = 2e-4,
-        lead_s: float = 0.0,
-        **kwargs,
-    ):
-        """The motion filter's noise levels and lead; ``kwargs`` go to
-        :class:`AdaptiveStiffness` (gains, safeguards, estimator parameters)."""
-        if env.unwrapped.mapper.dim != 4:
-            raise ValueError(
-                "adaptive_rls_ff needs the feed-forward action: make the env with "
-                "action_mode='gains_ff'"
+    def reset(self) -> None:
+        self.reference_m = 0.0
+        self.time_s = 0.0
+        self._history = [(0.0, 0.0)]
+        self._e_prev = self.force_desired
+        self._i_prev = 0.0
+
+    def update(self, obs, sent) -> None:
+        """After a step: ``obs`` it returned, ``sent`` the action that ran it (None at reset)."""
+        e = float(obs[self.layout["force_error"]][0])
+        integral = float(obs[self.layout["force_error_integral"]][0])
+        if sent is not None:
+            a = np.asarray(sent, dtype=float)[None]
+            k_hat, kp, ki, vff = (float(v[0]) for v in self.mapper.to_params(a))
+            compliance = 1.0 / (self.c * k_hat)
+            # dr = v_ff h - C K_P (e_end - e_start) - C K_I dt sum(e), within the rate limit
+            dr = (
+                vff * self.step_dt
+                - compliance * kp * (e - self._e_prev)
+                - compliance * ki * (integral - self._i_prev)
             )
-        self.jerk_std = jerk_std_m_s3
-        self.force_std = force_std_n
-        self.velocity_std = velocity_std_m_s
-        super().__init__(env, **kwargs)
-        self.lead_s = float(lead_s)
-        if self.lead_s < 0:
-            raise ValueError(f"lead_s={lead_s!r}: must be >= 0")
+            self.reference_m += min(max(dr, -self._max_dr), self._max_dr)
+            self.time_s += self.step_dt
+            self._history.append((self.time_s, self.reference_m))
+            if len(self._history) > 64:
+                del self._history[:32]
+        self._e_prev, self._i_prev = e, integral
 
-    def reset(self, info=None):
-        super().reset(info)
-        h = self.step_dt
-        kf = KalmanFilter(dim_x=6, dim_z=3)
-        kf.x = np.zeros((6, 1))
-        kf.P = np.diag([1.0, 1e-4, 1e-4, 1e-2, 1e-4, 1e-4])
-        # white jerk on the surface, white acceleration on the tool (discrete Wiener models)
-        qj = self.jerk_std**2
-        surf = qj * np.array(
-            [
-                [h**5 / 20, h**4 / 8, h**3 / 6],
-                [h**4 / 8, h**3 / 3, h**2 / 2],
-                [h**3 / 6, h**2 / 2, h],
-            ]
-        )
-        qa = (10 * self.velocity_std) ** 2 / h
-        tool = qa * np.array([[h**3 / 3, h**2 / 2], [h**2 / 2, h]])
-        q = np.zeros((6, 6))
-        q[0, 0] = self.force_std**2
-        q[1:4, 1:4] = surf
-        q[4:, 4:] = tool
-        kf.Q = q
-        kf.R = np.diag([self.force_std**2, 1e-8, self.velocity_std**2])
-        kf.H = np.zeros((3, 6))
-        kf.H[0, 0] = kf.H[1, 4] = kf.H[2, 5] = 1.0
-        self.kf = kf
-        self.tool_position = 0.0
-        self.tracking = False
-
-    def _transition(self, k: float, d: float) -> np.ndarray:
-        h = self.step_dt
-        f = np.eye(6)
-        f[1, 2], f[1, 3], f[2, 3] = h, 0.5 * h * h, h
-        f[4, 5] = h
-        # F_{k+1} = K (z_{k+1} - x_{k+1}) + D (z'_{k+1} - x'_{k+1}), in the current state
-        f[0] = [0.0, k, k * h + d, 0.5 * k * h * h + d * h, -k, -(k * h + d)]
-        return f
-
-    def act(self, obs, info=None):
-        k_probe = self.update_estimate(obs)
-        force = float(obs[self.layout["force_raw"]][0])
-        v_tool = float(obs[self.layout["tool_velocity"]][0])
-        self.tool_position += v_tool * self.step_dt
-        vff = 0.0
-        if self.contact_time_s >= self.warmup_s:
-            # the wrist feels tool + probe: (c + 1) K_probe for the linear law
-            k_total = (self.c + 1.0) * k_probe
-            d_total = max((self.c + 1.0) * float(self.estimator.damping), 0.0)
-            if not self.tracking:  # start the filter at the current contact state
-                x0 = [
-                    force,
-                    self.tool_position + force / k_total,
-                    0.0,
-                    0.0,
-                    self.tool_position,
-                    v_tool,
-                ]
-                self.kf.x = np.array(x0, dtype=float).reshape(6, 1)
-                self.tracking = True
-            self.kf.predict(F=self._transition(k_total, d_total))
-            self.kf.update(np.array([[force], [self.tool_position], [v_tool]]))
-            # z' + z'' lead: the surface velocity when the command reaches the tool
-            vff = float(self.kf.x[2, 0] + self.kf.x[3, 0] * self.lead_s)
-        else:
-            self.tracking = False
-        vff = float(np.clip(vff, -self.mapper.ff_limit, self.mapper.ff_limit))
-        return self._action(k_probe, vff)
+    def tool_height(self, t_s: float) -> float:
+        """The reference that reached the robot at ``t_s``: the tool-face height, m."""
+        t, r = zip(*self._history, strict=True)
+        return float(np.interp(t_s - self.latency_s - self.lag_s, t, r))
 
 
 class PredictiveFeedForward(AdaptiveStiffness):
@@ -407,21 +363,9 @@ class PredictiveFeedForward(AdaptiveStiffness):
             harmonics=harmonics, measurement_std_m=measurement_std_m, jerk_std_m_s3=jerk_std_m_s3
         )
         super().__init__(env, **kwargs)
-        robot = self.scenario.robot
-        if lag_s is not None:
-            self.lag_s = float(lag_s)
-        elif getattr(self.env, "backend_name", "") == "pybullet":
-            # the arm's resolved-rate command feeds the reference's rate forward: no lag
-            self.lag_s = 0.0
-        else:
-            # tau = 2 zeta / omega: the delay of the 2nd-order lag for slow references
-            self.lag_s = 2.0 * robot.damping_ratio / robot.natural_frequency_rad_s
-        if not (np.isfinite(self.lag_s) and self.lag_s >= 0):
-            raise ValueError(f"lag_s={lag_s!r}: must be a finite number >= 0")
-        self.latency_s = max(self.scenario.control_latency_ticks, 1) * self.dt
+        self.tracker = ReferenceTracker(env, lag_s)
+        self.lag_s, self.latency_s = self.tracker.lag_s, self.tracker.latency_s
         self.kp_floor = float(self.scenario.task.gain_multiplier_range[0])
-        # the reference moves at most max_speed per tick: max_speed * h per step
-        self._max_dr = self.scenario.robot.max_speed_m_s * self.step_dt
         self.slope_weight = float(slope_weight)
         self.correction = float(correction)
         self.stiffness_margin = float(stiffness_margin)
@@ -437,47 +381,30 @@ class PredictiveFeedForward(AdaptiveStiffness):
     def reset(self, info=None):
         super().reset(info)
         self.motion = FourierMotionEKF(self.step_dt, **self._motion_kwargs)
-        self.reference_m = 0.0
-        self.time_s = 0.0
-        self._history = [(0.0, 0.0)]
-        self._e_prev = self.scenario.task.force_desired_n
-        self._i_prev = 0.0
+        if hasattr(self, "tracker"):
+            self.tracker.reset()
         self._sent = None
         self.predicting = False
         self._vff_prev = 0.0
         self._log_k = None
 
-    def _reconstruct(self, obs) -> None:
-        """Step 1: add the reference increment of the step just run (m)."""
-        e = float(obs[self.layout["force_error"]][0])
-        integral = float(obs[self.layout["force_error_integral"]][0])
-        if self._sent is not None:
-            k_hat, kp, ki, vff = (float(v[0]) for v in self.mapper.to_params(self._sent[None]))
-            compliance = 1.0 / (self.c * k_hat)
-            # dr = v_ff h - C K_P (e_end - e_start) - C K_I dt sum(e), within the rate limit
-            dr = (
-                vff * self.step_dt
-                - compliance * kp * (e - self._e_prev)
-                - compliance * ki * (integral - self._i_prev)
-            )
-            self.reference_m += min(max(dr, -self._max_dr), self._max_dr)
-            self.time_s += self.step_dt
-            self._history.append((self.time_s, self.reference_m))
-        self._e_prev, self._i_prev = e, integral
-        if len(self._history) > 64:
-            del self._history[:32]
-
     def _probe_offset(self, t_s: float) -> float:
         """The probe's commanded excursion ``a sin(w t)`` at ``t_s``, m."""
         return self._probe_a * float(np.sin(self._probe_w * t_s))
 
+    @property
+    def reference_m(self) -> float:
+        return self.tracker.reference_m
+
+    @property
+    def time_s(self) -> float:
+        return self.tracker.time_s
+
     def _tool_height(self, t_s: float) -> float:
-        """Step 2: the reference that reached the robot at ``t_s`` (linear between steps)."""
-        t, r = zip(*self._history, strict=True)
-        return float(np.interp(t_s - self.latency_s - self.lag_s, t, r))
+        return self.tracker.tool_height(t_s)
 
     def act(self, obs, info=None):
-        self._reconstruct(obs)
+        self.tracker.update(obs, self._sent)
         k_probe = self.update_estimate(obs)
         force = float(obs[self.layout["force_raw"]][0])
         fd = self.scenario.task.force_desired_n
@@ -542,6 +469,26 @@ class PredictiveFeedForward(AdaptiveStiffness):
                 a = self.mapper.from_params(k, self.kp_mult, self.ki_mult, vff)
         self._sent = np.asarray(a, dtype=float)
         return a
+
+
+class AdaptiveFeedForward(PredictiveFeedForward):
+    """``adaptive_rls`` plus a feed-forward of the estimated target motion (the paper's
+    future work): the paper's PI loop keeps the level, and the velocity of the target
+    trajectory ``z*`` (surface motion and the depth change along the path) predicted at the
+    command's arrival by :class:`baselines.motion.FourierMotionEKF` is fed forward
+    (:class:`PredictiveFeedForward` with ``level="pi"``).
+
+    Its first version (a Kalman filter on force, tool position integrated from one velocity
+    sample per step, and tool velocity) fed forward mostly noise: ``python -m
+    baselines.ff_diagnostics`` measured 6.6 mm/s of feed-forward error against 2.2 mm/s of
+    surface velocity on pulsating_membrane (correlation 0.39). The tool's motion now comes
+    from the whole step (:class:`ReferenceTracker`).
+    """
+
+    name = "adaptive_rls_ff"
+
+    def __init__(self, env, level: str = "pi", **kwargs):
+        super().__init__(env, level=level, **kwargs)
 
 
 def centred_rate_limit(z_m: np.ndarray, max_step_m: float) -> np.ndarray:
