@@ -268,10 +268,70 @@ class ReducedBackend(Backend):
         self._g0, self._g1 = gamma
         self.z = np.zeros(self.n_envs)
         self.v = np.zeros(self.n_envs)
+        #: run the single environment's float loop of :meth:`_ticks` (N = 1 and a latency
+        #: that covers the step); False runs the batched loop of :class:`Backend`
+        self.blocked = self.n_envs == 1 and self.latency >= self.ticks
 
     def _reset_robot(self, i: int, z0_m: float) -> None:
         self.z[i] = z0_m
         self.v[i] = 0.0
+
+    def _ticks(self, plan: StepPlan, tr: StepTrace) -> None:
+        """The step's ticks. For one environment whose command latency covers the step (the
+        default: 50 ticks of latency, 20 per step), every reference the robot follows in this
+        step was computed before it, so only the robot and the contact run tick by tick, in
+        plain floats (``ContactPhysics.contact_at``), and the sensor model, the control
+        low-pass and the admittance law run once on the step's block (``sense_block``,
+        ``AdmittanceController.run``): the batched loop's equations in its rounding order,
+        so the results are equal bit for bit, without ~30 numpy calls on 1-element arrays
+        per tick."""
+        if not self.blocked:
+            return super()._ticks(plan, tr)
+        T, L = self.ticks, self.latency
+        slots = (self._delay_pos + np.arange(T)) % L
+        refs = self._delay[0, slots].tolist()
+        surface = plan.surface_m[0].tolist()
+        surface_rate = plan.surface_rate_m_s[0].tolist()
+        probe = plan.indentor_offset_m[1, 0].tolist()
+        probe_rate = plan.indentor_rate_m_s[1, 0].tolist()
+        inertia = plan.probe_inertia_n[0].tolist()
+        modulus = plan.field.modulus_pa[0].tolist()
+        gains = plan.field.depth_gain_pa[0].tolist() if plan.field.depth_gain_pa.shape[-1] else None
+        p00, p01, p10, p11, g0, g1 = self._p00, self._p01, self._p10, self._p11, self._g0, self._g1
+        z, v = float(self.z[0]), float(self.v[0])
+        contact_at = self.physics.contact_at
+        rows = []
+        for k in range(T):
+            u = refs[k]
+            # [z, z']_{k+1} = Phi [z, z']_k + Gamma z_ref
+            z, v = p00 * z + p01 * v + g0 * u, p10 * z + p11 * v + g1 * u
+            f_t, f_p, k_t, k_p, d_t = contact_at(
+                0,
+                surface[k],
+                surface_rate[k],
+                z,
+                v,
+                probe[k],
+                0.0,
+                modulus[k],
+                None if gains is None else gains[k],
+                probe_rate[k],
+            )
+            f = f_t + f_p
+            # the wrist feels the contact forces plus m_p p'' (see _wrist_force)
+            rows.append((f, f + inertia[k], k_t, k_p, d_t, z, v))
+        self.z[0], self.v[0] = z, v
+        cols = np.array(rows).T
+        tr.force_true[0] = cols[0]
+        tr.stiffness_tool[0] = cols[2]
+        tr.stiffness_probe[0] = cols[3]
+        tr.indentation[0] = cols[4]
+        tr.tool_position[0] = cols[5]
+        tr.tool_velocity[0] = cols[6]
+        tr.force_raw[:], tr.force_filtered[:] = self.physics.sense_block(plan, cols[1:2])
+        # the new references enter the latency line where this step's were read
+        self._delay[:, slots] = self.controller.run(tr.force_filtered)
+        self._delay_pos = (self._delay_pos + T) % L
 
     def _robot_tick(self, plan, k, reference_m):
         # [z, z']_{k+1} = Phi [z, z']_k + Gamma z_ref

@@ -12,6 +12,7 @@ way: a batch of N then gives bit-identical outputs to N single filters.
 from __future__ import annotations
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from scipy import signal
 
 __all__ = ["StreamingFIR", "bandpass_taps", "lowpass_taps"]
@@ -119,26 +120,22 @@ class StreamingFIR(_FIR):
         y = self._flat[:, p + 1 : p + 1 + self._L] @ self._h
         return y.reshape(self.channels, self._rows)[:, : self.n_envs]
 
-    def _toeplitz(self, t: int) -> np.ndarray:
-        """:func:`_toeplitz` of the taps, cached per block length."""
-        cache = self.__dict__.setdefault("_toeplitz_cache", {})
-        if t not in cache:
-            cache[t] = _toeplitz(self.taps, t)
-        return cache[t]
-
     def run_block(self, x: np.ndarray) -> np.ndarray:
         """Push T samples per signal at once, ``x`` shape (channels, N, T); returns the T
-        outputs, same shape -- what T calls of :meth:`step` return (up to the last bits of the
-        sums, which BLAS may order differently), for a block known in full before it is
-        filtered."""
+        outputs, same shape -- what T calls of :meth:`step` return, bit for bit, for a block
+        known in full before it is filtered: the T windows of the samples become the rows of
+        one matrix, padded like the ring to a multiple of 8 rows, so each goes through the
+        BLAS kernel that :meth:`step` uses (a banded Toeplitz product sums in another order)."""
         x = np.asarray(x, dtype=float)
         L, n, p = self._L, self.n_envs, self._pos
         t = x.shape[-1]
         b = self._buf
-        # the last L - 1 samples, oldest first, then the block: y[t] = seq[t : t + L] @ h,
-        # i.e. seq @ H with H the banded Toeplitz matrix of the reversed taps
+        # the last L - 1 samples, oldest first, then the block: y[t] = seq[t : t + L] @ h
         seq = np.concatenate((b[:, :n, p + 2 : p + 1 + L], x), axis=-1)
-        y = seq @ self._toeplitz(t)
+        rows = self.channels * n * t
+        windows = np.zeros((-(-rows // _ROW_ALIGN) * _ROW_ALIGN, L))
+        windows[:rows] = sliding_window_view(seq, L, axis=-1).reshape(rows, L)
+        y = (windows @ self._h)[:rows].reshape(self.channels, n, t)
         # the ring holds the last L samples at positions p + 1 .. p + t (mod L), twice
         keep = min(t, L)
         pos = (p + 1 + np.arange(t - keep, t)) % L

@@ -222,18 +222,28 @@ class ContactPhysics:
         probe_rate_m_s: float,
         modulus_pa: float,
         depth_gain_pa: np.ndarray | None = None,
+        probe_surface_rate_m_s: float | None = None,
     ) -> tuple[float, float, float, float, float]:
         """:meth:`contact` for one environment at one tick, in plain floats (a loop over one
         environment, where numpy calls on 1-element arrays would cost more than the
-        arithmetic): surface height and rate, tool-face height and velocity, measured
-        protrusion and its rate, surface modulus (Pa) and depth gains ((Q,) Pa, or None).
+        arithmetic): surface height and rate, tool-face height and velocity, protrusion and
+        its rate, surface modulus (Pa) and depth gains ((Q,) Pa, or None).
 
-        Returns ``(F_tool, F_probe, K_tool, K_probe, d_tool)`` in N, N/m and m."""
+        ``probe_surface_rate_m_s``: the commanded probe's ``z_s' + p'`` of the plan
+        (``indentor_rate_m_s[1]``), m/s; given, the probe's rate is ``(z_s' + p') - z'`` in
+        the rounding order of :meth:`contact` without ``probe`` (the reduced robot), else
+        ``(z_s' - z') + p'`` as with a measured probe (``probe_rate_m_s`` is then unused).
+
+        Returns ``(F_tool, F_probe, K_tool, K_probe, d_tool)`` in N, N/m and m, equal bit for
+        bit to :meth:`contact`'s."""
         # d_t = z_s - z ;  d_p = d_t + p  (as in contact())
         d_tool = surface_m - z_m
         d_probe = d_tool + probe_m
         r_tool = surface_rate_m_s - v_m_s
-        r_probe = r_tool + probe_rate_m_s
+        if probe_surface_rate_m_s is None:
+            r_probe = r_tool + probe_rate_m_s
+        else:
+            r_probe = probe_surface_rate_m_s - v_m_s
         law, tissue, ops = self.tissue.law, self.tissue, FLOAT_OPS
         if depth_gain_pa is None:
             f_t, k_t = law(d_tool, r_tool, self.tool_radius_m, modulus_pa, None, ops)

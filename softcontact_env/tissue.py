@@ -319,10 +319,23 @@ class Tissue:
     def modulus_at(
         self, env: int, modulus_pa: float, depth_gain_pa: np.ndarray, depth_m: float
     ) -> tuple[float, float]:
-        """:meth:`modulus` of environment ``env`` for one indentation (floats): ``E_eff`` (Pa)
-        and ``dE_eff/dd`` (Pa/m)."""
-        w, dw = depth_weight(depth_m, self._depths[env])
-        return float(modulus_pa + (depth_gain_pa * w).sum()), float((depth_gain_pa * dw).sum())
+        """:meth:`modulus` of environment ``env`` for one indentation (floats; the gains
+        ``depth_gain_pa`` (Q,) Pa may be a list): ``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m),
+        equal bit for bit to :meth:`modulus`'s."""
+        depths = self._depths[env].tolist()
+        if len(depths) >= 8:  # numpy sums 8 terms or more pairwise
+            gain = np.asarray(depth_gain_pa, dtype=float)
+            w, dw = depth_weight(depth_m, self._depths[env])
+            return float(modulus_pa + (gain * w).sum()), float((gain * dw).sum())
+        # depth_weight in plain floats; numpy sums fewer than 8 terms left to right
+        u_d = max(depth_m, 0.0)
+        s_w = s_dw = None
+        for g, h in zip(depth_gain_pa, depths, strict=True):
+            u = u_d / h
+            den = 1.0 + u * u
+            w, dw = g * (u * u / den), g * (2.0 * u / (h * den * den))
+            s_w, s_dw = (w, dw) if s_w is None else (s_w + w, s_dw + dw)
+        return modulus_pa + s_w, s_dw
 
     # -- stage 2: the contact law at one tick ----------------------------------------------
     def force(
