@@ -1,6 +1,7 @@
 """Performance benchmarks, one JSON line per figure.
 
-Run as ``python -m softcontact_env.perf core|reduced|pybullet|all [--seconds S]``. Each figure
+Run as ``python -m softcontact_env.perf core|reduced|pybullet|all [--seconds S] [--quick]``
+(``--quick``: short timings, ``all`` in about 10 s, for the CI log). Each figure
 is measured on one thread (BLAS limited to one thread with threadpoolctl) and printed as
 ``{"name": ..., "value": ..., "unit": ..., "N": ...}``. Figures measured side by side in one
 run are comparable (the machine may be shared and noisy); compare ratios, not absolutes
@@ -10,7 +11,8 @@ across runs.
   the step's loop-independent work (surface motion, probe command, tissue field along the
   path for the step's 20 ticks) amortised over its ticks; and, for comparison, the same tick
   with the tissue field evaluated every tick.
-* ``reduced``: the reduced vector env stepped with a constant action at N = 1, 64, 1024.
+* ``reduced``: the reduced vector env stepped with a constant action at N = 1, 64, 1024;
+  at N = 1 both the float loop (the default there) and the batched loop, and their ratio.
 * ``pybullet``: the PyBullet env stepped with a constant action, and a bare
   ``stepSimulation`` loop of the same URDF, and their ratio.
 """
@@ -77,7 +79,9 @@ def _core_step(phys, per_tick_field: bool, inp: dict) -> None:
     phys.probe_channel(plan, raw)
 
 
-def bench_core(seconds: float = 1.0, scenario: str = "static_cubes") -> list[dict]:
+def bench_core(
+    seconds: float = 1.0, scenario: str = "static_cubes", repeats: int = 5
+) -> list[dict]:
     from softcontact_env.physics import ContactPhysics
 
     scen = load_scenario(scenario)
@@ -89,8 +93,10 @@ def bench_core(seconds: float = 1.0, scenario: str = "static_cubes") -> list[dic
         for i in range(n):
             phys.reset(i, rng)
         inp = _core_inputs(n, T)
-        per_step = _time(lambda phys=phys, inp=inp: _core_step(phys, False, inp), seconds)
-        per_step_field = _time(lambda phys=phys, inp=inp: _core_step(phys, True, inp), seconds)
+        per_step = _time(lambda phys=phys, inp=inp: _core_step(phys, False, inp), seconds, repeats)
+        per_step_field = _time(
+            lambda phys=phys, inp=inp: _core_step(phys, True, inp), seconds, repeats
+        )
         if n == 1:
             rows.append(_emit("core_tick", per_step / T * 1e6, "us/tick", n, target="<= 25"))
         target = {"target": ">= 5e6 (aim 1e7)"} if n == 1024 else {}
@@ -99,16 +105,23 @@ def bench_core(seconds: float = 1.0, scenario: str = "static_cubes") -> list[dic
     return rows
 
 
-def bench_reduced(seconds: float = 1.0, scenario: str = "static_cubes") -> list[dict]:
+def bench_reduced(
+    seconds: float = 1.0, scenario: str = "static_cubes", repeats: int = 5
+) -> list[dict]:
     from softcontact_env.envs import SoftContactVectorEnv
 
-    rows = []
-    for n in (1, 64, 1024):
+    def per_step_s(n: int, blocked: bool | None = None) -> float:
         env = SoftContactVectorEnv(num_envs=n, scenario=scenario, backend="reduced")
+        if blocked is not None:
+            env.sim.blocked = blocked
         env.reset(seed=0)
         action = np.tile(env.mapper.from_params(530.0), (n, 1))
-        per_step = _time(lambda env=env, action=action: env.step(action), seconds)
-        ticks = env.scenario.task.decision_ticks
+        return _time(lambda: env.step(action), seconds, repeats)
+
+    rows = []
+    ticks = load_scenario(scenario).task.decision_ticks
+    for n in (1, 64, 1024):
+        per_step = per_step_s(n)
         rows.append(
             _emit(
                 "reduced_env_ticks_per_s",
@@ -119,18 +132,28 @@ def bench_reduced(seconds: float = 1.0, scenario: str = "static_cubes") -> list[
             )
         )
         rows.append(_emit("reduced_step", per_step * 1e3, "ms/step", n))
+        if n == 1:
+            # the batched tick-by-tick loop that N = 1 ran before its float loop, timed
+            # right after it (figures of one run compare; the machine may be noisy)
+            batched = per_step_s(1, blocked=False)
+            rows.append(_emit("reduced_step_batched_loop", batched * 1e3, "ms/step", 1))
+            rows.append(
+                _emit("reduced_float_loop_speedup", batched / per_step, "x", 1, target=">= 10")
+            )
     return rows
 
 
-def bench_pybullet(seconds: float = 2.0, scenario: str = "static_cubes") -> list[dict]:
+def bench_pybullet(
+    seconds: float = 2.0, scenario: str = "static_cubes", repeats: int = 3
+) -> list[dict]:
     from softcontact_env.pybullet_backend import bench_bare_step, bench_env_tick
 
-    env_us = bench_env_tick(scenario, seconds)
-    bare_us = bench_bare_step(seconds)
+    env_us = bench_env_tick(scenario, seconds, repeats)
+    bare_us = bench_bare_step(seconds, repeats)
     return [
         _emit("pybullet_env_tick", env_us, "us/tick", 1, target="<= 66"),
         _emit("pybullet_bare_step", bare_us, "us/tick", 1),
-        _emit("pybullet_ratio_to_bare", env_us / bare_us, "x", 1, target="<= 2 (aim)"),
+        _emit("pybullet_ratio_to_bare", env_us / bare_us, "x", 1, target="<= 1.5"),
         _emit("pybullet_real_time_factor", 1e3 / env_us, "x real time", 1, target=">= 15"),
     ]
 
@@ -143,18 +166,30 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m softcontact_env.perf", description=__doc__.splitlines()[0]
     )
     parser.add_argument("which", nargs="?", default="all", choices=[*BENCHES, "all"])
-    parser.add_argument("--seconds", type=float, default=1.0, help="seconds per timing repeat")
+    parser.add_argument(
+        "--seconds", type=float, default=None, help="seconds per timing repeat (default 1)"
+    )
     parser.add_argument("--scenario", default="static_cubes")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="short timings (0.25 s per repeat unless --seconds is given, 2 repeats): "
+        "`all` in about 10 s, noisier figures",
+    )
     args = parser.parse_args(argv)
-    if args.seconds <= 0:
-        print(f"perf: --seconds={args.seconds}: must be > 0", file=sys.stderr)
+    seconds = args.seconds if args.seconds is not None else (0.25 if args.quick else 1.0)
+    if seconds <= 0:
+        print(f"perf: --seconds={seconds}: must be > 0", file=sys.stderr)
         return 2
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):
         for name, bench in BENCHES.items():
             if args.which in (name, "all"):
-                bench(args.seconds, args.scenario)
+                if args.quick:
+                    bench(seconds, args.scenario, repeats=2)
+                else:
+                    bench(seconds, args.scenario)
     return 0
 
 

@@ -546,7 +546,7 @@ class PyBulletBackend(Backend):
 
 
 # -- benchmarks ----------------------------------------------------------------------------
-def bench_env_tick(scenario: str = "static_cubes", seconds: float = 2.0) -> float:
+def bench_env_tick(scenario: str = "static_cubes", seconds: float = 2.0, repeats: int = 3) -> float:
     """Microseconds per 1 kHz tick of the whole env stepped with a constant action."""
     from softcontact_env.envs import SoftContactEnv
 
@@ -557,7 +557,7 @@ def bench_env_tick(scenario: str = "static_cubes", seconds: float = 2.0) -> floa
     for _ in range(25):  # make contact first
         env.step(action)
     best = np.inf
-    for _ in range(3):
+    for _ in range(repeats):
         n, t0 = 0, time.perf_counter()
         while time.perf_counter() - t0 < seconds:
             _, _, term, trunc, _ = env.step(action)
@@ -569,7 +569,7 @@ def bench_env_tick(scenario: str = "static_cubes", seconds: float = 2.0) -> floa
     return best * 1e6
 
 
-def bench_bare_step(seconds: float = 2.0) -> float:
+def bench_bare_step(seconds: float = 2.0, repeats: int = 3) -> float:
     """Microseconds per bare ``stepSimulation`` of the same URDF (no control, no contact)."""
     with _quiet_stdout():
         p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
@@ -579,7 +579,7 @@ def bench_bare_step(seconds: float = 2.0) -> float:
     for j, q in enumerate(Q_SEED):  # joints 0-6 are the arm's
         p.resetJointState(robot, j, q)
     best = np.inf
-    for _ in range(3):
+    for _ in range(repeats):
         n, t0 = 0, time.perf_counter()
         while time.perf_counter() - t0 < seconds:
             for _ in range(100):
