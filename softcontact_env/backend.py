@@ -14,6 +14,8 @@ exact zero-order-hold discretisation, N environments at once) and the PyBullet a
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -40,6 +42,29 @@ def robot_discretisation(
     m[:2, 2:] = b
     e = expm(m * dt_s)
     return e[:2, :2], e[:2, 2]
+
+
+def _numpy_sum(values: list[float]) -> float:
+    """``np.sum`` of a 1-D float64 array, for a list of floats, bit for bit: numpy adds
+    fewer than 8 terms left to right and up to 128 pairwise in 8 interleaved partial sums
+    (its ``pairwise_sum``); longer lists are handed to numpy."""
+    n = len(values)
+    if n < 8:
+        total = 0.0
+        for v in values:
+            total += v
+        return total
+    if n > 128:
+        return float(np.sum(values))
+    r = values[:8]
+    end = n - n % 8
+    for i in range(8, end, 8):
+        for j in range(8):
+            r[j] += values[i + j]
+    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for v in values[end:]:
+        total += v
+    return total
 
 
 class Backend:
@@ -83,8 +108,12 @@ class Backend:
         self._path_dir = path / self.path_length_m if self.path_length_m > 0 else np.zeros(2)
         self._path_start = np.asarray(t.path_start_m, dtype=float)
         self._tick_offsets = self.dt * np.arange(1, self.ticks + 1)
+        self._tick_offsets_list = self._tick_offsets.tolist()
         self.tissue_configs = [scenario.tissue] * n
         self.motion_configs = [scenario.motion] * n
+        #: step one environment with :meth:`_step_one` (N = 1 and a latency that covers the
+        #: step); False runs the batched loop, tick by tick (same results, bit for bit)
+        self.blocked = n == 1 and self.latency >= self.ticks
 
     # -- robot interface (subclasses) -----------------------------------------------------
     def _reset_robot(self, i: int, z0_m: float) -> None:
@@ -97,6 +126,15 @@ class Backend:
         ``(z, z', field, probe)``: tool-face height (m) and velocity (m/s), the tissue field at
         the measured lateral position (None: the plan's), and the measured probe protrusion and
         its rate (None: the commanded ones)."""
+        raise NotImplementedError
+
+    def _float_ticks(self, plan: StepPlan, refs_m: list[float], lateral_m: list[float]) -> list:
+        """The step's ticks of the one environment in plain floats, for :meth:`_step_one`:
+        the robot follows the normal references ``refs_m`` (m, one per tick; known before
+        the step), the contact of each tick is evaluated, and the rows ``(F_true, F_wrist,
+        K_tool, K_probe, d_tool, z, z')`` (N, N, N/m, N/m, m, m, m/s) come back, ``F_wrist``
+        the force the wrist feels before the sensor model (:meth:`_wrist_force`);
+        ``lateral_m`` is the distance along the path at each tick."""
         raise NotImplementedError
 
     def _wrist_force(self, plan: StepPlan, k: int, contact: ContactState) -> np.ndarray:
@@ -153,6 +191,8 @@ class Backend:
         Returns ``(obs (N, D), reward (N,), terminated (N,), truncated (N,), info)`` with
         ``info`` a dict of arrays of shape (N,) (and ``(N, T)`` for ``*_ticks`` traces).
         """
+        if self.blocked:
+            return self._step_one(action, active)
         n, T = self.n_envs, self.ticks
         a = self.mapper.check(action, n)
         k_hat, kp, ki, vff = self.mapper.to_params(a)
@@ -168,6 +208,154 @@ class Backend:
         self._ticks(plan, tr)
         tr.probe_displacement, tr.probe_force = self.physics.probe_channel(plan, tr.force_raw)
         return self._finish_step(tr, a, times, plan)
+
+    def _step_one(self, action: np.ndarray, active: np.ndarray | None):
+        """:meth:`step` for one environment, its equations in plain floats in the batched
+        path's rounding order (numpy's sums of fewer than 129 terms reproduced by
+        :func:`_numpy_sum`), so the results are equal bit for bit, without the ~200 numpy
+        calls on 1-element arrays a step costs there. When the command latency covers the
+        step, every reference the robot follows in it was computed before it: only the robot
+        and the contact run tick by tick (:meth:`_float_ticks`); the sensor model and the
+        control low-pass run once on the step's block (``sense_block``), and the admittance
+        law after them (``AdmittanceController.run_one``). Transcendental functions stay
+        numpy's (surface motion, probe, tissue field, the action's exponentials)."""
+        t = self.scenario.task
+        T, L, dt = self.ticks, self.latency, self.dt
+        a = self.mapper.check(action, 1)
+        av = a[0].tolist()
+        self.controller.set_gains(*self.mapper.to_params_one(av))
+        t0, ss = float(self.time_s[0]), float(self.slide_start_s[0])
+        times = [t0 + o for o in self._tick_offsets_list]
+        # the distance along the path: still until the slide starts (lateral_distance)
+        speed, length = t.slide_speed_m_s, self.path_length_m
+        lateral = [min(speed * max(tk - ss, 0.0), length) for tk in times]
+        (x0, y0), (dx, dy) = self._path_start.tolist(), self._path_dir.tolist()
+        x = np.array([[x0 + dx * sk for sk in lateral]])
+        y = np.array([[y0 + dy * sk for sk in lateral]])
+        plan = self.physics.prepare(self.time_s, x, y, active)
+        # the references of this step's ticks left the admittance law `latency` ticks ago
+        pos = self._delay_pos
+        slots = [(pos + k) % L for k in range(T)]
+        line = self._delay[0]
+        held = line.tolist()
+        rows = self._float_ticks(plan, [held[i] for i in slots], lateral)
+        cols = np.array(rows).T
+        raw, lp = self.physics.sense_block(plan, cols[1:2])
+        line[slots] = self.controller.run_one(lp[0].tolist())
+        self._delay_pos = (pos + T) % L
+        pdisp, pforce = self.physics.probe_channel(plan, raw)
+        f_true, k_tool, k_probe, depth, z, vel = (cols[i].tolist() for i in (0, 2, 3, 4, 5, 6))
+        lp_l, raw_last = lp[0].tolist(), float(raw[0, -1])
+        # -- _finish_step in floats ---------------------------------------------------------
+        fd = t.force_desired_n
+        t_end = times[-1]
+        self.time_s[0] = t_end
+        self.step_count[0] += 1
+        # error integral of the measured (low-passed) force, N s
+        self.error_integral[0] = float(self.error_integral[0]) + _numpy_sum(
+            [fd - f for f in lp_l]
+        ) * dt
+        prev_had = bool(self.had_contact[0])
+        had = prev_had
+        last = float(self.last_contact_s[0]) if prev_had else -math.inf
+        lost, first_time, timeout = False, None, t.contact_loss_timeout_s
+        for tk, f in zip(times, f_true, strict=True):
+            if f > 0.0:
+                last, had = max(last, tk), True
+                if first_time is None:
+                    first_time = tk
+            if had and tk - last > timeout:
+                lost = True
+        if not prev_had and first_time is not None:
+            # the slide starts on the first decision boundary after contact + slide_delay
+            step_dt = t.step_dt_s
+            start = float(math.ceil((first_time + t.slide_delay_s) / step_dt - 1e-9)) * step_dt
+            self.slide_start_s[0] = max(start, t_end)
+        self.had_contact[0] = had
+        self.last_contact_s[0] = last if math.isfinite(last) else 0.0
+        finite = all(map(math.isfinite, f_true)) and all(map(math.isfinite, z))
+        over = any(f > t.force_max_n for f in f_true)
+        unsafe = over or lost or not finite
+        truncated = not unsafe and int(self.step_count[0]) >= t.max_episode_steps
+        # reward_terms in floats (a non-finite force counts as 10 F_max)
+        fr = [f if math.isfinite(f) else t.force_max_n * 10 for f in f_true]
+        tol = t.overshoot_tolerance_n
+        prev = self.last_action[0].tolist()
+        terms = {
+            "tracking": -(_numpy_sum([abs(fd - f) for f in fr]) / T) / fd,
+            "overshoot": -t.weight_overshoot
+            * (_numpy_sum([max(f - fd - tol, 0.0) for f in fr]) / T)
+            / fd,
+            "action_rate": -t.weight_action_rate
+            * (_numpy_sum([(q - r) * (q - r) for q, r in zip(av, prev, strict=True)]) / len(av)),
+            "unsafe": -t.weight_unsafe * float(unsafe),
+        }
+        reward = 0
+        for value in terms.values():
+            reward = reward + value
+        tr = StepTrace(
+            force_true=cols[0:1],
+            force_raw=raw,
+            force_filtered=lp,
+            stiffness_tool=cols[2:3],
+            stiffness_probe=cols[3:4],
+            surface_position=plan.surface_m,
+            indentation=cols[4:5],
+            tool_position=cols[5:6],
+            tool_velocity=cols[6:7],
+            probe_displacement=pdisp,
+            probe_force=pforce,
+            lateral_position=np.array([lateral]),
+        )
+        obs = self.task.observe(tr, self.error_integral, a)
+        self.last_action = a
+        values = np.array(
+            [
+                raw_last,
+                lp_l[-1],
+                f_true[-1],
+                fd,
+                k_tool[-1],
+                k_probe[-1],
+                float(plan.surface_m[0, -1]),
+                depth[-1],
+                z[-1],
+                lateral[-1],
+                t_end,
+                reward,
+                *terms.values(),
+            ]
+        )
+        flags = np.array([unsafe, truncated, f_true[-1] > 0, over, lost, not finite])
+        one = [values[i : i + 1] for i in range(values.size)]
+        info = {
+            "force": one[0],
+            "force_filtered": one[1],
+            "force_true": one[2],
+            "force_desired": one[3],
+            "stiffness_tool_true": one[4],
+            "stiffness_probe_true": one[5],
+            "surface_position": one[6],
+            "indentation": one[7],
+            "tool_position": one[8],
+            "lateral_position": one[9],
+            "time": one[10],
+            "in_contact": flags[2:3],
+            "unsafe": flags[0:1],
+            "unsafe_overforce": flags[3:4],
+            "unsafe_contact_loss": flags[4:5],
+            "unsafe_nonfinite": flags[5:6],
+            "force_true_ticks": tr.force_true,
+            "force_ticks": raw,
+            "stiffness_probe_true_ticks": tr.stiffness_probe,
+            "stiffness_tool_true_ticks": tr.stiffness_tool,
+            "surface_position_ticks": plan.surface_m,
+            "surface_velocity_ticks": plan.surface_rate_m_s,
+            "probe_shaft_ticks": plan.probe_measured_m,
+        }
+        for i, name in enumerate(terms):
+            info[f"reward_{name}"] = one[12 + i]
+        return obs, one[11], flags[0:1], flags[1:2], info
 
     def _ticks(self, plan: StepPlan, tr: StepTrace) -> None:
         """The step's T ticks, everything tick by tick, batched over the N environments."""
@@ -268,28 +456,13 @@ class ReducedBackend(Backend):
         self._g0, self._g1 = gamma
         self.z = np.zeros(self.n_envs)
         self.v = np.zeros(self.n_envs)
-        #: run the single environment's float loop of :meth:`_ticks` (N = 1 and a latency
-        #: that covers the step); False runs the batched loop of :class:`Backend`
-        self.blocked = self.n_envs == 1 and self.latency >= self.ticks
-
     def _reset_robot(self, i: int, z0_m: float) -> None:
         self.z[i] = z0_m
         self.v[i] = 0.0
 
-    def _ticks(self, plan: StepPlan, tr: StepTrace) -> None:
-        """The step's ticks. For one environment whose command latency covers the step (the
-        default: 50 ticks of latency, 20 per step), every reference the robot follows in this
-        step was computed before it, so only the robot and the contact run tick by tick, in
-        plain floats (``ContactPhysics.contact_at``), and the sensor model, the control
-        low-pass and the admittance law run once on the step's block (``sense_block``,
-        ``AdmittanceController.run``): the batched loop's equations in its rounding order,
-        so the results are equal bit for bit, without ~30 numpy calls on 1-element arrays
-        per tick."""
-        if not self.blocked:
-            return super()._ticks(plan, tr)
-        T, L = self.ticks, self.latency
-        slots = (self._delay_pos + np.arange(T)) % L
-        refs = self._delay[0, slots].tolist()
+    def _float_ticks(self, plan: StepPlan, refs_m: list[float], lateral_m: list[float]) -> list:
+        # the batched loop's robot and contact in its rounding order (contact_at is given the
+        # planned probe rate z_s' + p', as contact() without a measured probe)
         surface = plan.surface_m[0].tolist()
         surface_rate = plan.surface_rate_m_s[0].tolist()
         probe = plan.indentor_offset_m[1, 0].tolist()
@@ -301,8 +474,7 @@ class ReducedBackend(Backend):
         z, v = float(self.z[0]), float(self.v[0])
         contact_at = self.physics.contact_at
         rows = []
-        for k in range(T):
-            u = refs[k]
+        for k, u in enumerate(refs_m):
             # [z, z']_{k+1} = Phi [z, z']_k + Gamma z_ref
             z, v = p00 * z + p01 * v + g0 * u, p10 * z + p11 * v + g1 * u
             f_t, f_p, k_t, k_p, d_t = contact_at(
@@ -318,20 +490,10 @@ class ReducedBackend(Backend):
                 probe_rate[k],
             )
             f = f_t + f_p
-            # the wrist feels the contact forces plus m_p p'' (see _wrist_force)
+            # the wrist feels the contact forces plus m_p p'' (_wrist_force)
             rows.append((f, f + inertia[k], k_t, k_p, d_t, z, v))
         self.z[0], self.v[0] = z, v
-        cols = np.array(rows).T
-        tr.force_true[0] = cols[0]
-        tr.stiffness_tool[0] = cols[2]
-        tr.stiffness_probe[0] = cols[3]
-        tr.indentation[0] = cols[4]
-        tr.tool_position[0] = cols[5]
-        tr.tool_velocity[0] = cols[6]
-        tr.force_raw[:], tr.force_filtered[:] = self.physics.sense_block(plan, cols[1:2])
-        # the new references enter the latency line where this step's were read
-        self._delay[:, slots] = self.controller.run(tr.force_filtered)
-        self._delay_pos = (self._delay_pos + T) % L
+        return rows
 
     def _robot_tick(self, plan, k, reference_m):
         # [z, z']_{k+1} = Phi [z, z']_k + Gamma z_ref

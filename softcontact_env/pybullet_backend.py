@@ -212,9 +212,6 @@ class PyBulletBackend(Backend):
         self._bias = [0.0] * 6
         self._q_cmd = np.zeros(7)
         self._tick = 0
-        #: run the float loop of :meth:`_ticks` (possible when the latency covers a step);
-        #: False runs the batched loop of :class:`Backend`
-        self.blocked = self.latency >= self.ticks
 
     # -- setup ---------------------------------------------------------------------------
     def _face_target(self, x_m: float, y_m: float, z_m: float) -> np.ndarray:
@@ -410,28 +407,18 @@ class PyBulletBackend(Backend):
             )
         return face[2] - o[2], self._face_vel[2], q_probe, self._qd7, field
 
-    def _ticks(self, plan: StepPlan, tr) -> None:
-        """The step's ticks for the one environment. When the command latency covers the
-        step (the default: 50 ticks of latency, 20 per step), every reference the arm follows
-        in this step was computed before it, so only the arm and the contact run tick by tick,
-        in plain floats (``ContactPhysics.contact_at``); the sensor model, the control
-        low-pass and the admittance law then run once on the step's block
-        (``sense_block``, ``AdmittanceController.run``): the same equations as the batched
-        loop, without ~20 numpy calls on 1-element arrays per tick."""
-        T, L = self.ticks, self.latency
-        self._load_step(plan, tr)
-        if not self.blocked:
-            return super()._ticks(plan, tr)
-        slots = (self._delay_pos + np.arange(T)) % L
-        z_ref = (self.origin[2] + self._delay[0, slots]).tolist()
+    def _float_ticks(self, plan: StepPlan, refs_m: list[float], lateral_m: list[float]) -> list:
+        # the arm and the contact in plain floats (Backend._step_one runs the rest on the block)
+        self._load_step(plan, lateral_m)
+        oz = self._origin_floats[2]
         surface = plan.surface_m[0].tolist()
         surface_rate = plan.surface_rate_m_s[0].tolist()
         modulus = plan.field.modulus_pa[0].tolist()
-        gains = plan.field.depth_gain_pa[0] if plan.field.depth_gain_pa.shape[-1] else None
+        gains = plan.field.depth_gain_pa[0].tolist() if plan.field.depth_gain_pa.shape[-1] else None
         contact_at = self.physics.contact_at
         rows = []
-        for k in range(T):
-            self._arm_tick(k, z_ref[k])
+        for k, ref in enumerate(refs_m):
+            self._arm_tick(k, oz + ref)
             # the sensor read now felt the previous tick's contact (this tick's is applied
             # during the next step), plus the tool's and the probe slide's inertia
             wrist = self._wrist_n
@@ -444,26 +431,12 @@ class PyBulletBackend(Backend):
             f_t, f_p, k_t, k_p, d_t = contact_at(0, surface[k], surface_rate[k], z, v, q, qd, e, g)
             self._pending = (f_t, f_p)
             rows.append((f_t + f_p, wrist, k_t, k_p, d_t, z, v))
-        cols = np.array(rows).T
-        # force_raw holds the force the wrist felt until the sensor model reads it below
-        for name, col in zip(
-            (
-                "force_true",
-                "force_raw",
-                "stiffness_tool",
-                "stiffness_probe",
-                "indentation",
-                "tool_position",
-                "tool_velocity",
-            ),
-            cols,
-            strict=True,
-        ):
-            getattr(tr, name)[0] = col
-        tr.force_raw[:], tr.force_filtered[:] = self.physics.sense_block(plan, tr.force_raw)
-        # the new references enter the latency line where this step's were read
-        self._delay[:, slots] = self.controller.run(tr.force_filtered)
-        self._delay_pos = (self._delay_pos + T) % L
+        return rows
+
+    def _ticks(self, plan: StepPlan, tr) -> None:
+        # the batched loop of Backend (used when the latency is shorter than a step)
+        self._load_step(plan, tr.lateral_position[0].tolist())
+        super()._ticks(plan, tr)
 
     def _robot_tick(self, plan: StepPlan, k: int, reference_m: np.ndarray):
         # the batched loop of Backend (used when the latency is shorter than a step)
@@ -477,11 +450,16 @@ class PyBulletBackend(Backend):
         self._pending = (float(contact.force_tool_n[0]), float(contact.force_probe_n[0]))
         return np.array([self._wrist_n])
 
-    def _load_step(self, plan: StepPlan, tr) -> None:
-        """This step's Cartesian targets (world, m) and probe commands as plain floats."""
-        s = tr.lateral_position[0]
-        self._targets_x = (self.origin[0] + self._path_start[0] + self._path_dir[0] * s).tolist()
-        self._targets_y = (self.origin[1] + self._path_start[1] + self._path_dir[1] * s).tolist()
+    def _load_step(self, plan: StepPlan, lateral_m: list[float]) -> None:
+        """This step's Cartesian targets (world, m) at the distances ``lateral_m`` along the
+        path, and its probe commands, as plain floats."""
+        (ox, oy, _), (x0, y0), (dx, dy) = (
+            self._origin_floats,
+            self._path_start.tolist(),
+            self._path_dir.tolist(),
+        )
+        self._targets_x = [ox + x0 + dx * s for s in lateral_m]
+        self._targets_y = [oy + y0 + dy * s for s in lateral_m]
         self._probe_cmd = plan.probe_m[0].tolist()
         self._probe_rate = plan.probe_rate_m_s[0].tolist()
 

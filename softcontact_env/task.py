@@ -89,6 +89,19 @@ class ActionMapper:
     def _lerp(log_range: np.ndarray, a: np.ndarray) -> np.ndarray:
         return np.exp(log_range[0] + (a + 1.0) * 0.5 * (log_range[1] - log_range[0]))
 
+    def to_params_one(self, a: list[float]) -> tuple[float, float, float, float]:
+        """:meth:`to_params` for one clipped action given as a list of floats, in floats,
+        equal bit for bit (the same operations; one ``np.exp`` call for the three)."""
+        (k0, k1), (g0, g1) = self._log_k.tolist(), self._log_g.tolist()
+        args = [
+            k0 + (a[0] + 1.0) * 0.5 * (k1 - k0),
+            g0 + (a[1] + 1.0) * 0.5 * (g1 - g0),
+            g0 + (a[2] + 1.0) * 0.5 * (g1 - g0),
+        ]
+        k_hat, gp, gi = np.exp(args).tolist()
+        vff = self.ff_limit * a[3] if self.dim == 4 else 0.0
+        return k_hat, self.kp_nominal * gp, self.ki_nominal * gi, vff
+
     def stiffness(self, a: np.ndarray) -> np.ndarray:
         return self._lerp(self._log_k, a)
 
@@ -151,6 +164,22 @@ class AdmittanceController:
         self.error_prev = e
         self.reference_m = self.reference_m + dz
         return self.reference_m
+
+    def run_one(self, force_n: list[float]) -> list[float]:
+        """:meth:`run` for one environment in plain floats, after :meth:`set_gains` with
+        floats: the low-passed forces ``force_n`` (N) of a step in, its references (m) out,
+        equal bit for bit."""
+        fd, top, ckp, ckidt, ffdt = self.force_desired, self.max_step, self._ckp, self._ckidt, self._ffdt
+        e_prev, z = float(self.error_prev[0]), float(self.reference_m[0])
+        out = []
+        for f in force_n:
+            # e_k = F_d - F_k; the increment as in _increment; z_k = z_{k-1} + dz_k
+            e = fd - f
+            z = z + min(max(ffdt - ckp * (e - e_prev) - ckidt * e, -top), top)
+            out.append(z)
+            e_prev = e
+        self.error_prev[0], self.reference_m[0] = e_prev, z
+        return out
 
     def run(self, force_n: np.ndarray) -> np.ndarray:
         """T updates at once from the low-passed forces ``force_n`` (N, T), N; returns the T

@@ -1,0 +1,135 @@
+"""The single-environment fast paths give exactly what the batched, tick-by-tick loop gives.
+
+``Backend._step_one`` (N = 1: the robot and the contact in plain floats, sensor, low-pass and
+admittance law once per step) must reproduce the batched loop bit for bit: rollouts are
+compared with ``==``, not a tolerance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from softcontact_env.backend import _numpy_sum
+from softcontact_env.envs import SoftContactEnv, SoftContactVectorEnv
+from softcontact_env.filters import StreamingFIR, lowpass_taps
+
+SCENARIOS = ["static_cubes", "pulsating_membrane", "cardiac", "random_tissue"]
+
+
+def _actions(mode: str, rng: np.random.Generator, k: int, episode: int) -> np.ndarray:
+    """Step ``k`` of an episode: random gains until contact and along the slide; with
+    feed-forward, then lifting off (even episodes: contact lost) or pushing in (odd ones:
+    overforce)."""
+    dim = 4 if mode == "gains_ff" else 3
+    a = rng.uniform(-1.0, 1.0, dim) * 0.5
+    if dim == 4 and episode % 2 == 0 and k >= 60:
+        a[3] = 1.0  # away from the tissue
+    elif dim == 4 and k >= 40:
+        a[:] = (1.0, 1.0, 1.0, -1.0)  # into it, with the stiffest estimate and high gains
+    return a
+
+
+def _rollout(scenario: str, mode: str, seed: int, blocked: bool, steps: int, **kw):
+    env = SoftContactEnv(scenario, backend="reduced", action_mode=mode, **kw)
+    assert env.sim.blocked  # the fast path is the default at N = 1
+    env.sim.blocked = blocked
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    out = [("reset", obs)]
+    k = episode = 0
+    for _ in range(steps):
+        obs, r, term, trunc, info = env.step(_actions(mode, rng, k, episode))
+        out.append((obs, r, term, trunc, info))
+        k += 1
+        if term or trunc:
+            obs, _ = env.reset()
+            out.append(("reset", obs))
+            k, episode = 0, episode + 1
+    return out
+
+
+def _assert_identical(fast, slow):
+    assert len(fast) == len(slow)
+    for a, b in zip(fast, slow, strict=True):
+        if isinstance(a[0], str) or isinstance(b[0], str):
+            assert a[0] == b[0] == "reset"
+            assert a[1].dtype == b[1].dtype and np.array_equal(a[1], b[1])
+            continue
+        (oa, ra, ta, ua, ia), (ob, rb, tb, ub, ib) = a, b
+        assert oa.dtype == ob.dtype and np.array_equal(oa, ob)
+        assert (ra, ta, ua) == (rb, tb, ub)
+        assert ia.keys() == ib.keys()
+        for key in ia:
+            assert type(ia[key]) is type(ib[key]), key
+            assert np.array_equal(ia[key], ib[key]), key
+
+
+@pytest.mark.parametrize("mode", ["gains", "gains_ff"])
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_single_reduced_env_fast_path_equals_the_batched_loop_bit_for_bit(scenario, mode):
+    seeds = [0, 7, 1_000_003] if scenario == "random_tissue" else [0]
+    ends = set()
+    for seed in seeds:
+        fast = _rollout(scenario, mode, seed, True, 300, duration_s=2.4)
+        slow = _rollout(scenario, mode, seed, False, 300, duration_s=2.4)
+        _assert_identical(fast, slow)
+        for row in fast:
+            if not isinstance(row[0], str):
+                info = row[4]
+                if info["unsafe_overforce"]:
+                    ends.add("overforce")
+                if info["unsafe_contact_loss"]:
+                    ends.add("contact_loss")
+                if row[3]:
+                    ends.add("truncated")
+                if info["in_contact"]:
+                    ends.add("contact")
+    # the rollouts went through contact and ended episodes in the ways the schedule aims at
+    if mode == "gains_ff":
+        assert {"contact", "overforce"} <= ends
+        if scenario in ("static_cubes", "pulsating_membrane"):
+            assert "contact_loss" in ends
+    else:
+        assert {"contact", "truncated"} <= ends
+
+
+def test_vector_env_of_one_takes_the_fast_path_and_matches_a_batch():
+    # sub-environment 0 of a batch of 3 (the batched loop) equals a vector env of 1 (the
+    # float path), so the vector env keeps its batch-equals-singles guarantee
+    actions = np.random.default_rng(2).uniform(-0.5, 0.5, (60, 3, 3))
+    one = SoftContactVectorEnv(num_envs=1, scenario="cardiac")
+    three = SoftContactVectorEnv(num_envs=3, scenario="cardiac")
+    assert one.sim.blocked and not three.sim.blocked
+    o1, _ = one.reset(seed=4)
+    o3, _ = three.reset(seed=4)
+    assert np.array_equal(o1[0], o3[0])
+    for a in actions:
+        r1 = one.step(a[:1])
+        r3 = three.step(a)
+        assert np.array_equal(r1[0][0], r3[0][0])
+        assert r1[1][0] == r3[1][0]
+        assert np.array_equal(r1[4]["force_true_ticks"][0], r3[4]["force_true_ticks"][0])
+
+
+@pytest.mark.parametrize("channels", [1, 2])
+def test_streaming_fir_run_block_equals_step_bit_for_bit(channels):
+    taps = lowpass_taps(101, 8.0, 1000.0)
+    one, blk = StreamingFIR(taps, 3, channels), StreamingFIR(taps, 3, channels)
+    start = np.arange(1.0, 1.0 + 3 * channels).reshape(channels, 3)
+    for f in (one, blk):
+        f.reset(start)
+    x = 5.0 * np.random.default_rng(0).normal(size=(channels, 3, 140)) + 3.0
+    ticks = np.stack([one.step(x[:, :, k]) for k in range(x.shape[2])], axis=-1)
+    blocks = np.concatenate([blk.run_block(x[:, :, s : s + 20]) for s in range(0, 140, 20)], -1)
+    assert np.array_equal(blocks, ticks)
+    nxt = np.ones((channels, 3))
+    assert np.array_equal(blk.step(nxt), one.step(nxt))
+
+
+@pytest.mark.parametrize("n", [1, 3, 7, 8, 9, 20, 23, 128, 200])
+def test_numpy_sum_in_floats_is_numpys_sum(n):
+    rng = np.random.default_rng(n)
+    for _ in range(200):
+        a = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 6, n)
+        assert _numpy_sum(a.tolist()) == np.sum(a)
