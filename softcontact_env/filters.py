@@ -12,7 +12,6 @@ way: a batch of N then gives bit-identical outputs to N single filters.
 from __future__ import annotations
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 from scipy import signal
 
 __all__ = ["StreamingFIR", "bandpass_taps", "lowpass_taps"]
@@ -120,6 +119,19 @@ class StreamingFIR(_FIR):
         y = self._flat[:, p + 1 : p + 1 + self._L] @ self._h
         return y.reshape(self.channels, self._rows)[:, : self.n_envs]
 
+    def _window_index(self, t: int) -> np.ndarray:
+        """Indices into the flattened ``[last L - 1 samples | block]`` of every signal that
+        give the T windows of each as rows, padded to a multiple of 8 rows (cached per T)."""
+        cache = self.__dict__.setdefault("_window_cache", {})
+        if t not in cache:
+            L, rows = self._L, self.channels * self.n_envs * t
+            r = np.arange(rows)
+            start = (r // t) * (L - 1 + t) + r % t
+            index = np.zeros((-(-rows // _ROW_ALIGN) * _ROW_ALIGN, L), dtype=np.intp)
+            index[:rows] = start[:, None] + np.arange(L)[None, :]
+            cache[t] = index
+        return cache[t]
+
     def run_block(self, x: np.ndarray) -> np.ndarray:
         """Push T samples per signal at once, ``x`` shape (channels, N, T); returns the T
         outputs, same shape -- what T calls of :meth:`step` return, bit for bit, for a block
@@ -133,9 +145,7 @@ class StreamingFIR(_FIR):
         # the last L - 1 samples, oldest first, then the block: y[t] = seq[t : t + L] @ h
         seq = np.concatenate((b[:, :n, p + 2 : p + 1 + L], x), axis=-1)
         rows = self.channels * n * t
-        windows = np.zeros((-(-rows // _ROW_ALIGN) * _ROW_ALIGN, L))
-        windows[:rows] = sliding_window_view(seq, L, axis=-1).reshape(rows, L)
-        y = (windows @ self._h)[:rows].reshape(self.channels, n, t)
+        y = (seq.reshape(-1)[self._window_index(t)] @ self._h)[:rows].reshape(self.channels, n, t)
         # the ring holds the last L samples at positions p + 1 .. p + t (mod L), twice
         keep = min(t, L)
         pos = (p + 1 + np.arange(t - keep, t)) % L
@@ -222,6 +232,11 @@ class BlockFIR(_FIR):
         a = self._start
         self._x[:, :n, a + L - 1 : a + L - 1 + T] = x
         window = self._flat[:, a : a + L - 1 + T]
+        if n == 1 and self.channels >= 2:
+            # one environment: its rows only, in one product -- each row sums as in the padded
+            # chunk (numpy would hand a product of one row to gemv, which sums in another order)
+            self._start = a + T
+            return (window[:: self._rows] @ self._H).reshape(self.channels, 1, T)
         c = window.shape[0] if self._chunk is None else self._chunk
         for s in range(0, window.shape[0], c):
             np.matmul(window[s : s + c], self._H, out=self._y[s : s + c])

@@ -48,6 +48,13 @@ class NoiseStream:
             self.rngs[i] = rng
         self._refill(i)
 
+    def _refill_keeping(self, i: int) -> None:
+        """Move stream ``i``'s unread samples to the front and draw the rest anew."""
+        rest = self._buf[i, self._cursor[i] :].copy()
+        self._buf[i, : rest.size] = rest
+        self._buf[i, rest.size :] = self.rngs[i].standard_normal(self.block - rest.size)
+        self._cursor[i] = 0
+
     def take(self, ticks: int, active: np.ndarray | None = None) -> np.ndarray:
         """The next ``ticks`` samples of every stream, shape (N, ticks).
 
@@ -56,14 +63,19 @@ class NoiseStream:
         """
         if ticks > self.block:
             raise ValueError(f"ticks={ticks}: must be <= block={self.block}")
+        if len(self.rngs) == 1:  # the same in plain ints, without ~10 numpy calls
+            on = active is None or bool(active[0])
+            if on and self._cursor[0] + ticks > self.block:
+                self._refill_keeping(0)
+            c = min(int(self._cursor[0]), self.block - ticks)
+            if on:
+                self._cursor[0] += ticks
+            return self._buf[:, c : c + ticks].copy()
         refill = self._cursor + ticks > self.block
         if active is not None:
             refill &= active
         for i in np.flatnonzero(refill):
-            rest = self._buf[i, self._cursor[i] :].copy()
-            self._buf[i, : rest.size] = rest
-            self._buf[i, rest.size :] = self.rngs[i].standard_normal(self.block - rest.size)
-            self._cursor[i] = 0
+            self._refill_keeping(i)
         c = np.minimum(self._cursor, self.block - ticks)
         if np.all(c == c[0]):
             out = self._buf[:, c[0] : c[0] + ticks].copy()

@@ -133,3 +133,32 @@ def test_numpy_sum_in_floats_is_numpys_sum(n):
     for _ in range(200):
         a = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 6, n)
         assert _numpy_sum(a.tolist()) == np.sum(a)
+
+
+def test_noise_stream_of_one_equals_the_general_streams():
+    # the single-stream shortcut of NoiseStream.take gives what the batched code gives the
+    # same stream, across refills and with inactive steps
+    from softcontact_env.sensor import NoiseStream
+
+    one = NoiseStream([np.random.default_rng(5)], block=50)
+    two = NoiseStream([np.random.default_rng(5), np.random.default_rng(6)], block=50)
+    for k in range(40):
+        on = k % 7 != 3
+        got = one.take(20, np.array([on]))
+        want = two.take(20, np.array([on, True]))[0]
+        assert np.array_equal(got[0], want)
+
+
+def test_block_fir_of_one_environment_equals_its_row_in_a_batch():
+    # BlockFIR's one-environment product (its rows only) sums as the padded 64-row chunks do
+    from softcontact_env.filters import BlockFIR, bandpass_taps
+
+    taps = bandpass_taps(201, (8.0, 18.0), 1000.0)
+    one, three = BlockFIR(taps, 1, channels=2), BlockFIR(taps, 3, channels=2)
+    one.reset(np.array([1.0, 0.0]))
+    three.reset(np.array([1.0, 0.0]))
+    x = np.random.default_rng(3).normal(size=(2, 3, 20 * 40))
+    for s in range(0, x.shape[2], 20):
+        got = one.run(x[:, :1, s : s + 20])
+        want = three.run(x[:, :, s : s + 20])[:, :1]
+        assert np.array_equal(got, want)
