@@ -73,6 +73,8 @@ class Backend:
     name = "abstract"
     #: batches give bit-identical results to single environments (costs padding at N = 1)
     batch_exact = True
+    #: steps whose loop-independent signals :meth:`_step_one` prepares at once
+    PLAN_AHEAD = 25
 
     def __init__(self, scenario: ScenarioConfig, n_envs: int = 1, action_mode: str = "gains"):
         if not (isinstance(n_envs, (int, np.integer)) and n_envs >= 1):
@@ -114,6 +116,7 @@ class Backend:
         #: step one environment with :meth:`_step_one` (N = 1 and a latency that covers the
         #: step); False runs the batched loop, tick by tick (same results, bit for bit)
         self.blocked = n == 1 and self.latency >= self.ticks
+        self._ahead: list | None = None  # _plan_one's plans of the coming steps
 
     # -- robot interface (subclasses) -----------------------------------------------------
     def _reset_robot(self, i: int, z0_m: float) -> None:
@@ -154,6 +157,7 @@ class Backend:
 
     def reset(self, i: int, rng: np.random.Generator) -> np.ndarray:
         """Reset environment ``i`` drawing from ``rng``; returns its first observation (obs_dim,)."""
+        self._ahead = None
         tissue, motion = draw_tissue(self.scenario, rng)
         self.tissue_configs[i] = tissue
         self.motion_configs[i] = motion
@@ -224,15 +228,10 @@ class Backend:
         a = self.mapper.check(action, 1)
         av = a[0].tolist()
         self.controller.set_gains(*self.mapper.to_params_one(av))
-        t0, ss = float(self.time_s[0]), float(self.slide_start_s[0])
+        t0 = float(self.time_s[0])
+        plan, lateral = self._plan_one(t0)
+        self.physics.draw_sensor_offset(plan, active)
         times = [t0 + o for o in self._tick_offsets_list]
-        # the distance along the path: still until the slide starts (lateral_distance)
-        speed, length = t.slide_speed_m_s, self.path_length_m
-        lateral = [min(speed * max(tk - ss, 0.0), length) for tk in times]
-        (x0, y0), (dx, dy) = self._path_start.tolist(), self._path_dir.tolist()
-        x = np.array([[x0 + dx * sk for sk in lateral]])
-        y = np.array([[y0 + dy * sk for sk in lateral]])
-        plan = self.physics.prepare(self.time_s, x, y, active)
         # the references of this step's ticks left the admittance law `latency` ticks ago
         pos = self._delay_pos
         slots = [(pos + k) % L for k in range(T)]
@@ -356,6 +355,29 @@ class Backend:
         for i, name in enumerate(terms):
             info[f"reward_{name}"] = one[12 + i]
         return obs, one[11], flags[0:1], flags[1:2], info
+
+    def _plan_one(self, t0: float) -> tuple[StepPlan, list[float]]:
+        """The plan of the step starting at ``t0`` (s) and its distances along the path (m),
+        from plans of the coming :attr:`PLAN_AHEAD` steps made at once (the steps' start
+        times follow as ``times[-1]`` does, the path from the slide's start; both checked,
+        and a reset drops the plans)."""
+        ss = float(self.slide_start_s[0])
+        ahead = self._ahead
+        if not ahead or ahead[0] != (t0, ss):
+            starts = [t0]
+            for _ in range(self.PLAN_AHEAD - 1):
+                starts.append(starts[-1] + self._tick_offsets_list[-1])
+            starts = np.array(starts)
+            times = starts[:, None] + self._tick_offsets[None, :]
+            s = self.lateral_distance(times)
+            x = self._path_start[0] + self._path_dir[0] * s
+            y = self._path_start[1] + self._path_dir[1] * s
+            plans = self.physics.prepare_ahead(starts, x, y)
+            ahead = self._ahead = [None, list(zip(plans, s.tolist(), strict=True))[::-1]]
+        plan, lateral = ahead[1].pop()
+        # the key of the next step's plan: its start and the slide start it was made with
+        ahead[0] = (float(plan.time_s[0, -1]), ss) if ahead[1] else None
+        return plan, lateral
 
     def _ticks(self, plan: StepPlan, tr: StepTrace) -> None:
         """The step's T ticks, everything tick by tick, batched over the N environments."""

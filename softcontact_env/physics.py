@@ -183,6 +183,51 @@ class ContactPhysics:
             indentor_rate_m_s=rate.transpose(1, 2, 0),
         )
 
+    def prepare_ahead(self, starts_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray) -> list:
+        """:meth:`prepare` of the one environment (N = 1) for K consecutive steps at once,
+        starting at ``starts_s`` (K,), s, at lateral positions ``x_m``, ``y_m`` (K, T): the
+        same signals element for element from one evaluation of each (at N = 1 their cost
+        is per numpy call, not per element). Returns K plans whose ``sensor_offset_n`` is
+        None: it draws noise, which :meth:`draw_sensor_offset` does when the step runs."""
+        steps, t = x_m.shape
+        time_s = starts_s[:, None] + self._offsets_s[None, :]
+        zs, vs = (a.reshape(steps, t) for a in self.motion.evaluate(time_s.reshape(1, -1)))
+        p, pr = self.probe.command_block(starts_s, self._offsets_s)
+        # p'' = -w^2 (p - p0) for the sinusoidal command
+        inertia = self._probe_inertia * (p - self.scenario.probe.protrusion_m)
+        measured = self.probe.measure(p)
+        indentor = np.zeros((steps, 2, 1, t))
+        indentor[:, 1, 0] = p
+        rate = np.empty((steps, 2, 1, t))
+        rate[:, 0, 0] = vs
+        rate[:, 1, 0] = vs + pr
+        field = self.tissue.field(x_m.reshape(1, -1), y_m.reshape(1, -1))
+        modulus = field.modulus_pa.reshape(steps, t)
+        gains = field.depth_gain_pa.reshape(steps, t, -1)
+        return [
+            StepPlan(
+                time_s=time_s[j : j + 1],
+                surface_m=zs[j : j + 1],
+                surface_rate_m_s=vs[j : j + 1],
+                probe_m=p[j : j + 1],
+                probe_rate_m_s=pr[j : j + 1],
+                probe_inertia_n=inertia[j : j + 1],
+                probe_measured_m=measured[j : j + 1].copy(),  # the PyBullet loop writes it
+                field=FieldSample(modulus[j : j + 1], gains[j : j + 1]),
+                sensor_offset_n=None,
+                indentor_offset_m=indentor[j],
+                indentor_rate_m_s=rate[j],
+            )
+            for j in range(steps)
+        ]
+
+    def draw_sensor_offset(self, plan: StepPlan, active: np.ndarray | None = None) -> StepPlan:
+        """Fill a :meth:`prepare_ahead` plan's sensor offsets (bias + noise) as
+        :meth:`prepare` does, drawing the step's noise now."""
+        t = plan.surface_m.shape[1]
+        plan.sensor_offset_n = self.sensor.offset(self.noise.take(t, active))
+        return plan
+
     def contact(
         self,
         plan: StepPlan,
