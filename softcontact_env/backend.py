@@ -117,6 +117,7 @@ class Backend:
         #: step); False runs the batched loop, tick by tick (same results, bit for bit)
         self.blocked = n == 1 and self.latency >= self.ticks
         self._ahead: list | None = None  # _plan_one's plans of the coming steps
+        self._slots: dict[int, np.ndarray] = {}  # latency-line slots of a step, by position
 
     # -- robot interface (subclasses) -----------------------------------------------------
     def _reset_robot(self, i: int, z0_m: float) -> None:
@@ -234,16 +235,18 @@ class Backend:
         times = [t0 + o for o in self._tick_offsets_list]
         # the references of this step's ticks left the admittance law `latency` ticks ago
         pos = self._delay_pos
-        slots = [(pos + k) % L for k in range(T)]
+        slots = self._slots.get(pos)
+        if slots is None:
+            slots = self._slots[pos] = np.arange(pos, pos + T) % L
         line = self._delay[0]
         held = line.tolist()
-        rows = self._float_ticks(plan, [held[i] for i in slots], lateral)
-        cols = np.array(rows).T
+        rows = self._float_ticks(plan, [held[i] for i in slots.tolist()], lateral)
+        f_true, wrist, k_tool, k_probe, depth, z, vel = columns = list(zip(*rows, strict=True))
+        cols = np.array(columns)
         raw, lp = self.physics.sense_block(plan, cols[1:2])
         line[slots] = self.controller.run_one(lp[0].tolist())
         self._delay_pos = (pos + T) % L
         pdisp, pforce = self.physics.probe_channel(plan, raw)
-        f_true, k_tool, k_probe, depth, z, vel = (cols[i].tolist() for i in (0, 2, 3, 4, 5, 6))
         lp_l, raw_last = lp[0].tolist(), float(raw[0, -1])
         # -- _finish_step in floats ---------------------------------------------------------
         fd = t.force_desired_n
