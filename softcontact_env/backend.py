@@ -226,8 +226,7 @@ class Backend:
         numpy's (surface motion, probe, tissue field, the action's exponentials)."""
         t = self.scenario.task
         T, L, dt = self.ticks, self.latency, self.dt
-        a = self.mapper.check(action, 1)
-        av = a[0].tolist()
+        a, av = self.mapper.check_one(action)
         self.controller.set_gains(*self.mapper.to_params_one(av))
         t0 = float(self.time_s[0])
         plan, lateral = self._plan_one(t0)
@@ -254,9 +253,9 @@ class Backend:
         self.time_s[0] = t_end
         self.step_count[0] += 1
         # error integral of the measured (low-passed) force, N s
-        self.error_integral[0] = float(self.error_integral[0]) + _numpy_sum(
-            [fd - f for f in lp_l]
-        ) * dt
+        self.error_integral[0] = (
+            float(self.error_integral[0]) + _numpy_sum([fd - f for f in lp_l]) * dt
+        )
         prev_had = bool(self.had_contact[0])
         had = prev_had
         last = float(self.last_contact_s[0]) if prev_had else -math.inf
@@ -481,6 +480,7 @@ class ReducedBackend(Backend):
         self._g0, self._g1 = gamma
         self.z = np.zeros(self.n_envs)
         self.v = np.zeros(self.n_envs)
+
     def _reset_robot(self, i: int, z0_m: float) -> None:
         self.z[i] = z0_m
         self.v[i] = 0.0

@@ -148,7 +148,10 @@ class StreamingFIR(_FIR):
         y = (seq.reshape(-1)[self._window_index(t)] @ self._h)[:rows].reshape(self.channels, n, t)
         # the ring holds the last L samples at positions p + 1 .. p + t (mod L), twice
         keep = min(t, L)
-        pos = (p + 1 + np.arange(t - keep, t)) % L
+        cache = self.__dict__.setdefault("_ring_cache", {})
+        pos = cache.get((p, t))
+        if pos is None:
+            pos = cache[p, t] = (p + 1 + np.arange(t - keep, t)) % L
         b[:, :n, pos] = x[..., t - keep :]
         b[:, :n, pos + L] = x[..., t - keep :]
         self._pos = (p + t) % L

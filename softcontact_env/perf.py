@@ -14,7 +14,8 @@ across runs.
 * ``reduced``: the reduced vector env stepped with a constant action at N = 1, 64, 1024;
   at N = 1 both the float loop (the default there) and the batched loop, and their ratio.
 * ``pybullet``: the PyBullet env stepped with a constant action, and a bare
-  ``stepSimulation`` loop of the same URDF, and their ratio.
+  ``stepSimulation`` loop of the same URDF, and their ratio; and the env's tick split into
+  the time inside its ``stepSimulation`` and the rest.
 """
 
 from __future__ import annotations
@@ -150,11 +151,16 @@ def bench_pybullet(
 
     env_us = bench_env_tick(scenario, seconds, repeats)
     bare_us = bench_bare_step(seconds, repeats)
+    timed_us, inside_us = bench_env_tick(scenario, seconds, repeats, split=True)
     return [
         _emit("pybullet_env_tick", env_us, "us/tick", 1, target="<= 66"),
         _emit("pybullet_bare_step", bare_us, "us/tick", 1),
         _emit("pybullet_ratio_to_bare", env_us / bare_us, "x", 1, target="<= 1.5"),
         _emit("pybullet_real_time_factor", 1e3 / env_us, "x real time", 1, target=">= 15"),
+        # what the ratio is made of: the env's own stepSimulation (8 position motors and the
+        # contact forces make it dearer than the bare one) and everything else in a tick
+        _emit("pybullet_env_in_step_simulation", inside_us, "us/tick", 1),
+        _emit("pybullet_env_outside_step_simulation", timed_us - inside_us, "us/tick", 1),
     ]
 
 

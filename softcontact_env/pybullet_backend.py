@@ -192,6 +192,8 @@ class PyBulletBackend(Backend):
         self.movable = self.arm + [self.probe_joint]
         self._read_joints = [self.probe_joint, self.ft_joint]
         self._cid = p._client
+        #: the tick's ``stepSimulation`` (an attribute so that perf can time it in place)
+        self._step_simulation = pybullet.stepSimulation
         self._zeros8 = [0.0] * 8
         self._dx = np.array([0.0, 0.0, 0.0, 1.0])  # [dx; 1], m
         self._resolved_rate = np.zeros((14, 4))
@@ -386,7 +388,7 @@ class PyBulletBackend(Backend):
             self._refresh_jacobian()
         x, y = self._targets_x[k], self._targets_y[k]
         self._command(x, y, z_ref_world_m, self._probe_cmd[k], self._probe_rate[k])
-        pb.stepSimulation(physicsClientId=cid)
+        self._step_simulation(physicsClientId=cid)
         self._tick += 1
         self._read_state(rotation=self._tick % self.jacobian_every == 0)
 
@@ -524,27 +526,43 @@ class PyBulletBackend(Backend):
 
 
 # -- benchmarks ----------------------------------------------------------------------------
-def bench_env_tick(scenario: str = "static_cubes", seconds: float = 2.0, repeats: int = 3) -> float:
-    """Microseconds per 1 kHz tick of the whole env stepped with a constant action."""
+def bench_env_tick(
+    scenario: str = "static_cubes", seconds: float = 2.0, repeats: int = 3, split: bool = False
+) -> float | tuple[float, float]:
+    """Microseconds per 1 kHz tick of the whole env stepped with a constant action; with
+    ``split``, also the microseconds of it spent inside ``stepSimulation`` (timed per call,
+    which adds its own small cost to the first figure)."""
     from softcontact_env.envs import SoftContactEnv
 
     env = SoftContactEnv(scenario, backend="pybullet")
+    inside = [0.0]
+    if split:
+        step = env.sim._step_simulation
+
+        def timed(**kwargs):
+            t0 = time.perf_counter()
+            step(**kwargs)
+            inside[0] += time.perf_counter() - t0
+
+        env.sim._step_simulation = timed
     env.reset(seed=0)
     action = env.mapper.from_params(530.0)
     ticks = env.scenario.task.decision_ticks
     for _ in range(25):  # make contact first
         env.step(action)
-    best = np.inf
+    best = (np.inf, np.inf)
     for _ in range(repeats):
-        n, t0 = 0, time.perf_counter()
+        n, inside[0], t0 = 0, 0.0, time.perf_counter()
         while time.perf_counter() - t0 < seconds:
             _, _, term, trunc, _ = env.step(action)
             n += 1
-            if term or trunc:
+            if term or trunc:  # not timed: a reset runs the inverse kinematics and the tare
+                pause = time.perf_counter()
                 env.reset(seed=0)
-        best = min(best, (time.perf_counter() - t0) / (n * ticks))
+                t0 += time.perf_counter() - pause
+        best = min(best, ((time.perf_counter() - t0) / (n * ticks), inside[0] / (n * ticks)))
     env.close()
-    return best * 1e6
+    return (best[0] * 1e6, best[1] * 1e6) if split else best[0] * 1e6
 
 
 def bench_bare_step(seconds: float = 2.0, repeats: int = 3) -> float:

@@ -15,6 +15,7 @@ latency; the backend's robot then follows it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,6 +85,19 @@ class ActionMapper:
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action={np.asarray(action).tolist()!r}: must be finite")
         return np.clip(a, -1.0, 1.0)
+
+    def check_one(self, action: np.ndarray) -> tuple[np.ndarray, list[float]]:
+        """:meth:`check` for one environment: the clipped action (1, dim) and the same as a
+        list of floats."""
+        a = np.asarray(action, dtype=float)
+        if a.shape not in ((self.dim,), (1, self.dim)):
+            return self.check(action, 1), []  # raises, naming the shape
+        values = a.reshape(-1).tolist()
+        if not all(map(math.isfinite, values)):
+            self.check(action, 1)  # raises, naming the action
+        # clip to [-1, 1]
+        values = [min(max(v, -1.0), 1.0) for v in values]
+        return np.array([values]), values
 
     @staticmethod
     def _lerp(log_range: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -169,7 +183,13 @@ class AdmittanceController:
         """:meth:`run` for one environment in plain floats, after :meth:`set_gains` with
         floats: the low-passed forces ``force_n`` (N) of a step in, its references (m) out,
         equal bit for bit."""
-        fd, top, ckp, ckidt, ffdt = self.force_desired, self.max_step, self._ckp, self._ckidt, self._ffdt
+        fd, top, ckp, ckidt, ffdt = (
+            self.force_desired,
+            self.max_step,
+            self._ckp,
+            self._ckidt,
+            self._ffdt,
+        )
         e_prev, z = float(self.error_prev[0]), float(self.reference_m[0])
         out = []
         for f in force_n:

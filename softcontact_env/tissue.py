@@ -199,6 +199,7 @@ class Tissue:
         for i, c in enumerate(self.configs):
             self._write(i, c)
         self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
+        self._depth_rows = self._depths.tolist()  # the same as floats, for modulus_at
         self._slot_full = self.patch_active.all(axis=0)
         self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
 
@@ -245,6 +246,7 @@ class Tissue:
             self._slot_full = self.patch_active.all(axis=0)
             self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
             self._depths[i] = np.concatenate([self.layer_depth[i], self.nodule_depth[i]])
+            self._depth_rows[i] = self._depths[i].tolist()
         else:
             self._build()
 
@@ -322,7 +324,7 @@ class Tissue:
         """:meth:`modulus` of environment ``env`` for one indentation (floats; the gains
         ``depth_gain_pa`` (Q,) Pa may be a list): ``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m),
         equal bit for bit to :meth:`modulus`'s."""
-        depths = self._depths[env].tolist()
+        depths = self._depth_rows[env]
         if len(depths) >= 8:  # numpy sums 8 terms or more pairwise
             gain = np.asarray(depth_gain_pa, dtype=float)
             w, dw = depth_weight(depth_m, self._depths[env])
