@@ -112,18 +112,21 @@ def test_vector_env_of_one_takes_the_fast_path_and_matches_a_batch():
         assert np.array_equal(r1[4]["force_true_ticks"][0], r3[4]["force_true_ticks"][0])
 
 
-@pytest.mark.parametrize("channels", [1, 2])
-def test_streaming_fir_run_block_equals_step_bit_for_bit(channels):
+@pytest.mark.parametrize(("channels", "n", "block"), [(1, 3, 20), (2, 3, 20), (1, 1, 7), (1, 3, 7)])
+def test_streaming_fir_run_block_equals_step_bit_for_bit(channels, n, block):
+    # also for window counts that are no multiple of 8 (then the padding rows matter)
     taps = lowpass_taps(101, 8.0, 1000.0)
-    one, blk = StreamingFIR(taps, 3, channels), StreamingFIR(taps, 3, channels)
-    start = np.arange(1.0, 1.0 + 3 * channels).reshape(channels, 3)
+    one, blk = StreamingFIR(taps, n, channels), StreamingFIR(taps, n, channels)
+    start = np.arange(1.0, 1.0 + n * channels).reshape(channels, n)
     for f in (one, blk):
         f.reset(start)
-    x = 5.0 * np.random.default_rng(0).normal(size=(channels, 3, 140)) + 3.0
+    x = 5.0 * np.random.default_rng(0).normal(size=(channels, n, 7 * block)) + 3.0
     ticks = np.stack([one.step(x[:, :, k]) for k in range(x.shape[2])], axis=-1)
-    blocks = np.concatenate([blk.run_block(x[:, :, s : s + 20]) for s in range(0, 140, 20)], -1)
+    blocks = np.concatenate(
+        [blk.run_block(x[:, :, s : s + block]) for s in range(0, x.shape[2], block)], -1
+    )
     assert np.array_equal(blocks, ticks)
-    nxt = np.ones((channels, 3))
+    nxt = np.ones((channels, n))
     assert np.array_equal(blk.step(nxt), one.step(nxt))
 
 
