@@ -7,6 +7,7 @@ loop does with them:
 * :meth:`ContactPhysics.prepare` -- once per step, everything that does not depend on the
   loop: surface position and velocity, probe command, and the tissue field along the tool's
   lateral path for all T ticks (one vectorised evaluation instead of T);
+  :meth:`ContactPhysics.prepare_ahead` the same for the coming K steps of one environment;
 * :meth:`ContactPhysics.contact` -- the tool and probe contact forces and local stiffnesses at
   the current normal position of the tool face (:meth:`ContactPhysics.contact_at`: the same
   for one environment in plain floats);

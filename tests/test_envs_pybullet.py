@@ -195,7 +195,7 @@ def test_runs_inside_sb3_subproc_vec_env():
 
 def test_blocked_loop_equals_the_batched_loop():
     # the float loop that runs sensor, low-pass and admittance law once per step gives what
-    # the generic tick-by-tick loop of Backend gives (up to the last bits of the FIR sums)
+    # the generic tick-by-tick loop of Backend gives, bit for bit
     def rollout(blocked):
         env = SoftContactEnv("cardiac", backend="pybullet")
         assert env.sim.blocked
@@ -208,7 +208,7 @@ def test_blocked_loop_equals_the_batched_loop():
         env.close()
         return np.array(rows)
 
-    np.testing.assert_allclose(rollout(True), rollout(False), rtol=0, atol=1e-7)
+    assert np.array_equal(rollout(True), rollout(False))
 
 
 def test_solver_iterations_default_matches_fifty():

@@ -165,21 +165,3 @@ def test_block_fir_of_one_environment_equals_its_row_in_a_batch():
         got = one.run(x[:, :1, s : s + 20])
         want = three.run(x[:, :, s : s + 20])[:, :1]
         assert np.array_equal(got, want)
-
-
-def _pybullet_rollout(steps: int, blocked: bool) -> np.ndarray:
-    env = SoftContactEnv("cardiac", backend="pybullet")
-    assert env.sim.blocked
-    env.sim.blocked = blocked
-    env.reset(seed=3)
-    rows = []
-    for k in range(steps):
-        obs, r, _, _, info = env.step(np.array([0.1, -0.2, 0.3]) * np.sin(k))
-        rows.append(np.concatenate([obs, [r], info["force_true_ticks"], info["force_ticks"]]))
-    env.close()
-    return np.array(rows)
-
-
-def test_pybullet_fast_step_equals_the_batched_loop_bit_for_bit():
-    # the arm's float loop with the step's block work gives exactly the batched loop's
-    assert np.array_equal(_pybullet_rollout(40, True), _pybullet_rollout(40, False))
