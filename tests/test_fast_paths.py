@@ -94,6 +94,35 @@ def test_single_reduced_env_fast_path_equals_the_batched_loop_bit_for_bit(scenar
         assert {"contact", "truncated"} <= ends
 
 
+@pytest.mark.parametrize("ticks", [7, 50])
+def test_fast_path_equals_the_batched_loop_for_other_step_lengths(ticks):
+    # 7 ticks: low-pass windows that are no multiple of 8; 50: the step as long as the latency
+    fast = _rollout("cardiac", "gains_ff", 1, True, 150, duration_s=1.5, decision_ticks=ticks)
+    slow = _rollout("cardiac", "gains_ff", 1, False, 150, duration_s=1.5, decision_ticks=ticks)
+    _assert_identical(fast, slow)
+
+
+def test_a_step_longer_than_the_latency_runs_the_batched_loop():
+    assert not SoftContactEnv("static_cubes", backend="reduced", decision_ticks=60).sim.blocked
+
+
+def test_perf_quick_prints_both_single_env_paths():
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "softcontact_env.perf", "reduced", "--quick", "--seconds", "0.05"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rows = {r["name"]: r for r in map(json.loads, proc.stdout.splitlines())}
+    assert {"reduced_step", "reduced_step_batched_loop", "reduced_float_loop_speedup"} <= set(rows)
+    assert rows["reduced_float_loop_speedup"]["value"] > 0
+
+
 def test_vector_env_of_one_takes_the_fast_path_and_matches_a_batch():
     # sub-environment 0 of a batch of 3 (the batched loop) equals a vector env of 1 (the
     # float path), so the vector env keeps its batch-equals-singles guarantee
