@@ -278,7 +278,8 @@ class Backend:
         over = any(f > t.force_max_n for f in f_true)
         unsafe = over or lost or not finite
         truncated = not unsafe and int(self.step_count[0]) >= t.max_episode_steps
-        # reward_terms in floats (a non-finite force counts as 10 F_max)
+        # reward_terms in floats (a non-finite force counts as 10 F_max): -mean|F_d - F| / F_d,
+        # -w_o mean max(0, F - F_d - tol) / F_d, -w_a mean (a - a_prev)^2, -w_u if unsafe
         fr = [f if math.isfinite(f) else t.force_max_n * 10 for f in f_true]
         tol = t.overshoot_tolerance_n
         prev = self.last_action[0].tolist()
