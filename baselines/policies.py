@@ -30,11 +30,11 @@ step; after ``fallback_s`` without a clean step it returns to the safe value.
 from __future__ import annotations
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from baselines.estimators import make_estimator
+from baselines.motion import FourierMotionEKF
 from baselines.stability import LoopModel, critically_damped_gains
-from softcontact_env.groundtruth import operating_stiffness
+from softcontact_env.groundtruth import operating_stiffness, target_trajectory
 
 __all__ = ["Policy", "make_policy", "POLICIES"]
 
@@ -207,122 +207,411 @@ class AdaptiveKF(AdaptiveStiffness):
     estimator_name = "kf"
 
 
-class AdaptiveFeedForward(AdaptiveStiffness):
-    """``adaptive_rls`` plus surface-motion feed-forward (the paper's future work).
+class AdaptiveLockIn(AdaptiveStiffness):
+    """``adaptive_rls`` with the gated lock-in estimator
+    (:class:`baselines.estimators.LockInEstimator`): only the probe's 20 Hz content, the
+    window restarted after the ringing of an edge."""
 
-    A linear Kalman filter (filterpy) at the decision rate on the state of the paper's
-    commented-out EKF extended by the surface acceleration, ``X = [F, z, z', z'', x, x']``
-    (contact force N; surface and tool positions m, relative to the tool at first contact;
-    velocities m/s; acceleration m/s^2)::
+    name = "adaptive_lockin"
+    estimator_name = "lockin"
 
-        F_{k+1}   = K (z - x)_{k+1} + D (z' - x')_{k+1}     (with z, x advanced one step)
-        z_{k+1}   = z + z' h + z'' h^2 / 2,   z'_{k+1} = z' + z'' h,   z''_{k+1} = z'' + w
-        x_{k+1}   = x + x' h,                 x'_{k+1} = x' + w_x
 
-    measuring the raw wrist force, the tool velocity, and the tool position integrated from
-    it. ``K, D`` are what the wrist feels, tool + probe: ``(c + 1)`` times the probe estimate
-    (linear law). The feed-forward is the surface velocity predicted ``lead_s`` ahead,
-    ``z' + z'' lead``: a command takes the loop's latency to reach the tool, but with this
-    filter a lead of the loop latency made tracking worse on pulsating_membrane and cardiac
-    (the acceleration estimate is too noisy), so the default is 0 -- try
-    ``make_policy("adaptive_rls_ff", env, lead_s=0.06)``.
+def robot_lag_s(env, lag_s: float | None = None) -> float:
+    """The delay with which the robot follows a slowly moving reference, s: ``lag_s`` if
+    given; 0 on the PyBullet arm (its resolved-rate command feeds the reference's rate
+    forward); ``2 zeta / omega`` for the reduced backend's 2nd-order lag."""
+    if lag_s is None:
+        if getattr(env.unwrapped, "backend_name", "") == "pybullet":
+            return 0.0
+        robot = env.unwrapped.scenario.robot
+        return 2.0 * robot.damping_ratio / robot.natural_frequency_rad_s
+    if not (np.isfinite(lag_s) and lag_s >= 0):
+        raise ValueError(f"lag_s={lag_s!r}: must be a finite number >= 0")
+    return float(lag_s)
+
+
+class ReferenceTracker:
+    """The admittance reference a policy commanded, rebuilt from its own actions and the
+    observation (relative to its value at reset, m), and the tool-face height it implies.
+
+    Over a step the admittance law adds ``v_ff h - C K_P (e_end - e_start) - C K_I dt
+    sum(e)`` (``C = 1 / (c K_hat)``); ``dt sum(e)`` is the change of the observed error
+    integral, ``e`` the observed force error, and the rest is in the action sent, so the
+    reference is known exactly up to the rate limit (clipped here to ``max_speed h`` per
+    step) and the float32 rounding of the observation. The tool face follows it after the
+    command latency and the robot's lag: ``z(t) = r(t - T_lat - tau)`` (linear between steps;
+    the whole step's motion, not one velocity sample).
     """
 
-    name = "adaptive_rls_ff"
+    def __init__(self, env, lag_s: float | None = None):
+        base = env.unwrapped
+        sc = base.scenario
+        self.mapper = base.mapper
+        self.layout = base.obs_layout
+        self.c = sc.stiffness_scale
+        self.step_dt = sc.task.step_dt_s
+        self.latency_s = max(sc.control_latency_ticks, 1) * sc.task.dt_s
+        self.lag_s = robot_lag_s(env, lag_s)
+        self.force_desired = sc.task.force_desired_n
+        # the reference moves at most max_speed per tick: max_speed * h per step
+        self._max_dr = sc.robot.max_speed_m_s * self.step_dt
+        self.reset()
+
+    def reset(self) -> None:
+        self.reference_m = 0.0
+        self.time_s = 0.0
+        self._history = [(0.0, 0.0)]
+        self._e_prev = self.force_desired
+        self._i_prev = 0.0
+
+    def update(self, obs, sent) -> None:
+        """After a step: ``obs`` it returned, ``sent`` the action that ran it (None at reset)."""
+        e = float(obs[self.layout["force_error"]][0])
+        integral = float(obs[self.layout["force_error_integral"]][0])
+        if sent is not None:
+            a = np.asarray(sent, dtype=float)[None]
+            k_hat, kp, ki, vff = (float(v[0]) for v in self.mapper.to_params(a))
+            compliance = 1.0 / (self.c * k_hat)
+            # dr = v_ff h - C K_P (e_end - e_start) - C K_I dt sum(e), within the rate limit
+            dr = (
+                vff * self.step_dt
+                - compliance * kp * (e - self._e_prev)
+                - compliance * ki * (integral - self._i_prev)
+            )
+            self.reference_m += min(max(dr, -self._max_dr), self._max_dr)
+            self.time_s += self.step_dt
+            self._history.append((self.time_s, self.reference_m))
+            if len(self._history) > 64:
+                del self._history[:32]
+        self._e_prev, self._i_prev = e, integral
+
+    def tool_height(self, t_s: float) -> float:
+        """The reference that reached the robot at ``t_s``: the tool-face height, m."""
+        t, r = zip(*self._history, strict=True)
+        return float(np.interp(t_s - self.latency_s - self.lag_s, t, r))
+
+
+class PredictiveFeedForward(AdaptiveStiffness):
+    """Motion-compensating force control: the target trajectory estimated, predicted across
+    the loop delay and fed forward (non-privileged: only the observation).
+
+    After Yuen, Perrin, Vasilyev, del Nido and Howe, IEEE T-RO 26(5):888, 2010 ("Force
+    tracking with feed-forward motion estimation for beating heart surgery": a Fourier-series
+    EKF of the tissue motion, predicted across the delay and fed forward, halved the force
+    fluctuation in vivo), with the target depth corrected from the stiffness estimate.
+
+    Every step (``h``, 20 ms) it
+
+    1. reconstructs the admittance reference ``r`` it commanded (relative to its start) from
+       its own actions and the observation: over a step the law adds
+       ``v_ff h - C K_P (e_end - e_start) - C K_I dt sum(e)``, and ``dt sum(e)`` is the change
+       of the observed error integral;
+    2. estimates the tool-face height as the reference that reached the robot,
+       ``z = r(t - T_lat - tau)`` (``T_lat`` the command latency, ``tau`` the robot's lag);
+    3. forms the *target sample* -- the height at which the force would have been ``F_d`` --
+       from the raw force through the estimated wrist stiffness (tool + probe, the paper's
+       scaling: ``K_w = (c + 1) K_probe``)::
+
+           z*_n = z(t_n) + (F_n - F_d) / K_w
+
+       (a stiffness change along the path moves ``z*`` at once: the depth is corrected
+       directly, not through the slow PI loop);
+    4. runs :class:`baselines.motion.FourierMotionEKF` on ``z*`` (heartbeat: the Fourier
+       part; respiration and the depth changes along the path: its trend) and commands the
+       reference onto the prediction across the delay::
+
+           r(t_end) = z*_hat(t_end + T_lat + tau),   v_ff = (r(t_end) - r(t_now)) / h
+
+    This closes a loop like a Smith predictor on absolute positions: each command is
+    computed from where the tool was measured to be, so the commands still in flight are not
+    counted twice; a stiffness estimate ``K_hat`` off by a factor ``g`` scales the
+    correction by ``1/g`` (stable for ``K_hat > K / 2``; over-estimation only slows, like the
+    paper's loop). The PI loop is kept at its lowest gains (it adds little and is read back
+    in step 1). Before ``warmup_s`` of contact, and whenever the contact force drops below
+    ``contact_force_n``, it is the paper's adaptive controller (``adaptive_rls``).
+    Needs ``action_mode="gains_ff"``.
+    """
+
+    name = "predictive_ff"
     action_mode = "gains_ff"
     estimator_name = "rls"
 
     def __init__(
         self,
         env,
-        jerk_std_m_s3: float = 0.5,
-        force_std_n: float = 0.05,
-        velocity_std_m_s: float = 2e-4,
-        lead_s: float = 0.0,
+        lag_s: float | None = None,
+        harmonics: int = 3,
+        measurement_std_m: float = 1e-5,
+        jerk_std_m_s3: float = 0.01,
+        slope_weight: float = 0.5,
+        correction: float = 0.6,
+        vff_smoothing: float = 0.0,
+        stiffness_margin: float = 0.0,
+        stiffness_smoothing: float = 1.0,
+        level: str = "deadbeat",
         **kwargs,
     ):
-        """The motion filter's noise levels and lead; ``kwargs`` go to
-        :class:`AdaptiveStiffness` (gains, safeguards, estimator parameters)."""
+        """``lag_s``: the robot's lag (default ``2 zeta / omega`` of the scenario's robot,
+        0 on the PyBullet arm); the motion filter's settings; ``kwargs`` go to
+        :class:`AdaptiveStiffness`."""
         if env.unwrapped.mapper.dim != 4:
             raise ValueError(
-                "adaptive_rls_ff needs the feed-forward action: make the env with "
+                f"{self.name} needs the feed-forward action: make the env with "
                 "action_mode='gains_ff'"
             )
-        self.jerk_std = jerk_std_m_s3
-        self.force_std = force_std_n
-        self.velocity_std = velocity_std_m_s
+        self._motion_kwargs = dict(
+            harmonics=harmonics, measurement_std_m=measurement_std_m, jerk_std_m_s3=jerk_std_m_s3
+        )
         super().__init__(env, **kwargs)
-        self.lead_s = float(lead_s)
-        if self.lead_s < 0:
-            raise ValueError(f"lead_s={lead_s!r}: must be >= 0")
+        self.tracker = ReferenceTracker(env, lag_s)
+        self.lag_s, self.latency_s = self.tracker.lag_s, self.tracker.latency_s
+        self.kp_floor = float(self.scenario.task.gain_multiplier_range[0])
+        self.slope_weight = float(slope_weight)
+        self.correction = float(correction)
+        self.stiffness_margin = float(stiffness_margin)
+        self.stiffness_smoothing = float(stiffness_smoothing)
+        if level not in ("deadbeat", "pi"):
+            raise ValueError(f"level={level!r}: must be 'deadbeat' or 'pi'")
+        self.level = level
+        self.vff_smoothing = float(vff_smoothing)
+        probe = self.scenario.probe
+        self._probe_w = 2.0 * np.pi * probe.frequency_hz
+        self._probe_a = probe.amplitude_m
 
     def reset(self, info=None):
         super().reset(info)
-        h = self.step_dt
-        kf = KalmanFilter(dim_x=6, dim_z=3)
-        kf.x = np.zeros((6, 1))
-        kf.P = np.diag([1.0, 1e-4, 1e-4, 1e-2, 1e-4, 1e-4])
-        # white jerk on the surface, white acceleration on the tool (discrete Wiener models)
-        qj = self.jerk_std**2
-        surf = qj * np.array(
-            [
-                [h**5 / 20, h**4 / 8, h**3 / 6],
-                [h**4 / 8, h**3 / 3, h**2 / 2],
-                [h**3 / 6, h**2 / 2, h],
-            ]
-        )
-        qa = (10 * self.velocity_std) ** 2 / h
-        tool = qa * np.array([[h**3 / 3, h**2 / 2], [h**2 / 2, h]])
-        q = np.zeros((6, 6))
-        q[0, 0] = self.force_std**2
-        q[1:4, 1:4] = surf
-        q[4:, 4:] = tool
-        kf.Q = q
-        kf.R = np.diag([self.force_std**2, 1e-8, self.velocity_std**2])
-        kf.H = np.zeros((3, 6))
-        kf.H[0, 0] = kf.H[1, 4] = kf.H[2, 5] = 1.0
-        self.kf = kf
-        self.tool_position = 0.0
-        self.tracking = False
+        self.motion = FourierMotionEKF(self.step_dt, **self._motion_kwargs)
+        if hasattr(self, "tracker"):
+            self.tracker.reset()
+        self._sent = None
+        self.predicting = False
+        self._vff_prev = 0.0
+        self._log_k = None
 
-    def _transition(self, k: float, d: float) -> np.ndarray:
-        h = self.step_dt
-        f = np.eye(6)
-        f[1, 2], f[1, 3], f[2, 3] = h, 0.5 * h * h, h
-        f[4, 5] = h
-        # F_{k+1} = K (z_{k+1} - x_{k+1}) + D (z'_{k+1} - x'_{k+1}), in the current state
-        f[0] = [0.0, k, k * h + d, 0.5 * k * h * h + d * h, -k, -(k * h + d)]
-        return f
+    def _probe_offset(self, t_s: float) -> float:
+        """The probe's commanded excursion ``a sin(w t)`` at ``t_s``, m."""
+        return self._probe_a * float(np.sin(self._probe_w * t_s))
+
+    @property
+    def reference_m(self) -> float:
+        return self.tracker.reference_m
+
+    @property
+    def time_s(self) -> float:
+        return self.tracker.time_s
+
+    def _tool_height(self, t_s: float) -> float:
+        return self.tracker.tool_height(t_s)
 
     def act(self, obs, info=None):
+        self.tracker.update(obs, self._sent)
         k_probe = self.update_estimate(obs)
         force = float(obs[self.layout["force_raw"]][0])
-        v_tool = float(obs[self.layout["tool_velocity"]][0])
-        self.tool_position += v_tool * self.step_dt
-        vff = 0.0
-        if self.contact_time_s >= self.warmup_s:
-            # the wrist feels tool + probe: (c + 1) K_probe for the linear law
-            k_total = (self.c + 1.0) * k_probe
-            d_total = max((self.c + 1.0) * float(self.estimator.damping), 0.0)
-            if not self.tracking:  # start the filter at the current contact state
-                x0 = [
-                    force,
-                    self.tool_position + force / k_total,
-                    0.0,
-                    0.0,
-                    self.tool_position,
-                    v_tool,
-                ]
-                self.kf.x = np.array(x0, dtype=float).reshape(6, 1)
-                self.tracking = True
-            self.kf.predict(F=self._transition(k_total, d_total))
-            self.kf.update(np.array([[force], [self.tool_position], [v_tool]]))
-            # z' + z'' lead: the surface velocity when the command reaches the tool
-            vff = float(self.kf.x[2, 0] + self.kf.x[3, 0] * self.lead_s)
+        fd = self.scenario.task.force_desired_n
+        in_contact = float(obs[self.layout["force_filtered"]][0]) > self.contact_force_n
+        if not (in_contact and self.contact_time_s >= self.warmup_s):
+            self.predicting = False
+            a = self._action(k_probe)
         else:
-            self.tracking = False
-        vff = float(np.clip(vff, -self.mapper.ff_limit, self.mapper.ff_limit))
-        return self._action(k_probe, vff)
+            if not self.predicting:
+                self.motion.reset()
+                self.predicting = True
+            # z*_n = z(t_n) + (F_n - F_d) / K_w,  K_w = (c + 1) K_probe
+            # under-estimating K_w makes the correction overshoot, and with the loop's delay
+            # ring at ~1 / (2 delay); over-estimating only slows it: err on the stiff side
+            # the estimate jitters step to step; the target sample uses it smoothed (in log,
+            # a fraction stiffness_smoothing of the way per step)
+            if self._log_k is None:
+                self._log_k = float(np.log(k_probe))
+            self._log_k += self.stiffness_smoothing * (float(np.log(k_probe)) - self._log_k)
+            k_w = (self.c + 1.0) * float(np.exp(self._log_k)) * (1.0 + self.stiffness_margin)
+            # the probe's own 20 Hz share of the raw force, (K_probe - m w^2) a sin(w t)
+            # (the probe's command is the instrument's, known to its user)
+            force -= (k_probe - self.inertia_n_per_m) * self._probe_offset(self.time_s)
+            sample = self._tool_height(self.time_s) + (force - fd) / k_w
+            self.motion.update(self.time_s, sample)
+            # r(t_end) = z*_n + z*_hat(t_end + T_lat + tau) - z*_hat(t_n): the level from the
+            # latest sample (no filter lag inside the loop), the motion from the model
+            ahead = self.step_dt + self.latency_s + self.lag_s
+            trend = self.motion.ekf.x.ravel()
+            target = (
+                sample
+                + self.motion.periodic_part(ahead)
+                - self.motion.periodic_part(0.0)
+                + self.slope_weight * float(trend[1]) * ahead
+            )
+            # move a fraction `correction` of the way (the loop's noise and damping): the rest
+            # of the reference follows the predicted motion over the step
+            step_motion = self.motion.periodic_part(
+                self.step_dt + self.latency_s + self.lag_s
+            ) - self.motion.periodic_part(self.latency_s + self.lag_s)
+            target = self.correction * target + (1.0 - self.correction) * (
+                self.reference_m + step_motion
+            )
+            vff = (target - self.reference_m) / self.step_dt
+            if self.level == "pi":
+                # only the predicted motion of the target over the step (at its arrival) is fed
+                # forward; the paper's PI loop corrects the level
+                lead = self.latency_s + self.lag_s
+                x = self.motion.ekf.x.ravel()
+                vff = (
+                    self.motion.periodic_part(lead + self.step_dt) - self.motion.periodic_part(lead)
+                ) / self.step_dt + self.slope_weight * float(x[1])
+            # v_ff <- s v_ff_prev + (1 - s) v_ff: less step-to-step chatter
+            vff = self.vff_smoothing * self._vff_prev + (1.0 - self.vff_smoothing) * vff
+            limit = self.mapper.ff_limit
+            vff = float(np.clip(vff, -limit, limit))
+            k = float(np.clip(k_probe, *self.k_range))
+            self._vff_prev = vff
+            if self.level == "deadbeat":
+                a = self.mapper.from_params(k, self.kp_floor, self.kp_floor, vff)
+            else:
+                a = self.mapper.from_params(k, self.kp_mult, self.ki_mult, vff)
+        self._sent = np.asarray(a, dtype=float)
+        return a
+
+
+class AdaptiveFeedForward(PredictiveFeedForward):
+    """``adaptive_rls`` plus a feed-forward of the estimated target motion (the paper's
+    future work): the paper's PI loop keeps the level, and the velocity of the target
+    trajectory ``z*`` (surface motion and the depth change along the path) predicted at the
+    command's arrival by :class:`baselines.motion.FourierMotionEKF` is fed forward
+    (:class:`PredictiveFeedForward` with ``level="pi"``).
+
+    Its first version (a Kalman filter on force, tool position integrated from one velocity
+    sample per step, and tool velocity) fed forward mostly noise: ``python -m
+    baselines.ff_diagnostics`` measured 6.6 mm/s of feed-forward error against 2.2 mm/s of
+    surface velocity on pulsating_membrane (correlation 0.39). The tool's motion now comes
+    from the whole step (:class:`ReferenceTracker`).
+    """
+
+    name = "adaptive_rls_ff"
+
+    def __init__(self, env, level: str = "pi", **kwargs):
+        super().__init__(env, level=level, **kwargs)
+
+
+def centred_rate_limit(z_m: np.ndarray, max_step_m: float) -> np.ndarray:
+    """The sequence ``z_m`` made to move by at most about ``max_step_m`` per sample, centred
+    on its jumps: the mean of a forward and a backward rate limiter at twice the step. A
+    jump ``h`` becomes the ramp at ``max_step_m`` per sample from ``h / (2 v)`` before to
+    ``h / (2 v)`` after it (the least-squares optimum under the rate limit; at the jump's own
+    sample both limiters move, so that one step is twice as large); anything slower passes
+    unchanged."""
+    step = 2.0 * max_step_m
+    fwd = np.empty_like(z_m)
+    bwd = np.empty_like(z_m)
+    fwd[0] = z_m[0]
+    for k in range(1, z_m.size):
+        fwd[k] = fwd[k - 1] + min(max(z_m[k] - fwd[k - 1], -step), step)
+    bwd[-1] = z_m[-1]
+    for k in range(z_m.size - 2, -1, -1):
+        bwd[k] = bwd[k + 1] + min(max(z_m[k] - bwd[k + 1], -step), step)
+    return 0.5 * (fwd + bwd)
+
+
+class Clairvoyant(Policy):
+    """PRIVILEGED: the limit of the task -- what a controller with full knowledge of the
+    tissue field, the surface motion and the path achieves.
+
+    From the first contact on, it knows the exact future tool-face trajectory that gives
+    ``F_d`` (:func:`softcontact_env.groundtruth.target_trajectory`:
+    ``z*(t) = z_s(t) - d*(s(t))``), made feasible under the robot's rate limit by centring
+    each jump (:func:`centred_rate_limit`: edges are anticipated), and drives the reference
+    onto it through the feed-forward action, across the command latency and the robot's lag
+    (its ``K_hat`` is the true probe stiffness, like ``oracle``'s)::
+
+        r(t_end) = z*(t_end + T_lat + tau),   v_ff = (r(t_end) - r(t_now)) / h
+
+    (``h`` the step, ``T_lat`` the command latency, ``tau`` the robot's lag: ``2 zeta / omega``
+    for the reduced backend's 2nd-order lag, 0 for the PyBullet arm, ``r`` the admittance
+    reference read from the simulator). The PI loop is turned down to its floor (multipliers
+    at their minimum): it only sees the 0.1 s-delayed force and would add its noise; what it still
+    adds is read back from the reference at the next step. What the model leaves (on the
+    arm: its compliance; Hunt-Crossley damping) is removed by a slow integral of the true
+    force error of each step through the true wrist stiffness (``bias_gain`` per step; the
+    correction arrives after the latency, so keep it well below 0.5). Before contact it approaches like
+    ``fixed``. Listed on the leaderboard, never ranked: it defines each cell's 100 of the
+    normalised score.
+    """
+
+    name = "clairvoyant"
+    privileged = True
+    action_mode = "gains_ff"
+
+    def __init__(self, env, lag_s: float | None = None, bias_gain: float = 0.1):
+        super().__init__(env)
+        if not (np.isfinite(bias_gain) and 0.0 <= bias_gain < 0.5):
+            raise ValueError(f"bias_gain={bias_gain!r}: must lie in [0, 0.5)")
+        self.bias_gain = float(bias_gain)
+        #: the bias integral starts this long after the first contact (the impact is over), s
+        self.settle_s = 0.5
+        if self.mapper.dim != 4:
+            raise ValueError(
+                "clairvoyant needs the feed-forward action: make the env with "
+                "action_mode='gains_ff'"
+            )
+        self.sim = self.env.sim
+        robot = self.scenario.robot
+        if lag_s is not None:
+            self.lag_s = float(lag_s)
+        elif self.sim.name == "pybullet":
+            # the arm's resolved-rate command feeds the reference's rate forward: no lag
+            # (measured: tau = 0 gives 0.037 / 0.043 N on pulsating_membrane / cardiac,
+            # tau = 6 ms 0.082 / 0.081 N)
+            self.lag_s = 0.0
+        else:
+            # tau = 2 zeta / omega: the delay of the 2nd-order lag for slow references
+            self.lag_s = 2.0 * robot.damping_ratio / robot.natural_frequency_rad_s
+        if not (np.isfinite(self.lag_s) and self.lag_s >= 0):
+            raise ValueError(f"lag_s={lag_s!r}: must be a finite number >= 0")
+        self.latency_s = self.sim.latency * self.dt
+        self.max_step_m = robot.max_speed_m_s * self.dt
+        self._gain_floor = float(self.scenario.task.gain_multiplier_range[0])
+        self.reset()
+
+    def reset(self, info=None):
+        super().reset(info)
+        self._plan_t = None
+        self._plan_z = None
+        self.offset_m = 0.0
+        self._contact_s = 0.0
+
+    def _make_plan(self) -> None:
+        t = self.scenario.task
+        t0 = float(self.sim.time_s[0])
+        horizon = t.duration_s + self.latency_s + self.lag_s + 2 * self.step_dt - t0
+        times = t0 + self.dt * np.arange(int(np.ceil(max(horizon, 0.0) / self.dt)) + 2)
+        target = target_trajectory(self.sim, 0, times)["target_m"]
+        self._plan_t = times
+        self._plan_z = centred_rate_limit(target, self.max_step_m)
+
+    def act(self, obs, info=None):
+        if not bool(self.sim.had_contact[0]):
+            return self._action(self.k_safe)
+        if self._plan_t is None:
+            self._make_plan()
+        t_now = float(self.sim.time_s[0])
+        # r(t_end) = z*(t_end + T_lat + tau)
+        arrive = t_now + self.step_dt + self.latency_s + self.lag_s
+        self._contact_s += self.step_dt
+        if self._contact_s > self.settle_s and info and "force_true_ticks" in info:
+            # what the model leaves (the arm's own compliance, damping forces): integrate
+            # the true force error of the last step through the true wrist stiffness
+            k_w = float(info["stiffness_tool_true"] + info["stiffness_probe_true"])
+            err = float(np.mean(info["force_true_ticks"])) - self.scenario.task.force_desired_n
+            if k_w > 0 and np.isfinite(err):
+                self.offset_m += self.bias_gain * err / k_w
+        r_target = float(np.interp(arrive, self._plan_t, self._plan_z)) + self.offset_m
+        r_now = float(self.sim.controller.reference_m[0])
+        vff = (r_target - r_now) / self.step_dt
+        limit = self.mapper.ff_limit
+        vff = min(max(vff, -limit), limit)
+        k_true = float(info.get("stiffness_probe_true", 0.0)) if info else 0.0
+        k = k_true if k_true > 0 else self.k_safe
+        return self.mapper.from_params(
+            float(np.clip(k, *self.k_range)), self._gain_floor, self._gain_floor, vff
+        )
 
 
 POLICIES = {
@@ -332,8 +621,11 @@ POLICIES = {
         AdaptiveStiffness,
         AdaptiveRLSExp,
         AdaptiveKF,
+        AdaptiveLockIn,
         Oracle,
         AdaptiveFeedForward,
+        Clairvoyant,
+        PredictiveFeedForward,
     )
 }
 
