@@ -1,16 +1,17 @@
-"""How good is ``adaptive_rls_ff``'s surface-velocity feed-forward? (``python -m
-baselines.ff_diagnostics``)
+"""How good is a feed-forward policy's motion estimate? (``python -m baselines.ff_diagnostics``)
 
-Runs one episode per setting and prints one JSON line each: the feed-forward velocity it
-commanded against the true surface velocity (RMS error, correlation, both m/s), the spread
-of the tool-velocity observation it filters, and the episode's force RMSE and ripple (N).
-``--velocity-std`` sweeps the filter's assumed tool-velocity noise; ``adaptive_rls`` (no
-feed-forward) is run first as the reference.
+Runs one episode per policy and prints one JSON line each: the feed-forward velocity it
+commanded against the true velocity of what it should follow -- the target trajectory
+``z*(t) = z_s(t) - d*(s(t))`` (surface motion and the depth change along the path,
+:func:`softcontact_env.groundtruth.target_trajectory`) at the time the command reaches the
+tool -- and against the surface velocity alone (RMS error, correlation, m/s), with the
+episode's force RMSE and ripple (N). ``adaptive_rls`` (no feed-forward) is run first: its
+"error" is the target velocity itself, the bar a feed-forward must clear.
 
 .. code-block:: console
 
     python -m baselines.ff_diagnostics --scenario pulsating_membrane --backend reduced
-    python -m baselines.ff_diagnostics --velocity-std 2e-4 1e-3 3e-3
+    python -m baselines.ff_diagnostics --policy adaptive_rls_ff predictive_ff
 """
 
 from __future__ import annotations
@@ -21,49 +22,65 @@ import sys
 
 import numpy as np
 
-from baselines.policies import make_policy
+from baselines.policies import POLICIES, make_policy, robot_lag_s
 from softcontact_env.envs import SoftContactEnv
+from softcontact_env.groundtruth import target_trajectory
 from softcontact_env.metrics import EpisodeMetrics
 
 __all__ = ["diagnose", "main"]
 
 
-def diagnose(scenario: str, backend: str, seed: int, velocity_std_m_s: float | None = None) -> dict:
-    """One episode of ``adaptive_rls_ff`` (``velocity_std_m_s`` given) or of
-    ``adaptive_rls`` (None); the feed-forward and tracking statistics after the first 2 s."""
-    ff = velocity_std_m_s is not None
-    env = SoftContactEnv(scenario, backend=backend, action_mode="gains_ff" if ff else "gains")
-    kwargs = {"velocity_std_m_s": velocity_std_m_s} if ff else {}
-    policy = make_policy("adaptive_rls_ff" if ff else "adaptive_rls", env, **kwargs)
+def diagnose(scenario: str, backend: str, seed: int, policy: str = "adaptive_rls_ff") -> dict:
+    """One episode of ``policy``; the feed-forward and tracking statistics after the first 2 s
+    of contact (NaN correlations for a policy without feed-forward)."""
+    mode = POLICIES[policy].action_mode
+    env = SoftContactEnv(scenario, backend=backend, action_mode=mode)
+    pol = make_policy(policy, env)
     obs, info = env.reset(seed=seed)
-    policy.reset(info)
-    metrics = EpisodeMetrics(env.scenario.task.dt_s)
-    vff, surface, tool = [], [], []
+    pol.reset(info)
+    sim = env.unwrapped.sim
+    sc = env.unwrapped.scenario
+    h = sc.task.step_dt_s
+    # a command issued over the next step reaches the tool T_lat + tau later
+    lead = max(sc.control_latency_ticks, 1) * sc.task.dt_s + robot_lag_s(env) + 0.5 * h
+    metrics = EpisodeMetrics(sc.task.dt_s)
+    rows = []
     try:
         while True:
-            action = policy.act(obs, info)
+            action = pol.act(obs, info)
+            t = float(sim.time_s[0])
+            vff = float(action[3]) * env.unwrapped.mapper.ff_limit if mode == "gains_ff" else 0.0
+            if bool(sim.had_contact[0]):
+                tt = np.array([t + lead - 0.5 * h, t + lead + 0.5 * h])
+                gt = target_trajectory(sim, 0, tt)
+                target_v = float(np.diff(gt["target_m"])[0] / h)
+                surface_v = float(np.diff(gt["surface_m"])[0] / h)
+                rows.append((t, vff, target_v, surface_v))
             obs, reward, term, trunc, info = env.step(action)
             metrics.add(reward, info)
-            vff.append(float(action[3]) * env.mapper.ff_limit if ff else 0.0)
-            surface.append(float(info["surface_velocity_ticks"][-1]))
-            tool.append(float(obs[env.obs_layout["tool_velocity"]][0]))
             if term or trunc:
                 break
     finally:
         env.close()
-    skip = int(round(2.0 / env.scenario.task.step_dt_s))
-    vff, surface, tool = (np.array(x[skip:]) for x in (vff, surface, tool))
+    r = np.array(rows)
+    r = r[r[:, 0] >= r[0, 0] + 2.0]
+    vff, target, surface = r[:, 1], r[:, 2], r[:, 3]
     summary = metrics.summary()
+
+    def corr(a, b):
+        return float(np.corrcoef(a, b)[0, 1]) if np.std(a) > 0 and np.std(b) > 0 else float("nan")
+
     return {
-        "policy": policy.name,
+        "policy": policy,
         "scenario": scenario,
         "backend": backend,
         "seed": seed,
-        "velocity_std_m_s": velocity_std_m_s,
-        "vff_error_rms_m_s": float(np.sqrt(np.mean((vff - surface) ** 2))),
+        "vff_error_vs_target_rms_m_s": float(np.sqrt(np.mean((vff - target) ** 2))),
+        "target_velocity_rms_m_s": float(np.sqrt(np.mean(target**2))),
+        "vff_target_corr": corr(vff, target),
+        "vff_error_vs_surface_rms_m_s": float(np.sqrt(np.mean((vff - surface) ** 2))),
         "surface_velocity_rms_m_s": float(np.sqrt(np.mean(surface**2))),
-        "vff_surface_corr": float(np.corrcoef(vff, surface)[0, 1]) if ff else float("nan"),
-        "tool_velocity_obs_std_m_s": float(np.std(tool)),
+        "vff_surface_corr": corr(vff, surface),
         "rmse_n": summary["rmse_n"],
         "ripple_n": summary["ripple_n"],
         "unsafe": summary["unsafe"],
@@ -77,13 +94,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default="pulsating_membrane")
     parser.add_argument("--backend", default="reduced", choices=["reduced", "pybullet"])
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--velocity-std", type=float, nargs="+", default=[2e-4])
+    parser.add_argument("--policy", nargs="+", default=["adaptive_rls_ff"])
     args = parser.parse_args(argv)
     try:
-        if any(v <= 0 for v in args.velocity_std):
-            raise ValueError(f"--velocity-std={args.velocity_std}: must be > 0")
-        for v in [None, *args.velocity_std]:
-            print(json.dumps(diagnose(args.scenario, args.backend, args.seed, v)), flush=True)
+        for p in args.policy:
+            if p not in POLICIES or POLICIES[p].action_mode != "gains_ff":
+                ff = sorted(k for k, v in POLICIES.items() if v.action_mode == "gains_ff")
+                raise ValueError(f"--policy: {p!r} is not a feed-forward policy (one of {ff})")
+        for p in ["adaptive_rls", *args.policy]:
+            print(json.dumps(diagnose(args.scenario, args.backend, args.seed, p)), flush=True)
     except ValueError as exc:
         print(f"ff_diagnostics: {exc}", file=sys.stderr)
         return 2

@@ -487,8 +487,17 @@ class AdaptiveFeedForward(PredictiveFeedForward):
 
     name = "adaptive_rls_ff"
 
-    def __init__(self, env, level: str = "pi", **kwargs):
-        super().__init__(env, level=level, **kwargs)
+    def __init__(
+        self,
+        env,
+        level: str = "pi",
+        slope_weight: float = 0.7,
+        jerk_std_m_s3: float = 0.03,
+        **kwargs,
+    ):
+        super().__init__(
+            env, level=level, slope_weight=slope_weight, jerk_std_m_s3=jerk_std_m_s3, **kwargs
+        )
 
 
 def centred_rate_limit(z_m: np.ndarray, max_step_m: float) -> np.ndarray:

@@ -363,17 +363,28 @@ def test_balanced_j_adapts_faster_than_identity_after_a_stiffness_step():
     assert identity > 2 * balanced  # J = I: still off by more than 1 % a second later
 
 
-def test_ff_diagnostics_reports_the_feed_forward_against_the_surface(capsys):
+@pytest.mark.parametrize("scenario", ["pulsating_membrane", "cardiac"])
+def test_adaptive_rls_ff_feed_forward_beats_no_feed_forward(scenario, capsys):
+    """The feed-forward adaptive_rls_ff commands is closer to the velocity of the target it
+    must follow (at the command's arrival) than no feed-forward at all, correlates with it,
+    and tracks the force better than adaptive_rls."""
     import json
 
     from baselines.ff_diagnostics import main
 
-    assert main(["--scenario", "pulsating_membrane", "--velocity-std", "1e-3"]) == 0
+    assert main(["--scenario", scenario]) == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [r["policy"] for r in rows] == ["adaptive_rls", "adaptive_rls_ff"]
     ref, ff = rows
-    # without feed-forward the "error" is the surface velocity itself
-    assert ref["vff_error_rms_m_s"] == pytest.approx(ref["surface_velocity_rms_m_s"])
-    assert ff["surface_velocity_rms_m_s"] > 1e-3  # the membrane moves
-    assert np.isfinite(ff["vff_surface_corr"]) and np.isfinite(ff["ripple_n"])
-    assert main(["--velocity-std", "-1"]) == 2
+    # without feed-forward the error is the target velocity itself: the bar to clear
+    assert ref["vff_error_vs_target_rms_m_s"] == pytest.approx(ref["target_velocity_rms_m_s"])
+    assert ff["vff_error_vs_target_rms_m_s"] < 0.95 * ff["target_velocity_rms_m_s"]
+    assert ff["vff_target_corr"] > 0.5
+    assert ff["rmse_n"] < ref["rmse_n"] and not ff["unsafe"]
+
+
+def test_ff_diagnostics_refuses_a_policy_without_feed_forward(capsys):
+    from baselines.ff_diagnostics import main
+
+    assert main(["--policy", "adaptive_rls"]) == 2
+    assert "not a feed-forward policy" in capsys.readouterr().err
