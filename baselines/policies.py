@@ -73,7 +73,8 @@ class Policy:
         return float(np.max(op["stiffness_probe_n_per_m"]))
 
     def reset(self, info: dict | None = None) -> None:
-        tissue = None if info is None else info.get("tissue")
+        # the episode's tissue (procedural scenarios draw one per reset)
+        tissue = getattr(self.env, "tissue_config", None)
         if tissue is not None and tissue is not self._tissue:
             self._tissue = tissue
             self.k_safe = self._stiffest(tissue)

@@ -36,7 +36,9 @@ def _register() -> None:
             id=env_id,
             entry_point="softcontact_env.envs:SoftContactEnv",
             vector_entry_point="softcontact_env.envs:SoftContactVectorEnv",
-            max_episode_steps=load_scenario(scenario).task.max_episode_steps,
+            # no TimeLimit: the env truncates itself after task.duration_s, so
+            # gym.make(id, duration_s=...) and a scenario YAML's duration_s set the limit
+            max_episode_steps=None,
             kwargs={"scenario": scenario},
         )
 

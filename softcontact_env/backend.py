@@ -134,6 +134,47 @@ class Backend:
         self.last_action[i] = 0.0
         return self.task.initial_observation(1, self.last_action[i : i + 1])[0]
 
+    def reset_info(self) -> dict[str, np.ndarray]:
+        """The ``info`` of environments just reset (time 0): the keys, shapes and dtypes of
+        :meth:`step`'s info (Minari, vector envs and wrappers expect one structure). Before
+        the first tick nothing has touched: forces, stiffnesses and rewards are 0, the
+        indentation is the (negative) gap to the surface, and each ``*_ticks`` trace holds
+        its time-0 value."""
+        n, T = self.n_envs, self.ticks
+        zs, vs = self.physics.motion.evaluate(np.zeros((n, 1)))
+        z0 = np.array([self.start_height_m(i) for i in range(n)])
+        p0, _ = self.physics.probe.command(np.zeros(n))
+        zero, false = np.zeros(n), np.zeros(n, dtype=bool)
+        info = {
+            "force": zero,
+            "force_filtered": zero,
+            "force_true": zero,
+            "force_desired": np.full(n, self.scenario.task.force_desired_n),
+            "stiffness_tool_true": zero,
+            "stiffness_probe_true": zero,
+            "surface_position": zs[:, 0],
+            # d_t = z_s - z (negative: not in contact)
+            "indentation": zs[:, 0] - z0,
+            "tool_position": z0,
+            "lateral_position": zero,
+            "time": zero,
+            "in_contact": false,
+            "unsafe": false,
+            "unsafe_overforce": false,
+            "unsafe_contact_loss": false,
+            "unsafe_nonfinite": false,
+            "force_true_ticks": np.zeros((n, T)),
+            "force_ticks": np.zeros((n, T)),
+            "stiffness_probe_true_ticks": np.zeros((n, T)),
+            "stiffness_tool_true_ticks": np.zeros((n, T)),
+            "surface_position_ticks": np.repeat(zs, T, axis=1),
+            "surface_velocity_ticks": np.repeat(vs, T, axis=1),
+            "probe_shaft_ticks": np.repeat(self.physics.probe.measure(p0)[:, None], T, axis=1),
+        }
+        for name in ("tracking", "overshoot", "action_rate", "unsafe"):
+            info[f"reward_{name}"] = zero
+        return {k: v.copy() for k, v in info.items()}
+
     def lateral_distance(self, time_s: np.ndarray) -> np.ndarray:
         """Distance along the path at ``time_s`` (N, ...), m: still until the slide starts."""
         v = self.scenario.task.slide_speed_m_s

@@ -61,6 +61,11 @@ def make_backend(
         raise ValueError(f"action_mode={action_mode!r}: must be one of {ACTION_MODES}")
     options = dict(backend_options or {})
     if backend == "reduced":
+        if render_mode is not None:
+            raise ValueError(
+                f"render_mode={render_mode!r}: the reduced backend has nothing to show "
+                "(it advertises no render modes); render with backend='pybullet'"
+            )
         if options:
             raise ValueError(
                 f"backend_options={options!r}: the reduced backend takes none "
@@ -139,7 +144,15 @@ _DOC_TABLE = """
     ``surface_position`` (m), ``indentation`` (m, tool), ``tool_position``,
     ``lateral_position`` (m along the path), ``time`` (s), ``in_contact``, ``unsafe`` (+ its
     cause), ``reward_<term>``, and per-tick traces ``*_ticks`` of shape (T,), among them
-    ``probe_shaft_ticks``: the measured (unfiltered) probe shaft displacement, m.
+    ``probe_shaft_ticks``: the measured (unfiltered) probe shaft displacement, m. ``reset``
+    returns the same keys (the state at time 0, nothing touched yet); the episode's tissue and
+    motion are ``env.unwrapped.tissue_config`` and ``motion_config``.
+
+    ## Rendering
+    The pybullet backend advertises ``"rgb_array"``, and ``"human"`` (PyBullet's GUI) where a
+    display is available (on Linux: ``DISPLAY`` is set); ``render_mode="human"`` without one
+    raises ``ValueError`` before PyBullet connects. The reduced backend has nothing to show: it
+    advertises no render mode and refuses ``render_mode``.
 
     ## Arguments
     | argument | default | meaning |
@@ -148,15 +161,20 @@ _DOC_TABLE = """
     | ``backend`` | ``"pybullet"`` | ``"pybullet"`` (KUKA iiwa) or ``"reduced"`` (1-DOF, fast) |
     | ``action_mode`` | ``"gains"`` | ``"gains"`` or ``"gains_ff"`` |
     | ``force_desired_n`` | scenario (5 N) | desired force, N |
-    | ``duration_s`` | scenario | episode length, s (pass ``max_episode_steps`` to ``gym.make`` too) |
+    | ``duration_s`` | scenario | episode length, s (the env truncates itself; no ``TimeLimit`` needed) |
     | ``decision_ticks`` | scenario (20) | 1 kHz ticks per agent step |
     | ``overrides`` | ``None`` | any config field by dotted key, e.g. ``{"sensor.noise_std_n": 0.0}`` |
-    | ``render_mode`` | ``None`` | ``"rgb_array"`` or ``"human"`` (pybullet backend) |
+    | ``render_mode`` | ``None`` | ``"rgb_array"`` or ``"human"`` (pybullet backend; ``"human"`` needs a display) |
     | ``backend_options`` | ``None`` | the PyBullet backend's settings, e.g. ``{"solver_iterations": 50}`` |
 
     ## Version history
     * v0: initial release.
 """
+
+
+def _first(info: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Environment 0's entries of a batched info: Python scalars, ``(T,)`` arrays for traces."""
+    return {k: (v[0].item() if v.ndim == 1 else v[0]) for k, v in info.items()}
 
 
 class _SimAccess:
@@ -207,21 +225,30 @@ class SoftContactEnv(_SimAccess, gym.Env):
         self.observation_space = self.sim.task.observation_space
         self.metadata = {
             **self.metadata,
+            # what this backend can show here (check_env makes an env for each of them)
+            "render_modes": list(getattr(self.sim, "render_modes", ())),
             "render_fps": int(round(1.0 / self.scenario.task.step_dt_s)),
         }
+
+    @property
+    def tissue_config(self):
+        """The tissue of the current episode (:class:`~softcontact_env.config.TissueConfig`;
+        drawn at reset for procedural scenarios)."""
+        return self.sim.tissue_configs[0]
+
+    @property
+    def motion_config(self):
+        """The surface motion of the current episode (:class:`~softcontact_env.config.MotionConfig`)."""
+        return self.sim.motion_configs[0]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         obs = self.sim.reset(0, self.np_random)
-        return obs, self._reset_info()
-
-    def _reset_info(self) -> dict[str, Any]:
-        return {"tissue": self.sim.tissue_configs[0], "motion": self.sim.motion_configs[0]}
+        return obs, _first(self.sim.reset_info())
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.sim.step(action)
-        info = {k: (v[0].item() if v.ndim == 1 else v[0]) for k, v in info.items()}
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _first(info)
 
     def render(self):
         if self.render_mode is None:
@@ -302,7 +329,10 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
                 self._rngs[i], _ = seeding.np_random(seeds[i])
             self._obs[i] = self.sim.reset(i, self._rngs[i])
         self._needs_reset[:] = False
-        return self._obs.copy(), {}
+        info = self.sim.reset_info()
+        if mask is not None:  # the others keep running: only the reset ones report
+            return self._obs.copy(), _masked(info, np.asarray(mask, dtype=bool))
+        return self._obs.copy(), _masked(info, np.ones(self.num_envs, dtype=bool))
 
     def step(self, actions):
         # sub-environments about to be reset do not draw noise, so each one's generator sees
@@ -310,12 +340,28 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
         obs, reward, terminated, truncated, info = self.sim.step(actions, active=~self._needs_reset)
         if self.max_episode_steps is not None:
             truncated = truncated | (~terminated & (self.sim.step_count >= self.max_episode_steps))
-        # NEXT_STEP autoreset: sub-environments that ended last step are reset now
-        for i in np.flatnonzero(self._needs_reset):
+        # NEXT_STEP autoreset: sub-environments that ended last step are reset now, and
+        # report their reset info (as SyncVectorEnv does)
+        resets = np.flatnonzero(self._needs_reset)
+        for i in resets:
             obs[i] = self.sim.reset(i, self._rngs[i])
             reward[i] = 0.0
             terminated[i] = False
             truncated[i] = False
+        if resets.size:
+            fresh = self.sim.reset_info()
+            for key, value in info.items():
+                value[resets] = fresh[key][resets]
         self._needs_reset = terminated | truncated
         self._obs[:] = obs  # a partial reset returns the others' latest observations
-        return obs, reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, _masked(info, np.ones(self.num_envs, bool))
+
+
+def _masked(info: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
+    """``info`` with gymnasium's vector-env masks: ``info["_key"]`` (num_envs,) bool marks the
+    sub-environments whose ``info["key"]`` holds a value (like Sync/AsyncVectorEnv)."""
+    out = {}
+    for key, value in info.items():
+        out[key] = value
+        out[f"_{key}"] = mask.copy()
+    return out

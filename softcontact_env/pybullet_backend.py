@@ -122,6 +122,18 @@ def robot_urdf(scenario: ScenarioConfig) -> str:
     return str(path)
 
 
+#: what the backend can render: an RGB frame, or PyBullet's own GUI window
+RENDER_MODES = ("rgb_array", "human")
+
+
+def available_render_modes() -> tuple[str, ...]:
+    """The render modes usable in this process: ``"human"`` (PyBullet's GUI, X11 on Linux)
+    only where a display is available."""
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        return ("rgb_array",)
+    return RENDER_MODES
+
+
 class PyBulletBackend(Backend):
     """The KUKA iiwa backend (N = 1); see the module docstring.
 
@@ -147,6 +159,11 @@ class PyBulletBackend(Backend):
     name = "pybullet"
     batch_exact = False  # one environment per physics client: no batch to agree with
 
+    @property
+    def render_modes(self) -> tuple[str, ...]:
+        """See :func:`available_render_modes`."""
+        return available_render_modes()
+
     def __init__(
         self,
         scenario: ScenarioConfig,
@@ -160,6 +177,14 @@ class PyBulletBackend(Backend):
     ):
         if n_envs != 1:
             raise ValueError(f"n_envs={n_envs}: the pybullet backend runs one environment")
+        if render_mode not in (None, *RENDER_MODES):
+            raise ValueError(f"render_mode={render_mode!r}: must be one of {RENDER_MODES} or None")
+        if render_mode == "human" and "human" not in available_render_modes():
+            # PyBullet's GUI client would end the process ("cannot connect to X server")
+            raise ValueError(
+                "render_mode='human': PyBullet's GUI needs a display and DISPLAY is not set; "
+                "use render_mode='rgb_array'"
+            )
         if not (isinstance(jacobian_every, int) and jacobian_every >= 1):
             raise ValueError(f"jacobian_every={jacobian_every!r}: must be an integer >= 1")
         if not (isinstance(solver_iterations, int) and solver_iterations >= 1):

@@ -20,7 +20,7 @@ def test_ids_registered():
     }
     for env_id in IDS:
         spec = gym.spec(env_id)
-        assert spec.max_episode_steps == 450
+        assert spec.max_episode_steps is None  # the env truncates itself (duration_s)
         assert isinstance(spec.entry_point, str)
 
 
@@ -208,10 +208,11 @@ def test_gains_ff_mode_has_a_fourth_action():
 
 def test_random_tissue_draws_from_the_seed():
     env = gym.make("SoftContact/RandomTissue-v0", backend="reduced")
-    _, i1 = env.reset(seed=1)
-    _, i2 = env.reset(seed=2)
-    _, i3 = env.reset(seed=1)
-    assert i1["tissue"] == i3["tissue"] and i1["tissue"] != i2["tissue"]
+    tissue = []
+    for seed in (1, 2, 1):
+        env.reset(seed=seed)
+        tissue.append(env.unwrapped.tissue_config)
+    assert tissue[0] == tissue[2] and tissue[0] != tissue[1]
     rt = env.unwrapped.scenario.random_tissue
     assert rt.train_seeds[1] <= rt.test_seeds[0]
 
