@@ -26,8 +26,9 @@ from collections.abc import Callable
 import numpy as np
 
 from softcontact_env.config import load_scenario
+from softcontact_env.envs import SoftContactEnv, SoftContactVectorEnv
 
-__all__ = ["main", "bench_core", "bench_reduced"]
+__all__ = ["main", "bench_core", "bench_reduced", "bench_env_tick"]
 
 
 def _emit(name: str, value: float, unit: str, n: int | None = None, **extra) -> dict:
@@ -100,8 +101,6 @@ def bench_core(seconds: float = 1.0, scenario: str = "static_cubes") -> list[dic
 
 
 def bench_reduced(seconds: float = 1.0, scenario: str = "static_cubes") -> list[dict]:
-    from softcontact_env.envs import SoftContactVectorEnv
-
     rows = []
     for n in (1, 64, 1024):
         env = SoftContactVectorEnv(num_envs=n, scenario=scenario, backend="reduced")
@@ -122,8 +121,29 @@ def bench_reduced(seconds: float = 1.0, scenario: str = "static_cubes") -> list[
     return rows
 
 
+def bench_env_tick(scenario: str = "static_cubes", seconds: float = 2.0) -> float:
+    """Microseconds per 1 kHz tick of the whole env stepped with a constant action."""
+    env = SoftContactEnv(scenario, backend="pybullet")
+    env.reset(seed=0)
+    action = env.mapper.from_params(530.0)
+    ticks = env.scenario.task.decision_ticks
+    for _ in range(25):  # make contact first
+        env.step(action)
+    best = np.inf
+    for _ in range(3):
+        n, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            _, _, term, trunc, _ = env.step(action)
+            n += 1
+            if term or trunc:
+                env.reset(seed=0)
+        best = min(best, (time.perf_counter() - t0) / (n * ticks))
+    env.close()
+    return best * 1e6
+
+
 def bench_pybullet(seconds: float = 2.0, scenario: str = "static_cubes") -> list[dict]:
-    from softcontact_env.pybullet_backend import bench_bare_step, bench_env_tick
+    from softcontact_env.pybullet_backend import bench_bare_step
 
     env_us = bench_env_tick(scenario, seconds)
     bare_us = bench_bare_step(seconds)

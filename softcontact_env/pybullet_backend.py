@@ -61,8 +61,9 @@ from softcontact_env.backend import Backend
 from softcontact_env.config import ScenarioConfig, load_scenario
 from softcontact_env.io import write_text_atomic
 from softcontact_env.physics import ContactState, StepPlan
+from softcontact_env.tissue import stiffness_texture
 
-__all__ = ["PyBulletBackend", "robot_urdf", "bench_env_tick", "bench_bare_step"]
+__all__ = ["PyBulletBackend", "robot_urdf", "available_render_modes", "bench_bare_step"]
 
 ARM_JOINTS = tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 8))
 TOOL_LENGTH_M = 0.06
@@ -514,8 +515,6 @@ class PyBulletBackend(Backend):
     def _ensure_surface(self) -> None:
         if self._surface_body is not None:
             return
-        from softcontact_env.render import stiffness_texture
-
         p = self._p
         start, end = self._path_start, self._path_start + self._path_dir * self.path_length_m
         lo = np.minimum(start, end) - np.array([0.01, 0.03])
@@ -570,30 +569,7 @@ class PyBulletBackend(Backend):
             pass
 
 
-# -- benchmarks ----------------------------------------------------------------------------
-def bench_env_tick(scenario: str = "static_cubes", seconds: float = 2.0) -> float:
-    """Microseconds per 1 kHz tick of the whole env stepped with a constant action."""
-    from softcontact_env.envs import SoftContactEnv
-
-    env = SoftContactEnv(scenario, backend="pybullet")
-    env.reset(seed=0)
-    action = env.mapper.from_params(530.0)
-    ticks = env.scenario.task.decision_ticks
-    for _ in range(25):  # make contact first
-        env.step(action)
-    best = np.inf
-    for _ in range(3):
-        n, t0 = 0, time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            _, _, term, trunc, _ = env.step(action)
-            n += 1
-            if term or trunc:
-                env.reset(seed=0)
-        best = min(best, (time.perf_counter() - t0) / (n * ticks))
-    env.close()
-    return best * 1e6
-
-
+# -- benchmark (the env-level one is softcontact_env.perf.bench_env_tick) --------------------
 def bench_bare_step(seconds: float = 2.0) -> float:
     """Microseconds per bare ``stepSimulation`` of the same URDF (no control, no contact)."""
     with _quiet_stdout():

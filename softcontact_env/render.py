@@ -1,4 +1,5 @@
-"""Pictures: the stiffness map of a tissue, and recording an episode to GIF or MP4.
+"""Recording an episode to GIF or MP4 (the tissue's stiffness map is
+:func:`softcontact_env.tissue.stiffness_image`).
 
 ``python -m softcontact_env.render --scenario pulsating_membrane --out episode.gif`` records
 one episode of the PyBullet arm with the fixed-gain controller (imageio; MP4 needs the
@@ -9,39 +10,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tempfile
-from pathlib import Path
 
-import numpy as np
+# the stiffness map lives beside the tissue (the PyBullet backend textures its surface with it)
+from softcontact_env.tissue import stiffness_image, stiffness_texture
 
 __all__ = ["stiffness_texture", "stiffness_image", "record_episode", "main"]
-
-
-def stiffness_image(tissue, lo_m, hi_m, pixels_per_m: float = 4000.0, env: int = 0) -> np.ndarray:
-    """RGB image (H, W, 3) uint8 of environment ``env``'s surface modulus over the rectangle
-    ``lo_m``..``hi_m`` (x, y in m), coloured with matplotlib's ``viridis`` on a log scale."""
-    from matplotlib import colormaps
-
-    nx = max(2, int((hi_m[0] - lo_m[0]) * pixels_per_m))
-    ny = max(2, int((hi_m[1] - lo_m[1]) * pixels_per_m))
-    xs = np.linspace(lo_m[0], hi_m[0], nx)
-    ys = np.linspace(hi_m[1], lo_m[1], ny)  # image rows from +y down
-    gx, gy = np.meshgrid(xs, ys)
-    sub = type(tissue)([tissue.configs[env]])
-    e = sub.field(gx.reshape(1, -1), gy.reshape(1, -1)).modulus_pa.reshape(ny, nx)
-    lo, hi = np.log(e.min()), np.log(e.max())
-    u = (np.log(e) - lo) / (hi - lo) if hi > lo else np.zeros_like(e)
-    return (colormaps["viridis"](u)[:, :, :3] * 255).astype(np.uint8)
-
-
-def stiffness_texture(tissue, lo_m, hi_m, env: int = 0) -> str:
-    """:func:`stiffness_image` written to a temporary PNG; returns its path."""
-    from PIL import Image
-
-    img = stiffness_image(tissue, lo_m, hi_m, env=env)
-    path = Path(tempfile.mkstemp(prefix="softcontact_stiffness_", suffix=".png")[1])
-    Image.fromarray(img).save(path)
-    return str(path)
 
 
 def record_episode(

@@ -27,14 +27,24 @@ is the paper's remark that lumped stiffness varies with indentation depth (``K_2
 from __future__ import annotations
 
 import math
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from softcontact_env.config import TissueConfig
 
-__all__ = ["Tissue", "FieldSample", "FLOAT_OPS", "smoothstep", "depth_weight"]
+__all__ = [
+    "Tissue",
+    "FieldSample",
+    "FLOAT_OPS",
+    "smoothstep",
+    "depth_weight",
+    "stiffness_image",
+    "stiffness_texture",
+]
 
 _TINY_WIDTH = 1e-300  # an edge width of 0 becomes a numerically exact step
 
@@ -385,3 +395,33 @@ class Tissue:
     @property
     def patch_shapes(self) -> tuple[str, ...]:
         return tuple(self._slots)
+
+
+def stiffness_image(
+    tissue: Tissue, lo_m, hi_m, pixels_per_m: float = 4000.0, env: int = 0
+) -> np.ndarray:
+    """RGB image (H, W, 3) uint8 of environment ``env``'s surface modulus over the rectangle
+    ``lo_m``..``hi_m`` (x, y in m), coloured with matplotlib's ``viridis`` on a log scale."""
+    from matplotlib import colormaps
+
+    nx = max(2, int((hi_m[0] - lo_m[0]) * pixels_per_m))
+    ny = max(2, int((hi_m[1] - lo_m[1]) * pixels_per_m))
+    xs = np.linspace(lo_m[0], hi_m[0], nx)
+    ys = np.linspace(hi_m[1], lo_m[1], ny)  # image rows from +y down
+    gx, gy = np.meshgrid(xs, ys)
+    sub = Tissue([tissue.configs[env]])
+    e = sub.field(gx.reshape(1, -1), gy.reshape(1, -1)).modulus_pa.reshape(ny, nx)
+    lo, hi = np.log(e.min()), np.log(e.max())
+    u = (np.log(e) - lo) / (hi - lo) if hi > lo else np.zeros_like(e)
+    return (colormaps["viridis"](u)[:, :, :3] * 255).astype(np.uint8)
+
+
+def stiffness_texture(tissue: Tissue, lo_m, hi_m, env: int = 0) -> str:
+    """:func:`stiffness_image` written to a temporary PNG; returns its path."""
+    from PIL import Image
+
+    img = stiffness_image(tissue, lo_m, hi_m, env=env)
+    fd, name = tempfile.mkstemp(prefix="softcontact_stiffness_", suffix=".png")
+    with open(fd, "wb") as f:
+        Image.fromarray(img).save(f, format="PNG")
+    return str(Path(name))

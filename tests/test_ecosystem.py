@@ -1,0 +1,223 @@
+"""The ecosystem's tools on the registered environments: gymnasium's and SB3's checkers with
+their defaults, Minari, rl-zoo3, RecordVideo, time limits and vector-env info masks."""
+
+import os
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import softcontact_env
+from softcontact_env.envs import SoftContactEnv
+
+IDS = softcontact_env.ENV_IDS
+SHORT = {"duration_s": 0.5}
+
+
+def _checked(env_id: str, backend: str) -> None:
+    """Both checkers with their default arguments, no warning from either."""
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(env_id, backend=backend, **SHORT)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_checkers_pass_with_defaults_on_the_reduced_backend(env_id):
+    _checked(env_id, "reduced")
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_checkers_pass_with_defaults_on_pybullet(env_id, monkeypatch):
+    # without a display "human" is not advertised, so check_env never opens PyBullet's GUI
+    monkeypatch.delenv("DISPLAY", raising=False)
+    _checked(env_id, "pybullet")
+
+
+def test_reduced_backend_advertises_and_accepts_no_render_mode():
+    env = SoftContactEnv(backend="reduced")
+    assert env.metadata["render_modes"] == []
+    for mode in ("rgb_array", "human"):
+        with pytest.raises(ValueError, match="render_mode"):
+            SoftContactEnv(backend="reduced", render_mode=mode)
+
+
+def test_pybullet_advertises_human_only_with_a_display(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    env = SoftContactEnv(backend="pybullet", **SHORT)
+    assert env.metadata["render_modes"] == ["rgb_array"]
+    env.close()
+    if sys.platform.startswith("linux"):
+        monkeypatch.setenv("DISPLAY", ":99")
+        env = SoftContactEnv(backend="pybullet", **SHORT)  # DIRECT: no window is opened
+        assert env.metadata["render_modes"] == ["rgb_array", "human"]
+        env.close()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="X11 display rule")
+def test_pybullet_human_without_display_raises_before_connecting():
+    # in a child process: were PyBullet to try its GUI, it would end that process, not pytest
+    code = (
+        "from softcontact_env.envs import SoftContactEnv\n"
+        "try:\n"
+        "    SoftContactEnv(backend='pybullet', render_mode='human')\n"
+        "except ValueError as exc:\n"
+        "    print('ValueError:', exc)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert "ValueError: render_mode='human'" in out.stdout
+    assert "DISPLAY" in out.stdout
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_reset_info_has_the_step_info_structure(env_id):
+    env = gym.make(env_id, backend="reduced", **SHORT)
+    _, reset_info = env.reset(seed=0)
+    _, _, _, _, step_info = env.step(env.action_space.sample())
+    assert set(reset_info) == set(step_info)
+    for key, value in step_info.items():
+        assert type(reset_info[key]) is type(value), key
+        assert np.shape(reset_info[key]) == np.shape(value), key
+    assert reset_info["time"] == 0.0 and not reset_info["in_contact"]
+    assert reset_info["force_desired"] == env.unwrapped.scenario.task.force_desired_n
+    assert reset_info["tool_position"] > reset_info["surface_position"]
+
+
+def test_tissue_and_motion_of_the_episode_are_env_properties():
+    env = gym.make("SoftContact/RandomTissue-v0", backend="reduced", **SHORT)
+    env.reset(seed=3)
+    base = env.unwrapped
+    assert base.tissue_config is base.sim.tissue_configs[0]
+    assert base.motion_config is base.sim.motion_configs[0]
+    first = base.tissue_config
+    env.reset(seed=4)
+    assert base.tissue_config != first
+
+
+def test_reference_policy_reads_the_episode_tissue_from_the_env():
+    from baselines.policies import make_policy
+
+    env = gym.make("SoftContact/RandomTissue-v0", backend="reduced", **SHORT)
+    pol = make_policy("fixed", env)
+    safe = []
+    for seed in (0, 1):
+        _, info = env.reset(seed=seed)
+        pol.reset(info)
+        assert pol._tissue is env.unwrapped.tissue_config
+        safe.append(pol.k_safe)
+    # each procedural tissue has its own stiffest patch
+    assert safe[0] != safe[1]
+
+
+@pytest.mark.parametrize(
+    ("make_kwargs", "steps"),
+    [({"duration_s": 12.0}, 600), ({"duration_s": 0.4}, 20), ({}, 450)],
+)
+def test_make_duration_sets_the_time_limit(make_kwargs, steps):
+    env = gym.make("SoftContact/StaticCubes-v0", backend="reduced", **make_kwargs)
+    env.reset(seed=0)
+    # a stable action: soft gains on the stiffest probe stiffness never end the episode early
+    action = env.unwrapped.mapper.from_params(5000.0, 0.5, 0.5)
+    n, done = 0, False
+    while not done:
+        _, _, term, trunc, _ = env.step(action)
+        n += 1
+        done = term or trunc
+    assert not term and trunc and n == steps
+
+
+def test_scenario_yaml_duration_sets_the_time_limit(tmp_path):
+    import yaml
+
+    from softcontact_env.config import scenario_dir
+
+    data = yaml.safe_load((scenario_dir() / "static_cubes.yaml").read_text())
+    data.setdefault("task", {})["duration_s"] = 0.6
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump(data))
+    env = gym.make("SoftContact/StaticCubes-v0", backend="reduced", scenario=str(path))
+    env.reset(seed=0)
+    action = env.unwrapped.mapper.from_params(5000.0, 0.5, 0.5)
+    n, trunc = 0, False
+    while not trunc:
+        *_, term, trunc, _ = env.step(action)
+        assert not term
+        n += 1
+    assert n == 30
+
+
+def _info_structure(info: dict) -> dict:
+    return {k: (np.asarray(v).dtype, np.shape(v)) for k, v in info.items()}
+
+
+def test_native_vector_env_info_has_the_sync_vector_env_structure():
+    kwargs = {"backend": "reduced", "duration_s": 0.1}  # 5 steps: an autoreset happens
+    native = gym.make_vec("SoftContact/PulsatingMembrane-v0", num_envs=2, **kwargs)
+    sync = gym.make_vec(
+        "SoftContact/PulsatingMembrane-v0", num_envs=2, vectorization_mode="sync", **kwargs
+    )
+    assert isinstance(native.unwrapped, softcontact_env.envs.SoftContactVectorEnv)
+    _, n_info = native.reset(seed=0)
+    _, s_info = sync.reset(seed=0)
+    assert _info_structure(n_info) == _info_structure(s_info)
+    assert all(n_info[f"_{k}"].all() for k in n_info if not k.startswith("_"))
+    action = np.tile(native.unwrapped.mapper.from_params(2000.0), (2, 1))
+    for step in range(6):
+        _, _, n_term, n_trunc, n_info = native.step(action)
+        _, _, s_term, s_trunc, s_info = sync.step(action)
+        assert _info_structure(n_info) == _info_structure(s_info), step
+        assert {k for k in n_info if k.startswith("_")} == {f"_{k}" for k in n_info if k[0] != "_"}
+        # the step after the episode ended: both report the reset (time 0)
+        np.testing.assert_array_equal(n_info["time"] == 0.0, s_info["time"] == 0.0)
+    assert (n_info["time"] == 0.0).all()  # step 6 is the autoreset after 5 steps
+
+
+def _package_imports() -> dict[str, set[str]]:
+    """softcontact_env's modules -> the package modules each imports (anywhere in the file,
+    function-level imports included)."""
+    import ast
+    from pathlib import Path
+
+    root = Path(softcontact_env.__file__).parent
+    graph = {}
+    for path in root.glob("*.py"):
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            for name in names:
+                parts = name.split(".")
+                if parts[0] == "softcontact_env" and len(parts) > 1:
+                    if (root / f"{parts[1]}.py").exists():
+                        deps.add(parts[1])
+        graph[path.stem] = deps - {path.stem}
+    return graph
+
+
+def test_package_modules_import_without_a_circle():
+    from graphlib import CycleError, TopologicalSorter
+
+    graph = _package_imports()
+    graph.pop("__init__")  # the package registers the IDs by entry-point strings only
+    assert "envs" not in graph["pybullet_backend"] and "render" not in graph["pybullet_backend"]
+    try:
+        order = list(TopologicalSorter(graph).static_order())
+    except CycleError as exc:  # pragma: no cover - the failure message
+        pytest.fail(f"import circle: {exc.args[1]}")
+    assert order.index("tissue") < order.index("pybullet_backend") < order.index("envs")
