@@ -221,3 +221,115 @@ def test_package_modules_import_without_a_circle():
     except CycleError as exc:  # pragma: no cover - the failure message
         pytest.fail(f"import circle: {exc.args[1]}")
     assert order.index("tissue") < order.index("pybullet_backend") < order.index("envs")
+
+
+def test_minari_dataset_records_and_reloads(tmp_path, monkeypatch):
+    minari = pytest.importorskip("minari")
+    pytest.importorskip("jax")  # minari[create]
+    from baselines.dataset import main as dataset_main
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    argv = ["--env", "SoftContact/StaticCubes-v0", "--policy", "adaptive_rls", "--episodes", "2"]
+    argv += ["--author", "t", "--author-email", "t@example.invalid", "--code-permalink", "x"]
+    assert dataset_main([*argv, "--duration-s", "0.3", "--seed", "5"]) == 0
+    ds = minari.load_dataset("softcontact/StaticCubes/adaptive_rls-v0")
+    assert ds.total_episodes == 2 and ds.total_steps == 30
+    episode = next(ds.iterate_episodes())
+    assert episode.observations.shape == (16, *ds.observation_space.shape)
+    assert episode.truncations[-1] and not episode.terminations.any()
+    # the ground truth travels with each step: reset info first, then one per step
+    assert episode.infos["force_true"].shape == (16,) and episode.infos["time"][0] == 0.0
+    env = ds.recover_environment()
+    assert env.spec.id == "SoftContact/StaticCubes-v0"
+    assert env.spec.kwargs["backend"] == "reduced" and env.spec.kwargs["duration_s"] == 0.3
+    obs, _ = env.reset(seed=5)
+    np.testing.assert_array_equal(obs, episode.observations[0])
+    # the recorded actions replay to the recorded observations (the env is deterministic)
+    for k, action in enumerate(episode.actions[:5]):
+        obs, *_ = env.step(action)
+        np.testing.assert_allclose(obs, episode.observations[k + 1], rtol=1e-6)
+    # a second recording under the same ID is refused, one line on stderr
+    assert dataset_main([*argv, "--duration-s", "0.3"]) == 2
+
+
+ZOO_ALGOS = ("ppo", "sac")
+
+
+@pytest.mark.parametrize("algo", ZOO_ALGOS)
+def test_rl_zoo3_files_carry_the_training_config_for_every_id(algo):
+    import yaml
+
+    from agents.train import load_hyperparams
+    from softcontact_env.zoo import hyperparams_path
+
+    zoo = yaml.safe_load(open(hyperparams_path(algo)))
+    assert set(zoo) == set(IDS)
+    ours = load_hyperparams(algo)
+    for env_id in IDS:
+        hp = zoo[env_id]
+        assert hp["env_kwargs"] == {"backend": "reduced"}
+        assert hp["n_timesteps"] == ours["total_timesteps"] and hp["n_envs"] == ours["n_envs"]
+        norm = {k: v for k, v in ours["normalize"].items() if k != "gamma"}
+        assert hp["normalize"] == norm  # the zoo passes the algorithm's gamma itself
+        zoo_only = {"env_kwargs", "n_timesteps", "n_envs", "normalize"}
+        for key, value in hp.items():
+            if key not in zoo_only:
+                assert ours[key] == value, key
+
+
+@pytest.fixture(scope="module")
+def zoo_run(tmp_path_factory):
+    """A 500-step rl_zoo3.train run of PPO with the shipped file (its first rollout: 4096)."""
+    pytest.importorskip("rl_zoo3")
+    from softcontact_env.zoo import hyperparams_path
+
+    folder = tmp_path_factory.mktemp("zoo")
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo"]
+    cmd += ["--env", "SoftContact/StaticCubes-v0", "--gym-packages", "softcontact_env"]
+    cmd += ["-conf", hyperparams_path("ppo"), "-n", "500", "-f", str(folder), "--seed", "0"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=folder)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    return folder
+
+
+def test_rl_zoo3_train_runs_on_the_shipped_hyperparameters(zoo_run):
+    run = zoo_run / "ppo" / "SoftContact-StaticCubes-v0_1"
+    assert (run / "SoftContact-StaticCubes-v0.zip").is_file()
+    saved = (run / "SoftContact-StaticCubes-v0" / "config.yml").read_text()
+    assert "backend: reduced" in saved and "- 64" in saved  # n_steps / net_arch from the file
+
+
+def test_zoo_shim_records_a_video_of_the_trained_agent(zoo_run):
+    pytest.importorskip("moviepy")
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    cmd = [sys.executable, "-m", "softcontact_env.zoo", "record_video", "--algo", "ppo"]
+    cmd += ["--env", "SoftContact/StaticCubes-v0", "-f", str(zoo_run), "-n", "10"]
+    cmd += ["-o", str(zoo_run / "videos")]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=zoo_run)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    videos = list((zoo_run / "videos").glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
+def test_zoo_shim_refuses_an_unknown_script(capsys):
+    from softcontact_env.zoo import main
+
+    assert main(["plot"]) == 2
+    assert "script='plot'" in capsys.readouterr().err
+
+
+def test_record_video_wrapper_writes_an_mp4(tmp_path, monkeypatch):
+    pytest.importorskip("moviepy")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    env = gym.make(
+        "SoftContact/StaticCubes-v0", backend="pybullet", render_mode="rgb_array", duration_s=0.2
+    )
+    env = gym.wrappers.RecordVideo(env, str(tmp_path / "v"), episode_trigger=lambda i: True)
+    env.reset(seed=0)
+    done = False
+    while not done:
+        *_, term, trunc, _ = env.step(env.action_space.sample())
+        done = term or trunc
+    env.close()
+    videos = list((tmp_path / "v").glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000
