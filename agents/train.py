@@ -156,7 +156,6 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     cfg = load_scenario(run["scenario"])
     n = run["n_envs"]
-    torch.set_num_threads(1)
 
     venv = BatchedVecEnv(run["scenario"], num_envs=n, action_mode=run["action_mode"])
     venv.seed(_train_seed(cfg, args.seed, n))
@@ -259,6 +258,11 @@ def main(argv: list[str] | None = None) -> int:
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override one key"
     )
     args = parser.parse_args(argv)
+    import torch
+
+    # the command's process trains one small MLP: one thread is fastest (train() itself leaves
+    # the caller's thread settings alone)
+    torch.set_num_threads(1)
     try:
         if args.seed < 0:
             raise ValueError(f"--seed={args.seed}: must be >= 0")

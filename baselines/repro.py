@@ -176,12 +176,11 @@ def force_tracking(
 
 
 def _plot_stiffness(runs, cubes, path):
-    import matplotlib
+    # a Figure without pyplot: no backend switch, nothing left in the caller's process
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig = Figure(figsize=(7, 3.5))
+    ax = fig.subplots()
     for i, r in enumerate(runs):
         s = r["steps"]
         ax.plot(
@@ -218,16 +217,14 @@ def _plot_stiffness(runs, cubes, path):
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def _plot_forces(traces, path, scenario):
-    import matplotlib
+    # a Figure without pyplot: no backend switch, nothing left in the caller's process
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig = Figure(figsize=(7, 3.5))
+    ax = fig.subplots()
     for name, r in traces.items():
         t = r["dt"] * np.arange(1, r["force"].size + 1)
         ax.plot(t, r["force"], lw=0.8, label=name)
@@ -238,7 +235,6 @@ def _plot_forces(traces, path, scenario):
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def _pm(d: dict, key: str, fmt: str = "{:.2f}") -> str:

@@ -138,13 +138,12 @@ def bode_figure(
 ):
     """The paper's Fig. 4: open-loop Bode plots for under, ideal and over-estimated stiffness,
     with their margins in the legend; saved as PNG if ``path`` is given."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # a Figure without pyplot: no backend switch, nothing left in the caller's process
+    from matplotlib.figure import Figure
 
     omega = np.logspace(-1, 3, 800)
-    fig, (ax_mag, ax_ph) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig = Figure(figsize=(7, 6))
+    ax_mag, ax_ph = fig.subplots(2, 1, sharex=True)
     for r in ratios:
         L = open_loop(kp, ki, r, model)
         mag, phase, w = ct.frequency_response(L, omega)
@@ -173,7 +172,6 @@ def bode_figure(
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=120)
-        plt.close(fig)
     return fig
 
 

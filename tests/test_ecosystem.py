@@ -333,3 +333,31 @@ def test_record_video_wrapper_writes_an_mp4(tmp_path, monkeypatch):
     env.close()
     videos = list((tmp_path / "v").glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
+def test_library_functions_leave_the_callers_process_settings_alone(tmp_path):
+    import matplotlib
+    import torch
+
+    from agents.train import TrainArgs, train
+    from baselines.repro import _plot_forces
+    from baselines.stability import LoopModel, bode_figure, critically_damped_gains
+
+    backend, threads = matplotlib.get_backend(), torch.get_num_threads()
+    matplotlib.use("svg")  # a caller's choice (say a notebook's), to be kept
+    torch.set_num_threads(2)
+    try:
+        kp, ki = critically_damped_gains(LoopModel(), 0.1)
+        bode_figure(kp, ki, path=tmp_path / "bode.png")
+        trace = {"fixed": {"dt": 0.02, "force": np.linspace(0.0, 5.0, 50)}}
+        _plot_forces(trace, tmp_path / "force.png", "static_cubes")
+        sets = {"total_timesteps": 64, "n_envs": 2, "n_steps": 32, "batch_size": 32}
+        sets |= {"n_eval_episodes": 1, "scenario": "static_cubes"}
+        train(TrainArgs("ppo", 0, tmp_path / "run", None, sets))
+        assert matplotlib.get_backend() == "svg"
+        assert torch.get_num_threads() == 2
+        assert (tmp_path / "bode.png").stat().st_size > 0
+        assert (tmp_path / "force.png").stat().st_size > 0
+    finally:
+        matplotlib.use(backend)
+        torch.set_num_threads(threads)
