@@ -6,8 +6,8 @@ rejects unknown keys, and each dataclass validates its values in ``__post_init__
 raises :class:`ValueError` naming the field (as a dotted path such as ``tissue.patches[1].
 youngs_modulus_pa``) and the offending value; nothing is silently clamped.
 
-Defaults come from the paper (Wijayarathne & Hammond, ``shared/reference/paper.tex``) where it
-gives a value, and are marked "(chosen)" where it does not.
+Defaults come from the paper (Wijayarathne & Hammond; its equations and parameters are in
+``docs/physics.md``) where it gives a value, and are marked "(chosen)" where it does not.
 """
 
 from __future__ import annotations
@@ -287,7 +287,7 @@ class MotionConfig:
     kind : {"static", "sinusoid", "physiological"}
     amplitude_m : float
         Sinusoid amplitude, m. Default 1 mm (chosen: small enough that the paper's fixed-gain
-        controller stays safe; see DESIGN.md "What the loop can do").
+        controller stays safe; see ``docs/physics.md``, "What the loop can do").
     frequency_hz : float
         Sinusoid frequency, Hz. Default 0.5 Hz (paper, pulsating membrane).
     cardiac_amplitude_m, cardiac_rate_hz : float

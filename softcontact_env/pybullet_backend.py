@@ -226,7 +226,7 @@ class PyBulletBackend(Backend):
         self._lateral_tol2 = lateral_tolerance_m**2
         p.enableJointForceTorqueSensor(self.robot, self.ft_joint, 1)
         # the KUKA's own position loop is stiff; the probe slide needs positionGain ~1 and
-        # velocity feed-forward to follow 20 Hz x 0.05 mm (DESIGN.md, measured)
+        # velocity feed-forward to follow 20 Hz x 0.05 mm (measured; docs/physics.md)
         self._gains_pos = [0.3] * 7 + [1.0]
         self._gains_vel = [1.0] * 8
         self._forces = [300.0] * 7 + [50.0]

@@ -158,7 +158,7 @@ def test_ideal_estimate_stable_strong_underestimate_unstable():
     assert closed_loop_stable(kp, ki, 1.0)
     assert margins(kp, ki, 1.0)["phase_margin_deg"] > 45
     r_star = critical_ratio(kp, ki)
-    assert 0.1 < r_star < 0.5  # DESIGN.md: unstable once K exceeds K_hat by ~3-7.5x
+    assert 0.1 < r_star < 0.5  # docs/physics.md: unstable once K exceeds K_hat by ~2-4x
     assert not closed_loop_stable(kp, ki, 0.5 * r_star)
     assert closed_loop_stable(kp, ki, 1.5 * r_star)
     # over-estimation never destabilises, it only slows

@@ -361,3 +361,31 @@ def test_library_functions_leave_the_callers_process_settings_alone(tmp_path):
     finally:
         matplotlib.use(backend)
         torch.set_num_threads(threads)
+
+
+def _repo_text_files():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    skip = {".venv", ".git", "results", "build", "dist", "__pycache__", ".pytest_cache"}
+    for path in root.rglob("*"):
+        rel = path.relative_to(root)
+        if skip & set(rel.parts) or not path.is_file():
+            continue
+        if (
+            path.suffix in {".py", ".md", ".yaml", ".yml", ".toml", ".txt"}
+            or path.name == "Makefile"
+        ):
+            yield root, rel, path.read_text(errors="replace")
+
+
+def test_the_repository_is_self_contained():
+    import re
+
+    outside = ("DESIGN" + ".md", "paper" + ".tex", "shared" + "/reference")
+    for root, rel, text in _repo_text_files():
+        for name in outside:
+            assert name not in text, f"{rel} points outside the repository ({name})"
+        # every docs/ page the code and docs point to exists
+        for page in re.findall(r"docs/[\w/.-]+\.md", text):
+            assert (root / page).is_file(), f"{rel}: {page} is missing"
