@@ -1,4 +1,4 @@
-# Hyperparameters of the learned gain-scheduling agents (stable-baselines3), rl-zoo style:
+# Hyperparameters of the learned gain-scheduling agents (stable-baselines3; for rl_zoo3: rl_zoo3_*.yml):
 # `default` applies to every algorithm, each algorithm's block overrides it. The agents train
 # on the batched reduced backend (agents.vec_env.BatchedVecEnv) over the procedural
 # `random_tissue` scenario's train seeds and are evaluated on every scenario (held-out test
