@@ -144,7 +144,7 @@ def test_scenario_yaml_duration_sets_the_time_limit(tmp_path):
     from softcontact_env.config import scenario_dir
 
     data = yaml.safe_load((scenario_dir() / "static_cubes.yaml").read_text())
-    data.setdefault("task", {})["duration_s"] = 0.6
+    data.setdefault("task", {})["duration_s"] = 10.0  # longer than the shipped 9 s
     path = tmp_path / "short.yaml"
     path.write_text(yaml.safe_dump(data))
     env = gym.make("SoftContact/StaticCubes-v0", backend="reduced", scenario=str(path))
@@ -155,7 +155,7 @@ def test_scenario_yaml_duration_sets_the_time_limit(tmp_path):
         *_, term, trunc, _ = env.step(action)
         assert not term
         n += 1
-    assert n == 30
+    assert n == 500
 
 
 def _info_structure(info: dict) -> dict:
