@@ -389,3 +389,34 @@ def test_the_repository_is_self_contained():
         # every docs/ page the code and docs point to exists
         for page in re.findall(r"docs/[\w/.-]+\.md", text):
             assert (root / page).is_file(), f"{rel}: {page} is missing"
+
+
+def test_the_wheel_builds_quietly_and_ships_the_data(tmp_path):
+    import shutil
+    import zipfile
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    src = tmp_path / "src"
+    junk = (".venv", ".git", "results", "build", "dist", "*.egg-info", "__pycache__", ".*_cache")
+    shutil.copytree(root, src, ignore=shutil.ignore_patterns(*junk, ".hypothesis"))
+    code = "import sys; from setuptools import build_meta; build_meta.build_wheel(sys.argv[1])"
+    out = subprocess.run(
+        [sys.executable, "-W", "always", "-c", code, str(tmp_path / "dist")],
+        cwd=src,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "Warning" not in out.stderr, out.stderr[-3000:]  # e.g. package discovery
+    names = zipfile.ZipFile(next((tmp_path / "dist").glob("*.whl"))).namelist()
+    for data in (
+        "softcontact_env/assets/iiwa_probe.urdf.template",
+        "softcontact_env/configs/scenarios/static_cubes.yaml",
+        "softcontact_env/configs/benchmark/default.yaml",
+        "softcontact_env/configs/training/agents.yaml",
+        "softcontact_env/configs/training/rl_zoo3_ppo.yml",
+        "softcontact_env/configs/training/rl_zoo3_sac.yml",
+    ):
+        assert data in names, data
