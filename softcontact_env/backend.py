@@ -134,15 +134,17 @@ class Backend:
         self.last_action[i] = 0.0
         return self.task.initial_observation(1, self.last_action[i : i + 1])[0]
 
-    def reset_info(self) -> dict[str, np.ndarray]:
-        """The ``info`` of environments just reset (time 0): the keys, shapes and dtypes of
-        :meth:`step`'s info (Minari, vector envs and wrappers expect one structure). Before
-        the first tick nothing has touched: forces, stiffnesses and rewards are 0, the
-        indentation is the (negative) gap to the surface, and each ``*_ticks`` trace holds
-        its time-0 value."""
-        n, T = self.n_envs, self.ticks
-        zs, vs = self.physics.motion.evaluate(np.zeros((n, 1)))
-        z0 = np.array([self.start_height_m(i) for i in range(n)])
+    def reset_info(self, envs: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The ``info`` of environments just reset (time 0), for the indices ``envs`` (default
+        all): the keys, dtypes and per-environment shapes of :meth:`step`'s info (Minari,
+        vector envs and wrappers expect one structure). Before the first tick nothing has
+        touched: forces, stiffnesses and rewards are 0, the indentation is the (negative) gap
+        to the surface, and each ``*_ticks`` trace holds its time-0 value."""
+        envs = np.arange(self.n_envs) if envs is None else np.asarray(envs)
+        n, T = envs.size, self.ticks
+        zs, vs = self.physics.motion.evaluate(np.zeros((self.n_envs, 1)))
+        zs, vs = zs[envs], vs[envs]
+        z0 = np.array([self.start_height_m(i) for i in envs], dtype=float)
         p0, _ = self.physics.probe.command(np.zeros(n))
         zero, false = np.zeros(n), np.zeros(n, dtype=bool)
         info = {

@@ -329,10 +329,9 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
                 self._rngs[i], _ = seeding.np_random(seeds[i])
             self._obs[i] = self.sim.reset(i, self._rngs[i])
         self._needs_reset[:] = False
-        info = self.sim.reset_info()
-        if mask is not None:  # the others keep running: only the reset ones report
-            return self._obs.copy(), _masked(info, np.asarray(mask, dtype=bool))
-        return self._obs.copy(), _masked(info, np.ones(self.num_envs, dtype=bool))
+        # with a reset_mask the others keep running: only the reset ones report
+        reported = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
+        return self._obs.copy(), _masked(self.sim.reset_info(), reported)
 
     def step(self, actions):
         # sub-environments about to be reset do not draw noise, so each one's generator sees
@@ -349,9 +348,9 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
             terminated[i] = False
             truncated[i] = False
         if resets.size:
-            fresh = self.sim.reset_info()
+            fresh = self.sim.reset_info(resets)
             for key, value in info.items():
-                value[resets] = fresh[key][resets]
+                value[resets] = fresh[key]
         self._needs_reset = terminated | truncated
         self._obs[:] = obs  # a partial reset returns the others' latest observations
         return obs, reward, terminated, truncated, _masked(info, np.ones(self.num_envs, bool))
