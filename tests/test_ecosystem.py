@@ -252,14 +252,14 @@ def test_minari_dataset_records_and_reloads(tmp_path, monkeypatch):
     assert dataset_main([*argv, "--duration-s", "0.3"]) == 2
 
 
-ZOO_ALGOS = ("ppo", "sac")
+ZOO_ALGOS = ("ppo", "sac", "td3")
 
 
 @pytest.mark.parametrize("algo", ZOO_ALGOS)
 def test_rl_zoo3_files_carry_the_training_config_for_every_id(algo):
     import yaml
 
-    from agents.train import load_hyperparams
+    from agents.train import RUN_KEYS, load_hyperparams
     from softcontact_env.zoo import hyperparams_path
 
     zoo = yaml.safe_load(open(hyperparams_path(algo)))
@@ -271,10 +271,13 @@ def test_rl_zoo3_files_carry_the_training_config_for_every_id(algo):
         assert hp["n_timesteps"] == ours["total_timesteps"] and hp["n_envs"] == ours["n_envs"]
         norm = {k: v for k, v in ours["normalize"].items() if k != "gamma"}
         assert hp["normalize"] == norm  # the zoo passes the algorithm's gamma itself
-        zoo_only = {"env_kwargs", "n_timesteps", "n_envs", "normalize"}
+        if "action_noise_std" in ours:  # the zoo's name for a Gaussian action noise
+            assert hp["noise_type"] == "normal" and hp["noise_std"] == ours["action_noise_std"]
+        zoo_only = {"env_kwargs", "n_timesteps", "n_envs", "normalize", "noise_type", "noise_std"}
         for key, value in hp.items():
             if key not in zoo_only:
                 assert ours[key] == value, key
+        assert set(ours) - set(RUN_KEYS) <= set(hp)  # every SB3 argument made it across
 
 
 @pytest.fixture(scope="module")
