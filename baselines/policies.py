@@ -73,7 +73,8 @@ class Policy:
         return float(np.max(op["stiffness_probe_n_per_m"]))
 
     def reset(self, info: dict | None = None) -> None:
-        tissue = None if info is None else info.get("tissue")
+        # the episode's tissue (procedural scenarios draw one per reset)
+        tissue = getattr(self.env, "tissue_config", None)
         if tissue is not None and tissue is not self._tissue:
             self._tissue = tissue
             self.k_safe = self._stiffest(tissue)
@@ -487,8 +488,17 @@ class AdaptiveFeedForward(PredictiveFeedForward):
 
     name = "adaptive_rls_ff"
 
-    def __init__(self, env, level: str = "pi", **kwargs):
-        super().__init__(env, level=level, **kwargs)
+    def __init__(
+        self,
+        env,
+        level: str = "pi",
+        slope_weight: float = 0.7,
+        jerk_std_m_s3: float = 0.03,
+        **kwargs,
+    ):
+        super().__init__(
+            env, level=level, slope_weight=slope_weight, jerk_std_m_s3=jerk_std_m_s3, **kwargs
+        )
 
 
 def centred_rate_limit(z_m: np.ndarray, max_step_m: float) -> np.ndarray:

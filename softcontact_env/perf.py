@@ -29,8 +29,9 @@ from collections.abc import Callable
 import numpy as np
 
 from softcontact_env.config import load_scenario
+from softcontact_env.envs import SoftContactEnv, SoftContactVectorEnv
 
-__all__ = ["main", "bench_core", "bench_reduced"]
+__all__ = ["main", "bench_core", "bench_reduced", "bench_env_tick"]
 
 
 def _emit(name: str, value: float, unit: str, n: int | None = None, **extra) -> dict:
@@ -109,7 +110,6 @@ def bench_core(
 def bench_reduced(
     seconds: float = 1.0, scenario: str = "static_cubes", repeats: int = 5
 ) -> list[dict]:
-    from softcontact_env.envs import SoftContactVectorEnv
 
     def per_step_s(n: int, blocked: bool | None = None) -> float:
         env = SoftContactVectorEnv(num_envs=n, scenario=scenario, backend="reduced")
@@ -144,10 +144,47 @@ def bench_reduced(
     return rows
 
 
+def bench_env_tick(
+    scenario: str = "static_cubes", seconds: float = 2.0, repeats: int = 3, split: bool = False
+) -> float | tuple[float, float]:
+    """Microseconds per 1 kHz tick of the whole env stepped with a constant action; with
+    ``split``, also the microseconds of it spent inside ``stepSimulation`` (timed per call,
+    which adds its own small cost to the first figure)."""
+    env = SoftContactEnv(scenario, backend="pybullet")
+    inside = [0.0]
+    if split:
+        step = env.sim._step_simulation
+
+        def timed(**kwargs):
+            t0 = time.perf_counter()
+            step(**kwargs)
+            inside[0] += time.perf_counter() - t0
+
+        env.sim._step_simulation = timed
+    env.reset(seed=0)
+    action = env.mapper.from_params(530.0)
+    ticks = env.scenario.task.decision_ticks
+    for _ in range(25):  # make contact first
+        env.step(action)
+    best = (np.inf, np.inf)
+    for _ in range(repeats):
+        n, inside[0], t0 = 0, 0.0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            _, _, term, trunc, _ = env.step(action)
+            n += 1
+            if term or trunc:  # not timed: a reset runs the inverse kinematics and the tare
+                pause = time.perf_counter()
+                env.reset(seed=0)
+                t0 += time.perf_counter() - pause
+        best = min(best, ((time.perf_counter() - t0) / (n * ticks), inside[0] / (n * ticks)))
+    env.close()
+    return (best[0] * 1e6, best[1] * 1e6) if split else best[0] * 1e6
+
+
 def bench_pybullet(
     seconds: float = 2.0, scenario: str = "static_cubes", repeats: int = 3
 ) -> list[dict]:
-    from softcontact_env.pybullet_backend import bench_bare_step, bench_env_tick
+    from softcontact_env.pybullet_backend import bench_bare_step
 
     env_us = bench_env_tick(scenario, seconds, repeats)
     bare_us = bench_bare_step(seconds, repeats)

@@ -61,8 +61,9 @@ from softcontact_env.backend import Backend
 from softcontact_env.config import ScenarioConfig, load_scenario
 from softcontact_env.io import write_text_atomic
 from softcontact_env.physics import ContactState, StepPlan
+from softcontact_env.tissue import stiffness_texture
 
-__all__ = ["PyBulletBackend", "robot_urdf", "bench_env_tick", "bench_bare_step"]
+__all__ = ["PyBulletBackend", "robot_urdf", "available_render_modes", "bench_bare_step"]
 
 ARM_JOINTS = tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 8))
 TOOL_LENGTH_M = 0.06
@@ -122,6 +123,18 @@ def robot_urdf(scenario: ScenarioConfig) -> str:
     return str(path)
 
 
+#: what the backend can render: an RGB frame, or PyBullet's own GUI window
+RENDER_MODES = ("rgb_array", "human")
+
+
+def available_render_modes() -> tuple[str, ...]:
+    """The render modes usable in this process: ``"human"`` (PyBullet's GUI, X11 on Linux)
+    only where a display is available."""
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        return ("rgb_array",)
+    return RENDER_MODES
+
+
 class PyBulletBackend(Backend):
     """The KUKA iiwa backend (N = 1); see the module docstring.
 
@@ -147,6 +160,11 @@ class PyBulletBackend(Backend):
     name = "pybullet"
     batch_exact = False  # one environment per physics client: no batch to agree with
 
+    @property
+    def render_modes(self) -> tuple[str, ...]:
+        """See :func:`available_render_modes`."""
+        return available_render_modes()
+
     def __init__(
         self,
         scenario: ScenarioConfig,
@@ -160,6 +178,14 @@ class PyBulletBackend(Backend):
     ):
         if n_envs != 1:
             raise ValueError(f"n_envs={n_envs}: the pybullet backend runs one environment")
+        if render_mode not in (None, *RENDER_MODES):
+            raise ValueError(f"render_mode={render_mode!r}: must be one of {RENDER_MODES} or None")
+        if render_mode == "human" and "human" not in available_render_modes():
+            # PyBullet's GUI client would end the process ("cannot connect to X server")
+            raise ValueError(
+                "render_mode='human': PyBullet's GUI needs a display and DISPLAY is not set; "
+                "use render_mode='rgb_array'"
+            )
         if not (isinstance(jacobian_every, int) and jacobian_every >= 1):
             raise ValueError(f"jacobian_every={jacobian_every!r}: must be an integer >= 1")
         if not (isinstance(solver_iterations, int) and solver_iterations >= 1):
@@ -202,7 +228,7 @@ class PyBulletBackend(Backend):
         self._lateral_tol2 = lateral_tolerance_m**2
         p.enableJointForceTorqueSensor(self.robot, self.ft_joint, 1)
         # the KUKA's own position loop is stiff; the probe slide needs positionGain ~1 and
-        # velocity feed-forward to follow 20 Hz x 0.05 mm (DESIGN.md, measured)
+        # velocity feed-forward to follow 20 Hz x 0.05 mm (measured; docs/physics.md)
         self._gains_pos = [0.3] * 7 + [1.0]
         self._gains_vel = [1.0] * 8
         self._forces = [300.0] * 7 + [50.0]
@@ -469,8 +495,6 @@ class PyBulletBackend(Backend):
     def _ensure_surface(self) -> None:
         if self._surface_body is not None:
             return
-        from softcontact_env.render import stiffness_texture
-
         p = self._p
         start, end = self._path_start, self._path_start + self._path_dir * self.path_length_m
         lo = np.minimum(start, end) - np.array([0.01, 0.03])
@@ -525,46 +549,7 @@ class PyBulletBackend(Backend):
             pass
 
 
-# -- benchmarks ----------------------------------------------------------------------------
-def bench_env_tick(
-    scenario: str = "static_cubes", seconds: float = 2.0, repeats: int = 3, split: bool = False
-) -> float | tuple[float, float]:
-    """Microseconds per 1 kHz tick of the whole env stepped with a constant action; with
-    ``split``, also the microseconds of it spent inside ``stepSimulation`` (timed per call,
-    which adds its own small cost to the first figure)."""
-    from softcontact_env.envs import SoftContactEnv
-
-    env = SoftContactEnv(scenario, backend="pybullet")
-    inside = [0.0]
-    if split:
-        step = env.sim._step_simulation
-
-        def timed(**kwargs):
-            t0 = time.perf_counter()
-            step(**kwargs)
-            inside[0] += time.perf_counter() - t0
-
-        env.sim._step_simulation = timed
-    env.reset(seed=0)
-    action = env.mapper.from_params(530.0)
-    ticks = env.scenario.task.decision_ticks
-    for _ in range(25):  # make contact first
-        env.step(action)
-    best = (np.inf, np.inf)
-    for _ in range(repeats):
-        n, inside[0], t0 = 0, 0.0, time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            _, _, term, trunc, _ = env.step(action)
-            n += 1
-            if term or trunc:  # not timed: a reset runs the inverse kinematics and the tare
-                pause = time.perf_counter()
-                env.reset(seed=0)
-                t0 += time.perf_counter() - pause
-        best = min(best, ((time.perf_counter() - t0) / (n * ticks), inside[0] / (n * ticks)))
-    env.close()
-    return (best[0] * 1e6, best[1] * 1e6) if split else best[0] * 1e6
-
-
+# -- benchmark (the env-level one is softcontact_env.perf.bench_env_tick) --------------------
 def bench_bare_step(seconds: float = 2.0, repeats: int = 3) -> float:
     """Microseconds per bare ``stepSimulation`` of the same URDF (no control, no contact)."""
     with _quiet_stdout():
