@@ -553,6 +553,13 @@ def _pm(mean: float, ci: float) -> str:
     return "–" if not np.isfinite(mean) else f"{mean:.2f} ± {ci:.2f}"
 
 
+def _finite_mean(values) -> float:
+    """Mean of the finite values (NaN, without a warning, if there are none)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else float("nan")
+
+
 def _score_cell(e: dict) -> str:
     sc = e.get("score", {})
     if not np.isfinite(sc.get("iqm", float("nan"))):
@@ -646,11 +653,11 @@ def markdown(
                 for g in summary
                 if g["backend"] == backend and g["policy"] == e["policy"] and g["scenario"] in sc
             ]
-            band = np.nanmean([g["time_in_band_mean"] for g in gs])
-            over = np.nanmean([g["max_overshoot_n_mean"] for g in gs])
+            band = _finite_mean([g["time_in_band_mean"] for g in gs])
+            over = _finite_mean([g["max_overshoot_n_mean"] for g in gs])
             kerr = [g["k_hat_error_mean"] for g in gs if np.isfinite(g["k_hat_error_mean"])]
             k = f"{100 * np.mean(kerr):.0f} %" if kerr else "–"
-            ripple = np.nanmean([g["ripple_n_mean"] for g in gs])
+            ripple = _finite_mean([g["ripple_n_mean"] for g in gs])
             lines.append(f"| `{e['policy']}` | {band:.2f} | {over:.2f} | {ripple:.3f} | {k} |")
         lines.append("")
     if agents:
