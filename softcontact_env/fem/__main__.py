@@ -1,0 +1,73 @@
+"""``python -m softcontact_env.fem --out DIR``: regenerate the finite-element tables.
+
+Writes ``fem_homogeneous.csv`` (the closed-form check and its mesh convergence),
+``fem_layer.csv`` (soft layer bonded on a stiffer substrate) and ``fem_nodule.csv`` (a stiff
+spherical inclusion on the axis) to ``DIR``, printing the mesh-convergence check. Needs the
+optional extra ``fem`` (scikit-fem). Takes a few minutes on 2 cores; ``--quick`` runs one
+tiny case of each kind (the smoke test).
+
+All lengths are in units of the contact radius ``a`` (flat punch: its radius; sphere:
+Hertz's ``sqrt(R d)``): the small-strain problem depends only on the ratios, so the tables
+are dimensionless. See :mod:`softcontact_env.fem.tables` for the columns.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from softcontact_env.fem.tables import (
+    CHI_GRID,
+    NODULE_CASES,
+    RATIO_GRID,
+    homogeneous_rows,
+    layer_rows,
+    nodule_rows,
+    write_csv,
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m softcontact_env.fem", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", required=True, help="folder for the CSV tables")
+    parser.add_argument("--quick", action="store_true", help="one tiny case of each kind")
+    args = parser.parse_args(argv)
+    try:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"--out={args.out!r}: {exc}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    if args.quick:
+        spacings, chis, ratios, nodules = (0.25,), (1.0,), (3.0,), NODULE_CASES[:1]
+        spacing = 0.25
+    else:
+        spacings, chis, ratios, nodules = (1 / 8, 1 / 16, 1 / 24), CHI_GRID, RATIO_GRID, NODULE_CASES
+        spacing = 1 / 16
+    print("mesh convergence, homogeneous half-space (FEM / closed form):")
+    hom = homogeneous_rows(spacings, log=print)
+    write_csv(out / "fem_homogeneous.csv", hom)
+    print("soft layer on a stiffer substrate:")
+    layer = layer_rows(chis, ratios, spacing, log=print)
+    if not args.quick:
+        print("mesh convergence, layer chi = 1, ratio = 10 (factor at two spacings):")
+        check = layer_rows((1.0,), (10.0,), spacing / 1.5, log=print)
+        for fine in check:
+            coarse = next(
+                r for r in layer if r["indenter"] == fine["indenter"] and r["chi"] == 1.0
+                and r["ratio"] == 10.0
+            )
+            print(f"  {fine['indenter']}: h = a/16 -> {coarse['force_factor']:.4f}, "
+                  f"a/24 -> {fine['force_factor']:.4f}")
+    write_csv(out / "fem_layer.csv", layer)
+    print("stiff spherical inclusion on the axis:")
+    write_csv(out / "fem_nodule.csv", nodule_rows(nodules, spacing, log=print))
+    print(f"done in {time.perf_counter() - t0:.0f} s -> {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
