@@ -74,6 +74,8 @@ def load_yaml(text: str):
 
 PATCH_SHAPES = ("rectangle", "ellipse", "gaussian")
 MOTION_KINDS = ("static", "sinusoid", "physiological")
+MODE_SHAPES = ("uniform", "membrane")
+MEMBRANE_SHAPES = ("rectangle", "circle")
 
 
 def _fail(path: str, value: Any, why: str) -> None:
@@ -300,6 +302,22 @@ class MotionConfig:
         At every reset each rate and amplitude is multiplied by ``1 + U(-j, j)`` drawn from
         the environment's generator, and the phases are drawn uniformly. 0 (default) keeps
         the motion deterministic with zero phase. Must be < 1.
+    mode_shape : {"uniform", "membrane"}
+        Spatial shape of the motion. ``uniform`` (default): the whole surface moves as a rigid
+        plate, ``z_s(x, y, t) = z_s(t)``. ``membrane``: the first mode of a clamped membrane,
+        ``z_s(x, y, t) = phi(x, y) z_s(t)`` with ``phi = 1`` at the membrane's centre and 0
+        on and beyond its rim, so the amplitudes above are those at the centre.
+    membrane_shape : {"rectangle", "circle"}
+        ``rectangle``: ``phi = cos(pi dx / L_x) cos(pi dy / L_y)``; ``circle``:
+        ``phi = J0(j_01 rho / R_m)`` with ``j_01 = 2.4048`` (first zero of the Bessel function
+        J0) and ``R_m = membrane_size_m[0] / 2``.
+    membrane_center_m, membrane_size_m : (float, float)
+        Centre (x, y) and extent ``(L_x, L_y)`` of the clamped membrane, m (circle: diameter
+        ``L_x``). Default centre (0.042, 0) and extent (0.1, 0.06) m (chosen: the shipped
+        paths run from x = 0.004 to 0.08 m, where ``phi`` is about 0.37).
+    wave_speed_m_s : float
+        0 (default): a standing mode. > 0: the oscillation travels along +x at this speed,
+        m/s, ``z_s = phi(x, y) sum A sin(w (t - (x - x_c) / c) + phi_0)``.
     """
 
     kind: str = "static"
@@ -312,6 +330,11 @@ class MotionConfig:
     respiration_rate_hz: float = 0.25
     rate_jitter: float = 0.0
     amplitude_jitter: float = 0.0
+    mode_shape: str = "uniform"
+    membrane_shape: str = "rectangle"
+    membrane_center_m: tuple[float, float] = (0.042, 0.0)
+    membrane_size_m: tuple[float, float] = (0.1, 0.06)
+    wave_speed_m_s: float = 0.0
 
     def max_frequency_hz(self) -> float:
         """Highest frequency present in the motion (with jitter), Hz."""
@@ -351,6 +374,17 @@ class MotionConfig:
             _non_negative(f"{path}.{name}", v)
             if v >= 1:
                 _fail(f"{path}.{name}", v, "must be < 1")
+        if self.mode_shape not in MODE_SHAPES:
+            _fail(f"{path}.mode_shape", self.mode_shape, f"must be one of {MODE_SHAPES}")
+        if self.membrane_shape not in MEMBRANE_SHAPES:
+            _fail(
+                f"{path}.membrane_shape", self.membrane_shape, f"must be one of {MEMBRANE_SHAPES}"
+            )
+        _pair(f"{path}.membrane_center_m", self.membrane_center_m)
+        _pair(f"{path}.membrane_size_m", self.membrane_size_m)
+        for i, v in enumerate(self.membrane_size_m):
+            _positive(f"{path}.membrane_size_m[{i}]", v)
+        _non_negative(f"{path}.wave_speed_m_s", self.wave_speed_m_s)
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,15 @@
 Each environment's motion is a sum of M sinusoids ``z_s(t) = sum_m A_m sin(2 pi f_m t + phi_m)``
 (m, Hz, rad), so both the paper's 0.5 Hz pulsation and a physiological signal (heartbeat with
 harmonics plus respiration) are exact and cheap to evaluate for a whole step at once.
+
+Spatial shape (``motion.mode_shape``): ``uniform`` moves the whole surface as a rigid plate;
+``membrane`` multiplies the motion by the first mode ``phi(x, y)`` of a clamped membrane
+(rectangular: ``cos(pi dx / L_x) cos(pi dy / L_y)``; circular: ``J0(j_01 rho / R_m)``; both 1
+at the centre and 0 on the rim and outside), so the amplitude under the tool depends on where
+it is. With ``wave_speed_m_s = c > 0`` each sinusoid travels along +x,
+``sin(w (t - (x - x_c) / c) + phi)``. The velocity returned is ``dz_s/dt`` at a fixed lateral
+position (the convective term of a sliding tool, ``grad(z_s) . v_xy``, is not included: with
+the shipped 10 mm/s slides and 1 mm amplitude over 0.1 m it is under a tenth of ``dz_s/dt``).
 """
 
 from __future__ import annotations
@@ -10,12 +19,51 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.special import j0
 
 from softcontact_env.config import MotionConfig
 
-__all__ = ["SurfaceMotion", "motion_components"]
+__all__ = ["SurfaceMotion", "motion_components", "mode_shape"]
 
 TWO_PI = 2.0 * np.pi
+#: first zero of the Bessel function J0 (the clamped circular membrane's first mode)
+J0_FIRST_ZERO = 2.404825557695773
+_UNIFORM, _RECTANGLE, _CIRCLE = 0, 1, 2
+
+
+def _shape_code(cfg: MotionConfig) -> int:
+    if cfg.mode_shape == "uniform":
+        return _UNIFORM
+    return _RECTANGLE if cfg.membrane_shape == "rectangle" else _CIRCLE
+
+
+def mode_shape(cfg: MotionConfig, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
+    """The motion's spatial shape ``phi(x, y)`` (dimensionless, 1 at the membrane centre) of
+    one configuration at lateral positions ``x_m``, ``y_m`` (m, any shape)."""
+    code = np.array([_shape_code(cfg)])
+    center = np.array([cfg.membrane_center_m], dtype=float)
+    size = np.array([cfg.membrane_size_m], dtype=float)
+    x, y = np.broadcast_arrays(np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float))
+    return _shape(code, center, size, x[None], y[None])[0]
+
+
+def _shape(code, center, size, x, y) -> np.ndarray:
+    """``phi`` of N environments (codes, centres, sizes (N,), (N, 2), (N, 2)) at (N, ...)."""
+    idx = (slice(None),) + (None,) * (x.ndim - 1)
+    dx = x - center[:, 0][idx]
+    dy = y - center[:, 1][idx]
+    lx, ly = size[:, 0][idx], size[:, 1][idx]
+    kind = code[idx]
+    # rectangle: cos(pi dx / L_x) cos(pi dy / L_y) inside |dx| < L_x / 2, |dy| < L_y / 2
+    inside = (np.abs(dx) < lx / 2) & (np.abs(dy) < ly / 2)
+    rect = np.where(inside, np.cos(np.pi * dx / lx) * np.cos(np.pi * dy / ly), 0.0)
+    phi = np.where(kind == _RECTANGLE, rect, 1.0)
+    if (code == _CIRCLE).any():
+        # circle: J0(j01 rho / R_m) inside rho < R_m = L_x / 2
+        rho = np.hypot(dx, dy) / (lx / 2)
+        circ = np.where(rho < 1.0, j0(J0_FIRST_ZERO * np.minimum(rho, 1.0)), 0.0)
+        phi = np.where(kind == _CIRCLE, circ, phi)
+    return phi
 
 
 def motion_components(
@@ -79,6 +127,20 @@ class SurfaceMotion:
         self.phase_rad = np.zeros((self.n_envs, m))
         for i, comp in enumerate(comps):
             self._write(i, comp)
+        self._shape_code = np.zeros(self.n_envs, dtype=int)
+        self._center = np.zeros((self.n_envs, 2))
+        self._size = np.ones((self.n_envs, 2))
+        self._wave_speed = np.zeros(self.n_envs)
+        for i, c in enumerate(configs):
+            self._write_shape(i, c)
+
+    def _write_shape(self, i: int, cfg: MotionConfig) -> None:
+        self._shape_code[i] = _shape_code(cfg)
+        self._center[i] = cfg.membrane_center_m
+        self._size[i] = cfg.membrane_size_m
+        self._wave_speed[i] = cfg.wave_speed_m_s
+        self._shaped = bool(self._shape_code.any())
+        self._travelling = bool(self._wave_speed.any())
 
     def _write(self, i: int, comp: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
         amp, freq, phase = comp
@@ -97,9 +159,14 @@ class SurfaceMotion:
     def set_config(self, i: int, cfg: MotionConfig, rng: np.random.Generator | None = None) -> None:
         """Draw environment ``i``'s motion anew (at its reset)."""
         self._write(i, motion_components(cfg, rng))
+        self._write_shape(i, cfg)
 
-    def evaluate(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Surface position (m) and velocity (m/s) at times ``t_s`` of shape (N, ...)."""
+    def evaluate(
+        self, t_s: np.ndarray, x_m: np.ndarray | None = None, y_m: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Surface position (m) and velocity (m/s) at times ``t_s`` of shape (N, ...), at the
+        lateral positions ``x_m``, ``y_m`` (m, same shape; None: at the membrane centre, where
+        ``phi = 1``)."""
         if not self.amplitude_m.any():  # static everywhere
             z = np.zeros(np.shape(t_s))
             return z, z.copy()
@@ -107,6 +174,21 @@ class SurfaceMotion:
         idx = (slice(None),) + (None,) * (t.ndim - 2) + (slice(None),)
         w = TWO_PI * self.frequency_hz[idx]
         arg = w * t + self.phase_rad[idx]
+        located = x_m is not None and y_m is not None
+        if located and self._travelling:
+            # travelling along +x: w (t - (x - x_c) / c)
+            c = self._wave_speed[idx[:-1]]
+            lag = np.where(c > 0, (np.asarray(x_m) - self._center[:, 0][idx[:-1]]) / np.where(
+                c > 0, c, 1.0), 0.0)
+            arg = arg - w * lag[..., None]
         a = self.amplitude_m[idx]
         # z = sum A sin(w t + phi);  z' = sum A w cos(w t + phi)
-        return (a * np.sin(arg)).sum(-1), (a * w * np.cos(arg)).sum(-1)
+        z, v = (a * np.sin(arg)).sum(-1), (a * w * np.cos(arg)).sum(-1)
+        if located and self._shaped:
+            # z(x, y, t) = phi(x, y) z(t)
+            phi = _shape(
+                self._shape_code, self._center, self._size, np.asarray(x_m, dtype=float),
+                np.asarray(y_m, dtype=float),
+            )
+            z, v = z * phi, v * phi
+        return z, v

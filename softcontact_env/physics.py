@@ -151,7 +151,8 @@ class ContactPhysics:
         """The step's loop-independent signals for the ticks after ``start_s`` (N,), s, at
         the tool's lateral positions ``x_m``, ``y_m`` (N, T)."""
         time_s = start_s[:, None] + self._offsets_s[None, :]
-        zs, vs = self.motion.evaluate(time_s)
+        # the surface moves with the motion's spatial shape at the tool's lateral position
+        zs, vs = self.motion.evaluate(time_s, x_m, y_m)
         p, pr = self.probe.command_block(start_s, self._offsets_s)
         t = time_s.shape[1]
         # everything the 1 kHz loop reads is stored tick-major, so that tick k's column is

@@ -14,6 +14,12 @@ motion:
   kind: sinusoid
   amplitude_m: 1.0e-3
   frequency_hz: 0.5
+  # a clamped membrane (the paper's phantom): 1 mm at its centre, 0 on its rim; the tool meets
+  # 0.37-1 mm along its path. motion.mode_shape=uniform moves the whole surface by 1 mm.
+  mode_shape: membrane
+  membrane_shape: rectangle
+  membrane_center_m: [0.042, 0.0]
+  membrane_size_m: [0.1, 0.06]
 task:
   duration_s: 9.0
   path_start_m: [0.004, 0.0]
