@@ -45,8 +45,8 @@ def main(argv: list[str] | None = None) -> int:
         spacings, chis, ratios, nodules = (0.25,), (1.0,), (3.0,), NODULE_CASES[:1]
         spacing = 0.25
     else:
-        spacings, chis, ratios, nodules = (1 / 8, 1 / 16, 1 / 24), CHI_GRID, RATIO_GRID, NODULE_CASES
-        spacing = 1 / 16
+        spacings, chis, ratios, nodules = (1 / 8, 1 / 12, 1 / 16), CHI_GRID, RATIO_GRID, NODULE_CASES
+        spacing = 1 / 12
     print("mesh convergence, homogeneous half-space (FEM / closed form):")
     hom = homogeneous_rows(spacings, log=print)
     write_csv(out / "fem_homogeneous.csv", hom)
@@ -60,8 +60,8 @@ def main(argv: list[str] | None = None) -> int:
                 r for r in layer if r["indenter"] == fine["indenter"] and r["chi"] == 1.0
                 and r["ratio"] == 10.0
             )
-            print(f"  {fine['indenter']}: h = a/16 -> {coarse['force_factor']:.4f}, "
-                  f"a/24 -> {fine['force_factor']:.4f}")
+            print(f"  {fine['indenter']}: element a/{1 / spacing:.0f} -> "
+                  f"{coarse['force_factor']:.4f}, a/{1.5 / spacing:.0f} -> {fine['force_factor']:.4f}")
     write_csv(out / "fem_layer.csv", layer)
     print("stiff spherical inclusion on the axis:")
     write_csv(out / "fem_nodule.csv", nodule_rows(nodules, spacing, log=print))

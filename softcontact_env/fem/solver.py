@@ -33,7 +33,6 @@ The force is the sum of the reactions at the prescribed ``u_z`` degrees of freed
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,7 +48,16 @@ from skfem import (
     asm,
 )
 
-__all__ = ["Material", "graded_nodes", "solve_punch", "solve_sphere", "build_mesh"]
+__all__ = [
+    "Material",
+    "graded_nodes",
+    "build_mesh",
+    "surface_system",
+    "solve_punch",
+    "solve_sphere",
+    "punch_force",
+    "sphere_force",
+]
 
 
 @dataclass(frozen=True)
@@ -107,6 +115,11 @@ def build_mesh(a: float, spacing: float, fine_r: float, fine_z: float, extent: f
     return MeshTri.init_tensor(r, -z[::-1])
 
 
+def surface_system(mesh: MeshTri, material: Material, window: float):
+    """The surface Green's matrix and radii of the top dofs at ``r <= window`` (m)."""
+    return _System(mesh, material).surface_compliance(window)
+
+
 class _System:
     """The assembled saddle-point matrix and the surface degrees of freedom of one mesh."""
 
@@ -156,62 +169,80 @@ class _System:
         self.axis_r = np.concatenate([axis.nodal["u^1"], axis.facet["u^1"]])
         zmin = mesh.p[1].min()
         bottom = self.ub.get_dofs(lambda x: np.isclose(x[1], zmin))
-        self.bottom = bottom.all()
-        # the pressure has no boundary condition
-        self.n = self.matrix.shape[0]
+        fixed = np.unique(np.concatenate([self.axis_r, bottom.all()]))
+        free = np.setdiff1d(np.arange(self.matrix.shape[0]), fixed)
+        self._lu = splu(self.matrix.tocsr()[free][:, free].tocsc())
+        pos = np.full(self.matrix.shape[0], -1)
+        pos[free] = np.arange(free.size)
+        self._free_pos = pos
 
-    def solve(self, punch_dofs: np.ndarray, punch_uz: np.ndarray) -> tuple[np.ndarray, float]:
-        """Displacements for ``u_z`` prescribed at ``punch_dofs``; returns (x, force in N)."""
-        fixed = np.unique(np.concatenate([self.axis_r, self.bottom, punch_dofs]))
-        x = np.zeros(self.n)
-        x[punch_dofs] = punch_uz
-        free = np.setdiff1d(np.arange(self.n), fixed)
-        a = self.matrix
-        rhs = -(a[free][:, fixed] @ x[fixed])
-        x[free] = splu(a[free][:, free].tocsc()).solve(rhs)
-        self._last_reaction = (a[punch_dofs] @ x)
-        # the tissue's reaction on the indenter, 2 pi for the full circle (r weights inside)
-        force = -2.0 * np.pi * self._last_reaction.sum()
-        return x, float(force)
+    def surface_compliance(self, window: float) -> tuple[np.ndarray, np.ndarray]:
+        """The surface Green's matrix ``C`` (m/N) of the top ``u_z`` dofs at ``r <= window``:
+        ``u_z = C f`` for nodal forces ``f`` (N per radian, the forms carry the r weight)
+        applied at those dofs, everything else traction-free; and their radii (m)."""
+        sel = self.top_r <= window
+        cols = self._free_pos[self.top_z[sel]]
+        rhs = np.zeros((self._lu.shape[0], cols.size))
+        rhs[cols, np.arange(cols.size)] = 1.0
+        green = self._lu.solve(rhs)
+        return green[cols], self.top_r[sel]
+
+
+def _contact(compliance: np.ndarray, target: np.ndarray, active: np.ndarray,
+             max_iter: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """Active-set solution of the frictionless contact with the surface Green's matrix:
+    ``u = C f``, ``f <= 0`` (the indenter pushes), ``u <= target`` (no penetration),
+    ``f (u - target) = 0``. Returns the nodal forces and the final active set."""
+    active = active.copy()
+    for _ in range(max_iter):
+        f = np.zeros(target.size)
+        idx = np.flatnonzero(active)
+        f[idx] = np.linalg.solve(compliance[np.ix_(idx, idx)], target[idx])
+        u = compliance @ f
+        # tensile: the tissue pulls the indenter; penetrating: surface above the indenter
+        pulls = active & (f > 0.0)
+        enters = ~active & (u > target + 1e-9 * np.abs(target).max())
+        if not pulls.any() and not enters.any():
+            return f, active
+        new = (active | enters) & ~pulls
+        # the contact set of an axisymmetric indenter is a disc: up to the first free node
+        first_free = int(np.argmin(new)) if not new.all() else new.size
+        new[:] = False
+        new[:first_free] = True
+        if np.array_equal(new, active):
+            return f, active
+        active = new
+    raise RuntimeError("contact active set did not converge")
 
 
 def solve_punch(mesh: MeshTri, material: Material, a: float, d: float) -> float:
     """Force (N) of a flat frictionless punch of radius ``a`` (m) pushed ``d`` (m) deep."""
-    sys_ = _System(mesh, material)
-    under = sys_.top_r <= a * (1 + 1e-9)
-    _, f = sys_.solve(sys_.top_z[under], np.full(under.sum(), -d))
-    return f
+    return punch_force(*_System(mesh, material).surface_compliance(a * (1 + 1e-9)), a, d)
+
+
+def punch_force(compliance: np.ndarray, r: np.ndarray, a: float, d: float) -> float:
+    """:func:`solve_punch` from a surface Green's matrix (:meth:`_System.surface_compliance`)."""
+    under = r <= a * (1 + 1e-9)
+    # u_z = -d under the punch: C f = -d;  F = -2 pi sum f
+    f = np.linalg.solve(compliance[np.ix_(under, under)], np.full(under.sum(), -d))
+    return float(-2.0 * np.pi * f.sum())
 
 
 def solve_sphere(mesh: MeshTri, material: Material, radius: float, d: float,
-                 max_iter: int = 60, log: Callable[[str], None] | None = None,
                  guess: float = 1.0) -> tuple[float, float]:
     """Force (N) and contact radius (m) of a rigid frictionless paraboloid of radius
-    ``radius`` (m) pushed ``d`` (m) deep: active-set iteration on the surface nodes, from a
-    contact radius of ``guess`` times Hertz's ``sqrt(R d)``."""
-    sys_ = _System(mesh, material)
-    r = sys_.top_r
+    ``radius`` (m) pushed ``d`` (m) deep: active-set iteration on the surface nodes within
+    2.5 Hertz radii, from a contact radius of ``guess`` times Hertz's ``sqrt(R d)``."""
+    window = 2.5 * np.sqrt(radius * d)
+    return sphere_force(*_System(mesh, material).surface_compliance(window), radius, d, guess)
+
+
+def sphere_force(compliance: np.ndarray, r: np.ndarray, radius: float, d: float,
+                 guess: float = 1.0) -> tuple[float, float]:
+    """:func:`solve_sphere` from a surface Green's matrix (:meth:`_System.surface_compliance`)."""
     # the indenter's surface: z = r^2 / (2 R) - d
     target = r * r / (2.0 * radius) - d
-    active = r <= guess * np.sqrt(radius * d)
-    for _ in range(max_iter):
-        x, f = sys_.solve(sys_.top_z[active], target[active])
-        reaction = np.zeros(r.size)
-        reaction[active] = sys_._last_reaction
-        uz = x[sys_.top_z]
-        # tensile: the tissue pulls the indenter (reaction > 0); penetrating: surface above it
-        pulls = active & (reaction > 0.0)
-        enters = ~active & (uz > target + 1e-12 * d)
-        if not pulls.any() and not enters.any():
-            break
-        new = (active | enters) & ~pulls
-        # keep the set a disc: contact up to the first free node
-        first_free = np.argmin(new) if not new.all() else new.size
-        new[:] = False
-        new[:first_free] = True
-        if np.array_equal(new, active):
-            break
-        active = new
-        if log is not None:
-            log(f"  contact set -> r <= {r[active].max():.4g}")
-    return f, float(r[active].max())
+    f, active = _contact(compliance, target, r <= guess * np.sqrt(radius * d))
+    if active[-1]:
+        raise RuntimeError("contact reached the edge of the surface window")
+    return float(-2.0 * np.pi * f.sum()), float(r[active].max())

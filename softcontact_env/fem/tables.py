@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from softcontact_env.fem.solver import Material, build_mesh, solve_punch, solve_sphere
+from softcontact_env.fem.solver import Material, build_mesh, punch_force, sphere_force, surface_system
 
 CHI_GRID = (0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
 RATIO_GRID = (1.5, 3.0, 5.0, 10.0)
@@ -52,70 +52,77 @@ def hertz(radius: float = SPHERE_R, e: float = 1.0, d: float = SPHERE_D) -> floa
     return 4.0 / 3.0 * np.sqrt(radius) * e * d**1.5 * PLANE
 
 
-def _solve(indenter: str, material: Material, spacing: float, fine_r: float, fine_z: float,
-           interfaces: tuple[float, ...] = ()) -> tuple[float, float, int]:
+def _solve(material: Material, spacing: float, fine_r: float, fine_z: float,
+           interfaces: tuple[float, ...] = ()) -> dict:
+    """Punch and sphere on one mesh (one factorisation): forces, contact radius, elements."""
     mesh = build_mesh(1.0, spacing, fine_r, fine_z, EXTENT, interfaces)
-    if indenter == "punch":
-        return solve_punch(mesh, material, 1.0, 1.0), 1.0, mesh.t.shape[1]
-    f, c = solve_sphere(mesh, material, SPHERE_R, SPHERE_D)
-    return f, c, mesh.t.shape[1]
+    compliance, r = surface_system(mesh, material, 2.5)
+    f_sphere, c = sphere_force(compliance, r, SPHERE_R, SPHERE_D)
+    return dict(punch=punch_force(compliance, r, 1.0, 1.0), sphere=f_sphere, contact_radius=c,
+                elements=mesh.t.shape[1])
 
 
 def homogeneous_rows(spacings: Sequence[float], log: Callable[[str], None] = print) -> list[dict]:
     rows = []
     for spacing in spacings:
+        res = _solve(Material(poisson_ratio=NU), spacing, 2.0, 2.0)
         for indenter, closed in (("punch", sneddon()), ("sphere", hertz())):
-            f, c, n = _solve(indenter, Material(poisson_ratio=NU), spacing, 2.0, 2.0)
-            rows.append(dict(indenter=indenter, spacing=spacing, elements=n,
-                             fem_over_closed_form=f / closed, contact_radius=c))
-            log(f"  {indenter:6s} spacing a/{1 / spacing:.0f} ({n} elements): "
-                f"FEM / closed form = {f / closed:.4f}, contact radius {c:.3f} a")
+            ratio = res[indenter] / closed
+            c = res["contact_radius"] if indenter == "sphere" else 1.0
+            rows.append(dict(indenter=indenter, spacing=spacing, elements=res["elements"],
+                             fem_over_closed_form=ratio, contact_radius=c))
+            log(f"  {indenter:6s} spacing a/{1 / spacing:.0f} ({res['elements']} elements): "
+                f"FEM / closed form = {ratio:.4f}, contact radius {c:.3f} a")
     return rows
 
 
 def layer_rows(chis: Sequence[float], ratios: Sequence[float], spacing: float,
                log: Callable[[str], None] = print) -> list[dict]:
-    rows = []
-    ref = {ind: _solve(ind, Material(poisson_ratio=NU), spacing, 2.0, 4.0)[0]
-           for ind in ("punch", "sphere")}
+    ref = _solve(Material(poisson_ratio=NU), spacing, 2.0, 4.0)
+    rows = {"punch": [], "sphere": []}
+    for q in ratios:
+        for chi in chis:
+            h = 1.0 / chi
+            mat = Material(poisson_ratio=NU, layer=(h, q))
+            res = _solve(mat, spacing, 2.0, max(2.0, min(1.2 * h, 4.0)), (h,))
+            for indenter in ("punch", "sphere"):
+                g = res[indenter] / ref[indenter]
+                c = res["contact_radius"] if indenter == "sphere" else 1.0
+                rows[indenter].append(dict(indenter=indenter, chi=chi, ratio=q,
+                                           force_factor=g, contact_radius=c))
+                log(f"  {indenter:6s} a/h = {chi:4.2f} E_sub/E = {q:4.1f}: F / F_hom = {g:.4f}")
+    out = []
     for indenter in ("punch", "sphere"):
         for q in ratios:
-            block = []
-            for chi in chis:
-                h = 1.0 / chi
-                mat = Material(poisson_ratio=NU, layer=(h, q))
-                f, c, _ = _solve(indenter, mat, spacing, 2.0, max(2.0, min(1.2 * h, 4.0)), (h,))
-                block.append(dict(indenter=indenter, chi=chi, ratio=q,
-                                  force_factor=f / ref[indenter], contact_radius=c))
-                log(f"  {indenter:6s} a/h = {chi:4.2f} E_sub/E = {q:4.1f}: "
-                    f"F / F_hom = {f / ref[indenter]:.4f}")
+            block = [r for r in rows[indenter] if r["ratio"] == q]
             g = np.array([r["force_factor"] for r in block])
             x = np.array([r["chi"] for r in block])
             # sphere: (dF/dd) / (dF_hom/dd) = g + chi g'(chi) / 3
             slope = np.gradient(g, x) if x.size > 1 else np.zeros_like(g)
             for r, gi, si, xi in zip(block, g, slope, x, strict=True):
                 r["stiffness_factor"] = gi if indenter == "punch" else gi + xi * si / 3.0
-            rows.extend(block)
-    return rows
+            out.extend(block)
+    return out
 
 
 def nodule_rows(cases: Sequence[tuple[float, float, float]], spacing: float,
                 log: Callable[[str], None] = print) -> list[dict]:
-    rows = []
-    for indenter in ("punch", "sphere"):
-        for at, rt, q in cases:
-            t = 1.0 / at
-            rho = rt * t
-            s = min(spacing, rho / 6.0)
-            fine_r, fine_z = max(2.0, 1.2 * rho), t + 2.0 * rho + 0.5
-            ref = _solve(indenter, Material(poisson_ratio=NU), s, fine_r, fine_z, (t, t + 2 * rho))[0]
-            mat = Material(poisson_ratio=NU, inclusion=(rho, t, q))
-            f = _solve(indenter, mat, s, fine_r, fine_z, (t, t + 2 * rho))[0]
-            rows.append(dict(indenter=indenter, a_over_t=at, rho_over_t=rt, ratio=q,
-                             force_factor=f / ref))
+    rows = {"punch": [], "sphere": []}
+    for at, rt, q in cases:
+        t = 1.0 / at
+        rho = rt * t
+        s = min(spacing, rho / 6.0)
+        fine_r, fine_z = max(2.0, 1.2 * rho), t + 2.0 * rho + 0.5
+        ref = _solve(Material(poisson_ratio=NU), s, fine_r, fine_z, (t, t + 2 * rho))
+        res = _solve(Material(poisson_ratio=NU, inclusion=(rho, t, q)), s, fine_r, fine_z,
+                     (t, t + 2 * rho))
+        for indenter in ("punch", "sphere"):
+            g = res[indenter] / ref[indenter]
+            rows[indenter].append(dict(indenter=indenter, a_over_t=at, rho_over_t=rt, ratio=q,
+                                       force_factor=g))
             log(f"  {indenter:6s} a/t = {at:4.2f} rho/t = {rt:4.2f} E_inc/E = {q:3.1f}: "
-                f"F / F_hom = {f / ref:.4f}")
-    return rows
+                f"F / F_hom = {g:.4f}")
+    return rows["punch"] + rows["sphere"]
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
