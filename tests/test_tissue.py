@@ -241,3 +241,90 @@ def test_skipping_patches_out_of_reach_changes_nothing(shape, edge_m):
             assert np.array_equal(a.modulus_pa, b.modulus_pa)
     # and far from every patch nothing is evaluated
     assert t._reached(np.array([[1.0]]), np.array([[1.0]])) == []
+
+
+# -- motion with a spatial shape ---------------------------------------------------------------
+def _membrane(**kw):
+    from softcontact_env.config import MotionConfig
+
+    base = dict(kind="sinusoid", amplitude_m=1e-3, frequency_hz=0.5, mode_shape="membrane")
+    return MotionConfig(**{**base, **kw})
+
+
+@pytest.mark.parametrize("shape", ["rectangle", "circle"])
+def test_membrane_moves_most_at_its_centre_and_not_at_its_rim(shape):
+    from softcontact_env.motion import SurfaceMotion
+
+    cfg = _membrane(membrane_shape=shape, membrane_center_m=(0.04, 0.0),
+                    membrane_size_m=(0.08, 0.06))
+    m = SurfaceMotion([cfg])
+    t = np.full((1, 4), 0.5)  # a quarter period: sin = 1
+    x = np.array([[0.04, 0.06, 0.0, 0.09]])  # centre, halfway, on the rim, outside
+    z, v = m.evaluate(t, x, np.zeros_like(x))
+    assert z[0, 0] == pytest.approx(1e-3, rel=1e-12)
+    assert 0.0 < z[0, 1] < 1e-3
+    assert z[0, 2] == pytest.approx(0.0, abs=1e-15) and z[0, 3] == 0.0
+    # halfway to the rim along x: cos(pi/4) (rectangle) or J0(j01 / 2) (circle)
+    want = np.cos(np.pi / 4) if shape == "rectangle" else 0.6698
+    assert z[0, 1] / z[0, 0] == pytest.approx(want, rel=1e-3)
+    zt, vt = m.evaluate(np.zeros((1, 4)), x, np.zeros_like(x))
+    # z' = phi A w cos(w t): the velocity has the same shape
+    assert vt[0, 1] / vt[0, 0] == pytest.approx(want, rel=1e-3)
+
+
+def test_travelling_wave_lags_downstream():
+    from softcontact_env.motion import SurfaceMotion
+
+    c = 0.05  # m/s
+    m = SurfaceMotion([_membrane(wave_speed_m_s=c, membrane_size_m=(1.0, 1.0))])
+    x0 = 0.042
+    x = np.array([[x0, x0 + 0.01]])
+    t = np.array([[0.5, 0.5 + 0.01 / c]])  # the crest, one transit time later
+    z, _ = m.evaluate(t, x, np.zeros_like(x))
+    phi = np.cos(np.pi * 0.01 / 1.0)
+    assert z[0, 1] == pytest.approx(phi * z[0, 0], rel=1e-9)
+
+
+def test_uniform_shape_is_the_rigid_plate_and_shipped_membrane_is_overridable():
+    from softcontact_env.config import load_scenario
+    from softcontact_env.motion import SurfaceMotion
+
+    # the surface under the tool at the path's start, the membrane centre and the path's end
+    x = np.array([[0.004, 0.042, 0.08]])
+    for shape in ("membrane", "uniform"):
+        sc = load_scenario("pulsating_membrane", **{"motion.mode_shape": shape})
+        z, _ = SurfaceMotion([sc.motion]).evaluate(np.full((1, 3), 0.5), x, np.zeros_like(x))
+        if shape == "uniform":
+            assert np.allclose(z, 1e-3, rtol=1e-12)
+        else:
+            assert z[0, 1] == pytest.approx(1e-3) and z[0, 0] < 0.4e-3 and z[0, 2] < 0.4e-3
+
+
+def test_plan_surface_follows_the_tool_along_the_membrane():
+    from softcontact_env.config import load_scenario
+    from softcontact_env.physics import ContactPhysics
+
+    sc = load_scenario("pulsating_membrane")
+    phys = ContactPhysics(sc, 2)
+    n_t = sc.task.decision_ticks
+    # environment 0 at the membrane centre, environment 1 near its rim, same times
+    x = np.stack([np.full(n_t, 0.042), np.full(n_t, 0.0)])
+    plan = phys.prepare(np.array([0.4, 0.4]), x, np.zeros((2, n_t)))
+    ratio = plan.surface_m[1] / plan.surface_m[0]
+    assert np.allclose(ratio, np.cos(np.pi * 0.042 / 0.1), rtol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "key, value, field",
+    [
+        ("motion.mode_shape", "wobbly", "motion.mode_shape"),
+        ("motion.membrane_shape", "hexagon", "motion.membrane_shape"),
+        ("motion.membrane_size_m", (0.1, -0.01), "motion.membrane_size_m[1]"),
+        ("motion.wave_speed_m_s", -1.0, "motion.wave_speed_m_s"),
+    ],
+)
+def test_motion_shape_fields_are_validated(key, value, field):
+    from softcontact_env.config import load_scenario
+
+    with pytest.raises(ValueError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        load_scenario("pulsating_membrane", **{key: value})

@@ -3,7 +3,7 @@
 Writes ``fem_homogeneous.csv`` (the closed-form check and its mesh convergence),
 ``fem_layer.csv`` (soft layer bonded on a stiffer substrate) and ``fem_nodule.csv`` (a stiff
 spherical inclusion on the axis) to ``DIR``, printing the mesh-convergence check. Needs the
-optional extra ``fem`` (scikit-fem). Takes a few minutes on 2 cores; ``--quick`` runs one
+optional extra ``fem`` (scikit-fem). Takes about ten minutes on 2 idle cores; ``--quick`` runs one
 tiny case of each kind (the smoke test).
 
 All lengths are in units of the contact radius ``a`` (flat punch: its radius; sphere:
@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
         spacing = 0.25
     else:
         spacings, chis, ratios, nodules = (1 / 8, 1 / 12, 1 / 16), CHI_GRID, RATIO_GRID, NODULE_CASES
-        spacing = 1 / 12
+        spacing = 1 / 8
     print("mesh convergence, homogeneous half-space (FEM / closed form):")
     hom = homogeneous_rows(spacings, log=print)
     write_csv(out / "fem_homogeneous.csv", hom)

@@ -232,8 +232,8 @@ def solve_sphere(mesh: MeshTri, material: Material, radius: float, d: float,
                  guess: float = 1.0) -> tuple[float, float]:
     """Force (N) and contact radius (m) of a rigid frictionless paraboloid of radius
     ``radius`` (m) pushed ``d`` (m) deep: active-set iteration on the surface nodes within
-    2.5 Hertz radii, from a contact radius of ``guess`` times Hertz's ``sqrt(R d)``."""
-    window = 2.5 * np.sqrt(radius * d)
+    1.6 Hertz radii, from a contact radius of ``guess`` times Hertz's ``sqrt(R d)``."""
+    window = 1.6 * np.sqrt(radius * d)
     return sphere_force(*_System(mesh, material).surface_compliance(window), radius, d, guess)
 
 

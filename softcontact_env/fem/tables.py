@@ -30,11 +30,11 @@ import numpy as np
 
 from softcontact_env.fem.solver import Material, build_mesh, punch_force, sphere_force, surface_system
 
-CHI_GRID = (0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
+CHI_GRID = (0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
 RATIO_GRID = (1.5, 3.0, 5.0, 10.0)
 #: (a / t, rho / t, E_inc / E)
 NODULE_CASES = tuple(
-    (at, rt, q) for q in (2.0, 5.0) for rt in (0.5, 1.0, 2.0) for at in (0.2, 0.5, 1.0, 2.0)
+    (at, rt, q) for q in (2.0, 5.0) for rt in (0.5, 1.5) for at in (0.25, 0.75, 2.0)
 )
 EXTENT = 200.0  # width and depth of the block, in a
 SPHERE_R, SPHERE_D = 100.0, 0.01  # sqrt(R d) = 1
@@ -56,7 +56,7 @@ def _solve(material: Material, spacing: float, fine_r: float, fine_z: float,
            interfaces: tuple[float, ...] = ()) -> dict:
     """Punch and sphere on one mesh (one factorisation): forces, contact radius, elements."""
     mesh = build_mesh(1.0, spacing, fine_r, fine_z, EXTENT, interfaces)
-    compliance, r = surface_system(mesh, material, 2.5)
+    compliance, r = surface_system(mesh, material, 1.6)
     f_sphere, c = sphere_force(compliance, r, SPHERE_R, SPHERE_D)
     return dict(punch=punch_force(compliance, r, 1.0, 1.0), sphere=f_sphere, contact_radius=c,
                 elements=mesh.t.shape[1])

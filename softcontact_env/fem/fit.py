@@ -1,0 +1,105 @@
+"""``python -m softcontact_env.fem.fit [DIR]``: fit the depth law's constants to the FEM tables.
+
+Reads ``fem_layer.csv`` and ``fem_nodule.csv`` (default: the shipped
+``softcontact_env/assets``), fits ``(c, n)`` of ``V(chi) = u / (1 + u)``, ``u = (chi / c)^n``
+per indenter to the layer table and the size factor ``s = (rho/t)^m / (k + (rho/t)^m)`` with
+its own ``(c, n)`` to the nodule table (least squares on the relative force error), and
+prints the constants to copy into :data:`softcontact_env.tissue.LAYER_FIT` and
+:data:`softcontact_env.tissue.NODULE_FIT` with the largest errors of the fitted law. Needs
+only numpy and scipy (no FEM).
+
+The law (see :mod:`softcontact_env.tissue`) as a factor on the surface modulus ``E``:
+``E_eff / E = 1 / (1 + (1 / ratio - 1) s V(chi))`` -- for the punch the stiffness factor, for
+the sphere the force factor ``F / F_Hertz(E)``, whose stiffness factor is ``g + chi g' / 3``.
+"""
+
+from __future__ import annotations
+
+import sys
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from softcontact_env.fem.tables import read_csv
+
+
+def law_factor(chi, ratio, c, n, scale=1.0):
+    """``E_eff / E`` of one depth term: ``1 / (1 + (1 / ratio - 1) s V(chi))``."""
+    u = (np.asarray(chi) / c) ** n
+    return 1.0 / (1.0 + (1.0 / np.asarray(ratio) - 1.0) * scale * u / (1.0 + u))
+
+
+def law_stiffness_factor(chi, ratio, c, n, indenter, scale=1.0):
+    """``(dF/dd) / (dF_hom/dd)`` of the law: the factor for the punch; ``g + chi g' / 3``
+    (exact derivative) for the sphere."""
+    g = law_factor(chi, ratio, c, n, scale)
+    if indenter == "punch":
+        return g
+    u = (np.asarray(chi) / c) ** n
+    v = scale * u / (1.0 + u)
+    # g = 1 / (1 + b v), chi dv/dchi = n v (1 - v / s)  ->  chi g' = -b g^2 n v (1 - v / s)
+    b = 1.0 / np.asarray(ratio) - 1.0
+    return g - b * g * g * n * v * (1.0 - u / (1.0 + u)) / 3.0
+
+
+def _table_dir(argv: list[str]) -> Path:
+    if argv:
+        return Path(argv[0])
+    return Path(str(resources.files("softcontact_env") / "assets"))
+
+
+def fit_layer(rows: list[dict], indenter: str) -> tuple[tuple[float, float], float, float]:
+    sel = [r for r in rows if r["indenter"] == indenter]
+    chi = np.array([r["chi"] for r in sel])
+    q = np.array([r["ratio"] for r in sel])
+    g = np.array([r["force_factor"] for r in sel])
+    k = np.array([r["stiffness_factor"] for r in sel])
+    res = least_squares(lambda p: law_factor(chi, q, p[0], p[1]) / g - 1.0, x0=[0.6, 1.3],
+                        bounds=([1e-3, 0.2], [10.0, 5.0]))
+    c, n = res.x
+    err_f = np.abs(law_factor(chi, q, c, n) / g - 1.0).max()
+    err_k = np.abs(law_stiffness_factor(chi, q, c, n, indenter) / k - 1.0).max()
+    return (float(c), float(n)), float(err_f), float(err_k)
+
+
+def fit_nodule(rows: list[dict], indenter: str) -> tuple[tuple[float, ...], float]:
+    sel = [r for r in rows if r["indenter"] == indenter]
+    at = np.array([r["a_over_t"] for r in sel])
+    rt = np.array([r["rho_over_t"] for r in sel])
+    q = np.array([r["ratio"] for r in sel])
+    g = np.array([r["force_factor"] for r in sel])
+
+    def model(p):
+        c, n, k, m = p
+        scale = rt**m / (k + rt**m)
+        return law_factor(at, q, c, n, scale)
+
+    res = least_squares(lambda p: model(p) / g - 1.0, x0=[0.6, 1.3, 1.0, 1.0],
+                        bounds=([1e-3, 0.2, 1e-3, 0.1], [10.0, 5.0, 100.0, 6.0]))
+    return tuple(float(v) for v in res.x), float(np.abs(model(res.x) / g - 1.0).max())
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    folder = _table_dir(argv)
+    try:
+        layer = read_csv(folder / "fem_layer.csv")
+        nodule = read_csv(folder / "fem_nodule.csv")
+    except OSError as exc:
+        print(f"tables: {exc}", file=sys.stderr)
+        return 2
+    for indenter in ("punch", "sphere"):
+        (c, n), ef, ek = fit_layer(layer, indenter)
+        print(f"LAYER_FIT[{indenter!r}] = ({c:.4g}, {n:.4g})  max |error|: force {ef:.1%}, "
+              f"stiffness {ek:.1%}")
+    for indenter in ("punch", "sphere"):
+        p, e = fit_nodule(nodule, indenter)
+        print(f"NODULE_FIT[{indenter!r}] = ({', '.join(f'{v:.4g}' for v in p)})  "
+              f"max |error|: force {e:.1%}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
