@@ -13,15 +13,30 @@ ahead, while the indentation changes every tick:
 2. :meth:`Tissue.force` evaluates a contact law at the current indentation and rate, given one
    tick's column of that field, returning the force and the exact local stiffness ``dF/dd``.
 
-Depth structure (phenomenological, not FEM): with ``u = d / h`` for an interface or nodule at
-depth ``h``, the effective modulus is::
+Depth structure (calibrated on the finite-element tables of :mod:`softcontact_env.fem`,
+shipped as ``softcontact_env/assets/fem_*.csv``; see ``docs/tissue.md``): an indentor of
+contact radius ``a`` -- ``a = R`` for the flat punch (linear law), ``a = sqrt(R d)`` for the
+sphere (Hertz, Hunt-Crossley) -- feels an interface at depth ``h`` through ``chi = a / h``,
+not through the indentation alone (Hayes et al., J. Biomech. 5:541, 1972, for punches;
+Dimitriadis et al., Biophys. J. 82:2798, 2002, for spheres). The compliances add::
 
-    E_eff(d) = E_s + sum_q  dE_q * u_q^2 / (1 + u_q^2)
+    1 / E_eff = 1 / E_s + sum_q (1 / E_q - 1 / E_q-1) V_q(chi_q)
 
-where ``E_s`` is the surface modulus, ``dE_q = E_q - E_s`` for a layer interface (``E_q - E_prev``
-for deeper interfaces) and ``g(x, y) (E_nodule - E_s)`` for a nodule of in-plane footprint ``g``.
-The stiffer layer thus "shows through" smoothly as the indentation approaches its depth, which
-is the paper's remark that lumped stiffness varies with indentation depth (``K_2``).
+with ``E_s`` the surface modulus, ``E_q`` the modulus below interface ``q`` (``E_q-1`` above
+it) and ``V(chi) = s u / (1 + u)``, ``u = chi / c1 + (chi / c2)^m``: 0 on the surface's own half-space
+(``chi -> 0``), 1 when the contact is much wider than the layer (``chi -> oo``: the
+substrate's modulus). ``c1``, ``c2`` and ``m`` are fitted per indentor kind
+(:data:`LAYER_FIT`); with
+a single layer this reproduces Sneddon/Hertz on a homogeneous block exactly and the FEM's
+stiffness of a soft layer bonded on a 1.5-10x stiffer substrate within the error stated in
+``docs/tissue.md``. A buried nodule (a stiff sphere of radius ``rho`` whose top is at depth
+``t``) is a term with ``chi = a / t``, ``E_q = g(x, y) E_nodule + (1 - g) E_s`` (``g``: its
+in-plane footprint) and a size factor ``s(rho / t) < 1`` (:data:`NODULE_FIT`).
+
+Because ``a`` is in the law, the probe (r = 2 mm) and the tool (R = 6 mm) see a layered
+tissue differently: the paper's ``c = R / r`` holds on homogeneous tissue only. With the
+flat punch the layered stiffness no longer changes with the indentation (linear elasticity:
+``a`` is fixed); with the sphere it does, through ``a = sqrt(R d)``.
 """
 
 from __future__ import annotations
@@ -34,7 +49,8 @@ import numpy as np
 
 from softcontact_env.config import TissueConfig
 
-__all__ = ["Tissue", "FieldSample", "FLOAT_OPS", "smoothstep", "depth_weight"]
+__all__ = ["Tissue", "FieldSample", "FLOAT_OPS", "smoothstep", "depth_weight", "LAYER_FIT",
+           "NODULE_FIT"]
 
 _TINY_WIDTH = 1e-300  # an edge width of 0 becomes a numerically exact step
 
@@ -54,12 +70,24 @@ def smoothstep(distance_m: np.ndarray, width_m: np.ndarray) -> np.ndarray:
     return t * t * (3.0 - 2.0 * t)
 
 
-def depth_weight(depth_m: np.ndarray, interface_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Blend ``w(u) = u^2 / (1 + u^2)`` with ``u = d / h`` and its derivative ``dw/dd`` (1/m)."""
-    u = np.maximum(depth_m, 0.0) / interface_m
-    den = 1.0 + u * u
-    # dw/dd = 2 u / (h (1 + u^2)^2)
-    return u * u / den, 2.0 * u / (interface_m * den * den)
+#: ``(c1, c2, m)`` of ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^m`` for an
+#: interface, per indentor kind: least-squares fit to ``softcontact_env/assets/fem_layer.csv``
+#: (``python -m softcontact_env.fem.fit``).
+LAYER_FIT = {"punch": (1.148, 0.7749, 1.801), "sphere": (0.956, 0.6808, 2.228)}
+#: ``(c1, c2, m, k, p)`` of a nodule: ``V = s u / (1 + u)`` with ``u`` as for a layer at the
+#: depth ``t`` of its top and the size factor ``s = (rho / t)^p / (k + (rho / t)^p)``; fit to
+#: ``softcontact_env/assets/fem_nodule.csv``.
+NODULE_FIT = {"punch": (1.148, 0.7749, 1.801, 1.0, 1.0), "sphere": (0.956, 0.6808, 2.228, 1.0, 1.0)}
+
+
+def depth_weight(chi: np.ndarray, c1, c2, m) -> tuple[np.ndarray, np.ndarray]:
+    """``V(chi) = u / (1 + u)`` with ``u = chi / c1 + (chi / c2)^m``, and ``chi dV/dchi``."""
+    x = np.maximum(chi, 0.0)
+    lin, pw = x / c1, (x / c2) ** m
+    u = lin + pw
+    den = 1.0 / (1.0 + u)
+    # chi dV/dchi = (chi / c1 + m (chi / c2)^m) / (1 + u)^2
+    return u * den, (lin + m * pw) * den * den
 
 
 #: Contact-law parameters that every environment of one batch shares.
@@ -198,9 +226,29 @@ class Tissue:
         self._reach_hi = np.full((n, n_slots, 2), -np.inf)
         for i, c in enumerate(self.configs):
             self._write(i, c)
-        self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
+        self._depth_terms()
         self._slot_full = self.patch_active.all(axis=0)
         self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
+
+    def _depth_terms(self) -> None:
+        """Per depth term (layers, then nodules): depth (m), ``c1``, ``c2``, ``m`` and size
+        factor ``s``."""
+        kind = "punch" if self.contact_law == "linear" else "sphere"
+        self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
+        fit_l, fit_n = LAYER_FIT[kind], NODULE_FIT[kind]
+        cols = [[fit_l[j]] * self._n_layers + [fit_n[j]] * self._n_nodules for j in range(3)]
+        self._fit_c1, self._fit_c2, self._fit_m = (np.array(c) for c in cols)
+        # s = (rho / t)^p / (k + (rho / t)^p)
+        size = (self.nodule_radius / self.nodule_depth) ** fit_n[4]
+        self._scale = np.concatenate(
+            [np.ones_like(self.layer_depth), size / (fit_n[3] + size)], axis=1
+        )
+        # the same in plain floats, per environment, for modulus_at
+        self._terms = [
+            list(zip(self._depths[i].tolist(), *(c.tolist() for c in (self._fit_c1,
+                     self._fit_c2, self._fit_m)), self._scale[i].tolist(), strict=True))
+            for i in range(self.n_envs)
+        ]
 
     def _write(self, i: int, c: TissueConfig) -> None:
         self.background_pa[i] = c.background_youngs_modulus_pa
@@ -244,7 +292,7 @@ class Tissue:
             self._write(i, config)
             self._slot_full = self.patch_active.all(axis=0)
             self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
-            self._depths[i] = np.concatenate([self.layer_depth[i], self.nodule_depth[i]])
+            self._depth_terms()
         else:
             self._build()
 
@@ -308,21 +356,81 @@ class Tissue:
         reach = (xmax >= lo[:, 0]) & (xmin <= hi[:, 0]) & (ymax >= lo[:, 1]) & (ymin <= hi[:, 1])
         return np.flatnonzero(reach).tolist()
 
-    def modulus(self, sample: FieldSample, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Effective modulus ``E_eff(d)`` (Pa) and ``dE_eff/dd`` (Pa/m) at one tick, shape (N,)."""
+    def _compliance_steps(self, e_s: np.ndarray, gain: np.ndarray) -> np.ndarray:
+        """``1 / E_q - 1 / E_q-1`` (1/Pa) of each depth term from the surface modulus (Pa)
+        and the modulus steps ``dE_q`` (Pa): layers in sequence, nodules each against the
+        surface."""
+        inv_s = 1.0 / e_s[..., None]
+        nl = self._n_layers
+        parts = []
+        if nl:
+            # E_q = E_s + sum_{j <= q} dE_j
+            after = 1.0 / (e_s[..., None] + np.cumsum(gain[..., :nl], axis=-1))
+            before = np.concatenate([inv_s, after[..., :-1]], axis=-1)
+            parts.append(after - before)
+        if self._n_nodules:
+            parts.append(1.0 / (e_s[..., None] + gain[..., nl:]) - inv_s)
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=-1)
+
+    def modulus(
+        self, sample: FieldSample, depth_m: np.ndarray, radius_m: float | np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Effective modulus ``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m) at one tick for indentors
+        of radius ``radius_m`` (m) at indentation ``depth_m`` (m), shape of ``depth_m``."""
+        e_s = sample.modulus_pa
         if sample.depth_gain_pa.shape[-1] == 0:
-            return sample.modulus_pa, np.zeros_like(sample.modulus_pa)
-        w, dw = depth_weight(depth_m[..., None], self._depths)
-        gain = sample.depth_gain_pa
-        return sample.modulus_pa + (gain * w).sum(-1), (gain * dw).sum(-1)
+            return e_s, np.zeros_like(e_s)
+        steps = self._compliance_steps(e_s, sample.depth_gain_pa)
+        sphere = self.contact_law != "linear"
+        d = np.maximum(depth_m, 0.0)
+        # contact radius: a = R (flat punch), a = sqrt(R d) (sphere)
+        a = np.sqrt(radius_m * d) if sphere else np.broadcast_to(radius_m, np.shape(d))
+        # chi = a / h
+        v, xv = depth_weight(a[..., None] / self._depths, self._fit_c1, self._fit_c2,
+                             self._fit_m)
+        w = steps * self._scale
+        # 1 / E_eff = 1 / E_s + sum dS_q s_q V_q
+        e = 1.0 / (1.0 / e_s + (w * v).sum(-1))
+        if not sphere:
+            return e, np.zeros_like(e)
+        # dchi/dd = chi / (2 d):  dE/dd = -E^2 sum dS_q s_q chi V'(chi) / (2 d)
+        return e, -e * e * (w * xv).sum(-1) / (2.0 * np.maximum(d, 1e-300))
 
     def modulus_at(
-        self, env: int, modulus_pa: float, depth_gain_pa: np.ndarray, depth_m: float
+        self,
+        env: int,
+        modulus_pa: float,
+        depth_gain_pa: np.ndarray,
+        depth_m: float,
+        radius_m: float,
     ) -> tuple[float, float]:
-        """:meth:`modulus` of environment ``env`` for one indentation (floats): ``E_eff`` (Pa)
-        and ``dE_eff/dd`` (Pa/m)."""
-        w, dw = depth_weight(depth_m, self._depths[env])
-        return float(modulus_pa + (depth_gain_pa * w).sum()), float((depth_gain_pa * dw).sum())
+        """:meth:`modulus` of environment ``env`` for one indentor (plain floats): ``E_eff``
+        (Pa) and ``dE_eff/dd`` (Pa/m)."""
+        sphere = self.contact_law != "linear"
+        d = depth_m if depth_m > 0.0 else 0.0
+        a = math.sqrt(radius_m * d) if sphere else radius_m
+        inv_s = 1.0 / modulus_pa
+        nl = self._n_layers
+        prev, e_cum = inv_s, modulus_pa
+        total, slope = inv_s, 0.0
+        for q, (gain, (h, c1, c2, m, scale)) in enumerate(
+            zip(depth_gain_pa.tolist(), self._terms[env], strict=True)
+        ):
+            if q < nl:  # layers in sequence
+                e_cum += gain
+                after = 1.0 / e_cum
+                step, prev = after - prev, after
+            else:  # nodules against the surface
+                step = 1.0 / (modulus_pa + gain) - inv_s
+            chi = a / h
+            lin, pw = chi / c1, (chi / c2) ** m
+            den = 1.0 / (1.0 + lin + pw)
+            total += step * scale * (lin + pw) * den
+            slope += step * scale * (lin + m * pw) * den * den
+        e = 1.0 / total
+        if not sphere:
+            return e, 0.0
+        return e, -e * e * slope / (2.0 * (d if d > 1e-300 else 1e-300))
 
     # -- stage 2: the contact law at one tick ----------------------------------------------
     def force(
@@ -341,7 +449,7 @@ class Tissue:
         """
         if sample.depth_gain_pa.shape[-1] == 0:
             return self.law(depth_m, rate_m_s, radius_m, sample.modulus_pa)
-        e, de = self.modulus(sample, depth_m)
+        e, de = self.modulus(sample, depth_m, radius_m)
         return self.law(depth_m, rate_m_s, radius_m, e, de)
 
     def law(self, depth_m, rate_m_s, radius_m, modulus_pa, modulus_slope_pa_per_m=None, xp=np):

@@ -71,13 +71,24 @@ def test_no_tensile_force(law):
         assert f[2] == 0  # pulling away fast: damping would pull, the tissue lets go
 
 
-def test_layer_stiffens_with_depth():
-    t = _tissue("linear", layers=(LayerConfig(depth_m=4e-3, youngs_modulus_pa=400e3),))
-    s = _sample(t)
-    ks = [t.force(np.array([d]), np.array([0.0]), R, s)[1][0] for d in (1e-4, 2e-3, 4e-3, 8e-3)]
-    assert np.all(np.diff(ks) > 0)
+def test_layer_shows_through_the_contact_radius():
+    # a stiffer substrate at h: the flat punch (a = R) feels a fixed share of it whatever the
+    # indentation; the sphere (a = sqrt(R d)) more and more as it goes deeper
+    layer = (LayerConfig(depth_m=4e-3, youngs_modulus_pa=400e3),)
+    punch = _tissue("linear", layers=layer)
+    sphere = _tissue("hertz", layers=layer)
+    depths = (1e-4, 2e-3, 4e-3, 8e-3)
+    k_punch = [punch.force(np.array([d]), np.zeros(1), R, _sample(punch))[1][0] for d in depths]
+    e_sphere = [sphere.modulus(_sample(sphere), np.array([d]), R)[0][0] for d in depths]
+    assert np.allclose(k_punch, k_punch[0], rtol=1e-12)
     k_surface = 2 * R * 80e3 / 0.75
-    assert ks[0] == pytest.approx(k_surface, rel=1e-2)  # u = d/h = 0.025: the layer barely shows
+    # a / h = 1.5: well above the surface's own stiffness, below the substrate's
+    assert k_surface * 1.5 < k_punch[0] < k_surface * 5
+    assert np.all(np.diff(e_sphere) > 0)
+    # chi = sqrt(R d) / h = 0.19 at d = 0.1 mm: compliance 1/E - (1/E - 1/E_sub) V(0.19)
+    u = 0.19 / 0.956 + (0.19 / 0.6808) ** 2.228
+    v = u / (1 + u)
+    assert e_sphere[0] == pytest.approx(1 / (1 / 80e3 - (1 / 80e3 - 1 / 400e3) * v), rel=0.01)
 
 
 def test_probe_to_tool_ratio_is_R_over_r_for_the_linear_law():

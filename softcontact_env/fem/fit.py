@@ -1,5 +1,8 @@
 """``python -m softcontact_env.fem.fit [DIR]``: fit the depth law's constants to the FEM tables.
 
+``python -m softcontact_env.fem.fit --ratio`` prints the tool-to-probe stiffness ratio of the
+shipped law on layered tissue against the paper's ``c = R / r`` (:func:`ratio_table`).
+
 Reads ``fem_layer.csv`` and ``fem_nodule.csv`` (default: the shipped
 ``softcontact_env/assets``), fits ``(c, n)`` of ``V(chi) = u / (1 + u)``, ``u = (chi / c)^n``
 per indenter to the layer table and the size factor ``s = (rho/t)^m / (k + (rho/t)^m)`` with
@@ -81,8 +84,37 @@ def fit_nodule(rows: list[dict], indenter: str) -> tuple[tuple[float, ...], floa
     return tuple(float(v) for v in res.x), float(np.abs(model(res.x) / g - 1.0).max())
 
 
+def ratio_table(ratios=(3.0, 10.0), depths_m=(0.004, 0.008, 0.012),
+                indentations_m=(0.5e-3, 1e-3, 2e-3, 3e-3)) -> str:
+    """Markdown: the tool-to-probe stiffness ratio ``K_tool / K_probe`` of the shipped law
+    (tool R = 6 mm, probe r = 2 mm, both at the same indentation d) on a 50 kPa layer of
+    thickness h over a ``ratio`` x stiffer substrate, as a multiple of the paper's
+    ``c = R / r = 3``."""
+    from softcontact_env.config import LayerConfig, TissueConfig
+    from softcontact_env.tissue import Tissue
+
+    big, small, e = 6e-3, 2e-3, 50e3
+    lines = ["| law | E_sub/E | h (mm) | " + " | ".join(f"d = {d * 1e3:g} mm" for d in indentations_m)
+             + " |", "|---|---|---|" + "---|" * len(indentations_m)]
+    for law in ("linear", "hertz"):
+        for q in ratios:
+            for h in depths_m:
+                t = Tissue([TissueConfig(background_youngs_modulus_pa=e, contact_law=law,
+                                         layers=(LayerConfig(depth_m=h, youngs_modulus_pa=q * e),))])
+                s = t.field(np.zeros(1), np.zeros(1))
+                cells = []
+                for d in indentations_m:
+                    k = [t.force(np.array([d]), np.zeros(1), a, s)[1][0] for a in (big, small)]
+                    cells.append(f"{k[0] / k[1] / (big / small):.2f}")
+                lines.append(f"| {law} | {q:g} | {h * 1e3:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--ratio"]:
+        print(ratio_table())
+        return 0
     folder = _table_dir(argv)
     try:
         layer = read_csv(folder / "fem_layer.csv")

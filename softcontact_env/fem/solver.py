@@ -137,14 +137,14 @@ class _System:
             erz_u = 0.5 * (gu[0][1] + gu[1][0])
             erz_v = 0.5 * (gv[0][1] + gv[1][0])
             dot = (gu[0][0] * gv[0][0] + gu[1][1] * gv[1][1] + 2.0 * erz_u * erz_v
-                   + u.value[0] * v.value[0] / (r * r))
+                   + u[0] * v[0] / (r * r))
             return 2.0 * mu * dot * r
 
         @BilinearForm
         def coupling(u, q, w):
             r = w.x[0]
             # -q div u,  div u = du_r/dr + u_r / r + du_z/dz
-            return -q * (u.grad[0][0] + u.grad[1][1] + u.value[0] / r) * r
+            return -q * (u.grad[0][0] + u.grad[1][1] + u[0] / r) * r
 
         @BilinearForm
         def compliance(p, q, w):

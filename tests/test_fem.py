@@ -1,0 +1,112 @@
+"""The shipped finite-element tables against the closed forms and the depth law.
+
+No FEM at test time except one tiny smoke case (skipped without the ``fem`` extra): the
+tables in ``softcontact_env/assets`` are read, not regenerated.
+"""
+
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from softcontact_env.config import LayerConfig, NoduleConfig, TissueConfig
+from softcontact_env.fem.tables import read_csv
+from softcontact_env.tissue import Tissue
+
+ASSETS = Path(str(resources.files("softcontact_env") / "assets"))
+TOOL_M, PROBE_M = 6e-3, 2e-3
+E_PA = 50e3
+#: the depth law's stated error against the FEM tables (docs/tissue.md)
+LAYER_TOL = 0.06
+NODULE_TOL = 0.06
+
+
+def _rows(name):
+    return read_csv(ASSETS / name)
+
+
+def test_homogeneous_fem_matches_sneddon_and_hertz_within_3_percent_and_converges():
+    rows = _rows("fem_homogeneous.csv")
+    for indenter in ("punch", "sphere"):
+        sel = sorted((r for r in rows if r["indenter"] == indenter), key=lambda r: -r["spacing"])
+        err = [abs(r["fem_over_closed_form"] - 1.0) for r in sel]
+        assert err[-1] < 0.03, indenter
+        # refining the mesh does not move the result away from the closed form
+        assert err[-1] <= err[0] + 1e-4
+        if indenter == "sphere":
+            assert sel[-1]["contact_radius"] == pytest.approx(1.0, abs=0.07)  # Hertz: sqrt(R d)
+
+
+def _stiffness(tissue, radius, depth):
+    s = tissue.field(np.zeros(1), np.zeros(1))
+    return tissue.force(np.array([depth]), np.zeros(1), radius, s.at(0) if s.modulus_pa.ndim > 1
+                        else s)[1][0]
+
+
+@pytest.mark.parametrize("radius", [TOOL_M, PROBE_M])
+def test_layer_law_matches_the_fem_table(radius):
+    rows = _rows("fem_layer.csv")
+    worst = 0.0
+    for r in rows:
+        law = "linear" if r["indenter"] == "punch" else "hertz"
+        # sphere: d = 1 mm, a = sqrt(R d); punch: a = R
+        depth = 1e-3
+        a = radius if law == "linear" else np.sqrt(radius * depth)
+        h = a / r["chi"]
+        layered = Tissue([TissueConfig(
+            background_youngs_modulus_pa=E_PA, contact_law=law,
+            layers=(LayerConfig(depth_m=h, youngs_modulus_pa=E_PA * r["ratio"]),),
+        )])
+        plain = Tissue([TissueConfig(background_youngs_modulus_pa=E_PA, contact_law=law)])
+        got = _stiffness(layered, radius, depth) / _stiffness(plain, radius, depth)
+        err = abs(got / r["stiffness_factor"] - 1.0)
+        worst = max(worst, err)
+    assert worst < LAYER_TOL
+
+
+@pytest.mark.parametrize("radius", [TOOL_M, PROBE_M])
+def test_nodule_law_matches_the_fem_table(radius):
+    rows = _rows("fem_nodule.csv")
+    worst = 0.0
+    for r in rows:
+        law = "linear" if r["indenter"] == "punch" else "hertz"
+        depth = 1e-3
+        a = radius if law == "linear" else np.sqrt(radius * depth)
+        t = a / r["a_over_t"]
+        nodular = Tissue([TissueConfig(
+            background_youngs_modulus_pa=E_PA, contact_law=law,
+            nodules=(NoduleConfig(center_m=(0.0, 0.0), radius_m=r["rho_over_t"] * t, depth_m=t,
+                                  youngs_modulus_pa=E_PA * r["ratio"]),),
+        )])
+        plain = Tissue([TissueConfig(background_youngs_modulus_pa=E_PA, contact_law=law)])
+        s_n, s_p = (x.field(np.zeros(1), np.zeros(1)) for x in (nodular, plain))
+        # the force factor F / F_hom (the table's column for both indenters)
+        f_n = nodular.force(np.array([depth]), np.zeros(1), radius, s_n)[0][0]
+        f_p = plain.force(np.array([depth]), np.zeros(1), radius, s_p)[0][0]
+        worst = max(worst, abs(f_n / f_p / r["force_factor"] - 1.0))
+    assert worst < NODULE_TOL
+
+
+def test_probe_feels_a_stiff_substrate_less_than_the_tool():
+    # the FEM table: the smaller contact (probe) sees less of the substrate at equal depth
+    rows = [r for r in _rows("fem_layer.csv") if r["indenter"] == "punch" and r["ratio"] == 5.0]
+    factor = {r["chi"]: r["stiffness_factor"] for r in rows}
+    h = 6e-3  # tool chi = 1, probe chi = 1/3
+    t = Tissue([TissueConfig(background_youngs_modulus_pa=E_PA, contact_law="linear",
+                             layers=(LayerConfig(depth_m=h, youngs_modulus_pa=5 * E_PA),))])
+    k_tool, k_probe = (_stiffness(t, a, 1e-3) for a in (TOOL_M, PROBE_M))
+    ratio = k_probe / k_tool
+    assert ratio < PROBE_M / TOOL_M  # not the paper's homogeneous 1 / c
+    assert factor[1.0] > factor[0.5] > 1.0
+
+
+def test_fem_smoke_flat_punch():
+    pytest.importorskip("skfem")
+    from softcontact_env.fem.solver import Material, build_mesh, solve_punch
+
+    mesh = build_mesh(1.0, 0.25, 1.5, 1.5, 40.0)
+    f = solve_punch(mesh, Material(), 1.0, 1.0)
+    # Sneddon: F = 2 a E d / (1 - nu^2) = 8/3 (coarse mesh, small block: within 6 %)
+    assert f == pytest.approx(8.0 / 3.0, rel=0.06)
+    assert f > 8.0 / 3.0  # a clamped finite block is stiffer than the half-space
