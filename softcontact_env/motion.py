@@ -178,8 +178,11 @@ class SurfaceMotion:
         if located and self._travelling:
             # travelling along +x: w (t - (x - x_c) / c)
             c = self._wave_speed[idx[:-1]]
-            lag = np.where(c > 0, (np.asarray(x_m) - self._center[:, 0][idx[:-1]]) / np.where(
-                c > 0, c, 1.0), 0.0)
+            lag = np.where(
+                c > 0,
+                (np.asarray(x_m) - self._center[:, 0][idx[:-1]]) / np.where(c > 0, c, 1.0),
+                0.0,
+            )
             arg = arg - w * lag[..., None]
         a = self.amplitude_m[idx]
         # z = sum A sin(w t + phi);  z' = sum A w cos(w t + phi)
@@ -187,7 +190,10 @@ class SurfaceMotion:
         if located and self._shaped:
             # z(x, y, t) = phi(x, y) z(t)
             phi = _shape(
-                self._shape_code, self._center, self._size, np.asarray(x_m, dtype=float),
+                self._shape_code,
+                self._center,
+                self._size,
+                np.asarray(x_m, dtype=float),
                 np.asarray(y_m, dtype=float),
             )
             z, v = z * phi, v * phi

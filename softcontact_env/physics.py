@@ -242,9 +242,7 @@ class ContactPhysics:
         else:
             e, de = tissue.modulus_at(env, modulus_pa, depth_gain_pa, d_tool, self.tool_radius_m)
             f_t, k_t = law(d_tool, r_tool, self.tool_radius_m, e, de, ops)
-            e, de = tissue.modulus_at(
-                env, modulus_pa, depth_gain_pa, d_probe, self.probe_radius_m
-            )
+            e, de = tissue.modulus_at(env, modulus_pa, depth_gain_pa, d_probe, self.probe_radius_m)
             f_p, k_p = law(d_probe, r_probe, self.probe_radius_m, e, de, ops)
         return f_t, f_p, k_t, k_p, d_tool
 

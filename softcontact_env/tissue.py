@@ -23,15 +23,17 @@ Dimitriadis et al., Biophys. J. 82:2798, 2002, for spheres). The compliances add
     1 / E_eff = 1 / E_s + sum_q (1 / E_q - 1 / E_q-1) V_q(chi_q)
 
 with ``E_s`` the surface modulus, ``E_q`` the modulus below interface ``q`` (``E_q-1`` above
-it) and ``V(chi) = s u / (1 + u)``, ``u = chi / c1 + (chi / c2)^m``: 0 on the surface's own half-space
-(``chi -> 0``), 1 when the contact is much wider than the layer (``chi -> oo``: the
-substrate's modulus). ``c1``, ``c2`` and ``m`` are fitted per indentor kind
-(:data:`LAYER_FIT`); with
-a single layer this reproduces Sneddon/Hertz on a homogeneous block exactly and the FEM's
-stiffness of a soft layer bonded on a 1.5-10x stiffer substrate within the error stated in
-``docs/tissue.md``. A buried nodule (a stiff sphere of radius ``rho`` whose top is at depth
-``t``) is a term with ``chi = a / t``, ``E_q = g(x, y) E_nodule + (1 - g) E_s`` (``g``: its
-in-plane footprint) and a size factor ``s(rho / t) < 1`` (:data:`NODULE_FIT`).
+it) and ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^m``: 0 on the surface's own
+half-space (``chi -> 0``), 1 when the contact is much wider than the layer (``chi -> oo``:
+the substrate's modulus). ``c1``, ``c2`` and ``m`` are fitted per indentor kind
+(:data:`LAYER_FIT`); with a single layer this reproduces Sneddon/Hertz on a homogeneous block
+exactly and the FEM's stiffness of a soft layer bonded on a 1.5-10x stiffer substrate within
+the error stated in ``docs/tissue.md``. Several layers add their compliance steps (not
+checked against the FEM). A buried nodule (a stiff sphere of radius ``rho`` whose top is at
+depth ``t``) is a term with ``chi = a / t``, ``E_q = g(x, y) E_nodule + (1 - g) E_s`` (``g``:
+its in-plane footprint), weighted by a size factor ``s(rho / t) < 1`` and a cut-off
+``G = 1 / (1 + kappa a^2 / rho^2)`` for an indentor much wider than the nodule
+(:data:`NODULE_FIT`).
 
 Because ``a`` is in the law, the probe (r = 2 mm) and the tool (R = 6 mm) see a layered
 tissue differently: the paper's ``c = R / r`` holds on homogeneous tissue only. With the
@@ -49,8 +51,15 @@ import numpy as np
 
 from softcontact_env.config import TissueConfig
 
-__all__ = ["Tissue", "FieldSample", "FLOAT_OPS", "smoothstep", "depth_weight", "LAYER_FIT",
-           "NODULE_FIT"]
+__all__ = [
+    "Tissue",
+    "FieldSample",
+    "FLOAT_OPS",
+    "smoothstep",
+    "depth_weight",
+    "LAYER_FIT",
+    "NODULE_FIT",
+]
 
 _TINY_WIDTH = 1e-300  # an edge width of 0 becomes a numerically exact step
 
@@ -74,10 +83,11 @@ def smoothstep(distance_m: np.ndarray, width_m: np.ndarray) -> np.ndarray:
 #: interface, per indentor kind: least-squares fit to ``softcontact_env/assets/fem_layer.csv``
 #: (``python -m softcontact_env.fem.fit``).
 LAYER_FIT = {"punch": (1.148, 0.7749, 1.801), "sphere": (0.956, 0.6808, 2.228)}
-#: ``(c1, c2, m, k, p)`` of a nodule: ``V = s u / (1 + u)`` with ``u`` as for a layer at the
-#: depth ``t`` of its top and the size factor ``s = (rho / t)^p / (k + (rho / t)^p)``; fit to
-#: ``softcontact_env/assets/fem_nodule.csv``.
-NODULE_FIT = {"punch": (1.148, 0.7749, 1.801, 1.0, 1.0), "sphere": (0.956, 0.6808, 2.228, 1.0, 1.0)}
+#: ``(k, p, kappa)`` of a nodule, a sphere of radius ``rho`` whose top is at depth ``t``: a
+#: term ``V = s G V_layer(a / t)`` with the size factor ``s = (rho / t)^p / (k + (rho / t)^p)``
+#: and ``G = 1 / (1 + kappa a^2 / rho^2)`` (an indentor much wider than the nodule feels it
+#: less); fit to ``softcontact_env/assets/fem_nodule.csv``.
+NODULE_FIT = {"punch": (1.0, 1.0, 0.1), "sphere": (1.0, 1.0, 0.1)}
 
 
 def depth_weight(chi: np.ndarray, c1, c2, m) -> tuple[np.ndarray, np.ndarray]:
@@ -231,22 +241,30 @@ class Tissue:
         self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
 
     def _depth_terms(self) -> None:
-        """Per depth term (layers, then nodules): depth (m), ``c1``, ``c2``, ``m`` and size
-        factor ``s``."""
+        """Per depth term (layers, then nodules): depth (m), ``c1``, ``c2``, ``m``, size
+        factor ``s`` and ``kappa / rho^2`` (1/m^2; 0 for a layer)."""
         kind = "punch" if self.contact_law == "linear" else "sphere"
         self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
-        fit_l, fit_n = LAYER_FIT[kind], NODULE_FIT[kind]
-        cols = [[fit_l[j]] * self._n_layers + [fit_n[j]] * self._n_nodules for j in range(3)]
-        self._fit_c1, self._fit_c2, self._fit_m = (np.array(c) for c in cols)
+        c1, c2, m = LAYER_FIT[kind]
+        k, p, kappa = NODULE_FIT[kind]
+        self._fit = (c1, c2, m)
         # s = (rho / t)^p / (k + (rho / t)^p)
-        size = (self.nodule_radius / self.nodule_depth) ** fit_n[4]
-        self._scale = np.concatenate(
-            [np.ones_like(self.layer_depth), size / (fit_n[3] + size)], axis=1
+        size = (self.nodule_radius / self.nodule_depth) ** p
+        self._scale = np.concatenate([np.ones_like(self.layer_depth), size / (k + size)], axis=1)
+        self._cut = np.concatenate(
+            [np.zeros_like(self.layer_depth), kappa / self.nodule_radius**2], axis=1
         )
+        self._has_cut = self._n_nodules > 0
         # the same in plain floats, per environment, for modulus_at
         self._terms = [
-            list(zip(self._depths[i].tolist(), *(c.tolist() for c in (self._fit_c1,
-                     self._fit_c2, self._fit_m)), self._scale[i].tolist(), strict=True))
+            list(
+                zip(
+                    self._depths[i].tolist(),
+                    self._scale[i].tolist(),
+                    self._cut[i].tolist(),
+                    strict=True,
+                )
+            )
             for i in range(self.n_envs)
         ]
 
@@ -384,16 +402,22 @@ class Tissue:
         sphere = self.contact_law != "linear"
         d = np.maximum(depth_m, 0.0)
         # contact radius: a = R (flat punch), a = sqrt(R d) (sphere)
-        a = np.sqrt(radius_m * d) if sphere else np.broadcast_to(radius_m, np.shape(d))
+        a2 = radius_m * d if sphere else np.broadcast_to(radius_m * radius_m, np.shape(d))
+        a = np.sqrt(a2)[..., None]
         # chi = a / h
-        v, xv = depth_weight(a[..., None] / self._depths, self._fit_c1, self._fit_c2,
-                             self._fit_m)
+        v, xv = depth_weight(a / self._depths, *self._fit)
         w = steps * self._scale
-        # 1 / E_eff = 1 / E_s + sum dS_q s_q V_q
+        if self._has_cut:
+            # nodules: G = 1 / (1 + kappa a^2 / rho^2)  (1 for layers)
+            g = 1.0 / (1.0 + self._cut * a2[..., None])
+            w = w * g
+            # d(G V)/dd = G (chi V' - 2 V (1 - G)) / (2 d)  (a^2 = R d)
+            xv = xv - 2.0 * v * (1.0 - g)
+        # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
         e = 1.0 / (1.0 / e_s + (w * v).sum(-1))
         if not sphere:
             return e, np.zeros_like(e)
-        # dchi/dd = chi / (2 d):  dE/dd = -E^2 sum dS_q s_q chi V'(chi) / (2 d)
+        # dchi/dd = chi / (2 d):  dE/dd = -E^2 sum dS_q s_q G_q (chi V' - ...) / (2 d)
         return e, -e * e * (w * xv).sum(-1) / (2.0 * np.maximum(d, 1e-300))
 
     def modulus_at(
@@ -413,7 +437,9 @@ class Tissue:
         nl = self._n_layers
         prev, e_cum = inv_s, modulus_pa
         total, slope = inv_s, 0.0
-        for q, (gain, (h, c1, c2, m, scale)) in enumerate(
+        c1, c2, m = self._fit
+        a2 = radius_m * d if sphere else radius_m * radius_m
+        for q, (gain, (h, scale, cut)) in enumerate(
             zip(depth_gain_pa.tolist(), self._terms[env], strict=True)
         ):
             if q < nl:  # layers in sequence
@@ -425,8 +451,13 @@ class Tissue:
             chi = a / h
             lin, pw = chi / c1, (chi / c2) ** m
             den = 1.0 / (1.0 + lin + pw)
-            total += step * scale * (lin + pw) * den
-            slope += step * scale * (lin + m * pw) * den * den
+            v, xv = (lin + pw) * den, (lin + m * pw) * den * den
+            if cut:
+                g = 1.0 / (1.0 + cut * a2)
+                scale *= g
+                xv -= 2.0 * v * (1.0 - g)
+            total += step * scale * v
+            slope += step * scale * xv
         e = 1.0 / total
         if not sphere:
             return e, 0.0

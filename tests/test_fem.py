@@ -40,8 +40,9 @@ def test_homogeneous_fem_matches_sneddon_and_hertz_within_3_percent_and_converge
 
 def _stiffness(tissue, radius, depth):
     s = tissue.field(np.zeros(1), np.zeros(1))
-    return tissue.force(np.array([depth]), np.zeros(1), radius, s.at(0) if s.modulus_pa.ndim > 1
-                        else s)[1][0]
+    return tissue.force(
+        np.array([depth]), np.zeros(1), radius, s.at(0) if s.modulus_pa.ndim > 1 else s
+    )[1][0]
 
 
 @pytest.mark.parametrize("radius", [TOOL_M, PROBE_M])
@@ -54,10 +55,15 @@ def test_layer_law_matches_the_fem_table(radius):
         depth = 1e-3
         a = radius if law == "linear" else np.sqrt(radius * depth)
         h = a / r["chi"]
-        layered = Tissue([TissueConfig(
-            background_youngs_modulus_pa=E_PA, contact_law=law,
-            layers=(LayerConfig(depth_m=h, youngs_modulus_pa=E_PA * r["ratio"]),),
-        )])
+        layered = Tissue(
+            [
+                TissueConfig(
+                    background_youngs_modulus_pa=E_PA,
+                    contact_law=law,
+                    layers=(LayerConfig(depth_m=h, youngs_modulus_pa=E_PA * r["ratio"]),),
+                )
+            ]
+        )
         plain = Tissue([TissueConfig(background_youngs_modulus_pa=E_PA, contact_law=law)])
         got = _stiffness(layered, radius, depth) / _stiffness(plain, radius, depth)
         err = abs(got / r["stiffness_factor"] - 1.0)
@@ -74,11 +80,22 @@ def test_nodule_law_matches_the_fem_table(radius):
         depth = 1e-3
         a = radius if law == "linear" else np.sqrt(radius * depth)
         t = a / r["a_over_t"]
-        nodular = Tissue([TissueConfig(
-            background_youngs_modulus_pa=E_PA, contact_law=law,
-            nodules=(NoduleConfig(center_m=(0.0, 0.0), radius_m=r["rho_over_t"] * t, depth_m=t,
-                                  youngs_modulus_pa=E_PA * r["ratio"]),),
-        )])
+        nodular = Tissue(
+            [
+                TissueConfig(
+                    background_youngs_modulus_pa=E_PA,
+                    contact_law=law,
+                    nodules=(
+                        NoduleConfig(
+                            center_m=(0.0, 0.0),
+                            radius_m=r["rho_over_t"] * t,
+                            depth_m=t,
+                            youngs_modulus_pa=E_PA * r["ratio"],
+                        ),
+                    ),
+                )
+            ]
+        )
         plain = Tissue([TissueConfig(background_youngs_modulus_pa=E_PA, contact_law=law)])
         s_n, s_p = (x.field(np.zeros(1), np.zeros(1)) for x in (nodular, plain))
         # the force factor F / F_hom (the table's column for both indenters)
@@ -93,8 +110,15 @@ def test_probe_feels_a_stiff_substrate_less_than_the_tool():
     rows = [r for r in _rows("fem_layer.csv") if r["indenter"] == "punch" and r["ratio"] == 5.0]
     factor = {r["chi"]: r["stiffness_factor"] for r in rows}
     h = 6e-3  # tool chi = 1, probe chi = 1/3
-    t = Tissue([TissueConfig(background_youngs_modulus_pa=E_PA, contact_law="linear",
-                             layers=(LayerConfig(depth_m=h, youngs_modulus_pa=5 * E_PA),))])
+    t = Tissue(
+        [
+            TissueConfig(
+                background_youngs_modulus_pa=E_PA,
+                contact_law="linear",
+                layers=(LayerConfig(depth_m=h, youngs_modulus_pa=5 * E_PA),),
+            )
+        ]
+    )
     k_tool, k_probe = (_stiffness(t, a, 1e-3) for a in (TOOL_M, PROBE_M))
     ratio = k_probe / k_tool
     assert ratio < PROBE_M / TOOL_M  # not the paper's homogeneous 1 / c

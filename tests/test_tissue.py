@@ -266,8 +266,9 @@ def _membrane(**kw):
 def test_membrane_moves_most_at_its_centre_and_not_at_its_rim(shape):
     from softcontact_env.motion import SurfaceMotion
 
-    cfg = _membrane(membrane_shape=shape, membrane_center_m=(0.04, 0.0),
-                    membrane_size_m=(0.08, 0.06))
+    cfg = _membrane(
+        membrane_shape=shape, membrane_center_m=(0.04, 0.0), membrane_size_m=(0.08, 0.06)
+    )
     m = SurfaceMotion([cfg])
     t = np.full((1, 4), 0.5)  # a quarter period: sin = 1
     x = np.array([[0.04, 0.06, 0.0, 0.09]])  # centre, halfway, on the rim, outside

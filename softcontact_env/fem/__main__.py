@@ -22,6 +22,7 @@ from softcontact_env.fem.tables import (
     CHI_GRID,
     NODULE_CASES,
     RATIO_GRID,
+    dimitriadis_rows,
     homogeneous_rows,
     layer_rows,
     nodule_rows,
@@ -30,9 +31,16 @@ from softcontact_env.fem.tables import (
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m softcontact_env.fem", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m softcontact_env.fem", description=__doc__.split("\n")[0]
+    )
     parser.add_argument("--out", required=True, help="folder for the CSV tables")
     parser.add_argument("--quick", action="store_true", help="one tiny case of each kind")
+    parser.add_argument(
+        "--only",
+        choices=("homogeneous", "layer", "nodule", "dimitriadis"),
+        help="regenerate one table only",
+    )
     args = parser.parse_args(argv)
     try:
         out = Path(args.out)
@@ -45,28 +53,48 @@ def main(argv: list[str] | None = None) -> int:
         spacings, chis, ratios, nodules = (0.25,), (1.0,), (3.0,), NODULE_CASES[:1]
         spacing = 0.25
     else:
-        spacings, chis, ratios, nodules = (1 / 8, 1 / 12, 1 / 16), CHI_GRID, RATIO_GRID, NODULE_CASES
+        spacings, chis, ratios, nodules = (
+            (1 / 8, 1 / 12, 1 / 16),
+            CHI_GRID,
+            RATIO_GRID,
+            NODULE_CASES,
+        )
         spacing = 1 / 8
-    print("mesh convergence, homogeneous half-space (FEM / closed form):")
-    hom = homogeneous_rows(spacings, log=print)
-    write_csv(out / "fem_homogeneous.csv", hom)
+    if args.only in (None, "homogeneous"):
+        print("mesh convergence, homogeneous half-space (FEM / closed form):")
+        write_csv(out / "fem_homogeneous.csv", homogeneous_rows(spacings, log=print))
+    if args.only in (None, "layer"):
+        _layers(out, chis, ratios, spacing, args.quick)
+    if args.only in (None, "dimitriadis"):
+        print("sphere on a layer over a near-rigid (1000x) substrate vs Dimitriadis et al. 2002:")
+        write_csv(
+            out / "fem_dimitriadis.csv",
+            dimitriadis_rows((0.25, 0.5, 1.0) if not args.quick else (0.5,), spacing),
+        )
+    if args.only in (None, "nodule"):
+        print("stiff spherical inclusion on the axis:")
+        write_csv(out / "fem_nodule.csv", nodule_rows(nodules, spacing, log=print))
+    print(f"done in {time.perf_counter() - t0:.0f} s -> {out}")
+    return 0
+
+
+def _layers(out: Path, chis, ratios, spacing: float, quick: bool) -> None:
     print("soft layer on a stiffer substrate:")
     layer = layer_rows(chis, ratios, spacing, log=print)
-    if not args.quick:
+    if not quick:
         print("mesh convergence, layer chi = 1, ratio = 10 (factor at two spacings):")
         check = layer_rows((1.0,), (10.0,), spacing / 1.5, log=print)
         for fine in check:
             coarse = next(
-                r for r in layer if r["indenter"] == fine["indenter"] and r["chi"] == 1.0
-                and r["ratio"] == 10.0
+                r
+                for r in layer
+                if r["indenter"] == fine["indenter"] and r["chi"] == 1.0 and r["ratio"] == 10.0
             )
-            print(f"  {fine['indenter']}: element a/{1 / spacing:.0f} -> "
-                  f"{coarse['force_factor']:.4f}, a/{1.5 / spacing:.0f} -> {fine['force_factor']:.4f}")
+            print(
+                f"  {fine['indenter']}: element a/{1 / spacing:.0f} -> "
+                f"{coarse['force_factor']:.4f}, a/{1.5 / spacing:.0f} -> {fine['force_factor']:.4f}"
+            )
     write_csv(out / "fem_layer.csv", layer)
-    print("stiff spherical inclusion on the axis:")
-    write_csv(out / "fem_nodule.csv", nodule_rows(nodules, spacing, log=print))
-    print(f"done in {time.perf_counter() - t0:.0f} s -> {out}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -4,15 +4,15 @@
 shipped law on layered tissue against the paper's ``c = R / r`` (:func:`ratio_table`).
 
 Reads ``fem_layer.csv`` and ``fem_nodule.csv`` (default: the shipped
-``softcontact_env/assets``), fits ``(c, n)`` of ``V(chi) = u / (1 + u)``, ``u = (chi / c)^n``
-per indenter to the layer table and the size factor ``s = (rho/t)^m / (k + (rho/t)^m)`` with
-its own ``(c, n)`` to the nodule table (least squares on the relative force error), and
+``softcontact_env/assets``), fits ``(c1, c2, m)`` of ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^m``
+per indenter to the layer table and the nodule's size factor and cut-off to the nodule table
+(least squares on the relative errors), and
 prints the constants to copy into :data:`softcontact_env.tissue.LAYER_FIT` and
 :data:`softcontact_env.tissue.NODULE_FIT` with the largest errors of the fitted law. Needs
 only numpy and scipy (no FEM).
 
 The law (see :mod:`softcontact_env.tissue`) as a factor on the surface modulus ``E``:
-``E_eff / E = 1 / (1 + (1 / ratio - 1) s V(chi))`` -- for the punch the stiffness factor, for
+``E_eff / E = 1 / (1 + (1 / ratio - 1) V)`` -- for the punch the stiffness factor, for
 the sphere the force factor ``F / F_Hertz(E)``, whose stiffness factor is ``g + chi g' / 3``.
 """
 
@@ -28,23 +28,30 @@ from scipy.optimize import least_squares
 from softcontact_env.fem.tables import read_csv
 
 
-def law_factor(chi, ratio, c, n, scale=1.0):
-    """``E_eff / E`` of one depth term: ``1 / (1 + (1 / ratio - 1) s V(chi))``."""
-    u = (np.asarray(chi) / c) ** n
-    return 1.0 / (1.0 + (1.0 / np.asarray(ratio) - 1.0) * scale * u / (1.0 + u))
+def layer_weight(chi, c1, c2, m):
+    """``V = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^m``, and ``chi dV/dchi``."""
+    chi = np.asarray(chi)
+    lin, pw = chi / c1, (chi / c2) ** m
+    u = lin + pw
+    return u / (1.0 + u), (lin + m * pw) / (1.0 + u) ** 2
 
 
-def law_stiffness_factor(chi, ratio, c, n, indenter, scale=1.0):
+def law_factor(chi, ratio, c1, c2, m):
+    """``E_eff / E`` of one layer: ``1 / (1 + (1 / ratio - 1) V(chi))``."""
+    v, _ = layer_weight(chi, c1, c2, m)
+    return 1.0 / (1.0 + (1.0 / np.asarray(ratio) - 1.0) * v)
+
+
+def law_stiffness_factor(chi, ratio, c1, c2, m, indenter):
     """``(dF/dd) / (dF_hom/dd)`` of the law: the factor for the punch; ``g + chi g' / 3``
     (exact derivative) for the sphere."""
-    g = law_factor(chi, ratio, c, n, scale)
+    g = law_factor(chi, ratio, c1, c2, m)
     if indenter == "punch":
         return g
-    u = (np.asarray(chi) / c) ** n
-    v = scale * u / (1.0 + u)
-    # g = 1 / (1 + b v), chi dv/dchi = n v (1 - v / s)  ->  chi g' = -b g^2 n v (1 - v / s)
+    _, xv = layer_weight(chi, c1, c2, m)
+    # g = 1 / (1 + b V)  ->  chi g' = -b g^2 chi V'
     b = 1.0 / np.asarray(ratio) - 1.0
-    return g - b * g * g * n * v * (1.0 - u / (1.0 + u)) / 3.0
+    return g - b * g * g * xv / 3.0
 
 
 def _table_dir(argv: list[str]) -> Path:
@@ -53,39 +60,62 @@ def _table_dir(argv: list[str]) -> Path:
     return Path(str(resources.files("softcontact_env") / "assets"))
 
 
-def fit_layer(rows: list[dict], indenter: str) -> tuple[tuple[float, float], float, float]:
+def fit_layer(rows: list[dict], indenter: str) -> tuple[tuple[float, ...], float, float]:
+    """``(c1, c2, m)`` fitted to the force factors (and, half-weighted, the sphere's stiffness
+    factors); and the largest relative errors of force and stiffness."""
     sel = [r for r in rows if r["indenter"] == indenter]
     chi = np.array([r["chi"] for r in sel])
     q = np.array([r["ratio"] for r in sel])
     g = np.array([r["force_factor"] for r in sel])
     k = np.array([r["stiffness_factor"] for r in sel])
-    res = least_squares(lambda p: law_factor(chi, q, p[0], p[1]) / g - 1.0, x0=[0.6, 1.3],
-                        bounds=([1e-3, 0.2], [10.0, 5.0]))
-    c, n = res.x
-    err_f = np.abs(law_factor(chi, q, c, n) / g - 1.0).max()
-    err_k = np.abs(law_stiffness_factor(chi, q, c, n, indenter) / k - 1.0).max()
-    return (float(c), float(n)), float(err_f), float(err_k)
+
+    def errors(p):
+        return (
+            law_factor(chi, q, *p) / g - 1.0,
+            law_stiffness_factor(chi, q, *p, indenter) / k - 1.0,
+        )
+
+    def resid(p):
+        ef, ek = errors(p)
+        return np.concatenate([ef, 0.5 * ek])
+
+    res = least_squares(resid, x0=[1.0, 0.6, 2.0], bounds=([1e-2, 1e-2, 1.0], [10.0, 10.0, 5.0]))
+    ef, ek = errors(res.x)
+    return tuple(float(v) for v in res.x), float(np.abs(ef).max()), float(np.abs(ek).max())
 
 
-def fit_nodule(rows: list[dict], indenter: str) -> tuple[tuple[float, ...], float]:
+def nodule_factor(at, rt, q, layer_fit, k, p, kappa):
+    """Force factor ``E_eff / E`` of the nodule term: ``V = s G V_layer(a / t)``,
+    ``s = (rho/t)^p / (k + (rho/t)^p)``, ``G = 1 / (1 + kappa (a / rho)^2)``."""
+    c1, c2, m = layer_fit
+    chi = np.asarray(at)
+    u = chi / c1 + (chi / c2) ** m
+    size = np.asarray(rt) ** p
+    s = size / (k + size)
+    # (a / rho)^2 = (a/t)^2 / (rho/t)^2
+    g = 1.0 / (1.0 + kappa * (chi / np.asarray(rt)) ** 2)
+    return 1.0 / (1.0 + (1.0 / np.asarray(q) - 1.0) * s * g * u / (1.0 + u))
+
+
+def fit_nodule(rows: list[dict], indenter: str, layer_fit) -> tuple[tuple[float, ...], float]:
+    """``(k, p, kappa)`` of the nodule term given the layer's ``(c1, c2, m)``; and the largest
+    relative force error."""
     sel = [r for r in rows if r["indenter"] == indenter]
     at = np.array([r["a_over_t"] for r in sel])
     rt = np.array([r["rho_over_t"] for r in sel])
     q = np.array([r["ratio"] for r in sel])
     g = np.array([r["force_factor"] for r in sel])
 
-    def model(p):
-        c, n, k, m = p
-        scale = rt**m / (k + rt**m)
-        return law_factor(at, q, c, n, scale)
+    def resid(p):
+        return nodule_factor(at, rt, q, layer_fit, *p) / g - 1.0
 
-    res = least_squares(lambda p: model(p) / g - 1.0, x0=[0.6, 1.3, 1.0, 1.0],
-                        bounds=([1e-3, 0.2, 1e-3, 0.1], [10.0, 5.0, 100.0, 6.0]))
-    return tuple(float(v) for v in res.x), float(np.abs(model(res.x) / g - 1.0).max())
+    res = least_squares(resid, x0=[1.0, 1.0, 0.3], bounds=([1e-3, 0.1, 0.0], [100.0, 6.0, 50.0]))
+    return tuple(float(v) for v in res.x), float(np.abs(resid(res.x)).max())
 
 
-def ratio_table(ratios=(3.0, 10.0), depths_m=(0.004, 0.008, 0.012),
-                indentations_m=(0.5e-3, 1e-3, 2e-3, 3e-3)) -> str:
+def ratio_table(
+    ratios=(3.0, 10.0), depths_m=(0.004, 0.008, 0.012), indentations_m=(0.5e-3, 1e-3, 2e-3, 3e-3)
+) -> str:
     """Markdown: the tool-to-probe stiffness ratio ``K_tool / K_probe`` of the shipped law
     (tool R = 6 mm, probe r = 2 mm, both at the same indentation d) on a 50 kPa layer of
     thickness h over a ``ratio`` x stiffer substrate, as a multiple of the paper's
@@ -94,13 +124,24 @@ def ratio_table(ratios=(3.0, 10.0), depths_m=(0.004, 0.008, 0.012),
     from softcontact_env.tissue import Tissue
 
     big, small, e = 6e-3, 2e-3, 50e3
-    lines = ["| law | E_sub/E | h (mm) | " + " | ".join(f"d = {d * 1e3:g} mm" for d in indentations_m)
-             + " |", "|---|---|---|" + "---|" * len(indentations_m)]
+    lines = [
+        "| law | E_sub/E | h (mm) | "
+        + " | ".join(f"d = {d * 1e3:g} mm" for d in indentations_m)
+        + " |",
+        "|---|---|---|" + "---|" * len(indentations_m),
+    ]
     for law in ("linear", "hertz"):
         for q in ratios:
             for h in depths_m:
-                t = Tissue([TissueConfig(background_youngs_modulus_pa=e, contact_law=law,
-                                         layers=(LayerConfig(depth_m=h, youngs_modulus_pa=q * e),))])
+                t = Tissue(
+                    [
+                        TissueConfig(
+                            background_youngs_modulus_pa=e,
+                            contact_law=law,
+                            layers=(LayerConfig(depth_m=h, youngs_modulus_pa=q * e),),
+                        )
+                    ]
+                )
                 s = t.field(np.zeros(1), np.zeros(1))
                 cells = []
                 for d in indentations_m:
@@ -123,13 +164,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"tables: {exc}", file=sys.stderr)
         return 2
     for indenter in ("punch", "sphere"):
-        (c, n), ef, ek = fit_layer(layer, indenter)
-        print(f"LAYER_FIT[{indenter!r}] = ({c:.4g}, {n:.4g})  max |error|: force {ef:.1%}, "
-              f"stiffness {ek:.1%}")
-    for indenter in ("punch", "sphere"):
-        p, e = fit_nodule(nodule, indenter)
-        print(f"NODULE_FIT[{indenter!r}] = ({', '.join(f'{v:.4g}' for v in p)})  "
-              f"max |error|: force {e:.1%}")
+        fit, ef, ek = fit_layer(layer, indenter)
+        print(
+            f"LAYER_FIT[{indenter!r}] = ({', '.join(f'{v:.4g}' for v in fit)})  "
+            f"max |error|: force {ef:.1%}, stiffness {ek:.1%}"
+        )
+        p, e = fit_nodule(nodule, indenter, fit)
+        print(
+            f"NODULE_FIT[{indenter!r}] = ({', '.join(f'{v:.4g}' for v in p)})  "
+            f"max |error|: force {e:.1%}"
+        )
     return 0
 
 

@@ -86,16 +86,24 @@ class Material:
         return e
 
 
-def graded_nodes(spacing: float, fine_to: float, extent: float, growth: float = 1.2,
-                 keep: tuple[float, ...] = ()) -> np.ndarray:
+def graded_nodes(
+    spacing: float,
+    fine_to: float,
+    extent: float,
+    growth: float = 1.2,
+    keep: tuple[float, ...] = (),
+    cap: tuple[float, float] | None = None,
+) -> np.ndarray:
     """Nodes from 0 to ``extent``: uniform ``spacing`` up to ``fine_to``, then growing by
-    ``growth`` per element; the values in ``keep`` are inserted (interfaces)."""
+    ``growth`` per element, but (``cap = (size, until)``) at most ``size`` up to ``until``;
+    the values in ``keep`` are moved onto the nearest node (interfaces)."""
     n_fine = max(1, int(np.ceil(fine_to / spacing)))
     x = list(np.linspace(0.0, n_fine * spacing, n_fine + 1))
     s = spacing
     while x[-1] < extent:
         s *= growth
-        x.append(min(x[-1] + s, extent) if extent - x[-1] > 0.5 * s else extent)
+        step = min(s, cap[0]) if cap is not None and x[-1] < cap[1] else s
+        x.append(min(x[-1] + step, extent) if extent - x[-1] > 0.5 * step else extent)
     x = np.asarray(x)
     x[-1] = extent
     for k in keep:
@@ -107,11 +115,23 @@ def graded_nodes(spacing: float, fine_to: float, extent: float, growth: float = 
     return np.unique(x)
 
 
-def build_mesh(a: float, spacing: float, fine_r: float, fine_z: float, extent: float,
-               interfaces: tuple[float, ...] = ()) -> MeshTri:
-    """A graded (r, z) mesh: fine near the contact, ``extent`` (m) wide and deep."""
-    r = graded_nodes(spacing, fine_r, extent, keep=(a,))
-    z = graded_nodes(spacing, fine_z, extent, keep=interfaces)
+def build_mesh(
+    a: float,
+    spacing: float,
+    fine_r: float,
+    fine_z: float,
+    extent: float,
+    interfaces: tuple[float, ...] = (),
+    cap: tuple[float, float, float] | None = None,
+) -> MeshTri:
+    """A graded (r, z) mesh: fine near the contact, ``extent`` (m) wide and deep; ``cap =
+    (size, r_until, z_until)`` keeps elements at most ``size`` over an inclusion."""
+    r = graded_nodes(
+        spacing, fine_r, extent, keep=(a,), cap=None if cap is None else (cap[0], cap[1])
+    )
+    z = graded_nodes(
+        spacing, fine_z, extent, keep=interfaces, cap=None if cap is None else (cap[0], cap[2])
+    )
     return MeshTri.init_tensor(r, -z[::-1])
 
 
@@ -136,8 +156,12 @@ class _System:
             # eps:eps' = e_rr e_rr' + e_zz e_zz' + 2 e_rz e_rz' + e_tt e_tt'
             erz_u = 0.5 * (gu[0][1] + gu[1][0])
             erz_v = 0.5 * (gv[0][1] + gv[1][0])
-            dot = (gu[0][0] * gv[0][0] + gu[1][1] * gv[1][1] + 2.0 * erz_u * erz_v
-                   + u[0] * v[0] / (r * r))
+            dot = (
+                gu[0][0] * gv[0][0]
+                + gu[1][1] * gv[1][1]
+                + 2.0 * erz_u * erz_v
+                + u[0] * v[0] / (r * r)
+            )
             return 2.0 * mu * dot * r
 
         @BilinearForm
@@ -188,8 +212,9 @@ class _System:
         return green[cols], self.top_r[sel]
 
 
-def _contact(compliance: np.ndarray, target: np.ndarray, active: np.ndarray,
-             max_iter: int = 200) -> tuple[np.ndarray, np.ndarray]:
+def _contact(
+    compliance: np.ndarray, target: np.ndarray, active: np.ndarray, max_iter: int = 200
+) -> tuple[np.ndarray, np.ndarray]:
     """Active-set solution of the frictionless contact with the surface Green's matrix:
     ``u = C f``, ``f <= 0`` (the indenter pushes), ``u <= target`` (no penetration),
     ``f (u - target) = 0``. Returns the nodal forces and the final active set."""
@@ -228,8 +253,9 @@ def punch_force(compliance: np.ndarray, r: np.ndarray, a: float, d: float) -> fl
     return float(-2.0 * np.pi * f.sum())
 
 
-def solve_sphere(mesh: MeshTri, material: Material, radius: float, d: float,
-                 guess: float = 1.0) -> tuple[float, float]:
+def solve_sphere(
+    mesh: MeshTri, material: Material, radius: float, d: float, guess: float = 1.0
+) -> tuple[float, float]:
     """Force (N) and contact radius (m) of a rigid frictionless paraboloid of radius
     ``radius`` (m) pushed ``d`` (m) deep: active-set iteration on the surface nodes within
     1.6 Hertz radii, from a contact radius of ``guess`` times Hertz's ``sqrt(R d)``."""
@@ -237,8 +263,9 @@ def solve_sphere(mesh: MeshTri, material: Material, radius: float, d: float,
     return sphere_force(*_System(mesh, material).surface_compliance(window), radius, d, guess)
 
 
-def sphere_force(compliance: np.ndarray, r: np.ndarray, radius: float, d: float,
-                 guess: float = 1.0) -> tuple[float, float]:
+def sphere_force(
+    compliance: np.ndarray, r: np.ndarray, radius: float, d: float, guess: float = 1.0
+) -> tuple[float, float]:
     """:func:`solve_sphere` from a surface Green's matrix (:meth:`_System.surface_compliance`)."""
     # the indenter's surface: z = r^2 / (2 R) - d
     target = r * r / (2.0 * radius) - d

@@ -28,7 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from softcontact_env.fem.solver import Material, build_mesh, punch_force, sphere_force, surface_system
+from softcontact_env.fem.solver import (
+    Material,
+    build_mesh,
+    punch_force,
+    sphere_force,
+    surface_system,
+)
 
 CHI_GRID = (0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
 RATIO_GRID = (1.5, 3.0, 5.0, 10.0)
@@ -52,14 +58,23 @@ def hertz(radius: float = SPHERE_R, e: float = 1.0, d: float = SPHERE_D) -> floa
     return 4.0 / 3.0 * np.sqrt(radius) * e * d**1.5 * PLANE
 
 
-def _solve(material: Material, spacing: float, fine_r: float, fine_z: float,
-           interfaces: tuple[float, ...] = ()) -> dict:
+def _solve(
+    material: Material,
+    spacing: float,
+    fine_r: float,
+    fine_z: float,
+    interfaces: tuple[float, ...] = (),
+) -> dict:
     """Punch and sphere on one mesh (one factorisation): forces, contact radius, elements."""
     mesh = build_mesh(1.0, spacing, fine_r, fine_z, EXTENT, interfaces)
     compliance, r = surface_system(mesh, material, 1.6)
     f_sphere, c = sphere_force(compliance, r, SPHERE_R, SPHERE_D)
-    return dict(punch=punch_force(compliance, r, 1.0, 1.0), sphere=f_sphere, contact_radius=c,
-                elements=mesh.t.shape[1])
+    return dict(
+        punch=punch_force(compliance, r, 1.0, 1.0),
+        sphere=f_sphere,
+        contact_radius=c,
+        elements=mesh.t.shape[1],
+    )
 
 
 def homogeneous_rows(spacings: Sequence[float], log: Callable[[str], None] = print) -> list[dict]:
@@ -69,15 +84,28 @@ def homogeneous_rows(spacings: Sequence[float], log: Callable[[str], None] = pri
         for indenter, closed in (("punch", sneddon()), ("sphere", hertz())):
             ratio = res[indenter] / closed
             c = res["contact_radius"] if indenter == "sphere" else 1.0
-            rows.append(dict(indenter=indenter, spacing=spacing, elements=res["elements"],
-                             fem_over_closed_form=ratio, contact_radius=c))
-            log(f"  {indenter:6s} spacing a/{1 / spacing:.0f} ({res['elements']} elements): "
-                f"FEM / closed form = {ratio:.4f}, contact radius {c:.3f} a")
+            rows.append(
+                dict(
+                    indenter=indenter,
+                    spacing=spacing,
+                    elements=res["elements"],
+                    fem_over_closed_form=ratio,
+                    contact_radius=c,
+                )
+            )
+            log(
+                f"  {indenter:6s} spacing a/{1 / spacing:.0f} ({res['elements']} elements): "
+                f"FEM / closed form = {ratio:.4f}, contact radius {c:.3f} a"
+            )
     return rows
 
 
-def layer_rows(chis: Sequence[float], ratios: Sequence[float], spacing: float,
-               log: Callable[[str], None] = print) -> list[dict]:
+def layer_rows(
+    chis: Sequence[float],
+    ratios: Sequence[float],
+    spacing: float,
+    log: Callable[[str], None] = print,
+) -> list[dict]:
     ref = _solve(Material(poisson_ratio=NU), spacing, 2.0, 4.0)
     rows = {"punch": [], "sphere": []}
     for q in ratios:
@@ -88,8 +116,9 @@ def layer_rows(chis: Sequence[float], ratios: Sequence[float], spacing: float,
             for indenter in ("punch", "sphere"):
                 g = res[indenter] / ref[indenter]
                 c = res["contact_radius"] if indenter == "sphere" else 1.0
-                rows[indenter].append(dict(indenter=indenter, chi=chi, ratio=q,
-                                           force_factor=g, contact_radius=c))
+                rows[indenter].append(
+                    dict(indenter=indenter, chi=chi, ratio=q, force_factor=g, contact_radius=c)
+                )
                 log(f"  {indenter:6s} a/h = {chi:4.2f} E_sub/E = {q:4.1f}: F / F_hom = {g:.4f}")
     out = []
     for indenter in ("punch", "sphere"):
@@ -105,8 +134,9 @@ def layer_rows(chis: Sequence[float], ratios: Sequence[float], spacing: float,
     return out
 
 
-def nodule_rows(cases: Sequence[tuple[float, float, float]], spacing: float,
-                log: Callable[[str], None] = print) -> list[dict]:
+def nodule_rows(
+    cases: Sequence[tuple[float, float, float]], spacing: float, log: Callable[[str], None] = print
+) -> list[dict]:
     rows = {"punch": [], "sphere": []}
     for at, rt, q in cases:
         t = 1.0 / at
@@ -114,15 +144,51 @@ def nodule_rows(cases: Sequence[tuple[float, float, float]], spacing: float,
         s = min(spacing, rho / 6.0)
         fine_r, fine_z = max(2.0, 1.2 * rho), t + 2.0 * rho + 0.5
         ref = _solve(Material(poisson_ratio=NU), s, fine_r, fine_z, (t, t + 2 * rho))
-        res = _solve(Material(poisson_ratio=NU, inclusion=(rho, t, q)), s, fine_r, fine_z,
-                     (t, t + 2 * rho))
+        res = _solve(
+            Material(poisson_ratio=NU, inclusion=(rho, t, q)), s, fine_r, fine_z, (t, t + 2 * rho)
+        )
         for indenter in ("punch", "sphere"):
             g = res[indenter] / ref[indenter]
-            rows[indenter].append(dict(indenter=indenter, a_over_t=at, rho_over_t=rt, ratio=q,
-                                       force_factor=g))
-            log(f"  {indenter:6s} a/t = {at:4.2f} rho/t = {rt:4.2f} E_inc/E = {q:3.1f}: "
-                f"F / F_hom = {g:.4f}")
+            rows[indenter].append(
+                dict(indenter=indenter, a_over_t=at, rho_over_t=rt, ratio=q, force_factor=g)
+            )
+            log(
+                f"  {indenter:6s} a/t = {at:4.2f} rho/t = {rt:4.2f} E_inc/E = {q:3.1f}: "
+                f"F / F_hom = {g:.4f}"
+            )
     return rows["punch"] + rows["sphere"]
+
+
+def dimitriadis(chi: float) -> float:
+    """Dimitriadis et al. (Biophys. J. 82:2798, 2002) for a sphere on an incompressible layer
+    bonded to a rigid substrate: ``F / F_Hertz = 1 + 1.133 chi + 1.283 chi^2 + 0.769 chi^3
+    + 0.0975 chi^4``, ``chi = sqrt(R d) / h`` (valid for chi <~ 1)."""
+    return 1 + 1.133 * chi + 1.283 * chi**2 + 0.769 * chi**3 + 0.0975 * chi**4
+
+
+def dimitriadis_rows(
+    chis: Sequence[float], spacing: float, ratio: float = 1e3, log: Callable[[str], None] = print
+) -> list[dict]:
+    """The sphere on a layer over a near-rigid substrate (``ratio`` x stiffer) against
+    :func:`dimitriadis`."""
+    ref = _solve(Material(poisson_ratio=NU), spacing, 2.0, 4.0)["sphere"]
+    rows = []
+    for chi in chis:
+        h = 1.0 / chi
+        res = _solve(
+            Material(poisson_ratio=NU, layer=(h, ratio)),
+            spacing,
+            2.0,
+            max(2.0, min(1.2 * h, 4.0)),
+            (h,),
+        )
+        g = res["sphere"] / ref
+        rows.append(dict(chi=chi, ratio=ratio, fem=g, dimitriadis=dimitriadis(chi)))
+        log(
+            f"  a/h = {chi:4.2f}: FEM {g:.4f}, Dimitriadis {dimitriadis(chi):.4f} "
+            f"({g / dimitriadis(chi) - 1:+.1%})"
+        )
+    return rows
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
