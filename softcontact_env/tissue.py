@@ -91,9 +91,9 @@ NODULE_FIT = {"punch": (1.0, 1.0, 0.1), "sphere": (1.0, 1.0, 0.1)}
 
 
 def depth_weight(chi: np.ndarray, c1, c2, m) -> tuple[np.ndarray, np.ndarray]:
-    """``V(chi) = u / (1 + u)`` with ``u = chi / c1 + (chi / c2)^m``, and ``chi dV/dchi``."""
-    x = np.maximum(chi, 0.0)
-    lin, pw = x / c1, (x / c2) ** m
+    """``V(chi) = u / (1 + u)`` with ``u = chi / c1 + (chi / c2)^m``, and ``chi dV/dchi``
+    (``chi >= 0``)."""
+    lin, pw = chi * (1.0 / c1), (chi * (1.0 / c2)) ** m
     u = lin + pw
     den = 1.0 / (1.0 + u)
     # chi dV/dchi = (chi / c1 + m (chi / c2)^m) / (1 + u)^2
@@ -255,6 +255,7 @@ class Tissue:
             [np.zeros_like(self.layer_depth), kappa / self.nodule_radius**2], axis=1
         )
         self._has_cut = self._n_nodules > 0
+        self._punch_cache: dict = {}
         # the same in plain floats, per environment, for modulus_at
         self._terms = [
             list(
@@ -380,45 +381,64 @@ class Tissue:
         surface."""
         inv_s = 1.0 / e_s[..., None]
         nl = self._n_layers
-        parts = []
-        if nl:
-            # E_q = E_s + sum_{j <= q} dE_j
-            after = 1.0 / (e_s[..., None] + np.cumsum(gain[..., :nl], axis=-1))
-            before = np.concatenate([inv_s, after[..., :-1]], axis=-1)
-            parts.append(after - before)
+        if nl <= 1:
+            # one layer and the nodules: each step is against the surface
+            return 1.0 / (e_s[..., None] + gain) - inv_s
+        # E_q = E_s + sum_{j <= q} dE_j
+        after = 1.0 / (e_s[..., None] + np.cumsum(gain[..., :nl], axis=-1))
+        before = np.concatenate([inv_s, after[..., :-1]], axis=-1)
+        parts = [after - before]
         if self._n_nodules:
             parts.append(1.0 / (e_s[..., None] + gain[..., nl:]) - inv_s)
-        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=-1)
+        return np.concatenate(parts, axis=-1)
 
-    def modulus(
-        self, sample: FieldSample, depth_m: np.ndarray, radius_m: float | np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Effective modulus ``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m) at one tick for indentors
-        of radius ``radius_m`` (m) at indentation ``depth_m`` (m), shape of ``depth_m``."""
+    def _punch_weights(self, radius_m, shape) -> np.ndarray:
+        """``s G V(a / h)`` of every term for flat punches of radius ``radius_m`` (m), which
+        do not depend on the indentation: cached per radius and shape."""
+        key = (np.asarray(radius_m, dtype=float).tobytes(), np.shape(radius_m), shape)
+        hit = self._punch_cache.get(key)
+        if hit is None:
+            a = np.broadcast_to(radius_m, shape)[..., None]
+            v, _ = depth_weight(a / self._depths, *self._fit)
+            hit = v * self._scale / (1.0 + self._cut * a * a)
+            self._punch_cache[key] = hit
+        return hit
+
+    def _effective(self, sample: FieldSample, depth_m, radius_m):
+        """``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m; None for the flat punch, whose ``E_eff``
+        does not depend on the indentation)."""
         e_s = sample.modulus_pa
-        if sample.depth_gain_pa.shape[-1] == 0:
-            return e_s, np.zeros_like(e_s)
         steps = self._compliance_steps(e_s, sample.depth_gain_pa)
-        sphere = self.contact_law != "linear"
+        if self.contact_law == "linear":
+            # contact radius a = R: 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
+            w = self._punch_weights(radius_m, np.shape(depth_m))
+            return 1.0 / (1.0 / e_s + (steps * w).sum(-1)), None
         d = np.maximum(depth_m, 0.0)
-        # contact radius: a = R (flat punch), a = sqrt(R d) (sphere)
-        a2 = radius_m * d if sphere else np.broadcast_to(radius_m * radius_m, np.shape(d))
-        a = np.sqrt(a2)[..., None]
-        # chi = a / h
-        v, xv = depth_weight(a / self._depths, *self._fit)
+        # contact radius a = sqrt(R d);  chi = a / h
+        a2 = radius_m * d
+        v, xv = depth_weight(np.sqrt(a2)[..., None] / self._depths, *self._fit)
         w = steps * self._scale
         if self._has_cut:
-            # nodules: G = 1 / (1 + kappa a^2 / rho^2)  (1 for layers)
+            # nodules: G = 1 / (1 + kappa a^2 / rho^2)  (0 for layers: G = 1)
             g = 1.0 / (1.0 + self._cut * a2[..., None])
             w = w * g
             # d(G V)/dd = G (chi V' - 2 V (1 - G)) / (2 d)  (a^2 = R d)
             xv = xv - 2.0 * v * (1.0 - g)
         # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
         e = 1.0 / (1.0 / e_s + (w * v).sum(-1))
-        if not sphere:
-            return e, np.zeros_like(e)
         # dchi/dd = chi / (2 d):  dE/dd = -E^2 sum dS_q s_q G_q (chi V' - ...) / (2 d)
         return e, -e * e * (w * xv).sum(-1) / (2.0 * np.maximum(d, 1e-300))
+
+    def modulus(
+        self, sample: FieldSample, depth_m: np.ndarray, radius_m: float | np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Effective modulus ``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m) at one tick for indentors
+        of radius ``radius_m`` (m) at indentation ``depth_m`` (m), shape of ``depth_m``."""
+        if sample.depth_gain_pa.shape[-1] == 0:
+            e = np.broadcast_to(sample.modulus_pa, np.shape(depth_m)).copy()
+            return e, np.zeros_like(e)
+        e, de = self._effective(sample, depth_m, radius_m)
+        return e, np.zeros_like(e) if de is None else de
 
     def modulus_at(
         self,
@@ -480,7 +500,7 @@ class Tissue:
         """
         if sample.depth_gain_pa.shape[-1] == 0:
             return self.law(depth_m, rate_m_s, radius_m, sample.modulus_pa)
-        e, de = self.modulus(sample, depth_m, radius_m)
+        e, de = self._effective(sample, depth_m, radius_m)
         return self.law(depth_m, rate_m_s, radius_m, e, de)
 
     def law(self, depth_m, rate_m_s, radius_m, modulus_pa, modulus_slope_pa_per_m=None, xp=np):
