@@ -87,7 +87,7 @@ LAYER_FIT = {"punch": (1.148, 0.7749, 1.801), "sphere": (0.956, 0.6808, 2.228)}
 #: term ``V = s G V_layer(a / t)`` with the size factor ``s = (rho / t)^p / (k + (rho / t)^p)``
 #: and ``G = 1 / (1 + kappa a^2 / rho^2)`` (an indentor much wider than the nodule feels it
 #: less); fit to ``softcontact_env/assets/fem_nodule.csv``.
-NODULE_FIT = {"punch": (1.0, 1.0, 0.1), "sphere": (1.0, 1.0, 0.1)}
+NODULE_FIT = {"punch": (1.805, 1.242, 1.767), "sphere": (2.181, 1.218, 1.029)}
 
 
 def depth_weight(chi: np.ndarray, c1, c2, m) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,7 @@ TOOL_M, PROBE_M = 6e-3, 2e-3
 E_PA = 50e3
 #: the depth law's stated error against the FEM tables (docs/tissue.md)
 LAYER_TOL = 0.06
-NODULE_TOL = 0.06
+NODULE_TOL = 0.025
 
 
 def _rows(name):

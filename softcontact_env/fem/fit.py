@@ -97,9 +97,9 @@ def nodule_factor(at, rt, q, layer_fit, k, p, kappa):
     return 1.0 / (1.0 + (1.0 / np.asarray(q) - 1.0) * s * g * u / (1.0 + u))
 
 
-def fit_nodule(rows: list[dict], indenter: str, layer_fit) -> tuple[tuple[float, ...], float]:
-    """``(k, p, kappa)`` of the nodule term given the layer's ``(c1, c2, m)``; and the largest
-    relative force error."""
+def fit_nodule(rows: list[dict], indenter: str, layer_fit):
+    """``(k, p, kappa)`` of the nodule term given the layer's ``(c1, c2, m)``; the largest
+    relative force error; and the largest error of ``F / F_hom - 1`` over its largest value."""
     sel = [r for r in rows if r["indenter"] == indenter]
     at = np.array([r["a_over_t"] for r in sel])
     rt = np.array([r["rho_over_t"] for r in sel])
@@ -110,7 +110,10 @@ def fit_nodule(rows: list[dict], indenter: str, layer_fit) -> tuple[tuple[float,
         return nodule_factor(at, rt, q, layer_fit, *p) / g - 1.0
 
     res = least_squares(resid, x0=[1.0, 1.0, 0.3], bounds=([1e-3, 0.1, 0.0], [100.0, 6.0, 50.0]))
-    return tuple(float(v) for v in res.x), float(np.abs(resid(res.x)).max())
+    law = nodule_factor(at, rt, q, layer_fit, *res.x)
+    # the error of the nodule's effect F / F_hom - 1, relative to the largest effect
+    effect = float(np.abs(law - g).max() / np.abs(g - 1.0).max())
+    return tuple(float(v) for v in res.x), float(np.abs(resid(res.x)).max()), effect
 
 
 def ratio_table(
@@ -169,10 +172,10 @@ def main(argv: list[str] | None = None) -> int:
             f"LAYER_FIT[{indenter!r}] = ({', '.join(f'{v:.4g}' for v in fit)})  "
             f"max |error|: force {ef:.1%}, stiffness {ek:.1%}"
         )
-        p, e = fit_nodule(nodule, indenter, fit)
+        p, e, effect = fit_nodule(nodule, indenter, fit)
         print(
             f"NODULE_FIT[{indenter!r}] = ({', '.join(f'{v:.4g}' for v in p)})  "
-            f"max |error|: force {e:.1%}"
+            f"max |error|: force {e:.1%} ({effect:.0%} of the largest effect F/F_hom - 1)"
         )
     return 0
 
