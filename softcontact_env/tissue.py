@@ -13,6 +13,9 @@ ahead, while the indentation changes every tick:
 2. :meth:`Tissue.force` evaluates a contact law at the current indentation and rate, given one
    tick's column of that field, returning the force and the exact local stiffness ``dF/dd``.
 
+Contact laws: Sneddon's flat punch (Sneddon 1965, Int. J. Eng. Sci. 3:47), Hertz's sphere
+(Hertz 1882) and Hunt-Crossley damping on top of Hertz (Hunt & Crossley 1975).
+
 Depth structure (calibrated on the finite-element tables of :mod:`softcontact_env.fem`,
 shipped as ``softcontact_env/assets/fem_*.csv``; see ``docs/tissue.md``): an indentor of
 contact radius ``a`` -- ``a = R`` for the flat punch (linear law), ``a = sqrt(R d)`` for the

@@ -1,10 +1,11 @@
 """``python -m softcontact_env.fem --out DIR``: regenerate the finite-element tables.
 
 Writes ``fem_homogeneous.csv`` (the closed-form check and its mesh convergence),
-``fem_layer.csv`` (soft layer bonded on a stiffer substrate) and ``fem_nodule.csv`` (a stiff
+``fem_layer.csv`` (soft layer bonded on a stiffer substrate), ``fem_dimitriadis.csv`` (a
+near-rigid substrate against Dimitriadis et al. 2002) and ``fem_nodule.csv`` (a stiff
 spherical inclusion on the axis) to ``DIR``, printing the mesh-convergence check. Needs the
-optional extra ``fem`` (scikit-fem). Takes about ten minutes on 2 idle cores; ``--quick`` runs one
-tiny case of each kind (the smoke test).
+optional extra ``fem`` (scikit-fem). Takes about half an hour on 2 busy shared cores;
+``--only NAME`` regenerates one table, ``--quick`` runs one tiny case of each kind.
 
 All lengths are in units of the contact radius ``a`` (flat punch: its radius; sphere:
 Hertz's ``sqrt(R d)``): the small-strain problem depends only on the ratios, so the tables
