@@ -6,8 +6,8 @@ rejects unknown keys, and each dataclass validates its values in ``__post_init__
 raises :class:`ValueError` naming the field (as a dotted path such as ``tissue.patches[1].
 youngs_modulus_pa``) and the offending value; nothing is silently clamped.
 
-Defaults come from the paper (Wijayarathne & Hammond, ``shared/reference/paper.tex``) where it
-gives a value, and are marked "(chosen)" where it does not.
+Defaults come from the paper (Wijayarathne & Hammond; its equations and parameters are in
+``docs/physics.md``) where it gives a value, and are marked "(chosen)" where it does not.
 """
 
 from __future__ import annotations
@@ -289,7 +289,7 @@ class MotionConfig:
     kind : {"static", "sinusoid", "physiological"}
     amplitude_m : float
         Sinusoid amplitude, m. Default 1 mm (chosen: small enough that the paper's fixed-gain
-        controller stays safe; see DESIGN.md "What the loop can do").
+        controller stays safe; see ``docs/physics.md``, "What the loop can do").
     frequency_hz : float
         Sinusoid frequency, Hz. Default 0.5 Hz (paper, pulsating membrane).
     cardiac_amplitude_m, cardiac_rate_hz : float
@@ -751,6 +751,12 @@ class ScenarioConfig:
         ):
             if f >= nyquist:
                 _fail(path, f, f"must be below the Nyquist frequency 1/(2 dt) = {nyquist} Hz")
+        if not math.isfinite(self.robot.total_delay_s / self.task.dt_s):
+            _fail(
+                "task.dt_s",
+                self.task.dt_s,
+                f"is too small: robot.total_delay_s={self.robot.total_delay_s} / dt_s overflows",
+            )
         if self.control_latency_ticks < 0:
             _fail(
                 "robot.total_delay_s",

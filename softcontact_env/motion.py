@@ -161,6 +161,35 @@ class SurfaceMotion:
         self._write(i, motion_components(cfg, rng))
         self._write_shape(i, cfg)
 
+    def evaluate_env(
+        self, i: int, t_s: np.ndarray, x_m: np.ndarray | None = None, y_m: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`evaluate` of environment ``i`` alone: times ``t_s`` and positions (m) of any
+        one shape; surface position (m) and velocity (m/s) of that shape."""
+        one = SurfaceMotion.__new__(SurfaceMotion)
+        one.n_envs = 1
+        for name in (
+            "amplitude_m",
+            "frequency_hz",
+            "phase_rad",
+            "_shape_code",
+            "_center",
+            "_size",
+            "_wave_speed",
+        ):
+            setattr(one, name, getattr(self, name)[i : i + 1])
+        one._shaped = bool(one._shape_code.any())
+        one._travelling = bool(one._wave_speed.any())
+        t = np.asarray(t_s, dtype=float)[None]
+        if x_m is None or y_m is None:
+            z, v = one.evaluate(t)
+        else:
+            x, y = (
+                np.broadcast_to(np.asarray(c, dtype=float), t.shape[1:])[None] for c in (x_m, y_m)
+            )
+            z, v = one.evaluate(t, x, y)
+        return z[0], v[0]
+
     def evaluate(
         self, t_s: np.ndarray, x_m: np.ndarray | None = None, y_m: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:

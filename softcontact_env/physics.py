@@ -7,6 +7,7 @@ loop does with them:
 * :meth:`ContactPhysics.prepare` -- once per step, everything that does not depend on the
   loop: surface position and velocity, probe command, and the tissue field along the tool's
   lateral path for all T ticks (one vectorised evaluation instead of T);
+  :meth:`ContactPhysics.prepare_ahead` the same for the coming K steps of one environment;
 * :meth:`ContactPhysics.contact` -- the tool and probe contact forces and local stiffnesses at
   the current normal position of the tool face (:meth:`ContactPhysics.contact_at`: the same
   for one environment in plain floats);
@@ -184,6 +185,57 @@ class ContactPhysics:
             indentor_rate_m_s=rate.transpose(1, 2, 0),
         )
 
+    def prepare_ahead(self, starts_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray) -> list:
+        """:meth:`prepare` of the one environment (N = 1) for K consecutive steps at once,
+        starting at ``starts_s`` (K,), s, at lateral positions ``x_m``, ``y_m`` (K, T): the
+        same signals element for element from one evaluation of each (at N = 1 their cost
+        is per numpy call, not per element). Returns K plans whose ``sensor_offset_n`` is
+        None: it draws noise, which :meth:`draw_sensor_offset` does when the step runs."""
+        steps, t = x_m.shape
+        time_s = starts_s[:, None] + self._offsets_s[None, :]
+        # the surface moves with the motion's spatial shape at the tool's lateral position
+        zs, vs = (
+            a.reshape(steps, t)
+            for a in self.motion.evaluate(
+                time_s.reshape(1, -1), x_m.reshape(1, -1), y_m.reshape(1, -1)
+            )
+        )
+        p, pr = self.probe.command_block(starts_s, self._offsets_s)
+        # p'' = -w^2 (p - p0) for the sinusoidal command
+        inertia = self._probe_inertia * (p - self.scenario.probe.protrusion_m)
+        measured = self.probe.measure(p)
+        indentor = np.zeros((steps, 2, 1, t))
+        indentor[:, 1, 0] = p
+        rate = np.empty((steps, 2, 1, t))
+        rate[:, 0, 0] = vs
+        rate[:, 1, 0] = vs + pr
+        field = self.tissue.field(x_m.reshape(1, -1), y_m.reshape(1, -1))
+        modulus = field.modulus_pa.reshape(steps, t)
+        gains = field.depth_gain_pa.reshape(steps, t, -1)
+        return [
+            StepPlan(
+                time_s=time_s[j : j + 1],
+                surface_m=zs[j : j + 1],
+                surface_rate_m_s=vs[j : j + 1],
+                probe_m=p[j : j + 1],
+                probe_rate_m_s=pr[j : j + 1],
+                probe_inertia_n=inertia[j : j + 1],
+                probe_measured_m=measured[j : j + 1].copy(),  # the PyBullet loop writes it
+                field=FieldSample(modulus[j : j + 1], gains[j : j + 1]),
+                sensor_offset_n=None,
+                indentor_offset_m=indentor[j],
+                indentor_rate_m_s=rate[j],
+            )
+            for j in range(steps)
+        ]
+
+    def draw_sensor_offset(self, plan: StepPlan, active: np.ndarray | None = None) -> StepPlan:
+        """Fill a :meth:`prepare_ahead` plan's sensor offsets (bias + noise) as
+        :meth:`prepare` does, drawing the step's noise now."""
+        t = plan.surface_m.shape[1]
+        plan.sensor_offset_n = self.sensor.offset(self.noise.take(t, active))
+        return plan
+
     def contact(
         self,
         plan: StepPlan,
@@ -223,18 +275,28 @@ class ContactPhysics:
         probe_rate_m_s: float,
         modulus_pa: float,
         depth_gain_pa: np.ndarray | None = None,
+        probe_surface_rate_m_s: float | None = None,
     ) -> tuple[float, float, float, float, float]:
         """:meth:`contact` for one environment at one tick, in plain floats (a loop over one
         environment, where numpy calls on 1-element arrays would cost more than the
-        arithmetic): surface height and rate, tool-face height and velocity, measured
-        protrusion and its rate, surface modulus (Pa) and depth gains ((Q,) Pa, or None).
+        arithmetic): surface height and rate, tool-face height and velocity, protrusion and
+        its rate, surface modulus (Pa) and depth gains ((Q,) Pa, or None).
 
-        Returns ``(F_tool, F_probe, K_tool, K_probe, d_tool)`` in N, N/m and m."""
+        ``probe_surface_rate_m_s``: the commanded probe's ``z_s' + p'`` of the plan
+        (``indentor_rate_m_s[1]``), m/s; given, the probe's rate is ``(z_s' + p') - z'`` in
+        the rounding order of :meth:`contact` without ``probe`` (the reduced robot), else
+        ``(z_s' - z') + p'`` as with a measured probe (``probe_rate_m_s`` is then unused).
+
+        Returns ``(F_tool, F_probe, K_tool, K_probe, d_tool)`` in N, N/m and m, equal bit for
+        bit to :meth:`contact`'s."""
         # d_t = z_s - z ;  d_p = d_t + p  (as in contact())
         d_tool = surface_m - z_m
         d_probe = d_tool + probe_m
         r_tool = surface_rate_m_s - v_m_s
-        r_probe = r_tool + probe_rate_m_s
+        if probe_surface_rate_m_s is None:
+            r_probe = r_tool + probe_rate_m_s
+        else:
+            r_probe = probe_surface_rate_m_s - v_m_s
         law, tissue, ops = self.tissue.law, self.tissue, FLOAT_OPS
         if depth_gain_pa is None:
             f_t, k_t = law(d_tool, r_tool, self.tool_radius_m, modulus_pa, None, ops)

@@ -61,8 +61,9 @@ from softcontact_env.backend import Backend
 from softcontact_env.config import ScenarioConfig, load_scenario
 from softcontact_env.io import write_text_atomic
 from softcontact_env.physics import ContactState, StepPlan
+from softcontact_env.tissue import stiffness_texture
 
-__all__ = ["PyBulletBackend", "robot_urdf", "bench_env_tick", "bench_bare_step"]
+__all__ = ["PyBulletBackend", "robot_urdf", "available_render_modes", "bench_bare_step"]
 
 ARM_JOINTS = tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 8))
 TOOL_LENGTH_M = 0.06
@@ -122,6 +123,18 @@ def robot_urdf(scenario: ScenarioConfig) -> str:
     return str(path)
 
 
+#: what the backend can render: an RGB frame, or PyBullet's own GUI window
+RENDER_MODES = ("rgb_array", "human")
+
+
+def available_render_modes() -> tuple[str, ...]:
+    """The render modes usable in this process: ``"human"`` (PyBullet's GUI, X11 on Linux)
+    only where a display is available."""
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        return ("rgb_array",)
+    return RENDER_MODES
+
+
 class PyBulletBackend(Backend):
     """The KUKA iiwa backend (N = 1); see the module docstring.
 
@@ -147,6 +160,11 @@ class PyBulletBackend(Backend):
     name = "pybullet"
     batch_exact = False  # one environment per physics client: no batch to agree with
 
+    @property
+    def render_modes(self) -> tuple[str, ...]:
+        """See :func:`available_render_modes`."""
+        return available_render_modes()
+
     def __init__(
         self,
         scenario: ScenarioConfig,
@@ -160,6 +178,14 @@ class PyBulletBackend(Backend):
     ):
         if n_envs != 1:
             raise ValueError(f"n_envs={n_envs}: the pybullet backend runs one environment")
+        if render_mode not in (None, *RENDER_MODES):
+            raise ValueError(f"render_mode={render_mode!r}: must be one of {RENDER_MODES} or None")
+        if render_mode == "human" and "human" not in available_render_modes():
+            # PyBullet's GUI client would end the process ("cannot connect to X server")
+            raise ValueError(
+                "render_mode='human': PyBullet's GUI needs a display and DISPLAY is not set; "
+                "use render_mode='rgb_array'"
+            )
         if not (isinstance(jacobian_every, int) and jacobian_every >= 1):
             raise ValueError(f"jacobian_every={jacobian_every!r}: must be an integer >= 1")
         if not (isinstance(solver_iterations, int) and solver_iterations >= 1):
@@ -192,6 +218,8 @@ class PyBulletBackend(Backend):
         self.movable = self.arm + [self.probe_joint]
         self._read_joints = [self.probe_joint, self.ft_joint]
         self._cid = p._client
+        #: the tick's ``stepSimulation`` (an attribute so that perf can time it in place)
+        self._step_simulation = pybullet.stepSimulation
         self._zeros8 = [0.0] * 8
         self._dx = np.array([0.0, 0.0, 0.0, 1.0])  # [dx; 1], m
         self._resolved_rate = np.zeros((14, 4))
@@ -200,7 +228,7 @@ class PyBulletBackend(Backend):
         self._lateral_tol2 = lateral_tolerance_m**2
         p.enableJointForceTorqueSensor(self.robot, self.ft_joint, 1)
         # the KUKA's own position loop is stiff; the probe slide needs positionGain ~1 and
-        # velocity feed-forward to follow 20 Hz x 0.05 mm (DESIGN.md, measured)
+        # velocity feed-forward to follow 20 Hz x 0.05 mm (measured; docs/physics.md)
         self._gains_pos = [0.3] * 7 + [1.0]
         self._gains_vel = [1.0] * 8
         self._forces = [300.0] * 7 + [50.0]
@@ -212,9 +240,6 @@ class PyBulletBackend(Backend):
         self._bias = [0.0] * 6
         self._q_cmd = np.zeros(7)
         self._tick = 0
-        #: run the float loop of :meth:`_ticks` (possible when the latency covers a step);
-        #: False runs the batched loop of :class:`Backend`
-        self.blocked = self.latency >= self.ticks
 
     # -- setup ---------------------------------------------------------------------------
     def _face_target(self, x_m: float, y_m: float, z_m: float) -> np.ndarray:
@@ -389,7 +414,7 @@ class PyBulletBackend(Backend):
             self._refresh_jacobian()
         x, y = self._targets_x[k], self._targets_y[k]
         self._command(x, y, z_ref_world_m, self._probe_cmd[k], self._probe_rate[k])
-        pb.stepSimulation(physicsClientId=cid)
+        self._step_simulation(physicsClientId=cid)
         self._tick += 1
         self._read_state(rotation=self._tick % self.jacobian_every == 0)
 
@@ -410,28 +435,18 @@ class PyBulletBackend(Backend):
             )
         return face[2] - o[2], self._face_vel[2], q_probe, self._qd7, field
 
-    def _ticks(self, plan: StepPlan, tr) -> None:
-        """The step's ticks for the one environment. When the command latency covers the
-        step (the default: 50 ticks of latency, 20 per step), every reference the arm follows
-        in this step was computed before it, so only the arm and the contact run tick by tick,
-        in plain floats (``ContactPhysics.contact_at``); the sensor model, the control
-        low-pass and the admittance law then run once on the step's block
-        (``sense_block``, ``AdmittanceController.run``): the same equations as the batched
-        loop, without ~20 numpy calls on 1-element arrays per tick."""
-        T, L = self.ticks, self.latency
-        self._load_step(plan, tr)
-        if not self.blocked:
-            return super()._ticks(plan, tr)
-        slots = (self._delay_pos + np.arange(T)) % L
-        z_ref = (self.origin[2] + self._delay[0, slots]).tolist()
+    def _float_ticks(self, plan: StepPlan, refs_m: list[float], lateral_m: list[float]) -> list:
+        # the arm and the contact in plain floats (Backend._step_one runs the rest on the block)
+        self._load_step(plan, lateral_m)
+        oz = self._origin_floats[2]
         surface = plan.surface_m[0].tolist()
         surface_rate = plan.surface_rate_m_s[0].tolist()
         modulus = plan.field.modulus_pa[0].tolist()
-        gains = plan.field.depth_gain_pa[0] if plan.field.depth_gain_pa.shape[-1] else None
+        gains = plan.field.depth_gain_pa[0].tolist() if plan.field.depth_gain_pa.shape[-1] else None
         contact_at = self.physics.contact_at
         rows = []
-        for k in range(T):
-            self._arm_tick(k, z_ref[k])
+        for k, ref in enumerate(refs_m):
+            self._arm_tick(k, oz + ref)
             # the sensor read now felt the previous tick's contact (this tick's is applied
             # during the next step), plus the tool's and the probe slide's inertia
             wrist = self._wrist_n
@@ -444,26 +459,12 @@ class PyBulletBackend(Backend):
             f_t, f_p, k_t, k_p, d_t = contact_at(0, surface[k], surface_rate[k], z, v, q, qd, e, g)
             self._pending = (f_t, f_p)
             rows.append((f_t + f_p, wrist, k_t, k_p, d_t, z, v))
-        cols = np.array(rows).T
-        # force_raw holds the force the wrist felt until the sensor model reads it below
-        for name, col in zip(
-            (
-                "force_true",
-                "force_raw",
-                "stiffness_tool",
-                "stiffness_probe",
-                "indentation",
-                "tool_position",
-                "tool_velocity",
-            ),
-            cols,
-            strict=True,
-        ):
-            getattr(tr, name)[0] = col
-        tr.force_raw[:], tr.force_filtered[:] = self.physics.sense_block(plan, tr.force_raw)
-        # the new references enter the latency line where this step's were read
-        self._delay[:, slots] = self.controller.run(tr.force_filtered)
-        self._delay_pos = (self._delay_pos + T) % L
+        return rows
+
+    def _ticks(self, plan: StepPlan, tr) -> None:
+        # the batched loop of Backend (used when the latency is shorter than a step)
+        self._load_step(plan, tr.lateral_position[0].tolist())
+        super()._ticks(plan, tr)
 
     def _robot_tick(self, plan: StepPlan, k: int, reference_m: np.ndarray):
         # the batched loop of Backend (used when the latency is shorter than a step)
@@ -477,11 +478,16 @@ class PyBulletBackend(Backend):
         self._pending = (float(contact.force_tool_n[0]), float(contact.force_probe_n[0]))
         return np.array([self._wrist_n])
 
-    def _load_step(self, plan: StepPlan, tr) -> None:
-        """This step's Cartesian targets (world, m) and probe commands as plain floats."""
-        s = tr.lateral_position[0]
-        self._targets_x = (self.origin[0] + self._path_start[0] + self._path_dir[0] * s).tolist()
-        self._targets_y = (self.origin[1] + self._path_start[1] + self._path_dir[1] * s).tolist()
+    def _load_step(self, plan: StepPlan, lateral_m: list[float]) -> None:
+        """This step's Cartesian targets (world, m) at the distances ``lateral_m`` along the
+        path, and its probe commands, as plain floats."""
+        (ox, oy, _), (x0, y0), (dx, dy) = (
+            self._origin_floats,
+            self._path_start.tolist(),
+            self._path_dir.tolist(),
+        )
+        self._targets_x = [ox + x0 + dx * s for s in lateral_m]
+        self._targets_y = [oy + y0 + dy * s for s in lateral_m]
         self._probe_cmd = plan.probe_m[0].tolist()
         self._probe_rate = plan.probe_rate_m_s[0].tolist()
 
@@ -489,8 +495,6 @@ class PyBulletBackend(Backend):
     def _ensure_surface(self) -> None:
         if self._surface_body is not None:
             return
-        from softcontact_env.render import stiffness_texture
-
         p = self._p
         start, end = self._path_start, self._path_start + self._path_dir * self.path_length_m
         lo = np.minimum(start, end) - np.array([0.01, 0.03])
@@ -545,31 +549,8 @@ class PyBulletBackend(Backend):
             pass
 
 
-# -- benchmarks ----------------------------------------------------------------------------
-def bench_env_tick(scenario: str = "static_cubes", seconds: float = 2.0) -> float:
-    """Microseconds per 1 kHz tick of the whole env stepped with a constant action."""
-    from softcontact_env.envs import SoftContactEnv
-
-    env = SoftContactEnv(scenario, backend="pybullet")
-    env.reset(seed=0)
-    action = env.mapper.from_params(530.0)
-    ticks = env.scenario.task.decision_ticks
-    for _ in range(25):  # make contact first
-        env.step(action)
-    best = np.inf
-    for _ in range(3):
-        n, t0 = 0, time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            _, _, term, trunc, _ = env.step(action)
-            n += 1
-            if term or trunc:
-                env.reset(seed=0)
-        best = min(best, (time.perf_counter() - t0) / (n * ticks))
-    env.close()
-    return best * 1e6
-
-
-def bench_bare_step(seconds: float = 2.0) -> float:
+# -- benchmark (the env-level one is softcontact_env.perf.bench_env_tick) --------------------
+def bench_bare_step(seconds: float = 2.0, repeats: int = 3) -> float:
     """Microseconds per bare ``stepSimulation`` of the same URDF (no control, no contact)."""
     with _quiet_stdout():
         p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
@@ -579,7 +560,7 @@ def bench_bare_step(seconds: float = 2.0) -> float:
     for j, q in enumerate(Q_SEED):  # joints 0-6 are the arm's
         p.resetJointState(robot, j, q)
     best = np.inf
-    for _ in range(3):
+    for _ in range(repeats):
         n, t0 = 0, time.perf_counter()
         while time.perf_counter() - t0 < seconds:
             for _ in range(100):

@@ -26,9 +26,9 @@ Dimitriadis et al., Biophys. J. 82:2798, 2002, for spheres). The compliances add
     1 / E_eff = 1 / E_s + sum_q (1 / E_q - 1 / E_q-1) V_q(chi_q)
 
 with ``E_s`` the surface modulus, ``E_q`` the modulus below interface ``q`` (``E_q-1`` above
-it) and ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^m``: 0 on the surface's own
+it) and ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^2``: 0 on the surface's own
 half-space (``chi -> 0``), 1 when the contact is much wider than the layer (``chi -> oo``:
-the substrate's modulus). ``c1``, ``c2`` and ``m`` are fitted per indentor kind
+the substrate's modulus). ``c1`` and ``c2`` are fitted per indentor kind
 (:data:`LAYER_FIT`); with a single layer this reproduces Sneddon/Hertz on a homogeneous block
 exactly and the FEM's stiffness of a soft layer bonded on a 1.5-10x stiffer substrate within
 the error stated in ``docs/tissue.md``. Several layers add their compliance steps (not
@@ -47,8 +47,10 @@ flat punch the layered stiffness no longer changes with the indentation (linear 
 from __future__ import annotations
 
 import math
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -62,6 +64,8 @@ __all__ = [
     "depth_weight",
     "LAYER_FIT",
     "NODULE_FIT",
+    "stiffness_image",
+    "stiffness_texture",
 ]
 
 _TINY_WIDTH = 1e-300  # an edge width of 0 becomes a numerically exact step
@@ -82,25 +86,28 @@ def smoothstep(distance_m: np.ndarray, width_m: np.ndarray) -> np.ndarray:
     return t * t * (3.0 - 2.0 * t)
 
 
-#: ``(c1, c2, m)`` of ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^m`` for an
-#: interface, per indentor kind: least-squares fit to ``softcontact_env/assets/fem_layer.csv``
-#: (``python -m softcontact_env.fem.fit``).
-LAYER_FIT = {"punch": (1.148, 0.7749, 1.801), "sphere": (0.956, 0.6808, 2.228)}
+#: ``(c1, c2)`` of ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^2`` for an interface,
+#: per indentor kind: least-squares fit to ``softcontact_env/assets/fem_layer.csv``
+#: (``python -m softcontact_env.fem.fit``). The exponent is fixed at 2 (a fitted 1.8-2.2 gains
+#: under 1 %): a square is exact in numpy and plain floats alike, a general power is not (numpy's
+#: vectorised pow differs from libm's in the last bit), and both paths must agree bit for bit.
+LAYER_FIT = {"punch": (0.8741, 0.8899), "sphere": (1.437, 0.5996)}
 #: ``(k, p, kappa)`` of a nodule, a sphere of radius ``rho`` whose top is at depth ``t``: a
 #: term ``V = s G V_layer(a / t)`` with the size factor ``s = (rho / t)^p / (k + (rho / t)^p)``
 #: and ``G = 1 / (1 + kappa a^2 / rho^2)`` (an indentor much wider than the nodule feels it
 #: less); fit to ``softcontact_env/assets/fem_nodule.csv``.
-NODULE_FIT = {"punch": (1.805, 1.242, 1.767), "sphere": (2.181, 1.218, 1.029)}
+NODULE_FIT = {"punch": (1.877, 1.262, 1.699), "sphere": (2.142, 1.191, 1.047)}
 
 
-def depth_weight(chi: np.ndarray, c1, c2, m) -> tuple[np.ndarray, np.ndarray]:
-    """``V(chi) = u / (1 + u)`` with ``u = chi / c1 + (chi / c2)^m``, and ``chi dV/dchi``
+def depth_weight(chi: np.ndarray, c1, c2) -> tuple[np.ndarray, np.ndarray]:
+    """``V(chi) = u / (1 + u)`` with ``u = chi / c1 + (chi / c2)^2``, and ``chi dV/dchi``
     (``chi >= 0``)."""
-    lin, pw = chi * (1.0 / c1), (chi * (1.0 / c2)) ** m
+    lin, sq = chi * (1.0 / c1), chi * (1.0 / c2)
+    pw = sq * sq
     u = lin + pw
     den = 1.0 / (1.0 + u)
-    # chi dV/dchi = (chi / c1 + m (chi / c2)^m) / (1 + u)^2
-    return u * den, (lin + m * pw) * den * den
+    # chi dV/dchi = (chi / c1 + 2 (chi / c2)^2) / (1 + u)^2
+    return u * den, (lin + 2.0 * pw) * den * den
 
 
 #: Contact-law parameters that every environment of one batch shares.
@@ -244,13 +251,12 @@ class Tissue:
         self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
 
     def _depth_terms(self) -> None:
-        """Per depth term (layers, then nodules): depth (m), ``c1``, ``c2``, ``m``, size
-        factor ``s`` and ``kappa / rho^2`` (1/m^2; 0 for a layer)."""
+        """Per depth term (layers, then nodules): depth (m), size factor ``s`` and
+        ``kappa / rho^2`` (1/m^2; 0 for a layer); ``(c1, c2)`` of the indentor kind."""
         kind = "punch" if self.contact_law == "linear" else "sphere"
         self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
-        c1, c2, m = LAYER_FIT[kind]
+        self._fit = LAYER_FIT[kind]
         k, p, kappa = NODULE_FIT[kind]
-        self._fit = (c1, c2, m)
         # s = (rho / t)^p / (k + (rho / t)^p)
         size = (self.nodule_radius / self.nodule_depth) ** p
         self._scale = np.concatenate([np.ones_like(self.layer_depth), size / (k + size)], axis=1)
@@ -453,38 +459,47 @@ class Tissue:
     ) -> tuple[float, float]:
         """:meth:`modulus` of environment ``env`` for one indentor (plain floats): ``E_eff``
         (Pa) and ``dE_eff/dd`` (Pa/m)."""
+        # the same operations in the same order as _effective, so that both agree bit for bit
         sphere = self.contact_law != "linear"
         d = depth_m if depth_m > 0.0 else 0.0
-        a = math.sqrt(radius_m * d) if sphere else radius_m
+        a2 = radius_m * d if sphere else None
+        a = math.sqrt(a2) if sphere else radius_m
         inv_s = 1.0 / modulus_pa
         nl = self._n_layers
-        prev, e_cum = inv_s, modulus_pa
-        total, slope = inv_s, 0.0
-        c1, c2, m = self._fit
-        a2 = radius_m * d if sphere else radius_m * radius_m
-        for q, (gain, (h, scale, cut)) in enumerate(
-            zip(depth_gain_pa.tolist(), self._terms[env], strict=True)
-        ):
-            if q < nl:  # layers in sequence
-                e_cum += gain
-                after = 1.0 / e_cum
+        prev, cum = inv_s, 0.0
+        c1, c2 = self._fit
+        r1, r2 = 1.0 / c1, 1.0 / c2
+        s_wv = s_wx = None
+        gains = depth_gain_pa.tolist() if isinstance(depth_gain_pa, np.ndarray) else depth_gain_pa
+        for q, (gain, (h, scale, cut)) in enumerate(zip(gains, self._terms[env], strict=True)):
+            if nl > 1 and q < nl:  # layers in sequence: E_q = E_s + sum_{j <= q} dE_j
+                cum = gain if q == 0 else cum + gain
+                after = 1.0 / (modulus_pa + cum)
                 step, prev = after - prev, after
-            else:  # nodules against the surface
+            else:  # one layer, or nodules: against the surface
                 step = 1.0 / (modulus_pa + gain) - inv_s
             chi = a / h
-            lin, pw = chi / c1, (chi / c2) ** m
-            den = 1.0 / (1.0 + lin + pw)
-            v, xv = (lin + pw) * den, (lin + m * pw) * den * den
+            lin, sq = chi * r1, chi * r2
+            pw = sq * sq
+            u = lin + pw
+            den = 1.0 / (1.0 + u)
+            v = u * den
+            if not sphere:
+                w = step * (v * scale / (1.0 + cut * a * a))
+                s_wv = w if s_wv is None else s_wv + w
+                continue
+            xv = (lin + 2.0 * pw) * den * den
+            w = step * scale
             if cut:
                 g = 1.0 / (1.0 + cut * a2)
-                scale *= g
-                xv -= 2.0 * v * (1.0 - g)
-            total += step * scale * v
-            slope += step * scale * xv
-        e = 1.0 / total
+                w = w * g
+                xv = xv - 2.0 * v * (1.0 - g)
+            s_wv = w * v if s_wv is None else s_wv + w * v
+            s_wx = w * xv if s_wx is None else s_wx + w * xv
+        e = 1.0 / (1.0 / modulus_pa + s_wv)
         if not sphere:
             return e, 0.0
-        return e, -e * e * slope / (2.0 * (d if d > 1e-300 else 1e-300))
+        return e, -e * e * s_wx / (2.0 * (d if d > 1e-300 else 1e-300))
 
     # -- stage 2: the contact law at one tick ----------------------------------------------
     def force(
@@ -547,3 +562,33 @@ class Tissue:
     @property
     def patch_shapes(self) -> tuple[str, ...]:
         return tuple(self._slots)
+
+
+def stiffness_image(
+    tissue: Tissue, lo_m, hi_m, pixels_per_m: float = 4000.0, env: int = 0
+) -> np.ndarray:
+    """RGB image (H, W, 3) uint8 of environment ``env``'s surface modulus over the rectangle
+    ``lo_m``..``hi_m`` (x, y in m), coloured with matplotlib's ``viridis`` on a log scale."""
+    from matplotlib import colormaps
+
+    nx = max(2, int((hi_m[0] - lo_m[0]) * pixels_per_m))
+    ny = max(2, int((hi_m[1] - lo_m[1]) * pixels_per_m))
+    xs = np.linspace(lo_m[0], hi_m[0], nx)
+    ys = np.linspace(hi_m[1], lo_m[1], ny)  # image rows from +y down
+    gx, gy = np.meshgrid(xs, ys)
+    sub = Tissue([tissue.configs[env]])
+    e = sub.field(gx.reshape(1, -1), gy.reshape(1, -1)).modulus_pa.reshape(ny, nx)
+    lo, hi = np.log(e.min()), np.log(e.max())
+    u = (np.log(e) - lo) / (hi - lo) if hi > lo else np.zeros_like(e)
+    return (colormaps["viridis"](u)[:, :, :3] * 255).astype(np.uint8)
+
+
+def stiffness_texture(tissue: Tissue, lo_m, hi_m, env: int = 0) -> str:
+    """:func:`stiffness_image` written to a temporary PNG; returns its path."""
+    from PIL import Image
+
+    img = stiffness_image(tissue, lo_m, hi_m, env=env)
+    fd, name = tempfile.mkstemp(prefix="softcontact_stiffness_", suffix=".png")
+    with open(fd, "wb") as f:
+        Image.fromarray(img).save(f, format="PNG")
+    return str(Path(name))

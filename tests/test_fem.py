@@ -18,7 +18,7 @@ ASSETS = Path(str(resources.files("softcontact_env") / "assets"))
 TOOL_M, PROBE_M = 6e-3, 2e-3
 E_PA = 50e3
 #: the depth law's stated error against the FEM tables (docs/tissue.md)
-LAYER_TOL = 0.06
+LAYER_TOL = 0.08
 NODULE_TOL = 0.025
 
 

@@ -86,7 +86,7 @@ def test_layer_shows_through_the_contact_radius():
     assert k_surface * 1.5 < k_punch[0] < k_surface * 5
     assert np.all(np.diff(e_sphere) > 0)
     # chi = sqrt(R d) / h = 0.19 at d = 0.1 mm: compliance 1/E - (1/E - 1/E_sub) V(0.19)
-    u = 0.19 / 0.956 + (0.19 / 0.6808) ** 2.228
+    u = 0.19 / 1.437 + (0.19 / 0.5996) ** 2
     v = u / (1 + u)
     assert e_sphere[0] == pytest.approx(1 / (1 / 80e3 - (1 / 80e3 - 1 / 400e3) * v), rel=0.01)
 
@@ -340,3 +340,23 @@ def test_motion_shape_fields_are_validated(key, value, field):
 
     with pytest.raises(ValueError, match=field.replace("[", r"\[").replace("]", r"\]")):
         load_scenario("pulsating_membrane", **{key: value})
+
+
+def test_one_env_fast_plan_follows_the_membrane_too():
+    # prepare_ahead (the N = 1 path planning several steps at once) and prepare agree on the
+    # surface under the tool, which varies with the lateral position on the membrane
+    from softcontact_env.config import load_scenario
+    from softcontact_env.physics import ContactPhysics
+
+    sc = load_scenario("pulsating_membrane")
+    phys = ContactPhysics(sc, 1)
+    n_t = sc.task.decision_ticks
+    starts = np.array([0.3, 0.3 + n_t * sc.task.dt_s])
+    x = np.stack([np.linspace(0.004, 0.01, n_t), np.linspace(0.02, 0.04, n_t)])
+    y = np.zeros_like(x)
+    plans = phys.prepare_ahead(starts, x, y)
+    for j, plan in enumerate(plans):
+        one = phys.prepare(starts[j : j + 1], x[j : j + 1], y[j : j + 1])
+        np.testing.assert_allclose(plan.surface_m, one.surface_m, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(plan.surface_rate_m_s, one.surface_rate_m_s, rtol=1e-12)
+    assert not np.allclose(plans[0].surface_m[0, -1], plans[1].surface_m[0, -1])

@@ -4,7 +4,7 @@
 shipped law on layered tissue against the paper's ``c = R / r`` (:func:`ratio_table`).
 
 Reads ``fem_layer.csv`` and ``fem_nodule.csv`` (default: the shipped
-``softcontact_env/assets``), fits ``(c1, c2, m)`` of ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^m``
+``softcontact_env/assets``), fits ``(c1, c2)`` of ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^2``
 per indenter to the layer table and the nodule's size factor and cut-off to the nodule table
 (least squares on the relative errors), and
 prints the constants to copy into :data:`softcontact_env.tissue.LAYER_FIT` and
@@ -36,13 +36,13 @@ def layer_weight(chi, c1, c2, m):
     return u / (1.0 + u), (lin + m * pw) / (1.0 + u) ** 2
 
 
-def law_factor(chi, ratio, c1, c2, m):
+def law_factor(chi, ratio, c1, c2, m=2.0):
     """``E_eff / E`` of one layer: ``1 / (1 + (1 / ratio - 1) V(chi))``."""
     v, _ = layer_weight(chi, c1, c2, m)
     return 1.0 / (1.0 + (1.0 / np.asarray(ratio) - 1.0) * v)
 
 
-def law_stiffness_factor(chi, ratio, c1, c2, m, indenter):
+def law_stiffness_factor(chi, ratio, c1, c2, indenter, m=2.0):
     """``(dF/dd) / (dF_hom/dd)`` of the law: the factor for the punch; ``g + chi g' / 3``
     (exact derivative) for the sphere."""
     g = law_factor(chi, ratio, c1, c2, m)
@@ -61,8 +61,9 @@ def _table_dir(argv: list[str]) -> Path:
 
 
 def fit_layer(rows: list[dict], indenter: str) -> tuple[tuple[float, ...], float, float]:
-    """``(c1, c2, m)`` fitted to the force factors (and, half-weighted, the sphere's stiffness
-    factors); and the largest relative errors of force and stiffness."""
+    """``(c1, c2)`` (exponent fixed at 2, see :data:`softcontact_env.tissue.LAYER_FIT`) fitted
+    to the force factors (and, half-weighted, the sphere's stiffness factors); and the largest
+    relative errors of force and stiffness."""
     sel = [r for r in rows if r["indenter"] == indenter]
     chi = np.array([r["chi"] for r in sel])
     q = np.array([r["ratio"] for r in sel])
@@ -79,7 +80,7 @@ def fit_layer(rows: list[dict], indenter: str) -> tuple[tuple[float, ...], float
         ef, ek = errors(p)
         return np.concatenate([ef, 0.5 * ek])
 
-    res = least_squares(resid, x0=[1.0, 0.6, 2.0], bounds=([1e-2, 1e-2, 1.0], [10.0, 10.0, 5.0]))
+    res = least_squares(resid, x0=[1.0, 0.6], bounds=([1e-2, 1e-2], [10.0, 10.0]))
     ef, ek = errors(res.x)
     return tuple(float(v) for v in res.x), float(np.abs(ef).max()), float(np.abs(ek).max())
 
@@ -87,7 +88,8 @@ def fit_layer(rows: list[dict], indenter: str) -> tuple[tuple[float, ...], float
 def nodule_factor(at, rt, q, layer_fit, k, p, kappa):
     """Force factor ``E_eff / E`` of the nodule term: ``V = s G V_layer(a / t)``,
     ``s = (rho/t)^p / (k + (rho/t)^p)``, ``G = 1 / (1 + kappa (a / rho)^2)``."""
-    c1, c2, m = layer_fit
+    c1, c2 = layer_fit
+    m = 2.0
     chi = np.asarray(at)
     u = chi / c1 + (chi / c2) ** m
     size = np.asarray(rt) ** p
@@ -98,7 +100,7 @@ def nodule_factor(at, rt, q, layer_fit, k, p, kappa):
 
 
 def fit_nodule(rows: list[dict], indenter: str, layer_fit):
-    """``(k, p, kappa)`` of the nodule term given the layer's ``(c1, c2, m)``; the largest
+    """``(k, p, kappa)`` of the nodule term given the layer's ``(c1, c2)``; the largest
     relative force error; and the largest error of ``F / F_hom - 1`` over its largest value."""
     sel = [r for r in rows if r["indenter"] == indenter]
     at = np.array([r["a_over_t"] for r in sel])
