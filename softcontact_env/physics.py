@@ -152,7 +152,8 @@ class ContactPhysics:
         """The step's loop-independent signals for the ticks after ``start_s`` (N,), s, at
         the tool's lateral positions ``x_m``, ``y_m`` (N, T)."""
         time_s = start_s[:, None] + self._offsets_s[None, :]
-        zs, vs = self.motion.evaluate(time_s)
+        # the surface moves with the motion's spatial shape at the tool's lateral position
+        zs, vs = self.motion.evaluate(time_s, x_m, y_m)
         p, pr = self.probe.command_block(start_s, self._offsets_s)
         t = time_s.shape[1]
         # everything the 1 kHz loop reads is stored tick-major, so that tick k's column is
@@ -192,7 +193,13 @@ class ContactPhysics:
         None: it draws noise, which :meth:`draw_sensor_offset` does when the step runs."""
         steps, t = x_m.shape
         time_s = starts_s[:, None] + self._offsets_s[None, :]
-        zs, vs = (a.reshape(steps, t) for a in self.motion.evaluate(time_s.reshape(1, -1)))
+        # the surface moves with the motion's spatial shape at the tool's lateral position
+        zs, vs = (
+            a.reshape(steps, t)
+            for a in self.motion.evaluate(
+                time_s.reshape(1, -1), x_m.reshape(1, -1), y_m.reshape(1, -1)
+            )
+        )
         p, pr = self.probe.command_block(starts_s, self._offsets_s)
         # p'' = -w^2 (p - p0) for the sinusoidal command
         inertia = self._probe_inertia * (p - self.scenario.probe.protrusion_m)
@@ -295,9 +302,9 @@ class ContactPhysics:
             f_t, k_t = law(d_tool, r_tool, self.tool_radius_m, modulus_pa, None, ops)
             f_p, k_p = law(d_probe, r_probe, self.probe_radius_m, modulus_pa, None, ops)
         else:
-            e, de = tissue.modulus_at(env, modulus_pa, depth_gain_pa, d_tool)
+            e, de = tissue.modulus_at(env, modulus_pa, depth_gain_pa, d_tool, self.tool_radius_m)
             f_t, k_t = law(d_tool, r_tool, self.tool_radius_m, e, de, ops)
-            e, de = tissue.modulus_at(env, modulus_pa, depth_gain_pa, d_probe)
+            e, de = tissue.modulus_at(env, modulus_pa, depth_gain_pa, d_probe, self.probe_radius_m)
             f_p, k_p = law(d_probe, r_probe, self.probe_radius_m, e, de, ops)
         return f_t, f_p, k_t, k_p, d_tool
 

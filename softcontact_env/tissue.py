@@ -13,15 +13,35 @@ ahead, while the indentation changes every tick:
 2. :meth:`Tissue.force` evaluates a contact law at the current indentation and rate, given one
    tick's column of that field, returning the force and the exact local stiffness ``dF/dd``.
 
-Depth structure (phenomenological, not FEM): with ``u = d / h`` for an interface or nodule at
-depth ``h``, the effective modulus is::
+Contact laws: Sneddon's flat punch (Sneddon 1965, Int. J. Eng. Sci. 3:47), Hertz's sphere
+(Hertz 1882) and Hunt-Crossley damping on top of Hertz (Hunt & Crossley 1975).
 
-    E_eff(d) = E_s + sum_q  dE_q * u_q^2 / (1 + u_q^2)
+Depth structure (calibrated on the finite-element tables of :mod:`softcontact_env.fem`,
+shipped as ``softcontact_env/assets/fem_*.csv``; see ``docs/tissue.md``): an indentor of
+contact radius ``a`` -- ``a = R`` for the flat punch (linear law), ``a = sqrt(R d)`` for the
+sphere (Hertz, Hunt-Crossley) -- feels an interface at depth ``h`` through ``chi = a / h``,
+not through the indentation alone (Hayes et al., J. Biomech. 5:541, 1972, for punches;
+Dimitriadis et al., Biophys. J. 82:2798, 2002, for spheres). The compliances add::
 
-where ``E_s`` is the surface modulus, ``dE_q = E_q - E_s`` for a layer interface (``E_q - E_prev``
-for deeper interfaces) and ``g(x, y) (E_nodule - E_s)`` for a nodule of in-plane footprint ``g``.
-The stiffer layer thus "shows through" smoothly as the indentation approaches its depth, which
-is the paper's remark that lumped stiffness varies with indentation depth (``K_2``).
+    1 / E_eff = 1 / E_s + sum_q (1 / E_q - 1 / E_q-1) V_q(chi_q)
+
+with ``E_s`` the surface modulus, ``E_q`` the modulus below interface ``q`` (``E_q-1`` above
+it) and ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^2``: 0 on the surface's own
+half-space (``chi -> 0``), 1 when the contact is much wider than the layer (``chi -> oo``:
+the substrate's modulus). ``c1`` and ``c2`` are fitted per indentor kind
+(:data:`LAYER_FIT`); with a single layer this reproduces Sneddon/Hertz on a homogeneous block
+exactly and the FEM's stiffness of a soft layer bonded on a 1.5-10x stiffer substrate within
+the error stated in ``docs/tissue.md``. Several layers add their compliance steps (not
+checked against the FEM). A buried nodule (a stiff sphere of radius ``rho`` whose top is at
+depth ``t``) is a term with ``chi = a / t``, ``E_q = g(x, y) E_nodule + (1 - g) E_s`` (``g``:
+its in-plane footprint), weighted by a size factor ``s(rho / t) < 1`` and a cut-off
+``G = 1 / (1 + kappa a^2 / rho^2)`` for an indentor much wider than the nodule
+(:data:`NODULE_FIT`).
+
+Because ``a`` is in the law, the probe (r = 2 mm) and the tool (R = 6 mm) see a layered
+tissue differently: the paper's ``c = R / r`` holds on homogeneous tissue only. With the
+flat punch the layered stiffness no longer changes with the indentation (linear elasticity:
+``a`` is fixed); with the sphere it does, through ``a = sqrt(R d)``.
 """
 
 from __future__ import annotations
@@ -42,6 +62,8 @@ __all__ = [
     "FLOAT_OPS",
     "smoothstep",
     "depth_weight",
+    "LAYER_FIT",
+    "NODULE_FIT",
     "stiffness_image",
     "stiffness_texture",
 ]
@@ -64,12 +86,28 @@ def smoothstep(distance_m: np.ndarray, width_m: np.ndarray) -> np.ndarray:
     return t * t * (3.0 - 2.0 * t)
 
 
-def depth_weight(depth_m: np.ndarray, interface_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Blend ``w(u) = u^2 / (1 + u^2)`` with ``u = d / h`` and its derivative ``dw/dd`` (1/m)."""
-    u = np.maximum(depth_m, 0.0) / interface_m
-    den = 1.0 + u * u
-    # dw/dd = 2 u / (h (1 + u^2)^2)
-    return u * u / den, 2.0 * u / (interface_m * den * den)
+#: ``(c1, c2)`` of ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^2`` for an interface,
+#: per indentor kind: least-squares fit to ``softcontact_env/assets/fem_layer.csv``
+#: (``python -m softcontact_env.fem.fit``). The exponent is fixed at 2 (a fitted 1.8-2.2 gains
+#: under 1 %): a square is exact in numpy and plain floats alike, a general power is not (numpy's
+#: vectorised pow differs from libm's in the last bit), and both paths must agree bit for bit.
+LAYER_FIT = {"punch": (0.8741, 0.8899), "sphere": (1.437, 0.5996)}
+#: ``(k, p, kappa)`` of a nodule, a sphere of radius ``rho`` whose top is at depth ``t``: a
+#: term ``V = s G V_layer(a / t)`` with the size factor ``s = (rho / t)^p / (k + (rho / t)^p)``
+#: and ``G = 1 / (1 + kappa a^2 / rho^2)`` (an indentor much wider than the nodule feels it
+#: less); fit to ``softcontact_env/assets/fem_nodule.csv``.
+NODULE_FIT = {"punch": (1.877, 1.262, 1.699), "sphere": (2.142, 1.191, 1.047)}
+
+
+def depth_weight(chi: np.ndarray, c1, c2) -> tuple[np.ndarray, np.ndarray]:
+    """``V(chi) = u / (1 + u)`` with ``u = chi / c1 + (chi / c2)^2``, and ``chi dV/dchi``
+    (``chi >= 0``)."""
+    lin, sq = chi * (1.0 / c1), chi * (1.0 / c2)
+    pw = sq * sq
+    u = lin + pw
+    den = 1.0 / (1.0 + u)
+    # chi dV/dchi = (chi / c1 + 2 (chi / c2)^2) / (1 + u)^2
+    return u * den, (lin + 2.0 * pw) * den * den
 
 
 #: Contact-law parameters that every environment of one batch shares.
@@ -208,10 +246,37 @@ class Tissue:
         self._reach_hi = np.full((n, n_slots, 2), -np.inf)
         for i, c in enumerate(self.configs):
             self._write(i, c)
-        self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
-        self._depth_rows = self._depths.tolist()  # the same as floats, for modulus_at
+        self._depth_terms()
         self._slot_full = self.patch_active.all(axis=0)
         self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
+
+    def _depth_terms(self) -> None:
+        """Per depth term (layers, then nodules): depth (m), size factor ``s`` and
+        ``kappa / rho^2`` (1/m^2; 0 for a layer); ``(c1, c2)`` of the indentor kind."""
+        kind = "punch" if self.contact_law == "linear" else "sphere"
+        self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
+        self._fit = LAYER_FIT[kind]
+        k, p, kappa = NODULE_FIT[kind]
+        # s = (rho / t)^p / (k + (rho / t)^p)
+        size = (self.nodule_radius / self.nodule_depth) ** p
+        self._scale = np.concatenate([np.ones_like(self.layer_depth), size / (k + size)], axis=1)
+        self._cut = np.concatenate(
+            [np.zeros_like(self.layer_depth), kappa / self.nodule_radius**2], axis=1
+        )
+        self._has_cut = self._n_nodules > 0
+        self._punch_cache: dict = {}
+        # the same in plain floats, per environment, for modulus_at
+        self._terms = [
+            list(
+                zip(
+                    self._depths[i].tolist(),
+                    self._scale[i].tolist(),
+                    self._cut[i].tolist(),
+                    strict=True,
+                )
+            )
+            for i in range(self.n_envs)
+        ]
 
     def _write(self, i: int, c: TissueConfig) -> None:
         self.background_pa[i] = c.background_youngs_modulus_pa
@@ -255,8 +320,7 @@ class Tissue:
             self._write(i, config)
             self._slot_full = self.patch_active.all(axis=0)
             self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
-            self._depths[i] = np.concatenate([self.layer_depth[i], self.nodule_depth[i]])
-            self._depth_rows[i] = self._depths[i].tolist()
+            self._depth_terms()
         else:
             self._build()
 
@@ -320,34 +384,122 @@ class Tissue:
         reach = (xmax >= lo[:, 0]) & (xmin <= hi[:, 0]) & (ymax >= lo[:, 1]) & (ymin <= hi[:, 1])
         return np.flatnonzero(reach).tolist()
 
-    def modulus(self, sample: FieldSample, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Effective modulus ``E_eff(d)`` (Pa) and ``dE_eff/dd`` (Pa/m) at one tick, shape (N,)."""
+    def _compliance_steps(self, e_s: np.ndarray, gain: np.ndarray) -> np.ndarray:
+        """``1 / E_q - 1 / E_q-1`` (1/Pa) of each depth term from the surface modulus (Pa)
+        and the modulus steps ``dE_q`` (Pa): layers in sequence, nodules each against the
+        surface."""
+        inv_s = 1.0 / e_s[..., None]
+        nl = self._n_layers
+        if nl <= 1:
+            # one layer and the nodules: each step is against the surface
+            return 1.0 / (e_s[..., None] + gain) - inv_s
+        # E_q = E_s + sum_{j <= q} dE_j
+        after = 1.0 / (e_s[..., None] + np.cumsum(gain[..., :nl], axis=-1))
+        before = np.concatenate([inv_s, after[..., :-1]], axis=-1)
+        parts = [after - before]
+        if self._n_nodules:
+            parts.append(1.0 / (e_s[..., None] + gain[..., nl:]) - inv_s)
+        return np.concatenate(parts, axis=-1)
+
+    def _punch_weights(self, radius_m, shape) -> np.ndarray:
+        """``s G V(a / h)`` of every term for flat punches of radius ``radius_m`` (m), which
+        do not depend on the indentation: cached per radius and shape."""
+        key = (np.asarray(radius_m, dtype=float).tobytes(), np.shape(radius_m), shape)
+        hit = self._punch_cache.get(key)
+        if hit is None:
+            a = np.broadcast_to(radius_m, shape)[..., None]
+            v, _ = depth_weight(a / self._depths, *self._fit)
+            hit = v * self._scale / (1.0 + self._cut * a * a)
+            self._punch_cache[key] = hit
+        return hit
+
+    def _effective(self, sample: FieldSample, depth_m, radius_m):
+        """``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m; None for the flat punch, whose ``E_eff``
+        does not depend on the indentation)."""
+        e_s = sample.modulus_pa
+        steps = self._compliance_steps(e_s, sample.depth_gain_pa)
+        if self.contact_law == "linear":
+            # contact radius a = R: 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
+            w = self._punch_weights(radius_m, np.shape(depth_m))
+            return 1.0 / (1.0 / e_s + (steps * w).sum(-1)), None
+        d = np.maximum(depth_m, 0.0)
+        # contact radius a = sqrt(R d);  chi = a / h
+        a2 = radius_m * d
+        v, xv = depth_weight(np.sqrt(a2)[..., None] / self._depths, *self._fit)
+        w = steps * self._scale
+        if self._has_cut:
+            # nodules: G = 1 / (1 + kappa a^2 / rho^2)  (0 for layers: G = 1)
+            g = 1.0 / (1.0 + self._cut * a2[..., None])
+            w = w * g
+            # d(G V)/dd = G (chi V' - 2 V (1 - G)) / (2 d)  (a^2 = R d)
+            xv = xv - 2.0 * v * (1.0 - g)
+        # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
+        e = 1.0 / (1.0 / e_s + (w * v).sum(-1))
+        # dchi/dd = chi / (2 d):  dE/dd = -E^2 sum dS_q s_q G_q (chi V' - ...) / (2 d)
+        return e, -e * e * (w * xv).sum(-1) / (2.0 * np.maximum(d, 1e-300))
+
+    def modulus(
+        self, sample: FieldSample, depth_m: np.ndarray, radius_m: float | np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Effective modulus ``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m) at one tick for indentors
+        of radius ``radius_m`` (m) at indentation ``depth_m`` (m), shape of ``depth_m``."""
         if sample.depth_gain_pa.shape[-1] == 0:
-            return sample.modulus_pa, np.zeros_like(sample.modulus_pa)
-        w, dw = depth_weight(depth_m[..., None], self._depths)
-        gain = sample.depth_gain_pa
-        return sample.modulus_pa + (gain * w).sum(-1), (gain * dw).sum(-1)
+            e = np.broadcast_to(sample.modulus_pa, np.shape(depth_m)).copy()
+            return e, np.zeros_like(e)
+        e, de = self._effective(sample, depth_m, radius_m)
+        return e, np.zeros_like(e) if de is None else de
 
     def modulus_at(
-        self, env: int, modulus_pa: float, depth_gain_pa: np.ndarray, depth_m: float
+        self,
+        env: int,
+        modulus_pa: float,
+        depth_gain_pa: np.ndarray,
+        depth_m: float,
+        radius_m: float,
     ) -> tuple[float, float]:
-        """:meth:`modulus` of environment ``env`` for one indentation (floats; the gains
-        ``depth_gain_pa`` (Q,) Pa may be a list): ``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m),
-        equal bit for bit to :meth:`modulus`'s."""
-        depths = self._depth_rows[env]
-        if len(depths) >= 8:  # numpy sums 8 terms or more pairwise
-            gain = np.asarray(depth_gain_pa, dtype=float)
-            w, dw = depth_weight(depth_m, self._depths[env])
-            return float(modulus_pa + (gain * w).sum()), float((gain * dw).sum())
-        # depth_weight in plain floats; numpy sums fewer than 8 terms left to right
-        u_d = max(depth_m, 0.0)
-        s_w = s_dw = None
-        for g, h in zip(depth_gain_pa, depths, strict=True):
-            u = u_d / h
-            den = 1.0 + u * u
-            w, dw = g * (u * u / den), g * (2.0 * u / (h * den * den))
-            s_w, s_dw = (w, dw) if s_w is None else (s_w + w, s_dw + dw)
-        return modulus_pa + s_w, s_dw
+        """:meth:`modulus` of environment ``env`` for one indentor (plain floats): ``E_eff``
+        (Pa) and ``dE_eff/dd`` (Pa/m)."""
+        # the same operations in the same order as _effective, so that both agree bit for bit
+        sphere = self.contact_law != "linear"
+        d = depth_m if depth_m > 0.0 else 0.0
+        a2 = radius_m * d if sphere else None
+        a = math.sqrt(a2) if sphere else radius_m
+        inv_s = 1.0 / modulus_pa
+        nl = self._n_layers
+        prev, cum = inv_s, 0.0
+        c1, c2 = self._fit
+        r1, r2 = 1.0 / c1, 1.0 / c2
+        s_wv = s_wx = None
+        gains = depth_gain_pa.tolist() if isinstance(depth_gain_pa, np.ndarray) else depth_gain_pa
+        for q, (gain, (h, scale, cut)) in enumerate(zip(gains, self._terms[env], strict=True)):
+            if nl > 1 and q < nl:  # layers in sequence: E_q = E_s + sum_{j <= q} dE_j
+                cum = gain if q == 0 else cum + gain
+                after = 1.0 / (modulus_pa + cum)
+                step, prev = after - prev, after
+            else:  # one layer, or nodules: against the surface
+                step = 1.0 / (modulus_pa + gain) - inv_s
+            chi = a / h
+            lin, sq = chi * r1, chi * r2
+            pw = sq * sq
+            u = lin + pw
+            den = 1.0 / (1.0 + u)
+            v = u * den
+            if not sphere:
+                w = step * (v * scale / (1.0 + cut * a * a))
+                s_wv = w if s_wv is None else s_wv + w
+                continue
+            xv = (lin + 2.0 * pw) * den * den
+            w = step * scale
+            if cut:
+                g = 1.0 / (1.0 + cut * a2)
+                w = w * g
+                xv = xv - 2.0 * v * (1.0 - g)
+            s_wv = w * v if s_wv is None else s_wv + w * v
+            s_wx = w * xv if s_wx is None else s_wx + w * xv
+        e = 1.0 / (1.0 / modulus_pa + s_wv)
+        if not sphere:
+            return e, 0.0
+        return e, -e * e * s_wx / (2.0 * (d if d > 1e-300 else 1e-300))
 
     # -- stage 2: the contact law at one tick ----------------------------------------------
     def force(
@@ -366,7 +518,7 @@ class Tissue:
         """
         if sample.depth_gain_pa.shape[-1] == 0:
             return self.law(depth_m, rate_m_s, radius_m, sample.modulus_pa)
-        e, de = self.modulus(sample, depth_m)
+        e, de = self._effective(sample, depth_m, radius_m)
         return self.law(depth_m, rate_m_s, radius_m, e, de)
 
     def law(self, depth_m, rate_m_s, radius_m, modulus_pa, modulus_slope_pa_per_m=None, xp=np):
