@@ -10,14 +10,20 @@ ablation           overrides
 ================== ======================================================================
 surface motion     ``motion.kind: static``
 stiffness change   ``tissue.patches/layers/nodules: ()`` (the background modulus only)
-loop delay         ``robot.total_delay_s: 0.001``, ``filters.control_numtaps: 3`` (the PI
-                   is re-tuned for the shorter delay, as the policies tune themselves)
+command latency    ``robot.total_delay_s: 0.051`` (the 50 ms command latency down to one
+                   tick; the control low-pass's 50 ms group delay stays)
+loop delay         ``robot.total_delay_s: 0.001``, ``filters.control_numtaps: 3`` (latency and
+                   low-pass both gone; the PI is re-tuned for the shorter delay, as the
+                   policies tune themselves; on the PyBullet arm the unfiltered wrist sensor,
+                   which feels the tool's inertia, then destabilises the loop)
 sensor noise       ``sensor.noise_std_n: 0``, ``sensor.resolution_n: 0``
 ================== ======================================================================
 
 For each cause: the RMSE without it, and its *share* ``sqrt(max(RMSE_full^2 -
 RMSE_without^2, 0))`` (N; independent error sources add in quadrature, so the shares of
-independent causes make up the full RMSE). A large share is what a better policy must attack.
+independent causes make up the full RMSE; causes that interact -- the delay makes the motion
+and the stiffness changes hurt -- have shares that overlap). A large share is what a better
+policy must attack. An ablation with unsafe episodes has no share (the loop went unstable).
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ __all__ = ["ABLATIONS", "error_budget", "main"]
 ABLATIONS: dict[str, dict[str, object]] = {
     "surface motion": {"motion.kind": "static"},
     "stiffness change": {"tissue.patches": (), "tissue.layers": (), "tissue.nodules": ()},
+    "command latency": {"robot.total_delay_s": 0.051},
     "loop delay": {"robot.total_delay_s": 0.001, "filters.control_numtaps": 3},
     "sensor noise": {"sensor.noise_std_n": 0.0, "sensor.resolution_n": 0.0},
 }
@@ -109,9 +116,9 @@ def markdown(rows: list[dict]) -> str:
             if (r["backend"], r["scenario"], r["policy"]) != (backend, scenario, policy):
                 continue
             name = "nothing (full)" if r["ablation"] == "full" else r["ablation"]
+            share = "unstable" if r["unsafe"] else f"{r['share_n']:.3f}"
             lines.append(
-                f"| {name} | {r['rmse_n']:.3f} | {r['share_n']:.3f} | "
-                f"{r['unsafe']}/{r['episodes']} |"
+                f"| {name} | {r['rmse_n']:.3f} | {share} | {r['unsafe']}/{r['episodes']} |"
             )
         lines.append("")
     return "\n".join(lines)

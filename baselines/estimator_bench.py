@@ -13,11 +13,13 @@ the recorded band-passed channels, exactly as the policies feed them, and report
   against the true stiffness there (the worst edge's relative error, median over trials);
 * ``flat_err`` / ``flat_spread``: on the flat of each cube, the median absolute relative error
   and the relative standard deviation of ``K_hat`` (worst cube);
-* ``bound``: the least-squares bound on the relative spread of an estimate made from 0.2 s
-  of data (``N`` = 200 samples, the lock-in's window), ``sigma / (K A sqrt(N / 2))`` with
-  ``sigma`` the sensor noise and ``A`` the probe amplitude, on the softest cube;
-  ``efficiency = bound / spread`` (1: as good as least squares on 0.2 s of data);
+* ``bound``: the least-squares bound on the relative spread of an estimate made from the
+  estimator's own memory (``N`` samples, :data:`MEMORY_S`), ``sigma / (K A sqrt(N / 2))``
+  with ``sigma`` the sensor noise and ``A`` the probe amplitude, on the softest cube;
+  ``efficiency = bound / spread`` (1: as good as least squares on the same data);
   ``bound_time_s``: the data the bound needs for 5 % at one sigma there;
+* ``edge_err_max``: the worst edge of the worst trial (the median of ``K_hat`` over
+  0.3-0.5 s after the edge against the truth);
 * ``moving_err``: on pulsating_membrane, the median ``|K_hat / K - 1|`` in contact.
 
 ``K_hat`` is the estimator's output plus the probe's known inertia ``m (2 pi f)^2`` (as the
@@ -37,8 +39,10 @@ import numpy as np
 __all__ = ["record_episode", "evaluate", "least_squares_bound", "bench", "main"]
 
 ESTIMATOR_SET = ("rls", "rls_exp", "kf", "lockin")
-#: the data the bound is evaluated on (the lock-in's default window), s
-BOUND_WINDOW_S = 0.2
+#: each estimator's memory, s: the data its estimate rests on, where the bound is evaluated
+#: (rls: the default preset's g J sets ~0.1 s; rls_exp: 1 / (1 - lambda) = 200 ticks; kf: its
+#: q / r balance, ~0.2 s; lockin: its window, 8 periods of 20 Hz)
+MEMORY_S = {"rls": 0.1, "rls_exp": 0.2, "kf": 0.2, "lockin": 0.4, "batch": 0.5}
 CONDITIONS = {
     "nominal": {},
     "noise x3": {"sensor.noise_std_n": 0.03},
@@ -118,8 +122,9 @@ def _edges(k_true: np.ndarray, contact: np.ndarray) -> np.ndarray:
     return np.flatnonzero(jump & contact[1:] & contact[:-1]) + 1
 
 
-def evaluate(k_hat: np.ndarray, rec: dict) -> dict[str, float]:
-    """The bench's metrics of one estimate on one record (see the module docstring)."""
+def evaluate(k_hat: np.ndarray, rec: dict, memory_s: float = 0.2) -> dict[str, float]:
+    """The bench's metrics of one estimate on one record (see the module docstring);
+    ``memory_s``: the data the estimate rests on, for the bound."""
     dt, k, contact = rec["dt"], rec["k_true"], rec["in_contact"]
     rel = k_hat / np.where(k > 0, k, np.nan) - 1.0
     edges = _edges(k, contact)
@@ -159,9 +164,9 @@ def evaluate(k_hat: np.ndarray, rec: dict) -> dict[str, float]:
         "moving_err": float(np.nanmedian(np.abs(rel[contact]))) if contact.any() else float("nan"),
     }
     if flat_k and rec["amplitude"] > 0 and rec["sigma"] > 0:
-        # on the softest cube, over BOUND_WINDOW_S of data: sigma / (K A sqrt(N / 2))
+        # on the softest cube, over the estimator's memory: sigma / (K A sqrt(N / 2))
         soft = int(np.argmin(flat_k))
-        n = int(round(BOUND_WINDOW_S / dt))
+        n = int(round(memory_s / dt))
         out["bound"] = least_squares_bound(rec["sigma"], flat_k[soft], rec["amplitude"], n)
         out["efficiency"] = (
             out["bound"] / flat_spread[soft] if flat_spread[soft] > 0 else float("nan")
@@ -196,7 +201,8 @@ def bench(
                 sources = ("obs", "record") if cname == "nominal" else ("obs",)
                 for name in estimators:
                     for source in sources:
-                        ms = [evaluate(run_estimator(name, r, source), r) for r in recs]
+                        mem = MEMORY_S.get(name, 0.2)
+                        ms = [evaluate(run_estimator(name, r, source), r, mem) for r in recs]
                         row = {
                             "backend": backend,
                             "condition": cname,
@@ -209,6 +215,17 @@ def bench(
                             vals = np.array([m[key] for m in ms], dtype=float)
                             if key in ("edges_converged", "edges"):
                                 row[key] = int(np.nansum(vals))
+                            elif key == "edge_err":
+                                row["edge_err_max"] = (
+                                    float(np.nanmax(vals))
+                                    if np.isfinite(vals).any()
+                                    else float("nan")
+                                )
+                                row[key] = (
+                                    float(np.nanmedian(vals))
+                                    if np.isfinite(vals).any()
+                                    else float("nan")
+                                )
                             else:
                                 row[key] = (
                                     float(np.nanmedian(vals))
@@ -229,7 +246,7 @@ def markdown(rows: list[dict]) -> str:
         return "–" if not np.isfinite(v) else f"{v:.2f} s"
 
     lines = [
-        "| backend | condition | estimator | input | re-converged (5 %) | edges | K_hat 0.3-0.5 s after edge (worst) | flat error (worst cube) | flat spread | bound | efficiency | pulsating_membrane median error |",
+        "| backend | condition | estimator | input | re-converged (5 %) | edges | K_hat 0.3-0.5 s after edge (median / worst trial) | flat error (worst cube) | flat spread | bound | efficiency | pulsating_membrane median error |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     moving = {
@@ -244,7 +261,8 @@ def markdown(rows: list[dict]) -> str:
         eff = "–" if not np.isfinite(r["efficiency"]) else f"{r['efficiency']:.2f}"
         lines.append(
             f"| {r['backend']} | {r['condition']} | `{r['estimator']}` | {r['source']} | "
-            f"{sec(r['t_5pct_s'])} | {r['edges_converged']}/{r['edges']} | {pct(r['edge_err'])} | "
+            f"{sec(r['t_5pct_s'])} | {r['edges_converged']}/{r['edges']} | "
+            f"{pct(r['edge_err'])} / {pct(r['edge_err_max'])} | "
             f"{pct(r['flat_err'])} | {pct(r['flat_spread'])} | {pct(r['bound'])} | {eff} | "
             f"{pct(moving.get(key, float('nan')))} |"
         )

@@ -138,5 +138,8 @@ def test_bench_metrics_on_a_synthetic_record():
     late = evaluate(lag, rec)
     assert late["t_5pct_s"] == pytest.approx(0.25, abs=2e-3)
     assert late["edges_converged"] == late["edges"] == 1
-    # the bound over 0.2 s on the softest flat (300 N/m)
+    # the bound over the default 0.2 s of memory on the softest flat (300 N/m)
     assert late["bound"] == pytest.approx(least_squares_bound(0.01, 300.0, A, 200))
+    assert evaluate(lag, rec, memory_s=0.4)["bound"] == pytest.approx(
+        least_squares_bound(0.01, 300.0, A, 400)
+    )
