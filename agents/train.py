@@ -4,7 +4,8 @@ The agent picks the admittance controller's ``K_hat``, ``K_P`` and ``K_I`` multi
 step, like the reference policies do, from the same observation. It trains with a
 stable-baselines3 algorithm (SAC, PPO or TD3) on the batched reduced backend
 (:class:`agents.vec_env.BatchedVecEnv`, N environments in one process), with
-``VecNormalize`` on observations and rewards and an ``EvalCallback`` on held-out seeds.
+``VecNormalize`` on observations and rewards and an ``EvalCallback`` on fixed held-out
+validation seeds (:class:`agents.evaluation.FixedSeedEval`).
 
 A run folder holds everything needed to reuse and to audit the agent::
 
@@ -13,9 +14,14 @@ A run folder holds everything needed to reuse and to audit the agent::
                        arrays, no pickle: :class:`agents.policy.LearnedPolicy` loads them
                        into a ``VecNormalize``)
     config.yaml        the resolved hyperparameters, the command line and the versions
-    evaluations.npz    EvalCallback's periodic evaluations (held-out seeds, deterministic)
-    train.json         wall time, timesteps, final evaluation (written last: a folder
-                       without it is an interrupted run, which the leaderboard retrains)
+    evaluations.npz    the periodic evaluations (deterministic, on the same held-out
+                       validation seeds every time, :mod:`agents.evaluation`): returns,
+                       episode lengths, the leaderboard's force RMSE and unsafe flags
+    logs/progress.csv  SB3's training log (CSV logger)
+    train.json         wall time, timesteps, final evaluation return and its ``eval_seeds``
+                       (equal to SB3 ``evaluate_policy`` on those seeds; written last: a
+                       folder without it is an interrupted run, which the leaderboard
+                       retrains)
 
 Hyperparameters come from ``configs/training/agents.yaml`` (``default`` block + one block per
 algorithm, as rl-baselines3-zoo does); ``--set key=value`` overrides single keys.
@@ -46,7 +52,15 @@ from typing import Any
 import numpy as np
 import yaml
 
-__all__ = ["ALGOS", "TrainArgs", "hyperparams_digest", "load_hyperparams", "train", "main"]
+__all__ = [
+    "ALGOS",
+    "TrainArgs",
+    "hyperparams_digest",
+    "load_hyperparams",
+    "make_eval_env",
+    "train",
+    "main",
+]
 
 #: the stable-baselines3 algorithms the agents can use
 ALGOS = ("sac", "ppo", "td3")
@@ -152,12 +166,17 @@ def _check_hyperparams(hp: dict) -> None:
 
 
 def load_hyperparams(
-    algo: str, path: str | os.PathLike | None = None, overrides: dict | None = None
+    algo: str,
+    path: str | os.PathLike | None = None,
+    overrides: dict | None = None,
+    budget: str = "default",
 ) -> dict[str, Any]:
     """The resolved hyperparameters of ``algo``: the file's ``default`` block updated by the
-    algorithm's block, then by ``overrides``. An override takes the type of the value it
-    replaces; unknown keys, values of the wrong type and values out of range (``gamma`` in
-    (0, 1], ...) raise ``ValueError`` naming the key."""
+    algorithm's block, its ``total_timesteps`` and ``eval_freq`` scaled by the ``budget``'s
+    ``timesteps_factor`` (the file's ``budgets`` block; the same number of evaluations
+    whatever the budget), then updated by ``overrides``. An override takes the type of the
+    value it replaces; unknown keys, values of the wrong type and values out of range
+    (``gamma`` in (0, 1], ...) raise ``ValueError`` naming the key."""
     from softcontact_env.config import read_yaml_file
 
     if algo not in ALGOS:
@@ -168,14 +187,18 @@ def load_hyperparams(
     data = read_yaml_file(path, "hyperparams") or {}
     if not isinstance(data, dict):
         raise ValueError(f"hyperparams={str(path)!r}: the YAML file must hold a mapping")
-    unknown = set(data) - {"default", *ALGOS}
+    unknown = set(data) - {"default", "budgets", *ALGOS}
     if unknown:
         raise ValueError(f"hyperparameter file: unknown blocks {sorted(unknown)}")
-    for block in ("default", algo):
+    for block in ("default", algo, "budgets"):
         if not isinstance(data.get(block, {}), dict):
             raise ValueError(f"hyperparams={str(path)!r}: block {block!r} must be a mapping")
     hp = copy.deepcopy(data.get("default", {}))
     hp.update(copy.deepcopy(data.get(algo, {})))
+    factor = _budget_factor(data.get("budgets", {}), budget)
+    for key in ("total_timesteps", "eval_freq"):
+        if isinstance(hp.get(key), int) and not isinstance(hp[key], bool):
+            hp[key] = max(1, int(round(hp[key] * factor)))
     for key, value in (overrides or {}).items():
         if key not in hp:
             raise ValueError(f"--set {key}={value!r}: no such hyperparameter of {algo}")
@@ -185,6 +208,21 @@ def load_hyperparams(
             raise ValueError(f"{key}={hp.get(key)!r}: must be an integer >= 1")
     _check_hyperparams(hp)
     return hp
+
+
+def _budget_factor(budgets: dict, budget: str) -> float:
+    """``timesteps_factor`` of the named budget (1 for ``default`` when the file has none)."""
+    if budget == "default" and "default" not in budgets:
+        return 1.0
+    if budget not in budgets:
+        raise ValueError(f"budget={budget!r}: must be one of {sorted(budgets) or ['default']}")
+    spec = budgets[budget]
+    if not isinstance(spec, dict) or set(spec) != {"timesteps_factor"}:
+        raise ValueError(f"budgets.{budget}={spec!r}: must be a mapping {{timesteps_factor: x}}")
+    factor = spec["timesteps_factor"]
+    if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not factor > 0:
+        raise ValueError(f"budgets.{budget}.timesteps_factor={factor!r}: must be a number > 0")
+    return float(factor)
 
 
 def hyperparams_digest(algo: str, seed: int, hyperparams: dict) -> str:
@@ -209,6 +247,9 @@ class TrainArgs:
         YAML file like ``configs/training/agents.yaml`` (None: the shipped one).
     overrides : dict
         Single hyperparameters replacing the file's.
+    budget : str
+        A block of the file's ``budgets`` (``default``: what ``make benchmark`` trains,
+        ``full``: 10x longer).
     """
 
     algo: str
@@ -216,6 +257,7 @@ class TrainArgs:
     out: Path = Path("results/agents/run")
     hyperparams: str | None = None
     overrides: dict = field(default_factory=dict)
+    budget: str = "default"
 
 
 def _train_seed(cfg, seed: int, n_envs: int) -> int:
@@ -233,36 +275,36 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     """Train one agent; returns its run folder (see the module docstring)."""
     import stable_baselines3
     import torch
-    from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.logger import configure
     from stable_baselines3.common.noise import NormalActionNoise
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize, sync_envs_normalization
 
+    from agents.evaluation import FixedSeedEval, validation_seeds
     from agents.vec_env import BatchedVecEnv
     from softcontact_env.config import load_scenario
     from softcontact_env.io import write_text_atomic
 
-    hp = load_hyperparams(args.algo, args.hyperparams, args.overrides)
+    hp = load_hyperparams(args.algo, args.hyperparams, args.overrides, args.budget)
     digest = hyperparams_digest(args.algo, args.seed, hp)
     run = {k: hp.pop(k) for k in RUN_KEYS if k in hp}
     out = Path(args.out)
     cfg = load_scenario(run["scenario"])
     n = run["n_envs"]
+    n_eval = run["n_eval_episodes"]
+    seeds = validation_seeds(cfg, n_eval)
 
     venv = BatchedVecEnv(run["scenario"], num_envs=n, action_mode=run["action_mode"])
     venv.seed(_train_seed(cfg, args.seed, n))
     venv = VecNormalize(VecMonitor(venv), **run["normalize"])
-    # evaluation on held-out seeds (random_tissue: the first test seeds), observations
-    # normalised with the training statistics (EvalCallback synchronises them)
-    n_eval = run["n_eval_episodes"]
-    eval_env = BatchedVecEnv(run["scenario"], num_envs=n_eval, action_mode=run["action_mode"])
-    test0 = cfg.random_tissue.test_seeds[0] if cfg.random_tissue is not None else 10**6
-    eval_env.seed(test0)
-    eval_env = VecNormalize(
-        VecMonitor(eval_env), training=False, norm_reward=False, **_obs_only(run["normalize"])
-    )
-    callback = EvalCallback(
+    # evaluation on the held-out validation seeds (agents.evaluation), reset to the same
+    # seeds every time, observations normalised with the training statistics (synchronised)
+    eval_env = make_eval_env(run["scenario"], run["action_mode"], n_eval, run["normalize"])
+    callback = FixedSeedEval(
         eval_env,
+        first_seed=seeds[0],
+        force_desired_n=cfg.task.force_desired_n,
+        dt_s=cfg.task.dt_s,
         n_eval_episodes=n_eval,
         eval_freq=run["eval_freq"],
         log_path=str(out),
@@ -286,12 +328,14 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         raise ValueError(f"{args.algo} hyperparameters: {type(exc).__name__}: {msg}") from None
     # the run folder exists only once everything was accepted
     out.mkdir(parents=True, exist_ok=True)
+    # SB3's training log as CSV in the run folder (logs/progress.csv), not in the temp dir
+    model.set_logger(configure(str(out / "logs"), ["csv"]))
     t0 = time.perf_counter()
     model.learn(total_timesteps=run["total_timesteps"], callback=callback)
     seconds = time.perf_counter() - t0
     model.save(out / "model.zip")
     save_normalization(venv, out / "vecnormalize.npz")
-    resolved = {"algo": args.algo, "seed": args.seed, **run, **hp}
+    resolved = {"algo": args.algo, "seed": args.seed, "budget": args.budget, **run, **hp}
     meta = {
         "command": command or f"softcontact-train --algo {args.algo} --seed {args.seed}",
         "hyperparams": resolved,
@@ -303,8 +347,10 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         },
     }
     write_text_atomic(out / "config.yaml", yaml.safe_dump(meta, sort_keys=False))
-    # a last evaluation with the final statistics, whatever eval_freq was
+    # a last evaluation with the final statistics, whatever eval_freq was: plain SB3
+    # evaluate_policy on the validation seeds (reproducible from the saved files)
     sync_envs_normalization(venv, eval_env)
+    eval_env.seed(seeds[0])
     final, _ = evaluate_policy(model, eval_env, n_eval_episodes=n_eval, deterministic=True)
     write_text_atomic(
         out / "train.json",
@@ -314,6 +360,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
                 "seconds": seconds,
                 "timesteps": int(model.num_timesteps),
                 "final_eval_return": float(final),
+                "eval_seeds": seeds,
                 "evaluations": len(callback.evaluations_results),
             },
             indent=2,
@@ -322,6 +369,21 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     venv.close()
     eval_env.close()
     return out
+
+
+def make_eval_env(scenario: str, action_mode: str, n_episodes: int, normalize: dict):
+    """The evaluation env of a run: one batched sub-env per episode, ``VecMonitor`` (episode
+    returns of the raw reward) and a non-training ``VecNormalize`` of the observations only
+    (its statistics are set from the training env's or from ``vecnormalize.npz``). Seed it
+    with ``train.json``'s first ``eval_seeds`` entry before ``evaluate_policy``."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from agents.vec_env import BatchedVecEnv
+
+    env = BatchedVecEnv(
+        scenario, num_envs=n_episodes, action_mode=action_mode, info_keys=("force_true_ticks",)
+    )
+    return VecNormalize(VecMonitor(env), training=False, norm_reward=False, **_obs_only(normalize))
 
 
 def save_normalization(venv, path: Path) -> None:
@@ -381,6 +443,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--hyperparams", default=None, help="YAML file (default: the shipped one)")
     parser.add_argument(
+        "--budget", default="default", help="a block of the file's budgets (default, full)"
+    )
+    parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override one key"
     )
     args = parser.parse_args(argv)
@@ -395,7 +460,8 @@ def main(argv: list[str] | None = None) -> int:
         overrides = _parse_set(args.set)
         out = Path(args.out or f"results/agents/{args.algo}-seed{args.seed}")
         command = " ".join(["softcontact-train", *(argv if argv is not None else sys.argv[1:])])
-        run = train(TrainArgs(args.algo, args.seed, out, args.hyperparams, overrides), command)
+        targs = TrainArgs(args.algo, args.seed, out, args.hyperparams, overrides, args.budget)
+        run = train(targs, command)
     except (ValueError, FileNotFoundError) as exc:
         print(f"softcontact-train: {exc}", file=sys.stderr)
         return 2

@@ -35,6 +35,10 @@ class BatchedVecEnv(VecEnv):
     action_mode : {"gains", "gains_ff"}
     overrides : mapping, optional
         Dotted config keys, as for ``gym.make``.
+    info_keys : sequence of str
+        Entries of the backend's step info copied into every sub-environment's info dict each
+        step (e.g. ``"force_true_ticks"`` for evaluation metrics); none by default (training
+        needs only the done flags' entries).
     """
 
     def __init__(
@@ -43,6 +47,7 @@ class BatchedVecEnv(VecEnv):
         num_envs: int = 64,
         action_mode: str = "gains",
         overrides: Mapping[str, Any] | None = None,
+        info_keys: Sequence[str] = (),
     ):
         cfg = load_scenario(scenario, **dict(overrides or {}))
         self.sim = ReducedBackend(cfg, num_envs, action_mode)
@@ -51,6 +56,7 @@ class BatchedVecEnv(VecEnv):
         self.scenario = cfg
         self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
         self._actions = np.zeros((num_envs, self.sim.mapper.dim), dtype=np.float32)
+        self.info_keys = tuple(info_keys)
 
     def reset(self) -> np.ndarray:
         seeds = getattr(self, "_seeds", [None] * self.num_envs)
@@ -73,7 +79,7 @@ class BatchedVecEnv(VecEnv):
 
     def step_wait(self):
         obs, reward, terminated, truncated, info = self.sim.step(self._actions)
-        infos: list[dict] = [{} for _ in range(self.num_envs)]
+        infos: list[dict] = [{k: info[k][i] for k in self.info_keys} for i in range(self.num_envs)]
         done = terminated | truncated
         for i in np.flatnonzero(done):
             infos[i]["terminal_observation"] = obs[i].copy()

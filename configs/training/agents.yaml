@@ -6,7 +6,16 @@
 #
 # Keys of the env/run (not passed to SB3): scenario, action_mode, n_envs, total_timesteps,
 # normalize (VecNormalize arguments), eval_freq (env steps per sub-env between evaluations),
-# n_eval_episodes. Everything else goes to the algorithm's constructor.
+# n_eval_episodes (evaluated on the same held-out validation seeds every time, see
+# agents/evaluation.py). Everything else goes to the algorithm's constructor.
+#
+# `budgets`: `default` is what `make benchmark` trains; `full` (10x the timesteps, the same
+# number of evaluations) is for a night or a Ray cluster: `softcontact-bench --config full`
+# or `softcontact-train --budget full`. Each scales total_timesteps and eval_freq.
+budgets:
+  default: {timesteps_factor: 1.0}
+  full: {timesteps_factor: 10.0}
+
 default:
   scenario: random_tissue
   action_mode: gains
