@@ -368,6 +368,7 @@ def _train_missing(
             agents_dir / f"{algo}-seed{seed}",
             cfg.agents.get("hyperparams"),
             dict(cfg.agents.get("overrides") or {}),
+            cfg.agents.get("budget", "default"),
         )
         if retrain or agent_is_stale(args):
             todo.append(args)
@@ -419,13 +420,15 @@ def agent_is_stale(args) -> bool:
     run = Path(args.out)
     if not all((run / name).is_file() for name in RUN_FILES):
         return True
-    hp = load_hyperparams(args.algo, args.hyperparams, args.overrides)
+    hp = load_hyperparams(args.algo, args.hyperparams, args.overrides, args.budget)
     saved = read_train_json(run, ("hyperparams_digest",))["hyperparams_digest"]
     return saved != hyperparams_digest(args.algo, args.seed, hp)
 
 
 def _train_command(args) -> str:
     sets = " ".join(f"--set {k}={v}" for k, v in args.overrides.items())
+    if args.budget != "default":
+        sets = f"--budget {args.budget} {sets}"
     return (
         f"softcontact-train --algo {args.algo} --seed {args.seed} --out {args.out} {sets}".strip()
     )
@@ -816,6 +819,53 @@ def trace_figure(cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, pa
     plt.close(fig)
 
 
+def learning_curve_figure(cfg: BenchmarkConfig, agents_dir: Path, path: Path) -> None:
+    """Per algorithm: the leaderboard's metric (force RMSE after first contact + settle,
+    mean over the fixed validation episodes) against environment steps, the mean over training
+    seeds with their min/max band, from each run's ``evaluations.npz``; unsafe validation
+    episodes count as missing. Nothing is drawn without agents."""
+    import matplotlib.pyplot as plt
+
+    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for algo, seed in cfg.agent_runs:
+        f = agents_dir / f"{algo}-seed{seed}" / "evaluations.npz"
+        if not f.is_file():
+            continue
+        with np.load(f, allow_pickle=False) as d:
+            if "rmse_n" not in d.files or d["rmse_n"].size == 0:
+                continue
+            rmse = np.where(d["unsafe"], np.nan, d["rmse_n"])
+            curves.setdefault(algo, []).append((d["timesteps"], _nanmean(rmse, 1)))
+    if not curves:
+        return
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.2 * len(curves), 3.3), squeeze=False)
+    for ax, (algo, runs) in zip(axes[0], sorted(curves.items()), strict=True):
+        n = min(len(t) for t, _ in runs)
+        steps = runs[0][0][:n]
+        y = np.array([r[:n] for _, r in runs])
+        # fmin/fmax ignore NaN (an evaluation with every episode unsafe)
+        low, high = np.fmin.reduce(y, axis=0), np.fmax.reduce(y, axis=0)
+        ax.fill_between(steps, low, high, alpha=0.25, color="C1", label="min/max over seeds")
+        ax.plot(steps, _nanmean(y, 0), color="C1", label=f"mean of {len(runs)} seed(s)")
+        ax.set_title(algo)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("validation force RMSE (N)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+
+
+def _nanmean(a: np.ndarray, axis: int) -> np.ndarray:
+    """Mean over the finite entries along ``axis`` (NaN where there is none), silently."""
+    ok = np.isfinite(a)
+    return np.where(
+        ok.any(axis), np.where(ok, a, 0.0).sum(axis) / np.maximum(ok.sum(axis), 1), np.nan
+    )
+
+
 def _agent_digests(cfg: BenchmarkConfig, agents_dir: Path) -> list[str]:
     return [
         read_train_json(agents_dir / f"{a}-seed{s}")["hyperparams_digest"]
@@ -1027,6 +1077,7 @@ def main(argv: list[str] | None = None) -> int:
         figure(cfg, summary, fig)
         score_figure(cfg, ranks, fig.with_name("score.png"))
         trace_figure(cfg, summary, agents_dir, fig.with_name("traces.png"))
+        learning_curve_figure(cfg, agents_dir, fig.with_name("learning_curves.png"))
     for path in [out / "LEADERBOARD.md"] + ([Path(args.markdown)] if args.markdown else []):
         link = os.path.relpath(fig, path.parent) if fig is not None else None
         md = markdown(cfg, summary, agents, command, link, digest, ranks)

@@ -111,7 +111,7 @@ class BenchmarkConfig:
                 raise ValueError(
                     f"policies: {p!r} is not one of {sorted(POLICIES)} nor 'module:Class'"
                 )
-        unknown = set(self.agents) - {"algos", "seeds", "hyperparams", "overrides"}
+        unknown = set(self.agents) - {"algos", "seeds", "hyperparams", "overrides", "budget"}
         if unknown:
             raise ValueError(f"agents: unknown keys {sorted(unknown)}")
         for a in self.agents.get("algos", []):
@@ -156,6 +156,8 @@ class BenchmarkConfig:
             raise ValueError(f"agents.hyperparams={hp!r}: must be a YAML path or null")
         if not isinstance(self.agents.get("overrides") or {}, dict):
             raise ValueError(f"agents.overrides={self.agents['overrides']!r}: must be a mapping")
+        if not isinstance(self.agents.get("budget", "default"), str):
+            raise ValueError(f"agents.budget={self.agents['budget']!r}: must be a budget name")
 
     @property
     def agent_runs(self) -> list[tuple[str, int]]:

@@ -128,3 +128,51 @@ def test_two_evaluations_of_the_same_model_give_the_same_return(tmp_path):
         done = te or tr
     assert m.summary()["rmse_n"] == pytest.approx(cb.rmse_n[0][1], rel=1e-9)
     assert m.summary()["return"] == pytest.approx(first[1], rel=1e-5)
+
+
+def test_learning_curve_figure_draws_the_validation_rmse_of_every_algorithm(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from leaderboard.run import learning_curve_figure
+    from leaderboard.suite import load_benchmark
+
+    cfg = load_benchmark("default")
+    drawn = []
+    real_plot = plt.Axes.plot
+
+    def spy(ax, x, y, *a, **k):
+        drawn.append((np.asarray(x), np.asarray(y)))
+        return real_plot(ax, x, y, *a, **k)
+
+    for seed, scale in ((0, 1.0), (1, 3.0)):
+        run = tmp_path / f"sac-seed{seed}"
+        run.mkdir()
+        rmse = scale * np.array([[2.0, 4.0], [1.0, 9.0]])
+        unsafe = np.array([[False, False], [False, True]])
+        np.savez(run / "evaluations.npz", timesteps=[100, 200], rmse_n=rmse, unsafe=unsafe)
+    plt.Axes.plot = spy
+    try:
+        learning_curve_figure(cfg, tmp_path, tmp_path / "curves.png")
+    finally:
+        plt.Axes.plot = real_plot
+    assert (tmp_path / "curves.png").read_bytes()[:4] == b"\x89PNG"
+    ((steps, mean),) = drawn  # one panel: only sac has runs
+    # per seed: mean over safe episodes (3, 1) and (9, 3); then the mean over seeds
+    assert list(steps) == [100, 200] and mean == pytest.approx([6.0, 2.0])
+    # no agent folders: no figure
+    learning_curve_figure(cfg, tmp_path / "none", tmp_path / "none.png")
+    assert not (tmp_path / "none.png").exists()
+
+
+def test_the_full_benchmark_trains_with_the_full_budget(tmp_path):
+    from leaderboard.run import _train_command, agent_is_stale
+    from leaderboard.suite import load_benchmark
+
+    assert load_benchmark("full").agents["budget"] == "full"
+    assert "budget" not in load_benchmark("default").agents
+    args = TrainArgs("ppo", 0, tmp_path, None, {}, "full")
+    assert "--budget full" in _train_command(args)
+    assert agent_is_stale(args)

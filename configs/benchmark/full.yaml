@@ -1,0 +1,18 @@
+# The leaderboard with the `full` training budget (configs/training/agents.yaml: 10x the
+# default's timesteps, the same number of evaluations): for a night or a Ray cluster
+# (`softcontact-bench --config full --agents-dir results/agents-full --ray auto`). Everything
+# else as configs/benchmark/default.yaml.
+scenarios: [static_cubes, pulsating_membrane, cardiac, random_tissue]
+backends:
+  reduced: {seeds: 10}
+  pybullet: {seeds: 3}
+policies: [fixed, adaptive_rls, adaptive_rls_exp, adaptive_kf, adaptive_lockin, adaptive_rls_ff, predictive_ff, oracle, clairvoyant]
+agents:
+  algos: [ppo, sac, td3]
+  seeds: [0, 1]
+  hyperparams: null  # null: the shipped configs/training/agents.yaml
+  overrides: {}
+  budget: full
+scenario_overrides: {}
+stress: stress
+settle_s: 1.0
