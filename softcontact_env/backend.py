@@ -22,7 +22,13 @@ from scipy.linalg import expm
 from softcontact_env.config import ScenarioConfig
 from softcontact_env.physics import ContactPhysics, ContactState, StepPlan
 from softcontact_env.scenarios import draw_tissue
-from softcontact_env.task import ActionMapper, AdmittanceController, ForceTrackingTask, StepTrace
+from softcontact_env.task import (
+    REWARD_SETTLE_S,
+    ActionMapper,
+    AdmittanceController,
+    ForceTrackingTask,
+    StepTrace,
+)
 
 __all__ = ["Backend", "ReducedBackend", "robot_discretisation"]
 
@@ -103,6 +109,7 @@ class Backend:
         self.had_contact = np.zeros(n, dtype=bool)
         self.last_contact_s = np.zeros(n)
         self.slide_start_s = np.full(n, np.inf)
+        self.first_contact_s = np.full(n, np.inf)
         self.error_integral = np.zeros(n)
         self.last_action = np.zeros((n, self.mapper.dim))
         path = np.asarray(t.path_end_m) - np.asarray(t.path_start_m)
@@ -173,6 +180,7 @@ class Backend:
         self.had_contact[i] = False
         self.last_contact_s[i] = 0.0
         self.slide_start_s[i] = np.inf
+        self.first_contact_s[i] = np.inf
         self.error_integral[i] = 0.0
         self.last_action[i] = 0.0
         return self.task.initial_observation(1, self.last_action[i : i + 1])[0]
@@ -311,6 +319,7 @@ class Backend:
             if had and tk - last > timeout:
                 lost = True
         if not prev_had and first_time is not None:
+            self.first_contact_s[0] = first_time
             # the slide starts on the first decision boundary after contact + slide_delay
             step_dt = t.step_dt_s
             start = float(math.ceil((first_time + t.slide_delay_s) / step_dt - 1e-9)) * step_dt
@@ -321,19 +330,28 @@ class Backend:
         over = any(f > t.force_max_n for f in f_true)
         unsafe = over or lost or not finite
         truncated = not unsafe and int(self.step_count[0]) >= t.max_episode_steps
-        # reward_terms in floats (a non-finite force counts as 10 F_max): -mean|F_d - F| / F_d,
-        # -w_o mean max(0, F - F_d - tol) / F_d, -w_a mean (a - a_prev)^2, -w_u if unsafe
+        # reward_terms in floats (a non-finite force counts as 10 F_max): -mean s min(d^2, 1)
+        # with d = (F_d - F) / F_d, -w_o mean max(0, F - F_d - tol) / F_d,
+        # -w_a mean (a - a_prev)^2, -(w_u + steps left) if unsafe
         fr = [f if math.isfinite(f) else t.force_max_n * 10 for f in f_true]
         tol = t.overshoot_tolerance_n
         prev = self.last_action[0].tolist()
+        t_c = float(self.first_contact_s[0])
+        t_s = t_c + (REWARD_SETTLE_S - 0.5 * dt)
+        ds = [(fd - f) / fd for f in fr]
+        err2 = [
+            min(d * d, 1.0) if (tk < t_c or tk >= t_s) else 0.0
+            for d, tk in zip(ds, times, strict=True)
+        ]
+        left = float(t.max_episode_steps - int(self.step_count[0]))
         terms = {
-            "tracking": -(_numpy_sum([abs(fd - f) for f in fr]) / T) / fd,
+            "tracking": -(_numpy_sum(err2) / T),
             "overshoot": -t.weight_overshoot
             * (_numpy_sum([max(f - fd - tol, 0.0) for f in fr]) / T)
             / fd,
             "action_rate": -t.weight_action_rate
             * (_numpy_sum([(q - r) * (q - r) for q, r in zip(av, prev, strict=True)]) / len(av)),
-            "unsafe": -t.weight_unsafe * float(unsafe),
+            "unsafe": -(t.weight_unsafe + left) * float(unsafe),
         }
         reward = 0
         for value in terms.values():
@@ -469,6 +487,7 @@ class Backend:
         # the slide starts on the first decision boundary after contact + slide_delay
         start = np.ceil((first_time + t.slide_delay_s) / step_dt - 1e-9) * step_dt
         self.slide_start_s = np.where(first_now, np.maximum(start, self.time_s), self.slide_start_s)
+        self.first_contact_s = np.where(first_now, first_time, self.first_contact_s)
         self.had_contact = had[:, -1]
         self.last_contact_s = np.where(np.isfinite(last[:, -1]), last[:, -1], 0.0)
         finite = np.isfinite(tr.force_true).all(1) & np.isfinite(tr.tool_position).all(1)
@@ -476,7 +495,9 @@ class Backend:
         unsafe = over | lost.any(axis=1) | ~finite
         terminated = unsafe
         truncated = ~terminated & (self.step_count >= t.max_episode_steps)
-        terms = self.task.reward_terms(tr, a, self.last_action, unsafe)
+        scored = self.task.scored_ticks(times, self.first_contact_s)
+        steps_left = (t.max_episode_steps - self.step_count).astype(float)
+        terms = self.task.reward_terms(tr, a, self.last_action, unsafe, scored, steps_left)
         reward = sum(terms.values())
         obs = self.task.observe(tr, self.error_integral, a)
         self.last_action = a

@@ -130,9 +130,19 @@ _DOC_TABLE = """
 
     ## Rewards
     Per step, ``reward = reward_tracking + reward_overshoot + reward_action_rate +
-    reward_unsafe`` (each in ``info``): ``-mean |F_d - F_true| / F_d`` over the step's ticks;
-    ``-w_o mean max(0, F_true - F_d - tol) / F_d``; ``-w_a mean (a - a_prev)^2``; ``-w_u`` on
-    the step that ends the episode unsafely.
+    reward_unsafe`` (each in ``info``), aligned with what the leaderboard ranks (the force
+    RMSE from first contact + 1 s, ``softcontact_env.metrics``):
+
+    * tracking: ``-mean_k s_k min(((F_d - F_true,k) / F_d)^2, 1)`` over the step's ticks, with
+      ``s_k = 0`` in the settle window (1 s from the first tick with force, the part the RMSE
+      leaves out) and 1 elsewhere. Over an episode: the RMSE window's squared error, plus 1
+      per tick of approach (no force yet), so that never touching is never better than
+      tracking;
+    * overshoot: ``-w_o mean max(0, F_true - F_d - tol) / F_d``;
+    * action rate (the chatter term: the gain changes that make the > 5 Hz ripple):
+      ``-w_a mean (a - a_prev)^2``;
+    * unsafe: ``-(w_u + steps not played)`` on the step that ends the episode unsafely (each
+      step left is worth at most -1 of tracking: ending an episode early never pays).
 
     ## Episode end
     Terminated (``info["unsafe"] = True``) when the true force exceeds ``task.force_max_n``

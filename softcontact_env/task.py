@@ -25,6 +25,7 @@ from softcontact_env.config import ScenarioConfig
 
 __all__ = [
     "ACTION_MODES",
+    "REWARD_SETTLE_S",
     "ActionMapper",
     "AdmittanceController",
     "StepTrace",
@@ -34,6 +35,9 @@ __all__ = [
 ]
 
 ACTION_MODES = ("gains", "gains_ff")
+#: s after first contact the tracking reward leaves out: the leaderboard's default
+#: ``settle_s`` (its RMSE window starts there, ``softcontact_env.metrics.force_metrics``)
+REWARD_SETTLE_S = 1.0
 OBS_SCALARS = (
     "force_filtered",
     "force_error",
@@ -316,26 +320,51 @@ class ForceTrackingTask:
         return self.observe(trace, np.zeros(n), last_action)
 
     # -- reward ----------------------------------------------------------------------------
+    def scored_ticks(self, times_s: np.ndarray, first_contact_s: np.ndarray) -> np.ndarray:
+        """Which ticks the tracking term scores, shape (N, T): all but the settle window
+        ``[t_c, t_c + REWARD_SETTLE_S)`` after the first contact ``t_c`` (s; inf before it),
+        the window the leaderboard's RMSE leaves out too (half a tick of slack for rounding)."""
+        t_c = first_contact_s[:, None]
+        return (times_s < t_c) | (times_s >= t_c + (REWARD_SETTLE_S - 0.5 * self.t.dt_s))
+
     def reward_terms(
-        self, trace: StepTrace, action: np.ndarray, last_action: np.ndarray, unsafe: np.ndarray
+        self,
+        trace: StepTrace,
+        action: np.ndarray,
+        last_action: np.ndarray,
+        unsafe: np.ndarray,
+        scored: np.ndarray,
+        steps_left: np.ndarray,
     ) -> dict[str, np.ndarray]:
         """Each term of the reward, shape (N,); the reward is their sum.
 
-        * ``tracking``: ``-mean_k |F_d - F_k| / F_d`` over the step's ticks (true force);
+        * ``tracking``: ``-mean_k s_k min(((F_d - F_k) / F_d)^2, 1)`` over the step's ticks
+          (true force); ``s_k`` (``scored``, :meth:`scored_ticks`) is 0 in the settle window
+          after first contact, 1 elsewhere: summed over an episode, the squared error over the
+          leaderboard's RMSE window, plus 1 per tick of approach (no force yet: the worst
+          score, so never touching is never better than tracking);
         * ``overshoot``: ``-w_o mean_k max(0, F_k - F_d - tol) / F_d``;
-        * ``action_rate``: ``-w_a mean_i (a_i - a_prev_i)^2``;
-        * ``unsafe``: ``-w_u`` on the step that ends the episode as unsafe, else 0.
+        * ``action_rate``: ``-w_a mean_i (a_i - a_prev_i)^2``, the chatter term: gain changes
+          from one 50 Hz step to the next are what the > 5 Hz ripple metric sees beyond the
+          probe's own ripple;
+        * ``unsafe``: ``-(w_u + steps_left)`` on the step that ends the episode as unsafe (the
+          steps not played, each worth at most -1 of tracking: ending early never pays),
+          else 0.
         """
         t = self.t
         # a non-finite force (diverged state) counts as 10 F_max (forces are never negative)
         f = trace.force_true
         f = np.where(np.isfinite(f), f, t.force_max_n * 10)
         fd = t.force_desired_n
+        # d_k = (F_d - F_k) / F_d, scored as min(d_k^2, 1) outside the settle window
+        d = (fd - f) / fd
+        err2 = np.where(scored, np.minimum(d * d, 1.0), 0.0)
         return {
-            "tracking": -np.abs(fd - f).mean(axis=1) / fd,
+            "tracking": -err2.mean(axis=1),
             "overshoot": -t.weight_overshoot
             * np.maximum(f - fd - t.overshoot_tolerance_n, 0.0).mean(axis=1)
             / fd,
             "action_rate": -t.weight_action_rate * ((action - last_action) ** 2).mean(axis=1),
-            "unsafe": -t.weight_unsafe * unsafe.astype(float),
+            # -(w_u + steps not played) if unsafe, else 0
+            "unsafe": -(t.weight_unsafe + steps_left) * unsafe.astype(float),
         }

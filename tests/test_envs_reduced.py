@@ -105,7 +105,9 @@ def test_overshoot_and_unsafe_terms_follow_the_formula_with_other_weights(check_
         prev = action
         if term:
             break
-    assert term and info["unsafe"] and info["reward_unsafe"] == -7.0
+    # w_u plus one per step not played
+    steps_left = env.unwrapped.scenario.task.max_episode_steps - (k + 1)
+    assert term and info["unsafe"] and info["reward_unsafe"] == -(7.0 + steps_left)
     assert min(overshoots) < 0
 
 
@@ -254,8 +256,11 @@ def test_a_non_finite_state_terminates_as_unsafe_with_a_finite_observation(
     env = gym.make("SoftContact/StaticCubes-v0", backend="reduced")
     env.reset(seed=0)
     action = env.unwrapped.mapper.from_params(533.0)
+    prev = np.zeros(3)
     for _ in range(60):
-        _, _, term, _, _ = env.step(action)
+        _, r, term, _, info = env.step(action)
+        check_reward(env, action, prev, r, info)  # it follows the episode's first contact
+        prev = action
         assert not term
     # a diverged robot: position NaN (the tissue then reads no contact, no over-force), or
     # velocity -inf (it plunges: an infinite force)
