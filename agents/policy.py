@@ -110,6 +110,8 @@ def _custom_objects(model_zip: Path, algo_cls, policy: str, env) -> dict:
         "lr_schedule": _constant(0.0),
         "clip_range": _constant(0.2),
         "train_freq": TrainFreq(1, TrainFrequencyUnit.STEP),
+        # TQC stores it pickled; needed to train only (SB3's default: -action size)
+        "target_entropy": -float(np.prod(env.action_space.shape)),
     }
     out = {}
     for key, value in data.items():
@@ -141,7 +143,8 @@ class LearnedPolicy:
     privileged = False
 
     def __init__(self, env, run_dir: str | Path):
-        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
+        from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
 
         from agents.train import _algo_class
 
@@ -152,7 +155,9 @@ class LearnedPolicy:
                 raise ValueError(f"run_dir={str(run)!r}: no {name} (not a softcontact-train run)")
         hp = read_run_config(run)
         self.algo = hp["algo"]
-        self.name = f"{self.algo}-seed{hp['seed']}"
+        self.name = f"{hp.get('agent', self.algo)}-seed{hp['seed']}"
+        self.frame_stack = int(hp.get("frame_stack", 1))
+        self.recurrent = self.algo == "recurrent_ppo"
         mode = env.unwrapped.mapper.mode
         if hp["action_mode"] != mode:
             raise ValueError(
@@ -160,10 +165,28 @@ class LearnedPolicy:
                 f"{hp['action_mode']!r}"
             )
         self.action_mode = mode
-        obs_dim = int(np.prod(env.observation_space.shape))
+        if not (isinstance(self.frame_stack, int) and self.frame_stack >= 1):
+            raise ValueError(f"{run / 'config.yaml'}: frame_stack={self.frame_stack!r}")
+        residual = hp.get("residual", "none")
+        self.base = None
+        if residual != "none":
+            from baselines.policies import make_policy
+
+            self.base = make_policy(residual, env)  # raises ValueError naming it
+            self.residual_scale = float(hp.get("residual_scale", 1.0))
+        # the agent's view: the env's observation, stacked like SB3's VecFrameStack
+        view = DummyVecEnv([lambda: env])
+        if self.frame_stack > 1:
+            view = VecFrameStack(view, self.frame_stack)
+        self._stack = (
+            StackedObservations(1, self.frame_stack, env.observation_space)
+            if self.frame_stack > 1
+            else None
+        )
+        obs_dim = int(np.prod(view.observation_space.shape))
         stats = read_normalization(run / "vecnormalize.npz", obs_dim)
         algo_cls = _algo_class(self.algo)
-        custom = _custom_objects(run / "model.zip", algo_cls, hp["policy"], env)
+        custom = _custom_objects(run / "model.zip", algo_cls, hp["policy"], view)
         try:
             self.model = algo_cls.load(run / "model.zip", device="cpu", custom_objects=custom)
         except Exception as exc:  # torch / SB3 raise many types on a corrupt or foreign file
@@ -174,7 +197,7 @@ class LearnedPolicy:
             ) from None
         # the statistics go into an SB3 VecNormalize (a view on env's spaces, never stepped)
         self._normalizer = VecNormalize(
-            DummyVecEnv([lambda: env]),
+            view,
             training=False,
             norm_obs=bool(stats["norm_obs"]),
             norm_reward=False,
@@ -184,6 +207,7 @@ class LearnedPolicy:
         self._normalizer.obs_rms.mean = stats["obs_mean"].astype(np.float64)
         self._normalizer.obs_rms.var = stats["obs_var"].astype(np.float64)
         self._normalizer.obs_rms.count = float(stats["obs_count"])
+        self._fresh, self._state = True, None
 
     @staticmethod
     def action_mode_of(run_dir: str | Path) -> str:
@@ -191,9 +215,33 @@ class LearnedPolicy:
         return read_run_config(run_dir)["action_mode"]
 
     def reset(self, info: dict | None = None) -> None:
-        """Nothing to reset: the agent is a function of the observation."""
+        """A new episode: the frame stack and the LSTM state start empty, the reference
+        policy (residual agents) is reset with ``info``."""
+        self._fresh = True
+        self._state = None
+        if self.base is not None:
+            self.base.reset(info)
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
-        x = self._normalizer.normalize_obs(np.asarray(obs, dtype=np.float32)[None])
-        action, _ = self.model.predict(x, deterministic=True)
-        return np.asarray(action[0], dtype=np.float32)
+        o = np.asarray(obs, dtype=np.float32)[None]
+        if self._stack is not None:
+            # VecFrameStack's order: zeros at reset, the newest observation last
+            if self._fresh:
+                o = self._stack.reset(o)
+            else:
+                o, _ = self._stack.update(o, np.array([False]), [{}])
+        x = self._normalizer.normalize_obs(o)
+        if self.recurrent:
+            start = np.array([self._fresh])
+            action, self._state = self.model.predict(
+                x, state=self._state, episode_start=start, deterministic=True
+            )
+        else:
+            action, _ = self.model.predict(x, deterministic=True)
+        self._fresh = False
+        a = np.asarray(action[0], dtype=np.float32)
+        if self.base is not None:
+            from agents.residual import residual_action
+
+            a = residual_action(self.base.act(obs, info), a, self.residual_scale)
+        return a

@@ -62,11 +62,18 @@ __all__ = [
     "main",
 ]
 
-#: the stable-baselines3 algorithms the agents can use
-ALGOS = ("sac", "ppo", "td3")
+#: the stable-baselines3 / sb3-contrib algorithms the agents can use (``recurrent_ppo``:
+#: sb3-contrib's RecurrentPPO, an LSTM policy; ``tqc``: sb3-contrib's TQC)
+ALGOS = ("sac", "ppo", "td3", "tqc", "recurrent_ppo")
+#: blocks of the hyperparameter file that are not agents
+NON_AGENT_BLOCKS = ("default", "budgets")
 
 #: keys of a hyperparameter block that configure the run, not the SB3 constructor
 RUN_KEYS = (
+    "algo",
+    "frame_stack",
+    "residual",
+    "residual_scale",
     "scenario",
     "action_mode",
     "n_envs",
@@ -79,9 +86,31 @@ RUN_KEYS = (
 
 
 def _algo_class(algo: str):
+    from sb3_contrib import TQC, RecurrentPPO
     from stable_baselines3 import PPO, SAC, TD3
 
-    return {"sac": SAC, "ppo": PPO, "td3": TD3}[algo]
+    return {"sac": SAC, "ppo": PPO, "td3": TD3, "tqc": TQC, "recurrent_ppo": RecurrentPPO}[algo]
+
+
+def agent_names(path: str | os.PathLike | None = None) -> list[str]:
+    """The agents a hyperparameter file defines: its blocks but ``default`` and ``budgets``
+    (each an algorithm's name, or any name with an ``algo`` key)."""
+    return [k for k in _read_file(path) if k not in NON_AGENT_BLOCKS]
+
+
+def _read_file(path: str | os.PathLike | None) -> dict:
+    from softcontact_env.config import read_yaml_file
+
+    if path is None:
+        res = resources.files("softcontact_env.configs") / "training" / "agents.yaml"
+        path = Path(str(res))
+    data = read_yaml_file(path, "hyperparams") or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"hyperparams={str(path)!r}: the YAML file must hold a mapping")
+    for block, value in data.items():
+        if not isinstance(value, dict):
+            raise ValueError(f"hyperparams={str(path)!r}: block {block!r} must be a mapping")
+    return data
 
 
 #: VecNormalize's arguments that ``normalize`` may set, with their types
@@ -160,7 +189,9 @@ def _check_hyperparams(hp: dict) -> None:
     for key in ("policy_kwargs",):
         if key in hp and not isinstance(hp[key], dict):
             raise ValueError(f"{key}={hp[key]!r}: must be a mapping")
-    for key in ("scenario", "action_mode", "policy"):
+    if not isinstance(hp.get("residual_scale"), (int, float)) or not hp["residual_scale"] > 0:
+        raise ValueError(f"residual_scale={hp.get('residual_scale')!r}: must be a number > 0")
+    for key in ("scenario", "action_mode", "policy", "residual"):
         if key in hp and not isinstance(hp[key], str):
             raise ValueError(f"{key}={hp[key]!r}: must be a string")
 
@@ -177,24 +208,18 @@ def load_hyperparams(
     whatever the budget), then updated by ``overrides``. An override takes the type of the
     value it replaces; unknown keys, values of the wrong type and values out of range
     (``gamma`` in (0, 1], ...) raise ``ValueError`` naming the key."""
-    from softcontact_env.config import read_yaml_file
-
-    if algo not in ALGOS:
-        raise ValueError(f"algo={algo!r}: must be one of {ALGOS}")
-    if path is None:
-        res = resources.files("softcontact_env.configs") / "training" / "agents.yaml"
-        path = Path(str(res))
-    data = read_yaml_file(path, "hyperparams") or {}
-    if not isinstance(data, dict):
-        raise ValueError(f"hyperparams={str(path)!r}: the YAML file must hold a mapping")
-    unknown = set(data) - {"default", "budgets", *ALGOS}
-    if unknown:
-        raise ValueError(f"hyperparameter file: unknown blocks {sorted(unknown)}")
-    for block in ("default", algo, "budgets"):
-        if not isinstance(data.get(block, {}), dict):
-            raise ValueError(f"hyperparams={str(path)!r}: block {block!r} must be a mapping")
+    data = _read_file(path)
+    if algo in NON_AGENT_BLOCKS or algo not in data:
+        names = [k for k in data if k not in NON_AGENT_BLOCKS]
+        raise ValueError(f"algo={algo!r}: must be one of the file's agents {names}")
     hp = copy.deepcopy(data.get("default", {}))
-    hp.update(copy.deepcopy(data.get(algo, {})))
+    hp.update(copy.deepcopy(data[algo]))
+    hp.setdefault("algo", algo)
+    hp.setdefault("frame_stack", 1)
+    hp.setdefault("residual", "none")
+    hp.setdefault("residual_scale", 1.0)
+    if hp["algo"] not in ALGOS:
+        raise ValueError(f"{algo}.algo={hp['algo']!r}: must be one of {ALGOS}")
     factor = _budget_factor(data.get("budgets", {}), budget)
     for key in ("total_timesteps", "eval_freq"):
         if isinstance(hp.get(key), int) and not isinstance(hp[key], bool):
@@ -203,7 +228,7 @@ def load_hyperparams(
         if key not in hp:
             raise ValueError(f"--set {key}={value!r}: no such hyperparameter of {algo}")
         hp[key] = _typed(f"--set {key}", value, hp[key])
-    for key in ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes"):
+    for key in ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "frame_stack"):
         if not (isinstance(hp.get(key), int) and hp[key] >= 1):
             raise ValueError(f"{key}={hp.get(key)!r}: must be an integer >= 1")
     _check_hyperparams(hp)
@@ -278,10 +303,9 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize, sync_envs_normalization
+    from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
 
     from agents.evaluation import FixedSeedEval, validation_seeds
-    from agents.vec_env import BatchedVecEnv
     from softcontact_env.config import load_scenario
     from softcontact_env.io import write_text_atomic
 
@@ -294,12 +318,12 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     n_eval = run["n_eval_episodes"]
     seeds = validation_seeds(cfg, n_eval)
 
-    venv = BatchedVecEnv(run["scenario"], num_envs=n, action_mode=run["action_mode"])
+    venv = _vec_env(run, n, ())
     venv.seed(_train_seed(cfg, args.seed, n))
-    venv = VecNormalize(VecMonitor(venv), **run["normalize"])
+    venv = VecNormalize(venv, **run["normalize"])
     # evaluation on the held-out validation seeds (agents.evaluation), reset to the same
     # seeds every time, observations normalised with the training statistics (synchronised)
-    eval_env = make_eval_env(run["scenario"], run["action_mode"], n_eval, run["normalize"])
+    eval_env = make_eval_env(run, n_eval)
     callback = FixedSeedEval(
         eval_env,
         first_seed=seeds[0],
@@ -319,13 +343,17 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
             np.zeros(dim), run["action_noise_std"] * np.ones(dim)
         )
     try:
-        model = _algo_class(args.algo)(
+        model = _algo_class(run["algo"])(
             policy, venv, seed=args.seed, device="cpu", verbose=0, **kwargs
         )
     except (TypeError, ValueError, KeyError, AssertionError) as exc:
         # SB3 and torch reject bad policy_kwargs, policies, ... with many exception types
         msg = " ".join(str(exc).split())
         raise ValueError(f"{args.algo} hyperparameters: {type(exc).__name__}: {msg}") from None
+    if run["residual"] != "none":
+        from agents.residual import zero_actor_output
+
+        zero_actor_output(model)  # a residual agent starts as its reference policy
     # the run folder exists only once everything was accepted
     out.mkdir(parents=True, exist_ok=True)
     # SB3's training log as CSV in the run folder (logs/progress.csv), not in the temp dir
@@ -335,7 +363,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     seconds = time.perf_counter() - t0
     model.save(out / "model.zip")
     save_normalization(venv, out / "vecnormalize.npz")
-    resolved = {"algo": args.algo, "seed": args.seed, "budget": args.budget, **run, **hp}
+    resolved = {"agent": args.algo, "seed": args.seed, "budget": args.budget, **run, **hp}
     meta = {
         "command": command or f"softcontact-train --algo {args.algo} --seed {args.seed}",
         "hyperparams": resolved,
@@ -371,19 +399,45 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     return out
 
 
-def make_eval_env(scenario: str, action_mode: str, n_episodes: int, normalize: dict):
-    """The evaluation env of a run: one batched sub-env per episode, ``VecMonitor`` (episode
-    returns of the raw reward) and a non-training ``VecNormalize`` of the observations only
-    (its statistics are set from the training env's or from ``vecnormalize.npz``). Seed it
-    with ``train.json``'s first ``eval_seeds`` entry before ``evaluate_policy``."""
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+def _vec_env(run: dict, n: int, info_keys: tuple):
+    """The SB3 env of a run's settings: the batched reduced backend, or (residual agents) a
+    ``DummyVecEnv`` of reduced ``SoftContactEnv`` each wrapped with its own reference policy
+    (:class:`agents.residual.ResidualEnv`); ``VecMonitor``; ``VecFrameStack`` of the last
+    ``frame_stack`` observations when it is > 1."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor
 
     from agents.vec_env import BatchedVecEnv
 
-    env = BatchedVecEnv(
-        scenario, num_envs=n_episodes, action_mode=action_mode, info_keys=("force_true_ticks",)
-    )
-    return VecNormalize(VecMonitor(env), training=False, norm_reward=False, **_obs_only(normalize))
+    if run["residual"] != "none":
+        from agents.residual import ResidualEnv
+        from softcontact_env.envs import SoftContactEnv
+
+        def make():
+            env = SoftContactEnv(run["scenario"], backend="reduced", action_mode=run["action_mode"])
+            return ResidualEnv(env, run["residual"], run["residual_scale"])
+
+        venv = DummyVecEnv([make for _ in range(n)])
+    else:
+        venv = BatchedVecEnv(
+            run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys
+        )
+    venv = VecMonitor(venv)
+    if run["frame_stack"] > 1:
+        venv = VecFrameStack(venv, run["frame_stack"])
+    return venv
+
+
+def make_eval_env(run: dict, n_episodes: int):
+    """The evaluation env of a run (``run``: its resolved settings, as in ``config.yaml``):
+    one sub-env per episode, ``VecMonitor`` (episode returns of the raw reward), the frame
+    stack if any, and a non-training ``VecNormalize`` of the observations only (its
+    statistics are set from the training env's or from ``vecnormalize.npz``). Seed it with
+    ``train.json``'s first ``eval_seeds`` entry before ``evaluate_policy``."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = _vec_env(run, n_episodes, ("force_true_ticks",))
+    obs_only = _obs_only(run["normalize"])
+    return VecNormalize(venv, training=False, norm_reward=False, **obs_only)
 
 
 def save_normalization(venv, path: Path) -> None:
@@ -436,7 +490,7 @@ def _parse_set(items: list[str]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="softcontact-train", description=__doc__.splitlines()[0])
-    parser.add_argument("--algo", required=True, choices=ALGOS)
+    parser.add_argument("--algo", required=True, help="an agent of the file (sac, ppo, ...)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--out", default=None, help="run folder (default results/agents/ALGO-seedN)"

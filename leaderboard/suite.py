@@ -12,7 +12,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from agents.train import ALGOS
+from agents.train import agent_names
 from baselines.policies import POLICIES
 from softcontact_env.config import load_scenario, read_yaml_file, scenario_names
 
@@ -114,9 +114,10 @@ class BenchmarkConfig:
         unknown = set(self.agents) - {"algos", "seeds", "hyperparams", "overrides", "budget"}
         if unknown:
             raise ValueError(f"agents: unknown keys {sorted(unknown)}")
+        names = agent_names(self.agents.get("hyperparams"))
         for a in self.agents.get("algos", []):
-            if a not in ALGOS:
-                raise ValueError(f"agents.algos: {a!r} is not one of {ALGOS}")
+            if a not in names:
+                raise ValueError(f"agents.algos: {a!r} is not one of the agents {names}")
         for s in self.agents.get("seeds", []):
             if not (_is_int(s) and s >= 0):
                 raise ValueError(f"agents.seeds: {s!r} must be an integer >= 0")

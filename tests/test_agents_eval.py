@@ -31,7 +31,7 @@ def _plain_sb3_eval(run, seed0):
     from stable_baselines3 import PPO
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    env = make_eval_env("random_tissue", "gains", 2, {"norm_obs": True, "clip_obs": 10.0})
+    env = make_eval_env(load_hyperparams("ppo"), 2)
     with np.load(run / "vecnormalize.npz") as d:
         env.obs_rms.mean, env.obs_rms.var = d["obs_mean"], d["obs_var"]
         env.obs_rms.count = float(d["obs_count"])
@@ -86,7 +86,7 @@ def test_two_evaluations_of_the_same_model_give_the_same_return(tmp_path):
     from agents.vec_env import BatchedVecEnv
 
     norm = {"norm_obs": False}
-    eval_env = make_eval_env("random_tissue", "gains", 2, norm)
+    eval_env = make_eval_env({**load_hyperparams("ppo"), "normalize": norm}, 2)
     from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecNormalize
 

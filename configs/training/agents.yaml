@@ -4,6 +4,14 @@
 # `random_tissue` scenario's train seeds and are evaluated on every scenario (held-out test
 # seeds for random_tissue) and on both backends by the leaderboard.
 #
+# Every block but `default` and `budgets` is an agent (softcontact-train --algo NAME, the
+# benchmark's agents.algos): its `algo` is the SB3 / sb3-contrib algorithm (sac, ppo, td3,
+# tqc, recurrent_ppo; default: the block's name). Agent options: `frame_stack` (the agent sees
+# its last N observations, SB3 VecFrameStack; 1 = one), `action_mode: gains_ff` (the
+# feed-forward velocity action), `residual` (a baselines.policies name, e.g. adaptive_rls or
+# predictive_ff: the agent's action, scaled by `residual_scale`, is added to that reference
+# policy's, starting from zero; agents/residual.py; `none`: no reference).
+#
 # Keys of the env/run (not passed to SB3): scenario, action_mode, n_envs, total_timesteps,
 # normalize (VecNormalize arguments), eval_freq (env steps per sub-env between evaluations),
 # n_eval_episodes (evaluated on the same held-out validation seeds every time, see
@@ -56,3 +64,90 @@ td3:
   train_freq: 1
   gradient_steps: 4
   action_noise_std: 0.1
+
+# sb3-contrib: TQC beside SAC/TD3, RecurrentPPO (LSTM policy: the task is partially observed)
+tqc:
+  total_timesteps: 60000
+  learning_starts: 2000
+  batch_size: 256
+  buffer_size: 100000
+  train_freq: 1
+  gradient_steps: 4
+  tau: 0.005
+  top_quantiles_to_drop_per_net: 2
+
+recurrent_ppo:
+  policy: MlpLstmPolicy
+  n_envs: 64
+  total_timesteps: 400000
+  n_steps: 64
+  batch_size: 512
+  n_epochs: 5
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], lstm_hidden_size: 64}
+
+# the off-policy learners with the last 4 observations (a 80 ms history at 50 Hz)
+sac_stack4:
+  algo: sac
+  frame_stack: 4
+  total_timesteps: 60000
+  learning_starts: 2000
+  batch_size: 256
+  buffer_size: 100000
+  train_freq: 1
+  gradient_steps: 4
+  tau: 0.005
+
+td3_stack4:
+  algo: td3
+  frame_stack: 4
+  total_timesteps: 60000
+  learning_starts: 2000
+  batch_size: 256
+  buffer_size: 100000
+  train_freq: 1
+  gradient_steps: 4
+  action_noise_std: 0.1
+
+# the feed-forward velocity action (action index 3)
+sac_ff:
+  algo: sac
+  action_mode: gains_ff
+  total_timesteps: 60000
+  learning_starts: 2000
+  batch_size: 256
+  buffer_size: 100000
+  train_freq: 1
+  gradient_steps: 4
+  tau: 0.005
+
+# residual agents on the motion-compensating reference (gains_ff) and on the paper's method;
+# one reference policy per sub-env (single reduced envs in a DummyVecEnv: slower per step)
+residual_sac_predictive_ff:
+  algo: sac
+  action_mode: gains_ff
+  residual: predictive_ff
+  residual_scale: 0.3
+  n_envs: 8
+  total_timesteps: 40000
+  learning_starts: 1000
+  batch_size: 256
+  buffer_size: 100000
+  train_freq: 1
+  gradient_steps: 2
+  tau: 0.005
+
+residual_sac_adaptive_rls:
+  algo: sac
+  residual: adaptive_rls
+  residual_scale: 0.3
+  n_envs: 8
+  total_timesteps: 40000
+  learning_starts: 1000
+  batch_size: 256
+  buffer_size: 100000
+  train_freq: 1
+  gradient_steps: 2
+  tau: 0.005
