@@ -71,6 +71,7 @@ NON_AGENT_BLOCKS = ("default", "budgets")
 #: keys of a hyperparameter block that configure the run, not the SB3 constructor
 RUN_KEYS = (
     "algo",
+    "domain_randomization",
     "frame_stack",
     "residual",
     "residual_scale",
@@ -186,7 +187,13 @@ def _check_hyperparams(hp: dict) -> None:
         if key not in NORMALIZE_KEYS:
             raise ValueError(f"normalize.{key}: unknown; valid: {sorted(NORMALIZE_KEYS)}")
         _typed(f"normalize.{key}", value, NORMALIZE_KEYS[key]())
-    for key in ("policy_kwargs",):
+    if hp.get("domain_randomization"):
+        from agents.randomization import check_ranges
+
+        check_ranges(hp["domain_randomization"], hp.get("scenario", "random_tissue"))
+        if hp.get("residual", "none") != "none":
+            raise ValueError("domain_randomization: not available for residual agents")
+    for key in ("policy_kwargs", "domain_randomization"):
         if key in hp and not isinstance(hp[key], dict):
             raise ValueError(f"{key}={hp[key]!r}: must be a mapping")
     if not isinstance(hp.get("residual_scale"), (int, float)) or not hp["residual_scale"] > 0:
@@ -218,6 +225,7 @@ def load_hyperparams(
     hp.setdefault("frame_stack", 1)
     hp.setdefault("residual", "none")
     hp.setdefault("residual_scale", 1.0)
+    hp.setdefault("domain_randomization", {})
     if hp["algo"] not in ALGOS:
         raise ValueError(f"{algo}.algo={hp['algo']!r}: must be one of {ALGOS}")
     factor = _budget_factor(data.get("budgets", {}), budget)
@@ -318,7 +326,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     n_eval = run["n_eval_episodes"]
     seeds = validation_seeds(cfg, n_eval)
 
-    venv = _vec_env(run, n, ())
+    venv = _vec_env(run, n, (), randomize=True)
     venv.seed(_train_seed(cfg, args.seed, n))
     venv = VecNormalize(venv, **run["normalize"])
     # evaluation on the held-out validation seeds (agents.evaluation), reset to the same
@@ -399,11 +407,13 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     return out
 
 
-def _vec_env(run: dict, n: int, info_keys: tuple):
+def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     """The SB3 env of a run's settings: the batched reduced backend, or (residual agents) a
     ``DummyVecEnv`` of reduced ``SoftContactEnv`` each wrapped with its own reference policy
     (:class:`agents.residual.ResidualEnv`); ``VecMonitor``; ``VecFrameStack`` of the last
-    ``frame_stack`` observations when it is > 1."""
+    ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
+    ``domain_randomization``, a ``DummyVecEnv`` of :class:`agents.randomization.DomainRandomizedEnv`
+    (the evaluation env stays nominal)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor
 
     from agents.vec_env import BatchedVecEnv
@@ -417,6 +427,15 @@ def _vec_env(run: dict, n: int, info_keys: tuple):
             return ResidualEnv(env, run["residual"], run["residual_scale"])
 
         venv = DummyVecEnv([make for _ in range(n)])
+    elif randomize and run["domain_randomization"]:
+        from agents.randomization import DomainRandomizedEnv
+
+        def make_dr():
+            return DomainRandomizedEnv(
+                run["scenario"], run["action_mode"], run["domain_randomization"]
+            )
+
+        venv = DummyVecEnv([make_dr for _ in range(n)])
     else:
         venv = BatchedVecEnv(
             run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys

@@ -51,6 +51,7 @@ def _episode_return(policy_fn, env, seed):
         ("recurrent_ppo", ON_POLICY),
         ("sac_stack4", OFF_POLICY),
         ("residual_sac_predictive_ff", OFF_POLICY),
+        ("sac_dr", OFF_POLICY),  # trained on randomised scenarios, evaluated on the nominal
     ],
 )
 def test_agent_trains_and_loads_back_as_a_learned_policy_acting_like_the_model(

@@ -10,7 +10,9 @@
 # its last N observations, SB3 VecFrameStack; 1 = one), `action_mode: gains_ff` (the
 # feed-forward velocity action), `residual` (a baselines.policies name, e.g. adaptive_rls or
 # predictive_ff: the agent's action, scaled by `residual_scale`, is added to that reference
-# policy's, starting from zero; agents/residual.py; `none`: no reference).
+# policy's, starting from zero; agents/residual.py; `none`: no reference),
+# `domain_randomization` (scenario overrides drawn at every training reset, agents/
+# randomization.py; {} = none; evaluation stays on the nominal scenario).
 #
 # Keys of the env/run (not passed to SB3): scenario, action_mode, n_envs, total_timesteps,
 # normalize (VecNormalize arguments), eval_freq (env steps per sub-env between evaluations),
@@ -151,3 +153,20 @@ residual_sac_adaptive_rls:
   train_freq: 1
   gradient_steps: 2
   tau: 0.005
+
+# SAC trained with domain randomisation over what a real setup varies
+sac_dr:
+  algo: sac
+  total_timesteps: 60000
+  learning_starts: 2000
+  batch_size: 256
+  buffer_size: 100000
+  train_freq: 1
+  gradient_steps: 4
+  tau: 0.005
+  domain_randomization:
+    sensor.noise_std_n: {factor: [0.5, 2.0]}
+    sensor.bias_n: {offset: [-0.1, 0.1]}
+    robot.total_delay_s: {factor: [0.8, 1.2]}
+    robot.natural_frequency_rad_s: {factor: [0.7, 1.3]}
+    probe.amplitude_m: {factor: [0.8, 1.2]}
