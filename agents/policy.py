@@ -173,6 +173,8 @@ class LearnedPolicy:
             from baselines.policies import make_policy
 
             self.base = make_policy(residual, env)  # raises ValueError naming it
+            # on a privileged reference (oracle, clairvoyant) the agent is privileged too
+            self.privileged = bool(self.base.privileged)
             self.residual_scale = float(hp.get("residual_scale", 1.0))
         # the agent's view: the env's observation, stacked like SB3's VecFrameStack
         view = DummyVecEnv([lambda: env])

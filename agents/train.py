@@ -2,8 +2,9 @@
 
 The agent picks the admittance controller's ``K_hat``, ``K_P`` and ``K_I`` multipliers every
 step, like the reference policies do, from the same observation. It trains with a
-stable-baselines3 algorithm (SAC, PPO or TD3) on the batched reduced backend
-(:class:`agents.vec_env.BatchedVecEnv`, N environments in one process), with
+stable-baselines3 / sb3-contrib algorithm (SAC, PPO, TD3, TQC, RecurrentPPO) on the batched
+reduced backend (:class:`agents.vec_env.BatchedVecEnv`, N environments in one process;
+residual and domain-randomised agents: a ``DummyVecEnv`` of single envs), with
 ``VecNormalize`` on observations and rewards and an ``EvalCallback`` on fixed held-out
 validation seeds (:class:`agents.evaluation.FixedSeedEval`).
 
@@ -270,7 +271,9 @@ class TrainArgs:
 
     Attributes
     ----------
-    algo : {"sac", "ppo", "td3"}
+    algo : str
+        An agent of the hyperparameter file (a block: ``sac``, ``ppo``, ``td3``, ``tqc``,
+        ``recurrent_ppo``, ``sac_stack4``, ``residual_sac_adaptive_rls``, ...).
     seed : int
         Seeds SB3, torch and the environments (sub-environment ``i`` gets ``seed * n_envs + i``
         inside the scenario's train seeds).

@@ -68,8 +68,9 @@ class BenchmarkConfig:
         Names of :data:`baselines.policies.POLICIES`, or ``module:Class`` of your own policy
         (see :func:`load_user_policy`).
     agents : dict
-        ``algos`` (of ``sac``, ``ppo``, ``td3``), training ``seeds``, ``hyperparams`` (YAML
-        path or None) and ``overrides`` for ``softcontact-train``.
+        ``algos`` (agents of the hyperparameter file: ``sac``, ``ppo``, ``td3``, ``tqc``, ...),
+        training ``seeds``, ``hyperparams`` (YAML path or None), ``overrides`` and ``budget``
+        (``default`` or ``full``) for ``softcontact-train``.
     scenario_overrides : dict
         Dotted scenario keys applied to every evaluation episode.
     settle_s : float
