@@ -193,7 +193,9 @@ class Backend:
         to the surface, and each ``*_ticks`` trace holds its time-0 value."""
         envs = np.arange(self.n_envs) if envs is None else np.asarray(envs)
         n, T = envs.size, self.ticks
-        zs, vs = self.physics.motion.evaluate(np.zeros((self.n_envs, 1)))
+        # at the path's start (the motion's spatial shape)
+        x0, y0 = (np.full((self.n_envs, 1), c) for c in self._path_start)
+        zs, vs = self.physics.motion.evaluate(np.zeros((self.n_envs, 1)), x0, y0)
         zs, vs = zs[envs], vs[envs]
         z0 = np.array([self.start_height_m(i) for i in envs], dtype=float)
         p0, _ = self.physics.probe.command(np.zeros(n))

@@ -77,11 +77,9 @@ def target_trajectory(
     v = sim.scenario.task.slide_speed_m_s
     # s(t) = min(v max(t - t_slide, 0), L_path)
     s = np.minimum(v * np.clip(times - sim.slide_start_s[i], 0.0, None), sim.path_length_m)
-    motion = sim.physics.motion
-    a = motion.amplitude_m[i]
-    w = 2.0 * np.pi * motion.frequency_hz[i]
-    # z_s = sum_m A_m sin(w_m t + phi_m)
-    surface = (a * np.sin(w * times[..., None] + motion.phase_rad[i])).sum(-1)
+    # z_s = phi(x, y) sum_m A_m sin(w_m t + phi_m) at the tool's position along the path
+    x, y = (sim._path_start[k] + sim._path_dir[k] * s for k in (0, 1))
+    surface, _ = sim.physics.motion.evaluate_env(i, times, x, y)
     depth = np.interp(s, op["distance_m"], op["depth_m"])
     return {
         "target_m": surface - depth,
