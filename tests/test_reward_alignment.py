@@ -52,8 +52,10 @@ def test_random_actions_rank_by_their_rmse_too():
 
 
 def test_the_episode_tracking_reward_is_the_leaderboards_squared_error_plus_the_approach():
-    # sum_steps tracking = -(k0 + n_w RMSE^2 / F_d^2) / T: k0 approach ticks (no force yet,
-    # each scored 1), the settle window unscored, then the n_w ticks of the RMSE window
+    # sum_steps tracking = -(k0 + sum_w min(e^2 / F_d^2, 1)) / T: k0 approach ticks (no force
+    # yet, each scored 1), the settle window unscored, then the ticks of the RMSE window
+    # (metrics.force_metrics: from first contact + settle_s); without clipping the sum is
+    # n_w RMSE^2 / F_d^2
     env = SoftContactEnv("pulsating_membrane", backend="reduced")
     pol = make_policy("adaptive_rls", env)
     obs, info = env.reset(seed=0)
@@ -68,7 +70,8 @@ def test_the_episode_tracking_reward_is_the_leaderboards_squared_error_plus_the_
         done = te or tr
     f = m.force_trace
     k0 = int(np.flatnonzero(f > 0)[0])
-    n_w = f.size - (k0 + round(1.0 / t.dt_s))
-    assert np.abs(f[-n_w:] - t.force_desired_n).max() < t.force_desired_n  # no clipping
-    want = -(k0 + n_w * m.summary()["rmse_n"] ** 2 / t.force_desired_n**2) / t.decision_ticks
+    window = f[k0 + round(1.0 / t.dt_s) :]
+    e2 = ((window - t.force_desired_n) / t.force_desired_n) ** 2
+    assert np.sqrt(np.mean(e2)) * t.force_desired_n == pytest.approx(m.summary()["rmse_n"])
+    want = -(k0 + np.minimum(e2, 1.0).sum()) / t.decision_ticks
     assert tracking == pytest.approx(want, rel=1e-9)
