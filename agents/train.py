@@ -2,9 +2,11 @@
 
 The agent picks the admittance controller's ``K_hat``, ``K_P`` and ``K_I`` multipliers every
 step, like the reference policies do, from the same observation. It trains with a
-stable-baselines3 algorithm (SAC, PPO or TD3) on the batched reduced backend
-(:class:`agents.vec_env.BatchedVecEnv`, N environments in one process), with
-``VecNormalize`` on observations and rewards and an ``EvalCallback`` on held-out seeds.
+stable-baselines3 / sb3-contrib algorithm (SAC, PPO, TD3, TQC, RecurrentPPO) on the batched
+reduced backend (:class:`agents.vec_env.BatchedVecEnv`, N environments in one process;
+residual and domain-randomised agents: a ``DummyVecEnv`` of single envs), with
+``VecNormalize`` on observations and rewards and an ``EvalCallback`` on fixed held-out
+validation seeds (:class:`agents.evaluation.FixedSeedEval`).
 
 A run folder holds everything needed to reuse and to audit the agent::
 
@@ -13,9 +15,14 @@ A run folder holds everything needed to reuse and to audit the agent::
                        arrays, no pickle: :class:`agents.policy.LearnedPolicy` loads them
                        into a ``VecNormalize``)
     config.yaml        the resolved hyperparameters, the command line and the versions
-    evaluations.npz    EvalCallback's periodic evaluations (held-out seeds, deterministic)
-    train.json         wall time, timesteps, final evaluation (written last: a folder
-                       without it is an interrupted run, which the leaderboard retrains)
+    evaluations.npz    the periodic evaluations (deterministic, on the same held-out
+                       validation seeds every time, :mod:`agents.evaluation`): returns,
+                       episode lengths, the leaderboard's force RMSE and unsafe flags
+    logs/progress.csv  SB3's training log (CSV logger)
+    train.json         wall time, timesteps, final evaluation return and its ``eval_seeds``
+                       (equal to SB3 ``evaluate_policy`` on those seeds; written last: a
+                       folder without it is an interrupted run, which the leaderboard
+                       retrains)
 
 Hyperparameters come from ``configs/training/agents.yaml`` (``default`` block + one block per
 algorithm, as rl-baselines3-zoo does); ``--set key=value`` overrides single keys.
@@ -46,13 +53,29 @@ from typing import Any
 import numpy as np
 import yaml
 
-__all__ = ["ALGOS", "TrainArgs", "hyperparams_digest", "load_hyperparams", "train", "main"]
+__all__ = [
+    "ALGOS",
+    "TrainArgs",
+    "hyperparams_digest",
+    "load_hyperparams",
+    "make_eval_env",
+    "train",
+    "main",
+]
 
-#: the stable-baselines3 algorithms the agents can use
-ALGOS = ("sac", "ppo", "td3")
+#: the stable-baselines3 / sb3-contrib algorithms the agents can use (``recurrent_ppo``:
+#: sb3-contrib's RecurrentPPO, an LSTM policy; ``tqc``: sb3-contrib's TQC)
+ALGOS = ("sac", "ppo", "td3", "tqc", "recurrent_ppo")
+#: blocks of the hyperparameter file that are not agents
+NON_AGENT_BLOCKS = ("default", "budgets")
 
 #: keys of a hyperparameter block that configure the run, not the SB3 constructor
 RUN_KEYS = (
+    "algo",
+    "domain_randomization",
+    "frame_stack",
+    "residual",
+    "residual_scale",
     "scenario",
     "action_mode",
     "n_envs",
@@ -65,9 +88,31 @@ RUN_KEYS = (
 
 
 def _algo_class(algo: str):
+    from sb3_contrib import TQC, RecurrentPPO
     from stable_baselines3 import PPO, SAC, TD3
 
-    return {"sac": SAC, "ppo": PPO, "td3": TD3}[algo]
+    return {"sac": SAC, "ppo": PPO, "td3": TD3, "tqc": TQC, "recurrent_ppo": RecurrentPPO}[algo]
+
+
+def agent_names(path: str | os.PathLike | None = None) -> list[str]:
+    """The agents a hyperparameter file defines: its blocks but ``default`` and ``budgets``
+    (each an algorithm's name, or any name with an ``algo`` key)."""
+    return [k for k in _read_file(path) if k not in NON_AGENT_BLOCKS]
+
+
+def _read_file(path: str | os.PathLike | None) -> dict:
+    from softcontact_env.config import read_yaml_file
+
+    if path is None:
+        res = resources.files("softcontact_env.configs") / "training" / "agents.yaml"
+        path = Path(str(res))
+    data = read_yaml_file(path, "hyperparams") or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"hyperparams={str(path)!r}: the YAML file must hold a mapping")
+    for block, value in data.items():
+        if not isinstance(value, dict):
+            raise ValueError(f"hyperparams={str(path)!r}: block {block!r} must be a mapping")
+    return data
 
 
 #: VecNormalize's arguments that ``normalize`` may set, with their types
@@ -143,48 +188,75 @@ def _check_hyperparams(hp: dict) -> None:
         if key not in NORMALIZE_KEYS:
             raise ValueError(f"normalize.{key}: unknown; valid: {sorted(NORMALIZE_KEYS)}")
         _typed(f"normalize.{key}", value, NORMALIZE_KEYS[key]())
-    for key in ("policy_kwargs",):
+    if hp.get("domain_randomization"):
+        from agents.randomization import check_ranges
+
+        check_ranges(hp["domain_randomization"], hp.get("scenario", "random_tissue"))
+        if hp.get("residual", "none") != "none":
+            raise ValueError("domain_randomization: not available for residual agents")
+    for key in ("policy_kwargs", "domain_randomization"):
         if key in hp and not isinstance(hp[key], dict):
             raise ValueError(f"{key}={hp[key]!r}: must be a mapping")
-    for key in ("scenario", "action_mode", "policy"):
+    if not isinstance(hp.get("residual_scale"), (int, float)) or not hp["residual_scale"] > 0:
+        raise ValueError(f"residual_scale={hp.get('residual_scale')!r}: must be a number > 0")
+    for key in ("scenario", "action_mode", "policy", "residual"):
         if key in hp and not isinstance(hp[key], str):
             raise ValueError(f"{key}={hp[key]!r}: must be a string")
 
 
 def load_hyperparams(
-    algo: str, path: str | os.PathLike | None = None, overrides: dict | None = None
+    algo: str,
+    path: str | os.PathLike | None = None,
+    overrides: dict | None = None,
+    budget: str = "default",
 ) -> dict[str, Any]:
     """The resolved hyperparameters of ``algo``: the file's ``default`` block updated by the
-    algorithm's block, then by ``overrides``. An override takes the type of the value it
-    replaces; unknown keys, values of the wrong type and values out of range (``gamma`` in
-    (0, 1], ...) raise ``ValueError`` naming the key."""
-    from softcontact_env.config import read_yaml_file
-
-    if algo not in ALGOS:
-        raise ValueError(f"algo={algo!r}: must be one of {ALGOS}")
-    if path is None:
-        res = resources.files("softcontact_env.configs") / "training" / "agents.yaml"
-        path = Path(str(res))
-    data = read_yaml_file(path, "hyperparams") or {}
-    if not isinstance(data, dict):
-        raise ValueError(f"hyperparams={str(path)!r}: the YAML file must hold a mapping")
-    unknown = set(data) - {"default", *ALGOS}
-    if unknown:
-        raise ValueError(f"hyperparameter file: unknown blocks {sorted(unknown)}")
-    for block in ("default", algo):
-        if not isinstance(data.get(block, {}), dict):
-            raise ValueError(f"hyperparams={str(path)!r}: block {block!r} must be a mapping")
+    algorithm's block, its ``total_timesteps`` and ``eval_freq`` scaled by the ``budget``'s
+    ``timesteps_factor`` (the file's ``budgets`` block; the same number of evaluations
+    whatever the budget), then updated by ``overrides``. An override takes the type of the
+    value it replaces; unknown keys, values of the wrong type and values out of range
+    (``gamma`` in (0, 1], ...) raise ``ValueError`` naming the key."""
+    data = _read_file(path)
+    if algo in NON_AGENT_BLOCKS or algo not in data:
+        names = [k for k in data if k not in NON_AGENT_BLOCKS]
+        raise ValueError(f"algo={algo!r}: must be one of the file's agents {names}")
     hp = copy.deepcopy(data.get("default", {}))
-    hp.update(copy.deepcopy(data.get(algo, {})))
+    hp.update(copy.deepcopy(data[algo]))
+    hp.setdefault("algo", algo)
+    hp.setdefault("frame_stack", 1)
+    hp.setdefault("residual", "none")
+    hp.setdefault("residual_scale", 1.0)
+    hp.setdefault("domain_randomization", {})
+    if hp["algo"] not in ALGOS:
+        raise ValueError(f"{algo}.algo={hp['algo']!r}: must be one of {ALGOS}")
+    factor = _budget_factor(data.get("budgets", {}), budget)
+    for key in ("total_timesteps", "eval_freq"):
+        if isinstance(hp.get(key), int) and not isinstance(hp[key], bool):
+            hp[key] = max(1, int(round(hp[key] * factor)))
     for key, value in (overrides or {}).items():
         if key not in hp:
             raise ValueError(f"--set {key}={value!r}: no such hyperparameter of {algo}")
         hp[key] = _typed(f"--set {key}", value, hp[key])
-    for key in ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes"):
+    for key in ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "frame_stack"):
         if not (isinstance(hp.get(key), int) and hp[key] >= 1):
             raise ValueError(f"{key}={hp.get(key)!r}: must be an integer >= 1")
     _check_hyperparams(hp)
     return hp
+
+
+def _budget_factor(budgets: dict, budget: str) -> float:
+    """``timesteps_factor`` of the named budget (1 for ``default`` when the file has none)."""
+    if budget == "default" and "default" not in budgets:
+        return 1.0
+    if budget not in budgets:
+        raise ValueError(f"budget={budget!r}: must be one of {sorted(budgets) or ['default']}")
+    spec = budgets[budget]
+    if not isinstance(spec, dict) or set(spec) != {"timesteps_factor"}:
+        raise ValueError(f"budgets.{budget}={spec!r}: must be a mapping {{timesteps_factor: x}}")
+    factor = spec["timesteps_factor"]
+    if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not factor > 0:
+        raise ValueError(f"budgets.{budget}.timesteps_factor={factor!r}: must be a number > 0")
+    return float(factor)
 
 
 def hyperparams_digest(algo: str, seed: int, hyperparams: dict) -> str:
@@ -199,7 +271,9 @@ class TrainArgs:
 
     Attributes
     ----------
-    algo : {"sac", "ppo", "td3"}
+    algo : str
+        An agent of the hyperparameter file (a block: ``sac``, ``ppo``, ``td3``, ``tqc``,
+        ``recurrent_ppo``, ``sac_stack4``, ``residual_sac_adaptive_rls``, ...).
     seed : int
         Seeds SB3, torch and the environments (sub-environment ``i`` gets ``seed * n_envs + i``
         inside the scenario's train seeds).
@@ -209,6 +283,9 @@ class TrainArgs:
         YAML file like ``configs/training/agents.yaml`` (None: the shipped one).
     overrides : dict
         Single hyperparameters replacing the file's.
+    budget : str
+        A block of the file's ``budgets`` (``default``: what ``make benchmark`` trains,
+        ``full``: 10x longer).
     """
 
     algo: str
@@ -216,6 +293,7 @@ class TrainArgs:
     out: Path = Path("results/agents/run")
     hyperparams: str | None = None
     overrides: dict = field(default_factory=dict)
+    budget: str = "default"
 
 
 def _train_seed(cfg, seed: int, n_envs: int) -> int:
@@ -233,36 +311,35 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     """Train one agent; returns its run folder (see the module docstring)."""
     import stable_baselines3
     import torch
-    from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.logger import configure
     from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize, sync_envs_normalization
+    from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
 
-    from agents.vec_env import BatchedVecEnv
+    from agents.evaluation import FixedSeedEval, validation_seeds
     from softcontact_env.config import load_scenario
     from softcontact_env.io import write_text_atomic
 
-    hp = load_hyperparams(args.algo, args.hyperparams, args.overrides)
+    hp = load_hyperparams(args.algo, args.hyperparams, args.overrides, args.budget)
     digest = hyperparams_digest(args.algo, args.seed, hp)
     run = {k: hp.pop(k) for k in RUN_KEYS if k in hp}
     out = Path(args.out)
     cfg = load_scenario(run["scenario"])
     n = run["n_envs"]
-
-    venv = BatchedVecEnv(run["scenario"], num_envs=n, action_mode=run["action_mode"])
-    venv.seed(_train_seed(cfg, args.seed, n))
-    venv = VecNormalize(VecMonitor(venv), **run["normalize"])
-    # evaluation on held-out seeds (random_tissue: the first test seeds), observations
-    # normalised with the training statistics (EvalCallback synchronises them)
     n_eval = run["n_eval_episodes"]
-    eval_env = BatchedVecEnv(run["scenario"], num_envs=n_eval, action_mode=run["action_mode"])
-    test0 = cfg.random_tissue.test_seeds[0] if cfg.random_tissue is not None else 10**6
-    eval_env.seed(test0)
-    eval_env = VecNormalize(
-        VecMonitor(eval_env), training=False, norm_reward=False, **_obs_only(run["normalize"])
-    )
-    callback = EvalCallback(
+    seeds = validation_seeds(cfg, n_eval)
+
+    venv = _vec_env(run, n, (), randomize=True)
+    venv.seed(_train_seed(cfg, args.seed, n))
+    venv = VecNormalize(venv, **run["normalize"])
+    # evaluation on the held-out validation seeds (agents.evaluation), reset to the same
+    # seeds every time, observations normalised with the training statistics (synchronised)
+    eval_env = make_eval_env(run, n_eval)
+    callback = FixedSeedEval(
         eval_env,
+        first_seed=seeds[0],
+        force_desired_n=cfg.task.force_desired_n,
+        dt_s=cfg.task.dt_s,
         n_eval_episodes=n_eval,
         eval_freq=run["eval_freq"],
         log_path=str(out),
@@ -277,21 +354,27 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
             np.zeros(dim), run["action_noise_std"] * np.ones(dim)
         )
     try:
-        model = _algo_class(args.algo)(
+        model = _algo_class(run["algo"])(
             policy, venv, seed=args.seed, device="cpu", verbose=0, **kwargs
         )
     except (TypeError, ValueError, KeyError, AssertionError) as exc:
         # SB3 and torch reject bad policy_kwargs, policies, ... with many exception types
         msg = " ".join(str(exc).split())
         raise ValueError(f"{args.algo} hyperparameters: {type(exc).__name__}: {msg}") from None
+    if run["residual"] != "none":
+        from agents.residual import zero_actor_output
+
+        zero_actor_output(model)  # a residual agent starts as its reference policy
     # the run folder exists only once everything was accepted
     out.mkdir(parents=True, exist_ok=True)
+    # SB3's training log as CSV in the run folder (logs/progress.csv), not in the temp dir
+    model.set_logger(configure(str(out / "logs"), ["csv"]))
     t0 = time.perf_counter()
     model.learn(total_timesteps=run["total_timesteps"], callback=callback)
     seconds = time.perf_counter() - t0
     model.save(out / "model.zip")
     save_normalization(venv, out / "vecnormalize.npz")
-    resolved = {"algo": args.algo, "seed": args.seed, **run, **hp}
+    resolved = {"agent": args.algo, "seed": args.seed, "budget": args.budget, **run, **hp}
     meta = {
         "command": command or f"softcontact-train --algo {args.algo} --seed {args.seed}",
         "hyperparams": resolved,
@@ -303,8 +386,10 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         },
     }
     write_text_atomic(out / "config.yaml", yaml.safe_dump(meta, sort_keys=False))
-    # a last evaluation with the final statistics, whatever eval_freq was
+    # a last evaluation with the final statistics, whatever eval_freq was: plain SB3
+    # evaluate_policy on the validation seeds (reproducible from the saved files)
     sync_envs_normalization(venv, eval_env)
+    eval_env.seed(seeds[0])
     final, _ = evaluate_policy(model, eval_env, n_eval_episodes=n_eval, deterministic=True)
     write_text_atomic(
         out / "train.json",
@@ -314,6 +399,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
                 "seconds": seconds,
                 "timesteps": int(model.num_timesteps),
                 "final_eval_return": float(final),
+                "eval_seeds": seeds,
                 "evaluations": len(callback.evaluations_results),
             },
             indent=2,
@@ -322,6 +408,58 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     venv.close()
     eval_env.close()
     return out
+
+
+def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
+    """The SB3 env of a run's settings: the batched reduced backend, or (residual agents) a
+    ``DummyVecEnv`` of reduced ``SoftContactEnv`` each wrapped with its own reference policy
+    (:class:`agents.residual.ResidualEnv`); ``VecMonitor``; ``VecFrameStack`` of the last
+    ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
+    ``domain_randomization``, a ``DummyVecEnv`` of :class:`agents.randomization.DomainRandomizedEnv`
+    (the evaluation env stays nominal)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor
+
+    from agents.vec_env import BatchedVecEnv
+
+    if run["residual"] != "none":
+        from agents.residual import ResidualEnv
+        from softcontact_env.envs import SoftContactEnv
+
+        def make():
+            env = SoftContactEnv(run["scenario"], backend="reduced", action_mode=run["action_mode"])
+            return ResidualEnv(env, run["residual"], run["residual_scale"])
+
+        venv = DummyVecEnv([make for _ in range(n)])
+    elif randomize and run["domain_randomization"]:
+        from agents.randomization import DomainRandomizedEnv
+
+        def make_dr():
+            return DomainRandomizedEnv(
+                run["scenario"], run["action_mode"], run["domain_randomization"]
+            )
+
+        venv = DummyVecEnv([make_dr for _ in range(n)])
+    else:
+        venv = BatchedVecEnv(
+            run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys
+        )
+    venv = VecMonitor(venv)
+    if run["frame_stack"] > 1:
+        venv = VecFrameStack(venv, run["frame_stack"])
+    return venv
+
+
+def make_eval_env(run: dict, n_episodes: int):
+    """The evaluation env of a run (``run``: its resolved settings, as in ``config.yaml``):
+    one sub-env per episode, ``VecMonitor`` (episode returns of the raw reward), the frame
+    stack if any, and a non-training ``VecNormalize`` of the observations only (its
+    statistics are set from the training env's or from ``vecnormalize.npz``). Seed it with
+    ``train.json``'s first ``eval_seeds`` entry before ``evaluate_policy``."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = _vec_env(run, n_episodes, ("force_true_ticks",))
+    obs_only = _obs_only(run["normalize"])
+    return VecNormalize(venv, training=False, norm_reward=False, **obs_only)
 
 
 def save_normalization(venv, path: Path) -> None:
@@ -374,12 +512,15 @@ def _parse_set(items: list[str]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="softcontact-train", description=__doc__.splitlines()[0])
-    parser.add_argument("--algo", required=True, choices=ALGOS)
+    parser.add_argument("--algo", required=True, help="an agent of the file (sac, ppo, ...)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--out", default=None, help="run folder (default results/agents/ALGO-seedN)"
     )
     parser.add_argument("--hyperparams", default=None, help="YAML file (default: the shipped one)")
+    parser.add_argument(
+        "--budget", default="default", help="a block of the file's budgets (default, full)"
+    )
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override one key"
     )
@@ -395,7 +536,8 @@ def main(argv: list[str] | None = None) -> int:
         overrides = _parse_set(args.set)
         out = Path(args.out or f"results/agents/{args.algo}-seed{args.seed}")
         command = " ".join(["softcontact-train", *(argv if argv is not None else sys.argv[1:])])
-        run = train(TrainArgs(args.algo, args.seed, out, args.hyperparams, overrides), command)
+        targs = TrainArgs(args.algo, args.seed, out, args.hyperparams, overrides, args.budget)
+        run = train(targs, command)
     except (ValueError, FileNotFoundError) as exc:
         print(f"softcontact-train: {exc}", file=sys.stderr)
         return 2

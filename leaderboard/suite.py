@@ -12,7 +12,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from agents.train import ALGOS
+from agents.train import agent_names
 from baselines.policies import POLICIES
 from softcontact_env.config import load_scenario, read_yaml_file, scenario_names
 
@@ -68,8 +68,9 @@ class BenchmarkConfig:
         Names of :data:`baselines.policies.POLICIES`, or ``module:Class`` of your own policy
         (see :func:`load_user_policy`).
     agents : dict
-        ``algos`` (of ``sac``, ``ppo``, ``td3``), training ``seeds``, ``hyperparams`` (YAML
-        path or None) and ``overrides`` for ``softcontact-train``.
+        ``algos`` (agents of the hyperparameter file: ``sac``, ``ppo``, ``td3``, ``tqc``, ...),
+        training ``seeds``, ``hyperparams`` (YAML path or None), ``overrides`` and ``budget``
+        (``default`` or ``full``) for ``softcontact-train``.
     scenario_overrides : dict
         Dotted scenario keys applied to every evaluation episode.
     settle_s : float
@@ -111,12 +112,13 @@ class BenchmarkConfig:
                 raise ValueError(
                     f"policies: {p!r} is not one of {sorted(POLICIES)} nor 'module:Class'"
                 )
-        unknown = set(self.agents) - {"algos", "seeds", "hyperparams", "overrides"}
+        unknown = set(self.agents) - {"algos", "seeds", "hyperparams", "overrides", "budget"}
         if unknown:
             raise ValueError(f"agents: unknown keys {sorted(unknown)}")
+        names = agent_names(self.agents.get("hyperparams"))
         for a in self.agents.get("algos", []):
-            if a not in ALGOS:
-                raise ValueError(f"agents.algos: {a!r} is not one of {ALGOS}")
+            if a not in names:
+                raise ValueError(f"agents.algos: {a!r} is not one of the agents {names}")
         for s in self.agents.get("seeds", []):
             if not (_is_int(s) and s >= 0):
                 raise ValueError(f"agents.seeds: {s!r} must be an integer >= 0")
@@ -156,6 +158,8 @@ class BenchmarkConfig:
             raise ValueError(f"agents.hyperparams={hp!r}: must be a YAML path or null")
         if not isinstance(self.agents.get("overrides") or {}, dict):
             raise ValueError(f"agents.overrides={self.agents['overrides']!r}: must be a mapping")
+        if not isinstance(self.agents.get("budget", "default"), str):
+            raise ValueError(f"agents.budget={self.agents['budget']!r}: must be a budget name")
 
     @property
     def agent_runs(self) -> list[tuple[str, int]]:
