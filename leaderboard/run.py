@@ -668,10 +668,12 @@ def markdown(
             "## Learned agents",
             "",
             "Trained by `softcontact-train` on the batched reduced backend over `random_tissue`'s "
-            "train seeds (hyperparameters: `configs/training/agents.yaml`); evaluated "
-            "deterministically. Final evaluation return: the mean return of the agent's held-out "
-            "evaluation episodes after training (reduced backend; the periodic ones are in the "
-            "run folder's `evaluations.npz`).",
+            "train seeds (hyperparameters and budgets: `configs/training/agents.yaml`); "
+            "evaluated deterministically. Final evaluation return: the mean return of the "
+            "agent's episodes on the fixed validation seeds after training (reduced backend; "
+            "the seeds are in the run folder's `train.json`, plain SB3 `evaluate_policy` on them "
+            "gives the same number; the periodic evaluations with the leaderboard's RMSE are in "
+            "`evaluations.npz` and the learning-curve figure).",
             "",
             "| agent | timesteps | training wall time (s, this machine) | final evaluation return |",
             "|---|---|---|---|",
@@ -697,8 +699,11 @@ def markdown(
     if figure_link:
         traces = str(Path(figure_link).with_name("traces.png"))
         score = str(Path(figure_link).with_name("score.png"))
+        curves = str(Path(figure_link).with_name("learning_curves.png"))
         lines += [
             f"![normalised score per policy with 95 % intervals]({score})",
+            "",
+            f"![learning curves: validation force RMSE against environment steps]({curves})",
             "",
             f"![force RMSE per scenario and policy]({figure_link})",
             "",
