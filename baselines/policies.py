@@ -563,18 +563,9 @@ class Clairvoyant(Policy):
             )
         self.sim = self.env.sim
         robot = self.scenario.robot
-        if lag_s is not None:
-            self.lag_s = float(lag_s)
-        elif self.sim.name == "pybullet":
-            # the arm's resolved-rate command feeds the reference's rate forward: no lag
-            # (measured: tau = 0 gives 0.037 / 0.043 N on pulsating_membrane / cardiac,
-            # tau = 6 ms 0.082 / 0.081 N)
-            self.lag_s = 0.0
-        else:
-            # tau = 2 zeta / omega: the delay of the 2nd-order lag for slow references
-            self.lag_s = 2.0 * robot.damping_ratio / robot.natural_frequency_rad_s
-        if not (np.isfinite(self.lag_s) and self.lag_s >= 0):
-            raise ValueError(f"lag_s={lag_s!r}: must be a finite number >= 0")
+        # tau: 0 on the arm (measured: tau = 0 gives 0.037 / 0.043 N on pulsating_membrane /
+        # cardiac, tau = 6 ms 0.082 / 0.081 N); 2 zeta / omega for the reduced backend
+        self.lag_s = robot_lag_s(env, lag_s)
         self.latency_s = self.sim.latency * self.dt
         self.max_step_m = robot.max_speed_m_s * self.dt
         self._gain_floor = float(self.scenario.task.gain_multiplier_range[0])
