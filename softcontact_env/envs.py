@@ -41,6 +41,9 @@ def _scenario(
     if overrides:
         if not isinstance(overrides, Mapping):
             raise ValueError(f"overrides={overrides!r}: must be a mapping of dotted keys")
+        for key in overrides:
+            if not isinstance(key, str):
+                raise ValueError(f"overrides: key {key!r} must be a dotted string like 'task.dt_s'")
         changes.update(overrides)
     return load_scenario(scenario, **changes)
 

@@ -323,3 +323,10 @@ def test_every_field_with_every_extreme_value_loads_or_raises_value_error_naming
             except Exception as exc:  # noqa: BLE001 - the point of the test
                 problems.append(f"{key}={value!r}: {type(exc).__name__}: {exc}")
     assert not problems, "\n".join(problems[:20])
+
+
+def test_override_keys_that_are_not_strings_are_a_value_error_naming_them():
+    from softcontact_env.envs import SoftContactEnv
+
+    with pytest.raises(ValueError, match="key 1 must be a dotted string"):
+        SoftContactEnv("static_cubes", backend="reduced", overrides={1: 2})
