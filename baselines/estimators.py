@@ -721,7 +721,10 @@ class LockInEstimator(_Estimator):
         self.amplitude_m = np.zeros(shape)
 
     def update(self, delta, force):
-        """One tick: band-passed (or raw) probe displacement ``delta`` (m), force (N)."""
+        """One tick: band-passed (or raw) probe displacement ``delta`` (m), force (N).
+
+        Unlike the RLS/KF updates this returns None: the window is fitted when ``stiffness``
+        is read, so that reading once per step costs one fit."""
         d = np.asarray(delta, dtype=float)
         f = np.asarray(force, dtype=float)
         if not (np.all(np.isfinite(d)) and np.all(np.isfinite(f))):

@@ -346,8 +346,6 @@ class PredictiveFeedForward(AdaptiveStiffness):
         jerk_std_m_s3: float = 0.01,
         slope_weight: float = 0.5,
         correction: float = 0.6,
-        vff_smoothing: float = 0.0,
-        stiffness_margin: float = 0.0,
         stiffness_smoothing: float = 1.0,
         level: str = "deadbeat",
         **kwargs,
@@ -369,12 +367,10 @@ class PredictiveFeedForward(AdaptiveStiffness):
         self.kp_floor = float(self.scenario.task.gain_multiplier_range[0])
         self.slope_weight = float(slope_weight)
         self.correction = float(correction)
-        self.stiffness_margin = float(stiffness_margin)
         self.stiffness_smoothing = float(stiffness_smoothing)
         if level not in ("deadbeat", "pi"):
             raise ValueError(f"level={level!r}: must be 'deadbeat' or 'pi'")
         self.level = level
-        self.vff_smoothing = float(vff_smoothing)
         probe = self.scenario.probe
         self._probe_w = 2.0 * np.pi * probe.frequency_hz
         self._probe_a = probe.amplitude_m
@@ -386,7 +382,6 @@ class PredictiveFeedForward(AdaptiveStiffness):
             self.tracker.reset()
         self._sent = None
         self.predicting = False
-        self._vff_prev = 0.0
         self._log_k = None
 
     def _probe_offset(self, t_s: float) -> float:
@@ -418,52 +413,47 @@ class PredictiveFeedForward(AdaptiveStiffness):
                 self.motion.reset()
                 self.predicting = True
             # z*_n = z(t_n) + (F_n - F_d) / K_w,  K_w = (c + 1) K_probe
-            # under-estimating K_w makes the correction overshoot, and with the loop's delay
-            # ring at ~1 / (2 delay); over-estimating only slows it: err on the stiff side
+            # (under-estimating K_w makes the correction overshoot and, with the loop's delay,
+            # ring at ~1 / (2 delay); over-estimating only slows it)
             # the estimate jitters step to step; the target sample uses it smoothed (in log,
             # a fraction stiffness_smoothing of the way per step)
             if self._log_k is None:
                 self._log_k = float(np.log(k_probe))
             self._log_k += self.stiffness_smoothing * (float(np.log(k_probe)) - self._log_k)
-            k_w = (self.c + 1.0) * float(np.exp(self._log_k)) * (1.0 + self.stiffness_margin)
+            k_w = (self.c + 1.0) * float(np.exp(self._log_k))
             # the probe's own 20 Hz share of the raw force, (K_probe - m w^2) a sin(w t)
             # (the probe's command is the instrument's, known to its user)
             force -= (k_probe - self.inertia_n_per_m) * self._probe_offset(self.time_s)
             sample = self._tool_height(self.time_s) + (force - fd) / k_w
             self.motion.update(self.time_s, sample)
-            # r(t_end) = z*_n + z*_hat(t_end + T_lat + tau) - z*_hat(t_n): the level from the
-            # latest sample (no filter lag inside the loop), the motion from the model
-            ahead = self.step_dt + self.latency_s + self.lag_s
-            trend = self.motion.ekf.x.ravel()
-            target = (
-                sample
-                + self.motion.periodic_part(ahead)
-                - self.motion.periodic_part(0.0)
-                + self.slope_weight * float(trend[1]) * ahead
-            )
-            # move a fraction `correction` of the way (the loop's noise and damping): the rest
-            # of the reference follows the predicted motion over the step
-            step_motion = self.motion.periodic_part(
-                self.step_dt + self.latency_s + self.lag_s
-            ) - self.motion.periodic_part(self.latency_s + self.lag_s)
-            target = self.correction * target + (1.0 - self.correction) * (
-                self.reference_m + step_motion
-            )
-            vff = (target - self.reference_m) / self.step_dt
+            lead = self.latency_s + self.lag_s
+            trend_slope = float(self.motion.ekf.x[1, 0])
             if self.level == "pi":
                 # only the predicted motion of the target over the step (at its arrival) is fed
                 # forward; the paper's PI loop corrects the level
-                lead = self.latency_s + self.lag_s
-                x = self.motion.ekf.x.ravel()
                 vff = (
                     self.motion.periodic_part(lead + self.step_dt) - self.motion.periodic_part(lead)
-                ) / self.step_dt + self.slope_weight * float(x[1])
-            # v_ff <- s v_ff_prev + (1 - s) v_ff: less step-to-step chatter
-            vff = self.vff_smoothing * self._vff_prev + (1.0 - self.vff_smoothing) * vff
+                ) / self.step_dt + self.slope_weight * trend_slope
+            else:
+                # r(t_end) = z*_n + z*_hat(t_end + T_lat + tau) - z*_hat(t_n): the level from
+                # the latest sample (no filter lag inside the loop), the motion from the model
+                ahead = self.step_dt + lead
+                target = (
+                    sample
+                    + self.motion.periodic_part(ahead)
+                    - self.motion.periodic_part(0.0)
+                    + self.slope_weight * trend_slope * ahead
+                )
+                # move a fraction `correction` of the way (the loop's noise and damping): the
+                # rest of the reference follows the predicted motion over the step
+                step_motion = self.motion.periodic_part(ahead) - self.motion.periodic_part(lead)
+                target = self.correction * target + (1.0 - self.correction) * (
+                    self.reference_m + step_motion
+                )
+                vff = (target - self.reference_m) / self.step_dt
             limit = self.mapper.ff_limit
             vff = float(np.clip(vff, -limit, limit))
             k = float(np.clip(k_probe, *self.k_range))
-            self._vff_prev = vff
             if self.level == "deadbeat":
                 a = self.mapper.from_params(k, self.kp_floor, self.kp_floor, vff)
             else:
