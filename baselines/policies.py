@@ -348,11 +348,14 @@ class PredictiveFeedForward(AdaptiveStiffness):
         correction: float = 0.6,
         stiffness_smoothing: float = 1.0,
         level: str = "deadbeat",
+        fallback_delays: float = 3.0,
         **kwargs,
     ):
         """``lag_s``: the robot's lag (default ``2 zeta / omega`` of the scenario's robot,
-        0 on the PyBullet arm); the motion filter's settings; ``kwargs`` go to
-        :class:`AdaptiveStiffness`."""
+        0 on the PyBullet arm); the motion filter's settings; ``fallback_delays``: after how
+        many loop delays (command latency + robot lag + one step) of untrusted estimates the
+        target sample assumes the stiffest tissue (``fallback_s`` overrides it);
+        ``kwargs`` go to :class:`AdaptiveStiffness`."""
         if env.unwrapped.mapper.dim != 4:
             raise ValueError(
                 f"{self.name} needs the feed-forward action: make the env with "
@@ -364,6 +367,15 @@ class PredictiveFeedForward(AdaptiveStiffness):
         super().__init__(env, **kwargs)
         self.tracker = ReferenceTracker(env, lag_s)
         self.lag_s, self.latency_s = self.tracker.lag_s, self.tracker.latency_s
+        if "fallback_s" not in kwargs:
+            # the deadbeat level rings once K_hat < K / 2 (see act) and an oscillation grows
+            # within a few loop delays; the paper's 0.5 s hold suits its slow PI loop only.
+            # Untrusted for longer than `fallback_delays` loop delays: assume the stiffest
+            # tissue (over-estimating only slows the correction)
+            if not (np.isfinite(fallback_delays) and fallback_delays > 0):
+                raise ValueError(f"fallback_delays={fallback_delays!r}: must be a number > 0")
+            loop_delay_s = self.latency_s + self.lag_s + self.step_dt
+            self.fallback_s = float(fallback_delays) * loop_delay_s
         self.kp_floor = float(self.scenario.task.gain_multiplier_range[0])
         self.slope_weight = float(slope_weight)
         self.correction = float(correction)

@@ -200,3 +200,47 @@ def test_error_budget_switches_each_cause_off_with_the_overrides_it_names():
         r = by[name]
         assert r["share_n"] == pytest.approx(np.sqrt(max(full**2 - r["rmse_n"] ** 2, 0.0)))
     assert by["stiffness change"]["rmse_n"] < full
+
+
+def _feed(pol, env, steps: int, k_probe: float | None, rng, t0: int = 0) -> list[float]:
+    """Feed ``pol`` synthetic in-contact observations: the probe channel explained by
+    ``F = k_probe d`` (clean), or by nothing (``k_probe=None``: noise the model rejects)."""
+    lay, t = env.unwrapped.obs_layout, env.unwrapped.scenario.task
+    probe = env.unwrapped.scenario.probe
+    ticks = lay["probe_force"].stop - lay["probe_force"].start
+    out = []
+    for n in range(t0, t0 + steps):
+        obs = np.zeros(env.observation_space.shape)
+        obs[lay["force_filtered"]] = obs[lay["force_raw"]] = t.force_desired_n
+        tt = (n * ticks + np.arange(ticks)) * t.dt_s
+        d = probe.amplitude_m * np.sin(2 * np.pi * probe.frequency_hz * tt)
+        obs[lay["probe_displacement"]] = d
+        obs[lay["probe_force"]] = k_probe * d if k_probe else rng.normal(0, 0.2, ticks)
+        pol.act(obs.astype(np.float32), {})
+        out.append(pol.k_hat)
+    return out
+
+
+def test_predictive_ff_assumes_the_stiffest_tissue_within_a_few_loop_delays_of_distrust():
+    """Its deadbeat level rings when K_hat < K / 2, so untrusted estimates are held for
+    ``fallback_delays`` loop delays only (the paper's controller holds them 0.5 s)."""
+    rng = np.random.default_rng(0)
+    env = SoftContactEnv("pulsating_membrane", action_mode="gains_ff")
+    pol, paper = make_policy("predictive_ff", env), make_policy("adaptive_rls", env)
+    step = env.unwrapped.scenario.task.step_dt_s
+    loop_delay = pol.latency_s + pol.lag_s + step
+    assert pol.fallback_s == pytest.approx(3.0 * loop_delay)
+    assert pol.fallback_s < paper.fallback_s
+    for p in (pol, paper):
+        p.reset({})
+        soft = _feed(p, env, 60, 0.3 * p.k_safe, rng)[-1]
+        assert soft < 0.5 * p.k_safe  # it learned the soft tissue
+        held = _feed(p, env, int(np.ceil(pol.fallback_s / step)) + 2, None, rng, t0=60)
+        assert held[0] == soft  # a rejected step holds the estimate ...
+        if p is pol:
+            assert held[-1] == pol.k_safe  # ... and after fallback_s assumes the stiffest
+        else:
+            assert held[-1] == soft  # ... the paper's for 0.5 s
+    with pytest.raises(ValueError, match="fallback_delays"):
+        make_policy("predictive_ff", env, fallback_delays=0.0)
+    env.close()
