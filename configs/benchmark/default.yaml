@@ -10,7 +10,7 @@ backends:
 policies: [fixed, adaptive_rls, adaptive_rls_exp, adaptive_kf, adaptive_lockin, adaptive_rls_ff, predictive_ff, oracle, clairvoyant]
 # learned gain-scheduling agents, trained by softcontact-train when their run folder is missing
 agents:
-  algos: [ppo, sac, td3, residual_sac_predictive_ff]
+  algos: [ppo, sac, sac_dr, td3, residual_sac_predictive_ff]
   seeds: [0, 1]
   hyperparams: null  # null: the shipped configs/training/agents.yaml
   overrides: {}
