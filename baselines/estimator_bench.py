@@ -67,25 +67,23 @@ def record_episode(
     (N) and displacement amplitude ``amplitude`` (m)."""
     from baselines.policies import make_policy
     from softcontact_env.envs import SoftContactEnv
+    from softcontact_env.rollout import rollout
 
     env = SoftContactEnv(scenario, backend=backend, overrides=overrides)
     try:
-        policy = make_policy("fixed", env)
-        obs, info = env.reset(seed=seed)
-        policy.reset(info)
         lay = env.obs_layout
         keys = ("disp_bp", "force_bp", "disp_raw", "force_raw", "k_true", "in_contact")
         out = {k: [] for k in keys}
-        while True:
-            obs, _, term, trunc, info = env.step(policy.act(obs, info))
+
+        def record(action, obs, reward, info):
             out["disp_bp"].append(obs[lay["probe_displacement"]].astype(float))
             out["force_bp"].append(obs[lay["probe_force"]].astype(float))
             out["disp_raw"].append(np.asarray(info["probe_shaft_ticks"], float))
             out["force_raw"].append(np.asarray(info["force_ticks"], float))
             out["k_true"].append(np.asarray(info["stiffness_probe_true_ticks"], float))
             out["in_contact"].append(np.asarray(info["force_true_ticks"]) > 0)
-            if term or trunc:
-                break
+
+        rollout(env, make_policy("fixed", env), seed, after_step=record)
         sc = env.scenario
     finally:
         env.close()

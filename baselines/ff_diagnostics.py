@@ -25,7 +25,7 @@ import numpy as np
 from baselines.policies import POLICIES, make_policy, robot_lag_s
 from softcontact_env.envs import SoftContactEnv
 from softcontact_env.groundtruth import target_trajectory
-from softcontact_env.metrics import EpisodeMetrics
+from softcontact_env.rollout import rollout
 
 __all__ = ["diagnose", "main"]
 
@@ -36,36 +36,31 @@ def diagnose(scenario: str, backend: str, seed: int, policy: str = "adaptive_rls
     mode = POLICIES[policy].action_mode
     env = SoftContactEnv(scenario, backend=backend, action_mode=mode)
     pol = make_policy(policy, env)
-    obs, info = env.reset(seed=seed)
-    pol.reset(info)
     sim = env.unwrapped.sim
     sc = env.unwrapped.scenario
     h = sc.task.step_dt_s
     # a command issued over the next step reaches the tool T_lat + tau later
     lead = max(sc.control_latency_ticks, 1) * sc.task.dt_s + robot_lag_s(env) + 0.5 * h
-    metrics = EpisodeMetrics(sc.task.dt_s)
     rows = []
+
+    def record(obs, info, action):
+        # the command about to be applied, against the target at the time it reaches the tool
+        t = float(sim.time_s[0])
+        vff = float(action[3]) * env.unwrapped.mapper.ff_limit if mode == "gains_ff" else 0.0
+        if bool(sim.had_contact[0]):
+            tt = np.array([t + lead - 0.5 * h, t + lead + 0.5 * h])
+            gt = target_trajectory(sim, 0, tt)
+            target_v = float(np.diff(gt["target_m"])[0] / h)
+            surface_v = float(np.diff(gt["surface_m"])[0] / h)
+            rows.append((t, vff, target_v, surface_v))
+
     try:
-        while True:
-            action = pol.act(obs, info)
-            t = float(sim.time_s[0])
-            vff = float(action[3]) * env.unwrapped.mapper.ff_limit if mode == "gains_ff" else 0.0
-            if bool(sim.had_contact[0]):
-                tt = np.array([t + lead - 0.5 * h, t + lead + 0.5 * h])
-                gt = target_trajectory(sim, 0, tt)
-                target_v = float(np.diff(gt["target_m"])[0] / h)
-                surface_v = float(np.diff(gt["surface_m"])[0] / h)
-                rows.append((t, vff, target_v, surface_v))
-            obs, reward, term, trunc, info = env.step(action)
-            metrics.add(reward, info)
-            if term or trunc:
-                break
+        summary = rollout(env, pol, seed, before_step=record).metrics
     finally:
         env.close()
     r = np.array(rows)
     r = r[r[:, 0] >= r[0, 0] + 2.0]
     vff, target, surface = r[:, 1], r[:, 2], r[:, 3]
-    summary = metrics.summary()
 
     def corr(a, b):
         return float(np.corrcoef(a, b)[0, 1]) if np.std(a) > 0 and np.std(b) > 0 else float("nan")

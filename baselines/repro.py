@@ -39,7 +39,7 @@ from softcontact_env.config import load_scenario
 from softcontact_env.envs import SoftContactEnv
 from softcontact_env.groundtruth import operating_stiffness
 from softcontact_env.io import write_text_atomic
-from softcontact_env.metrics import EpisodeMetrics
+from softcontact_env.rollout import rollout
 from softcontact_env.tissue import Tissue
 
 __all__ = ["main", "run_episode", "cyclic_indentation_ground_truth"]
@@ -49,13 +49,9 @@ def run_episode(scenario: str, policy: str, seed: int, backend: str) -> dict:
     """One episode; returns per-tick force, per-step estimate/truth/position, and metrics."""
     env = SoftContactEnv(scenario, backend=backend, action_mode=POLICIES[policy].action_mode)
     pol = make_policy(policy, env)
-    obs, info = env.reset(seed=seed)
-    pol.reset(info)
-    metrics = EpisodeMetrics(env.scenario.task.dt_s)
     steps = []
-    while True:
-        obs, reward, term, trunc, info = env.step(pol.act(obs, info))
-        metrics.add(reward, info)
+
+    def record(action, obs, reward, info):
         est = getattr(pol, "estimator", None)
         steps.append(
             (
@@ -67,14 +63,16 @@ def run_episode(scenario: str, policy: str, seed: int, backend: str) -> dict:
                 getattr(pol, "k_hat", np.nan),
             )
         )
-        if term or trunc:
-            break
-    env.close()
+
+    try:
+        result = rollout(env, pol, seed, after_step=record)
+    finally:
+        env.close()
     steps = np.array(steps, dtype=float)
     return {
-        "force": metrics.force_trace,
+        "force": result.force_n,
         "steps": steps,
-        "metrics": metrics.summary(),
+        "metrics": result.metrics,
         "dt": env.scenario.task.dt_s,
     }
 

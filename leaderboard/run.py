@@ -43,13 +43,13 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from leaderboard.entries import PolicyEntry
 from leaderboard.score import HIGH, LOW, REFERENCE, aggregate_scores, episode_scores
 from leaderboard.store import EpisodeStore
 from leaderboard.suite import (
     BenchmarkConfig,
     EpisodeTask,
     load_benchmark,
-    load_user_policy,
     policy_label,
 )
 from softcontact_env.io import atomic_output, write_text_atomic
@@ -120,53 +120,22 @@ def _limit_threads() -> None:
         pass
 
 
+def _policy_entry(task: EpisodeTask) -> PolicyEntry:
+    return PolicyEntry(task.policy, task.agent_dir)
+
+
 def _action_mode(task: EpisodeTask) -> str:
-    """The action mode the task's policy acts in: its class's ``action_mode`` (default
-    ``"gains"``), or the one an agent was trained with."""
-    if task.agent_dir is not None:
-        from agents.policy import LearnedPolicy
-
-        return LearnedPolicy.action_mode_of(task.agent_dir)
-    if ":" in task.policy:
-        return getattr(load_user_policy(task.policy), "action_mode", "gains")
-    from baselines.policies import POLICIES
-
-    return POLICIES[task.policy].action_mode
+    """The action mode the task's policy acts in (:meth:`PolicyEntry.action_mode`)."""
+    return _policy_entry(task).action_mode()
 
 
 def _make_policy(task: EpisodeTask, env):
-    if task.agent_dir is not None:
-        from agents.policy import LearnedPolicy
-
-        return LearnedPolicy(env, task.agent_dir), "learned"
-    if ":" in task.policy:
-        policy = load_user_policy(task.policy)(env)
-        for method in ("reset", "act"):
-            if not callable(getattr(policy, method, None)):
-                raise ValueError(f"{task.policy}(env) returned {policy!r}: no {method}() method")
-        return policy, "privileged" if getattr(policy, "privileged", False) else "user"
-    from baselines.policies import make_policy
-
-    policy = make_policy(task.policy, env)
-    return policy, "privileged" if policy.privileged else "reference"
+    return _policy_entry(task).build(env)
 
 
 def _kind(task: EpisodeTask) -> str:
     """The kind of an entry without building it (for the row of an episode that failed)."""
-    if task.agent_dir is not None:
-        return "learned"
-    if ":" in task.policy:
-        try:
-            return (
-                "privileged"
-                if getattr(load_user_policy(task.policy), "privileged", False)
-                else "user"
-            )
-        except ValueError:
-            return "user"
-    from baselines.policies import POLICIES
-
-    return "privileged" if getattr(POLICIES[task.policy], "privileged", False) else "reference"
+    return _policy_entry(task).kind()
 
 
 def _one_line(exc: BaseException) -> str:
@@ -196,35 +165,15 @@ def run_episode(task: EpisodeTask, with_trace: bool = False):
     returns a non-finite action or one the env rejects -- is a result too: its row has the
     error in ``failed``, counts as unsafe (``unsafe_cause = "failed"``) and its metrics are
     NaN. Only ``KeyboardInterrupt`` and ``SystemExit`` propagate."""
-    from softcontact_env.metrics import EpisodeMetrics
+    from softcontact_env.rollout import Rollout
 
     t0 = time.perf_counter()
-    env, kind, failed = None, None, ""
-    metrics, ratios = None, []
+    env, kind, failed, loop, result = None, None, "", None, None
     try:
         env = _make_env(task)
         policy, kind = _make_policy(task, env)
-        obs, info = env.reset(seed=task.seed)
-        policy.reset(info)
-        metrics = EpisodeMetrics(env.scenario.task.dt_s, task.settle_s)
-        first = None
-        while True:
-            action = policy.act(obs, info)
-            a = np.asarray(action, dtype=float)
-            if not np.all(np.isfinite(a)):
-                raise ValueError(
-                    f"act() returned a non-finite action {a.tolist()} at t={info.get('time', 0.0)} s"
-                )
-            obs, reward, term, trunc, info = env.step(action)
-            metrics.add(reward, info)
-            k_true = info["stiffness_probe_true"]
-            if first is None and info["in_contact"]:
-                first = info["time"]
-            if k_true > 0 and first is not None and info["time"] >= first + task.settle_s:
-                k_hat = float(env.mapper.stiffness(np.clip(a[:1], -1.0, 1.0))[0])
-                ratios.append(abs(k_hat / k_true - 1.0))
-            if term or trunc:
-                break
+        loop = Rollout(env, policy, settle_s=task.settle_s)
+        result = loop.run(task.seed)
     except Exception as exc:  # any failure of the policy or its files is recorded
         failed = _one_line(exc)
     finally:
@@ -233,13 +182,10 @@ def run_episode(task: EpisodeTask, with_trace: bool = False):
     nan = float("nan")
     if failed:
         row = {c: nan for c in METRICS}
-        row.update(steps=len(metrics.rewards) if metrics else 0, unsafe=True)
+        row.update(steps=loop.steps if loop else 0, unsafe=True)
         row.update(unsafe_cause="failed", first_contact_s=nan)
     else:
-        row = {
-            **metrics.summary(),
-            "k_hat_error": float(np.median(ratios)) if ratios else nan,
-        }
+        row = dict(result.metrics)
     row.update(
         policy=policy_label(task.policy),
         kind=kind or _kind(task),
@@ -251,7 +197,7 @@ def run_episode(task: EpisodeTask, with_trace: bool = False):
     )
     row = {c: row.get(c, "" if COLUMN_TYPES.get(c, float) is str else nan) for c in COLUMNS}
     del row["config"]
-    trace = metrics.force_trace if metrics is not None else np.zeros(0)
+    trace = result.force_n if result is not None else np.zeros(0)
     return (row, trace) if with_trace else row
 
 

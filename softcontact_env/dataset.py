@@ -28,20 +28,16 @@ Datasets are written where Minari keeps them (``MINARI_DATASETS_PATH``, default
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import Any, Protocol
+from typing import Any
 
 import gymnasium as gym
-import numpy as np
+
+from softcontact_env.rollout import Policy, Rollout
 
 __all__ = ["ActingPolicy", "record_dataset"]
 
-
-class ActingPolicy(Protocol):
-    """What the recorder needs of a policy (the reference policies and agents have it)."""
-
-    def reset(self, info: dict | None = None) -> None: ...
-
-    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray: ...
+#: what the recorder needs of a policy (the reference policies and agents have it)
+ActingPolicy = Policy
 
 
 def record_dataset(
@@ -78,13 +74,9 @@ def record_dataset(
     env = minari.DataCollector(gym.make(env_id, **dict(env_kwargs or {})), record_infos=True)
     try:
         policy = make_policy(env)
+        loop = Rollout(env, policy)
         for episode in range(n_episodes):
-            obs, info = env.reset(seed=seed + episode)
-            policy.reset(info)
-            done = False
-            while not done:
-                obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
-                done = terminated or truncated
+            loop.run(seed + episode)
         return env.create_dataset(
             dataset_id=dataset_id,
             eval_env=env.spec,

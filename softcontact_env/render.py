@@ -2,14 +2,19 @@
 :func:`softcontact_env.tissue.stiffness_image`).
 
 ``python -m softcontact_env.render --scenario pulsating_membrane --out episode.gif`` records
-one episode of the PyBullet arm with the fixed-gain controller (imageio; MP4 needs the
-``imageio-ffmpeg`` package).
+one episode of the PyBullet arm with a policy (``--policy``, default the fixed gains;
+imageio; MP4 needs the ``imageio-ffmpeg`` package). ``softcontact-eval --video`` records
+with it too.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from softcontact_env.rollout import Policy
 
 # the stiffness map lives beside the tissue (the PyBullet backend textures its surface with it)
 from softcontact_env.tissue import stiffness_image, stiffness_texture
@@ -18,28 +23,53 @@ __all__ = ["stiffness_texture", "stiffness_image", "record_episode", "main"]
 
 
 def record_episode(
-    scenario: str, out: str, seed: int = 0, every: int = 5, max_steps: int | None = None
+    scenario: str,
+    out: str,
+    seed: int = 0,
+    every: int = 5,
+    max_steps: int | None = None,
+    policy: str | Callable[[Any], Policy] = "fixed",
+    action_mode: str | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> int:
-    """Record one fixed-gain episode on the PyBullet arm; a frame every ``every`` steps."""
+    """Record one episode of ``policy`` on the PyBullet arm to ``out`` (``.gif`` or ``.mp4``),
+    a frame every ``every`` steps; returns the number of frames.
+
+    ``policy`` is what ``softcontact-eval --policy`` takes (a reference policy's name,
+    ``module:Class``, a training run folder), or a callable building the policy from the env
+    (then ``action_mode`` is the env's, default ``"gains"``). ``overrides`` are the scenario's
+    dotted overrides (e.g. ``{"task.duration_s": 2.0}``)."""
     import imageio.v2 as imageio
 
     from softcontact_env.envs import SoftContactEnv
-    from softcontact_env.groundtruth import operating_stiffness
+    from softcontact_env.rollout import Rollout
 
-    env = SoftContactEnv(scenario, backend="pybullet", render_mode="rgb_array")
-    env.reset(seed=seed)
-    # the paper's fixed gains: the stiffest probe stiffness along the path
-    k = float(operating_stiffness(env.scenario)["stiffness_probe_n_per_m"].max())
-    action = env.mapper.from_params(k)
-    frames, steps = [env.render()], 0
-    done = False
-    while not done and (max_steps is None or steps < max_steps):
-        _, _, term, trunc, _ = env.step(action)
-        steps += 1
-        done = term or trunc
-        if steps % every == 0:
+    if isinstance(policy, str):
+        from leaderboard.entries import resolve_policy
+
+        entry = resolve_policy(policy)
+        build, mode = (lambda env: entry.build(env)[0]), entry.action_mode()
+    else:
+        build, mode = policy, action_mode or "gains"
+    env = SoftContactEnv(
+        scenario,
+        backend="pybullet",
+        render_mode="rgb_array",
+        action_mode=mode,
+        overrides=dict(overrides or {}),
+    )
+    frames: list = []
+
+    def grab(*_) -> None:
+        # the arm after the reset, then every ``every`` steps
+        if loop.steps % every == 0:
             frames.append(env.render())
-    env.close()
+
+    try:
+        loop = Rollout(env, build(env), max_steps=max_steps, after_reset=grab, after_step=grab)
+        loop.run(seed)
+    finally:
+        env.close()
     fps = max(1, int(round(env.metadata["render_fps"] / every)))
     if out.endswith(".gif"):
         imageio.mimsave(out, frames, duration=1.0 / fps, loop=0)
@@ -58,12 +88,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--every", type=int, default=5, help="record every Nth step")
     parser.add_argument("--max-steps", type=int, default=None)
+    parser.add_argument(
+        "--policy",
+        default="fixed",
+        help="a reference policy's name, module:Class, or a training run folder",
+    )
     args = parser.parse_args(argv)
     if not args.out.endswith((".gif", ".mp4")):
         print(f"render: --out={args.out!r}: must end in .gif or .mp4", file=sys.stderr)
         return 2
     try:
-        n = record_episode(args.scenario, args.out, args.seed, args.every, args.max_steps)
+        n = record_episode(
+            args.scenario, args.out, args.seed, args.every, args.max_steps, args.policy
+        )
     except ValueError as exc:
         print(f"render: {exc}", file=sys.stderr)
         return 2
