@@ -1,0 +1,275 @@
+"""``softcontact-eval``: one policy on one scenario -- a metrics table, the episodes as CSV and
+JSON, a force/stiffness trace figure and, with ``--video``, the episode on the PyBullet arm.
+
+.. code-block:: console
+
+    softcontact-eval --policy adaptive_rls --scenario pulsating_membrane --backend reduced \\
+        --seeds 5 --out results/eval/rls
+    softcontact-eval --policy results/agents/sac-seed0 --scenario my_tissue.yaml \\
+        --video sac.mp4
+    softcontact-eval --policy mypkg.module:MyPolicy --scenario cardiac --duration-s 3
+
+The policy is a reference policy's name (:mod:`baselines.policies`), a ``softcontact-train``
+run folder, or ``module:Class`` (called with the env, it returns an object with
+``reset(info)`` and ``act(obs, info)``). The scenario is a shipped name or a YAML file.
+``--seeds N`` plays the leaderboard's N evaluation seeds (0..N-1, or a procedural scenario's
+held-out test seeds); ``--seeds 3,7`` plays those. Every episode is one
+:func:`softcontact_env.rollout.rollout`, so the numbers equal the leaderboard's for the same
+policy, scenario, backend, seed and overrides. Writes to ``--out``::
+
+    episodes.csv   one row per seed (the metrics of softcontact_env.rollout)
+    summary.json   the settings, every episode, the mean and standard deviation over seeds
+    trace.png      force and stiffness against time, first seed
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from leaderboard.entries import PolicyEntry, resolve_policy
+from softcontact_env.io import atomic_output, write_text_atomic
+
+__all__ = ["EVAL_COLUMNS", "evaluate", "trace_figure", "main"]
+
+#: the metrics of one episode, in the order of the table and episodes.csv
+EVAL_COLUMNS = (
+    "rmse_n",
+    "mae_n",
+    "max_overshoot_n",
+    "time_in_band",
+    "ripple_n",
+    "k_hat_error",
+    "return",
+    "first_contact_s",
+    "steps",
+    "unsafe",
+    "unsafe_cause",
+)
+#: the numeric columns averaged over seeds
+MEAN_COLUMNS = EVAL_COLUMNS[:8]
+
+
+def evaluate(
+    entry: PolicyEntry,
+    scenario: str,
+    backend: str,
+    seeds: list[int],
+    overrides: dict[str, Any] | None = None,
+    settle_s: float = 1.0,
+    progress: bool = False,
+) -> tuple[list[dict], Any]:
+    """One episode per seed of ``entry`` on ``scenario``/``backend`` (a fresh env and policy
+    each, like the leaderboard); returns one metrics row per seed (with ``seed`` and
+    ``kind``) and the first seed's :class:`~softcontact_env.rollout.RolloutResult` with its
+    per-step trace. ``ValueError`` if the env or policy cannot be built."""
+    from tqdm import tqdm
+
+    from softcontact_env.envs import SoftContactEnv
+    from softcontact_env.rollout import rollout
+
+    mode = entry.action_mode()
+    rows, first = [], None
+    for i, seed in enumerate(tqdm(seeds, desc="episodes", disable=not progress, leave=False)):
+        env = SoftContactEnv(
+            scenario, backend=backend, action_mode=mode, overrides=dict(overrides or {})
+        )
+        try:
+            policy, kind = entry.build(env)
+            result = rollout(env, policy, seed, settle_s=settle_s, trace=i == 0)
+        finally:
+            env.close()
+        if i == 0:
+            first = result
+        rows.append({"seed": seed, "kind": kind, **result.metrics})
+    return rows, first
+
+
+def _stats(rows: list[dict]) -> tuple[dict, dict]:
+    """Mean and standard deviation over the rows of each numeric column (NaN entries --
+    no contact -- left out; NaN if none is finite)."""
+    mean, std = {}, {}
+    for c in MEAN_COLUMNS:
+        v = np.array([r[c] for r in rows], dtype=float)
+        v = v[np.isfinite(v)]
+        mean[c] = float(np.mean(v)) if v.size else float("nan")
+        std[c] = float(np.std(v)) if v.size else float("nan")
+    mean["unsafe"] = int(sum(bool(r["unsafe"]) for r in rows))
+    return mean, std
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool) or isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, float):
+        return "-" if not np.isfinite(v) else f"{v:.4g}"
+    return str(v) or "-"
+
+
+def table(rows: list[dict]) -> str:
+    """The metrics table: one line per seed, then the mean and standard deviation."""
+    cols = ["seed", *EVAL_COLUMNS]
+    mean, std = _stats(rows)
+    lines = [[_fmt(r[c]) for c in cols] for r in rows]
+    lines.append(["mean", *[_fmt(mean.get(c, "")) for c in EVAL_COLUMNS]])
+    lines.append(["std", *[_fmt(std.get(c, "")) for c in EVAL_COLUMNS]])
+    width = [max(len(c), *(len(line[j]) for line in lines)) for j, c in enumerate(cols)]
+    head = "  ".join(c.rjust(w) for c, w in zip(cols, width, strict=True))
+    body = ["  ".join(x.rjust(w) for x, w in zip(line, width, strict=True)) for line in lines]
+    return "\n".join([head, *body])
+
+
+def trace_figure(result, title: str, force_desired_n: float, path: str | Path) -> None:
+    """Force (N) and stiffness (N/m) against time for one episode: the true contact force per
+    tick against ``F_d``; the true probe stiffness per tick against ``K_hat``, the stiffness
+    the policy's action selects per step. A matplotlib ``Figure`` without pyplot (nothing
+    changes in the caller's matplotlib state)."""
+    from matplotlib.figure import Figure
+
+    t_ticks = (np.arange(result.force_n.size) + 1) * result.dt_s
+    fig = Figure(figsize=(8, 4.6))
+    ax_f, ax_k = fig.subplots(2, 1, sharex=True)
+    ax_f.plot(t_ticks, result.force_n, lw=0.7, color="C0", label="contact force (true)")
+    ax_f.axhline(force_desired_n, color="k", lw=0.7, ls="--", label="desired $F_d$")
+    ax_f.set_ylabel("force (N)")
+    ax_f.set_title(title, fontsize=9)
+    ax_f.legend(fontsize=7, loc="upper right")
+    ax_f.grid(alpha=0.3)
+    ax_k.plot(
+        t_ticks, result.stiffness_probe_n_per_m, lw=0.7, color="C2", label="probe stiffness (true)"
+    )
+    tr = result.trace
+    ax_k.step(tr["time_s"], tr["k_hat_n_per_m"], where="post", lw=0.9, color="C3",
+              label=r"$\hat K$ (selected by the action)")  # fmt: skip
+    ax_k.set_ylabel("stiffness (N/m)")
+    ax_k.set_xlabel("time (s)")
+    ax_k.legend(fontsize=7, loc="upper right")
+    ax_k.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+
+
+def _csv(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    cols = ["seed", "kind", *EVAL_COLUMNS]
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n", extrasaction="ignore")
+    w.writeheader()
+    # floats written exactly (repr) so the file reads back to the same numbers
+    w.writerows({c: repr(r[c]) if isinstance(r[c], float) else r[c] for c in cols} for r in rows)
+    return buf.getvalue()
+
+
+def _seeds(text: str, scenario: str) -> list[int]:
+    from leaderboard.suite import episode_seeds
+
+    try:
+        if "," in text:
+            seeds = [int(s) for s in text.split(",")]
+            if any(s < 0 for s in seeds):
+                raise ValueError
+            return seeds
+        n = int(text)
+    except ValueError:
+        raise ValueError(
+            f"--seeds={text!r}: a count (5) or a comma-separated list of seeds >= 0 (0,3,7)"
+        ) from None
+    if n < 1:
+        raise ValueError(f"--seeds={text!r}: the count must be >= 1")
+    return episode_seeds(scenario, n)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="softcontact-eval", description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--policy", required=True, help="reference name, module:Class, or a training run folder"
+    )
+    parser.add_argument("--scenario", default="pulsating_membrane", help="name or YAML path")
+    parser.add_argument("--backend", default="reduced", choices=("reduced", "pybullet"))
+    parser.add_argument("--seeds", default="1", help="a count (5) or a list (0,3,7)")
+    parser.add_argument("--duration-s", type=float, default=None, help="episode length, s")
+    parser.add_argument(
+        "--settle-s", type=float, default=1.0, help="settling time after first contact, s"
+    )
+    parser.add_argument("--out", default=None, help="default results/eval/<policy>_<scenario>")
+    parser.add_argument("--video", default=None, metavar="FILE.mp4|gif",
+                        help="record the first seed's episode on the PyBullet arm")  # fmt: skip
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    command = " ".join(["softcontact-eval", *(argv if argv is not None else sys.argv[1:])])
+    t0 = time.perf_counter()
+    try:
+        from softcontact_env.config import load_scenario
+
+        if args.video is not None and not args.video.endswith((".mp4", ".gif")):
+            raise ValueError(f"--video={args.video!r}: must end in .mp4 or .gif")
+        if args.duration_s is not None and not (np.isfinite(args.duration_s) and args.duration_s > 0):
+            raise ValueError(f"--duration-s={args.duration_s!r}: must be a number of seconds > 0")
+        if not (np.isfinite(args.settle_s) and args.settle_s >= 0):
+            raise ValueError(f"--settle-s={args.settle_s!r}: must be a number of seconds >= 0")
+        entry = resolve_policy(args.policy)
+        overrides = {} if args.duration_s is None else {"task.duration_s": args.duration_s}
+        sc = load_scenario(args.scenario, **overrides)  # ValueError naming a bad file or field
+        seeds = _seeds(args.seeds, args.scenario)
+        name = Path(args.scenario).stem
+        out = Path(args.out or f"results/eval/{entry.label}_{name}")
+        rows, first = evaluate(
+            entry,
+            args.scenario,
+            args.backend,
+            seeds,
+            overrides,
+            args.settle_s,
+            progress=not args.no_progress and len(seeds) > 1,
+        )
+    except ValueError as exc:
+        print(f"softcontact-eval: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    print(f"{entry.label} on {name} ({args.backend}), {len(seeds)} episode(s)")
+    print(table(rows))
+    mean, std = _stats(rows)
+    summary = {
+        "command": command,
+        "policy": entry.label,
+        "policy_spec": args.policy,
+        "kind": rows[0]["kind"],
+        "scenario": name,
+        "scenario_spec": args.scenario,
+        "backend": args.backend,
+        "seeds": seeds,
+        "scenario_overrides": overrides,
+        "settle_s": args.settle_s,
+        "episodes": rows,
+        "mean": mean,
+        "std": std,
+    }
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
+    write_text_atomic(out / "episodes.csv", _csv(rows))
+    title = f"{entry.label} on {name} ({args.backend}, seed {seeds[0]})"
+    trace_figure(first, title, sc.task.force_desired_n, out / "trace.png")
+    print(f"wrote {out}/ (episodes.csv, summary.json, trace.png)")
+    if args.video is not None:
+        from softcontact_env.render import record_episode
+
+        try:
+            n = record_episode(
+                args.scenario, args.video, seeds[0], policy=args.policy, overrides=overrides
+            )
+        except ValueError as exc:
+            print(f"softcontact-eval: --video: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
+        print(f"wrote {n} frames of the PyBullet arm to {args.video}")
+    print(f"done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
