@@ -47,6 +47,7 @@ from leaderboard.entries import PolicyEntry
 from leaderboard.score import HIGH, LOW, REFERENCE, aggregate_scores, episode_scores
 from leaderboard.store import EpisodeStore
 from leaderboard.suite import (
+    BACKENDS,
     BenchmarkConfig,
     EpisodeTask,
     load_benchmark,
@@ -536,7 +537,7 @@ def markdown(
     ``figure_link`` is the RMSE figure's path relative to the Markdown file, ``digest`` the
     run's settings digest, ``ranks`` the rankings per backend (:func:`ranking`; computed
     from ``summary`` alone if not given)."""
-    sc = cfg.scenarios
+    sc = cfg.scenario_labels
     stress = cfg.stress_scenarios
     if ranks is None:
         ranks = {b: ranking(summary, b, sc, stress=stress) for b in cfg.backends}
@@ -704,13 +705,14 @@ def figure(cfg: BenchmarkConfig, summary: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     backends = list(cfg.backends)
-    entries = [e["policy"] for e in ranking(summary, backends[0], cfg.scenarios)]
+    labels = cfg.scenario_labels
+    entries = [e["policy"] for e in ranking(summary, backends[0], labels)]
     fig, axes = plt.subplots(1, len(backends), figsize=(6.5 * len(backends), 4), squeeze=False)
     width = 0.8 / max(len(entries), 1)
     for ax, backend in zip(axes[0], backends, strict=True):
         for j, entry in enumerate(entries):
             m, ci = [], []
-            for s in cfg.scenarios:
+            for s in labels:
                 g = next(
                     (
                         g
@@ -721,9 +723,9 @@ def figure(cfg: BenchmarkConfig, summary: list[dict], path: Path) -> None:
                 )
                 m.append(g["rmse_n_mean"] if g else np.nan)
                 ci.append(g["rmse_n_ci95"] if g else 0.0)
-            x = np.arange(len(cfg.scenarios)) + (j - (len(entries) - 1) / 2) * width
+            x = np.arange(len(labels)) + (j - (len(entries) - 1) / 2) * width
             ax.bar(x, m, width, yerr=ci, label=entry, capsize=2)
-        ax.set_xticks(np.arange(len(cfg.scenarios)), cfg.scenarios, rotation=15)
+        ax.set_xticks(np.arange(len(labels)), labels, rotation=15)
         ax.set_ylabel("force RMSE (N)")
         ax.set_title(f"backend: {backend}")
         ax.grid(axis="y", alpha=0.3)
@@ -743,7 +745,7 @@ def trace_figure(cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, pa
     from leaderboard.suite import episode_seeds
 
     backend = "pybullet" if "pybullet" in cfg.backends else next(iter(cfg.backends))
-    rank = ranking(summary, backend, cfg.scenarios)
+    rank = ranking(summary, backend, cfg.scenario_labels)
     learned = [e["policy"] for e in rank if e["kind"] == "learned"][:1]
     shown = learned + [
         p for p in ("clairvoyant", "predictive_ff", "adaptive_rls", "fixed") if p in cfg.policies
@@ -757,19 +759,21 @@ def trace_figure(cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, pa
             name = runs.get(entry, entry)
             agent = str(agents_dir / name) if entry in runs else None
             overrides = tuple(sorted(cfg.scenario_overrides.items()))
-            tasks.append(EpisodeTask(name, scenario, backend, seed, agent, overrides, cfg.settle_s))
+            tasks.append(
+                EpisodeTask(name, scenario, backend, seed, agent, overrides, cfg.settle_s)
+            )
     traces = [run_episode(t, with_trace=True)[1] for t in tasks]
     n = len(cfg.scenarios)
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.3 * n), sharex=True, squeeze=False)
     dt = 1e-3
-    for i, scenario in enumerate(cfg.scenarios):
+    for i, (scenario, label) in enumerate(zip(cfg.scenarios, cfg.scenario_labels, strict=True)):
         ax = axes[i][0]
         for j, entry in enumerate(shown):
             f = traces[i * len(shown) + j]
             ax.plot(np.arange(f.size) * dt, f, lw=0.7, label=entry)
         ax.axhline(5.0, color="k", lw=0.6, ls="--")
         ax.set_ylabel("force (N)")
-        ax.set_title(f"{scenario} ({backend}, seed {episode_seeds(scenario, 1)[0]})", fontsize=9)
+        ax.set_title(f"{label} ({backend}, seed {episode_seeds(scenario, 1)[0]})", fontsize=9)
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7, loc="upper right")
     axes[-1][0].set_xlabel("time (s)")
@@ -901,6 +905,41 @@ def _result_command(argv: list[str]) -> str:
     return " ".join(["softcontact-bench", *keep])
 
 
+def with_cli_entries(
+    cfg: BenchmarkConfig,
+    scenarios: list[str],
+    policies: list[str],
+    backends: list[str] | None = None,
+) -> BenchmarkConfig:
+    """``cfg`` with the command line's entries: without ``scenarios``, ``policies`` are added
+    to the config's; with ``scenarios`` (shipped names or YAML paths), those replace the
+    config's and the entries ranked are ``policies`` (the config's policies if none) plus
+    the score's anchors (:data:`~leaderboard.score.LOW`, ``HIGH``) and the paper's method
+    (``REFERENCE``), without agents and without the stress setting. ``backends`` keeps only
+    those of the config's (their seeds)."""
+    settings = dict(vars(cfg))
+    if scenarios:
+        chosen = policies or cfg.policies
+        anchors = [p for p in (LOW, REFERENCE, HIGH) if p not in chosen]
+        settings.update(
+            scenarios=list(dict.fromkeys(scenarios)),
+            policies=list(dict.fromkeys([*anchors, *chosen])),
+            agents={},
+            stress=None,
+            name=f"{cfg.name}+scenarios",
+        )
+    elif policies:
+        settings["policies"] = list(dict.fromkeys([*cfg.policies, *policies]))
+    if backends:
+        missing = [b for b in backends if b not in cfg.backends]
+        if missing:
+            raise ValueError(
+                f"--backend {missing[0]}: not in the config's backends {sorted(cfg.backends)}"
+            )
+        settings["backends"] = {b: cfg.backends[b] for b in dict.fromkeys(backends)}
+    return BenchmarkConfig(**settings)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="softcontact-bench", description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="default", help="default, quick, or a YAML file")
@@ -913,8 +952,23 @@ def main(argv: list[str] | None = None) -> int:
         "--policy",
         action="append",
         default=[],
-        metavar="MODULE:CLASS",
-        help="add your own policy class to the run (repeatable)",
+        metavar="NAME|MODULE:CLASS",
+        help="add a policy to the run (repeatable; with --scenario: the entries to rank)",
+    )
+    parser.add_argument(
+        "--scenario",
+        action="append",
+        default=[],
+        metavar="NAME|FILE.yaml",
+        help="rank on these scenarios instead of the config's (repeatable; no agents, no "
+        "stress setting; the score's anchors and the paper's method are always run)",
+    )
+    parser.add_argument(
+        "--backend",
+        action="append",
+        default=[],
+        choices=BACKENDS,
+        help="only these of the config's backends (repeatable)",
     )
     parser.add_argument(
         "--ray",
@@ -936,9 +990,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--jobs={args.jobs}: must be >= 1")
         if args.ray is not None and importlib.util.find_spec("ray") is None:
             raise ValueError("--ray: ray is not installed (pip install 'softcontact[ray]')")
-        cfg = load_benchmark(args.config)
-        if args.policy:
-            cfg = BenchmarkConfig(**{**vars(cfg), "policies": [*cfg.policies, *args.policy]})
+        cfg = with_cli_entries(
+            load_benchmark(args.config), args.scenario, args.policy, args.backend
+        )
     except ValueError as exc:
         print(f"softcontact-bench: {exc}", file=sys.stderr)
         return 2
@@ -1008,7 +1062,8 @@ def main(argv: list[str] | None = None) -> int:
     write_text_atomic(out / "summary.csv", _csv_text(summary, cols))
     agents = _agent_table(cfg, agents_dir)
     ranks = {
-        b: ranking(summary, b, cfg.scenarios, rows, cfg.stress_scenarios) for b in cfg.backends
+        b: ranking(summary, b, cfg.scenario_labels, rows, cfg.stress_scenarios)
+        for b in cfg.backends
     }
     result = {
         "command": command,

@@ -23,6 +23,7 @@ __all__ = [
     "load_user_policy",
     "policy_label",
     "episode_seeds",
+    "scenario_label",
 ]
 
 BACKENDS = ("reduced", "pybullet")
@@ -60,7 +61,8 @@ class BenchmarkConfig:
     Attributes
     ----------
     scenarios : list of str
-        Shipped scenario names.
+        Shipped scenario names or scenario YAML paths (relative to the current folder),
+        a file reported under its stem (``my_liver.yaml`` -> ``my_liver``).
     backends : dict
         ``{"reduced": {"seeds": n}, "pybullet": {"seeds": m}}``: episodes per scenario and
         policy on each backend (either may be left out).
@@ -93,10 +95,19 @@ class BenchmarkConfig:
     def __post_init__(self):
         self._check_types()
         for s in self.scenarios:
-            if s not in scenario_names():
-                raise ValueError(f"scenarios: {s!r} is not one of {sorted(scenario_names())}")
+            if is_scenario_file(s):
+                if not Path(s).is_file():
+                    raise ValueError(f"scenarios: {s!r}: no such file")
+            elif s not in scenario_names():
+                raise ValueError(
+                    f"scenarios: {s!r} is not one of {sorted(scenario_names())} nor a YAML path"
+                )
         if not self.scenarios:
             raise ValueError("scenarios=[]: need at least one")
+        labels = self.scenario_labels
+        for s, label in zip(self.scenarios, labels, strict=True):
+            if labels.count(label) > 1:
+                raise ValueError(f"scenarios: {s!r} is reported as {label!r} like another entry")
         for b, spec in self.backends.items():
             if b not in BACKENDS:
                 raise ValueError(f"backends: {b!r} is not one of {BACKENDS}")
@@ -162,6 +173,11 @@ class BenchmarkConfig:
             raise ValueError(f"agents.budget={self.agents['budget']!r}: must be a budget name")
 
     @property
+    def scenario_labels(self) -> list[str]:
+        """The names the scenarios are reported under (a YAML path's file stem)."""
+        return [scenario_label(s) for s in self.scenarios]
+
+    @property
     def agent_runs(self) -> list[tuple[str, int]]:
         """``(algo, training seed)`` of every agent."""
         return [(a, s) for a in self.agents.get("algos", []) for s in self.agents.get("seeds", [])]
@@ -193,7 +209,8 @@ class BenchmarkConfig:
             if backend not in self.backends:
                 continue
             for scenario in spec_cfg.scenarios:
-                label = f"{scenario}@{tag}" if tag else None
+                name = scenario_label(scenario)
+                label = f"{name}@{tag}" if tag else (name if name != scenario else None)
                 for seed in episode_seeds(scenario, spec["seeds"]):
                     for policy, run in entries:
                         out.append(
@@ -215,7 +232,7 @@ class BenchmarkConfig:
         """The labels the stress setting's episodes are reported under."""
         if self.stress is None:
             return []
-        return [f"{s}@stress" for s in load_benchmark(self.stress).scenarios]
+        return [f"{s}@stress" for s in load_benchmark(self.stress).scenario_labels]
 
 
 def load_user_policy(spec: str):
@@ -258,6 +275,17 @@ def _is_int(value: Any) -> bool:
 def policy_label(spec: str) -> str:
     """The name a policy entry is reported under (``module:Class`` -> ``Class``)."""
     return spec.rpartition(":")[2] if ":" in spec else spec
+
+
+def is_scenario_file(scenario: str) -> bool:
+    """True if a scenario entry is a YAML path (else a shipped scenario's name)."""
+    return Path(scenario).suffix in (".yaml", ".yml")
+
+
+def scenario_label(scenario: str) -> str:
+    """The name a scenario entry is reported under: a shipped name as is, a YAML path's file
+    stem (``tissues/my_liver.yaml`` -> ``my_liver``)."""
+    return Path(scenario).stem if is_scenario_file(scenario) else scenario
 
 
 def episode_seeds(scenario: str, n: int) -> list[int]:
