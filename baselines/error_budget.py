@@ -2,7 +2,7 @@
 
 ``python -m baselines.error_budget`` runs a policy (default the paper's ``adaptive_rls``) on
 each moving scenario with each cause switched off by a scenario override, through the
-leaderboard's own episode loop (:func:`leaderboard.run.run_episode`), and prints one table
+leaderboard's own episode loop (:func:`leaderboard.execute.run_episode`), and prints one table
 per backend:
 
 ================== ======================================================================
@@ -59,7 +59,7 @@ def error_budget(
     """One row per (scenario, ablation): ``rmse_n`` (mean over ``seeds``), ``share_n`` and
     the ``overrides`` used (``overrides`` are applied to every run first, e.g. a shorter
     ``task.duration_s``)."""
-    from leaderboard.run import parallel_map, run_episode
+    from leaderboard.execute import parallel_map, run_episode
     from leaderboard.suite import EpisodeTask
 
     base = dict(overrides or {})

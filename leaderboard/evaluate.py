@@ -261,7 +261,12 @@ def main(argv: list[str] | None = None) -> int:
 
         try:
             n = record_episode(
-                args.scenario, args.video, seeds[0], policy=args.policy, overrides=overrides
+                args.scenario,
+                args.video,
+                seeds[0],
+                policy=lambda env: entry.build(env)[0],
+                action_mode=entry.action_mode(),
+                overrides=overrides,
             )
         except ValueError as exc:
             print(f"softcontact-eval: --video: {' '.join(str(exc).split())}", file=sys.stderr)

@@ -2,9 +2,9 @@
 :func:`softcontact_env.tissue.stiffness_image`).
 
 ``python -m softcontact_env.render --scenario pulsating_membrane --out episode.gif`` records
-one episode of the PyBullet arm with a policy (``--policy``, default the fixed gains;
-imageio; MP4 needs the ``imageio-ffmpeg`` package). ``softcontact-eval --video`` records
-with it too.
+one episode of the PyBullet arm with the fixed-gain controller (imageio; MP4 needs the
+``imageio-ffmpeg`` package); :func:`record_episode` plays any policy, and
+``softcontact-eval --policy P --video out.mp4`` records any policy argument with it.
 """
 
 from __future__ import annotations
@@ -28,34 +28,29 @@ def record_episode(
     seed: int = 0,
     every: int = 5,
     max_steps: int | None = None,
-    policy: str | Callable[[Any], Policy] = "fixed",
-    action_mode: str | None = None,
+    policy: Callable[[Any], Policy] | None = None,
+    action_mode: str = "gains",
     overrides: Mapping[str, Any] | None = None,
 ) -> int:
-    """Record one episode of ``policy`` on the PyBullet arm to ``out`` (``.gif`` or ``.mp4``),
+    """Record one episode of a policy on the PyBullet arm to ``out`` (``.gif`` or ``.mp4``),
     a frame every ``every`` steps; returns the number of frames.
 
-    ``policy`` is what ``softcontact-eval --policy`` takes (a reference policy's name,
-    ``module:Class``, a training run folder), or a callable building the policy from the env
-    (then ``action_mode`` is the env's, default ``"gains"``). ``overrides`` are the scenario's
-    dotted overrides (e.g. ``{"task.duration_s": 2.0}``)."""
+    ``policy(env)`` builds the policy (any :class:`~softcontact_env.rollout.Policy`) for the
+    env made with ``action_mode``; None plays the paper's fixed gains (``K_hat`` the stiffest
+    probe stiffness along the path). ``overrides`` are the scenario's dotted overrides (e.g.
+    ``{"task.duration_s": 2.0}``). ``softcontact-eval --video`` records any policy argument
+    (reference name, ``module:Class``, training run folder) with it."""
     import imageio.v2 as imageio
 
     from softcontact_env.envs import SoftContactEnv
     from softcontact_env.rollout import Rollout
 
-    if isinstance(policy, str):
-        from leaderboard.entries import resolve_policy
-
-        entry = resolve_policy(policy)
-        build, mode = (lambda env: entry.build(env)[0]), entry.action_mode()
-    else:
-        build, mode = policy, action_mode or "gains"
+    build = _FixedGains if policy is None else policy
     env = SoftContactEnv(
         scenario,
         backend="pybullet",
         render_mode="rgb_array",
-        action_mode=mode,
+        action_mode=action_mode,
         overrides=dict(overrides or {}),
     )
     frames: list = []
@@ -78,6 +73,26 @@ def record_episode(
     return len(frames)
 
 
+class _FixedGains:
+    """The paper's fixed gains: ``K_hat`` the stiffest probe stiffness along the path (N/m),
+    nominal PI gains."""
+
+    action_mode, privileged = "gains", False
+
+    def __init__(self, env):
+        from softcontact_env.groundtruth import operating_stiffness
+
+        base = env.unwrapped
+        k = float(operating_stiffness(base.scenario)["stiffness_probe_n_per_m"].max())
+        self.action = base.mapper.from_params(k)
+
+    def reset(self, info=None) -> None:
+        pass
+
+    def act(self, obs, info=None):
+        return self.action
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m softcontact_env.render",
@@ -88,19 +103,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--every", type=int, default=5, help="record every Nth step")
     parser.add_argument("--max-steps", type=int, default=None)
-    parser.add_argument(
-        "--policy",
-        default="fixed",
-        help="a reference policy's name, module:Class, or a training run folder",
-    )
     args = parser.parse_args(argv)
     if not args.out.endswith((".gif", ".mp4")):
         print(f"render: --out={args.out!r}: must end in .gif or .mp4", file=sys.stderr)
         return 2
     try:
-        n = record_episode(
-            args.scenario, args.out, args.seed, args.every, args.max_steps, args.policy
-        )
+        n = record_episode(args.scenario, args.out, args.seed, args.every, args.max_steps)
     except ValueError as exc:
         print(f"render: {exc}", file=sys.stderr)
         return 2

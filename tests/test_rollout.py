@@ -142,5 +142,12 @@ def test_the_recorder_plays_any_policy(tmp_path):
     from softcontact_env.render import record_episode
 
     out = tmp_path / "rls.gif"
-    n = record_episode("static_cubes", str(out), every=2, max_steps=4, policy="predictive_ff")
+    n = record_episode(
+        "static_cubes",
+        str(out),
+        every=2,
+        max_steps=4,
+        policy=lambda env: make_policy("predictive_ff", env),
+        action_mode="gains_ff",
+    )
     assert n == 3 and len(imageio.mimread(out)) == 3

@@ -1,0 +1,494 @@
+"""The leaderboard's aggregation and report: the summary per policy, scenario and backend
+(mean, spread, 95 % interval), the ranking by normalised score, ``LEADERBOARD.md`` and the
+figures. The episodes are :mod:`leaderboard.execute`'s."""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from leaderboard.execute import METRICS, read_train_json, run_episode
+from leaderboard.score import REFERENCE, aggregate_scores
+from leaderboard.suite import (
+    BenchmarkConfig,
+    EpisodeTask,
+)
+from softcontact_env.io import atomic_output
+
+__all__ = [
+    "aggregate",
+    "ranking",
+    "markdown",
+    "figure",
+    "score_figure",
+    "trace_figure",
+    "learning_curve_figure",
+]
+
+
+# -- aggregation --------------------------------------------------------------------------
+def _entry(policy: str) -> str:
+    """Agents are reported per algorithm, over their training seeds."""
+    name, sep, seed = policy.rpartition("-seed")
+    return name if sep and seed.isdigit() else policy
+
+
+def _ci95(values: np.ndarray) -> float:
+    """Half-width of the 95 % t-interval of the mean (0 for one value)."""
+    n = values.size
+    if n < 2:
+        return 0.0
+    return float(stats.t.ppf(0.975, n - 1) * values.std(ddof=1) / np.sqrt(n))
+
+
+def aggregate(rows: list[dict]) -> list[dict]:
+    """Mean, standard deviation and 95 % interval of each metric per (entry, scenario,
+    backend), with the number of episodes and of unsafe ones. Unsafe episodes end early; their
+    force metrics still count (over the time they lasted) and ``unsafe`` says how many."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((_entry(r["policy"]), r["scenario"], r["backend"]), []).append(r)
+    out = []
+    for (entry, scenario, backend), rs in groups.items():
+        g = {
+            "policy": entry,
+            "kind": rs[0]["kind"],
+            "scenario": scenario,
+            "backend": backend,
+            "episodes": len(rs),
+            "unsafe": int(sum(_truthy(r["unsafe"]) for r in rs)),
+        }
+        for m in METRICS:
+            v = np.array([float(r[m]) for r in rs], dtype=float)
+            v = v[np.isfinite(v)]
+            g[f"{m}_mean"] = float(v.mean()) if v.size else float("nan")
+            g[f"{m}_std"] = float(v.std(ddof=1)) if v.size > 1 else 0.0
+            g[f"{m}_ci95"] = _ci95(v)
+        out.append(g)
+    return out
+
+
+def _truthy(v) -> bool:
+    return v is True or str(v).lower() in ("true", "1")
+
+
+def ranking(
+    summary: list[dict],
+    backend: str,
+    scenarios: list[str],
+    rows: list[dict] | None = None,
+    stress: list[str] = (),
+) -> list[dict]:
+    """Entries of one backend ranked by unsafe episodes (fewer first), then by the aggregate
+    normalised score (higher first; :mod:`leaderboard.score`, from the episode ``rows``), or
+    by the mean force RMSE over the scenarios without rows. Unsafe episodes of the
+    ``stress`` scenarios are counted apart (``stress_unsafe``). Privileged entries are listed,
+    not ranked."""
+    by: dict[str, dict] = {}
+    for g in summary:
+        if g["backend"] != backend:
+            continue
+        e = by.setdefault(
+            g["policy"],
+            {
+                "policy": g["policy"],
+                "kind": g["kind"],
+                "unsafe": 0,
+                "episodes": 0,
+                "stress_unsafe": 0,
+                "stress_episodes": 0,
+                "rmse": {},
+            },
+        )
+        if g["scenario"] in stress:
+            e["stress_unsafe"] += g["unsafe"]
+            e["stress_episodes"] += g["episodes"]
+            continue
+        if g["scenario"] not in scenarios:
+            continue
+        e["unsafe"] += g["unsafe"]
+        e["episodes"] += g["episodes"]
+        e["rmse"][g["scenario"]] = (g["rmse_n_mean"], g["rmse_n_ci95"])
+    table = []
+    for e in by.values():
+        vals = [e["rmse"][s][0] for s in scenarios if s in e["rmse"]]
+        e["mean_rmse_n"] = float(np.mean(vals)) if vals else float("nan")
+        table.append(e)
+    if rows is not None:
+        scored = [dict(r, entry=_entry(r["policy"])) for r in rows if r["backend"] == backend]
+        agg = aggregate_scores(scored, backend, scenarios, [e["policy"] for e in table])
+        for e in table:
+            e["score"] = agg[e["policy"]]
+
+    def key(e):
+        s = e.get("score", {}).get("iqm", float("nan"))
+        return (e["unsafe"], -s if np.isfinite(s) else np.inf, e["mean_rmse_n"])
+
+    ranked = sorted((e for e in table if e["kind"] != "privileged"), key=key)
+    for i, e in enumerate(ranked, 1):
+        e["rank"] = i
+    return ranked + [e for e in table if e["kind"] == "privileged"]
+
+
+# -- writing --------------------------------------------------------------------------------
+def _csv_text(rows: list[dict], columns) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({c: _fmt_cell(r.get(c, "")) for c in columns})
+    return buf.getvalue()
+
+
+def _fmt_cell(v):
+    return f"{v:.6g}" if isinstance(v, float) else v
+
+
+def _pm(mean: float, ci: float) -> str:
+    return "–" if not np.isfinite(mean) else f"{mean:.2f} ± {ci:.2f}"
+
+
+def _finite_mean(values) -> float:
+    """Mean of the finite values (NaN, without a warning, if there are none)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else float("nan")
+
+
+def _score_cell(e: dict) -> str:
+    sc = e.get("score", {})
+    if not np.isfinite(sc.get("iqm", float("nan"))):
+        return "–"
+    return f"{sc['iqm']:.0f} [{sc['iqm_low']:.0f}, {sc['iqm_high']:.0f}]"
+
+
+def _p_cell(e: dict) -> str:
+    sc = e.get("score", {})
+    if not np.isfinite(sc.get("p_improve", float("nan"))):
+        return "–"
+    return f"{sc['p_improve']:.2f} [{sc['p_low']:.2f}, {sc['p_high']:.2f}]"
+
+
+def markdown(
+    cfg: BenchmarkConfig,
+    summary: list[dict],
+    agents: list[dict],
+    command: str,
+    figure_link: str | None = None,
+    digest: str = "",
+    ranks: dict[str, list[dict]] | None = None,
+) -> str:
+    """LEADERBOARD.md: the ranking per backend, the secondary metrics, the agents' training;
+    ``figure_link`` is the RMSE figure's path relative to the Markdown file, ``digest`` the
+    run's settings digest, ``ranks`` the rankings per backend (:func:`ranking`; computed
+    from ``summary`` alone if not given)."""
+    sc = cfg.scenario_labels
+    stress = cfg.stress_scenarios
+    if ranks is None:
+        ranks = {b: ranking(summary, b, sc, stress=stress) for b in cfg.backends}
+    lines = [
+        "# softcontact leaderboard",
+        "",
+        "<!-- generated by softcontact-bench; do not edit by hand -->",
+        "",
+        f"Generated by `{command}` (benchmark `{cfg.name}`, settings digest `{digest}`).",
+        "**Score**: per episode `100 (RMSE_fixed - RMSE) / (RMSE_fixed - RMSE_clairvoyant)` on "
+        "the same scenario, backend and seed, so 0 is the paper's fixed-gain controller and 100 "
+        "the privileged limit (`clairvoyant`: exact knowledge of tissue, motion and path, fed "
+        "forward across the loop delay); the table gives its interquartile mean over the "
+        "scenarios' episodes with a stratified-bootstrap 95 % interval and the probability of "
+        f"improvement over `{REFERENCE}` (rliable, Agarwal et al. NeurIPS 2021). "
+        "Force RMSE in N of the true contact force against F_d = 5 N, per 1 kHz tick, from "
+        f"first contact + {cfg.settle_s:g} s; mean ± 95 % t-interval over the episodes. Ranked by "
+        "unsafe episodes (over-force, contact loss, divergence), then by the score. Episode "
+        "seeds: "
+        + ", ".join(f"{b} {s['seeds']}" for b, s in cfg.backends.items())
+        + " per scenario (random_tissue: its held-out test seeds). `oracle` (true stiffness) "
+        "and `clairvoyant` are privileged: shown for reference, not ranked.",
+        "",
+    ]
+    if stress:
+        lines += [
+            "**Stress unsafe**: unsafe episodes on the stress setting (`configs/benchmark/"
+            f"{Path(str(cfg.stress)).stem}.yaml`: random_tissue's held-out tissues with a faster "
+            "heartbeat, deeper respiration and a larger pulsation than anything in training); "
+            "not part of the score.",
+            "",
+        ]
+    for backend in cfg.backends:
+        rank = ranks[backend]
+        lines += [f"## Backend `{backend}`", ""]
+        stress_head = " stress unsafe |" if stress else ""
+        head = (
+            f"| rank | policy | kind | score | P(better than {REFERENCE}) | mean RMSE (N) | "
+            f"unsafe |{stress_head} " + " | ".join(sc) + " |"
+        )
+        lines += [head, "|" + "---|" * (7 + bool(stress) + len(sc))]
+        for e in rank:
+            cells = [_pm(*e["rmse"].get(s, (float("nan"), 0.0))) for s in sc]
+            stress_cell = f" {e['stress_unsafe']}/{e['stress_episodes']} |" if stress else ""
+            lines.append(
+                f"| {e.get('rank', '†')} | `{e['policy']}` | {e['kind']} | {_score_cell(e)} | "
+                f"{_p_cell(e)} | {e['mean_rmse_n']:.2f} | {e['unsafe']}/{e['episodes']} |"
+                f"{stress_cell} " + " | ".join(cells) + " |"
+            )
+        lines.append("")
+        lines += [
+            f"Secondary metrics on `{backend}` (mean over scenarios and episodes): time within "
+            "±10 % of F_d, max overshoot (N), force ripple above 5 Hz (RMS, N: chatter of the "
+            "gain schedule on top of the probe's own 20 Hz ripple), median |K_hat/K − 1| of the "
+            "selected stiffness.",
+            "",
+            "| policy | time in band | max overshoot (N) | ripple > 5 Hz (N) | K_hat error |",
+            "|---|---|---|---|---|",
+        ]
+        for e in rank:
+            gs = [
+                g
+                for g in summary
+                if g["backend"] == backend and g["policy"] == e["policy"] and g["scenario"] in sc
+            ]
+            band = _finite_mean([g["time_in_band_mean"] for g in gs])
+            over = _finite_mean([g["max_overshoot_n_mean"] for g in gs])
+            kerr = [g["k_hat_error_mean"] for g in gs if np.isfinite(g["k_hat_error_mean"])]
+            k = f"{100 * np.mean(kerr):.0f} %" if kerr else "–"
+            ripple = _finite_mean([g["ripple_n_mean"] for g in gs])
+            lines.append(f"| `{e['policy']}` | {band:.2f} | {over:.2f} | {ripple:.3f} | {k} |")
+        lines.append("")
+    if agents:
+        lines += [
+            "## Learned agents",
+            "",
+            "Trained by `softcontact-train` on the batched reduced backend over `random_tissue`'s "
+            "train seeds (hyperparameters and budgets: `configs/training/agents.yaml`); "
+            "evaluated deterministically. Final evaluation return: the mean return of the "
+            "agent's episodes on the fixed validation seeds after training (reduced backend; "
+            "the seeds are in the run folder's `train.json`, plain SB3 `evaluate_policy` on them "
+            "gives the same number; the periodic evaluations with the leaderboard's RMSE are in "
+            "`evaluations.npz` and the learning-curve figure).",
+            "",
+            "| agent | timesteps | training wall time (s, this machine) | final evaluation return |",
+            "|---|---|---|---|",
+        ]
+        for a in agents:
+            lines.append(
+                f"| `{a['name']}` | {a['timesteps']} | {a['seconds']:.0f} | "
+                f"{a['final_eval_return']:.1f} |"
+            )
+        lines.append("")
+    lines += [
+        "## What this is not",
+        "",
+        "A simulation benchmark: the tissue is an analytic contact law over a stiffness field "
+        "(its depth law calibrated against axisymmetric finite elements, docs/tissue.md), not "
+        "FEM at run time, and the arm is PyBullet's iiwa model with rough inertias (README, "
+        "*Physics and its sources*). The score's 100 is a privileged controller, not a bound "
+        "any causal policy can reach: it knows the tissue ahead of the tool. The agents' budgets are small (minutes on two CPU cores); their "
+        "ranks say what such a budget buys against the classical reference, not what RL can "
+        "reach. A few seeds per cell: read the intervals before the ranks.",
+        "",
+    ]
+    if figure_link:
+        traces = str(Path(figure_link).with_name("traces.png"))
+        score = str(Path(figure_link).with_name("score.png"))
+        curves = str(Path(figure_link).with_name("learning_curves.png"))
+        lines += [
+            f"![normalised score per policy with 95 % intervals]({score})",
+            "",
+            f"![learning curves: validation force RMSE against environment steps]({curves})",
+            "",
+            f"![force RMSE per scenario and policy]({figure_link})",
+            "",
+            f"![force traces of the best agent, the paper's method and fixed gains]({traces})",
+            "",
+        ]
+    return "\n".join(lines)
+
+
+def score_figure(cfg: BenchmarkConfig, ranks: dict[str, list[dict]], path: Path) -> None:
+    """The aggregate normalised score of every entry with its 95 % interval, one panel per
+    backend (0: fixed gains, 100: clairvoyant)."""
+    import matplotlib.pyplot as plt
+
+    backends = list(cfg.backends)
+    fig, axes = plt.subplots(
+        1,
+        len(backends),
+        figsize=(5.5 * len(backends), 0.35 * len(ranks[backends[0]]) + 1.4),
+        squeeze=False,
+    )
+    for ax, backend in zip(axes[0], backends, strict=True):
+        rank = [e for e in ranks[backend] if np.isfinite(e.get("score", {}).get("iqm", np.nan))]
+        y = np.arange(len(rank))[::-1]
+        for yi, e in zip(y, rank, strict=True):
+            sc = e["score"]
+            color = (
+                "0.55" if e["kind"] == "privileged" else ("C1" if e["kind"] == "learned" else "C0")
+            )
+            ax.errorbar(
+                sc["iqm"],
+                yi,
+                xerr=[[sc["iqm"] - sc["iqm_low"]], [sc["iqm_high"] - sc["iqm"]]],
+                fmt="o",
+                color=color,
+                capsize=3,
+            )
+        ax.set_yticks(y, [e["policy"] for e in rank])
+        ax.axvline(0, color="k", lw=0.6, ls=":")
+        ax.axvline(100, color="k", lw=0.6, ls=":")
+        ax.set_xlabel("normalised score (IQM, 95 % CI): 0 fixed gains, 100 clairvoyant")
+        ax.set_title(f"backend: {backend}")
+        ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def figure(cfg: BenchmarkConfig, summary: list[dict], path: Path) -> None:
+    """Grouped bars: force RMSE per scenario and policy, one panel per backend."""
+    import matplotlib.pyplot as plt
+
+    backends = list(cfg.backends)
+    labels = cfg.scenario_labels
+    entries = [e["policy"] for e in ranking(summary, backends[0], labels)]
+    fig, axes = plt.subplots(1, len(backends), figsize=(6.5 * len(backends), 4), squeeze=False)
+    width = 0.8 / max(len(entries), 1)
+    for ax, backend in zip(axes[0], backends, strict=True):
+        for j, entry in enumerate(entries):
+            m, ci = [], []
+            for s in labels:
+                g = next(
+                    (
+                        g
+                        for g in summary
+                        if (g["policy"], g["scenario"], g["backend"]) == (entry, s, backend)
+                    ),
+                    None,
+                )
+                m.append(g["rmse_n_mean"] if g else np.nan)
+                ci.append(g["rmse_n_ci95"] if g else 0.0)
+            x = np.arange(len(labels)) + (j - (len(entries) - 1) / 2) * width
+            ax.bar(x, m, width, yerr=ci, label=entry, capsize=2)
+        ax.set_xticks(np.arange(len(labels)), labels, rotation=15)
+        ax.set_ylabel("force RMSE (N)")
+        ax.set_title(f"backend: {backend}")
+        ax.grid(axis="y", alpha=0.3)
+    axes[0][-1].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def trace_figure(cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, path: Path) -> None:
+    """Force against time on each scenario (first episode seed) for the best-ranked learned
+    entry, the paper's method and the fixed-gain baseline, on the most faithful backend run
+    (PyBullet if present)."""
+    import matplotlib.pyplot as plt
+
+    from leaderboard.suite import episode_seeds
+
+    backend = "pybullet" if "pybullet" in cfg.backends else next(iter(cfg.backends))
+    rank = ranking(summary, backend, cfg.scenario_labels)
+    learned = [e["policy"] for e in rank if e["kind"] == "learned"][:1]
+    shown = learned + [
+        p for p in ("clairvoyant", "predictive_ff", "adaptive_rls", "fixed") if p in cfg.policies
+    ]
+    # an agent entry is drawn with its first training seed
+    runs = {a: f"{a}-seed{s}" for a, s in reversed(cfg.agent_runs)}
+    tasks = []
+    for scenario in cfg.scenarios:
+        seed = episode_seeds(scenario, 1)[0]
+        for entry in shown:
+            name = runs.get(entry, entry)
+            agent = str(agents_dir / name) if entry in runs else None
+            overrides = tuple(sorted(cfg.scenario_overrides.items()))
+            tasks.append(
+                EpisodeTask(name, scenario, backend, seed, agent, overrides, cfg.settle_s)
+            )
+    traces = [run_episode(t, with_trace=True)[1] for t in tasks]
+    n = len(cfg.scenarios)
+    fig, axes = plt.subplots(n, 1, figsize=(9, 2.3 * n), sharex=True, squeeze=False)
+    dt = 1e-3
+    for i, (scenario, label) in enumerate(zip(cfg.scenarios, cfg.scenario_labels, strict=True)):
+        ax = axes[i][0]
+        for j, entry in enumerate(shown):
+            f = traces[i * len(shown) + j]
+            ax.plot(np.arange(f.size) * dt, f, lw=0.7, label=entry)
+        ax.axhline(5.0, color="k", lw=0.6, ls="--")
+        ax.set_ylabel("force (N)")
+        ax.set_title(f"{label} ({backend}, seed {episode_seeds(scenario, 1)[0]})", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7, loc="upper right")
+    axes[-1][0].set_xlabel("time (s)")
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+
+
+def learning_curve_figure(cfg: BenchmarkConfig, agents_dir: Path, path: Path) -> None:
+    """Per algorithm: the leaderboard's metric (force RMSE after first contact + settle,
+    mean over the fixed validation episodes) against environment steps, the mean over training
+    seeds with their min/max band, from each run's ``evaluations.npz``; unsafe validation
+    episodes count as missing. Nothing is drawn without agents."""
+    import matplotlib.pyplot as plt
+
+    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for algo, seed in cfg.agent_runs:
+        f = agents_dir / f"{algo}-seed{seed}" / "evaluations.npz"
+        if not f.is_file():
+            continue
+        with np.load(f, allow_pickle=False) as d:
+            if "rmse_n" not in d.files or d["rmse_n"].size == 0:
+                continue
+            rmse = np.where(d["unsafe"], np.nan, d["rmse_n"])
+            curves.setdefault(algo, []).append((d["timesteps"], _nanmean(rmse, 1)))
+    if not curves:
+        return
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.2 * len(curves), 3.3), squeeze=False)
+    for ax, (algo, runs) in zip(axes[0], sorted(curves.items()), strict=True):
+        n = min(len(t) for t, _ in runs)
+        steps = runs[0][0][:n]
+        y = np.array([r[:n] for _, r in runs])
+        # fmin/fmax ignore NaN (an evaluation with every episode unsafe)
+        low, high = np.fmin.reduce(y, axis=0), np.fmax.reduce(y, axis=0)
+        ax.fill_between(steps, low, high, alpha=0.25, color="C1", label="min/max over seeds")
+        ax.plot(steps, _nanmean(y, 0), color="C1", label=f"mean of {len(runs)} seed(s)")
+        ax.set_title(algo)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("validation force RMSE (N)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+
+
+def _nanmean(a: np.ndarray, axis: int) -> np.ndarray:
+    """Mean over the finite entries along ``axis`` (NaN where there is none), silently."""
+    ok = np.isfinite(a)
+    return np.where(
+        ok.any(axis), np.where(ok, a, 0.0).sum(axis) / np.maximum(ok.sum(axis), 1), np.nan
+    )
+
+
+def _agent_digests(cfg: BenchmarkConfig, agents_dir: Path) -> list[str]:
+    return [
+        read_train_json(agents_dir / f"{a}-seed{s}")["hyperparams_digest"]
+        for a, s in cfg.agent_runs
+    ]
+
+
+def _agent_table(cfg: BenchmarkConfig, agents_dir: Path) -> list[dict]:
+    out = []
+    for algo, seed in cfg.agent_runs:
+        info = read_train_json(agents_dir / f"{algo}-seed{seed}")
+        out.append({"name": f"{algo}-seed{seed}", **info})
+    return out
