@@ -36,19 +36,15 @@ from typing import Any
 import numpy as np
 
 from leaderboard.entries import PolicyEntry, resolve_policy
+from leaderboard.execute import METRICS
 from softcontact_env.io import atomic_output, write_text_atomic
 
 __all__ = ["EVAL_COLUMNS", "evaluate", "trace_figure", "main"]
 
-#: the metrics of one episode, in the order of the table and episodes.csv
+#: the metrics of one episode, in the order of the table and episodes.csv: the leaderboard's
+#: (without its cross-policy ``score``), then the episode's facts
 EVAL_COLUMNS = (
-    "rmse_n",
-    "mae_n",
-    "max_overshoot_n",
-    "time_in_band",
-    "ripple_n",
-    "k_hat_error",
-    "return",
+    *(m for m in METRICS if m != "score"),
     "first_contact_s",
     "steps",
     "unsafe",
