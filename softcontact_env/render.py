@@ -3,13 +3,18 @@
 
 ``python -m softcontact_env.render --scenario pulsating_membrane --out episode.gif`` records
 one episode of the PyBullet arm with the fixed-gain controller (imageio; MP4 needs the
-``imageio-ffmpeg`` package).
+``imageio-ffmpeg`` package); :func:`record_episode` plays any policy, and
+``softcontact-eval --policy P --video out.mp4`` records any policy argument with it.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from softcontact_env.rollout import Policy
 
 # the stiffness map lives beside the tissue (the PyBullet backend textures its surface with it)
 from softcontact_env.tissue import stiffness_image, stiffness_texture
@@ -18,34 +23,74 @@ __all__ = ["stiffness_texture", "stiffness_image", "record_episode", "main"]
 
 
 def record_episode(
-    scenario: str, out: str, seed: int = 0, every: int = 5, max_steps: int | None = None
+    scenario: str,
+    out: str,
+    seed: int = 0,
+    every: int = 5,
+    max_steps: int | None = None,
+    policy: Callable[[Any], Policy] | None = None,
+    action_mode: str = "gains",
+    overrides: Mapping[str, Any] | None = None,
 ) -> int:
-    """Record one fixed-gain episode on the PyBullet arm; a frame every ``every`` steps."""
+    """Record one episode of a policy on the PyBullet arm to ``out`` (``.gif`` or ``.mp4``),
+    a frame every ``every`` steps; returns the number of frames.
+
+    ``policy(env)`` builds the policy (any :class:`~softcontact_env.rollout.Policy`) for the
+    env made with ``action_mode``; None plays the paper's fixed gains (``K_hat`` the stiffest
+    probe stiffness along the path). ``overrides`` are the scenario's dotted overrides (e.g.
+    ``{"task.duration_s": 2.0}``). ``softcontact-eval --video`` records any policy argument
+    (reference name, ``module:Class``, training run folder) with it."""
     import imageio.v2 as imageio
 
     from softcontact_env.envs import SoftContactEnv
-    from softcontact_env.groundtruth import operating_stiffness
+    from softcontact_env.rollout import Rollout
 
-    env = SoftContactEnv(scenario, backend="pybullet", render_mode="rgb_array")
-    env.reset(seed=seed)
-    # the paper's fixed gains: the stiffest probe stiffness along the path
-    k = float(operating_stiffness(env.scenario)["stiffness_probe_n_per_m"].max())
-    action = env.mapper.from_params(k)
-    frames, steps = [env.render()], 0
-    done = False
-    while not done and (max_steps is None or steps < max_steps):
-        _, _, term, trunc, _ = env.step(action)
-        steps += 1
-        done = term or trunc
-        if steps % every == 0:
+    build = _FixedGains if policy is None else policy
+    env = SoftContactEnv(
+        scenario,
+        backend="pybullet",
+        render_mode="rgb_array",
+        action_mode=action_mode,
+        overrides=dict(overrides or {}),
+    )
+    frames: list = []
+
+    def grab(*_) -> None:
+        # the arm after the reset, then every ``every`` steps
+        if loop.steps % every == 0:
             frames.append(env.render())
-    env.close()
+
+    try:
+        loop = Rollout(env, build(env), max_steps=max_steps, after_reset=grab, after_step=grab)
+        loop.run(seed)
+    finally:
+        env.close()
     fps = max(1, int(round(env.metadata["render_fps"] / every)))
     if out.endswith(".gif"):
         imageio.mimsave(out, frames, duration=1.0 / fps, loop=0)
     else:
         imageio.mimsave(out, frames, fps=fps)
     return len(frames)
+
+
+class _FixedGains:
+    """The paper's fixed gains: ``K_hat`` the stiffest probe stiffness along the path (N/m),
+    nominal PI gains."""
+
+    action_mode, privileged = "gains", False
+
+    def __init__(self, env):
+        from softcontact_env.groundtruth import operating_stiffness
+
+        base = env.unwrapped
+        k = float(operating_stiffness(base.scenario)["stiffness_probe_n_per_m"].max())
+        self.action = base.mapper.from_params(k)
+
+    def reset(self, info=None) -> None:
+        pass
+
+    def act(self, obs, info=None):
+        return self.action
 
 
 def main(argv: list[str] | None = None) -> int:
