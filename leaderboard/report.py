@@ -134,6 +134,50 @@ def ranking(
     return ranked + [e for e in table if e["kind"] == "privileged"]
 
 
+def randomization_lines(ranks: dict[str, list[dict]]) -> list[str]:
+    """The sim-to-sim question of domain randomisation, answered from the rankings: every
+    agent ``X_dr`` beside its ``X`` (the same algorithm and budget trained without it), score
+    and unsafe episodes per backend. The agents train on the reduced backend only, so the
+    PyBullet arm is a transfer target neither has seen."""
+    pairs = []
+    for entries in ranks.values():
+        names = {e["policy"] for e in entries}
+        pairs += [(n[:-3], n) for n in sorted(names) if n.endswith("_dr") and n[:-3] in names]
+    pairs = sorted(set(pairs))
+    if not pairs:
+        return []
+
+    def cell(e: dict) -> str:
+        score = _score_cell(e) if "score" in e else f"{e['mean_rmse_n']:.2f} N"
+        stress = (
+            f", stress unsafe {e['stress_unsafe']}/{e['stress_episodes']}"
+            if e["stress_episodes"]
+            else ""
+        )
+        return f"{score}, unsafe {e['unsafe']}/{e['episodes']}{stress}"
+
+    lines = [
+        "## Domain randomisation (sim-to-sim)",
+        "",
+        "Agents trained on the reduced backend with scenario overrides drawn at every training "
+        "reset (sensor noise and bias, loop delay, robot bandwidth, probe amplitude: "
+        "`domain_randomization` in `configs/training/agents.yaml`) beside the same agent "
+        "trained without; the PyBullet arm is unseen by both. Score [95 % interval]:",
+        "",
+        "| agent | " + " | ".join(f"`{b}`" for b in ranks) + " |",
+        "|---|" + "---|" * len(ranks),
+    ]
+    for base, dr in pairs:
+        for name in (base, dr):
+            cells = []
+            for entries in ranks.values():
+                e = next((x for x in entries if x["policy"] == name), None)
+                cells.append(cell(e) if e else "–")
+            lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    lines.append("")
+    return lines
+
+
 # -- writing --------------------------------------------------------------------------------
 def _csv_text(rows: list[dict], columns) -> str:
     buf = io.StringIO()
@@ -280,6 +324,7 @@ def markdown(
                 f"{a['final_eval_return']:.1f} |"
             )
         lines.append("")
+    lines += randomization_lines(ranks)
     lines += [
         "## What this is not",
         "",

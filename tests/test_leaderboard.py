@@ -234,3 +234,31 @@ def test_agents_trained_with_other_hyperparameters_are_stale(tmp_path):
     assert not agent_is_stale(args)
     args.overrides["total_timesteps"] = 128  # the YAML or an override changed
     assert agent_is_stale(args)
+
+
+def test_randomization_lines_pair_each_dr_agent_with_its_plain_twin():
+    from leaderboard.report import randomization_lines
+
+    def e(name, iqm, unsafe):
+        return {
+            "policy": name,
+            "unsafe": unsafe,
+            "episodes": 12,
+            "stress_unsafe": 1,
+            "stress_episodes": 3,
+            "mean_rmse_n": 1.0,
+            "score": {"iqm": iqm, "iqm_low": iqm - 2, "iqm_high": iqm + 2},
+        }
+
+    ranks = {
+        "reduced": [e("sac", 10, 0), e("sac_dr", 12, 0), e("td3_dr", 5, 0)],
+        "pybullet": [e("sac", 4, 2), e("sac_dr", 9, 0)],
+    }
+    lines = randomization_lines(ranks)
+    assert lines[0] == "## Domain randomisation (sim-to-sim)"
+    rows = [ln for ln in lines if ln.startswith("| `")]
+    # td3_dr has no plain twin on the board: not listed
+    assert [r.split("`")[1] for r in rows] == ["sac", "sac_dr"]
+    assert "4 [2, 6], unsafe 2/12, stress unsafe 1/3" in rows[0]
+    assert "9 [7, 11], unsafe 0/12" in rows[1]
+    assert randomization_lines({"reduced": [e("sac", 1, 0)]}) == []
