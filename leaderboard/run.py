@@ -28,6 +28,7 @@ on each backend's env (exit 2 with one line per problem).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import importlib.util
 import io
@@ -52,6 +53,7 @@ from leaderboard.suite import (
     load_user_policy,
     policy_label,
 )
+from softcontact_env.config import parse_set, to_dict
 from softcontact_env.io import atomic_output, write_text_atomic
 
 __all__ = [
@@ -118,6 +120,27 @@ def _limit_threads() -> None:
         torch.set_num_threads(1)
     except ImportError:  # pragma: no cover
         pass
+
+
+@contextlib.contextmanager
+def _threads_limited():
+    """:func:`_limit_threads` inside the block, in this process; the caller's BLAS and torch
+    thread counts are restored after it (a library call leaves the process as it found it)."""
+    from threadpoolctl import threadpool_limits
+
+    try:
+        import torch
+    except ImportError:  # pragma: no cover
+        torch = None
+    before = torch.get_num_threads() if torch is not None else None
+    with threadpool_limits(1):
+        if torch is not None:
+            torch.set_num_threads(1)
+        try:
+            yield
+        finally:
+            if torch is not None:
+                torch.set_num_threads(before)
 
 
 def _action_mode(task: EpisodeTask) -> str:
@@ -312,11 +335,11 @@ def parallel_map(
         bar.close()
         return out
     if jobs <= 1:
-        _limit_threads()
-        for i, args in enumerate(args_list):
-            out[i] = fn(*args)
-            done(i, out[i])
-            bar.update()
+        with _threads_limited():  # the caller's thread settings are restored afterwards
+            for i, args in enumerate(args_list):
+                out[i] = fn(*args)
+                done(i, out[i])
+                bar.update()
         bar.close()
         return out
     with ProcessPoolExecutor(
@@ -366,9 +389,9 @@ def _train_missing(
             algo,
             seed,
             agents_dir / f"{algo}-seed{seed}",
-            cfg.agents.get("hyperparams"),
-            dict(cfg.agents.get("overrides") or {}),
-            cfg.agents.get("budget", "default"),
+            cfg.agents.hyperparams,
+            dict(cfg.agents.overrides),
+            cfg.agents.budget,
         )
         if retrain or agent_is_stale(args):
             todo.append(args)
@@ -610,7 +633,7 @@ def markdown(
         f"first contact + {cfg.settle_s:g} s; mean ± 95 % t-interval over the episodes. Ranked by "
         "unsafe episodes (over-force, contact loss, divergence), then by the score. Episode "
         "seeds: "
-        + ", ".join(f"{b} {s['seeds']}" for b, s in cfg.backends.items())
+        + ", ".join(f"{b} {s.seeds}" for b, s in cfg.backends.items())
         + " per scenario (random_tissue: its held-out test seeds). `oracle` (true stiffness) "
         "and `clairvoyant` are privileged: shown for reference, not ranked.",
         "",
@@ -982,6 +1005,14 @@ def main(argv: list[str] | None = None) -> int:
         help="continue an interrupted run: reuse the episodes.csv rows of the same settings",
     )
     parser.add_argument("--retrain", action="store_true", help="train the agents again")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one setting of the config, a dotted key with a YAML value "
+        "(backends.reduced.seeds=2, settle_s=0.5, agents.overrides.total_timesteps=2048)",
+    )
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     command = _result_command(argv if argv is not None else sys.argv[1:])
@@ -990,7 +1021,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--jobs={args.jobs}: must be >= 1")
         if args.ray is not None and importlib.util.find_spec("ray") is None:
             raise ValueError("--ray: ray is not installed (pip install 'softcontact[ray]')")
-        cfg = load_benchmark(args.config)
+        cfg = load_benchmark(args.config, **parse_set(args.set))
         if args.policy:
             cfg = BenchmarkConfig(**{**vars(cfg), "policies": [*cfg.policies, *args.policy]})
     except ValueError as exc:
@@ -1070,9 +1101,9 @@ def main(argv: list[str] | None = None) -> int:
             "name": cfg.name,
             "digest": digest,
             "scenarios": cfg.scenarios,
-            "backends": cfg.backends,
+            "backends": to_dict(cfg.backends),
             "policies": cfg.policies,
-            "agents": cfg.agents,
+            "agents": to_dict(cfg.agents),
             "scenario_overrides": cfg.scenario_overrides,
             "settle_s": cfg.settle_s,
             "stress": cfg.stress,

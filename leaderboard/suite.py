@@ -6,17 +6,26 @@ import hashlib
 import inspect
 import json
 import math
-import numbers
-from dataclasses import asdict, dataclass, field
+import typing
+from dataclasses import asdict, dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from agents.train import agent_names
+from agents.train import agent_names, load_hyperparams
 from baselines.policies import POLICIES
-from softcontact_env.config import load_scenario, read_yaml_file, scenario_names
+from softcontact_env.config import (
+    _convert,
+    from_dict,
+    load_scenario,
+    read_yaml_file,
+    replace,
+    scenario_names,
+)
 
 __all__ = [
+    "AgentsConfig",
+    "BackendRuns",
     "BenchmarkConfig",
     "EpisodeTask",
     "load_benchmark",
@@ -53,21 +62,82 @@ class EpisodeTask:
         return (policy_label(self.policy), self.reported_scenario, self.backend, self.seed)
 
 
+@dataclass(frozen=True)
+class BackendRuns:
+    """How many episodes each scenario and policy gets on one backend.
+
+    Attributes
+    ----------
+    seeds : int
+        Episodes (seeds ``0..seeds-1``, or a procedural scenario's first test seeds), >= 1.
+    """
+
+    seeds: int
+
+    def validate(self, path: str) -> None:
+        if self.seeds < 1:
+            raise ValueError(f"{path}.seeds={self.seeds!r}: must be an integer >= 1")
+
+
+@dataclass(frozen=True)
+class AgentsConfig:
+    """The learned agents a benchmark trains (``softcontact-train``) and ranks.
+
+    Attributes
+    ----------
+    algos : list of str
+        Agents of the hyperparameter file (``sac``, ``ppo``, ``td3``, ``tqc``, ...).
+    seeds : list of int
+        Training seeds (>= 0): one run per agent and seed.
+    hyperparams : str or None
+        A YAML file like ``configs/training/agents.yaml`` (None: the shipped one).
+    overrides : dict
+        Hyperparameters replacing the file's (``softcontact-train --set``), typed like them.
+    budget : str
+        A block of the file's ``budgets`` (``default``, ``full``).
+    """
+
+    algos: list[str] = field(default_factory=list)
+    seeds: list[int] = field(default_factory=list)
+    hyperparams: str | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
+    budget: str = "default"
+
+    def validate(self, path: str) -> None:
+        names = agent_names(self.hyperparams)
+        for i, a in enumerate(self.algos):
+            if a not in names:
+                raise ValueError(f"{path}.algos[{i}]={a!r}: is not one of the agents {names}")
+        for i, s in enumerate(self.seeds):
+            if s < 0:
+                raise ValueError(f"{path}.seeds[{i}]={s!r}: must be an integer >= 0")
+        for a in self.algos:  # bad overrides and budgets fail here, not after training
+            try:
+                load_hyperparams(a, self.hyperparams, dict(self.overrides), self.budget)
+            except ValueError as exc:
+                raise ValueError(f"{path} ({a}): {exc}") from None
+
+
 @dataclass
 class BenchmarkConfig:
     """The leaderboard's settings (``configs/benchmark/*.yaml``; see ``default.yaml``).
+
+    Built from a YAML file by :func:`load_benchmark`, with the scenarios' strict typed loader
+    (:func:`softcontact_env.config.from_dict`): unknown keys and values of the wrong type raise
+    ``ValueError`` naming the dotted field (``agents.seeds[1]``) and the value. The constructor
+    takes plain data (lists, mappings) or the typed sections and converts them the same way.
 
     Attributes
     ----------
     scenarios : list of str
         Shipped scenario names.
-    backends : dict
+    backends : dict of str to BackendRuns
         ``{"reduced": {"seeds": n}, "pybullet": {"seeds": m}}``: episodes per scenario and
         policy on each backend (either may be left out).
     policies : list of str
         Names of :data:`baselines.policies.POLICIES`, or ``module:Class`` of your own policy
         (see :func:`load_user_policy`).
-    agents : dict
+    agents : AgentsConfig
         ``algos`` (agents of the hyperparameter file: ``sac``, ``ppo``, ``td3``, ``tqc``, ...),
         training ``seeds``, ``hyperparams`` (YAML path or None), ``overrides`` and ``budget``
         (``default`` or ``full``) for ``softcontact-train``.
@@ -79,92 +149,57 @@ class BenchmarkConfig:
         A benchmark (name or YAML) whose scenarios, seeds and overrides are run with this
         benchmark's policies and agents as a safety check: its episodes are reported as
         ``<scenario>@stress``, counted in the ``stress unsafe`` column, never scored.
+    name : str
+        What the benchmark is reported as (default: the YAML file's stem).
     """
 
     scenarios: list[str]
-    backends: dict[str, dict[str, int]]
+    backends: dict[str, BackendRuns]
     policies: list[str]
-    agents: dict[str, Any] = field(default_factory=dict)
+    agents: AgentsConfig = field(default_factory=AgentsConfig)
     scenario_overrides: dict[str, Any] = field(default_factory=dict)
     settle_s: float = 1.0
     stress: str | None = None
     name: str = "custom"
 
     def __post_init__(self):
-        self._check_types()
-        for s in self.scenarios:
+        # the types first (a YAML file can hold anything), with the scenarios' converter
+        hints = typing.get_type_hints(type(self))
+        for f in fields(self):
+            setattr(self, f.name, _convert(hints[f.name], getattr(self, f.name), f.name))
+        for i, s in enumerate(self.scenarios):
             if s not in scenario_names():
-                raise ValueError(f"scenarios: {s!r} is not one of {sorted(scenario_names())}")
+                raise ValueError(f"scenarios[{i}]={s!r}: is not one of {sorted(scenario_names())}")
         if not self.scenarios:
             raise ValueError("scenarios=[]: need at least one")
         for b, spec in self.backends.items():
             if b not in BACKENDS:
-                raise ValueError(f"backends: {b!r} is not one of {BACKENDS}")
-            seeds = spec.get("seeds") if isinstance(spec, dict) else None
-            if not (_is_int(seeds) and seeds >= 1) or set(spec) != {"seeds"}:
-                raise ValueError(f"backends.{b}={spec!r}: expected {{seeds: <int >= 1>}}")
+                raise ValueError(f"backends.{b}: unknown backend; valid: {list(BACKENDS)}")
+            spec.validate(f"backends.{b}")
         if not self.backends:
             raise ValueError("backends={}: need reduced and/or pybullet")
-        for p in self.policies:
+        for i, p in enumerate(self.policies):
             if ":" in p:
                 load_user_policy(p)  # raises ValueError naming the entry
             elif p not in POLICIES:
                 raise ValueError(
-                    f"policies: {p!r} is not one of {sorted(POLICIES)} nor 'module:Class'"
+                    f"policies[{i}]={p!r}: is not one of {sorted(POLICIES)} nor 'module:Class'"
                 )
-        unknown = set(self.agents) - {"algos", "seeds", "hyperparams", "overrides", "budget"}
-        if unknown:
-            raise ValueError(f"agents: unknown keys {sorted(unknown)}")
-        names = agent_names(self.agents.get("hyperparams"))
-        for a in self.agents.get("algos", []):
-            if a not in names:
-                raise ValueError(f"agents.algos: {a!r} is not one of the agents {names}")
-        for s in self.agents.get("seeds", []):
-            if not (_is_int(s) and s >= 0):
-                raise ValueError(f"agents.seeds: {s!r} must be an integer >= 0")
-        if not self.settle_s >= 0:
-            raise ValueError(f"settle_s={self.settle_s!r}: must be >= 0")
+        self.agents.validate("agents")
+        if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
+            raise ValueError(f"settle_s={self.settle_s!r}: must be a finite number >= 0")
         for s in self.scenarios:  # bad overrides fail here, not in a worker
-            load_scenario(s, **self.scenario_overrides)
+            try:
+                load_scenario(s, **self.scenario_overrides)
+            except ValueError as exc:
+                raise ValueError(f"scenario_overrides: {exc}") from None
         if self.stress is not None:
-            if not isinstance(self.stress, str):
-                raise ValueError(f"stress={self.stress!r}: must be a benchmark name or YAML path")
             load_benchmark(self.stress)  # raises ValueError naming what is wrong
-
-    def _check_types(self) -> None:
-        """The shape of each setting (a YAML file can hold anything): ``ValueError`` naming
-        it, before any value is looked at."""
-
-        def str_list(name, value):
-            if not (isinstance(value, list) and all(isinstance(v, str) for v in value)):
-                raise ValueError(f"{name}={value!r}: must be a list of names, e.g. [a, b]")
-
-        str_list("scenarios", self.scenarios)
-        str_list("policies", self.policies)
-        for name in ("backends", "agents", "scenario_overrides"):
-            if not isinstance(getattr(self, name), dict):
-                raise ValueError(f"{name}={getattr(self, name)!r}: must be a mapping")
-        if not all(isinstance(k, str) for k in self.scenario_overrides):
-            raise ValueError(f"scenario_overrides={self.scenario_overrides!r}: keys are strings")
-        if isinstance(self.settle_s, bool) or not isinstance(self.settle_s, numbers.Real):
-            raise ValueError(f"settle_s={self.settle_s!r}: must be a number of seconds")
-        if not math.isfinite(self.settle_s):
-            raise ValueError(f"settle_s={self.settle_s!r}: must be finite")
-        for key in ("algos", "seeds"):
-            if not isinstance(self.agents.get(key, []), list):
-                raise ValueError(f"agents.{key}={self.agents[key]!r}: must be a list")
-        hp = self.agents.get("hyperparams")
-        if hp is not None and not isinstance(hp, str):
-            raise ValueError(f"agents.hyperparams={hp!r}: must be a YAML path or null")
-        if not isinstance(self.agents.get("overrides") or {}, dict):
-            raise ValueError(f"agents.overrides={self.agents['overrides']!r}: must be a mapping")
-        if not isinstance(self.agents.get("budget", "default"), str):
-            raise ValueError(f"agents.budget={self.agents['budget']!r}: must be a budget name")
 
     @property
     def agent_runs(self) -> list[tuple[str, int]]:
         """``(algo, training seed)`` of every agent."""
-        return [(a, s) for a in self.agents.get("algos", []) for s in self.agents.get("seeds", [])]
+        return [(a, s) for a in self.agents.algos for s in self.agents.seeds]
 
     def digest(self, columns: tuple = ()) -> str:
         """A short hash of the settings and of the result ``columns`` (rows computed under
@@ -194,7 +229,7 @@ class BenchmarkConfig:
                 continue
             for scenario in spec_cfg.scenarios:
                 label = f"{scenario}@{tag}" if tag else None
-                for seed in episode_seeds(scenario, spec["seeds"]):
+                for seed in episode_seeds(scenario, spec.seeds):
                     for policy, run in entries:
                         out.append(
                             EpisodeTask(
@@ -251,10 +286,6 @@ def load_user_policy(spec: str):
     return obj
 
 
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
 def policy_label(spec: str) -> str:
     """The name a policy entry is reported under (``module:Class`` -> ``Class``)."""
     return spec.rpartition(":")[2] if ":" in spec else spec
@@ -271,33 +302,36 @@ def episode_seeds(scenario: str, n: int) -> list[int]:
     return list(range(lo, lo + n))
 
 
-def load_benchmark(name_or_path: str) -> BenchmarkConfig:
-    """A shipped benchmark (``default``, ``quick``) or a YAML file; unknown keys raise."""
-    path = Path(name_or_path)
+def load_benchmark(name_or_path: str | Path, **overrides: Any) -> BenchmarkConfig:
+    """A shipped benchmark (``default``, ``quick``) or a YAML file, read by the scenarios'
+    strict typed loader; ``overrides`` are dotted keys applied on top
+    (``{"backends.reduced.seeds": 2}``, ``softcontact-bench --set``).
+
+    Raises
+    ------
+    ValueError
+        On a missing file, an unknown key or a value of the wrong type (naming the dotted
+        field and the value), or any setting that fails validation.
+    """
+    text = str(name_or_path)
+    path = Path(text)
     if path.suffix in (".yaml", ".yml"):
         if not path.is_file():
-            raise ValueError(f"config={name_or_path!r}: no such file")
+            raise ValueError(f"config={text!r}: no such file")
         name = path.stem
     else:
-        res = resources.files("softcontact_env.configs") / "benchmark" / f"{name_or_path}.yaml"
+        res = resources.files("softcontact_env.configs") / "benchmark" / f"{text}.yaml"
         if not res.is_file():
-            raise ValueError(f"config={name_or_path!r}: not a shipped benchmark (default, quick)")
-        path, name = Path(str(res)), name_or_path
+            raise ValueError(f"config={text!r}: not a shipped benchmark (default, quick)")
+        path, name = Path(str(res)), text
     data = read_yaml_file(path, "config")
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ValueError(f"config={name_or_path!r}: must hold a mapping of settings, not {data!r}")
-    known = {
-        "scenarios",
-        "backends",
-        "policies",
-        "agents",
-        "scenario_overrides",
-        "settle_s",
-        "stress",
-    }
-    unknown = set(data) - known
-    if unknown:
-        raise ValueError(f"config={name_or_path!r}: unknown keys {sorted(map(str, unknown))}")
-    return BenchmarkConfig(**data, name=name)
+        raise ValueError(f"config={text!r}: must hold a mapping of settings, not {data!r}")
+    data.setdefault("name", name)
+    try:
+        cfg = from_dict(BenchmarkConfig, data)
+        return replace(cfg, **overrides) if overrides else cfg
+    except ValueError as exc:
+        raise ValueError(f"config={text!r}: {exc}") from None
