@@ -101,7 +101,11 @@ def agent_names(path: str | os.PathLike | None = None) -> list[str]:
 
 
 def _read_file(path: str | os.PathLike | None) -> dict:
-    from softcontact_env.config import read_yaml_file
+    """The hyperparameter file as ``{block: mapping}``, every block checked by the typed
+    loader (``budgets`` as :class:`BudgetConfig` entries, the others as
+    :class:`HyperparamBlock`): unknown keys and values of the wrong type raise ``ValueError``
+    naming the dotted field (``sac.learning_rate``)."""
+    from softcontact_env.config import _convert, from_dict, read_yaml_file
 
     if path is None:
         res = resources.files("softcontact_env.configs") / "training" / "agents.yaml"
@@ -109,21 +113,123 @@ def _read_file(path: str | os.PathLike | None) -> dict:
     data = read_yaml_file(path, "hyperparams") or {}
     if not isinstance(data, dict):
         raise ValueError(f"hyperparams={str(path)!r}: the YAML file must hold a mapping")
-    for block, value in data.items():
-        if not isinstance(value, dict):
-            raise ValueError(f"hyperparams={str(path)!r}: block {block!r} must be a mapping")
-    return data
+    out = {}
+    try:
+        for block, value in data.items():
+            if not isinstance(block, str):
+                raise ValueError(f"{block!r}: a block name must be a string")
+            if value is not None and not isinstance(value, dict):
+                raise ValueError(f"{block}={value!r}: a block must be a mapping")
+            if block == "budgets":
+                out[block] = _convert(dict[str, BudgetConfig], value or {}, block)
+            else:
+                out[block] = _set_keys(from_dict(HyperparamBlock, value, block))
+    except ValueError as exc:
+        raise ValueError(f"hyperparams={str(path)!r}: {exc}") from None
+    return out
 
 
-#: VecNormalize's arguments that ``normalize`` may set, with their types
-NORMALIZE_KEYS = {
-    "norm_obs": bool,
-    "norm_reward": bool,
-    "clip_obs": float,
-    "clip_reward": float,
-    "gamma": float,
-    "epsilon": float,
-}
+@dataclass(frozen=True)
+class BudgetConfig:
+    """A training budget of the hyperparameter file's ``budgets`` block.
+
+    Attributes
+    ----------
+    timesteps_factor : float
+        Multiplies ``total_timesteps`` and ``eval_freq`` (the same number of evaluations).
+    """
+
+    timesteps_factor: float
+
+
+@dataclass(frozen=True)
+class NormalizeArgs:
+    """``VecNormalize`` arguments of a block's ``normalize`` (unset: SB3's default)."""
+
+    norm_obs: bool | None = None
+    norm_reward: bool | None = None
+    clip_obs: float | None = None
+    clip_reward: float | None = None
+    gamma: float | None = None
+    epsilon: float | None = None
+
+
+@dataclass(frozen=True)
+class HyperparamBlock:
+    """One block of ``configs/training/agents.yaml`` (``default`` or an agent), typed.
+
+    Every key is optional (``None``: not set by this block, the ``default`` block's or SB3's
+    value applies). The run's keys (:data:`RUN_KEYS`) configure the env and the training
+    loop; every other key is an argument of the SB3 / sb3-contrib algorithm's constructor
+    (see its documentation), passed as given. ``policy_kwargs`` and the buffers' kwargs are
+    free-form mappings for the policy class (their numbers are numbers: the YAML loader reads
+    ``1e-3`` as a float).
+    """
+
+    # the run (not passed to SB3)
+    algo: str | None = None
+    scenario: str | None = None
+    action_mode: str | None = None
+    n_envs: int | None = None
+    total_timesteps: int | None = None
+    normalize: NormalizeArgs | None = None
+    eval_freq: int | None = None
+    n_eval_episodes: int | None = None
+    frame_stack: int | None = None
+    residual: str | None = None
+    residual_scale: float | None = None
+    domain_randomization: dict[str, dict[str, list[float]]] | None = None
+    action_noise_std: float | None = None
+    # the SB3 / sb3-contrib constructors'
+    policy: str | None = None
+    learning_rate: float | None = None
+    gamma: float | None = None
+    policy_kwargs: dict[str, Any] | None = None
+    batch_size: int | None = None
+    buffer_size: int | None = None
+    learning_starts: int | None = None
+    tau: float | None = None
+    train_freq: int | tuple[int, str] | None = None
+    gradient_steps: int | None = None
+    optimize_memory_usage: bool | None = None
+    replay_buffer_kwargs: dict[str, Any] | None = None
+    ent_coef: float | str | None = None
+    target_update_interval: int | None = None
+    target_entropy: float | str | None = None
+    use_sde: bool | None = None
+    sde_sample_freq: int | None = None
+    use_sde_at_warmup: bool | None = None
+    stats_window_size: int | None = None
+    n_steps: int | None = None
+    n_epochs: int | None = None
+    gae_lambda: float | None = None
+    clip_range: float | None = None
+    clip_range_vf: float | None = None
+    normalize_advantage: bool | None = None
+    vf_coef: float | None = None
+    max_grad_norm: float | None = None
+    target_kl: float | None = None
+    rollout_buffer_kwargs: dict[str, Any] | None = None
+    policy_delay: int | None = None
+    target_policy_noise: float | None = None
+    target_noise_clip: float | None = None
+    top_quantiles_to_drop_per_net: int | None = None
+    tensorboard_log: str | None = None
+
+
+def _set_keys(block: HyperparamBlock) -> dict[str, Any]:
+    """The keys a block sets, as plain data (``normalize`` a mapping of its set keys)."""
+    from dataclasses import fields
+
+    out = {}
+    for f in fields(block):
+        value = getattr(block, f.name)
+        if isinstance(value, NormalizeArgs):
+            value = {k: v for k, v in vars(value).items() if v is not None}
+        if value is not None:
+            out[f.name] = value
+    return out
+
 
 #: open/closed bounds of numeric hyperparameters: (low, high, low included, high included)
 BOUNDS = {
@@ -134,6 +240,7 @@ BOUNDS = {
     "clip_range": (0.0, math.inf, False, False),
     "ent_coef": (0.0, math.inf, True, False),
     "action_noise_std": (0.0, math.inf, True, False),
+    "residual_scale": (0.0, math.inf, False, False),
     "batch_size": (1, math.inf, True, False),
     "buffer_size": (1, math.inf, True, False),
     "n_steps": (1, math.inf, True, False),
@@ -144,64 +251,31 @@ BOUNDS = {
     "total_timesteps": (1, math.inf, True, False),
     "eval_freq": (1, math.inf, True, False),
     "n_eval_episodes": (1, math.inf, True, False),
+    "frame_stack": (1, math.inf, True, False),
 }
 
 
-def _typed(where: str, value: Any, like: Any) -> Any:
-    """``value`` with the type of ``like`` (an int is a float where a float is meant; a bool
-    is never a number); ``ValueError`` naming ``where`` otherwise."""
-    if like is None:
-        return value
-    if isinstance(like, bool):
-        ok = isinstance(value, bool)
-    elif isinstance(like, float):
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        value = float(value) if ok else value
-    elif isinstance(like, int):
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    else:
-        ok = isinstance(value, type(like))
-    if not ok:
-        raise ValueError(f"{where}={value!r}: must be a {type(like).__name__} like {like!r}")
-    return value
-
-
 def _check_hyperparams(hp: dict) -> None:
-    """Types and ranges of the hyperparameters SB3 would otherwise take silently."""
+    """Ranges of the (typed) hyperparameters SB3 would otherwise take silently."""
     for key, (lo, hi, lo_in, hi_in) in BOUNDS.items():
-        if key not in hp:
-            continue
-        v = hp[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            if key == "ent_coef" and isinstance(v, str) and v.startswith("auto"):
-                continue  # SAC's learned entropy coefficient
+        v = hp.get(key)
+        if isinstance(v, str) and key == "ent_coef" and v.startswith("auto"):
+            continue  # SAC's learned entropy coefficient
+        if not isinstance(v, (int, float)):
+            continue  # not set, or train_freq as (n, "episode")
+        if not math.isfinite(v):
             raise ValueError(f"{key}={v!r}: must be a finite number")
-        if isinstance(lo, int) and not isinstance(v, int):
-            raise ValueError(f"{key}={v!r}: must be an integer")
         if (v < lo or (v == lo and not lo_in)) or (v > hi or (v == hi and not hi_in)):
             interval = f"{'[' if lo_in else '('}{lo}, {hi}{']' if hi_in else ')'}"
             raise ValueError(f"{key}={v!r}: must lie in {interval}")
-    norm = hp.get("normalize", {})
-    if not isinstance(norm, dict):
-        raise ValueError(f"normalize={norm!r}: must be a mapping of VecNormalize arguments")
-    for key, value in norm.items():
-        if key not in NORMALIZE_KEYS:
-            raise ValueError(f"normalize.{key}: unknown; valid: {sorted(NORMALIZE_KEYS)}")
-        _typed(f"normalize.{key}", value, NORMALIZE_KEYS[key]())
+    if isinstance(hp.get("ent_coef"), str) and not hp["ent_coef"].startswith("auto"):
+        raise ValueError(f"ent_coef={hp['ent_coef']!r}: must be a number or 'auto[_<init>]'")
     if hp.get("domain_randomization"):
         from agents.randomization import check_ranges
 
         check_ranges(hp["domain_randomization"], hp.get("scenario", "random_tissue"))
         if hp.get("residual", "none") != "none":
             raise ValueError("domain_randomization: not available for residual agents")
-    for key in ("policy_kwargs", "domain_randomization"):
-        if key in hp and not isinstance(hp[key], dict):
-            raise ValueError(f"{key}={hp[key]!r}: must be a mapping")
-    if not isinstance(hp.get("residual_scale"), (int, float)) or not hp["residual_scale"] > 0:
-        raise ValueError(f"residual_scale={hp.get('residual_scale')!r}: must be a number > 0")
-    for key in ("scenario", "action_mode", "policy", "residual"):
-        if key in hp and not isinstance(hp[key], str):
-            raise ValueError(f"{key}={hp[key]!r}: must be a string")
 
 
 def load_hyperparams(
@@ -213,9 +287,14 @@ def load_hyperparams(
     """The resolved hyperparameters of ``algo``: the file's ``default`` block updated by the
     algorithm's block, its ``total_timesteps`` and ``eval_freq`` scaled by the ``budget``'s
     ``timesteps_factor`` (the file's ``budgets`` block; the same number of evaluations
-    whatever the budget), then updated by ``overrides``. An override takes the type of the
-    value it replaces; unknown keys, values of the wrong type and values out of range
-    (``gamma`` in (0, 1], ...) raise ``ValueError`` naming the key."""
+    whatever the budget), then updated by ``overrides`` (dotted keys of
+    :class:`HyperparamBlock`, ``normalize.clip_obs``; a mapping is merged into its section).
+    Every block and override goes through the scenarios' typed loader
+    (:func:`softcontact_env.config.from_dict`): an override takes its field's type (``"1e-3"``
+    and ``1e-3`` are floats); unknown keys, values of the wrong type and values out of range
+    (``gamma`` in (0, 1], ...) raise ``ValueError`` naming the dotted key."""
+    from softcontact_env.config import _set_dotted, from_dict
+
     data = _read_file(path)
     if algo in NON_AGENT_BLOCKS or algo not in data:
         names = [k for k in data if k not in NON_AGENT_BLOCKS]
@@ -231,15 +310,18 @@ def load_hyperparams(
         raise ValueError(f"{algo}.algo={hp['algo']!r}: must be one of {ALGOS}")
     factor = _budget_factor(data.get("budgets", {}), budget)
     for key in ("total_timesteps", "eval_freq"):
-        if isinstance(hp.get(key), int) and not isinstance(hp[key], bool):
+        if isinstance(hp.get(key), int):
             hp[key] = max(1, int(round(hp[key] * factor)))
-    for key, value in (overrides or {}).items():
+    if overrides:
+        for key, value in overrides.items():
+            _set_dotted(hp, HyperparamBlock, key, value, "")
+        hp = _set_keys(from_dict(HyperparamBlock, hp))
+    for key in ("scenario", "action_mode", "n_envs", "total_timesteps", "normalize"):
         if key not in hp:
-            raise ValueError(f"--set {key}={value!r}: no such hyperparameter of {algo}")
-        hp[key] = _typed(f"--set {key}", value, hp[key])
-    for key in ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "frame_stack"):
-        if not (isinstance(hp.get(key), int) and hp[key] >= 1):
-            raise ValueError(f"{key}={hp.get(key)!r}: must be an integer >= 1")
+            raise ValueError(f"{algo}.{key}: missing (neither its block nor default sets it)")
+    for key in ("eval_freq", "n_eval_episodes", "policy"):
+        if key not in hp:
+            raise ValueError(f"{algo}.{key}: missing (neither its block nor default sets it)")
     _check_hyperparams(hp)
     return hp
 
@@ -250,13 +332,10 @@ def _budget_factor(budgets: dict, budget: str) -> float:
         return 1.0
     if budget not in budgets:
         raise ValueError(f"budget={budget!r}: must be one of {sorted(budgets) or ['default']}")
-    spec = budgets[budget]
-    if not isinstance(spec, dict) or set(spec) != {"timesteps_factor"}:
-        raise ValueError(f"budgets.{budget}={spec!r}: must be a mapping {{timesteps_factor: x}}")
-    factor = spec["timesteps_factor"]
-    if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not factor > 0:
+    factor = budgets[budget].timesteps_factor
+    if not (math.isfinite(factor) and factor > 0):
         raise ValueError(f"budgets.{budget}.timesteps_factor={factor!r}: must be a number > 0")
-    return float(factor)
+    return factor
 
 
 def hyperparams_digest(algo: str, seed: int, hyperparams: dict) -> str:
@@ -494,20 +573,12 @@ def _version() -> str:
 
 
 def _parse_set(items: list[str]) -> dict:
-    """``key=value`` pairs, each value a YAML scalar or collection (``1e-3`` is a float);
-    :func:`load_hyperparams` then gives it the type of the value it replaces."""
-    from softcontact_env.config import load_yaml
+    """``key=value`` pairs, each value a YAML scalar or collection (``1e-3`` is a float):
+    :func:`softcontact_env.config.parse_set`; :func:`load_hyperparams` then gives it the
+    type of its field."""
+    from softcontact_env.config import parse_set
 
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--set {item!r}: expected key=value")
-        try:
-            out[key] = load_yaml(value, f"--set {item!r}")
-        except ValueError as exc:
-            raise ValueError(f"{exc} (not a YAML value)") from None
-    return out
+    return parse_set(items)
 
 
 def main(argv: list[str] | None = None) -> int:

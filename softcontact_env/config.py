@@ -1065,7 +1065,7 @@ def _set_dotted(data: dict, cls: Any, key: Any, value: Any, prefix: str) -> None
         done = ".".join(filter(None, [prefix, *parts[:i]]))
         if typing.get_origin(tp) is dict:
             sub = _unwrap_optional(typing.get_args(tp)[1]) if typing.get_args(tp) else Any
-            if not dataclasses.is_dataclass(sub) and typing.get_origin(sub) is not dict:
+            if not dataclasses.is_dataclass(sub):
                 part = ".".join(parts[i:])  # a free-form mapping: its keys may hold dots
                 parts = [*parts[:i], part]
         elif dataclasses.is_dataclass(tp):

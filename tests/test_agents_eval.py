@@ -171,8 +171,8 @@ def test_the_full_benchmark_trains_with_the_full_budget(tmp_path):
     from leaderboard.run import _train_command, agent_is_stale
     from leaderboard.suite import load_benchmark
 
-    assert load_benchmark("full").agents["budget"] == "full"
-    assert "budget" not in load_benchmark("default").agents
+    assert load_benchmark("full").agents.budget == "full"
+    assert load_benchmark("default").agents.budget == "default"
     args = TrainArgs("ppo", 0, tmp_path, None, {}, "full")
     assert "--budget full" in _train_command(args)
     assert agent_is_stale(args)

@@ -48,7 +48,7 @@ def test_shipped_configs_load_and_unknown_keys_raise(tmp_path):
     bad.write_text(
         "scenarios: [static_cubes]\nbackends: {reduced: {seeds: 1}}\npolicies: []\nx: 1\n"
     )
-    with pytest.raises(ValueError, match="unknown keys"):
+    with pytest.raises(ValueError, match="unknown key 'x' for BenchmarkConfig"):
         load_benchmark(str(bad))
     with pytest.raises(ValueError, match="shipped"):
         load_benchmark("nope")
@@ -127,7 +127,7 @@ def test_quick_benchmark_end_to_end_and_resume(tmp_path, capsys):
     assert main(args) == 0
     cfg = load_benchmark("quick")
     n_entries = len(cfg.policies) + len(cfg.agent_runs)
-    n_seeds = sum(b["seeds"] for b in cfg.backends.values())
+    n_seeds = sum(b.seeds for b in cfg.backends.values())
     with open(out / "episodes.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == n_entries * n_seeds * len(cfg.scenarios)

@@ -503,12 +503,12 @@ def test_set_values_take_the_type_of_the_hyperparameter():
 @pytest.mark.parametrize(
     ("item", "match"),
     [
-        ("normalize=5", "normalize=5: must be a dict"),
+        ("normalize=5", "normalize=5: must be a mapping"),
         ("policy_kwargs=...", r"--set 'policy_kwargs=\.\.\.'.*not a YAML value"),
         ("gamma=2.0", r"gamma=2.0: must lie in \(0.0, 1.0\]"),
-        ("learning_rate=true", "learning_rate=True: must be a float"),
+        ("learning_rate=true", "learning_rate=True: must be a number"),
         ("normalize={norm_obs: 1}", "normalize.norm_obs=1: must be a bool"),
-        ("normalize={clip: 1.0}", "normalize.clip: unknown"),
+        ("normalize={clip: 1.0}", "unknown key 'normalize.clip'"),
         ("policy_kwargs={no_such_arg: 1}", "TypeError"),
         ("batch_size=[1", "not a YAML value"),
     ],
