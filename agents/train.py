@@ -25,7 +25,9 @@ A run folder holds everything needed to reuse and to audit the agent::
                        retrains)
 
 Hyperparameters come from ``configs/training/agents.yaml`` (``default`` block + one block per
-algorithm, as rl-baselines3-zoo does); ``--set key=value`` overrides single keys.
+algorithm, as rl-baselines3-zoo does), each block read by the scenarios' strict typed loader as
+a :class:`HyperparamBlock`; ``--set key=value`` overrides single (dotted) keys, the value a
+YAML scalar or collection given the field's type (``--set learning_rate=1e-3`` is a float).
 
 Examples
 --------

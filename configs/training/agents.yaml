@@ -17,7 +17,8 @@
 # Keys of the env/run (not passed to SB3): scenario, action_mode, n_envs, total_timesteps,
 # normalize (VecNormalize arguments), eval_freq (env steps per sub-env between evaluations),
 # n_eval_episodes (evaluated on the same held-out validation seeds every time, see
-# agents/evaluation.py). Everything else goes to the algorithm's constructor.
+# agents/evaluation.py). Everything else goes to the algorithm's constructor: the keys of
+# agents.train.HyperparamBlock, each typed (an unknown key or a wrong type is an error naming it).
 #
 # `budgets`: `default` is what `make benchmark` trains; `full` (10x the timesteps, the same
 # number of evaluations) is for a night or a Ray cluster: `softcontact-bench --config full`
