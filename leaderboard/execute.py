@@ -6,6 +6,7 @@ line is :mod:`leaderboard.run`'s."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -171,6 +172,27 @@ def run_episode(task: EpisodeTask, with_trace: bool = False):
     return (row, trace) if with_trace else row
 
 
+@contextlib.contextmanager
+def _threads_limited():
+    """:func:`_limit_threads` inside the block, in this process; the caller's BLAS and torch
+    thread counts are restored after it (a library call leaves the process as it found it)."""
+    from threadpoolctl import threadpool_limits
+
+    try:
+        import torch
+    except ImportError:  # pragma: no cover
+        torch = None
+    before = torch.get_num_threads() if torch is not None else None
+    with threadpool_limits(1):
+        if torch is not None:
+            torch.set_num_threads(1)
+        try:
+            yield
+        finally:
+            if torch is not None:
+                torch.set_num_threads(before)
+
+
 def _call(fn, args):
     return fn(*args)
 
@@ -228,11 +250,11 @@ def parallel_map(
         bar.close()
         return out
     if jobs <= 1:
-        _limit_threads()
-        for i, args in enumerate(args_list):
-            out[i] = fn(*args)
-            done(i, out[i])
-            bar.update()
+        with _threads_limited():  # the caller's thread settings are restored afterwards
+            for i, args in enumerate(args_list):
+                out[i] = fn(*args)
+                done(i, out[i])
+                bar.update()
         bar.close()
         return out
     with ProcessPoolExecutor(
@@ -282,9 +304,9 @@ def _train_missing(
             algo,
             seed,
             agents_dir / f"{algo}-seed{seed}",
-            cfg.agents.get("hyperparams"),
-            dict(cfg.agents.get("overrides") or {}),
-            cfg.agents.get("budget", "default"),
+            cfg.agents.hyperparams,
+            dict(cfg.agents.overrides),
+            cfg.agents.budget,
         )
         if retrain or agent_is_stale(args):
             todo.append(args)

@@ -250,7 +250,7 @@ def markdown(
         f"first contact + {cfg.settle_s:g} s; mean ± 95 % t-interval over the episodes. Ranked by "
         "unsafe episodes (over-force, contact loss, divergence), then by the score. Episode "
         "seeds: "
-        + ", ".join(f"{b} {s['seeds']}" for b, s in cfg.backends.items())
+        + ", ".join(f"{b} {s.seeds}" for b, s in cfg.backends.items())
         + " per scenario (random_tissue: its held-out test seeds). `oracle` (true stiffness) "
         "and `clairvoyant` are privileged: shown for reference, not ranked.",
         "",

@@ -78,6 +78,7 @@ from leaderboard.suite import (
     EpisodeTask,
     load_benchmark,
 )
+from softcontact_env.config import parse_set, to_dict
 from softcontact_env.io import write_text_atomic
 
 __all__ = [
@@ -206,6 +207,14 @@ def main(argv: list[str] | None = None) -> int:
         help="continue an interrupted run: reuse the episodes.csv rows of the same settings",
     )
     parser.add_argument("--retrain", action="store_true", help="train the agents again")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one setting of the config, a dotted key with a YAML value "
+        "(backends.reduced.seeds=2, settle_s=0.5, agents.overrides.total_timesteps=2048)",
+    )
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     command = _result_command(argv if argv is not None else sys.argv[1:])
@@ -215,7 +224,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.ray is not None and importlib.util.find_spec("ray") is None:
             raise ValueError("--ray: ray is not installed (pip install 'softcontact[ray]')")
         cfg = with_cli_entries(
-            load_benchmark(args.config), args.scenario, args.policy, args.backend
+            load_benchmark(args.config, **parse_set(args.set)),
+            args.scenario,
+            args.policy,
+            args.backend,
         )
     except ValueError as exc:
         print(f"softcontact-bench: {exc}", file=sys.stderr)
@@ -295,9 +307,9 @@ def main(argv: list[str] | None = None) -> int:
             "name": cfg.name,
             "digest": digest,
             "scenarios": cfg.scenarios,
-            "backends": cfg.backends,
+            "backends": to_dict(cfg.backends),
             "policies": cfg.policies,
-            "agents": cfg.agents,
+            "agents": to_dict(cfg.agents),
             "scenario_overrides": cfg.scenario_overrides,
             "settle_s": cfg.settle_s,
             "stress": cfg.stress,

@@ -50,7 +50,7 @@ def test_a_benchmark_yaml_may_list_scenario_files(my_tissue, tmp_path):
 def test_cli_entries_replace_scenarios_and_keep_the_score_anchors(my_tissue):
     quick = load_benchmark("quick")
     cfg = with_cli_entries(quick, [str(my_tissue)], ["adaptive_rls_ff"], ["reduced"])
-    assert cfg.scenarios == [str(my_tissue)] and cfg.agents == {} and cfg.stress is None
+    assert cfg.scenarios == [str(my_tissue)] and cfg.agents.algos == [] and cfg.stress is None
     assert cfg.policies == ["fixed", "adaptive_rls", "clairvoyant", "adaptive_rls_ff"]
     assert cfg.backends == {"reduced": quick.backends["reduced"]}
     # without --scenario, --policy adds to the config's entries
