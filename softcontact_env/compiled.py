@@ -1,0 +1,468 @@
+"""The single reduced environment's step, compiled with numba: bit for bit the batched loop.
+
+:meth:`softcontact_env.backend.ReducedBackend._step_compiled` hands one decision step of one
+environment (N = 1, a command latency that covers the step) to :func:`reduced_step`: the
+2nd-order robot and the contact law tick by tick, the sensor model, the control low-pass,
+the admittance law, the probe band-pass, the step's bookkeeping, reward and observation, in
+one call. Every operation is the one of the batched loop (``Backend._ticks`` and
+``_finish_step``), in its rounding order:
+
+* element-wise arithmetic is IEEE double, compiled without fast-math (no reassociation, no
+  fused multiply-add), ``sqrt`` correctly rounded, ``rint`` half to even as numpy's;
+* numpy's sums of fewer than 129 terms are reproduced term for term (:func:`_pairwise_sum`,
+  numpy's ``pairwise_sum``);
+* the two FIR products go through BLAS as in the batched loop: numba's ``np.dot`` calls the
+  ``dgemv`` / ``dgemm`` of scipy's BLAS on matrices of the same shapes (the low-pass windows
+  padded to a multiple of 8 rows, as :meth:`~softcontact_env.filters.StreamingFIR.run_block`
+  does), which sum as numpy's OpenBLAS does. :func:`blas_agrees` checks this on the shapes in
+  use before the compiled step is taken (else the plain-float step runs).
+
+The kernels are cached on disk (``cache=True``): the first use on a machine compiles them
+(about 10 s, see the README's performance section), later processes load them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["reduced_step", "blas_agrees", "LAW_CODES"]
+
+#: contact law name -> the kernels' code
+LAW_CODES = {"linear": 0, "hertz": 1, "hunt_crossley": 2}
+
+
+@njit(cache=True, inline="always")
+def _pymin(a, b):
+    # Python's min(a, b): the first unless the second is smaller
+    return b if b < a else a
+
+
+@njit(cache=True, inline="always")
+def _pymax(a, b):
+    # Python's max(a, b): the first unless the second is larger
+    return b if b > a else a
+
+
+@njit(cache=True, inline="always")
+def _npmin(a, b):
+    # np.minimum: a NaN in either propagates
+    return a if (a <= b or a != a) else b
+
+
+@njit(cache=True, inline="always")
+def _npmax(a, b):
+    # np.maximum: a NaN in either propagates
+    return a if (a >= b or a != a) else b
+
+
+@njit(cache=True)
+def _pairwise_sum(x, n):
+    """numpy's ``np.sum`` of ``x[:n]`` (n <= 128): fewer than 8 terms left to right, else 8
+    interleaved partial sums combined pairwise, then the tail."""
+    if n < 8:
+        total = 0.0
+        for i in range(n):
+            total += x[i]
+        return total
+    r0, r1, r2, r3 = x[0], x[1], x[2], x[3]
+    r4, r5, r6, r7 = x[4], x[5], x[6], x[7]
+    end = n - n % 8
+    for i in range(8, end, 8):
+        r0 += x[i]
+        r1 += x[i + 1]
+        r2 += x[i + 2]
+        r3 += x[i + 3]
+        r4 += x[i + 4]
+        r5 += x[i + 5]
+        r6 += x[i + 6]
+        r7 += x[i + 7]
+    total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for i in range(end, n):
+        total += x[i]
+    return total
+
+
+@njit(cache=True)
+def _law(law, plane, tau, alpha, depth, rate, radius, e, de, has_de):
+    """``Tissue.law`` in floats: ``(F, dF/dd)``, N and N/m (see there for the equations)."""
+    if law == 0:
+        # K = 2 a E / (1 - nu^2);  F = K (d + tau d')
+        coef = 2.0 * plane * radius
+        k = coef * e
+        arm = depth + tau * rate
+        f = k * arm
+        dfdd = k + coef * de * arm if has_de else k
+        active = _pymin(depth, f) > 0.0
+    else:
+        # Hertz: F_h = 4 sqrt(a) E d^1.5 / (3 (1 - nu^2))
+        c = 4.0 / 3.0 * math.sqrt(radius) * plane
+        d = _pymax(depth, 0.0)
+        sd = math.sqrt(d)
+        f = c * e * d * sd
+        dfdd = 1.5 * c * e * sd
+        if has_de:
+            dfdd = dfdd + c * de * d * sd
+        if law == 2:
+            # F = F_h (1 + 1.5 alpha d')
+            damp = 1.0 + 1.5 * alpha * rate
+            f = f * damp
+            dfdd = dfdd * damp
+        active = (depth > 0.0) and (f > 0.0)
+    if active:
+        return f, dfdd
+    return 0.0, 0.0
+
+
+@njit(cache=True)
+def _modulus_at(sphere, modulus, gains, depths, scales, cuts, nl, c1, c2, depth, radius):
+    """``Tissue.modulus_at`` in floats: ``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m)."""
+    d = depth if depth > 0.0 else 0.0
+    a2 = radius * d
+    a = math.sqrt(a2) if sphere else radius
+    inv_s = 1.0 / modulus
+    prev, cum = inv_s, 0.0
+    r1, r2 = 1.0 / c1, 1.0 / c2
+    s_wv = 0.0
+    s_wx = 0.0
+    for q in range(gains.size):
+        gain, h, scale, cut = gains[q], depths[q], scales[q], cuts[q]
+        if nl > 1 and q < nl:
+            # layers in sequence: E_q = E_s + sum_{j <= q} dE_j
+            cum = gain if q == 0 else cum + gain
+            after = 1.0 / (modulus + cum)
+            step = after - prev
+            prev = after
+        else:  # one layer, or nodules: against the surface
+            step = 1.0 / (modulus + gain) - inv_s
+        # V = u / (1 + u), u = chi / c1 + (chi / c2)^2
+        chi = a / h
+        lin, sq = chi * r1, chi * r2
+        pw = sq * sq
+        u = lin + pw
+        den = 1.0 / (1.0 + u)
+        v = u * den
+        if not sphere:
+            w = step * (v * scale / (1.0 + cut * a * a))
+            s_wv = w if q == 0 else s_wv + w
+            continue
+        xv = (lin + 2.0 * pw) * den * den
+        w = step * scale
+        if cut != 0.0:
+            # G = 1 / (1 + kappa a^2 / rho^2)
+            g = 1.0 / (1.0 + cut * a2)
+            w = w * g
+            xv = xv - 2.0 * v * (1.0 - g)
+        s_wv = w * v if q == 0 else s_wv + w * v
+        s_wx = w * xv if q == 0 else s_wx + w * xv
+    # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
+    e = 1.0 / (1.0 / modulus + s_wv)
+    if not sphere:
+        return e, 0.0
+    return e, -e * e * s_wx / (2.0 * (d if d > 1e-300 else 1e-300))
+
+
+@njit(cache=True)
+def reduced_step(
+    # robot: height z (1,), m, and velocity z' (1,), m/s; Phi (2, 2), Gamma (2,)
+    robot_z,
+    robot_v,
+    phi,
+    gamma,
+    # the step's plan, each (T,) (gains (T, Q))
+    surface,
+    surface_rate,
+    probe,
+    probe_rate,
+    inertia,
+    modulus,
+    gains,
+    probe_measured,
+    noise,
+    # tissue: law code, 1/(1-nu^2), tau (s), alpha (s/m), radii (m), depth terms
+    law,
+    plane,
+    tau,
+    alpha,
+    tool_radius,
+    probe_radius,
+    depths,
+    scales,
+    cuts,
+    n_layers,
+    c1,
+    c2,
+    # sensor: bias, noise std, resolution, saturation (N)
+    sensor,
+    # latency line (L,), its position, the references' slots are pos .. pos + T - 1 (mod L)
+    line,
+    line_pos,
+    # control low-pass: ring (2 L_c,), position, reversed taps (L_c,)
+    lp_ring,
+    lp_pos,
+    lp_h,
+    # probe band-pass: history buffer (2, W), start, Toeplitz matrix (L_p - 1 + T, T)
+    bp_x,
+    bp_start,
+    bp_H,
+    # admittance: [error_prev, reference], gains [C K_P, C K_I dt, v_ff dt], max step (m)
+    adm,
+    adm_gains,
+    max_step,
+    # episode state: [time, steps, had_contact, last_contact, slide_start, first_contact,
+    # error_integral]
+    ep,
+    # task: [F_d, dt, contact-loss timeout, step dt, slide delay, F_max, max steps,
+    # overshoot tol, w_overshoot, w_action_rate, w_unsafe, settle]
+    task,
+    action,
+    last_action,
+    tick_offsets,
+    lateral_end,
+    obs_low,
+    obs_high,
+    # outputs: rows (9, T) F_true, F_wrist, K_tool, K_probe, d_tool, z, z', raw, low-passed;
+    # band-passed (2, T); values (16,) as Backend._step_one's; flags (6,); observation (D,)
+    rows,
+    band,
+    values,
+    flags,
+    obs,
+):
+    T = surface.size
+    L = line.size
+    # -- the ticks: robot and contact --------------------------------------------------
+    p00, p01, p10, p11 = phi[0, 0], phi[0, 1], phi[1, 0], phi[1, 1]
+    g0, g1 = gamma[0], gamma[1]
+    z, v = robot_z[0], robot_v[0]
+    has_gains = gains.shape[1] > 0
+    sphere = law != 0
+    for k in range(T):
+        # the reference computed `latency` ticks ago reaches the robot now
+        u = line[(line_pos + k) % L]
+        # [z, z']_{k+1} = Phi [z, z']_k + Gamma z_ref
+        z, v = p00 * z + p01 * v + g0 * u, p10 * z + p11 * v + g1 * u
+        # d_t = z_s - z ;  d_p = d_t + p
+        d_tool = surface[k] - z
+        d_probe = d_tool + probe[k]
+        r_tool = surface_rate[k] - v
+        r_probe = probe_rate[k] - v
+        if has_gains:
+            e, de = _modulus_at(
+                sphere, modulus[k], gains[k], depths, scales, cuts, n_layers, c1, c2,
+                d_tool, tool_radius,
+            )
+            f_t, k_t = _law(law, plane, tau, alpha, d_tool, r_tool, tool_radius, e, de, True)
+            e, de = _modulus_at(
+                sphere, modulus[k], gains[k], depths, scales, cuts, n_layers, c1, c2,
+                d_probe, probe_radius,
+            )
+            f_p, k_p = _law(law, plane, tau, alpha, d_probe, r_probe, probe_radius, e, de, True)
+        else:
+            e = modulus[k]
+            f_t, k_t = _law(law, plane, tau, alpha, d_tool, r_tool, tool_radius, e, 0.0, False)
+            f_p, k_p = _law(law, plane, tau, alpha, d_probe, r_probe, probe_radius, e, 0.0, False)
+        f = f_t + f_p
+        rows[0, k] = f
+        # the wrist feels the contact forces plus m_p p''
+        rows[1, k] = f + inertia[k]
+        rows[2, k] = k_t
+        rows[3, k] = k_p
+        rows[4, k] = d_tool
+        rows[5, k] = z
+        rows[6, k] = v
+    robot_z[0], robot_v[0] = z, v
+    # -- sensor: F_meas = sat(q(F + b + sigma n)) ----------------------------------------
+    bias, std, res, sat = sensor[0], sensor[1], sensor[2], sensor[3]
+    for k in range(T):
+        fm = rows[1, k] + (bias + std * noise[k])
+        if res != 0.0:
+            fm = np.rint(fm / res) * res
+        if sat != 0.0:
+            fm = _npmin(_npmax(fm, -sat), sat)
+        rows[7, k] = fm
+    # -- control low-pass: y[t] = seq[t : t + L] . h, the windows padded to 8k rows ----------
+    Lc = lp_h.size
+    p = lp_pos
+    seq = np.empty(Lc - 1 + T)
+    for j in range(Lc - 1):
+        seq[j] = lp_ring[p + 2 + j]
+    for k in range(T):
+        seq[Lc - 1 + k] = rows[7, k]
+    padded = -(-T // 8) * 8
+    win = np.empty((padded, Lc))
+    for r in range(padded):
+        for j in range(Lc):
+            # the padding rows read the first sample, as run_block's zero indices do
+            win[r, j] = seq[r + j] if r < T else seq[0]
+    y = np.dot(win, lp_h)
+    for k in range(T):
+        rows[8, k] = y[k]
+    # the ring holds the last L samples at positions p + 1 .. p + T (mod L), twice
+    keep = T if T < Lc else Lc
+    for k in range(T - keep, T):
+        q = (p + 1 + k) % Lc
+        lp_ring[q] = rows[7, k]
+        lp_ring[q + Lc] = rows[7, k]
+    lp_pos = (p + T) % Lc
+    # -- admittance law: e_k = F_d - F_k, dz = v_ff dt - C K_P (e_k - e_k-1) - C K_I dt e_k -
+    fd = task[0]
+    ckp, ckidt, ffdt = adm_gains[0], adm_gains[1], adm_gains[2]
+    e_prev, zr = adm[0], adm[1]
+    for k in range(T):
+        e = fd - rows[8, k]
+        zr = zr + _pymin(_pymax(ffdt - ckp * (e - e_prev) - ckidt * e, -max_step), max_step)
+        line[(line_pos + k) % L] = zr
+        e_prev = e
+    adm[0], adm[1] = e_prev, zr
+    line_pos = (line_pos + T) % L
+    # -- probe band-pass: [history | block] @ H for the probe shaft and the raw force ------
+    Lp1 = bp_H.shape[0] - T
+    a = bp_start
+    if a + Lp1 + T > bp_x.shape[1]:
+        # out of room: move the history back to the front
+        for c in range(2):
+            for j in range(Lp1):
+                bp_x[c, j] = bp_x[c, a + j]
+        a = 0
+    for k in range(T):
+        bp_x[0, a + Lp1 + k] = probe_measured[k]
+        bp_x[1, a + Lp1 + k] = rows[7, k]
+    band[:, :] = np.dot(np.ascontiguousarray(bp_x[:, a : a + Lp1 + T]), bp_H)
+    bp_start = a + T
+    # -- the step's bookkeeping (Backend._finish_step) -------------------------------------
+    dt = task[1]
+    t0 = ep[0]
+    t_end = t0 + tick_offsets[T - 1]
+    ep[0] = t_end
+    ep[1] += 1.0
+    tmp = np.empty(T)
+    for k in range(T):
+        tmp[k] = fd - rows[8, k]
+    # error integral of the measured (low-passed) force, N s
+    ep[6] = ep[6] + _pairwise_sum(tmp, T) * dt
+    prev_had = ep[2] != 0.0
+    had = prev_had
+    last = ep[3] if prev_had else -np.inf
+    lost = False
+    first_time = np.nan
+    timeout = task[2]
+    finite = True
+    over = False
+    for k in range(T):
+        tk = t0 + tick_offsets[k]
+        f = rows[0, k]
+        if f > 0.0:
+            last = _pymax(last, tk)
+            had = True
+            if first_time != first_time:
+                first_time = tk
+        if had and tk - last > timeout:
+            lost = True
+        if not (math.isfinite(f) and math.isfinite(rows[5, k])):
+            finite = False
+        if f > task[5]:
+            over = True
+    if not prev_had and first_time == first_time:
+        ep[5] = first_time
+        # the slide starts on the first decision boundary after contact + slide_delay
+        step_dt = task[3]
+        start = float(math.ceil((first_time + task[4]) / step_dt - 1e-9)) * step_dt
+        ep[4] = _pymax(start, t_end)
+    ep[2] = 1.0 if had else 0.0
+    ep[3] = last if math.isfinite(last) else 0.0
+    unsafe = over or lost or not finite
+    truncated = (not unsafe) and ep[1] >= task[6]
+    # reward: -mean s min(d^2, 1), d = (F_d - F) / F_d; -w_o mean max(0, F - F_d - tol) / F_d;
+    # -w_a mean (a - a_prev)^2; -(w_u + steps left) if unsafe (a non-finite force: 10 F_max)
+    t_c = ep[5]
+    t_s = t_c + (task[11] - 0.5 * dt)
+    over_terms = np.empty(T)
+    for k in range(T):
+        f = rows[0, k]
+        fr = f if math.isfinite(f) else task[5] * 10
+        d = (fd - fr) / fd
+        tk = t0 + tick_offsets[k]
+        tmp[k] = _pymin(d * d, 1.0) if (tk < t_c or tk >= t_s) else 0.0
+        over_terms[k] = _pymax(fr - fd - task[7], 0.0)
+    m = action.size
+    da = np.empty(m)
+    for i in range(m):
+        da[i] = (action[i] - last_action[i]) * (action[i] - last_action[i])
+    left = task[6] - ep[1]
+    tracking = -(_pairwise_sum(tmp, T) / T)
+    overshoot = -task[8] * (_pairwise_sum(over_terms, T) / T) / fd
+    rate = -task[9] * (_pairwise_sum(da, m) / m)
+    unsafe_term = -(task[10] + left) * (1.0 if unsafe else 0.0)
+    reward = 0.0 + tracking
+    reward = reward + overshoot
+    reward = reward + rate
+    reward = reward + unsafe_term
+    # -- info values and observation ---------------------------------------------------------
+    values[0] = rows[7, T - 1]
+    values[1] = rows[8, T - 1]
+    values[2] = rows[0, T - 1]
+    values[3] = fd
+    values[4] = rows[2, T - 1]
+    values[5] = rows[3, T - 1]
+    values[6] = surface[T - 1]
+    values[7] = rows[4, T - 1]
+    values[8] = rows[5, T - 1]
+    values[9] = lateral_end
+    values[10] = t_end
+    values[11] = reward
+    values[12] = tracking
+    values[13] = overshoot
+    values[14] = rate
+    values[15] = unsafe_term
+    flags[0] = unsafe
+    flags[1] = truncated
+    flags[2] = rows[0, T - 1] > 0
+    flags[3] = over
+    flags[4] = lost
+    flags[5] = not finite
+    for i in range(m):
+        last_action[i] = action[i]
+    # [F_lp, F_d - F_lp, integral, F_raw, z', last action, probe displacement, probe force],
+    # non-finite entries 0, clipped into the Box, float32
+    f_lp = rows[8, T - 1]
+    o = np.empty(obs.size)
+    o[0] = f_lp
+    o[1] = fd - f_lp
+    o[2] = ep[6]
+    o[3] = rows[7, T - 1]
+    o[4] = rows[6, T - 1]
+    for i in range(m):
+        o[5 + i] = action[i]
+    for k in range(T):
+        o[5 + m + k] = band[0, k]
+        o[5 + m + T + k] = band[1, k]
+    for i in range(obs.size):
+        x = o[i] if math.isfinite(o[i]) else 0.0
+        obs[i] = np.float32(_npmin(_npmax(x, obs_low[i]), obs_high[i]))
+    return line_pos, lp_pos, bp_start
+
+
+def blas_agrees(lp_rows: int, lp_taps: np.ndarray, bp_H: np.ndarray, seed: int = 0) -> bool:
+    """Whether numba's ``np.dot`` (scipy's BLAS) gives numpy's bits for the two FIR products
+    of :func:`reduced_step` at these shapes, on random inputs (a kernel that sums in another
+    order differs in the last bits of nearly every element)."""
+    rng = np.random.default_rng(seed)
+    w = rng.standard_normal((lp_rows, lp_taps.size))
+    x = rng.standard_normal((2, bp_H.shape[0]))
+    return bool(
+        np.array_equal(_dot(w, lp_taps), w @ lp_taps)
+        and np.array_equal(_dot2(x, bp_H), x @ bp_H)
+    )
+
+
+@njit(cache=True)
+def _dot(a, b):
+    return np.dot(a, b)
+
+
+@njit(cache=True)
+def _dot2(a, b):
+    return np.dot(a, b)
