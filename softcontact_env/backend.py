@@ -101,7 +101,7 @@ class Backend:
     #: batches give bit-identical results to single environments (costs padding at N = 1)
     batch_exact = True
     #: steps whose loop-independent signals :meth:`_step_one` prepares at once
-    PLAN_AHEAD = 25
+    PLAN_AHEAD = 100
 
     def __init__(self, scenario: ScenarioConfig, n_envs: int = 1, action_mode: str = "gains"):
         if not (isinstance(n_envs, (int, np.integer)) and n_envs >= 1):
@@ -679,7 +679,7 @@ class ReducedBackend(Backend):
         ctl.error_prev[0], ctl.reference_m[0] = adm[0], adm[1]
         self.last_action = a
         plan.sensor_offset_n = None  # drawn inside the kernel, not kept
-        one = [values[i : i + 1] for i in range(16)]
+        one = list(values[:, None])  # (1,) views, one per value
         info = {
             "force": one[0],
             "force_filtered": one[1],

@@ -378,7 +378,14 @@ def _masked(info: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarr
     """``info`` with gymnasium's vector-env masks: ``info["_key"]`` (num_envs,) bool marks the
     sub-environments whose ``info["key"]`` holds a value (like Sync/AsyncVectorEnv)."""
     out = {}
+    names = _MASK_NAMES
     for key, value in info.items():
         out[key] = value
-        out[f"_{key}"] = mask.copy()
+        name = names.get(key)
+        if name is None:
+            name = names[key] = f"_{key}"
+        out[name] = mask.copy()
     return out
+
+
+_MASK_NAMES: dict[str, str] = {}  # info key -> its mask's key

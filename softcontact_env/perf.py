@@ -12,7 +12,8 @@ across runs.
   path for the step's 20 ticks) amortised over its ticks; and, for comparison, the same tick
   with the tissue field evaluated every tick.
 * ``reduced``: the reduced vector env stepped with a constant action at N = 1, 64, 1024;
-  at N = 1 both the float loop (the default there) and the batched loop, and their ratio.
+  at N = 1 the default (the compiled step, :mod:`softcontact_env.compiled`), the plain-float
+  step and the batched loop, and the ratios.
 * ``pybullet``: the PyBullet env stepped with a constant action, and a bare
   ``stepSimulation`` loop of the same URDF, and their ratio; and the env's tick split into
   the time inside its ``stepSimulation`` and the rest.
@@ -111,10 +112,12 @@ def bench_reduced(
     seconds: float = 1.0, scenario: str = "static_cubes", repeats: int = 5
 ) -> list[dict]:
 
-    def per_step_s(n: int, blocked: bool | None = None) -> float:
+    def per_step_s(n: int, blocked: bool | None = None, compiled: bool | None = None) -> float:
         env = SoftContactVectorEnv(num_envs=n, scenario=scenario, backend="reduced")
         if blocked is not None:
             env.sim.blocked = blocked
+        if compiled is not None:
+            env.sim.compiled = compiled
         env.reset(seed=0)
         action = np.tile(env.mapper.from_params(530.0), (n, 1))
         return _time(lambda: env.step(action), seconds, repeats)
@@ -134,13 +137,18 @@ def bench_reduced(
         )
         rows.append(_emit("reduced_step", per_step * 1e3, "ms/step", n))
         if n == 1:
-            # the batched tick-by-tick loop that N = 1 ran before its float loop, timed
-            # right after it (figures of one run compare; the machine may be noisy)
+            # the earlier paths of N = 1, timed right after the default (the compiled step;
+            # figures of one run compare, the machine may be noisy): the plain-float step
+            # and the batched tick-by-tick loop
+            floats = per_step_s(1, compiled=False)
+            rows.append(_emit("reduced_step_float_loop", floats * 1e3, "ms/step", 1))
             batched = per_step_s(1, blocked=False)
             rows.append(_emit("reduced_step_batched_loop", batched * 1e3, "ms/step", 1))
+            # the default single-env step (compiled where numba is there) over the batched loop
             rows.append(
                 _emit("reduced_float_loop_speedup", batched / per_step, "x", 1, target=">= 10")
             )
+            rows.append(_emit("reduced_compiled_over_float_loop", floats / per_step, "x", 1))
     return rows
 
 

@@ -1,7 +1,8 @@
 """The single-environment fast paths give exactly what the batched, tick-by-tick loop gives.
 
-``Backend._step_one`` (N = 1: the robot and the contact in plain floats, sensor, low-pass and
-admittance law once per step) must reproduce the batched loop bit for bit: rollouts are
+``ReducedBackend._step_compiled`` (N = 1, the default: the whole step in one numba kernel)
+and ``Backend._step_one`` (N = 1: the robot and the contact in plain floats, sensor, low-pass
+and admittance law once per step) must reproduce the batched loop bit for bit: rollouts are
 compared with ``==``, not a tolerance.
 """
 
@@ -30,10 +31,15 @@ def _actions(mode: str, rng: np.random.Generator, k: int, episode: int) -> np.nd
     return a
 
 
-def _rollout(scenario: str, mode: str, seed: int, blocked: bool, steps: int, **kw):
+def _rollout(scenario: str, mode: str, seed: int, path: str | bool, steps: int, **kw):
+    """A rollout on ``path``: "compiled", "float" (True: the default), or "batched" (False)."""
     env = SoftContactEnv(scenario, backend="reduced", action_mode=mode, **kw)
-    assert env.sim.blocked  # the fast path is the default at N = 1
-    env.sim.blocked = blocked
+    assert env.sim.blocked  # a fast path is the default at N = 1
+    assert env.sim.compiled  # numba is a dependency: the compiled step is the default
+    path = {True: "default", False: "batched"}.get(path, path)
+    env.sim.blocked = path != "batched"
+    if path == "float":
+        env.sim.compiled = False
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     out = [("reset", obs)]
@@ -71,9 +77,10 @@ def test_single_reduced_env_fast_path_equals_the_batched_loop_bit_for_bit(scenar
     seeds = [0, 7, 1_000_003] if scenario == "random_tissue" else [0]
     ends = set()
     for seed in seeds:
-        fast = _rollout(scenario, mode, seed, True, 300, duration_s=2.4)
-        slow = _rollout(scenario, mode, seed, False, 300, duration_s=2.4)
-        _assert_identical(fast, slow)
+        slow = _rollout(scenario, mode, seed, "batched", 300, duration_s=2.4)
+        for path in ("compiled", "float"):
+            fast = _rollout(scenario, mode, seed, path, 300, duration_s=2.4)
+            _assert_identical(fast, slow)
         for row in fast:
             if not isinstance(row[0], str):
                 info = row[4]
@@ -97,9 +104,10 @@ def test_single_reduced_env_fast_path_equals_the_batched_loop_bit_for_bit(scenar
 @pytest.mark.parametrize("ticks", [7, 50])
 def test_fast_path_equals_the_batched_loop_for_other_step_lengths(ticks):
     # 7 ticks: low-pass windows that are no multiple of 8; 50: the step as long as the latency
-    fast = _rollout("cardiac", "gains_ff", 1, True, 150, duration_s=1.5, decision_ticks=ticks)
-    slow = _rollout("cardiac", "gains_ff", 1, False, 150, duration_s=1.5, decision_ticks=ticks)
-    _assert_identical(fast, slow)
+    slow = _rollout("cardiac", "gains_ff", 1, "batched", 150, duration_s=1.5, decision_ticks=ticks)
+    for path in ("compiled", "float"):
+        fast = _rollout("cardiac", "gains_ff", 1, path, 150, duration_s=1.5, decision_ticks=ticks)
+        _assert_identical(fast, slow)
 
 
 def test_a_step_longer_than_the_latency_runs_the_batched_loop():
@@ -119,7 +127,14 @@ def test_perf_quick_prints_both_single_env_paths():
     )
     assert proc.returncode == 0, proc.stderr
     rows = {r["name"]: r for r in map(json.loads, proc.stdout.splitlines())}
-    assert {"reduced_step", "reduced_step_batched_loop", "reduced_float_loop_speedup"} <= set(rows)
+    names = {
+        "reduced_step",
+        "reduced_step_float_loop",
+        "reduced_step_batched_loop",
+        "reduced_float_loop_speedup",
+        "reduced_compiled_over_float_loop",
+    }
+    assert names <= set(rows)
     assert rows["reduced_float_loop_speedup"]["value"] > 0
 
 
@@ -194,3 +209,35 @@ def test_block_fir_of_one_environment_equals_its_row_in_a_batch():
         got = one.run(x[:, :1, s : s + 20])
         want = three.run(x[:, :, s : s + 20])[:, :1]
         assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 20, 23, 128])
+def test_compiled_pairwise_sum_is_numpys_sum(n):
+    from softcontact_env.compiled import _pairwise_sum
+
+    rng = np.random.default_rng(n)
+    for _ in range(200):
+        a = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 6, n)
+        assert _pairwise_sum(a, n) == np.sum(a)
+
+
+def test_compiled_step_needs_numbas_blas_to_agree_with_numpys(monkeypatch):
+    # the kernel's two FIR products go through scipy's BLAS: where it does not sum as numpy's
+    # does (checked on the step's shapes), the plain-float step runs instead
+    import softcontact_env.backend as backend
+    import softcontact_env.compiled as compiled
+
+    assert SoftContactEnv("cardiac", backend="reduced").sim.compiled
+    monkeypatch.setattr(backend, "_BLAS_CHECKS", {})
+    monkeypatch.setattr(compiled, "blas_agrees", lambda *args: False)
+    env = SoftContactEnv("cardiac", backend="reduced")
+    assert env.sim.blocked and not env.sim.compiled
+    env.reset(seed=0)
+    assert np.isfinite(env.step(env.action_space.sample())[1])
+
+
+def test_a_step_of_more_than_128_ticks_is_not_compiled():
+    # numpy's pairwise sums are reproduced up to 128 terms
+    kw = {"decision_ticks": 129, "duration_s": 2.58, "overrides": {"robot.total_delay_s": 0.2}}
+    env = SoftContactEnv("static_cubes", backend="reduced", **kw)
+    assert env.sim.blocked and not env.sim.compiled
