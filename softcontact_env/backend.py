@@ -147,6 +147,7 @@ class Backend:
         #: with :attr:`blocked`, step with the compiled kernel (:meth:`_step_compiled`, the
         #: reduced robot) instead of the plain-float :meth:`_step_one` (same results, bit for bit)
         self.compiled = False
+        self._kernel_out: tuple | None = None  # the compiled step's output buffers
         self._ahead: list | None = None  # _plan_one's plans of the coming steps
         self._slots: dict[int, np.ndarray] = {}  # latency-line slots of a step, by position
 
@@ -294,7 +295,174 @@ class Backend:
         return self._finish_step(tr, a, times, plan)
 
     def _step_compiled(self, action: np.ndarray, active: np.ndarray | None):
-        raise NotImplementedError
+        """:meth:`_step_one` with the compiled kernels of :mod:`softcontact_env.compiled`
+        (:meth:`_run_kernel`): the same operations in the same order, so the same results
+        bit for bit, without the step's Python and numpy calls."""
+        a, av = self.mapper.check_one(action)
+        self.controller.set_gains(*self.mapper.to_params_one(av))
+        t0 = float(self.time_s[0])
+        plan, lateral = self._plan_one(t0)
+        phys, ctl = self.physics, self.controller
+        noise = phys.noise.take(self.ticks, active)[0]
+        k = self._kernel
+        if self._kernel_out is None:
+            T = self.ticks
+            self._kernel_out = (
+                np.empty((9, T)),
+                np.empty((2, T)),
+                np.empty(16),
+                np.empty(6, dtype=bool),
+            )
+        rows, band, values, flags = self._kernel_out = tuple(o.copy() for o in self._kernel_out)
+        obs = np.empty((1, self.task.obs_dim), dtype=np.float32)
+        outs = (rows, band, values, flags, obs[0])
+        ep, adm = k["ep"], k["adm"]
+        ep[:] = (
+            t0,
+            float(self.step_count[0]),
+            float(self.had_contact[0]),
+            float(self.last_contact_s[0]),
+            float(self.slide_start_s[0]),
+            float(self.first_contact_s[0]),
+            float(self.error_integral[0]),
+        )
+        adm[0], adm[1] = float(ctl.error_prev[0]), float(ctl.reference_m[0])
+        k["adm_gains"][:] = (ctl._ckp, ctl._ckidt, ctl._ffdt)
+        lp, bp = phys.control_filter, phys.probe_filter
+        tail = (
+            k["sensor"],
+            self._delay[0],
+            self._delay_pos,
+            lp._buf[0, 0],
+            lp._pos,
+            lp._h,
+            bp._x[:, 0, :],
+            bp._start,
+            bp._H,
+            adm,
+            k["adm_gains"],
+            ctl.max_step,
+            ep,
+            k["task"],
+            np.array(av),
+            self.last_action[0].astype(float),
+            self._tick_offsets,
+            lateral[-1],
+            self.task._obs_low64,
+            self.task._obs_high64,
+        )
+        self._delay_pos, lp._pos, bp._start = self._run_kernel(plan, lateral, noise, tail, outs)
+        self.time_s[0] = ep[0]
+        self.step_count[0] = int(ep[1])
+        self.had_contact[0] = bool(ep[2])
+        self.last_contact_s[0] = ep[3]
+        self.slide_start_s[0] = ep[4]
+        self.first_contact_s[0] = ep[5]
+        self.error_integral[0] = ep[6]
+        ctl.error_prev[0], ctl.reference_m[0] = adm[0], adm[1]
+        self.last_action = a
+        plan.sensor_offset_n = None  # drawn inside the kernel, not kept
+        one = list(values[:, None])  # (1,) views, one per value
+        info = {
+            "force": one[0],
+            "force_filtered": one[1],
+            "force_true": one[2],
+            "force_desired": one[3],
+            "stiffness_tool_true": one[4],
+            "stiffness_probe_true": one[5],
+            "surface_position": one[6],
+            "indentation": one[7],
+            "tool_position": one[8],
+            "lateral_position": one[9],
+            "time": one[10],
+            "in_contact": flags[2:3],
+            "unsafe": flags[0:1],
+            "unsafe_overforce": flags[3:4],
+            "unsafe_contact_loss": flags[4:5],
+            "unsafe_nonfinite": flags[5:6],
+            "force_true_ticks": rows[0:1],
+            "force_ticks": rows[7:8],
+            "stiffness_probe_true_ticks": rows[3:4],
+            "stiffness_tool_true_ticks": rows[2:3],
+            "surface_position_ticks": plan.surface_m,
+            "surface_velocity_ticks": plan.surface_rate_m_s,
+            "probe_shaft_ticks": plan.probe_measured_m,
+            "reward_tracking": one[12],
+            "reward_overshoot": one[13],
+            "reward_action_rate": one[14],
+            "reward_unsafe": one[15],
+        }
+        return obs, one[11], flags[0:1], flags[1:2], info
+
+    @property
+    def _kernel(self) -> dict:
+        """The compiled step's constant inputs and state buffers (made on first use)."""
+        k = self.__dict__.get("_kernel_args")
+        if k is None:
+            from softcontact_env.compiled import LAW_CODES
+
+            s, t, tissue = self.scenario, self.scenario.task, self.physics.tissue
+            sc = s.sensor
+            k = self._kernel_args = {
+                "law": LAW_CODES[tissue.contact_law],
+                "plane": tissue._plane,
+                "tau": tissue.damping_time_constant_s,
+                "alpha": tissue.hunt_crossley_alpha_s_per_m,
+                "n_layers": tissue._n_layers,
+                "c1": float(tissue._fit[0]),
+                "c2": float(tissue._fit[1]),
+                "sensor": np.array(
+                    [sc.bias_n, sc.noise_std_n, sc.resolution_n or 0.0, sc.saturation_n or 0.0],
+                    dtype=float,
+                ),
+                "task": np.array(
+                    [
+                        t.force_desired_n,
+                        t.dt_s,
+                        t.contact_loss_timeout_s,
+                        t.step_dt_s,
+                        t.slide_delay_s,
+                        t.force_max_n,
+                        t.max_episode_steps,
+                        t.overshoot_tolerance_n,
+                        t.weight_overshoot,
+                        t.weight_action_rate,
+                        t.weight_unsafe,
+                        REWARD_SETTLE_S,
+                    ],
+                    dtype=float,
+                ),
+                "ep": np.zeros(7),
+                "adm": np.zeros(2),
+                "adm_gains": np.zeros(3),
+            }
+        # the depth terms change with the tissue (drawn at reset by procedural scenarios)
+        terms = self.physics.tissue._terms[0]
+        if k.get("terms") is not terms:
+            k["terms"] = terms
+            arr = np.array(terms, dtype=float).reshape(-1, 3)
+            k["depths"], k["scales"], k["cuts"] = (np.ascontiguousarray(c) for c in arr.T)
+        return k
+
+    def _reset_robot(self, i: int, z0_m: float) -> None:
+        self.z[i] = z0_m
+        self.v[i] = 0.0
+
+    def _run_kernel(self, plan: StepPlan, lateral: list[float], noise: np.ndarray, tail, outs):
+        """The compiled step's kernel call: the ticks, then
+        :func:`softcontact_env.compiled.finish_step` with the arguments ``tail`` and the
+        outputs ``outs`` ``(rows, band, values, flags, obs)``; returns its positions. This
+        default runs the ticks with :meth:`_float_ticks` (the robot's own calls)."""
+        from softcontact_env.compiled import finish_step
+
+        pos, L, T = self._delay_pos, self.latency, self.ticks
+        held = self._delay[0].tolist()
+        refs = [held[(pos + j) % L] for j in range(T)]
+        rows = outs[0]
+        rows[:7] = np.array(self._float_ticks(plan, refs, lateral)).T
+        return finish_step(
+            rows, float(plan.surface_m[0, -1]), plan.probe_measured_m[0], noise, *tail, *outs[1:]
+        )
 
     def _step_one(self, action: np.ndarray, active: np.ndarray | None):
         """:meth:`step` for one environment, its equations in plain floats in the batched
@@ -578,46 +746,13 @@ class ReducedBackend(Backend):
         self.v = np.zeros(self.n_envs)
         self._phi, self._gamma = np.ascontiguousarray(phi), np.ascontiguousarray(gamma)
         self.compiled = self.blocked and _compiled_kernel_usable(self)
-        self._kernel_out: tuple | None = None
 
-    def _step_compiled(self, action: np.ndarray, active: np.ndarray | None):
-        """:meth:`Backend._step_one` in one call of the compiled kernel
-        (:func:`softcontact_env.compiled.reduced_step`): the same operations in the same
-        order, so the same results bit for bit, without the step's Python and numpy calls."""
+    def _run_kernel(self, plan: StepPlan, lateral: list[float], noise: np.ndarray, tail, outs):
+        # the robot, the contact and the rest of the step in one compiled call
         from softcontact_env.compiled import reduced_step
 
-        a, av = self.mapper.check_one(action)
-        self.controller.set_gains(*self.mapper.to_params_one(av))
-        t0 = float(self.time_s[0])
-        plan, lateral = self._plan_one(t0)
-        phys, ctl = self.physics, self.controller
-        noise = phys.noise.take(self.ticks, active)[0]
-        k = self._kernel
-        if self._kernel_out is None:
-            T = self.ticks
-            self._kernel_out = (
-                np.empty((9, T)),
-                np.empty((2, T)),
-                np.empty(16),
-                np.empty(6, dtype=bool),
-            )
-        rows, band, values, flags = self._kernel_out = tuple(o.copy() for o in self._kernel_out)
-        obs = np.empty((1, self.task.obs_dim), dtype=np.float32)
-        ep, adm = k["ep"], k["adm"]
-        ep[:] = (
-            t0,
-            float(self.step_count[0]),
-            float(self.had_contact[0]),
-            float(self.last_contact_s[0]),
-            float(self.slide_start_s[0]),
-            float(self.first_contact_s[0]),
-            float(self.error_integral[0]),
-        )
-        adm[0], adm[1] = float(ctl.error_prev[0]), float(ctl.reference_m[0])
-        k["adm_gains"][:] = (ctl._ckp, ctl._ckidt, ctl._ffdt)
-        gains = plan.field.depth_gain_pa[0]
-        lp, bp = phys.control_filter, phys.probe_filter
-        self._delay_pos, lp._pos, bp._start = reduced_step(
+        k, phys = self._kernel, self.physics
+        return reduced_step(
             self.z,
             self.v,
             self._phi,
@@ -628,7 +763,7 @@ class ReducedBackend(Backend):
             plan.indentor_rate_m_s[1, 0],
             plan.probe_inertia_n[0],
             plan.field.modulus_pa[0],
-            gains,
+            plan.field.depth_gain_pa[0],
             plan.probe_measured_m[0],
             noise,
             k["law"],
@@ -643,128 +778,9 @@ class ReducedBackend(Backend):
             k["n_layers"],
             k["c1"],
             k["c2"],
-            k["sensor"],
-            self._delay[0],
-            self._delay_pos,
-            lp._buf[0, 0],
-            lp._pos,
-            lp._h,
-            bp._x[:, 0, :],
-            bp._start,
-            bp._H,
-            adm,
-            k["adm_gains"],
-            ctl.max_step,
-            ep,
-            k["task"],
-            np.array(av),
-            k["last_action"],
-            self._tick_offsets,
-            lateral[-1],
-            self.task._obs_low64,
-            self.task._obs_high64,
-            rows,
-            band,
-            values,
-            flags,
-            obs[0],
+            *tail,
+            *outs,
         )
-        self.time_s[0] = ep[0]
-        self.step_count[0] = int(ep[1])
-        self.had_contact[0] = bool(ep[2])
-        self.last_contact_s[0] = ep[3]
-        self.slide_start_s[0] = ep[4]
-        self.first_contact_s[0] = ep[5]
-        self.error_integral[0] = ep[6]
-        ctl.error_prev[0], ctl.reference_m[0] = adm[0], adm[1]
-        self.last_action = a
-        plan.sensor_offset_n = None  # drawn inside the kernel, not kept
-        one = list(values[:, None])  # (1,) views, one per value
-        info = {
-            "force": one[0],
-            "force_filtered": one[1],
-            "force_true": one[2],
-            "force_desired": one[3],
-            "stiffness_tool_true": one[4],
-            "stiffness_probe_true": one[5],
-            "surface_position": one[6],
-            "indentation": one[7],
-            "tool_position": one[8],
-            "lateral_position": one[9],
-            "time": one[10],
-            "in_contact": flags[2:3],
-            "unsafe": flags[0:1],
-            "unsafe_overforce": flags[3:4],
-            "unsafe_contact_loss": flags[4:5],
-            "unsafe_nonfinite": flags[5:6],
-            "force_true_ticks": rows[0:1],
-            "force_ticks": rows[7:8],
-            "stiffness_probe_true_ticks": rows[3:4],
-            "stiffness_tool_true_ticks": rows[2:3],
-            "surface_position_ticks": plan.surface_m,
-            "surface_velocity_ticks": plan.surface_rate_m_s,
-            "probe_shaft_ticks": plan.probe_measured_m,
-            "reward_tracking": one[12],
-            "reward_overshoot": one[13],
-            "reward_action_rate": one[14],
-            "reward_unsafe": one[15],
-        }
-        return obs, one[11], flags[0:1], flags[1:2], info
-
-    @property
-    def _kernel(self) -> dict:
-        """The compiled step's constant inputs and state buffers (made on first use)."""
-        k = self.__dict__.get("_kernel_args")
-        if k is None:
-            from softcontact_env.compiled import LAW_CODES
-
-            s, t, tissue = self.scenario, self.scenario.task, self.physics.tissue
-            sc = s.sensor
-            k = self._kernel_args = {
-                "law": LAW_CODES[tissue.contact_law],
-                "plane": tissue._plane,
-                "tau": tissue.damping_time_constant_s,
-                "alpha": tissue.hunt_crossley_alpha_s_per_m,
-                "n_layers": tissue._n_layers,
-                "c1": float(tissue._fit[0]),
-                "c2": float(tissue._fit[1]),
-                "sensor": np.array(
-                    [sc.bias_n, sc.noise_std_n, sc.resolution_n or 0.0, sc.saturation_n or 0.0],
-                    dtype=float,
-                ),
-                "task": np.array(
-                    [
-                        t.force_desired_n,
-                        t.dt_s,
-                        t.contact_loss_timeout_s,
-                        t.step_dt_s,
-                        t.slide_delay_s,
-                        t.force_max_n,
-                        t.max_episode_steps,
-                        t.overshoot_tolerance_n,
-                        t.weight_overshoot,
-                        t.weight_action_rate,
-                        t.weight_unsafe,
-                        REWARD_SETTLE_S,
-                    ],
-                    dtype=float,
-                ),
-                "ep": np.zeros(7),
-                "adm": np.zeros(2),
-                "adm_gains": np.zeros(3),
-            }
-        # the depth terms change with the tissue (drawn at reset by procedural scenarios)
-        terms = self.physics.tissue._terms[0]
-        if k.get("terms") is not terms:
-            k["terms"] = terms
-            arr = np.array(terms, dtype=float).reshape(-1, 3)
-            k["depths"], k["scales"], k["cuts"] = (np.ascontiguousarray(c) for c in arr.T)
-        k["last_action"] = self.last_action[0].astype(float)
-        return k
-
-    def _reset_robot(self, i: int, z0_m: float) -> None:
-        self.z[i] = z0_m
-        self.v[i] = 0.0
 
     def _float_ticks(self, plan: StepPlan, refs_m: list[float], lateral_m: list[float]) -> list:
         # the batched loop's robot and contact in its rounding order (contact_at is given the

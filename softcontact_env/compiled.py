@@ -28,7 +28,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["reduced_step", "blas_agrees", "LAW_CODES"]
+__all__ = ["reduced_step", "finish_step", "blas_agrees", "LAW_CODES"]
 
 #: contact law name -> the kernels' code
 LAW_CODES = {"linear": 0, "hertz": 1, "hunt_crossley": 2}
@@ -274,6 +274,52 @@ def reduced_step(
         rows[5, k] = z
         rows[6, k] = v
     robot_z[0], robot_v[0] = z, v
+    return finish_step(
+        rows, surface[T - 1], probe_measured, noise, sensor, line, line_pos, lp_ring, lp_pos,
+        lp_h, bp_x, bp_start, bp_H, adm, adm_gains, max_step, ep, task, action, last_action,
+        tick_offsets, lateral_end, obs_low, obs_high, band, values, flags, obs,
+    )
+
+
+@njit(cache=True)
+def finish_step(
+    rows,
+    surface_end,
+    probe_measured,
+    noise,
+    sensor,
+    line,
+    line_pos,
+    lp_ring,
+    lp_pos,
+    lp_h,
+    bp_x,
+    bp_start,
+    bp_H,
+    adm,
+    adm_gains,
+    max_step,
+    ep,
+    task,
+    action,
+    last_action,
+    tick_offsets,
+    lateral_end,
+    obs_low,
+    obs_high,
+    band,
+    values,
+    flags,
+    obs,
+):
+    """The step after its ticks (``Backend._step_one`` from the sensor model on), for rows
+    0-6 of ``rows`` filled by the ticks (see :func:`reduced_step` for the arguments; the
+    latency line's slots of this step must have been read): the sensor model, the control
+    low-pass, the admittance law, the probe band-pass, the bookkeeping, reward and
+    observation. Returns the new positions of the latency line, the low-pass ring and the
+    band-pass history."""
+    T = rows.shape[1]
+    L = line.size
     # -- sensor: F_meas = sat(q(F + b + sigma n)) ----------------------------------------
     bias, std, res, sat = sensor[0], sensor[1], sensor[2], sensor[3]
     for k in range(T):
@@ -407,7 +453,7 @@ def reduced_step(
     values[3] = fd
     values[4] = rows[2, T - 1]
     values[5] = rows[3, T - 1]
-    values[6] = surface[T - 1]
+    values[6] = surface_end
     values[7] = rows[4, T - 1]
     values[8] = rows[5, T - 1]
     values[9] = lateral_end

@@ -57,7 +57,7 @@ import pybullet
 import pybullet_data
 from pybullet_utils import bullet_client
 
-from softcontact_env.backend import Backend
+from softcontact_env.backend import Backend, _compiled_kernel_usable
 from softcontact_env.config import ScenarioConfig, load_scenario
 from softcontact_env.io import write_text_atomic
 from softcontact_env.physics import ContactState, StepPlan
@@ -240,6 +240,9 @@ class PyBulletBackend(Backend):
         self._bias = [0.0] * 6
         self._q_cmd = np.zeros(7)
         self._tick = 0
+        # the step's block (sensor, filters, admittance law, bookkeeping) compiled; the ticks
+        # stay the arm's own PyBullet calls
+        self.compiled = self.blocked and _compiled_kernel_usable(self)
 
     # -- setup ---------------------------------------------------------------------------
     def _face_target(self, x_m: float, y_m: float, z_m: float) -> np.ndarray:

@@ -206,21 +206,31 @@ def test_runs_inside_sb3_subproc_vec_env():
 
 
 def test_blocked_loop_equals_the_batched_loop():
-    # the float loop that runs sensor, low-pass and admittance law once per step gives what
-    # the generic tick-by-tick loop of Backend gives, bit for bit
-    def rollout(blocked):
+    # the float loop that runs sensor, low-pass and admittance law once per step, plain
+    # (compiled=False) or compiled (the default), gives what the generic tick-by-tick loop of
+    # Backend gives, bit for bit
+    def rollout(path):
         env = SoftContactEnv("cardiac", backend="pybullet")
-        assert env.sim.blocked
-        env.sim.blocked = blocked
+        assert env.sim.blocked and env.sim.compiled
+        env.sim.blocked = path != "batched"
+        env.sim.compiled = path == "compiled"
         env.reset(seed=3)
-        rows = []
+        rows, infos = [], []
         for k in range(40):
-            obs, r, _, _, info = env.step(np.array([0.1, -0.2, 0.3]) * np.sin(k))
-            rows.append(np.concatenate([obs, [r], info["force_true_ticks"]]))
+            obs, r, term, trunc, info = env.step(np.array([0.1, -0.2, 0.3]) * np.sin(k))
+            rows.append(np.concatenate([obs, [r, term, trunc], info["force_true_ticks"]]))
+            infos.append(info)
         env.close()
-        return np.array(rows)
+        return np.array(rows), infos
 
-    assert np.array_equal(rollout(True), rollout(False))
+    slow, slow_infos = rollout("batched")
+    for path in ("compiled", "float"):
+        fast, fast_infos = rollout(path)
+        assert np.array_equal(fast, slow), path
+        for a, b in zip(fast_infos, slow_infos, strict=True):
+            assert a.keys() == b.keys()
+            for key in a:
+                assert np.array_equal(a[key], b[key]), (path, key)
 
 
 def test_solver_iterations_default_matches_fifty():
