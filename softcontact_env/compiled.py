@@ -251,13 +251,31 @@ def reduced_step(
         r_probe = probe_rate[k] - v
         if has_gains:
             e, de = _modulus_at(
-                sphere, modulus[k], gains[k], depths, scales, cuts, n_layers, c1, c2,
-                d_tool, tool_radius,
+                sphere,
+                modulus[k],
+                gains[k],
+                depths,
+                scales,
+                cuts,
+                n_layers,
+                c1,
+                c2,
+                d_tool,
+                tool_radius,
             )
             f_t, k_t = _law(law, plane, tau, alpha, d_tool, r_tool, tool_radius, e, de, True)
             e, de = _modulus_at(
-                sphere, modulus[k], gains[k], depths, scales, cuts, n_layers, c1, c2,
-                d_probe, probe_radius,
+                sphere,
+                modulus[k],
+                gains[k],
+                depths,
+                scales,
+                cuts,
+                n_layers,
+                c1,
+                c2,
+                d_probe,
+                probe_radius,
             )
             f_p, k_p = _law(law, plane, tau, alpha, d_probe, r_probe, probe_radius, e, de, True)
         else:
@@ -275,9 +293,34 @@ def reduced_step(
         rows[6, k] = v
     robot_z[0], robot_v[0] = z, v
     return finish_step(
-        rows, surface[T - 1], probe_measured, noise, sensor, line, line_pos, lp_ring, lp_pos,
-        lp_h, bp_x, bp_start, bp_H, adm, adm_gains, max_step, ep, task, action, last_action,
-        tick_offsets, lateral_end, obs_low, obs_high, band, values, flags, obs,
+        rows,
+        surface[T - 1],
+        probe_measured,
+        noise,
+        sensor,
+        line,
+        line_pos,
+        lp_ring,
+        lp_pos,
+        lp_h,
+        bp_x,
+        bp_start,
+        bp_H,
+        adm,
+        adm_gains,
+        max_step,
+        ep,
+        task,
+        action,
+        last_action,
+        tick_offsets,
+        lateral_end,
+        obs_low,
+        obs_high,
+        band,
+        values,
+        flags,
+        obs,
     )
 
 
@@ -493,14 +536,17 @@ def finish_step(
 
 def blas_agrees(lp_rows: int, lp_taps: np.ndarray, bp_H: np.ndarray, seed: int = 0) -> bool:
     """Whether numba's ``np.dot`` (scipy's BLAS) gives numpy's bits for the two FIR products
-    of :func:`reduced_step` at these shapes, on random inputs (a kernel that sums in another
+    of :func:`reduced_step` at these shapes and the arm's resolved-rate product, on random inputs (a kernel that sums in another
     order differs in the last bits of nearly every element)."""
     rng = np.random.default_rng(seed)
     w = rng.standard_normal((lp_rows, lp_taps.size))
     x = rng.standard_normal((2, bp_H.shape[0]))
+    # and the arm's resolved-rate product (14, 4) @ (4,) (:func:`resolved_rate`)
+    rr, dx = rng.standard_normal((14, 4)), rng.standard_normal(4)
     return bool(
         np.array_equal(_dot(w, lp_taps), w @ lp_taps)
         and np.array_equal(_dot2(x, bp_H), x @ bp_H)
+        and np.array_equal(_dot(rr, dx), rr @ dx)
     )
 
 
@@ -512,3 +558,66 @@ def _dot(a, b):
 @njit(cache=True)
 def _dot2(a, b):
     return np.dot(a, b)
+
+
+@njit(cache=True)
+def resolved_rate(rr, dx, q_cmd, x, y, z, prev, face, gain):
+    """The PyBullet arm's resolved-rate command of one tick (``PyBulletBackend._command``):
+    ``dx`` towards the tool-face reference ``(x, y, z)`` (world, m) from the previous
+    reference ``prev`` and the measured face ``face`` (3,), ``[dq; dq/dt] = rr [dx; 1]``
+    through BLAS as numpy's product, ``q_cmd += dq``; returns ``[dq; dq/dt]`` (14,)."""
+    # dx = feed-forward of the reference + a fraction of the measured error
+    dx[0] = x - prev[0] + gain * (x - face[0])
+    dx[1] = y - prev[1] + gain * (y - face[1])
+    dx[2] = z - prev[2] + gain * (z - face[2])
+    out = np.dot(rr, dx)
+    for j in range(7):
+        q_cmd[j] += out[j]
+    return out
+
+
+@njit(cache=True)
+def contact_one(
+    law,
+    plane,
+    tau,
+    alpha,
+    tool_radius,
+    probe_radius,
+    depths,
+    scales,
+    cuts,
+    n_layers,
+    c1,
+    c2,
+    surface,
+    surface_rate,
+    z,
+    v,
+    probe,
+    probe_rate,
+    modulus,
+    gains,
+):
+    """``ContactPhysics.contact_at`` with a measured probe (the PyBullet arm's tick), in the
+    same operations: ``(F_tool, F_probe, K_tool, K_probe, d_tool)``; ``gains`` (Q,) Pa, Q = 0
+    for a tissue without depth structure."""
+    # d_t = z_s - z ;  d_p = d_t + p ;  rates (z_s' - z') and (z_s' - z') + p'
+    d_tool = surface - z
+    d_probe = d_tool + probe
+    r_tool = surface_rate - v
+    r_probe = r_tool + probe_rate
+    if gains.size > 0:
+        sphere = law != 0
+        e, de = _modulus_at(
+            sphere, modulus, gains, depths, scales, cuts, n_layers, c1, c2, d_tool, tool_radius
+        )
+        f_t, k_t = _law(law, plane, tau, alpha, d_tool, r_tool, tool_radius, e, de, True)
+        e, de = _modulus_at(
+            sphere, modulus, gains, depths, scales, cuts, n_layers, c1, c2, d_probe, probe_radius
+        )
+        f_p, k_p = _law(law, plane, tau, alpha, d_probe, r_probe, probe_radius, e, de, True)
+    else:
+        f_t, k_t = _law(law, plane, tau, alpha, d_tool, r_tool, tool_radius, modulus, 0.0, False)
+        f_p, k_p = _law(law, plane, tau, alpha, d_probe, r_probe, probe_radius, modulus, 0.0, False)
+    return f_t, f_p, k_t, k_p, d_tool

@@ -243,6 +243,11 @@ class PyBulletBackend(Backend):
         # the step's block (sensor, filters, admittance law, bookkeeping) compiled; the ticks
         # stay the arm's own PyBullet calls
         self.compiled = self.blocked and _compiled_kernel_usable(self)
+        self._resolved_rate_kernel = None
+        if self.compiled:
+            from softcontact_env.compiled import resolved_rate
+
+            self._resolved_rate_kernel = resolved_rate
 
     # -- setup ---------------------------------------------------------------------------
     def _face_target(self, x_m: float, y_m: float, z_m: float) -> np.ndarray:
@@ -357,17 +362,31 @@ class PyBulletBackend(Backend):
     def _command(self, x: float, y: float, z: float, probe_m: float, probe_rate_m_s: float) -> None:
         """Resolved-rate joint references towards the tool-face reference ``(x, y, z)``
         (world, m), from the state read after the last step."""
-        g = self.cartesian_gain
-        px, py, pz = self._x_ref_prev
-        fx, fy, fz = self._face
-        # dx = feed-forward of the reference + a fraction of the measured error
-        dx = self._dx
-        dx[0] = x - px + g * (x - fx)
-        dx[1] = y - py + g * (y - fy)
-        dx[2] = z - pz + g * (z - fz)
-        # dq = pinv(J) dx  (paper: dq = J^+ C dF), integrated into the joint references
-        out = self._resolved_rate @ dx
-        self._q_cmd += out[:7]
+        if self.compiled and self._resolved_rate_kernel is not None:
+            # the same equations compiled (the product through the same BLAS kernel)
+            out = self._resolved_rate_kernel(
+                self._resolved_rate,
+                self._dx,
+                self._q_cmd,
+                x,
+                y,
+                z,
+                self._x_ref_prev,
+                self._face,
+                self.cartesian_gain,
+            )
+        else:
+            g = self.cartesian_gain
+            px, py, pz = self._x_ref_prev
+            fx, fy, fz = self._face
+            # dx = feed-forward of the reference + a fraction of the measured error
+            dx = self._dx
+            dx[0] = x - px + g * (x - fx)
+            dx[1] = y - py + g * (y - fy)
+            dx[2] = z - pz + g * (z - fz)
+            # dq = pinv(J) dx  (paper: dq = J^+ C dF), integrated into the joint references
+            out = self._resolved_rate @ dx
+            self._q_cmd += out[:7]
         self._x_ref_prev = (x, y, z)
         targets = self._q_cmd.tolist()
         targets.append(probe_m)
@@ -447,6 +466,17 @@ class PyBulletBackend(Backend):
         modulus = plan.field.modulus_pa[0].tolist()
         gains = plan.field.depth_gain_pa[0].tolist() if plan.field.depth_gain_pa.shape[-1] else None
         contact_at = self.physics.contact_at
+        if self.compiled:
+            # the same contact law compiled (softcontact_env.compiled.contact_one)
+            from softcontact_env.compiled import contact_one
+
+            kc = self._kernel
+            consts = (
+                kc["law"], kc["plane"], kc["tau"], kc["alpha"], self.physics.tool_radius_m,
+                self.physics.probe_radius_m, kc["depths"], kc["scales"], kc["cuts"],
+                kc["n_layers"], kc["c1"], kc["c2"],
+            )  # fmt: skip
+            gain_rows = plan.field.depth_gain_pa[0]  # (T, Q), Q = 0 without depth structure
         rows = []
         for k, ref in enumerate(refs_m):
             self._arm_tick(k, oz + ref)
@@ -454,12 +484,22 @@ class PyBulletBackend(Backend):
             # during the next step), plus the tool's and the probe slide's inertia
             wrist = self._wrist_n
             z, v, q, qd, field = self._measure(plan, k)
-            if field is None:
-                e, g = modulus[k], None if gains is None else gains[k]
+            if self.compiled:
+                e, g = modulus[k], gain_rows[k]
+                if field is not None:
+                    e, g = float(field.modulus_pa[0]), field.depth_gain_pa[0]
+                f_t, f_p, k_t, k_p, d_t = contact_one(
+                    *consts, surface[k], surface_rate[k], z, v, q, qd, e, g
+                )
             else:
-                e = float(field.modulus_pa[0])
-                g = field.depth_gain_pa[0] if gains is not None else None
-            f_t, f_p, k_t, k_p, d_t = contact_at(0, surface[k], surface_rate[k], z, v, q, qd, e, g)
+                if field is None:
+                    e, g = modulus[k], None if gains is None else gains[k]
+                else:
+                    e = float(field.modulus_pa[0])
+                    g = field.depth_gain_pa[0] if gains is not None else None
+                f_t, f_p, k_t, k_p, d_t = contact_at(
+                    0, surface[k], surface_rate[k], z, v, q, qd, e, g
+                )
             self._pending = (f_t, f_p)
             rows.append((f_t + f_p, wrist, k_t, k_p, d_t, z, v))
         return rows
