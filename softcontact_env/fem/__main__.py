@@ -3,8 +3,9 @@
 Writes ``fem_homogeneous.csv`` (the closed-form check and its mesh convergence),
 ``fem_layer.csv`` (soft layer bonded on a stiffer substrate), ``fem_dimitriadis.csv`` (a
 near-rigid substrate against Dimitriadis et al. 2002) and ``fem_nodule.csv`` (a stiff
-spherical inclusion on the axis) to ``DIR``, printing the mesh-convergence check. Needs the
-optional extra ``fem`` (scikit-fem). Takes about half an hour on 2 busy shared cores;
+spherical inclusion on the axis) and ``fem_offaxis.csv`` (3-D: the flat punch over a nodule
+displaced from its axis) to ``DIR``, printing the mesh-convergence check. Needs the
+optional extra ``fem`` (scikit-fem; gmsh and pyamg for the 3-D table). Takes about half an hour on 2 busy shared cores;
 ``--only NAME`` regenerates one table, ``--quick`` runs one tiny case of each kind.
 
 All lengths are in units of the contact radius ``a`` (flat punch: its radius; sphere:
@@ -39,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="one tiny case of each kind")
     parser.add_argument(
         "--only",
-        choices=("homogeneous", "layer", "nodule", "dimitriadis"),
+        choices=("homogeneous", "layer", "nodule", "dimitriadis", "offaxis"),
         help="regenerate one table only",
     )
     args = parser.parse_args(argv)
@@ -75,8 +76,37 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "nodule"):
         print("stiff spherical inclusion on the axis:")
         write_csv(out / "fem_nodule.csv", nodule_rows(nodules, spacing, log=print))
+    if args.only in (None, "offaxis"):
+        _offaxis(out, args.quick)
     print(f"done in {time.perf_counter() - t0:.0f} s -> {out}")
     return 0
+
+
+def _offaxis(out: Path, quick: bool) -> None:
+    from softcontact_env.fem.offaxis import MESHES, OFFSETS, offaxis_rows
+    from softcontact_env.fem.solver3d import Mesh3DSpec
+
+    print("3-D flat punch, stiff nodule displaced from the axis (half block, P2/P1 tetrahedra):")
+    if quick:
+        meshes = {"coarse": Mesh3DSpec(rim=0.2, contact=0.3, nodule=0.5, slope=0.5, extent=20)}
+        rows = offaxis_rows(meshes, OFFSETS[:1], far_field=False, log=print)
+    else:
+        meshes = MESHES
+        rows = offaxis_rows(meshes, OFFSETS, log=print)
+    names = list(meshes)
+    if len(names) > 1:
+        print(f"mesh convergence, F / F_hom at the {names[0]} -> {names[-1]} mesh:")
+        for s in OFFSETS:
+            g = [
+                next(
+                    r["force_factor"]
+                    for r in rows
+                    if r["case"] == "nodule" and r["mesh"] == m and r["offset_over_a"] == s
+                )
+                for m in (names[0], names[-1])
+            ]
+            print(f"  offset {s:g} a: {g[0]:.4f} -> {g[1]:.4f} ({g[1] / g[0] - 1:+.2%})")
+    write_csv(out / "fem_offaxis.csv", rows)
 
 
 def _layers(out: Path, chis, ratios, spacing: float, quick: bool) -> None:

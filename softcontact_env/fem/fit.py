@@ -3,6 +3,9 @@
 ``python -m softcontact_env.fem.fit --ratio`` prints the tool-to-probe stiffness ratio of the
 shipped law on layered tissue against the paper's ``c = R / r`` (:func:`ratio_table`).
 
+``python -m softcontact_env.fem.fit --offaxis [DIR]`` prints the law's in-plane footprint of a
+nodule against the 3-D table ``fem_offaxis.csv`` (:func:`offaxis_table`).
+
 Reads ``fem_layer.csv`` and ``fem_nodule.csv`` (default: the shipped
 ``softcontact_env/assets``), fits ``(c1, c2)`` of ``V(chi) = u / (1 + u)``, ``u = chi / c1 + (chi / c2)^2``
 per indenter to the layer table and the nodule's size factor and cut-off to the nodule table
@@ -156,10 +159,102 @@ def ratio_table(
     return "\n".join(lines)
 
 
+def offaxis_law(
+    rows: list[dict], radius_m: float = 6e-3, edge_width_over_a: float = 0.0
+) -> list[dict]:
+    """The shipped law (flat punch, ``Tissue.force``) beside the 3-D table's ``fine`` nodule
+    rows: per offset the FEM's and the law's ``F / F_hom`` and their footprints, the nodule's
+    effect ``F / F_hom - 1`` over its on-axis value (1 on the axis, 0 far away). The punch has
+    radius ``radius_m`` (m) and the nodule an in-plane edge of ``edge_width_over_a`` punch
+    radii (``NoduleConfig.edge_width_m``; 0, the default, is a sharp edge)."""
+    from softcontact_env.config import NoduleConfig, TissueConfig
+    from softcontact_env.tissue import Tissue
+
+    e_pa = 50e3
+    sel = sorted(
+        (r for r in rows if r["case"] == "nodule" and r["mesh"] == "fine"),
+        key=lambda r: r["offset_over_a"],
+    )
+    plain = Tissue([TissueConfig(background_youngs_modulus_pa=e_pa, contact_law="linear")])
+    depth = np.array([1e-3])
+    f_plain = plain.force(depth, np.zeros(1), radius_m, plain.field(np.zeros(1), np.zeros(1)))
+    out = []
+    for r in sel:
+        t = radius_m / r["a_over_t"]
+        nodule = NoduleConfig(
+            center_m=(r["offset_over_a"] * radius_m, 0.0),
+            radius_m=r["rho_over_t"] * t,
+            depth_m=t,
+            youngs_modulus_pa=e_pa * r["ratio"],
+            edge_width_m=edge_width_over_a * radius_m,
+        )
+        tissue = Tissue(
+            [
+                TissueConfig(
+                    background_youngs_modulus_pa=e_pa, contact_law="linear", nodules=(nodule,)
+                )
+            ]
+        )
+        s = tissue.field(np.zeros(1), np.zeros(1))
+        law = float(tissue.force(depth, np.zeros(1), radius_m, s)[0][0] / f_plain[0][0])
+        out.append(dict(offset_over_a=r["offset_over_a"], fem=r["force_factor"], law=law))
+    fem0 = out[0]["fem"] - 1.0
+    law0 = out[0]["law"] - 1.0
+    for o in out:
+        o["fem_footprint"] = (o["fem"] - 1.0) / fem0
+        o["law_footprint"] = (o["law"] - 1.0) / law0
+        o["error"] = o["law"] / o["fem"] - 1.0
+    return out
+
+
+def best_edge_width(rows: list[dict], radius_m: float = 6e-3) -> tuple[float, float]:
+    """The nodule edge width (in punch radii) whose footprint fits the 3-D table best (least
+    squares on the force factors), and the largest relative force error with it."""
+    from scipy.optimize import minimize_scalar
+
+    def cost(w):
+        return sum(o["error"] ** 2 for o in offaxis_law(rows, radius_m, w))
+
+    res = minimize_scalar(cost, bounds=(0.0, 8.0), method="bounded")
+    worst = max(abs(o["error"]) for o in offaxis_law(rows, radius_m, res.x))
+    return float(res.x), float(worst)
+
+
+def offaxis_table(folder: Path) -> str:
+    """Markdown: the shipped law's nodule footprint against ``fem_offaxis.csv``."""
+    rows = read_csv(folder / "fem_offaxis.csv")
+    nod = next(r for r in rows if r["case"] == "nodule")
+    w, worst = best_edge_width(rows)
+    lines = [
+        f"nodule a/t = {nod['a_over_t']:g}, rho/t = {nod['rho_over_t']:g} "
+        f"(rho = {nod['rho_over_t'] / nod['a_over_t']:g} a), E_inc/E = {nod['ratio']:g}, flat punch",
+        "",
+        "| offset / a | FEM F/F_hom | law F/F_hom | law / FEM - 1 | FEM footprint | law footprint "
+        f"| law, edge {w:.2f} a |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    fitted = offaxis_law(rows, edge_width_over_a=w)
+    for o, f in zip(offaxis_law(rows), fitted, strict=True):
+        lines.append(
+            f"| {o['offset_over_a']:g} | {o['fem']:.4f} | {o['law']:.4f} | {o['error']:+.1%} "
+            f"| {o['fem_footprint']:.2f} | {o['law_footprint']:.2f} | {f['error']:+.1%} |"
+        )
+    lines.append("")
+    lines.append(f"best edge width {w:.2f} a (least squares on F/F_hom): largest error {worst:.1%}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--ratio"]:
         print(ratio_table())
+        return 0
+    if argv[:1] == ["--offaxis"]:
+        try:
+            print(offaxis_table(_table_dir(argv[1:])))
+        except OSError as exc:
+            print(f"tables: {exc}", file=sys.stderr)
+            return 2
         return 0
     folder = _table_dir(argv)
     try:

@@ -200,11 +200,12 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def read_csv(path: Path) -> list[dict]:
-    """Rows of a table, numbers as floats."""
+    """Rows of a table, numbers as floats (the text columns ``indenter``, ``case`` and
+    ``mesh`` as strings)."""
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
     for r in rows:
         for k, v in r.items():
-            if k != "indenter":
+            if k not in ("indenter", "case", "mesh"):
                 r[k] = float(v)
     return rows
