@@ -134,3 +134,97 @@ def test_fem_smoke_flat_punch():
     # Sneddon: F = 2 a E d / (1 - nu^2) = 8/3 (coarse mesh, small block: within 6 %)
     assert f == pytest.approx(8.0 / 3.0, rel=0.06)
     assert f > 8.0 / 3.0  # a clamped finite block is stiffer than the half-space
+
+
+# -- the 3-D table: a nodule displaced from the flat punch's axis ------------------------
+#: the law's stated error against fem_offaxis.csv (docs/tissue.md), F / F_hom with the
+#: sharp-edged footprint (NoduleConfig.edge_width_m = 0): up to half a nodule radius off the
+#: axis, and from the rim outwards (python -m softcontact_env.fem.fit --offaxis)
+FOOTPRINT_TOL_INSIDE = 0.025
+FOOTPRINT_TOL_OUTSIDE = 0.06
+#: the 3-D on-axis nodule against the axisymmetric table (two independent discretisations)
+CROSS_TOL = 0.01
+
+
+def _offaxis():
+    return _rows("fem_offaxis.csv")
+
+
+def test_offaxis_3d_homogeneous_matches_sneddon_within_3_percent_and_converges():
+    rows = [r for r in _offaxis() if r["case"] == "homogeneous"]
+    full = max(r["extent"] for r in rows)
+    by_mesh = {r["mesh"]: r for r in rows if r["extent"] == full}
+    coarse, fine = by_mesh["coarse"], by_mesh["fine"]
+    assert abs(fine["fem_over_closed_form"] - 1.0) < 0.03
+    assert fine["elements"] > coarse["elements"]
+    # refining moves the 3-D result towards Sneddon (a clamped finite block is stiffer)
+    assert 1.0 < fine["fem_over_closed_form"] < coarse["fem_over_closed_form"]
+    # the far field: halving the block stiffens it, by less than the 3 % budget
+    half = next(r for r in rows if r["extent"] < full)
+    assert fine["fem_over_closed_form"] < half["fem_over_closed_form"] < 1.03
+
+
+def test_offaxis_3d_on_axis_matches_the_axisymmetric_table_and_converges():
+    rows = [r for r in _offaxis() if r["case"] == "nodule"]
+    on_axis = {r["mesh"]: r for r in rows if r["offset_over_a"] == 0.0}
+    case = on_axis["fine"]
+    axi = next(
+        r
+        for r in _rows("fem_nodule.csv")
+        if r["indenter"] == "punch"
+        and (r["a_over_t"], r["rho_over_t"], r["ratio"])
+        == (case["a_over_t"], case["rho_over_t"], case["ratio"])
+    )
+    assert case["force_factor"] == pytest.approx(axi["force_factor"], rel=CROSS_TOL)
+    for s in {r["offset_over_a"] for r in rows}:
+        g = {r["mesh"]: r["force_factor"] for r in rows if r["offset_over_a"] == s}
+        assert g["fine"] == pytest.approx(g["coarse"], rel=0.01), s
+
+
+def test_offaxis_3d_effect_fades_with_the_lateral_offset():
+    rows = sorted(
+        (r for r in _offaxis() if r["case"] == "nodule" and r["mesh"] == "fine"),
+        key=lambda r: r["offset_over_a"],
+    )
+    g = np.array([r["force_factor"] for r in rows])
+    assert np.all(np.diff(g) < 0.0)
+    assert g[-1] > 1.0  # still felt one and a half nodule radii off the axis
+
+
+@pytest.mark.parametrize("radius", [TOOL_M, PROBE_M])
+def test_nodule_footprint_against_the_3d_table(radius):
+    from softcontact_env.fem.fit import best_edge_width, offaxis_law
+
+    rows = _offaxis()
+    law = offaxis_law(rows, radius)
+    # the nodule's radius in punch radii: (rho / t) / (a / t)
+    rho_over_a = next(r["rho_over_t"] / r["a_over_t"] for r in rows if r["case"] == "nodule")
+    inside = [o for o in law if o["offset_over_a"] < rho_over_a]
+    outside = [o for o in law if o["offset_over_a"] >= rho_over_a]
+    assert inside and outside
+    assert max(abs(o["error"]) for o in inside) < FOOTPRINT_TOL_INSIDE
+    assert max(abs(o["error"]) for o in outside) < FOOTPRINT_TOL_OUTSIDE
+    # the sharp edge over-predicts the effect inside the rim and misses it outside
+    assert all(o["law_footprint"] >= o["fem_footprint"] for o in inside)
+    assert all(
+        o["law_footprint"] < o["fem_footprint"] for o in law if o["offset_over_a"] > rho_over_a
+    )
+    # the best edge width fixes the far side, not the rim: the law blends the modulus, so
+    # on the rim (g = 1/2) it keeps most of the compliance step whatever the width
+    width, worst = best_edge_width(rows, radius)
+    fitted = offaxis_law(rows, radius, width)
+    assert width > 0.0 and worst < FOOTPRINT_TOL_OUTSIDE
+    beyond = [o for o in fitted if o["offset_over_a"] > rho_over_a]
+    assert max(abs(o["error"]) for o in beyond) < 0.01
+
+
+def test_fem_smoke_3d_flat_punch():
+    pytest.importorskip("skfem")
+    pytest.importorskip("gmsh")
+    pytest.importorskip("pyamg")
+    from softcontact_env.fem.solver3d import Mesh3DSpec, build_mesh3d, solve_punch3d
+
+    spec = Mesh3DSpec(rim=0.2, contact=0.3, slope=0.5, extent=20.0)
+    res = solve_punch3d(build_mesh3d(spec))
+    # Sneddon: 8/3; a coarse, small (20 a), clamped block is stiffer, by under 12 %
+    assert 8.0 / 3.0 < res["force"] < 1.12 * 8.0 / 3.0
