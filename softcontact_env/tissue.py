@@ -34,7 +34,8 @@ exactly and the FEM's stiffness of a soft layer bonded on a 1.5-10x stiffer subs
 the error stated in ``docs/tissue.md``. Several layers add their compliance steps (not
 checked against the FEM). A buried nodule (a stiff sphere of radius ``rho`` whose top is at
 depth ``t``) is a term with ``chi = a / t``, ``E_q = g(x, y) E_nodule + (1 - g) E_s`` (``g``:
-its in-plane footprint), weighted by a size factor ``s(rho / t) < 1`` and a cut-off
+its in-plane footprint, a step or smoothstep at the nodule's radius; against the 3-D FEM's
+off-axis nodule, ``fem_offaxis.csv``, see ``docs/tissue.md``), weighted by a size factor ``s(rho / t) < 1`` and a cut-off
 ``G = 1 / (1 + kappa a^2 / rho^2)`` for an indentor much wider than the nodule
 (:data:`NODULE_FIT`).
 

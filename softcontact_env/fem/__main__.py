@@ -89,7 +89,7 @@ def _offaxis(out: Path, quick: bool) -> None:
     print("3-D flat punch, stiff nodule displaced from the axis (half block, P2/P1 tetrahedra):")
     if quick:
         meshes = {"coarse": Mesh3DSpec(rim=0.2, contact=0.3, nodule=0.5, slope=0.5, extent=20)}
-        rows = offaxis_rows(meshes, OFFSETS[:1], far_field=False, log=print)
+        rows = offaxis_rows(meshes, OFFSETS[:1], far_field=False, hertz_radii=(1.0,), log=print)
     else:
         meshes = MESHES
         rows = offaxis_rows(meshes, OFFSETS, log=print)

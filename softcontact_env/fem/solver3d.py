@@ -182,12 +182,18 @@ def solve_punch3d(
     a: float = 1.0,
     d: float = 1.0,
     nu: float = 0.5,
+    sphere_radius: float | None = None,
     tol: float = 1e-8,
     maxiter: int = 2000,
 ) -> dict:
     """Force (N, both halves) of the rigid frictionless flat punch of radius ``a`` pushed ``d``
     deep into the half block of unit surface modulus; with the MINRES iterations, the
-    unknowns and the elements."""
+    unknowns and the elements.
+
+    ``sphere_radius = R``: a paraboloid ``z = r^2 / (2 R) - d`` instead, in contact over the
+    imposed disc ``r <= a``. Its force ``F(a) = 2 E (a d - a^3 / (3 R)) / (1 - nu^2)``
+    (Sneddon 1965) is largest at Hertz's ``a = sqrt(R d)``, where it is Hertz's force, so the
+    largest ``F`` over a few ``a`` checks Hertz without a contact iteration."""
     import pyamg
 
     ub = Basis(mesh, ElementVector(ElementTetP2()), intorder=4)
@@ -235,7 +241,12 @@ def solve_punch3d(
     bottom = ub.get_dofs(lambda x: np.isclose(x[2], zmin)).all()
     fixed = np.unique(np.concatenate([contact, sym_y, bottom]))
     x = np.zeros(K.shape[0])
-    x[contact] = -d
+    if sphere_radius is None:
+        x[contact] = -d
+    else:
+        # the indenter's surface: u_z = r^2 / (2 R) - d
+        r2 = np.sum(ub.doflocs[:2, contact] ** 2, axis=0)
+        x[contact] = r2 / (2.0 * sphere_radius) - d
     free = np.setdiff1d(np.arange(K.shape[0]), fixed)
     rhs = -(K @ x)[free]
     Kff = K[free][:, free]
