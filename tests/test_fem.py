@@ -1,7 +1,7 @@
 """The shipped finite-element tables against the closed forms and the depth law.
 
-No FEM at test time except one tiny smoke case (skipped without the ``fem`` extra): the
-tables in ``softcontact_env/assets`` are read, not regenerated.
+No FEM at test time except two tiny smoke cases, axisymmetric and 3-D (skipped without the
+``fem`` extra): the tables in ``softcontact_env/assets`` are read, not regenerated.
 """
 
 from importlib import resources
@@ -162,6 +162,24 @@ def test_offaxis_3d_homogeneous_matches_sneddon_within_3_percent_and_converges()
     # the far field: halving the block stiffens it, by less than the 3 % budget
     half = next(r for r in rows if r["extent"] < full)
     assert fine["fem_over_closed_form"] < half["fem_over_closed_form"] < 1.03
+
+
+def test_offaxis_3d_paraboloid_matches_hertz_within_3_percent():
+    from softcontact_env.fem.offaxis import hertz_peak
+
+    rows = [r for r in _offaxis() if r["case"] == "hertz"]
+    err = {}
+    for mesh in ("coarse", "fine"):
+        sel = sorted((r for r in rows if r["mesh"] == mesh), key=lambda r: r["contact_radius"])
+        assert len(sel) >= 3
+        peak, at = hertz_peak(
+            [r["contact_radius"] for r in sel], [r["fem_over_closed_form"] for r in sel]
+        )
+        err[mesh] = abs(peak - 1.0)
+        # the force is largest at Hertz's contact radius sqrt(R d)
+        assert at == pytest.approx(1.0, abs=0.05), mesh
+    assert err["fine"] < 0.03
+    assert err["fine"] <= err["coarse"] + 1e-3
 
 
 def test_offaxis_3d_on_axis_matches_the_axisymmetric_table_and_converges():

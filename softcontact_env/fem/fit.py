@@ -237,7 +237,8 @@ def offaxis_table(folder: Path) -> str:
     for o, f in zip(offaxis_law(rows), fitted, strict=True):
         lines.append(
             f"| {o['offset_over_a']:g} | {o['fem']:.4f} | {o['law']:.4f} | {o['error']:+.1%} "
-            f"| {o['fem_footprint']:.2f} | {o['law_footprint']:.2f} | {f['error']:+.1%} |"
+            f"| {round(o['fem_footprint'], 2) + 0.0:.2f} | {round(o['law_footprint'], 2) + 0.0:.2f} "
+            f"| {f['error']:+.1%} |"
         )
     lines.append("")
     lines.append(f"best edge width {w:.2f} a (least squares on F/F_hom): largest error {worst:.1%}")
