@@ -77,7 +77,11 @@ def main(argv: list[str] | None = None) -> int:
         print("stiff spherical inclusion on the axis:")
         write_csv(out / "fem_nodule.csv", nodule_rows(nodules, spacing, log=print))
     if args.only in (None, "offaxis"):
-        _offaxis(out, args.quick)
+        try:
+            _offaxis(out, args.quick)
+        except ImportError as exc:
+            print(f"--only offaxis needs gmsh and pyamg (the fem extra): {exc}", file=sys.stderr)
+            return 2
     print(f"done in {time.perf_counter() - t0:.0f} s -> {out}")
     return 0
 
