@@ -36,7 +36,15 @@ import sys
 
 import numpy as np
 
-__all__ = ["record_episode", "evaluate", "least_squares_bound", "bench", "main"]
+__all__ = [
+    "record_episode",
+    "evaluate",
+    "least_squares_bound",
+    "bench",
+    "diagnose",
+    "loop_bench",
+    "main",
+]
 
 ESTIMATOR_SET = ("rls", "rls_exp", "kf", "lockin")
 #: each estimator's memory, s: the data its estimate rests on, where the bound is evaluated
@@ -65,6 +73,7 @@ def record_episode(
     (``disp_raw``, ``force_raw``), the true probe stiffness (``k_true``, N/m), ``in_contact``;
     and ``dt``, the probe's ``inertia`` (m w^2, N/m), the band-passed force noise ``sigma``
     (N) and displacement amplitude ``amplitude`` (m)."""
+    from baselines.estimators import force_delay_s
     from baselines.policies import make_policy
     from softcontact_env.envs import SoftContactEnv
 
@@ -74,7 +83,17 @@ def record_episode(
         obs, info = env.reset(seed=seed)
         policy.reset(info)
         lay = env.obs_layout
-        keys = ("disp_bp", "force_bp", "disp_raw", "force_raw", "k_true", "in_contact")
+        keys = (
+            "disp_bp",
+            "force_bp",
+            "disp_raw",
+            "force_raw",
+            "k_true",
+            "in_contact",
+            "force_true",
+            "k_tool",
+            "tool_z",
+        )
         out = {k: [] for k in keys}
         while True:
             obs, _, term, trunc, info = env.step(policy.act(obs, info))
@@ -84,9 +103,13 @@ def record_episode(
             out["force_raw"].append(np.asarray(info["force_ticks"], float))
             out["k_true"].append(np.asarray(info["stiffness_probe_true_ticks"], float))
             out["in_contact"].append(np.asarray(info["force_true_ticks"]) > 0)
+            out["force_true"].append(np.asarray(info["force_true_ticks"], float))
+            out["k_tool"].append(np.asarray(info["stiffness_tool_true_ticks"], float))
+            out["tool_z"].append(np.asarray(info["tool_position_ticks"], float))
             if term or trunc:
                 break
         sc = env.scenario
+        delay_s = force_delay_s(env)
     finally:
         env.close()
     rec = {k: np.concatenate(v) for k, v in out.items()}
@@ -96,7 +119,21 @@ def record_episode(
     rec["sigma"] = sc.sensor.noise_std_n
     rec["amplitude"] = sc.probe.amplitude_m
     rec["excitation_hz"] = sc.probe.frequency_hz
+    rec["force_delay_s"] = delay_s
     return rec
+
+
+def estimator_kwargs(name: str, rec: dict) -> dict:
+    """What an estimator is told about the instrument of ``rec``: the force channel's delay
+    (``force_delay_s``) where the estimator takes it (the lock-in)."""
+    import inspect
+
+    from baselines.estimators import ESTIMATORS
+
+    params = inspect.signature(ESTIMATORS[name]).parameters
+    if "force_delay_s" in params and rec.get("force_delay_s", 0.0):
+        return {"force_delay_s": float(rec["force_delay_s"])}
+    return {}
 
 
 def run_estimator(name: str, rec: dict, source: str = "obs") -> np.ndarray:
@@ -105,10 +142,13 @@ def run_estimator(name: str, rec: dict, source: str = "obs") -> np.ndarray:
     :func:`baselines.estimators.estimate_record` (``"record"``)."""
     from baselines.estimators import estimate_record, make_estimator
 
+    kwargs = estimator_kwargs(name, rec)
     if source == "record":
-        out = estimate_record(rec["disp_raw"], rec["force_raw"], rec["dt"], estimator=name)
+        out = estimate_record(
+            rec["disp_raw"], rec["force_raw"], rec["dt"], estimator=name, **kwargs
+        )
         return out["stiffness"] + rec["inertia"]
-    est = make_estimator(name, rec["dt"])
+    est = make_estimator(name, rec["dt"], **kwargs)
     k = np.empty(rec["disp_bp"].size)
     for i, (d, f) in enumerate(zip(rec["disp_bp"], rec["force_bp"], strict=True)):
         est.update(d, f)
@@ -236,6 +276,179 @@ def bench(
     return rows
 
 
+def _phasor(x: np.ndarray, dt: float, f0: float, degree: int = 3) -> complex:
+    """Complex amplitude ``a - j b`` of ``x``'s ``f0`` component, fitted by least squares
+    with a polynomial trend of ``degree`` (the lock-in's model over one window)."""
+    k = np.arange(x.size)
+    wt = 2.0 * np.pi * f0 * dt * k
+    tau = 2.0 * k / max(x.size - 1, 1) - 1.0
+    cols = np.column_stack([np.cos(wt), np.sin(wt)] + [tau**i for i in range(degree + 1)])
+    b = np.linalg.lstsq(cols, x, rcond=None)[0]
+    return complex(b[0] - 1j * b[1])
+
+
+def diagnose(rec: dict) -> dict[str, float]:
+    """What separates the wrist sensor's probe response from the probe's true stiffness on
+    one static_cubes record, over the flat of each cube (from 0.6 s after an edge to 0.1 s
+    before the next, whole periods; medians over the cubes). Per flat, with ``X`` the
+    ``f0`` phasor of a raw channel (:func:`_phasor`) and ``d`` the probe shaft:
+
+    * ``bias_wrist``: ``(Re X_wrist / X_d + m w^2) / K - 1``, the ideal lock-in's bias over
+      the whole flat (the estimators' input);
+    * ``bias_wrist_undelayed``: the same after the force channel's delay is undone,
+      ``X_wrist e^{j w tau}`` (``tau`` = ``rec["force_delay_s"]``);
+    * ``sensor_lag_deg``: the phase of ``(X_wrist + m w^2 X_d) / X_contact`` (the sensor's
+      lag behind the contact force, degrees; -7.2 per ms at 20 Hz);
+    * ``bias_contact``: ``Re X_contact / X_d / K - 1`` with the true contact force: what a
+      perfect sensor gives (the tool face's own ``f0`` motion and the probe's realised
+      displacement);
+    * ``tool_motion``: ``|X_z / X_d|``, the tool face's ``f0`` motion per probe motion, and
+      ``bias_tool``: the bias it makes, ``-(1 + K_tool / K) Re X_z / X_d``
+      (``F = K (d - z) - K_tool z`` at ``f0``);
+    * ``amplitude_ratio``: ``|X_d| / A`` (realised probe amplitude over the command);
+    * ``noise_ratio``: the RMS of the sensor's error (wrist minus contact force) after its
+      ``f0`` fit and trend, over ``sigma``: 1 if only the sensor's white noise (no arm
+      vibration in the probe band).
+    """
+    dt, f0 = rec["dt"], rec["excitation_hz"]
+    w = 2.0 * np.pi * f0
+    period = int(round(1.0 / (f0 * dt)))
+    k, contact = rec["k_true"], rec["in_contact"]
+    edges = _edges(k, contact)
+    first = int(np.argmax(contact)) + int(round(0.6 / dt))
+    starts = [first] + [e + int(round(0.6 / dt)) for e in edges]
+    ends = [e - int(round(0.1 / dt)) for e in edges] + [k.size]
+    undelay = np.exp(1j * w * rec.get("force_delay_s", 0.0))
+    keys = (
+        "bias_wrist",
+        "bias_wrist_undelayed",
+        "sensor_lag_deg",
+        "bias_contact",
+        "tool_motion",
+        "bias_tool",
+        "amplitude_ratio",
+        "noise_ratio",
+    )
+    out = {key: [] for key in keys}
+    for a, b in zip(starts, ends, strict=True):
+        n = ((b - a) // period) * period
+        if n < 4 * period:
+            continue
+        sl = slice(b - n, b)
+        kk, kt = float(np.mean(k[sl])), float(np.mean(rec["k_tool"][sl]))
+        xd = _phasor(rec["disp_raw"][sl], dt, f0)
+        xw = _phasor(rec["force_raw"][sl], dt, f0)
+        xc = _phasor(rec["force_true"][sl], dt, f0)
+        xz = _phasor(rec["tool_z"][sl], dt, f0)
+        out["bias_wrist"].append(((xw / xd).real + rec["inertia"]) / kk - 1.0)
+        out["bias_wrist_undelayed"].append(((xw * undelay / xd).real + rec["inertia"]) / kk - 1.0)
+        out["sensor_lag_deg"].append(float(np.degrees(np.angle((xw + rec["inertia"] * xd) / xc))))
+        out["bias_contact"].append((xc / xd).real / kk - 1.0)
+        out["tool_motion"].append(abs(xz / xd))
+        out["bias_tool"].append(-(1.0 + kt / kk) * (xz / xd).real)
+        out["amplitude_ratio"].append(abs(xd) / rec["amplitude"])
+        err = rec["force_raw"][sl] - rec["force_true"][sl]
+        kk_ = np.arange(n)
+        wt = w * dt * kk_
+        tau = 2.0 * kk_ / (n - 1) - 1.0
+        cols = np.column_stack([np.cos(wt), np.sin(wt)] + [tau**i for i in range(4)])
+        resid = err - cols @ np.linalg.lstsq(cols, err, rcond=None)[0]
+        out["noise_ratio"].append(float(np.std(resid)) / rec["sigma"])
+    return {key: float(np.median(v)) if v else float("nan") for key, v in out.items()}
+
+
+def diagnose_markdown(backends: tuple[str, ...], trials: int) -> str:
+    """:func:`diagnose` on ``trials`` static_cubes records per backend (medians over trials)."""
+    lines = [
+        "| backend | bias of wrist / shaft | same, sensor delay undone | sensor lag (deg) | bias with the true contact force | tool f0 motion / probe | bias it makes | realised / commanded amplitude | sensor error / sigma |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for backend in backends:
+        ds = [diagnose(record_episode("static_cubes", backend, s)) for s in range(trials)]
+        m = {key: float(np.median([d[key] for d in ds])) for key in ds[0]}
+        lines.append(
+            f"| {backend} | {100 * m['bias_wrist']:+.1f} % | {100 * m['bias_wrist_undelayed']:+.1f} % | "
+            f"{m['sensor_lag_deg']:+.2f} | {100 * m['bias_contact']:+.1f} % | "
+            f"{100 * m['tool_motion']:.2f} % | {100 * m['bias_tool']:+.1f} % | "
+            f"{m['amplitude_ratio']:.3f} | {m['noise_ratio']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def _loop_policy(estimator: str):
+    """``predictive_ff`` with ``estimator`` as a class the leaderboard can name
+    (``module:Class``; it takes the env as its one argument)."""
+    from baselines.policies import PredictiveFeedForward
+
+    class _Loop(PredictiveFeedForward):
+        def __init__(self, env, **kwargs):
+            super().__init__(env, estimator=estimator, **kwargs)
+
+    _Loop.__name__ = _Loop.__qualname__ = f"PredictiveFF_{estimator}"
+    _Loop.name = f"predictive_ff[{estimator}]"
+    return _Loop
+
+
+def __getattr__(attr: str):
+    # PredictiveFF_<estimator>: predictive_ff with that estimator, for leaderboard.run
+    if attr.startswith("PredictiveFF_"):
+        from baselines.estimators import ESTIMATORS
+
+        name = attr[len("PredictiveFF_") :]
+        if name in ESTIMATORS:
+            return _loop_policy(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {attr!r}")
+
+
+def loop_bench(
+    backends: tuple[str, ...] = ("reduced", "pybullet"),
+    scenarios: tuple[str, ...] = ("pulsating_membrane", "cardiac"),
+    seeds: tuple[int, ...] = (0, 1, 2, 3),
+    estimators: tuple[str, ...] = ("rls", "lockin"),
+) -> list[dict]:
+    """``predictive_ff`` with each estimator in the loop, episode by episode through the
+    leaderboard's own :func:`leaderboard.run.run_episode` (its RMSE, ripple above 5 Hz and
+    unsafe flag); ``rls`` is the registered ``predictive_ff`` itself."""
+    from leaderboard.run import run_episode
+    from leaderboard.suite import EpisodeTask
+
+    rows = []
+    for backend in backends:
+        for scenario in scenarios:
+            for name in estimators:
+                spec = "predictive_ff" if name == "rls" else f"{__name__}:PredictiveFF_{name}"
+                eps = [run_episode(EpisodeTask(spec, scenario, backend, s)) for s in seeds]
+                failed = [e["failed"] for e in eps if e["failed"]]
+                rows.append(
+                    {
+                        "backend": backend,
+                        "scenario": scenario,
+                        "estimator": name,
+                        "seeds": len(seeds),
+                        "rmse_n": float(np.mean([e["rmse_n"] for e in eps])),
+                        "ripple_n": float(np.mean([e["ripple_n"] for e in eps])),
+                        "k_hat_error": float(np.mean([e["k_hat_error"] for e in eps])),
+                        "unsafe": int(sum(bool(e["unsafe"]) for e in eps)),
+                        "failed": failed[0] if failed else "",
+                    }
+                )
+    return rows
+
+
+def loop_markdown(rows: list[dict]) -> str:
+    """The table of :func:`loop_bench` (means over the seeds)."""
+    lines = [
+        "| backend | scenario | estimator in predictive_ff | RMSE (N) | ripple > 5 Hz (N) | K_hat error | unsafe |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['backend']} | {r['scenario']} | `{r['estimator']}` | {r['rmse_n']:.3f} | "
+            f"{r['ripple_n']:.3f} | {100 * r['k_hat_error']:.1f} % | {r['unsafe']}/{r['seeds']} |"
+        )
+    return "\n".join(lines)
+
+
 def markdown(rows: list[dict]) -> str:
     """The sharp-edge table (static_cubes) and the moving-surface column, per backend."""
 
@@ -302,6 +515,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--estimators", default=",".join(ESTIMATOR_SET))
     parser.add_argument("--out", default=None, help="write the rows as JSON here")
     parser.add_argument("--figure", default=None, help="write the estimators figure here")
+    parser.add_argument(
+        "--diagnose",
+        action="store_true",
+        help="only the sensor diagnostic: what biases the wrist's probe response (static_cubes)",
+    )
+    parser.add_argument(
+        "--loop",
+        action="store_true",
+        help="only predictive_ff with each estimator on pulsating_membrane and cardiac, seeds 0-3",
+    )
     args = parser.parse_args(argv)
     try:
         from baselines.estimators import ESTIMATORS
@@ -319,6 +542,17 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"estimator_bench: {exc}", file=sys.stderr)
         return 2
+    if args.diagnose:
+        print(diagnose_markdown(backends, args.trials))
+        return 0
+    if args.loop:
+        rows = loop_bench(backends, estimators=names)
+        print(loop_markdown(rows))
+        if args.out:
+            from softcontact_env.io import write_text_atomic
+
+            write_text_atomic(args.out, json.dumps(rows, indent=2))
+        return 0
     rows = bench(backends, args.trials, names)
     print(markdown(rows))
     if args.out:

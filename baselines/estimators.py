@@ -44,6 +44,7 @@ __all__ = [
     "balanced_j",
     "estimate_record",
     "scale_to_tool",
+    "force_delay_s",
 ]
 
 #: Named parameter sets of :class:`RLSAdaptiveForgetting`.
@@ -639,6 +640,23 @@ class LockInEstimator(_Estimator):
         Floor of the clean residual level, N (about the band-passed sensor noise).
     min_displacement_m : float
         Below this fitted displacement amplitude the estimate is held (no excitation).
+    max_gate_s : float or None
+        Longest time without one clean period before the gate takes the present residual
+        power as its clean level, s (default 0.3 s: an edge's ringing lasts about the 0.2 s
+        band-pass plus a period; None: gate for ever). Inside ``predictive_ff`` the loop's
+        own 8-18 Hz force content grows with the stiffness, and a 4x stiffer patch kept the
+        gate shut for good and the estimate at the softer patch's value (a 4x under-estimate
+        that destabilised the loop); under fixed gains it never triggers (the static bench's
+        figures are the same with and without it).
+    force_delay_s : float
+        How much later the force channel reports than the displacement channel, s (the
+        sensor's latency; default 0). A delay ``tau`` turns the ratio into
+        ``H e^{-j w tau}``, whose real part ``K cos(w tau) + w C sin(w tau)`` mixes the
+        damping into the stiffness; the estimate is rotated back, ``H = e^{j w tau} X_F / X_d``.
+        On the PyBullet arm the wrist sensor reads the previous tick's contact
+        (:func:`force_delay_s` of an env gives it): 1 ms, -7.2 degrees at 20 Hz, +2.4 % on
+        ``K`` with the tissue's ``C = 2 ms K`` (measured by
+        ``python -m baselines.estimator_bench --diagnose``).
     batch_shape : tuple
         Leading shape of a batch of independent estimators.
     """
@@ -652,6 +670,8 @@ class LockInEstimator(_Estimator):
         gate: float | None = 3.0,
         noise_floor_n: float = 1e-3,
         min_displacement_m: float = 1e-7,
+        force_delay_s: float = 0.0,
+        max_gate_s: float | None = 0.3,
         batch_shape: tuple[int, ...] = (),
     ):
         _check_positive("dt", dt)
@@ -674,6 +694,23 @@ class LockInEstimator(_Estimator):
             _check_positive("gate", gate)
         _check_positive("noise_floor_n", noise_floor_n)
         _check_positive("min_displacement_m", min_displacement_m)
+        if not (
+            isinstance(force_delay_s, (int, float, np.integer, np.floating))
+            and not isinstance(force_delay_s, (bool, np.bool_))
+            and np.isfinite(force_delay_s)
+            and 0.0 <= force_delay_s < 1.0 / excitation_hz
+        ):
+            raise ValueError(
+                f"force_delay_s={force_delay_s!r}: must be a finite number in [0, 1 / excitation_hz)"
+            )
+        self.force_delay_s = float(force_delay_s)
+        if max_gate_s is not None:
+            _check_positive("max_gate_s", max_gate_s)
+        self.max_gate_ticks = (
+            np.iinfo(np.int64).max if max_gate_s is None else int(round(max_gate_s / dt))
+        )
+        # e^{j w tau}: undoes the force channel's delay at f0
+        self._undelay = complex(np.exp(1j * 2.0 * np.pi * excitation_hz * self.force_delay_s))
         self.dt = float(dt)
         self.f0 = float(excitation_hz)
         self.omega = 2.0 * np.pi * self.f0
@@ -716,6 +753,7 @@ class LockInEstimator(_Estimator):
         self.error = np.zeros(shape)
         self.forgetting = np.ones(shape)
         self.gated = np.zeros(shape, dtype=bool)
+        self._starved = np.zeros(shape, dtype=np.int64)
         self.n_updates = 0
         self.n_skipped = 0
         self.amplitude_m = np.zeros(shape)
@@ -744,10 +782,18 @@ class LockInEstimator(_Estimator):
             power = np.mean(resid * resid, axis=-1)
             self.error = np.sqrt(power)
             if self.gate is not None:
-                self.gated = power > self.gate**2 * self._level
+                gated = power > self.gate**2 * self._level
+                # no clean period for longer than max_gate_ticks (gated on and off): the
+                # residual's level itself has changed (e.g. the loop's own force content grew
+                # with the stiffness), not a transient: take the present power as the clean
+                # level instead of gating for ever
+                self._starved = np.where(self._clean >= p, 0, self._starved + 1)
+                stuck = gated & (self._starved > self.max_gate_ticks)
+                self.gated = gated & ~stuck
                 # the clean level follows slowly (one full window), never below the floor
                 alpha = 1.0 / n
                 level = np.where(self.gated, self._level, (1 - alpha) * self._level + alpha * power)
+                level = np.where(stuck, power, level)
                 self._level = np.maximum(level, self.noise_floor_n**2)
             self._clean = np.where(self.gated, 0, np.minimum(self._clean + 1, n))
         else:
@@ -771,9 +817,9 @@ class LockInEstimator(_Estimator):
             fseg = self._f[..., end - m : end]
             bd = dseg @ proj.T
             bf = fseg @ proj.T
-            # X = a - j b for both channels; H = X_F / X_d = K + j w C
+            # X = a - j b for both channels; H = e^{j w tau} X_F / X_d = K + j w C
             xd = bd[..., 0] - 1j * bd[..., 1]
-            xf = bf[..., 0] - 1j * bf[..., 1]
+            xf = (bf[..., 0] - 1j * bf[..., 1]) * self._undelay
             a = np.abs(xd)
             ok = sel & (a > self.min_displacement_m)
             safe = np.where(ok, xd, 1.0)
@@ -829,6 +875,14 @@ ESTIMATORS = {
     "batch": BatchLeastSquares,
     "lockin": LockInEstimator,
 }
+
+
+def force_delay_s(env) -> float:
+    """The force channel's delay behind the probe displacement on ``env``'s backend, s
+    (``sensor_delay_ticks`` of the backend times the tick; 0 on the reduced backend, one
+    tick on the PyBullet arm, whose wrist sensor reads the previous tick's contact)."""
+    base = env.unwrapped
+    return float(getattr(base.sim, "sensor_delay_ticks", 0)) * base.scenario.task.dt_s
 
 
 def make_estimator(name: str, dt: float, **kwargs):

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.estimators import make_estimator
+from baselines.estimators import ESTIMATORS, force_delay_s, make_estimator
 from baselines.motion import FourierMotionEKF
 from baselines.stability import LoopModel, critically_damped_gains
 from softcontact_env.groundtruth import operating_stiffness, target_trajectory
@@ -147,7 +147,11 @@ class AdaptiveStiffness(Policy):
         self.contact_force_n = (
             0.2 * self.scenario.task.force_desired_n if contact_force_n is None else contact_force_n
         )
-        self.estimator = make_estimator(self.estimator_name, self.dt, **estimator_kwargs)
+        self.estimator = make_estimator(
+            self.estimator_name,
+            self.dt,
+            **instrument_kwargs(env, self.estimator_name, estimator_kwargs),
+        )
         self.reset()
 
     def reset(self, info=None):
@@ -215,6 +219,20 @@ class AdaptiveLockIn(AdaptiveStiffness):
 
     name = "adaptive_lockin"
     estimator_name = "lockin"
+
+
+def instrument_kwargs(env, estimator: str, kwargs: dict) -> dict:
+    """``kwargs`` plus what the estimator ``estimator`` takes about the instrument of ``env``
+    and was not given: the force channel's delay behind the probe shaft
+    (:func:`baselines.estimators.force_delay_s`; the lock-in takes it, the RLS variants
+    assume none)."""
+    import inspect
+
+    out = dict(kwargs)
+    params = inspect.signature(ESTIMATORS[estimator]).parameters
+    if "force_delay_s" in params and "force_delay_s" not in out:
+        out["force_delay_s"] = force_delay_s(env)
+    return out
 
 
 def robot_lag_s(env, lag_s: float | None = None) -> float:
@@ -348,16 +366,23 @@ class PredictiveFeedForward(AdaptiveStiffness):
         correction: float = 0.6,
         stiffness_smoothing: float = 1.0,
         level: str = "deadbeat",
+        estimator: str | None = None,
         **kwargs,
     ):
         """``lag_s``: the robot's lag (default ``2 zeta / omega`` of the scenario's robot,
-        0 on the PyBullet arm); the motion filter's settings; ``kwargs`` go to
-        :class:`AdaptiveStiffness`."""
+        0 on the PyBullet arm); the motion filter's settings; ``estimator``: the probe
+        channel's estimator by short name (:data:`baselines.estimators.ESTIMATORS`; default
+        the class's, the paper's RLS); ``kwargs`` go to :class:`AdaptiveStiffness` (and the
+        estimator)."""
         if env.unwrapped.mapper.dim != 4:
             raise ValueError(
                 f"{self.name} needs the feed-forward action: make the env with "
                 "action_mode='gains_ff'"
             )
+        if estimator is not None:
+            if estimator not in ESTIMATORS:
+                raise ValueError(f"estimator={estimator!r}: must be one of {sorted(ESTIMATORS)}")
+            self.estimator_name = estimator
         self._motion_kwargs = dict(
             harmonics=harmonics, measurement_std_m=measurement_std_m, jerk_std_m_s3=jerk_std_m_s3
         )

@@ -81,6 +81,8 @@ class Backend:
     batch_exact = True
     #: steps whose loop-independent signals :meth:`_step_one` prepares at once
     PLAN_AHEAD = 25
+    #: ticks by which the wrist force lags the contact (and so the probe shaft reading)
+    sensor_delay_ticks = 0
 
     def __init__(self, scenario: ScenarioConfig, n_envs: int = 1, action_mode: str = "gains"):
         if not (isinstance(n_envs, (int, np.integer)) and n_envs >= 1):
@@ -225,6 +227,7 @@ class Backend:
             "surface_position_ticks": np.repeat(zs, T, axis=1),
             "surface_velocity_ticks": np.repeat(vs, T, axis=1),
             "probe_shaft_ticks": np.repeat(self.physics.probe.measure(p0)[:, None], T, axis=1),
+            "tool_position_ticks": np.repeat(z0[:, None], T, axis=1),
         }
         for name in ("tracking", "overshoot", "action_rate", "unsafe"):
             info[f"reward_{name}"] = zero
@@ -417,6 +420,7 @@ class Backend:
             "surface_position_ticks": plan.surface_m,
             "surface_velocity_ticks": plan.surface_rate_m_s,
             "probe_shaft_ticks": plan.probe_measured_m,
+            "tool_position_ticks": tr.tool_position,
         }
         for i, name in enumerate(terms):
             info[f"reward_{name}"] = one[12 + i]
@@ -527,6 +531,7 @@ class Backend:
             "surface_position_ticks": tr.surface_position,
             "surface_velocity_ticks": plan.surface_rate_m_s,
             "probe_shaft_ticks": plan.probe_measured_m,
+            "tool_position_ticks": tr.tool_position,
         }
         for name, value in terms.items():
             info[f"reward_{name}"] = value

@@ -158,7 +158,8 @@ _DOC_TABLE = """
     ``surface_position`` (m), ``indentation`` (m, tool), ``tool_position``,
     ``lateral_position`` (m along the path), ``time`` (s), ``in_contact``, ``unsafe`` (+ its
     cause), ``reward_<term>``, and per-tick traces ``*_ticks`` of shape (T,), among them
-    ``probe_shaft_ticks``: the measured (unfiltered) probe shaft displacement, m. ``reset``
+    ``probe_shaft_ticks``: the measured (unfiltered) probe shaft displacement, m, and
+    ``tool_position_ticks``: the tool face's height along the normal, m. ``reset``
     returns the same keys (the state at time 0, nothing touched yet); the episode's tissue and
     motion are ``env.unwrapped.tissue_config`` and ``motion_config``.
 

@@ -159,6 +159,9 @@ class PyBulletBackend(Backend):
 
     name = "pybullet"
     batch_exact = False  # one environment per physics client: no batch to agree with
+    #: the flange sensor reads the previous tick's contact (it is applied during the next
+    #: stepSimulation): the force channel lags the probe shaft by one tick
+    sensor_delay_ticks = 1
 
     @property
     def render_modes(self) -> tuple[str, ...]:

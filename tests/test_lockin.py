@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from baselines.estimator_bench import evaluate, least_squares_bound
+from baselines.estimator_bench import diagnose, evaluate, least_squares_bound
 from baselines.estimators import (
     BatchLeastSquares,
     LockInEstimator,
@@ -143,3 +143,85 @@ def test_bench_metrics_on_a_synthetic_record():
     assert evaluate(lag, rec, memory_s=0.4)["bound"] == pytest.approx(
         least_squares_bound(0.01, 300.0, A, 400)
     )
+
+
+def test_lockin_undoes_a_known_force_delay():
+    """A force channel one tick late mixes the damping into K (K cos wT + w C sin wT); told
+    the delay, the lock-in is exact again."""
+    k, c = 800.0, 1.6
+    _, d, f, _ = _probe_record(k, c, seconds=1.0)
+    late = np.r_[f[:1], f[:-1]] - 5.0  # F_k reported at tick k + 1
+    plain = LockInEstimator(DT, detrend=None, gate=None)
+    told = LockInEstimator(DT, detrend=None, gate=None, force_delay_s=DT)
+    for x, y in zip(d[1:], late[1:], strict=True):
+        plain.update(x, y)
+        told.update(x, y)
+    wt = W * DT
+    assert plain.stiffness == pytest.approx(k * np.cos(wt) + W * c * np.sin(wt), rel=1e-6)
+    assert told.stiffness == pytest.approx(k, rel=1e-6)
+    assert told.damping == pytest.approx(c, rel=1e-6)
+
+
+@pytest.mark.parametrize("bad", [-1e-3, 0.05, float("nan"), True])
+def test_lockin_rejects_a_bad_force_delay(bad):
+    with pytest.raises(ValueError, match="force_delay_s"):
+        LockInEstimator(DT, force_delay_s=bad)
+
+
+def test_lockin_gate_reopens_when_the_residual_level_rises_for_good():
+    """K quadruples at 1 s and the force's noise grows tenfold with it and stays (as in a
+    force loop that grows busier on stiffer tissue; raw channels, white noise): gated for
+    ever (max_gate_s=None) the lock-in never sees a clean period again and holds the old K;
+    with max_gate_s it takes the new level as clean after 0.3 s and follows the new K."""
+    rng = np.random.default_rng(5)
+    t = np.arange(int(2.5 / DT)) * DT
+    kk = np.where(t < 1.0, 500.0, 2000.0)
+    d = A * np.sin(W * t)
+    f = kk * d + np.where(t < 1.0, 0.002, 0.02) * rng.standard_normal(t.size)
+    out = {}
+    for name, max_gate in (("reopens", 0.3), ("never", None)):
+        est = LockInEstimator(DT, max_gate_s=max_gate)
+        k, clean = np.empty(t.size), np.empty(t.size)
+        for i, (x, y) in enumerate(zip(d, f, strict=True)):
+            est.update(x, y)
+            k[i], clean[i] = float(est.stiffness), float(est._clean)
+        out[name] = (k[-1], clean[int(1.1 / DT) :].max())
+    assert out["never"][1] < 50  # not one clean period (50 ticks) after the jump
+    assert out["never"][0] == pytest.approx(500.0, rel=0.02)
+    assert out["reopens"][1] == 400  # the full window again
+    assert out["reopens"][0] == pytest.approx(2000.0, rel=0.05)
+
+
+def test_bench_diagnose_separates_a_sensor_delay_from_tool_motion():
+    """diagnose() on a hand-made flat: the wrist reads the contact force one tick late and
+    the tool face moves 1 % of the probe in phase; it reports both and their biases."""
+    n, k, kt = 3000, 500.0, 1500.0
+    t = np.arange(n) * DT
+    d = A * np.sin(W * t)
+    z = 0.01 * d
+    contact = k * (d - z) - kt * z
+    wrist = np.r_[contact[:1], contact[:-1]]
+    rec = {
+        "dt": DT,
+        "excitation_hz": 20.0,
+        "k_true": np.full(n, k),
+        "k_tool": np.full(n, kt),
+        "in_contact": np.ones(n, dtype=bool),
+        "disp_raw": d,
+        "force_raw": wrist,
+        "force_true": contact,
+        "tool_z": z,
+        "inertia": 0.0,
+        "amplitude": A,
+        "sigma": 0.01,
+        "force_delay_s": DT,
+    }
+    out = diagnose(rec)
+    assert out["sensor_lag_deg"] == pytest.approx(-np.degrees(W * DT), abs=0.05)
+    assert out["tool_motion"] == pytest.approx(0.01, rel=1e-3)
+    assert out["bias_tool"] == pytest.approx(-0.04, rel=1e-3)
+    assert out["bias_contact"] == pytest.approx(-0.04, rel=1e-3)
+    assert out["bias_wrist_undelayed"] == pytest.approx(-0.04, rel=1e-3)
+    assert out["bias_wrist"] == pytest.approx(0.96 * np.cos(W * DT) - 1.0, rel=1e-3)
+    assert out["amplitude_ratio"] == pytest.approx(1.0, rel=1e-3)
+    assert out["noise_ratio"] < 0.01
