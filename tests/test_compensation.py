@@ -200,3 +200,61 @@ def test_error_budget_switches_each_cause_off_with_the_overrides_it_names():
         r = by[name]
         assert r["share_n"] == pytest.approx(np.sqrt(max(full**2 - r["rmse_n"] ** 2, 0.0)))
     assert by["stiffness change"]["rmse_n"] < full
+
+
+def _ff_actions(seed=1, **kwargs):
+    env = SoftContactEnv(
+        "pulsating_membrane",
+        backend="reduced",
+        action_mode="gains_ff",
+        overrides={"task.duration_s": 2.0},
+    )
+    policy = make_policy("predictive_ff", env, **kwargs)
+    obs, info = env.reset(seed=seed)
+    policy.reset(info)
+    acts = []
+    while True:
+        a = policy.act(obs, info)
+        acts.append(np.asarray(a, dtype=float))
+        obs, _, term, trunc, info = env.step(a)
+        if term or trunc:
+            return policy, np.array(acts)
+
+
+def test_predictive_ff_takes_an_estimator_and_its_default_is_the_papers_rls():
+    from baselines.estimators import LockInEstimator, RLSAdaptiveForgetting
+
+    default, a0 = _ff_actions()
+    named, a1 = _ff_actions(estimator="rls")
+    lockin, a2 = _ff_actions(estimator="lockin")
+    assert type(default.estimator) is RLSAdaptiveForgetting
+    assert np.array_equal(a0, a1)
+    assert isinstance(lockin.estimator, LockInEstimator)
+    # on the reduced backend the force channel has no delay to undo
+    assert lockin.estimator.force_delay_s == 0.0
+    assert not np.array_equal(a0, a2) and np.all(np.isfinite(a2))
+    env = SoftContactEnv("pulsating_membrane", backend="reduced", action_mode="gains_ff")
+    with pytest.raises(ValueError, match="estimator='nope'"):
+        make_policy("predictive_ff", env, estimator="nope")
+
+
+def test_the_force_channel_delay_each_backend_declares():
+    """The lock-in policies are told the backend's sensor delay: none on the reduced
+    backend, one tick on the PyBullet arm (its wrist reads the previous tick's contact;
+    measured: ``python -m baselines.estimator_bench --diagnose``, -7.1 degrees at 20 Hz)."""
+    from baselines.estimators import force_delay_s
+    from softcontact_env.backend import ReducedBackend
+    from softcontact_env.pybullet_backend import PyBulletBackend
+
+    assert ReducedBackend.sensor_delay_ticks == 0 and PyBulletBackend.sensor_delay_ticks == 1
+    for backend, delay in (("reduced", 0.0), ("pybullet", 1e-3)):
+        env = SoftContactEnv("static_cubes", backend=backend)
+        try:
+            assert force_delay_s(env) == pytest.approx(delay)
+            assert make_policy("adaptive_lockin", env).estimator.force_delay_s == pytest.approx(
+                delay
+            )
+            # the paper's RLS takes no delay and is built as before
+            assert make_policy("adaptive_rls", env).estimator.n_updates == 0
+        finally:
+            env.close()
