@@ -263,8 +263,8 @@ def bench(
                             vals = np.array([m[key] for m in ms], dtype=float)
                             if key in ("edges_converged", "edges"):
                                 row[key] = int(np.nansum(vals))
-                            elif key == "edge_err":
-                                row["edge_err_max"] = (
+                            elif key in ("edge_err", "flat_err"):
+                                row[f"{key}_max"] = (
                                     float(np.nanmax(vals))
                                     if np.isfinite(vals).any()
                                     else float("nan")
@@ -591,7 +591,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--backend", default="reduced,pybullet", help="comma-separated")
     parser.add_argument("--trials", type=int, default=5)
     parser.add_argument("--estimators", default=",".join(ESTIMATOR_SET))
-    parser.add_argument("--out", default=None, help="write the rows as JSON here")
+    parser.add_argument(
+        "--conditions",
+        default=",".join(CONDITIONS),
+        help=f"comma-separated, of {', '.join(CONDITIONS)}",
+    )
+    parser.add_argument(
+        "--out",
+        default=None,
+        help="write the rows as JSON here (with edge_err_max, flat_err_max: the worst trial)",
+    )
     parser.add_argument("--figure", default=None, help="write the estimators figure here")
     parser.add_argument(
         "--diagnose",
@@ -613,6 +622,11 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError(f"--estimators: {n!r} is not one of {sorted(ESTIMATORS)}")
         if args.trials < 1:
             raise ValueError(f"--trials={args.trials}: must be >= 1")
+        conditions = {}
+        for c in args.conditions.split(","):
+            if c not in CONDITIONS:
+                raise ValueError(f"--conditions: {c!r} is not one of {sorted(CONDITIONS)}")
+            conditions[c] = CONDITIONS[c]
         backends = tuple(args.backend.split(","))
         for b in backends:
             if b not in ("reduced", "pybullet"):
@@ -631,7 +645,7 @@ def main(argv: list[str] | None = None) -> int:
 
             write_text_atomic(args.out, json.dumps(rows, indent=2))
         return 0
-    rows = bench(backends, args.trials, names)
+    rows = bench(backends, args.trials, names, conditions)
     print(markdown(rows))
     if args.out:
         from softcontact_env.io import write_text_atomic
