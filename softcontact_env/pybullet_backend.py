@@ -61,7 +61,6 @@ from softcontact_env.backend import Backend
 from softcontact_env.config import ScenarioConfig, load_scenario
 from softcontact_env.io import write_text_atomic
 from softcontact_env.physics import ContactState, StepPlan
-from softcontact_env.tissue import stiffness_texture
 
 __all__ = ["PyBulletBackend", "robot_urdf", "available_render_modes", "bench_bare_step"]
 
@@ -235,7 +234,7 @@ class PyBulletBackend(Backend):
         self.origin = np.asarray(SURFACE_ORIGIN_M, dtype=float)
         # the 1 kHz loop computes in plain floats (numpy scalars would cost ~10x as much)
         self._origin_floats = tuple(float(c) for c in SURFACE_ORIGIN_M)
-        self._surface_body = None
+        self._surface = None  # the SurfaceMesh, made at the first render
         self._pending = (0.0, 0.0)
         self._bias = [0.0] * 6
         self._q_cmd = np.zeros(7)
@@ -247,10 +246,11 @@ class PyBulletBackend(Backend):
 
     def _reset_robot(self, i: int, z0_m: float) -> None:
         p = self._p
-        if self._surface_body is not None and self.scenario.random_tissue is not None:
+        if self._surface is not None and self.scenario.random_tissue is not None:
             # a new procedural tissue: redraw its stiffness map on the next render
-            p.removeBody(self._surface_body)
-            self._surface_body = None
+            self._surface.remove_from(p)
+            self._surface.close()
+            self._surface = None
         start = self._path_start
         target = self._face_target(start[0], start[1], z0_m)
         down = p.getQuaternionFromEuler((np.pi, 0.0, 0.0))  # tool axis along world -z
@@ -492,51 +492,100 @@ class PyBulletBackend(Backend):
         self._probe_rate = plan.probe_rate_m_s[0].tolist()
 
     # -- pictures ---------------------------------------------------------------------------
-    def _ensure_surface(self) -> None:
-        if self._surface_body is not None:
-            return
-        p = self._p
+    def _ensure_surface(self):
+        """The :class:`~softcontact_env.surface_mesh.SurfaceMesh` over the path (+- 1 cm along,
+        +- 3 cm across) and, for ``motion.mode_shape = membrane``, the membrane's extent."""
+        if self._surface is not None:
+            return self._surface
+        from softcontact_env.surface_mesh import SurfaceMesh
+
         start, end = self._path_start, self._path_start + self._path_dir * self.path_length_m
         lo = np.minimum(start, end) - np.array([0.01, 0.03])
         hi = np.maximum(start, end) + np.array([0.01, 0.03])
-        png = stiffness_texture(self.physics.tissue, lo, hi)
-        hx, hy = (hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2
-        # a textured quad (two triangles) with explicit UVs, image row 0 at +y
-        vis = p.createVisualShape(
-            pybullet.GEOM_MESH,
-            vertices=[[-hx, -hy, 0.0], [hx, -hy, 0.0], [hx, hy, 0.0], [-hx, hy, 0.0]],
-            indices=[0, 1, 2, 0, 2, 3],
-            uvs=[[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]],
-            normals=[[0.0, 0.0, 1.0]] * 4,
+        m = self.scenario.motion
+        if m.mode_shape == "membrane":
+            c, size = np.asarray(m.membrane_center_m), np.asarray(m.membrane_size_m, dtype=float)
+            half = size / 2 if m.membrane_shape == "rectangle" else np.full(2, size[0] / 2)
+            lo, hi = np.minimum(lo, c - half), np.maximum(hi, c + half)
+        self._surface = SurfaceMesh(
+            self.physics.tissue,
+            self.physics.motion,
+            self.physics.tissue.contact_law,
+            self.physics.tool_radius_m,
+            self.physics.probe_radius_m,
+            lo,
+            hi,
+            self.origin,
         )
-        self._surface_center = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0])
-        self._surface_body = p.createMultiBody(
-            baseMass=0,
-            baseVisualShapeIndex=vis,
-            basePosition=(self.origin + self._surface_center).tolist(),
-        )
-        tex = p.loadTexture(png)
-        p.changeVisualShape(self._surface_body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
+        return self._surface
+
+    def surface_heights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The drawn surface now: grid ``x``, ``y`` and height ``z`` (scenario frame, m) of
+        :meth:`SurfaceMesh.heights` at the measured tool face and probe travel (visual only:
+        the contact forces do not use it)."""
+        surface = self._ensure_surface()
+        o, face, t = self.origin, self._face, float(self.time_s[0])
+        tx, ty = face[0] - o[0], face[1] - o[1]
+        zs, _ = self.physics.motion.evaluate_env(0, np.array(t), np.array(tx), np.array(ty))
+        # d_t = z_s - z ;  d_p = d_t + p   (physics.contact_at)
+        d_tool = float(zs) - (face[2] - o[2])
+        return surface.heights(t, (tx, ty), d_tool, d_tool + self._q7)
+
+    def camera(self, width: int = 480, height: int = 360, close_up: bool = False):
+        """View and projection matrices of :meth:`render`'s overview camera or, with
+        ``close_up``, of its inset (5 cm from the tool axis at the surface's rest height)."""
+        p, surface = self._p, self._ensure_surface()
+        if close_up:
+            target = [self._face[0], self._face[1], float(self.origin[2])]
+            view = p.computeViewMatrixFromYawPitchRoll(target, 0.05, 35.0, -20.0, 0.0, 2)
+            return view, p.computeProjectionMatrixFOV(45.0, width / height, 0.005, 5.0)
+        center = (surface.lo_m + surface.hi_m) / 2
+        target = (self.origin + np.array([center[0], center[1], 0.03])).tolist()
+        view = p.computeViewMatrixFromYawPitchRoll(target, 0.42, 35.0, -30.0, 0.0, 2)
+        return view, p.computeProjectionMatrixFOV(45.0, width / height, 0.01, 5.0)
+
+    def _picture(self, mesh_client, width: int, height: int, close_up: bool) -> np.ndarray:
+        """One camera's RGB image (H, W, 3): the arm's client and the surface's private
+        client rendered alike (TinyRenderer) and composited by depth."""
+        from softcontact_env.surface_mesh import composite
+
+        view, proj = self.camera(width, height, close_up)
+        images = []
+        for client in (self._p, mesh_client):
+            img = client.getCameraImage(
+                width, height, view, proj, renderer=pybullet.ER_TINY_RENDERER
+            )
+            rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))
+            depth = np.reshape(np.asarray(img[3], dtype=np.float32), (height, width))
+            images += [rgba[:, :, :3], depth]
+        return composite(*images)[0]
 
     def render(self, width: int = 480, height: int = 360) -> np.ndarray | None:
-        """An RGB frame (H, W, 3) of arm, probe and surface (the surface moves with its motion)."""
-        self._ensure_surface()
-        p = self._p
-        zs, _ = self.physics.motion.evaluate(self.time_s[:, None])
-        pos = self.origin + self._surface_center + np.array([0.0, 0.0, zs[0, 0]])
-        p.resetBasePositionAndOrientation(self._surface_body, pos.tolist(), [0, 0, 0, 1])
+        """An RGB frame (H, W, 3) of arm, probe and surface, with a close-up of the contact
+        in its lower right corner. The surface is a mesh rebuilt for this frame (the motion
+        with its spatial shape, the dip under tool and probe at true scale, coloured by
+        stiffness, relief-shaded, with iso-height lines every 0.25 mm:
+        :mod:`softcontact_env.surface_mesh`)."""
+        xs, ys, z = self.surface_heights()
+        surface = self._surface
         if self.render_mode == "human":
+            surface.draw_in(self._p, xs, ys, z)
             return None
-        target = (self.origin + self._surface_center + np.array([0.0, 0.0, 0.03])).tolist()
-        view = p.computeViewMatrixFromYawPitchRoll(target, 0.42, 35.0, -30.0, 0.0, 2)
-        proj = p.computeProjectionMatrixFOV(45.0, width / height, 0.01, 5.0)
-        img = p.getCameraImage(width, height, view, proj, renderer=pybullet.ER_TINY_RENDERER)
-        rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))
-        return rgba[:, :, :3].copy()
+        mesh_client = surface.draw_private(xs, ys, z)
+        frame = self._picture(mesh_client, width, height, close_up=False)
+        # the inset: 45 % of the width, 40 % of the height, in a 2-pixel grey frame
+        w, h = int(0.45 * width), int(0.4 * height)
+        if w > 8 and h > 8:
+            inset = self._picture(mesh_client, w, h, close_up=True)
+            frame[height - h - 4 : height, width - w - 4 : width] = 128
+            frame[height - h - 2 : height - 2, width - w - 2 : width - 2] = inset
+        return np.ascontiguousarray(frame)
 
     def close(self) -> None:
         if not self._closed:
             self._closed = True
+            if self._surface is not None:
+                self._surface.close()
             try:
                 self._p.disconnect()
             except pybullet.error:  # already gone
