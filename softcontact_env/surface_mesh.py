@@ -217,9 +217,7 @@ class SurfaceMesh:
         ny, nx = self._colours.shape[:2]
         self._tex_x = np.linspace(self.lo_m[0], self.hi_m[0], nx)
         self._tex_y = np.linspace(self.hi_m[1], self.lo_m[1], ny)
-        fd, self._png = tempfile.mkstemp(prefix="softcontact_surface_", suffix=".png")
-        os.close(fd)
-        self._write_texture(None)
+        self._png = self._write_texture(None)  # the flat one, for the human mode
         self._client: bullet_client.BulletClient | None = None
         self._state = None
         self._body: int | None = None
@@ -260,9 +258,11 @@ class SurfaceMesh:
         )
         return zs - dip
 
-    def _write_texture(self, state) -> None:
+    def _write_texture(self, state) -> str:
         """The stiffness colours, relief-shaded for ``state`` (the arguments of
-        :meth:`height_at` after the grid; None: flat), written to this mesh's PNG."""
+        :meth:`height_at` after the grid; None: flat), written to a new temporary PNG (the
+        TinyRenderer keeps a texture per file name, even across ``resetSimulation``); returns
+        its path."""
         from PIL import Image
 
         rgb = self._colours
@@ -275,10 +275,13 @@ class SurfaceMesh:
             rgb = rgb * ((1.0 - self.shade_strength) + self.shade_strength * shade)[..., None]
         if state is not None and self.contour_m > 0:
             rgb = rgb * np.where(contour_lines(z, self.contour_m), 0.35, 1.0)[..., None]
-        Image.fromarray((rgb * 255.0 + 0.5).astype(np.uint8)).save(self._png, format="PNG")
+        fd, path = tempfile.mkstemp(prefix="softcontact_surface_", suffix=".png")
+        with open(fd, "wb") as out:
+            Image.fromarray((rgb * 255.0 + 0.5).astype(np.uint8)).save(out, format="PNG")
+        return path
 
     # -- drawing ------------------------------------------------------------------------------
-    def _create(self, p, xs: np.ndarray, ys: np.ndarray, z: np.ndarray) -> int:
+    def _create(self, p, xs: np.ndarray, ys: np.ndarray, z: np.ndarray, png: str) -> int:
         gx, gy = np.meshgrid(xs, ys)
         vertices = np.stack([gx, gy, z], axis=-1).reshape(-1, 3)
         # normals of the height field z(x, y): (-dz/dx, -dz/dy, 1) / norm
@@ -298,9 +301,7 @@ class SurfaceMesh:
         body = p.createMultiBody(
             baseMass=0, baseVisualShapeIndex=vis, basePosition=self.origin_m.tolist()
         )
-        p.changeVisualShape(
-            body, -1, textureUniqueId=p.loadTexture(self._png), rgbaColor=[1, 1, 1, 1]
-        )
+        p.changeVisualShape(body, -1, textureUniqueId=p.loadTexture(png), rgbaColor=[1, 1, 1, 1])
         return body
 
     def draw_private(self, xs: np.ndarray, ys: np.ndarray, z: np.ndarray):
@@ -313,16 +314,19 @@ class SurfaceMesh:
                 self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         p = self._client
         p.resetSimulation()
-        if self._state is not None:
-            self._write_texture(self._state)
-        self._create(p, xs, ys, z)
+        png = self._write_texture(self._state) if self._state is not None else self._png
+        try:
+            self._create(p, xs, ys, z, png)
+        finally:
+            if png != self._png:  # loaded: the renderer holds its pixels
+                os.remove(png)
         return p
 
     def draw_in(self, p, xs: np.ndarray, ys: np.ndarray, z: np.ndarray) -> None:
         """Replace the surface body in client ``p`` (the ``human`` mode's GUI client)."""
         if self._body is not None:
             p.removeBody(self._body)
-        self._body = self._create(p, xs, ys, z)
+        self._body = self._create(p, xs, ys, z, self._png)
 
     def remove_from(self, p) -> None:
         """Remove the body :meth:`draw_in` made from client ``p``, if any."""
