@@ -553,7 +553,12 @@ class PyBulletBackend(Backend):
         images = []
         for client in (self._p, mesh_client):
             img = client.getCameraImage(
-                width, height, view, proj, renderer=pybullet.ER_TINY_RENDERER
+                width,
+                height,
+                view,
+                proj,
+                renderer=pybullet.ER_TINY_RENDERER,
+                flags=pybullet.ER_NO_SEGMENTATION_MASK,
             )
             rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))
             depth = np.reshape(np.asarray(img[3], dtype=np.float32), (height, width))

@@ -187,9 +187,9 @@ class SurfaceMesh:
         lo_m,
         hi_m,
         origin_m,
-        coarse_m: float = 2e-3,
-        fine_m: float = 5e-4,
-        fine_half_width_m: float = 0.02,
+        coarse_m: float = 3e-3,
+        fine_m: float = 7.5e-4,
+        fine_half_width_m: float = 0.015,
         shade_z_factor: float = 10.0,
         shade_strength: float = 0.6,
         contour_m: float = 2.5e-4,
@@ -277,7 +277,9 @@ class SurfaceMesh:
             rgb = rgb * np.where(contour_lines(z, self.contour_m), 0.35, 1.0)[..., None]
         fd, path = tempfile.mkstemp(prefix="softcontact_surface_", suffix=".png")
         with open(fd, "wb") as out:
-            Image.fromarray((rgb * 255.0 + 0.5).astype(np.uint8)).save(out, format="PNG")
+            Image.fromarray((rgb * 255.0 + 0.5).astype(np.uint8)).save(
+                out, format="PNG", compress_level=1
+            )
         return path
 
     # -- drawing ------------------------------------------------------------------------------
