@@ -133,3 +133,24 @@ def test_rendering_leaves_the_physics_unchanged():
 
     plain, rendered = run(None), run("rgb_array")
     assert all(np.array_equal(a, b) for a, b in zip(plain, rendered, strict=True))
+
+
+def test_human_mode_replaces_its_one_body_and_random_tissue_redraws_its_map():
+    env = SoftContactEnv("random_tissue", backend="pybullet", render_mode="rgb_array")
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    first = env.render()
+    colours = sim._surface._colours
+    # the human mode's path (GUI client; here the arm's DIRECT one): one body, replaced
+    bodies = sim._p.getNumBodies()
+    xs, ys, z = sim.surface_heights()
+    for _ in range(2):
+        sim._surface.draw_in(sim._p, xs, ys, z)
+        assert sim._p.getNumBodies() == bodies + 1
+    sim._surface.remove_from(sim._p)
+    assert sim._p.getNumBodies() == bodies
+    env.reset(seed=1)  # a new procedural tissue: a new stiffness map
+    second = env.render()
+    assert not np.array_equal(colours, sim._surface._colours)
+    assert first.shape == second.shape and not np.array_equal(first, second)
+    env.close()
