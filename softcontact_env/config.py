@@ -319,6 +319,12 @@ class TissueConfig:
     hunt_crossley_alpha_s_per_m : float
         Hunt–Crossley damping coefficient alpha, s/m. Default 0.3 s/m (chosen; soft tissue
         values in the literature are 0.1–1 s/m).
+    friction_coefficient : float
+        Coulomb coefficient ``mu`` of the tool face and the probe tip sliding on the surface
+        (dimensionless, >= 0): a tangential force ``mu F_n`` against the lateral velocity,
+        applied on the PyBullet arm only (the reduced backend is 1-DOF along the normal).
+        Default 0 (frictionless, as the analytic contact laws assume; no value was measured
+        for the paper's silicone phantom, so none is picked for silicone).
     patches, layers, nodules
         Painted in order (a later patch overrides an earlier one where they overlap); layers
         sorted by strictly increasing depth.
@@ -329,6 +335,7 @@ class TissueConfig:
     contact_law: str = "linear"
     damping_time_constant_s: float = 0.002
     hunt_crossley_alpha_s_per_m: float = 0.3
+    friction_coefficient: float = 0.0
     patches: tuple[PatchConfig, ...] = ()
     layers: tuple[LayerConfig, ...] = ()
     nodules: tuple[NoduleConfig, ...] = ()
@@ -342,6 +349,7 @@ class TissueConfig:
             _fail(f"{path}.contact_law", self.contact_law, f"must be one of {CONTACT_LAWS}")
         _non_negative(f"{path}.damping_time_constant_s", self.damping_time_constant_s)
         _non_negative(f"{path}.hunt_crossley_alpha_s_per_m", self.hunt_crossley_alpha_s_per_m)
+        _non_negative(f"{path}.friction_coefficient", self.friction_coefficient)
         for i, p in enumerate(self.patches):
             p.validate(f"{path}.patches[{i}]")
         for i, layer in enumerate(self.layers):

@@ -45,6 +45,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import hashlib
+import math
 import os
 import sys
 import tempfile
@@ -70,6 +71,11 @@ TOOL_MASS_KG = 0.1
 SENSOR_THICKNESS_M = 0.0157
 #: world position of the surface's origin (scenario (0, 0) at rest height 0)
 SURFACE_ORIGIN_M = (0.5, 0.0, 0.2)
+#: lateral speed (m/s) below which Coulomb friction is regularised, F = -mu F_n v /
+#: sqrt(|v|^2 + v_eps^2) (chosen: the shipped slides run at 10 mm/s, where this gives 98 % of
+#: mu F_n; the equivalent viscous damping near rest, mu F_n / v_eps, stays small enough for
+#: the force applied from the previous tick's velocity not to ring)
+FRICTION_REGULARISATION_M_S = 2e-3
 #: a joint configuration near the work area, the seed of the first inverse kinematics
 Q_SEED = (0.0, 0.6, 0.0, -1.4, 0.0, 1.15, 0.0)
 
@@ -236,6 +242,7 @@ class PyBulletBackend(Backend):
         self._origin_floats = tuple(float(c) for c in SURFACE_ORIGIN_M)
         self._surface = None  # the SurfaceMesh, made at the first render
         self._pending = (0.0, 0.0)
+        self._mu = 0.0  # tissue.friction_coefficient of the episode (set at reset)
         self._bias = [0.0] * 6
         self._q_cmd = np.zeros(7)
         self._tick = 0
@@ -251,6 +258,7 @@ class PyBulletBackend(Backend):
             self._surface.remove_from(p)
             self._surface.close()
             self._surface = None
+        self._mu = float(self.tissue_configs[i].friction_coefficient)
         start = self._path_start
         target = self._face_target(start[0], start[1], z0_m)
         down = p.getQuaternionFromEuler((np.pi, 0.0, 0.0))  # tool axis along world -z
@@ -410,6 +418,8 @@ class PyBulletBackend(Backend):
                 pybullet.WORLD_FRAME,
                 physicsClientId=cid,
             )
+        if self._mu and (f_tool or f_probe):
+            self._apply_friction(f_tool, f_probe)
         if self._tick % self.jacobian_every == 0:
             self._refresh_jacobian()
         x, y = self._targets_x[k], self._targets_y[k]
@@ -417,6 +427,36 @@ class PyBulletBackend(Backend):
         self._step_simulation(physicsClientId=cid)
         self._tick += 1
         self._read_state(rotation=self._tick % self.jacobian_every == 0)
+
+    def _apply_friction(self, f_tool: float, f_probe: float) -> None:
+        """Coulomb friction (``tissue.friction_coefficient``) on the tool face and the probe
+        tip, against the face's lateral velocity; added to the normal forces already applied
+        this tick (PyBullet sums a link's external forces until the step)."""
+        pb, cid = pybullet, self._cid
+        face, (vx, vy) = self._face, self._face_vel[:2]
+        # F_t = -mu F_n v_xy / sqrt(|v_xy|^2 + v_eps^2)   (regularised Coulomb friction)
+        scale = -self._mu / math.sqrt(vx * vx + vy * vy + FRICTION_REGULARISATION_M_S**2)
+        if f_tool:
+            force = [scale * f_tool * vx, scale * f_tool * vy, 0.0]
+            pb.applyExternalForce(
+                self.robot, self.tool_link, force, face, pybullet.WORLD_FRAME, physicsClientId=cid
+            )
+        if f_probe:
+            a, q7 = self._tip_axis, self._q7
+            tip = [face[0] + a[0] * q7, face[1] + a[1] * q7, face[2] + a[2] * q7]
+            force = [scale * f_probe * vx, scale * f_probe * vy, 0.0]
+            pb.applyExternalForce(
+                self.robot, self.probe_joint, force, tip, pybullet.WORLD_FRAME, physicsClientId=cid
+            )
+
+    @property
+    def wrist_tangential_n(self) -> np.ndarray:
+        """The wrist sensor's tared tangential reading ``(F_x, F_y)`` after the last tick, N,
+        in the mount frame (x along world +x, y along world -y with the tool pointing down):
+        the friction of ``tissue.friction_coefficient`` shows here (the observation carries
+        the normal channel only)."""
+        reading = pybullet.getJointState(self.robot, self.ft_joint, physicsClientId=self._cid)[2]
+        return np.array([reading[0] - self._bias[0], reading[1] - self._bias[1]])
 
     def _measure(self, plan: StepPlan, k: int):
         """After tick ``k``: tool-face height and velocity along the normal, the slide's
