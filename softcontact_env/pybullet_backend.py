@@ -104,6 +104,12 @@ def _quiet_stdout():
         os.close(saved)
 
 
+def _quiet_direct_client() -> bullet_client.BulletClient:
+    """A new ``DIRECT`` client, without PyBullet's ``argv[0]=`` line on stdout."""
+    with _quiet_stdout():
+        return bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+
+
 def robot_urdf(scenario: ScenarioConfig) -> str:
     """Path of the extended iiwa URDF for the scenario's tool and probe radii.
 
@@ -556,6 +562,7 @@ class PyBulletBackend(Backend):
             lo,
             hi,
             self.origin,
+            make_client=_quiet_direct_client,
         )
         return self._surface
 

@@ -40,6 +40,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+from collections.abc import Callable
 
 import numpy as np
 import pybullet
@@ -175,6 +176,8 @@ class SurfaceMesh:
         Weight of the relief shading in the texture, in [0, 1] (0: flat stiffness colours).
     contour_m : float
         Height interval (m) of the iso-height lines drawn on the texture (0: none).
+    make_client : callable, optional
+        Makes the private client (default: a plain ``DIRECT`` BulletClient).
     """
 
     def __init__(
@@ -193,6 +196,7 @@ class SurfaceMesh:
         shade_z_factor: float = 10.0,
         shade_strength: float = 0.6,
         contour_m: float = 2.5e-4,
+        make_client: Callable[[], bullet_client.BulletClient] | None = None,
     ):
         for name, value in (("coarse_m", coarse_m), ("fine_m", fine_m)):
             if not value > 0:
@@ -218,6 +222,9 @@ class SurfaceMesh:
         self._tex_x = np.linspace(self.lo_m[0], self.hi_m[0], nx)
         self._tex_y = np.linspace(self.hi_m[1], self.lo_m[1], ny)
         self._png = self._write_texture(None)  # the flat one, for the human mode
+        self._make_client = make_client or (
+            lambda: bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        )
         self._client: bullet_client.BulletClient | None = None
         self._state = None
         self._body: int | None = None
@@ -310,10 +317,7 @@ class SurfaceMesh:
         """(Re)build the surface alone in the private ``DIRECT`` client (reset first, so no
         vertex data accumulates); returns that client."""
         if self._client is None:
-            from softcontact_env.pybullet_backend import _quiet_stdout
-
-            with _quiet_stdout():
-                self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+            self._client = self._make_client()
         p = self._client
         p.resetSimulation()
         png = self._write_texture(self._state) if self._state is not None else self._png
