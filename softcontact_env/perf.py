@@ -1,6 +1,6 @@
 """Performance benchmarks, one JSON line per figure.
 
-Run as ``python -m softcontact_env.perf core|reduced|pybullet|all [--seconds S] [--quick]``
+Run as ``python -m softcontact_env.perf core|reduced|pybullet|render|all [--seconds S] [--quick]``
 (``--quick``: short timings, ``all`` in about 10 s, for the CI log). Each figure
 is measured on one thread (BLAS limited to one thread with threadpoolctl) and printed as
 ``{"name": ..., "value": ..., "unit": ..., "N": ...}``. Figures measured side by side in one
@@ -16,6 +16,7 @@ across runs.
 * ``pybullet``: the PyBullet env stepped with a constant action, and a bare
   ``stepSimulation`` loop of the same URDF, and their ratio; and the env's tick split into
   the time inside its ``stepSimulation`` and the rest.
+* ``render``: one ``render()`` frame of the PyBullet env (``rgb_array``), in contact.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 from softcontact_env.config import load_scenario
 from softcontact_env.envs import SoftContactEnv, SoftContactVectorEnv
 
-__all__ = ["main", "bench_core", "bench_reduced", "bench_env_tick"]
+__all__ = ["main", "bench_core", "bench_reduced", "bench_env_tick", "bench_render"]
 
 
 def _emit(name: str, value: float, unit: str, n: int | None = None, **extra) -> dict:
@@ -201,7 +202,37 @@ def bench_pybullet(
     ]
 
 
-BENCHES = {"core": bench_core, "reduced": bench_reduced, "pybullet": bench_pybullet}
+def bench_render(
+    seconds: float = 1.0, scenario: str = "static_cubes", repeats: int = 3
+) -> list[dict]:
+    """Milliseconds per ``render()`` frame of the PyBullet env (480 x 360, TinyRenderer: the
+    arm, the deforming surface mesh and the close-up), best of ``repeats`` timings of at least
+    ``seconds`` each, a step between frames, in contact."""
+    env = SoftContactEnv(scenario, backend="pybullet", render_mode="rgb_array")
+    env.reset(seed=0)
+    action = env.mapper.from_params(530.0)
+    for _ in range(25):  # make contact first
+        env.step(action)
+
+    def frame():
+        _, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            env.reset(seed=0)
+        env.render()
+
+    # a step costs ~20 ms of the ~100-300 ms frame; timed apart and subtracted
+    per_call = _time(frame, seconds, repeats)
+    per_step = _time(lambda: env.step(action), seconds, repeats)
+    env.close()
+    return [_emit("pybullet_render_frame", (per_call - per_step) * 1e3, "ms/frame", 1)]
+
+
+BENCHES = {
+    "core": bench_core,
+    "reduced": bench_reduced,
+    "pybullet": bench_pybullet,
+    "render": bench_render,
+}
 
 
 def main(argv: list[str] | None = None) -> int:
