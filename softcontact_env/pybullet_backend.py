@@ -45,6 +45,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import hashlib
+import math
 import os
 import sys
 import tempfile
@@ -61,7 +62,6 @@ from softcontact_env.backend import Backend, _compiled_kernel_usable
 from softcontact_env.config import ScenarioConfig, load_scenario
 from softcontact_env.io import write_text_atomic
 from softcontact_env.physics import ContactState, StepPlan
-from softcontact_env.tissue import stiffness_texture
 
 __all__ = ["PyBulletBackend", "robot_urdf", "available_render_modes", "bench_bare_step"]
 
@@ -71,6 +71,11 @@ TOOL_MASS_KG = 0.1
 SENSOR_THICKNESS_M = 0.0157
 #: world position of the surface's origin (scenario (0, 0) at rest height 0)
 SURFACE_ORIGIN_M = (0.5, 0.0, 0.2)
+#: lateral speed (m/s) below which Coulomb friction is regularised, F = -mu F_n v /
+#: sqrt(|v|^2 + v_eps^2) (chosen: the shipped slides run at 10 mm/s, where this gives 98 % of
+#: mu F_n; the equivalent viscous damping near rest, mu F_n / v_eps, stays small enough for
+#: the force applied from the previous tick's velocity not to ring)
+FRICTION_REGULARISATION_M_S = 2e-3
 #: a joint configuration near the work area, the seed of the first inverse kinematics
 Q_SEED = (0.0, 0.6, 0.0, -1.4, 0.0, 1.15, 0.0)
 
@@ -97,6 +102,12 @@ def _quiet_stdout():
                 os.dup2(saved, fd)
     finally:
         os.close(saved)
+
+
+def _quiet_direct_client() -> bullet_client.BulletClient:
+    """A new ``DIRECT`` client, without PyBullet's ``argv[0]=`` line on stdout."""
+    with _quiet_stdout():
+        return bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
 
 
 def robot_urdf(scenario: ScenarioConfig) -> str:
@@ -238,8 +249,9 @@ class PyBulletBackend(Backend):
         self.origin = np.asarray(SURFACE_ORIGIN_M, dtype=float)
         # the 1 kHz loop computes in plain floats (numpy scalars would cost ~10x as much)
         self._origin_floats = tuple(float(c) for c in SURFACE_ORIGIN_M)
-        self._surface_body = None
+        self._surface = None  # the SurfaceMesh, made at the first render
         self._pending = (0.0, 0.0)
+        self._mu = 0.0  # tissue.friction_coefficient of the episode (set at reset)
         self._bias = [0.0] * 6
         self._q_cmd = np.zeros(7)
         self._tick = 0
@@ -258,10 +270,12 @@ class PyBulletBackend(Backend):
 
     def _reset_robot(self, i: int, z0_m: float) -> None:
         p = self._p
-        if self._surface_body is not None and self.scenario.random_tissue is not None:
+        if self._surface is not None and self.scenario.random_tissue is not None:
             # a new procedural tissue: redraw its stiffness map on the next render
-            p.removeBody(self._surface_body)
-            self._surface_body = None
+            self._surface.remove_from(p)
+            self._surface.close()
+            self._surface = None
+        self._mu = float(self.tissue_configs[i].friction_coefficient)
         start = self._path_start
         target = self._face_target(start[0], start[1], z0_m)
         down = p.getQuaternionFromEuler((np.pi, 0.0, 0.0))  # tool axis along world -z
@@ -435,6 +449,8 @@ class PyBulletBackend(Backend):
                 pybullet.WORLD_FRAME,
                 physicsClientId=cid,
             )
+        if self._mu and (f_tool or f_probe):
+            self._apply_friction(f_tool, f_probe)
         if self._tick % self.jacobian_every == 0:
             self._refresh_jacobian()
         x, y = self._targets_x[k], self._targets_y[k]
@@ -442,6 +458,36 @@ class PyBulletBackend(Backend):
         self._step_simulation(physicsClientId=cid)
         self._tick += 1
         self._read_state(rotation=self._tick % self.jacobian_every == 0)
+
+    def _apply_friction(self, f_tool: float, f_probe: float) -> None:
+        """Coulomb friction (``tissue.friction_coefficient``) on the tool face and the probe
+        tip, against the face's lateral velocity; added to the normal forces already applied
+        this tick (PyBullet sums a link's external forces until the step)."""
+        pb, cid = pybullet, self._cid
+        face, (vx, vy) = self._face, self._face_vel[:2]
+        # F_t = -mu F_n v_xy / sqrt(|v_xy|^2 + v_eps^2)   (regularised Coulomb friction)
+        scale = -self._mu / math.sqrt(vx * vx + vy * vy + FRICTION_REGULARISATION_M_S**2)
+        if f_tool:
+            force = [scale * f_tool * vx, scale * f_tool * vy, 0.0]
+            pb.applyExternalForce(
+                self.robot, self.tool_link, force, face, pybullet.WORLD_FRAME, physicsClientId=cid
+            )
+        if f_probe:
+            a, q7 = self._tip_axis, self._q7
+            tip = [face[0] + a[0] * q7, face[1] + a[1] * q7, face[2] + a[2] * q7]
+            force = [scale * f_probe * vx, scale * f_probe * vy, 0.0]
+            pb.applyExternalForce(
+                self.robot, self.probe_joint, force, tip, pybullet.WORLD_FRAME, physicsClientId=cid
+            )
+
+    @property
+    def wrist_tangential_n(self) -> np.ndarray:
+        """The wrist sensor's tared tangential reading ``(F_x, F_y)`` after the last tick, N,
+        in the mount frame (x along world +x, y along world -y with the tool pointing down):
+        the friction of ``tissue.friction_coefficient`` shows here (the observation carries
+        the normal channel only)."""
+        reading = pybullet.getJointState(self.robot, self.ft_joint, physicsClientId=self._cid)[2]
+        return np.array([reading[0] - self._bias[0], reading[1] - self._bias[1]])
 
     def _measure(self, plan: StepPlan, k: int):
         """After tick ``k``: tool-face height and velocity along the normal, the slide's
@@ -538,51 +584,106 @@ class PyBulletBackend(Backend):
         self._probe_rate = plan.probe_rate_m_s[0].tolist()
 
     # -- pictures ---------------------------------------------------------------------------
-    def _ensure_surface(self) -> None:
-        if self._surface_body is not None:
-            return
-        p = self._p
+    def _ensure_surface(self):
+        """The :class:`~softcontact_env.surface_mesh.SurfaceMesh` over the path (+- 1 cm along,
+        +- 3 cm across) and, for ``motion.mode_shape = membrane``, the membrane's extent."""
+        if self._surface is not None:
+            return self._surface
+        from softcontact_env.surface_mesh import SurfaceMesh
+
         start, end = self._path_start, self._path_start + self._path_dir * self.path_length_m
         lo = np.minimum(start, end) - np.array([0.01, 0.03])
         hi = np.maximum(start, end) + np.array([0.01, 0.03])
-        png = stiffness_texture(self.physics.tissue, lo, hi)
-        hx, hy = (hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2
-        # a textured quad (two triangles) with explicit UVs, image row 0 at +y
-        vis = p.createVisualShape(
-            pybullet.GEOM_MESH,
-            vertices=[[-hx, -hy, 0.0], [hx, -hy, 0.0], [hx, hy, 0.0], [-hx, hy, 0.0]],
-            indices=[0, 1, 2, 0, 2, 3],
-            uvs=[[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]],
-            normals=[[0.0, 0.0, 1.0]] * 4,
+        m = self.scenario.motion
+        if m.mode_shape == "membrane":
+            c, size = np.asarray(m.membrane_center_m), np.asarray(m.membrane_size_m, dtype=float)
+            half = size / 2 if m.membrane_shape == "rectangle" else np.full(2, size[0] / 2)
+            lo, hi = np.minimum(lo, c - half), np.maximum(hi, c + half)
+        self._surface = SurfaceMesh(
+            self.physics.tissue,
+            self.physics.motion,
+            self.physics.tissue.contact_law,
+            self.physics.tool_radius_m,
+            self.physics.probe_radius_m,
+            lo,
+            hi,
+            self.origin,
+            make_client=_quiet_direct_client,
         )
-        self._surface_center = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0])
-        self._surface_body = p.createMultiBody(
-            baseMass=0,
-            baseVisualShapeIndex=vis,
-            basePosition=(self.origin + self._surface_center).tolist(),
-        )
-        tex = p.loadTexture(png)
-        p.changeVisualShape(self._surface_body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
+        return self._surface
+
+    def surface_heights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The drawn surface now: grid ``x``, ``y`` and height ``z`` (scenario frame, m) of
+        :meth:`SurfaceMesh.heights` at the measured tool face and probe travel (visual only:
+        the contact forces do not use it)."""
+        surface = self._ensure_surface()
+        o, face, t = self.origin, self._face, float(self.time_s[0])
+        tx, ty = face[0] - o[0], face[1] - o[1]
+        zs, _ = self.physics.motion.evaluate_env(0, np.array(t), np.array(tx), np.array(ty))
+        # d_t = z_s - z ;  d_p = d_t + p   (physics.contact_at)
+        d_tool = float(zs) - (face[2] - o[2])
+        return surface.heights(t, (tx, ty), d_tool, d_tool + self._q7)
+
+    def camera(self, width: int = 480, height: int = 360, close_up: bool = False):
+        """View and projection matrices of :meth:`render`'s overview camera or, with
+        ``close_up``, of its inset (5 cm from the tool axis at the surface's rest height)."""
+        p, surface = self._p, self._ensure_surface()
+        if close_up:
+            target = [self._face[0], self._face[1], float(self.origin[2])]
+            view = p.computeViewMatrixFromYawPitchRoll(target, 0.05, 35.0, -20.0, 0.0, 2)
+            return view, p.computeProjectionMatrixFOV(45.0, width / height, 0.005, 5.0)
+        center = (surface.lo_m + surface.hi_m) / 2
+        target = (self.origin + np.array([center[0], center[1], 0.03])).tolist()
+        view = p.computeViewMatrixFromYawPitchRoll(target, 0.42, 35.0, -30.0, 0.0, 2)
+        return view, p.computeProjectionMatrixFOV(45.0, width / height, 0.01, 5.0)
+
+    def _picture(self, mesh_client, width: int, height: int, close_up: bool) -> np.ndarray:
+        """One camera's RGB image (H, W, 3): the arm's client and the surface's private
+        client rendered alike (TinyRenderer) and composited by depth."""
+        from softcontact_env.surface_mesh import composite
+
+        view, proj = self.camera(width, height, close_up)
+        images = []
+        for client in (self._p, mesh_client):
+            img = client.getCameraImage(
+                width,
+                height,
+                view,
+                proj,
+                renderer=pybullet.ER_TINY_RENDERER,
+                flags=pybullet.ER_NO_SEGMENTATION_MASK,
+            )
+            rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))
+            depth = np.reshape(np.asarray(img[3], dtype=np.float32), (height, width))
+            images += [rgba[:, :, :3], depth]
+        return composite(*images)[0]
 
     def render(self, width: int = 480, height: int = 360) -> np.ndarray | None:
-        """An RGB frame (H, W, 3) of arm, probe and surface (the surface moves with its motion)."""
-        self._ensure_surface()
-        p = self._p
-        zs, _ = self.physics.motion.evaluate(self.time_s[:, None])
-        pos = self.origin + self._surface_center + np.array([0.0, 0.0, zs[0, 0]])
-        p.resetBasePositionAndOrientation(self._surface_body, pos.tolist(), [0, 0, 0, 1])
+        """An RGB frame (H, W, 3) of arm, probe and surface, with a close-up of the contact
+        in its lower right corner. The surface is a mesh rebuilt for this frame (the motion
+        with its spatial shape, the dip under tool and probe at true scale, coloured by
+        stiffness, relief-shaded, with iso-height lines every 0.25 mm:
+        :mod:`softcontact_env.surface_mesh`)."""
+        xs, ys, z = self.surface_heights()
+        surface = self._surface
         if self.render_mode == "human":
+            surface.draw_in(self._p, xs, ys, z)
             return None
-        target = (self.origin + self._surface_center + np.array([0.0, 0.0, 0.03])).tolist()
-        view = p.computeViewMatrixFromYawPitchRoll(target, 0.42, 35.0, -30.0, 0.0, 2)
-        proj = p.computeProjectionMatrixFOV(45.0, width / height, 0.01, 5.0)
-        img = p.getCameraImage(width, height, view, proj, renderer=pybullet.ER_TINY_RENDERER)
-        rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))
-        return rgba[:, :, :3].copy()
+        mesh_client = surface.draw_private(xs, ys, z)
+        frame = self._picture(mesh_client, width, height, close_up=False)
+        # the inset: 45 % of the width, 40 % of the height, in a 2-pixel grey frame
+        w, h = int(0.45 * width), int(0.4 * height)
+        if w > 8 and h > 8:
+            inset = self._picture(mesh_client, w, h, close_up=True)
+            frame[height - h - 4 : height, width - w - 4 : width] = 128
+            frame[height - h - 2 : height - 2, width - w - 2 : width - 2] = inset
+        return np.ascontiguousarray(frame)
 
     def close(self) -> None:
         if not self._closed:
             self._closed = True
+            if self._surface is not None:
+                self._surface.close()
             try:
                 self._p.disconnect()
             except pybullet.error:  # already gone
