@@ -12,9 +12,14 @@ name                what it does
 ``adaptive_kf``     the same with a random-walk Kalman filter (filterpy)
 ``oracle``          PRIVILEGED: ``adaptive_rls`` with a perfect estimator (``K_hat`` = the
                     true probe stiffness from ``info``)
-``adaptive_rls_ff`` beyond the paper (its future work): ``adaptive_rls`` plus a Kalman filter
-                    on force and tool motion estimating the surface velocity, fed forward
-                    (needs ``action_mode="gains_ff"``)
+``adaptive_lockin`` the same with the gated lock-in estimator
+``adaptive_rls_ff`` beyond the paper (its future work): the paper's PI loop plus the predicted
+                    velocity of the target trajectory fed forward (``gains_ff``)
+``predictive_ff``   motion compensation after Yuen et al. 2010: the target height from the
+                    force and the stiffness estimate, a Fourier-series EKF of its motion,
+                    predicted across the loop delay and commanded (``gains_ff``)
+``predictive_ff_lockin`` the same with the lock-in estimator
+``clairvoyant``     PRIVILEGED: the task's limit (the exact future target trajectory)
 =================== ===========================================================================
 
 The adaptive policies hold the fixed policy's safe ``K_hat`` until the tool has been in
@@ -528,6 +533,17 @@ class AdaptiveFeedForward(PredictiveFeedForward):
         )
 
 
+class PredictiveLockIn(PredictiveFeedForward):
+    """``predictive_ff`` with the gated lock-in estimator
+    (:class:`baselines.estimators.LockInEstimator`, the best on the estimator bench) on the
+    probe channel instead of the paper's RLS: the same loop, listed apart so the leaderboard
+    shows what a better estimate buys inside it (``python -m baselines.estimator_bench --loop``
+    measures the same pair)."""
+
+    name = "predictive_ff_lockin"
+    estimator_name = "lockin"
+
+
 def centred_rate_limit(z_m: np.ndarray, max_step_m: float) -> np.ndarray:
     """The sequence ``z_m`` made to move by at most about ``max_step_m`` per sample, centred
     on its jumps: the mean of a forward and a backward rate limiter at twice the step. A
@@ -654,6 +670,7 @@ POLICIES = {
         AdaptiveFeedForward,
         Clairvoyant,
         PredictiveFeedForward,
+        PredictiveLockIn,
     )
 }
 

@@ -302,3 +302,27 @@ def test_the_force_channel_delay_each_backend_declares():
             assert make_policy("adaptive_rls", env).estimator.n_updates == 0
         finally:
             env.close()
+
+
+def test_predictive_ff_lockin_is_predictive_ff_with_the_lockin_estimator():
+    from baselines.estimators import LockInEstimator
+
+    acts = {}
+    for name, kw in (("predictive_ff_lockin", {}), ("predictive_ff", {"estimator": "lockin"})):
+        env = SoftContactEnv(
+            "pulsating_membrane", action_mode="gains_ff", overrides={"task.duration_s": 1.5}
+        )
+        pol = make_policy(name, env, **kw)
+        assert isinstance(pol.estimator, LockInEstimator)
+        obs, info = env.reset(seed=3)
+        pol.reset(info)
+        out = []
+        while True:
+            a = pol.act(obs, info)
+            out.append(np.asarray(a, dtype=float))
+            obs, r, term, trunc, info = env.step(a)
+            if term or trunc:
+                break
+        env.close()
+        acts[name] = np.array(out)
+    np.testing.assert_array_equal(acts["predictive_ff_lockin"], acts["predictive_ff"])

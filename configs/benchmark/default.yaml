@@ -7,7 +7,7 @@ backends:
   pybullet: {seeds: 3}
 # the classical policies of baselines.policies; oracle and clairvoyant are privileged (shown,
 # not ranked); fixed and clairvoyant define the normalised score's 0 and 100
-policies: [fixed, adaptive_rls, adaptive_rls_exp, adaptive_kf, adaptive_lockin, adaptive_rls_ff, predictive_ff, oracle, clairvoyant]
+policies: [fixed, adaptive_rls, adaptive_rls_exp, adaptive_kf, adaptive_lockin, adaptive_rls_ff, predictive_ff, predictive_ff_lockin, oracle, clairvoyant]
 # learned gain-scheduling agents, trained by softcontact-train when their run folder is missing
 agents:
   algos: [ppo, sac, sac_dr, td3, residual_sac_predictive_ff]

@@ -6,7 +6,7 @@ scenarios: [static_cubes, pulsating_membrane, cardiac, random_tissue]
 backends:
   reduced: {seeds: 10}
   pybullet: {seeds: 3}
-policies: [fixed, adaptive_rls, adaptive_rls_exp, adaptive_kf, adaptive_lockin, adaptive_rls_ff, predictive_ff, oracle, clairvoyant]
+policies: [fixed, adaptive_rls, adaptive_rls_exp, adaptive_kf, adaptive_lockin, adaptive_rls_ff, predictive_ff, predictive_ff_lockin, oracle, clairvoyant]
 agents:
   algos: [ppo, sac, td3, tqc, recurrent_ppo, sac_stack4, sac_ff, sac_dr, residual_sac_adaptive_rls, residual_sac_predictive_ff]
   seeds: [0, 1]
