@@ -1,0 +1,183 @@
+"""Where a reduced-backend leaderboard episode spends its time, one JSON line per figure.
+
+Run as ``python -m leaderboard.timing [--policy P ...] [--scenario S ...] [--agent DIR ...]
+[--seeds N]``. It answers whether stepping a (policy, scenario) cell's seeds in one vector env
+can speed the leaderboard's reduced part up:
+
+* ``episode_split``: per policy, one warm episode per scenario (seed 0, after a warm-up one)
+  as :func:`leaderboard.execute.run_episode` plays it, its wall time split into the env's
+  ``step``, the policy's ``act`` and the rest (env and policy construction, the metrics);
+* ``episode_split_total``: the same summed over every policy, and ``bound_if_env_step_free``
+  ``= 1 / (1 - step share)`` (Amdahl's law): the most any speed-up of the env step alone can
+  give the reduced part;
+* ``vector_env_step``: seconds per sub-env step of the reduced vector env at N = 1 and at
+  N = ``--seeds`` (a cell's seeds), stepped with a constant action as
+  :func:`softcontact_env.perf.bench_reduced` does;
+* ``rls_update``: seconds per seed and 1 kHz tick of :class:`RLSAdaptiveForgetting`'s update
+  at batch shape ``()`` and ``(seeds,)``: what stepping the estimators batched would save.
+
+Figures of one run compare (the machine may be shared and noisy); each is measured on one
+thread (BLAS and torch limited with :func:`leaderboard.execute._threads_limited`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["episode_split", "main"]
+
+#: the reference policies of configs/benchmark/default.yaml
+DEFAULT_POLICIES = (
+    "fixed",
+    "adaptive_rls",
+    "adaptive_rls_exp",
+    "adaptive_kf",
+    "adaptive_lockin",
+    "adaptive_rls_ff",
+    "predictive_ff",
+    "oracle",
+    "clairvoyant",
+)
+#: the scenarios of configs/benchmark/default.yaml
+DEFAULT_SCENARIOS = ("static_cubes", "pulsating_membrane", "cardiac", "random_tissue")
+
+
+def episode_split(
+    policy: str,
+    scenario: str,
+    agent_dir: str | None = None,
+    seed: int = 0,
+    scenario_overrides: tuple = (),
+) -> dict[str, float]:
+    """One reduced episode of ``policy`` on ``scenario`` as the leaderboard plays it (its env
+    and policy built the way :func:`leaderboard.execute.run_episode` builds them); returns
+    ``wall_s`` (construction included, as in ``episodes.csv``), ``step_s`` (inside the env's
+    ``step``), ``act_s`` (inside the policy's ``act``) and ``steps``. ``ValueError`` if the
+    episode fails."""
+    from leaderboard import execute
+    from leaderboard.suite import EpisodeTask
+    from softcontact_env.rollout import Rollout
+
+    task = EpisodeTask(
+        policy, scenario, "reduced", seed, agent_dir=agent_dir,
+        scenario_overrides=scenario_overrides,
+    )
+    spent = {"step_s": 0.0, "act_s": 0.0}
+
+    def timed(fn, key):
+        def call(*args):
+            t = time.perf_counter()
+            out = fn(*args)
+            spent[key] += time.perf_counter() - t
+            return out
+
+        return call
+
+    t0 = time.perf_counter()
+    env = execute._make_env(task)
+    try:
+        policy_obj, _ = execute._make_policy(task, env)
+        # instance attributes shadow the methods for this episode only
+        env.step = timed(env.step, "step_s")
+        policy_obj.act = timed(policy_obj.act, "act_s")
+        loop = Rollout(env, policy_obj, settle_s=task.settle_s)
+        loop.run(seed)
+    finally:
+        env.close()
+    return {"wall_s": time.perf_counter() - t0, "steps": float(loop.steps), **spent}
+
+
+def _vector_step_s(n: int, seconds: float) -> float:
+    from softcontact_env.envs import SoftContactVectorEnv
+    from softcontact_env.perf import _time
+
+    env = SoftContactVectorEnv(num_envs=n, scenario="static_cubes", backend="reduced")
+    env.reset(seed=0)
+    action = np.tile(env.mapper.from_params(530.0), (n, 1))
+    return _time(lambda: env.step(action), seconds, 3) / n
+
+
+def _rls_tick_s(n: int | None, ticks: int = 5000) -> float:
+    from baselines.estimators import RLSAdaptiveForgetting
+
+    shape = () if n is None else (n,)
+    rng = np.random.default_rng(0)
+    # a probe displacement of 0.1 mm rms into 500 N/m tissue, with 10 mN of force noise
+    d = rng.normal(0.0, 1e-4, (ticks, *shape))
+    f = 500.0 * d + rng.normal(0.0, 1e-2, d.shape)
+    est = RLSAdaptiveForgetting(1e-3, batch_shape=shape)
+    est.update(d[0], f[0])  # warm-up
+    t0 = time.perf_counter()
+    for k in range(ticks):
+        est.update(d[k], f[k])
+    return (time.perf_counter() - t0) / ticks / (1 if n is None else n)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from leaderboard.execute import _threads_limited
+    from softcontact_env.perf import _emit
+
+    parser = argparse.ArgumentParser(
+        prog="python -m leaderboard.timing", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("--policy", action="append", help="default: the default config's")
+    parser.add_argument("--scenario", action="append", help="default: the default config's")
+    parser.add_argument(
+        "--agent", action="append", default=[], help="a softcontact-train run folder"
+    )
+    parser.add_argument("--seeds", type=int, default=10, help="a cell's seeds (default 10)")
+    parser.add_argument(
+        "--duration", type=float, default=None, help="task.duration_s of the episodes (s)"
+    )
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        print(f"timing: --seeds={args.seeds}: must be >= 1", file=sys.stderr)
+        return 2
+    if args.duration is not None and not args.duration > 0:
+        print(f"timing: --duration={args.duration}: must be > 0", file=sys.stderr)
+        return 2
+    overrides = () if args.duration is None else (("task.duration_s", args.duration),)
+    entries = [(p, None) for p in (args.policy or DEFAULT_POLICIES)]
+    entries += [(a.rstrip("/").split("/")[-1], a) for a in args.agent]
+    scenarios = args.scenario or DEFAULT_SCENARIOS
+    total = {"wall_s": 0.0, "step_s": 0.0, "act_s": 0.0}
+    try:
+        with _threads_limited():
+            for name, agent_dir in entries:
+                sub = dict.fromkeys(total, 0.0)
+                for scenario in scenarios:
+                    episode_split(name, scenario, agent_dir, 0, overrides)  # warm-up
+                    one = episode_split(name, scenario, agent_dir, 0, overrides)
+                    for k in sub:
+                        sub[k] += one[k]
+                for k in total:
+                    total[k] += sub[k]
+                _emit(
+                    "episode_split", sub["wall_s"], "s", None, policy=name,
+                    step_share=round(sub["step_s"] / sub["wall_s"], 4),
+                    act_share=round(sub["act_s"] / sub["wall_s"], 4),
+                )
+            share = total["step_s"] / total["wall_s"]
+            _emit(
+                "episode_split_total", total["wall_s"], "s", None,
+                step_share=round(share, 4),
+                act_share=round(total["act_s"] / total["wall_s"], 4),
+                # Amdahl: with the env step free, the rest of the time remains
+                bound_if_env_step_free=round(1.0 / (1.0 - share), 3),
+            )
+            for n in (1, args.seeds):
+                _emit("vector_env_step", _vector_step_s(n, 0.5) * 1e3, "ms/sub-env step", n)
+            _emit("rls_update", _rls_tick_s(None) * 1e6, "us/seed-tick", 1)
+            _emit("rls_update", _rls_tick_s(args.seeds) * 1e6, "us/seed-tick", args.seeds)
+    except (ValueError, KeyError) as exc:
+        print(f"timing: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
