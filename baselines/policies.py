@@ -397,13 +397,13 @@ class PredictiveFeedForward(AdaptiveStiffness):
         super().__init__(env, **kwargs)
         self.tracker = ReferenceTracker(env, lag_s)
         self.lag_s, self.latency_s = self.tracker.lag_s, self.tracker.latency_s
-        if "fallback_s" not in kwargs:
+        if not (np.isfinite(fallback_delays) and fallback_delays > 0):
+            raise ValueError(f"fallback_delays={fallback_delays!r}: must be a number > 0")
+        if "fallback_s" not in kwargs and level == "deadbeat":
             # the deadbeat level rings once K_hat < K / 2 (see act) and an oscillation grows
-            # within a few loop delays; the paper's 0.5 s hold suits its slow PI loop only.
-            # Untrusted for longer than `fallback_delays` loop delays: assume the stiffest
-            # tissue (over-estimating only slows the correction)
-            if not (np.isfinite(fallback_delays) and fallback_delays > 0):
-                raise ValueError(f"fallback_delays={fallback_delays!r}: must be a number > 0")
+            # within a few loop delays; the paper's 0.5 s hold suits its slow PI loop only
+            # (kept with level="pi"). Untrusted for longer than `fallback_delays` loop
+            # delays: assume the stiffest tissue (over-estimating only slows the correction)
             loop_delay_s = self.latency_s + self.lag_s + self.step_dt
             self.fallback_s = float(fallback_delays) * loop_delay_s
         self.kp_floor = float(self.scenario.task.gain_multiplier_range[0])

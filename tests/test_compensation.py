@@ -231,6 +231,8 @@ def test_predictive_ff_assumes_the_stiffest_tissue_within_a_few_loop_delays_of_d
     loop_delay = pol.latency_s + pol.lag_s + step
     assert pol.fallback_s == pytest.approx(3.0 * loop_delay)
     assert pol.fallback_s < paper.fallback_s
+    # the PI-level variant keeps the paper's hold: its loop is the paper's
+    assert make_policy("adaptive_rls_ff", env).fallback_s == paper.fallback_s
     for p in (pol, paper):
         p.reset({})
         soft = _feed(p, env, 60, 0.3 * p.k_safe, rng)[-1]
