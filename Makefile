@@ -9,10 +9,10 @@ STAMP := $(VENV)/.installed
 
 .PHONY: benchmark benchmark-quick repro test test-slow lint perf clean-venv
 
+# (PYTHONWARNINGS: setuptools' editable build warns about the flat layout on every install)
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	# setuptools' editable build warns about the flat layout (UserWarning) on every install
 	PYTHONWARNINGS=ignore::UserWarning $(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
 	touch $(STAMP)
 
