@@ -9,10 +9,11 @@ STAMP := $(VENV)/.installed
 
 .PHONY: benchmark benchmark-quick repro test test-slow lint perf clean-venv
 
+# (PYTHONWARNINGS: setuptools' editable build warns about the flat layout on every install)
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
+	PYTHONWARNINGS=ignore::UserWarning $(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
 	touch $(STAMP)
 
 # the leaderboard: trains the agents that are missing (results/agents/), then every policy x
