@@ -94,6 +94,43 @@ def _numpy_sum(values: list[float]) -> float:
     return total
 
 
+#: the reward's terms, in the order the single-env paths store them after the reward
+REWARD_TERMS = ("tracking", "overshoot", "action_rate", "unsafe")
+#: the single-env step's scalar values, in their order in the step's value vector
+_SINGLE_VALUES = (
+    "force",
+    "force_filtered",
+    "force_true",
+    "force_desired",
+    "stiffness_tool_true",
+    "stiffness_probe_true",
+    "surface_position",
+    "indentation",
+    "tool_position",
+    "lateral_position",
+    "time",
+)
+
+
+def _single_info(one: list, flags: np.ndarray, reward_names, **ticks) -> dict:
+    """The ``info`` of a single-env step (both fast paths): ``one`` the step's values as
+    (1,) views (:data:`_SINGLE_VALUES`, the reward at 11, its terms from 12), ``flags``
+    (unsafe, truncated, in contact, over-force, contact loss, non-finite), ``ticks`` the
+    per-tick traces."""
+    info = {name: one[i] for i, name in enumerate(_SINGLE_VALUES)}
+    info.update(
+        in_contact=flags[2:3],
+        unsafe=flags[0:1],
+        unsafe_overforce=flags[3:4],
+        unsafe_contact_loss=flags[4:5],
+        unsafe_nonfinite=flags[5:6],
+        **ticks,
+    )
+    for i, name in enumerate(reward_names):
+        info[f"reward_{name}"] = one[12 + i]
+    return info
+
+
 class Backend:
     """The batched force-tracking step; subclasses provide the robot (see module docstring)."""
 
@@ -366,36 +403,19 @@ class Backend:
         self.last_action = a
         plan.sensor_offset_n = None  # drawn inside the kernel, not kept
         one = list(values[:, None])  # (1,) views, one per value
-        info = {
-            "force": one[0],
-            "force_filtered": one[1],
-            "force_true": one[2],
-            "force_desired": one[3],
-            "stiffness_tool_true": one[4],
-            "stiffness_probe_true": one[5],
-            "surface_position": one[6],
-            "indentation": one[7],
-            "tool_position": one[8],
-            "lateral_position": one[9],
-            "time": one[10],
-            "in_contact": flags[2:3],
-            "unsafe": flags[0:1],
-            "unsafe_overforce": flags[3:4],
-            "unsafe_contact_loss": flags[4:5],
-            "unsafe_nonfinite": flags[5:6],
-            "force_true_ticks": rows[0:1],
-            "force_ticks": rows[7:8],
-            "stiffness_probe_true_ticks": rows[3:4],
-            "stiffness_tool_true_ticks": rows[2:3],
-            "surface_position_ticks": plan.surface_m,
-            "surface_velocity_ticks": plan.surface_rate_m_s,
-            "tool_position_ticks": rows[5:6],
-            "probe_shaft_ticks": plan.probe_measured_m,
-            "reward_tracking": one[12],
-            "reward_overshoot": one[13],
-            "reward_action_rate": one[14],
-            "reward_unsafe": one[15],
-        }
+        info = _single_info(
+            one,
+            flags,
+            REWARD_TERMS,
+            force_true_ticks=rows[0:1],
+            force_ticks=rows[7:8],
+            stiffness_probe_true_ticks=rows[3:4],
+            stiffness_tool_true_ticks=rows[2:3],
+            surface_position_ticks=plan.surface_m,
+            surface_velocity_ticks=plan.surface_rate_m_s,
+            tool_position_ticks=rows[5:6],
+            probe_shaft_ticks=plan.probe_measured_m,
+        )
         return obs, one[11], flags[0:1], flags[1:2], info
 
     @property
@@ -594,34 +614,19 @@ class Backend:
         )
         flags = np.array([unsafe, truncated, f_true[-1] > 0, over, lost, not finite])
         one = [values[i : i + 1] for i in range(values.size)]
-        info = {
-            "force": one[0],
-            "force_filtered": one[1],
-            "force_true": one[2],
-            "force_desired": one[3],
-            "stiffness_tool_true": one[4],
-            "stiffness_probe_true": one[5],
-            "surface_position": one[6],
-            "indentation": one[7],
-            "tool_position": one[8],
-            "lateral_position": one[9],
-            "time": one[10],
-            "in_contact": flags[2:3],
-            "unsafe": flags[0:1],
-            "unsafe_overforce": flags[3:4],
-            "unsafe_contact_loss": flags[4:5],
-            "unsafe_nonfinite": flags[5:6],
-            "force_true_ticks": tr.force_true,
-            "force_ticks": raw,
-            "stiffness_probe_true_ticks": tr.stiffness_probe,
-            "stiffness_tool_true_ticks": tr.stiffness_tool,
-            "surface_position_ticks": plan.surface_m,
-            "surface_velocity_ticks": plan.surface_rate_m_s,
-            "probe_shaft_ticks": plan.probe_measured_m,
-            "tool_position_ticks": tr.tool_position,
-        }
-        for i, name in enumerate(terms):
-            info[f"reward_{name}"] = one[12 + i]
+        info = _single_info(
+            one,
+            flags,
+            terms,
+            force_true_ticks=tr.force_true,
+            force_ticks=raw,
+            stiffness_probe_true_ticks=tr.stiffness_probe,
+            stiffness_tool_true_ticks=tr.stiffness_tool,
+            surface_position_ticks=plan.surface_m,
+            surface_velocity_ticks=plan.surface_rate_m_s,
+            tool_position_ticks=tr.tool_position,
+            probe_shaft_ticks=plan.probe_measured_m,
+        )
         return obs, one[11], flags[0:1], flags[1:2], info
 
     def _plan_one(self, t0: float) -> tuple[StepPlan, list[float]]:
