@@ -11,6 +11,7 @@ from baselines.policies import centred_rate_limit, make_policy
 from leaderboard.score import aggregate_scores, episode_scores
 from softcontact_env.envs import SoftContactEnv
 from softcontact_env.metrics import EpisodeMetrics
+from softcontact_env.rollout import rollout
 
 
 def _rmse(policy: str, scenario: str, seed: int, backend: str = "reduced", **overrides) -> float:
@@ -256,15 +257,7 @@ def _ff_actions(seed=1, **kwargs):
         overrides={"task.duration_s": 2.0},
     )
     policy = make_policy("predictive_ff", env, **kwargs)
-    obs, info = env.reset(seed=seed)
-    policy.reset(info)
-    acts = []
-    while True:
-        a = policy.act(obs, info)
-        acts.append(np.asarray(a, dtype=float))
-        obs, _, term, trunc, info = env.step(a)
-        if term or trunc:
-            return policy, np.array(acts)
+    return policy, rollout(env, policy, seed, trace=True).trace["action"]
 
 
 def test_predictive_ff_takes_an_estimator_and_its_default_is_the_papers_rls():
@@ -316,15 +309,6 @@ def test_predictive_ff_lockin_is_predictive_ff_with_the_lockin_estimator():
         )
         pol = make_policy(name, env, **kw)
         assert isinstance(pol.estimator, LockInEstimator)
-        obs, info = env.reset(seed=3)
-        pol.reset(info)
-        out = []
-        while True:
-            a = pol.act(obs, info)
-            out.append(np.asarray(a, dtype=float))
-            obs, r, term, trunc, info = env.step(a)
-            if term or trunc:
-                break
+        acts[name] = rollout(env, pol, 3, trace=True).trace["action"]
         env.close()
-        acts[name] = np.array(out)
     np.testing.assert_array_equal(acts["predictive_ff_lockin"], acts["predictive_ff"])
