@@ -19,7 +19,13 @@ m); measurement and dynamics over a sample interval ``h``::
 
 The fundamental is acquired by least squares over a frequency grid once ``acquire_s`` of data
 are buffered (the EKF alone only tracks a rate it starts near), and acquired again when the
-residual grows; with no periodic content above the noise the filter stays trend-only.
+residual grows; with no periodic content above the noise the filter stays trend-only. The
+hand-over is bumpless: the new fit supplies the Fourier part (rate, phase, coefficients), and
+the trend is the running filter's estimate of the motion with that Fourier part taken out, so
+the estimate's value, slope and curvature do not jump. (A fresh least-squares trend read at
+the end of its window -- where, in force control, a stiffness edge has just moved the target
+depth -- restarted the filter with slopes of several mm/s, which a feed-forward across the loop
+delay turned into a jump of the command; ``bumpless=False`` keeps that first version.)
 """
 
 from __future__ import annotations
@@ -53,6 +59,9 @@ class FourierMotionEKF:
         Random walk of the Fourier coefficients, m per sqrt(s).
     acquire_s : float
         Data buffered before the fundamental is acquired, s.
+    bumpless : bool
+        Hand over to a newly acquired fundamental without a jump of the estimate (see the
+        module docstring); False restarts the filter from the least-squares fit.
     """
 
     def __init__(
@@ -65,6 +74,7 @@ class FourierMotionEKF:
         rate_std_rad_s2: float = 0.1,
         coefficient_std_m: float = 1e-5,
         acquire_s: float = 2.0,
+        bumpless: bool = True,
     ):
         for name, v in (
             ("dt", dt),
@@ -89,6 +99,7 @@ class FourierMotionEKF:
         self.rate_std = float(rate_std_rad_s2)
         self.coef_std = float(coefficient_std_m)
         self.acquire_s = float(acquire_s)
+        self.bumpless = bool(bumpless)
         self.dim = 5 + 2 * harmonics
         self.reset()
 
@@ -210,6 +221,29 @@ class FourierMotionEKF:
         x[3], x[4] = 0.0, 2 * np.pi * f
         # a sin(k w t) + b cos(k w t) at theta = w t, t = 0: the coefficients as fitted
         x[5:] = sol[3:]
+        if self.bumpless and self.n_updates > 0:
+            # bumpless hand-over: the running filter's estimate of the motion (its value,
+            # slope and curvature now) is kept, the new Fourier part taken out of its trend:
+            # c = y_hat - p(0), c' = y_hat' - p'(0), c'' = y_hat'' - p''(0)
+            old = self.ekf.x.ravel()
+            k = np.arange(1, self.harmonics + 1)
+            w = 2 * np.pi * f * k
+            a, b = x[5::2], x[6::2]
+            p0, p1, p2 = np.sum(b), np.sum(a * w), -np.sum(b * w * w)
+            if self.periodic:
+                # the old Fourier part's value and derivatives at its phase now
+                th, om = old[3], old[4]
+                ko = k * om
+                ao, bo = old[5::2], old[6::2]
+                s, c = np.sin(k * th), np.cos(k * th)
+                q0 = np.sum(ao * s + bo * c)
+                q1 = np.sum(ko * (ao * c - bo * s))
+                q2 = -np.sum(ko * ko * (ao * s + bo * c))
+            else:
+                q0 = q1 = q2 = 0.0
+            x[0] = old[0] + q0 - p0
+            x[1] = old[1] + q1 - p1
+            x[2] = old[2] + q2 - p2
         p0 = np.diag(
             [self.r, 1e-6, 1e-4, 1e-4, (2 * np.pi * 0.05) ** 2] + [self.r] * (2 * self.harmonics)
         )

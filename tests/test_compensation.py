@@ -101,6 +101,48 @@ def test_motion_prediction_converges_on_two_fundamentals_with_harmonics(noise_m)
     assert np.sqrt(np.mean(np.array(terr[300:]) ** 2)) > 3 * np.sqrt(np.mean(err[300:] ** 2))
 
 
+def _estimate(ekf: FourierMotionEKF) -> np.ndarray:
+    """The filter's estimate of the motion now: value (m), slope (m/s), curvature (m/s^2),
+    by central differences of its own prediction."""
+    h = 1e-3
+    y = [ekf.predict(a) for a in (-h, 0.0, h)]
+    return np.array([y[1], (y[2] - y[0]) / (2 * h), (y[2] - 2 * y[1] + y[0]) / h**2])
+
+
+@pytest.mark.parametrize("bumpless", [True, False])
+def test_motion_filter_hands_over_to_a_new_fundamental_without_a_jump(bumpless):
+    """A heartbeat plus a 1 mm step of the level 0.1 s before the acquisition (a stiffness edge
+    moving the target depth): the hand-over keeps the estimate's value and slope (bumpless), the
+    least-squares restart does not (its trend read at the end of the window, across the step)."""
+    def y(t):
+        return 0.4e-3 * np.sin(2 * np.pi * 1.3 * t + 0.3) + 1e-3 * (t > 1.9)
+
+    ekf = FourierMotionEKF(0.02, bumpless=bumpless)
+    n = 0
+    while True:
+        ekf.update(n * 0.02, y(n * 0.02))
+        n += 1
+        if len(ekf.buffer) == int(round(ekf.acquire_s / ekf.dt)) - 1:
+            break
+    assert not ekf.periodic
+    before, ahead_before = _estimate(ekf), ekf.predict(0.076)
+    ekf._acquire()
+    # (the step drags the grid search off the heartbeat: the spurious kind of acquisition
+    # the hand-over must survive)
+    assert ekf.periodic
+    after, jump = _estimate(ekf), abs(ekf.predict(0.076) - ahead_before)
+    # the prediction across the loop delay (76 ms), which predictive_ff feeds forward
+    if bumpless:
+        assert after[0] == pytest.approx(before[0], abs=1e-9)
+        assert after[1] == pytest.approx(before[1], abs=1e-6)
+        assert after[2] == pytest.approx(before[2], rel=1e-3, abs=1e-5)
+        assert jump < 0.05 * 0.4e-3
+    else:
+        # the restart moves the slope by mm/s and the prediction by most of the heartbeat
+        assert abs(after[1] - before[1]) > 1e-3
+        assert jump > 0.5 * 0.4e-3
+
+
 def test_motion_filter_stays_trend_only_without_periodic_content():
     rng = np.random.default_rng(1)
     ekf = FourierMotionEKF(0.02)
@@ -220,6 +262,26 @@ def _feed(pol, env, steps: int, k_probe: float | None, rng, t0: int = 0) -> list
         pol.act(obs.astype(np.float32), {})
         out.append(pol.k_hat)
     return out
+
+
+def test_predictive_ff_ripple_on_the_arm_stays_near_the_papers_controller():
+    """PyBullet, pulsating_membrane, seed 1: the force ripple (> 5 Hz) of predictive_ff within
+    1.5x adaptive_rls's. With the motion filter's restart (``bumpless=False``) a spurious
+    acquisition near the path's end jumped the command and the force rang (2.9x)."""
+    from baselines.policies import POLICIES
+
+    ripple = {}
+    for policy in ("predictive_ff", "adaptive_rls"):
+        env = SoftContactEnv(
+            "pulsating_membrane", backend="pybullet", action_mode=POLICIES[policy].action_mode
+        )
+        try:
+            result = rollout(env, make_policy(policy, env), seed=1)
+        finally:
+            env.close()
+        assert not result.metrics["unsafe"]
+        ripple[policy] = result.metrics["ripple_n"]
+    assert ripple["predictive_ff"] < 1.5 * ripple["adaptive_rls"], ripple
 
 
 def test_predictive_ff_assumes_the_stiffest_tissue_within_a_few_loop_delays_of_distrust():
