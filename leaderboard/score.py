@@ -19,7 +19,15 @@ import warnings
 
 import numpy as np
 
-__all__ = ["LOW", "HIGH", "REFERENCE", "episode_scores", "score_matrix", "aggregate_scores"]
+__all__ = [
+    "LOW",
+    "HIGH",
+    "REFERENCE",
+    "episode_scores",
+    "score_matrix",
+    "aggregate_scores",
+    "probability_of_improvement",
+]
 
 #: the entries that define 0 and 100, and the one improvement is measured against
 LOW, HIGH, REFERENCE = "fixed", "clairvoyant", "adaptive_rls"
@@ -95,6 +103,30 @@ def aggregate_scores(
         np.random.set_state(state)  # noqa: NPY002
 
 
+def probability_of_improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
+    """``P(X > Y)`` averaged over tasks, bit-identical to rliable's
+    ``metrics.probability_of_improvement`` (runs x tasks matrices) and about 100x faster.
+
+    rliable takes per task the Mann-Whitney statistic ``U = sum_ij [x_i > y_j] + 0.5 [x_i =
+    y_j]`` from ``scipy.stats.mannwhitneyu`` (a rank sum: a whole or half number, exact in
+    floating point), divided by ``n_x n_y``, and 0.5 where the two columns are equal; here ``U``
+    is the same count taken directly. Inside the bootstrap (2 000 replications per entry and
+    backend) scipy's per-call overhead took most of the leaderboard's report time."""
+    num_runs_x, num_runs_y = scores_x.shape[0], scores_y.shape[0]
+    per_task = []
+    for task in range(scores_x.shape[1]):
+        x, y = scores_x[:, task], scores_y[:, task]
+        if np.array_equal(x, y):
+            per_task.append(0.5)
+            continue
+        # U = #(x_i > y_j) + 0.5 #(x_i = y_j)
+        u = np.float64(np.count_nonzero(x[:, None] > y[None, :])) + 0.5 * np.float64(
+            np.count_nonzero(x[:, None] == y[None, :])
+        )
+        per_task.append(u / (num_runs_x * num_runs_y))
+    return np.mean(per_task)
+
+
 def _aggregate(rows, backend, scenarios, entries, reference, reps, seed):
     from rliable import library as rly
     from rliable import metrics
@@ -119,7 +151,7 @@ def _aggregate(rows, backend, scenarios, entries, reference, reps, seed):
                 key = f"{e},{reference}"
                 point, interval = rly.get_interval_estimates(
                     {key: [m, ref]},
-                    lambda x, y: np.array([metrics.probability_of_improvement(x, y)]),
+                    lambda x, y: np.array([probability_of_improvement(x, y)]),
                     reps=reps,
                     random_state=np.random.RandomState(seed),
                 )

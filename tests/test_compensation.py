@@ -211,6 +211,24 @@ def test_score_is_0_for_fixed_and_100_for_clairvoyant_and_matches_rliable():
     assert again["mine"] == agg["mine"]
 
 
+def test_probability_of_improvement_is_rliables_bit_for_bit():
+    """The leaderboard's own P(X > Y) (the bootstrap's hot loop) equals rliable's with ==, on
+    random tables with ties, equal columns and single runs."""
+    from rliable import metrics
+
+    from leaderboard.score import probability_of_improvement
+
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        n, m, tasks = (int(v) for v in rng.integers(1, 12, size=3) % [12, 12, 6] + [0, 0, 1])
+        scale = float(rng.choice([1.0, 0.37, 33.3]))
+        x = rng.integers(0, 5, size=(n, tasks)) * scale
+        y = x.copy() if rng.uniform() < 0.1 else rng.integers(0, 5, size=(m, tasks)) * scale
+        expected = metrics.probability_of_improvement(x, y)
+        got = probability_of_improvement(x, y)
+        assert got == expected and type(got) is type(expected), (x, y, got, expected)
+
+
 def test_error_budget_switches_each_cause_off_with_the_overrides_it_names():
     rows = error_budget(
         "adaptive_rls",
