@@ -259,6 +259,10 @@ class PyBulletBackend(Backend):
         # stay the arm's own PyBullet calls
         self.compiled = self.blocked and _compiled_kernel_usable(self)
         self._resolved_rate_kernel = None
+        #: with :attr:`compiled`, run the step's ticks in :meth:`_inline_ticks` (one loop,
+        #: state in local variables) instead of tick by tick through :meth:`_arm_tick` and
+        #: :meth:`_measure` (same calls, same results bit for bit; False: the earlier loop)
+        self.inline_ticks = True
         if self.compiled:
             from softcontact_env.compiled import resolved_rate
 
@@ -508,6 +512,8 @@ class PyBulletBackend(Backend):
 
     def _float_ticks(self, plan: StepPlan, refs_m: list[float], lateral_m: list[float]) -> list:
         # the arm and the contact in plain floats (Backend._step_one runs the rest on the block)
+        if self.compiled and self.inline_ticks:
+            return self._inline_ticks(plan, refs_m, lateral_m)
         self._load_step(plan, lateral_m)
         oz = self._origin_floats[2]
         surface = plan.surface_m[0].tolist()
@@ -551,6 +557,111 @@ class PyBulletBackend(Backend):
                 )
             self._pending = (f_t, f_p)
             rows.append((f_t + f_p, wrist, k_t, k_p, d_t, z, v))
+        return rows
+
+    def _inline_ticks(self, plan: StepPlan, refs_m: list[float], lateral_m: list[float]) -> list:
+        """:meth:`_float_ticks` of the compiled path with each tick's work written out in one
+        loop: the same PyBullet calls with the same arguments (positional, in their keyword
+        order), the same kernels (:func:`~softcontact_env.compiled.resolved_rate`,
+        :func:`~softcontact_env.compiled.contact_one`) on the same floats in the same order,
+        so the same rows and the same arm state bit for bit; the state lives in local
+        variables during the step instead of attributes and the tick's helpers
+        (:meth:`_arm_tick`, :meth:`_command`, :meth:`_read_state`, :meth:`_measure`) are not
+        called (they remain the batched loop's and the reset's)."""
+        from softcontact_env.compiled import contact_one, resolved_rate
+
+        self._load_step(plan, lateral_m)
+        pb, cid, robot = pybullet, self._cid, self.robot
+        apply_force, control = pb.applyExternalForce, pb.setJointMotorControlArray
+        joint_states, link_state = pb.getJointStates, pb.getLinkState
+        step_simulation = self._step_simulation
+        world, position_control = pybullet.WORLD_FRAME, pybullet.POSITION_CONTROL
+        tool_link, probe_joint, read_joints, movable = (
+            self.tool_link, self.probe_joint, self._read_joints, self.movable,
+        )  # fmt: skip
+        gains_pos, gains_vel, forces = self._gains_pos, self._gains_vel, self._forces
+        rr, dx, q_cmd, gain = self._resolved_rate, self._dx, self._q_cmd, self.cartesian_gain
+        every, mu, bias_z = self.jacobian_every, self._mu, self._bias[2]
+        res, tol2, tissue = self._encoder, self._lateral_tol2, self.physics.tissue
+        ox, oy, oz = self._origin_floats
+        targets_x, targets_y = self._targets_x, self._targets_y
+        probe_cmd, probe_rate = self._probe_cmd, self._probe_rate
+        surface = plan.surface_m[0].tolist()
+        surface_rate = plan.surface_rate_m_s[0].tolist()
+        modulus = plan.field.modulus_pa[0].tolist()
+        gain_rows = plan.field.depth_gain_pa[0]  # (T, Q), Q = 0 without depth structure
+        kc = self._kernel
+        consts = (
+            kc["law"], kc["plane"], kc["tau"], kc["alpha"], self.physics.tool_radius_m,
+            self.physics.probe_radius_m, kc["depths"], kc["scales"], kc["cuts"],
+            kc["n_layers"], kc["c1"], kc["c2"],
+        )  # fmt: skip
+        # the arm's state after the last tick (what _read_state stored)
+        f_tool, f_probe = self._pending
+        face, face_vel, q7, qd7 = self._face, self._face_vel, self._q7, self._qd7
+        tip_axis, prev, tick = self._tip_axis, self._x_ref_prev, self._tick
+        wrist_n = self._wrist_n
+        encoder, rows = [], []
+        for k, ref in enumerate(refs_m):
+            # -- _arm_tick: the pending contact forces, at the face and at the probe tip ----
+            if f_tool:
+                apply_force(robot, tool_link, [0.0, 0.0, f_tool], face, world, cid)
+            if f_probe:
+                # the tip sits the slide's travel along the tool axis
+                a = tip_axis
+                tip = [face[0] + a[0] * q7, face[1] + a[1] * q7, face[2] + a[2] * q7]
+                apply_force(robot, probe_joint, [0.0, 0.0, f_probe], tip, world, cid)
+            if mu and (f_tool or f_probe):
+                self._face, self._face_vel, self._q7 = face, face_vel, q7
+                self._apply_friction(f_tool, f_probe)
+            if tick % every == 0:
+                self._face, self._q7 = face, q7  # _face_rot is kept up to date below
+                self._refresh_jacobian()
+                tip_axis = self._tip_axis
+            # -- _command: resolved rate towards the face reference (compiled) -------------
+            x, y = targets_x[k], targets_y[k]
+            z = oz + ref
+            out = resolved_rate(rr, dx, q_cmd, x, y, z, prev, face, gain)
+            prev = (x, y, z)
+            targets = q_cmd.tolist()
+            targets.append(probe_cmd[k])
+            rates = out[7:].tolist()
+            rates.append(probe_rate[k])
+            control(
+                robot, movable, position_control, targets, rates, forces, gains_pos, gains_vel,
+                cid,
+            )  # fmt: skip
+            step_simulation(physicsClientId=cid)
+            tick += 1
+            # -- _read_state ----------------------------------------------------------------
+            slide, wrist = joint_states(robot, read_joints, cid)
+            q7, qd7 = slide[0], slide[1]
+            tool = link_state(robot, tool_link, 1, 1, cid)
+            face = tool[4]
+            if tick % every == 0:
+                self._face_rot = np.asarray(pb.getMatrixFromQuaternion(tool[5])).reshape(3, 3)
+            face_vel = tool[6]
+            wrist_n = wrist[2][2] - bias_z
+            # -- _measure: the slide encoder; the tissue field off the planned path --------
+            encoder.append(round(q7 / res) * res if res else q7)
+            fx, fy, fz = face
+            e, g = modulus[k], gain_rows[k]
+            dxl, dyl = fx - targets_x[k], fy - targets_y[k]
+            if dxl * dxl + dyl * dyl > tol2:
+                field = tissue.field(np.array([fx - ox]), np.array([fy - oy]))
+                e, g = float(field.modulus_pa[0]), field.depth_gain_pa[0]
+            z_m, v = fz - oz, face_vel[2]
+            # -- the contact of this tick (applied during the next step) -------------------
+            f_tool, f_probe, k_t, k_p, d_t = contact_one(
+                *consts, surface[k], surface_rate[k], z_m, v, q7, qd7, e, g
+            )
+            # the sensor read now felt the previous tick's contact, plus the tool's and the
+            # probe slide's inertia
+            rows.append((f_tool + f_probe, wrist_n, k_t, k_p, d_t, z_m, v))
+        plan.probe_measured_m[0, : len(encoder)] = encoder
+        self._pending = (f_tool, f_probe)
+        self._face, self._face_vel, self._q7, self._qd7 = face, face_vel, q7, qd7
+        self._x_ref_prev, self._tick, self._wrist_n = prev, tick, wrist_n
         return rows
 
     def _ticks(self, plan: StepPlan, tr) -> None:
