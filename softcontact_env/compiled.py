@@ -577,6 +577,29 @@ def resolved_rate(rr, dx, q_cmd, x, y, z, prev, face, gain):
 
 
 @njit(cache=True)
+def resolved_rate_into(
+    rr, dx, q_cmd, x, y, z, px, py, pz, fx, fy, fz, gain, probe, probe_rate, command
+):
+    """:func:`resolved_rate` with the previous reference ``(px, py, pz)`` and the measured
+    face ``(fx, fy, fz)`` as floats (world, m), writing the motor command instead of
+    returning ``[dq; dq/dt]`` (no array to box per call): ``command`` (16,) becomes
+    ``[q_cmd (7), probe, dq/dt (7), probe_rate]``, the targets and target velocities of
+    ``PyBulletBackend``'s joints (arm, then probe slide). The same operations as
+    :func:`resolved_rate`, so the same bits."""
+    # dx = feed-forward of the reference + a fraction of the measured error
+    dx[0] = x - px + gain * (x - fx)
+    dx[1] = y - py + gain * (y - fy)
+    dx[2] = z - pz + gain * (z - fz)
+    # [dq; dq/dt] = rr [dx; 1]  (through BLAS as numpy's product), q_cmd += dq
+    out = np.dot(rr, dx)
+    for j in range(7):
+        q_cmd[j] += out[j]
+        command[j] = q_cmd[j]
+        command[8 + j] = out[7 + j]
+    command[7] = probe
+    command[15] = probe_rate
+
+@njit(cache=True)
 def contact_one(
     law,
     plane,

@@ -237,6 +237,7 @@ class PyBulletBackend(Backend):
         self._zeros8 = [0.0] * 8
         self._dx = np.array([0.0, 0.0, 0.0, 1.0])  # [dx; 1], m
         self._resolved_rate = np.zeros((14, 4))
+        self._motor_command = np.zeros(16)  # _inline_ticks' joint targets and their rates
         self._wrist_n = 0.0
         self._encoder = scenario.probe.encoder_resolution_m
         self._lateral_tol2 = lateral_tolerance_m**2
@@ -568,7 +569,7 @@ class PyBulletBackend(Backend):
         variables during the step instead of attributes and the tick's helpers
         (:meth:`_arm_tick`, :meth:`_command`, :meth:`_read_state`, :meth:`_measure`) are not
         called (they remain the batched loop's and the reset's)."""
-        from softcontact_env.compiled import contact_one, resolved_rate
+        from softcontact_env.compiled import contact_one, resolved_rate_into
 
         self._load_step(plan, lateral_m)
         pb, cid, robot = pybullet, self._cid, self.robot
@@ -581,6 +582,7 @@ class PyBulletBackend(Backend):
         )  # fmt: skip
         gains_pos, gains_vel, forces = self._gains_pos, self._gains_vel, self._forces
         rr, dx, q_cmd, gain = self._resolved_rate, self._dx, self._q_cmd, self.cartesian_gain
+        command = self._motor_command  # [targets (8); target velocities (8)]
         every, mu, bias_z = self.jacobian_every, self._mu, self._bias[2]
         res, tol2, tissue = self._encoder, self._lateral_tol2, self.physics.tissue
         ox, oy, oz = self._origin_floats
@@ -599,7 +601,8 @@ class PyBulletBackend(Backend):
         # the arm's state after the last tick (what _read_state stored)
         f_tool, f_probe = self._pending
         face, face_vel, q7, qd7 = self._face, self._face_vel, self._q7, self._qd7
-        tip_axis, prev, tick = self._tip_axis, self._x_ref_prev, self._tick
+        tip_axis, tick = self._tip_axis, self._tick
+        (px, py, pz), (fx, fy, fz) = self._x_ref_prev, face
         wrist_n = self._wrist_n
         encoder, rows = [], []
         for k, ref in enumerate(refs_m):
@@ -609,7 +612,7 @@ class PyBulletBackend(Backend):
             if f_probe:
                 # the tip sits the slide's travel along the tool axis
                 a = tip_axis
-                tip = [face[0] + a[0] * q7, face[1] + a[1] * q7, face[2] + a[2] * q7]
+                tip = [fx + a[0] * q7, fy + a[1] * q7, fz + a[2] * q7]
                 apply_force(robot, probe_joint, [0.0, 0.0, f_probe], tip, world, cid)
             if mu and (f_tool or f_probe):
                 self._face, self._face_vel, self._q7 = face, face_vel, q7
@@ -621,14 +624,14 @@ class PyBulletBackend(Backend):
             # -- _command: resolved rate towards the face reference (compiled) -------------
             x, y = targets_x[k], targets_y[k]
             z = oz + ref
-            out = resolved_rate(rr, dx, q_cmd, x, y, z, prev, face, gain)
-            prev = (x, y, z)
-            targets = q_cmd.tolist()
-            targets.append(probe_cmd[k])
-            rates = out[7:].tolist()
-            rates.append(probe_rate[k])
+            resolved_rate_into(
+                rr, dx, q_cmd, x, y, z, px, py, pz, fx, fy, fz, gain, probe_cmd[k],
+                probe_rate[k], command,
+            )  # fmt: skip
+            px, py, pz = x, y, z
+            cmd = command.tolist()
             control(
-                robot, movable, position_control, targets, rates, forces, gains_pos, gains_vel,
+                robot, movable, position_control, cmd[:8], cmd[8:], forces, gains_pos, gains_vel,
                 cid,
             )  # fmt: skip
             step_simulation(physicsClientId=cid)
@@ -661,7 +664,7 @@ class PyBulletBackend(Backend):
         plan.probe_measured_m[0, : len(encoder)] = encoder
         self._pending = (f_tool, f_probe)
         self._face, self._face_vel, self._q7, self._qd7 = face, face_vel, q7, qd7
-        self._x_ref_prev, self._tick, self._wrist_n = prev, tick, wrist_n
+        self._x_ref_prev, self._tick, self._wrist_n = (px, py, pz), tick, wrist_n
         return rows
 
     def _ticks(self, plan: StepPlan, tr) -> None:
