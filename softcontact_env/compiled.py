@@ -599,6 +599,7 @@ def resolved_rate_into(
     command[7] = probe
     command[15] = probe_rate
 
+
 @njit(cache=True)
 def contact_one(
     law,
