@@ -231,6 +231,9 @@ class PyBulletBackend(Backend):
         self.probe_joint = names["probe_slide"]
         self.movable = self.arm + [self.probe_joint]
         self._read_joints = [self.probe_joint, self.ft_joint]
+        #: on a tick before a Jacobian refresh the inline loop reads the arm's joints too
+        self._read_all = self.arm + self._read_joints
+        self._arm_q_read: list[float] | None = None  # those positions, until the refresh
         self._cid = p._client
         #: the tick's ``stepSimulation`` (an attribute so that perf can time it in place)
         self._step_simulation = pybullet.stepSimulation
@@ -347,15 +350,17 @@ class PyBulletBackend(Backend):
         states = pybullet.getJointStates(self.robot, self.arm, physicsClientId=self._cid)
         return [s[0] for s in states] + [self._q7]
 
-    def _refresh_jacobian(self) -> None:
-        """``pinv(J)`` at the current joints, and the joint increment that corrects the
-        orientation error (both held for ``jacobian_every`` ticks)."""
+    def _refresh_jacobian(self, q: list[float] | None = None) -> None:
+        """``pinv(J)`` at the current joints ``q`` (movable joints, rad and m; None: read
+        them, :attr:`_q`), and the joint increment that corrects the orientation error (both
+        held for ``jacobian_every`` ticks)."""
         pb, cid = pybullet, self._cid
+        self._arm_q_read = None  # used (or superseded by a read now)
         lin, ang = pb.calculateJacobian(
             self.robot,
             self.tool_link,
             [0.0, 0.0, 0.0],
-            self._q,
+            self._q if q is None else q,
             self._zeros8,
             self._zeros8,
             physicsClientId=cid,
@@ -601,7 +606,8 @@ class PyBulletBackend(Backend):
         # the arm's state after the last tick (what _read_state stored)
         f_tool, f_probe = self._pending
         face, face_vel, q7, qd7 = self._face, self._face_vel, self._q7, self._qd7
-        tip_axis, tick = self._tip_axis, self._tick
+        tip_axis, tick, q_arm = self._tip_axis, self._tick, self._arm_q_read
+        read_all = self._read_all
         (px, py, pz), (fx, fy, fz) = self._x_ref_prev, face
         wrist_n = self._wrist_n
         encoder, rows = [], []
@@ -619,8 +625,9 @@ class PyBulletBackend(Backend):
                 self._apply_friction(f_tool, f_probe)
             if tick % every == 0:
                 self._face, self._q7 = face, q7  # _face_rot is kept up to date below
-                self._refresh_jacobian()
-                tip_axis = self._tip_axis
+                # the arm's joints read after the last step (the same numbers _q reads now)
+                self._refresh_jacobian(None if q_arm is None else q_arm + [q7])
+                tip_axis, q_arm = self._tip_axis, None
             # -- _command: resolved rate towards the face reference (compiled) -------------
             x, y = targets_x[k], targets_y[k]
             z = oz + ref
@@ -637,7 +644,11 @@ class PyBulletBackend(Backend):
             step_simulation(physicsClientId=cid)
             tick += 1
             # -- _read_state ----------------------------------------------------------------
-            slide, wrist = joint_states(robot, read_joints, cid)
+            if tick % every == 0:  # the next tick refreshes the Jacobian: all joints at once
+                *arm, slide, wrist = joint_states(robot, read_all, cid)
+                q_arm = [j[0] for j in arm]
+            else:
+                slide, wrist = joint_states(robot, read_joints, cid)
             q7, qd7 = slide[0], slide[1]
             tool = link_state(robot, tool_link, 1, 1, cid)
             face = tool[4]
@@ -665,6 +676,7 @@ class PyBulletBackend(Backend):
         self._pending = (f_tool, f_probe)
         self._face, self._face_vel, self._q7, self._qd7 = face, face_vel, q7, qd7
         self._x_ref_prev, self._tick, self._wrist_n = (px, py, pz), tick, wrist_n
+        self._arm_q_read = q_arm
         return rows
 
     def _ticks(self, plan: StepPlan, tr) -> None:
