@@ -15,8 +15,9 @@ across runs.
   at N = 1 the default (the compiled step, :mod:`softcontact_env.compiled`), the plain-float
   step and the batched loop, and the ratios.
 * ``pybullet``: the PyBullet env stepped with a constant action, and a bare
-  ``stepSimulation`` loop of the same URDF, and their ratio; and the env's tick split into
-  the time inside its ``stepSimulation`` and the rest.
+  ``stepSimulation`` loop of the same URDF, and their ratio; the same with the earlier tick
+  loop (``inline_ticks = False``); and the env's tick split into the time inside its
+  ``stepSimulation`` and the rest.
 * ``render``: one ``render()`` frame of the PyBullet env (``rgb_array``), in contact.
 """
 
@@ -154,12 +155,18 @@ def bench_reduced(
 
 
 def bench_env_tick(
-    scenario: str = "static_cubes", seconds: float = 2.0, repeats: int = 3, split: bool = False
+    scenario: str = "static_cubes",
+    seconds: float = 2.0,
+    repeats: int = 3,
+    split: bool = False,
+    inline: bool = True,
 ) -> float | tuple[float, float]:
     """Microseconds per 1 kHz tick of the whole env stepped with a constant action; with
     ``split``, also the microseconds of it spent inside ``stepSimulation`` (timed per call,
-    which adds its own small cost to the first figure)."""
+    which adds its own small cost to the first figure). ``inline=False`` times the earlier
+    tick loop (``PyBulletBackend.inline_ticks = False``: same results, bit for bit)."""
     env = SoftContactEnv(scenario, backend="pybullet")
+    env.sim.inline_ticks = inline
     inside = [0.0]
     if split:
         step = env.sim._step_simulation
@@ -197,11 +204,15 @@ def bench_pybullet(
 
     env_us = bench_env_tick(scenario, seconds, repeats)
     bare_us = bench_bare_step(seconds, repeats)
+    # the earlier tick loop (through _arm_tick and _measure), timed right after the default
+    earlier_us = bench_env_tick(scenario, seconds, repeats, inline=False)
     timed_us, inside_us = bench_env_tick(scenario, seconds, repeats, split=True)
     return [
         _emit("pybullet_env_tick", env_us, "us/tick", 1, target="<= 66"),
         _emit("pybullet_bare_step", bare_us, "us/tick", 1),
         _emit("pybullet_ratio_to_bare", env_us / bare_us, "x", 1, target="<= 1.5"),
+        _emit("pybullet_env_tick_earlier_loop", earlier_us, "us/tick", 1),
+        _emit("pybullet_ratio_to_bare_earlier_loop", earlier_us / bare_us, "x", 1),
         _emit("pybullet_real_time_factor", 1e3 / env_us, "x real time", 1, target=">= 15"),
         # what the ratio is made of: the env's own stepSimulation (8 position motors and the
         # contact forces make it dearer than the bare one) and everything else in a tick

@@ -122,3 +122,14 @@ def test_inline_ticks_need_the_compiled_step():
     env.step(env.mapper.from_params(530.0))
     env.close()
     assert calls == []
+
+
+def test_perf_prints_the_inline_and_the_earlier_loop():
+    from softcontact_env.perf import bench_pybullet
+
+    rows = {r["name"]: r for r in bench_pybullet(0.05, repeats=1)}
+    for name in ("pybullet_env_tick", "pybullet_env_tick_earlier_loop"):
+        assert rows[name]["value"] > 0 and rows[name]["unit"] == "us/tick"
+    bare = rows["pybullet_bare_step"]["value"]
+    ratio = rows["pybullet_env_tick_earlier_loop"]["value"] / bare
+    assert rows["pybullet_ratio_to_bare_earlier_loop"]["value"] == pytest.approx(ratio, rel=1e-4)
