@@ -596,7 +596,8 @@ class PyBulletBackend(Backend):
         surface = plan.surface_m[0].tolist()
         surface_rate = plan.surface_rate_m_s[0].tolist()
         modulus = plan.field.modulus_pa[0].tolist()
-        gain_rows = plan.field.depth_gain_pa[0]  # (T, Q), Q = 0 without depth structure
+        # the rows (Q,) of the depth gains (T, Q), Q = 0 without depth structure
+        gain_rows = list(plan.field.depth_gain_pa[0])
         kc = self._kernel
         consts = (
             kc["law"], kc["plane"], kc["tau"], kc["alpha"], self.physics.tool_radius_m,
