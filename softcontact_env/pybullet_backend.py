@@ -28,6 +28,10 @@ The 1 kHz loop (like KUKA FRI)
 3. ``stepSimulation``; read joint states, the tool and tip frames, and the wrist sensor, tared
    for the tool's weight like a real sensor.
 
+With the compiled step (the default at N = 1) a step's ticks run in one loop,
+:meth:`PyBulletBackend._inline_ticks`, the state in local variables; ``inline_ticks = False``
+runs the same calls through :meth:`~PyBulletBackend._arm_tick` (same results, bit for bit).
+
 The Jacobian (``calculateJacobian`` needs every movable joint, the probe slide included) and
 its damped pseudo-inverse are refreshed every ``jacobian_every`` ticks (default 20, one step):
 the tool moves ~0.2 mm in that time, and the correction term removes what the linearisation
