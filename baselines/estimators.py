@@ -26,6 +26,7 @@ for the RLS variants (one estimator per environment, no Python loop).
 
 from __future__ import annotations
 
+import copy
 from collections import deque
 
 import numpy as np
@@ -34,6 +35,7 @@ from filterpy.kalman import KalmanFilter
 __all__ = [
     "RLSAdaptiveForgetting",
     "RLSExponentialForgetting",
+    "RowBatch",
     "KalmanRandomWalk",
     "BatchLeastSquares",
     "LockInEstimator",
@@ -113,6 +115,16 @@ class _Estimator:
     def damping(self) -> np.ndarray:
         """Estimated probe damping ``D = T (A - B) / 4`` (N s/m)."""
         return np.asarray(theta_to_kd(self.theta, self.dt)[1])
+
+    def update_ticks(self, delta, force) -> float:
+        """``update`` on each tick of a step in turn (``delta`` (m), ``force`` (N): equal-length
+        sequences); returns the largest ``|error|`` of the step (N), NaN residuals ignored
+        (Python's ``max``)."""
+        worst = 0.0
+        for d, f in zip(delta, force, strict=True):
+            self.update(d, f)
+            worst = max(worst, abs(float(self.error)))
+        return worst
 
 
 class _RLSBase(_Estimator):
@@ -866,6 +878,137 @@ class LockInEstimator(_Estimator):
     def stiffness_variance(self) -> np.ndarray:
         _ = self.complex_stiffness  # fits the window if a sample came in since
         return np.asarray(self._var)
+
+
+#: the attributes of an RLS estimator that change as it runs (the rest are its settings)
+_RLS_RUNNING = frozenset(
+    ("_theta", "P", "_d_prev", "_f_prev", "error", "forgetting", "_e2", "n_updates",
+     "n_skipped", "_stale", "batch_shape")
+)
+
+
+def _rls_settings(est: _RLSBase) -> dict:
+    return {k: v for k, v in vars(est).items() if k not in _RLS_RUNNING}
+
+
+def _same_settings(a: dict, b: dict) -> bool:
+    if a.keys() != b.keys():
+        return False
+    return all(np.array_equal(np.asarray(a[k]), np.asarray(b[k])) for k in a)
+
+
+class RowBatch:
+    """Independent single-stream RLS estimators of equal settings stepped as one batched
+    estimator (one numpy operation per tick for all of them instead of one per estimator).
+
+    ``RowBatch(estimators)`` takes ``batch_shape=()`` instances of one RLS class
+    (:class:`RLSAdaptiveForgetting` or :class:`RLSExponentialForgetting`) with the same
+    settings; ``rows[i]`` stands in for ``estimators[i]`` (its ``reset``, ``update_ticks``,
+    ``stiffness``, ``damping``, ``error``). Each step, :meth:`step` runs every row's ticks
+    at once; ``rows[i].update_ticks`` then returns row ``i``'s result (and checks it is given
+    the samples :meth:`step` ran). The RLS updates are element-wise over the batch, so each
+    row equals its own estimator bit for bit
+    (``tests/test_batched_eval.py::test_row_batch_equals_single_estimators``).
+    """
+
+    def __init__(self, estimators: list):
+        if not estimators:
+            raise ValueError("estimators=[]: need at least one")
+        first = estimators[0]
+        for est in estimators:
+            if not (RowBatch.batchable(est) and type(est) is type(first)):
+                raise ValueError(
+                    f"estimators: {type(est).__name__} with batch_shape "
+                    f"{getattr(est, 'batch_shape', None)!r} cannot join a batch of "
+                    f"{type(first).__name__}"
+                )
+            if not _same_settings(_rls_settings(est), _rls_settings(first)):
+                raise ValueError("estimators: their settings differ (one batch needs equal ones)")
+        n = len(estimators)
+        self._fresh = copy.deepcopy(first)
+        self._fresh.reset()
+        self.batched = copy.deepcopy(first)
+        self.batched.batch_shape = (n,)
+        self.batched.reset()
+        self.rows = [_BatchRow(self, i) for i in range(n)]
+        self._pending = np.zeros(n, dtype=bool)
+        self._samples: tuple[np.ndarray, np.ndarray] | None = None
+        self._worst = np.zeros(n)
+        self._stiffness = self.batched.stiffness
+        self._damping = self.batched.damping
+
+    @staticmethod
+    def batchable(est) -> bool:
+        """True for a single-stream RLS estimator (what a :class:`RowBatch` can hold)."""
+        return isinstance(est, _RLSBase) and est.batch_shape == ()
+
+    def step(self, delta: np.ndarray, force: np.ndarray) -> None:
+        """Every row's ticks of one step: ``delta`` (m) and ``force`` (N) of shape
+        (rows, ticks)."""
+        est = self.batched
+        d = np.asarray(delta, dtype=float)
+        f = np.asarray(force, dtype=float)
+        worst = np.zeros(d.shape[0])
+        for k in range(d.shape[1]):
+            est.update(d[:, k], f[:, k])
+            # Python's max(worst, |e|): |e| only where it is larger (a NaN never is)
+            err = np.abs(est.error)
+            worst = np.where(err > worst, err, worst)
+        self._worst = worst
+        self._stiffness = est.stiffness
+        self._damping = est.damping
+        self._samples = (np.array(delta), np.array(force))
+        self._pending[:] = True
+
+    def reset_row(self, i: int) -> None:
+        """Row ``i`` back to its estimator's state after ``reset``."""
+        est, fresh = self.batched, self._fresh
+        for key in ("_theta", "P", "_d_prev", "_f_prev", "error", "forgetting", "_e2",
+                    "n_skipped", "_stale"):
+            value = np.array(getattr(est, key), copy=True)
+            value[i] = getattr(fresh, key)
+            setattr(est, key, value)
+        self._stiffness = est.stiffness
+        self._damping = est.damping
+        self._pending[i] = False
+
+
+class _BatchRow:
+    """Row ``i`` of a :class:`RowBatch`, used where one estimator was."""
+
+    def __init__(self, batch: RowBatch, i: int):
+        self._batch = batch
+        self._i = i
+        self.dt = batch.batched.dt
+
+    def reset(self) -> None:
+        self._batch.reset_row(self._i)
+
+    def update_ticks(self, delta, force) -> float:
+        b, i = self._batch, self._i
+        if not b._pending[i]:
+            raise RuntimeError(f"row {i}: update_ticks before its RowBatch.step")
+        d, f = b._samples
+        if not (np.array_equal(delta, d[i], equal_nan=True)
+                and np.array_equal(force, f[i], equal_nan=True)):
+            raise RuntimeError(f"row {i}: update_ticks on other samples than RowBatch.step ran")
+        b._pending[i] = False
+        return float(b._worst[i])
+
+    def update(self, delta, force):
+        raise RuntimeError("a RowBatch row steps through RowBatch.step and update_ticks only")
+
+    @property
+    def error(self) -> np.ndarray:
+        return self._batch.batched.error[self._i]
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        return self._batch._stiffness[self._i]
+
+    @property
+    def damping(self) -> np.ndarray:
+        return self._batch._damping[self._i]
 
 
 ESTIMATORS = {

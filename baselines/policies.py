@@ -172,10 +172,8 @@ class AdaptiveStiffness(Policy):
         """Run the estimator on the step's probe channel; return the ``K_hat`` to use."""
         disp = obs[self.layout["probe_displacement"]]
         force = obs[self.layout["probe_force"]]
-        worst = 0.0
-        for d, f in zip(disp, force, strict=True):
-            self.estimator.update(d, f)
-            worst = max(worst, abs(float(self.estimator.error)))
+        # the largest |residual| of the step's ticks (N)
+        worst = self.estimator.update_ticks(disp, force)
         in_contact = obs[self.layout["force_filtered"]][0] > self.contact_force_n
         self.contact_time_s = self.contact_time_s + self.step_dt if in_contact else 0.0
         # F = K d + D d' has no mass term, so the probe's own inertia m p'' = -m w^2 p reads as

@@ -28,6 +28,7 @@ __all__ = [
     "COLUMNS",
     "COLUMN_TYPES",
     "run_episode",
+    "run_cell",
     "run_tasks",
     "parallel_map",
     "preflight",
@@ -172,6 +173,242 @@ def run_episode(task: EpisodeTask, with_trace: bool = False):
     return (row, trace) if with_trace else row
 
 
+#: reference policies that read the simulator's state of environment 0 (``sim.*[0]``): they
+#: run one episode at a time
+_READS_SIM0 = frozenset({"clairvoyant"})
+
+
+def batchable(task: EpisodeTask) -> bool:
+    """True if ``task`` can run inside a batch of its cell's seeds (:func:`run_cell`): a
+    reduced-backend episode of a reference policy that does not read ``sim.*[0]``."""
+    from baselines.policies import POLICIES
+
+    return (
+        task.backend == "reduced"
+        and task.agent_dir is None
+        and task.policy in POLICIES
+        and task.policy not in _READS_SIM0
+    )
+
+
+def _cell_key(task: EpisodeTask) -> tuple:
+    """The tasks that can share a vector env: equal but for the seed."""
+    return (
+        task.policy, task.scenario, task.backend, task.agent_dir,
+        task.scenario_overrides, task.settle_s, task.label,
+    )
+
+
+class _RowEnv:
+    """Sub-environment ``i`` of a reduced vector env as a policy sees a single env
+    (``unwrapped``, ``scenario``, ``mapper``, ``obs_layout``, the episode's ``tissue_config``
+    and ``motion_config``, ``sim`` for its constants), for building one policy per row."""
+
+    backend_name = "reduced"
+
+    def __init__(self, venv, i: int):
+        self.sim = venv.sim
+        self.scenario = venv.scenario
+        self.observation_space = venv.single_observation_space
+        self.action_space = venv.single_action_space
+        self._i = i
+
+    @property
+    def unwrapped(self):
+        return self
+
+    @property
+    def mapper(self):
+        return self.sim.mapper
+
+    @property
+    def obs_layout(self) -> dict[str, slice]:
+        return self.sim.task.layout
+
+    @property
+    def tissue_config(self):
+        return self.sim.tissue_configs[self._i]
+
+    @property
+    def motion_config(self):
+        return self.sim.motion_configs[self._i]
+
+
+def _row_info(info: dict[str, np.ndarray], i: int) -> dict:
+    """Environment ``i``'s entries of a batched info, as a single env's ``info`` holds them
+    (Python scalars, ``(T,)`` arrays for traces)."""
+    return {k: (v[i].item() if v.ndim == 1 else v[i].copy()) for k, v in info.items()}
+
+
+def _share_estimators(policies: list) -> list:
+    """One :class:`baselines.estimators.RowBatch` for the policies' RLS estimators (all of
+    them or none); each policy's ``estimator`` becomes its row."""
+    from baselines.estimators import RowBatch
+
+    ests = [getattr(p, "estimator", None) for p in policies]
+    if not all(RowBatch.batchable(e) for e in ests):
+        return []
+    try:
+        batch = RowBatch(ests)
+    except ValueError:  # settings that differ: each keeps its own
+        return []
+    for p, row in zip(policies, batch.rows, strict=True):
+        p.estimator = row
+    return [batch]
+
+
+def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
+    """The episodes of one cell (:func:`_cell_key`) stepped together in one
+    :class:`softcontact_env.envs.SoftContactVectorEnv`, one policy per sub-env; each row is
+    what :func:`run_episode` gives for its task (the loop of
+    :meth:`softcontact_env.rollout.Rollout.run` per sub-env; a sub-env whose episode ended,
+    or whose policy failed, is stepped on stale noise and its results discarded until the
+    last one ends). ``wall_s`` is the cell's wall time over its episodes."""
+    from softcontact_env.envs import SoftContactVectorEnv
+    from softcontact_env.metrics import EpisodeMetrics
+
+    t0 = time.perf_counter()
+    first_task = tasks[0]
+    n = len(tasks)
+    venv = SoftContactVectorEnv(
+        num_envs=n,
+        scenario=first_task.scenario,
+        backend="reduced",
+        action_mode=_action_mode(first_task),
+        overrides=dict(first_task.scenario_overrides),
+    )
+    sim = venv.sim
+    mapper = sim.mapper
+    layout = sim.task.layout
+    built = [_make_policy(t, _RowEnv(venv, i)) for i, t in enumerate(tasks)]
+    policies = [p for p, _ in built]
+    kinds = [k for _, k in built]
+    batches = _share_estimators(policies)
+    obs, _ = venv.reset(seed=[t.seed for t in tasks])
+    # the batched tissue computes E_eff = 1 / (1 / E_s + sum_q ...) for every row once one
+    # row has a layer or nodule, while a tissue without any has E_eff = E_s: equal in exact
+    # arithmetic only, so the two kinds of episodes run in separate batches
+    terms = [bool(c.layers or c.nodules) for c in sim.tissue_configs]
+    if len(set(terms)) > 1:
+        venv.close()
+        parts = [[i for i in range(n) if terms[i] == kind] for kind in (False, True)]
+        rows: list = [None] * n
+        for part in parts:
+            for i, row in zip(part, _run_batched([tasks[i] for i in part]), strict=True):
+                rows[i] = row
+        return rows
+    reset_info = sim.reset_info()
+    infos = [_row_info(reset_info, i) for i in range(n)]
+    for p, info in zip(policies, infos, strict=True):
+        p.reset(info)
+    dt = venv.scenario.task.dt_s
+    metrics = [EpisodeMetrics(dt, first_task.settle_s) for _ in range(n)]
+    ratios: list[list[float]] = [[] for _ in range(n)]
+    first: list[float | None] = [None] * n
+    steps = np.zeros(n, dtype=int)
+    failed = [""] * n
+    done = np.zeros(n, dtype=bool)
+    actions = np.zeros((n, mapper.dim))
+    while not done.all():
+        for batch in batches:
+            batch.step(obs[:, layout["probe_displacement"]], obs[:, layout["probe_force"]])
+        acted = []
+        for i in np.flatnonzero(~done):
+            try:
+                a = np.asarray(policies[i].act(obs[i], infos[i]), dtype=float)
+                if not np.all(np.isfinite(a)):
+                    raise ValueError(
+                        f"act() returned a non-finite action {a.tolist()} at "
+                        f"t={infos[i].get('time', 0.0)} s"
+                    )
+            except Exception as exc:  # a failing policy fails its episode only
+                failed[i] = _one_line(exc)
+                done[i] = True
+                continue
+            actions[i] = a
+            acted.append((i, a))
+        if not acted:
+            break
+        active = ~done
+        with np.errstate(all="ignore"):  # ended sub-envs run on (and may blow up) unobserved
+            obs_new, reward, term, trunc, info = sim.step(actions, active=active)
+        for i, a in acted:
+            info_i = _row_info(info, i)
+            infos[i] = info_i
+            obs[i] = obs_new[i]
+            steps[i] += 1
+            metrics[i].add(float(reward[i]), info_i)
+            # the loop of Rollout.run: k_hat_error over the settled steps in contact
+            k_true = info_i["stiffness_probe_true"]
+            if first[i] is None and info_i["in_contact"]:
+                first[i] = info_i["time"]
+            settled = first[i] is not None and info_i["time"] >= first[i] + first_task.settle_s
+            if k_true > 0 and settled:
+                k_hat = float(mapper.stiffness(np.clip(a[:1], -1.0, 1.0))[0])
+                ratios[i].append(abs(k_hat / k_true - 1.0))
+            if bool(term[i]) or bool(trunc[i]):
+                done[i] = True
+    venv.close()
+    wall = (time.perf_counter() - t0) / n
+    nan = float("nan")
+    rows = []
+    for i, task in enumerate(tasks):
+        if failed[i]:
+            row = {c: nan for c in METRICS}
+            row.update(steps=int(steps[i]), unsafe=True, unsafe_cause="failed")
+            row.update(first_contact_s=nan)
+        else:
+            row = metrics[i].summary()
+            row["k_hat_error"] = float(np.median(ratios[i])) if ratios[i] else nan
+        row.update(
+            policy=policy_label(task.policy),
+            kind=kinds[i],
+            scenario=task.reported_scenario,
+            backend=task.backend,
+            seed=task.seed,
+            wall_s=wall,
+            failed=failed[i],
+        )
+        row = {c: row.get(c, "" if COLUMN_TYPES.get(c, float) is str else nan) for c in COLUMNS}
+        del row["config"]
+        rows.append(row)
+    return rows
+
+
+def run_cell(tasks: list[EpisodeTask]) -> list[dict]:
+    """The rows of ``tasks`` (one cell's seeds, equal but for the seed): batched
+    (:func:`_run_batched`) if they are :func:`batchable`, else one :func:`run_episode`
+    each. Both give the same rows but for ``wall_s``
+    (``tests/test_batched_eval.py::test_run_cell_rows_equal_run_episode_rows``)."""
+    if len(tasks) > 1 and all(batchable(t) for t in tasks):
+        if len({_cell_key(t) for t in tasks}) != 1:
+            raise ValueError("run_cell: the tasks must differ in their seed only")
+        try:
+            return _run_batched(tasks)
+        except Exception:  # building the cell failed (a policy, the env): each on its own
+            pass
+    return [run_episode(t) for t in tasks]
+
+
+def cells(tasks: list[EpisodeTask], size: int | None = None) -> list[list[int]]:
+    """Indices of ``tasks`` grouped into cells for :func:`run_cell`: the batchable tasks
+    that differ only in their seed (at most ``size`` per cell), every other task alone; in
+    the order of each cell's first task."""
+    groups: dict[tuple, list[int]] = {}
+    out: list[list[int]] = []
+    for i, t in enumerate(tasks):
+        if not batchable(t):
+            out.append([i])
+            continue
+        key = _cell_key(t)
+        group = groups.get(key)
+        if group is None or (size is not None and len(group) >= size):
+            group = groups[key] = []
+            out.append(group)
+        group.append(i)
+    return out
+
+
 @contextlib.contextmanager
 def _threads_limited():
     """:func:`_limit_threads` inside the block, in this process; the caller's BLAS and torch
@@ -280,13 +517,24 @@ def run_tasks(
     progress: bool = True,
     ray_address: str | None = None,
     on_result=None,
+    batch: bool = True,
 ) -> list[dict]:
     """Run episodes (see :func:`parallel_map`); rows in the order of ``tasks``;
-    ``on_result(task, row)`` as each one finishes."""
-    done = None if on_result is None else (lambda i, row: on_result(tasks[i], row))
-    return parallel_map(
-        run_episode, [(t,) for t in tasks], jobs, ray_address, "episodes", progress, done
-    )
+    ``on_result(task, row)`` as each one finishes. With ``batch`` (default) the reduced
+    episodes of a reference policy on one scenario run together, one cell's seeds in one
+    vector env (:func:`run_cell`; the same rows but for ``wall_s``), else one by one."""
+    groups = cells(tasks) if batch else [[i] for i in range(len(tasks))]
+    rows: list = [None] * len(tasks)
+
+    def done(g: int, cell_rows: list[dict]) -> None:
+        for i, row in zip(groups[g], cell_rows, strict=True):
+            rows[i] = row
+            if on_result is not None:
+                on_result(tasks[i], row)
+
+    args = [([tasks[i] for i in g],) for g in groups]
+    parallel_map(run_cell, args, jobs, ray_address, "cells", progress, done)
+    return rows
 
 
 def _train_missing(
