@@ -14,6 +14,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from leaderboard.entries import PolicyEntry
@@ -180,15 +181,20 @@ _READS_SIM0 = frozenset({"clairvoyant"})
 
 def batchable(task: EpisodeTask) -> bool:
     """True if ``task`` can run inside a batch of its cell's seeds (:func:`run_cell`): a
-    reduced-backend episode of a reference policy that does not read ``sim.*[0]``."""
+    reduced-backend episode of a reference policy that does not read ``sim.*[0]``, or of a
+    trained agent (one whose residual reference reads it runs alone, see
+    :func:`_run_batched`)."""
     from baselines.policies import POLICIES
 
-    return (
-        task.backend == "reduced"
-        and task.agent_dir is None
-        and task.policy in POLICIES
-        and task.policy not in _READS_SIM0
-    )
+    if task.backend != "reduced":
+        return False
+    if task.agent_dir is not None:
+        return True
+    return task.policy in POLICIES and task.policy not in _READS_SIM0
+
+
+class _NotBatchable(Exception):
+    """The cell's policies cannot share a vector env (:func:`run_cell` runs them alone)."""
 
 
 def _cell_key(task: EpisodeTask) -> tuple:
@@ -199,10 +205,11 @@ def _cell_key(task: EpisodeTask) -> tuple:
     )
 
 
-class _RowEnv:
+class _RowEnv(gym.Env):
     """Sub-environment ``i`` of a reduced vector env as a policy sees a single env
     (``unwrapped``, ``scenario``, ``mapper``, ``obs_layout``, the episode's ``tissue_config``
-    and ``motion_config``, ``sim`` for its constants), for building one policy per row."""
+    and ``motion_config``, ``sim`` for its constants, the spaces), for building one policy per
+    row. It is never reset or stepped (the vector env is)."""
 
     backend_name = "reduced"
 
@@ -212,10 +219,6 @@ class _RowEnv:
         self.observation_space = venv.single_observation_space
         self.action_space = venv.single_action_space
         self._i = i
-
-    @property
-    def unwrapped(self):
-        return self
 
     @property
     def mapper(self):
@@ -245,15 +248,17 @@ def _share_estimators(policies: list) -> list:
     them or none); each policy's ``estimator`` becomes its row."""
     from baselines.estimators import RowBatch
 
-    ests = [getattr(p, "estimator", None) for p in policies]
+    # a residual agent's estimator is its reference policy's
+    holders = [getattr(p, "base", None) or p for p in policies]
+    ests = [getattr(h, "estimator", None) for h in holders]
     if not all(RowBatch.batchable(e) for e in ests):
         return []
     try:
         batch = RowBatch(ests)
     except ValueError:  # settings that differ: each keeps its own
         return []
-    for p, row in zip(policies, batch.rows, strict=True):
-        p.estimator = row
+    for h, row in zip(holders, batch.rows, strict=True):
+        h.estimator = row
     return [batch]
 
 
@@ -283,6 +288,10 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
     built = [_make_policy(t, _RowEnv(venv, i)) for i, t in enumerate(tasks)]
     policies = [p for p, _ in built]
     kinds = [k for _, k in built]
+    for p in policies:
+        if getattr(getattr(p, "base", None), "name", None) in _READS_SIM0:
+            venv.close()
+            raise _NotBatchable(f"{p.base.name} reads sim.*[0]")
     batches = _share_estimators(policies)
     obs, _ = venv.reset(seed=[t.seed for t in tasks])
     # the batched tissue computes E_eff = 1 / (1 / E_s + sum_q ...) for every row once one

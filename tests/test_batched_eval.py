@@ -1,0 +1,150 @@
+"""The leaderboard's batched evaluation (a reduced cell's seeds in one vector env,
+:func:`leaderboard.execute.run_cell`) gives the rows of one episode at a time, and the batched
+RLS rows (:class:`baselines.estimators.RowBatch`) equal single estimators bit for bit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from baselines.estimators import (
+    KalmanRandomWalk,
+    RLSAdaptiveForgetting,
+    RLSExponentialForgetting,
+    RowBatch,
+)
+from leaderboard.execute import _run_batched, batchable, cells, run_cell, run_episode, run_tasks
+from leaderboard.suite import EpisodeTask
+
+#: every reference policy that runs batched
+BATCHED_POLICIES = (
+    "fixed",
+    "oracle",
+    "adaptive_rls",
+    "adaptive_rls_exp",
+    "adaptive_kf",
+    "adaptive_lockin",
+    "adaptive_rls_ff",
+    "predictive_ff",
+    "predictive_ff_lockin",
+)
+#: short episodes whose force limit ends some of them early, at different steps
+SHORT_UNSAFE = (("task.duration_s", 2.0), ("task.force_max_n", 6.0))
+
+
+def _same_rows(a: list[dict], b: list[dict]) -> None:
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b, strict=True):
+        assert ra.keys() == rb.keys()
+        for key in ra:
+            if key == "wall_s":
+                continue
+            x, y = ra[key], rb[key]
+            if isinstance(x, float) and math.isnan(x):
+                assert isinstance(y, float) and math.isnan(y), key
+            else:
+                assert x == y, (key, ra["seed"], x, y)
+
+
+def _probe_data(rng, ticks: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    # a 0.05 mm probe into 800 N/m tissue that stiffens 2.5x halfway, 3 mN of force noise
+    d = rng.normal(0.0, 5e-5, (ticks, n))
+    f = 800.0 * d + rng.normal(0.0, 3e-3, d.shape)
+    f[ticks // 2 :] *= 2.5
+    return d, f
+
+
+@pytest.mark.parametrize("cls", [RLSAdaptiveForgetting, RLSExponentialForgetting])
+def test_row_batch_equals_single_estimators(cls):
+    n, steps, t = 5, 60, 20
+    rng = np.random.default_rng(3)
+    d, f = _probe_data(rng, steps * t, n)
+    d[417, 2] = np.nan  # one bad sample: row 2 holds its state, the others do not notice
+    singles = [cls(1e-3) for _ in range(n)]
+    batch = RowBatch([cls(1e-3) for _ in range(n)])
+    for k in range(steps):
+        if k == 25:  # row 1 starts a new episode
+            singles[1].reset()
+            batch.rows[1].reset()
+        sl = slice(k * t, (k + 1) * t)
+        batch.step(d[sl].T, f[sl].T)
+        for i in range(n):
+            worst = singles[i].update_ticks(d[sl, i], f[sl, i])
+            assert batch.rows[i].update_ticks(d[sl, i], f[sl, i]) == worst
+            assert batch.rows[i].stiffness == singles[i].stiffness
+            assert batch.rows[i].damping == singles[i].damping
+            assert batch.rows[i].error == singles[i].error
+    assert singles[2].n_skipped == 1
+
+
+def test_row_batch_refuses_what_it_cannot_batch():
+    with pytest.raises(ValueError, match="cannot join"):
+        RowBatch([RLSAdaptiveForgetting(1e-3), RLSExponentialForgetting(1e-3)])
+    with pytest.raises(ValueError, match="cannot join"):
+        RowBatch([KalmanRandomWalk(1e-3)])
+    with pytest.raises(ValueError, match="settings differ"):
+        RowBatch([RLSAdaptiveForgetting(1e-3), RLSAdaptiveForgetting(1e-3, e0=0.01)])
+    batch = RowBatch([RLSAdaptiveForgetting(1e-3) for _ in range(2)])
+    with pytest.raises(RuntimeError, match="before its RowBatch.step"):
+        batch.rows[0].update_ticks(np.zeros(3), np.zeros(3))
+    batch.step(np.zeros((2, 3)), np.zeros((2, 3)))
+    with pytest.raises(RuntimeError, match="other samples"):
+        batch.rows[0].update_ticks(np.ones(3), np.zeros(3))
+
+
+@pytest.mark.parametrize("policy", BATCHED_POLICIES)
+def test_run_cell_rows_equal_run_episode_rows(policy):
+    # random tissue: a tissue each seed, with and without layers and nodules; the force
+    # limit ends episodes at different steps, the others run on in the batch
+    tasks = [
+        EpisodeTask(policy, "random_tissue", "reduced", s, scenario_overrides=SHORT_UNSAFE,
+                    settle_s=0.5)
+        for s in range(4)
+    ]
+    assert all(batchable(t) for t in tasks)
+    batched = _run_batched(tasks)
+    single = [run_episode(t) for t in tasks]
+    _same_rows(batched, single)
+    assert len({r["steps"] for r in single}) > 1  # the episodes ended at different steps
+
+
+def test_run_cell_failed_rows_equal_run_episode_rows(monkeypatch):
+    from baselines import policies
+
+    def act(self, obs, info=None):
+        # a policy that returns NaN once the force passes 4 N (seed-dependent times)
+        if info and info.get("force_true", 0.0) > 4.0:
+            return np.full(3, np.nan)
+        return self._action(self.k_safe)
+
+    monkeypatch.setattr(policies.FixedGains, "act", act)
+    tasks = [
+        EpisodeTask("fixed", "static_cubes", "reduced", s,
+                    scenario_overrides=(("task.duration_s", 1.5),), settle_s=0.5)
+        for s in range(3)
+    ]
+    batched = _run_batched(tasks)
+    single = [run_episode(t) for t in tasks]
+    _same_rows(batched, single)
+    assert any(r["failed"] for r in single)
+
+
+def test_run_tasks_batched_equals_one_at_a_time():
+    ov = (("task.duration_s", 1.0),)
+    tasks = [
+        EpisodeTask(p, "static_cubes", "reduced", s, scenario_overrides=ov, settle_s=0.5)
+        for p in ("adaptive_rls", "clairvoyant")
+        for s in range(2)
+    ]
+    tasks.insert(1, EpisodeTask("fixed", "static_cubes", "reduced", 0, scenario_overrides=ov,
+                                settle_s=0.5))
+    assert cells(tasks) == [[0, 2], [1], [3], [4]]
+    assert cells(tasks, size=1) == [[0], [1], [2], [3], [4]]
+    seen = []
+    rows = run_tasks(tasks, progress=False, on_result=lambda t, r: seen.append(t))
+    _same_rows(rows, run_tasks(tasks, progress=False, batch=False))
+    assert sorted(seen, key=tasks.index) == tasks
+    assert [r["policy"] for r in rows] == [t.policy for t in tasks]
+    assert run_cell(tasks[3:]) and not batchable(tasks[3])
