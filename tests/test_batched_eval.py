@@ -148,3 +148,22 @@ def test_run_tasks_batched_equals_one_at_a_time():
     assert sorted(seen, key=tasks.index) == tasks
     assert [r["policy"] for r in rows] == [t.policy for t in tasks]
     assert run_cell(tasks[3:]) and not batchable(tasks[3])
+
+
+def test_run_cell_rows_of_a_trained_agent_equal_run_episode_rows(tmp_path):
+    # a residual agent, briefly trained: one LearnedPolicy per sub-env, its reference
+    # policy's RLS estimators in one RowBatch
+    from agents.train import TrainArgs, train
+
+    agent = "residual_sac_predictive_ff"
+    out = tmp_path / agent
+    sets = {"total_timesteps": 200, "n_envs": 2, "learning_starts": 50, "batch_size": 32,
+            "buffer_size": 1000, "gradient_steps": 1, "n_eval_episodes": 1, "eval_freq": 1000}
+    train(TrainArgs(agent, 0, out, None, sets))
+    tasks = [
+        EpisodeTask(f"{agent}-seed0", "random_tissue", "reduced", s, agent_dir=str(out),
+                    scenario_overrides=SHORT_UNSAFE, settle_s=0.5)
+        for s in range(3)
+    ]
+    assert all(batchable(t) for t in tasks)
+    _same_rows(_run_batched(tasks), [run_episode(t) for t in tasks])
