@@ -1,7 +1,7 @@
 """Where a reduced-backend leaderboard episode spends its time, one JSON line per figure.
 
 Run as ``python -m leaderboard.timing [--policy P ...] [--scenario S ...] [--agent DIR ...]
-[--seeds N]``. It answers whether stepping a (policy, scenario) cell's seeds in one vector env
+[--seeds N] [--duration S] [--cells]``. It answers whether stepping a (policy, scenario) cell's seeds in one vector env
 can speed the leaderboard's reduced part up:
 
 * ``episode_split``: per policy, one warm episode per scenario (seed 0, after a warm-up one)
@@ -14,7 +14,12 @@ can speed the leaderboard's reduced part up:
   N = ``--seeds`` (a cell's seeds), stepped with a constant action as
   :func:`softcontact_env.perf.bench_reduced` does;
 * ``rls_update``: seconds per seed and 1 kHz tick of :class:`RLSAdaptiveForgetting`'s update
-  at batch shape ``()`` and ``(seeds,)``: what stepping the estimators batched would save.
+  at batch shape ``()`` and ``(seeds,)``: what stepping the estimators batched would save;
+* with ``--cells``, ``cell_wall``: per policy, the wall time of its cells (``--seeds`` seeds
+  of each scenario) run one episode at a time (:func:`leaderboard.execute.run_episode`, the
+  leaderboard's path before batching) and batched (:func:`leaderboard.execute.run_cell`, one
+  vector env per cell), one after the other after a warm-up cell, and their ratio
+  ``speedup``; ``cell_wall_total`` sums them over the policies.
 
 Figures of one run compare (the machine may be shared and noisy); each is measured on one
 thread (BLAS and torch limited with :func:`leaderboard.execute._threads_limited`).
@@ -28,7 +33,7 @@ import time
 
 import numpy as np
 
-__all__ = ["episode_split", "main"]
+__all__ = ["episode_split", "cell_wall", "main"]
 
 #: the reference policies of configs/benchmark/default.yaml
 DEFAULT_POLICIES = (
@@ -91,6 +96,37 @@ def episode_split(
     return {"wall_s": time.perf_counter() - t0, "steps": float(loop.steps), **spent}
 
 
+def cell_wall(
+    policy: str,
+    scenario: str,
+    seeds: int,
+    agent_dir: str | None = None,
+    scenario_overrides: tuple = (),
+) -> dict[str, float]:
+    """Wall time of one reduced cell (``seeds`` episodes of ``policy`` on ``scenario``, seeds
+    ``0..seeds-1``): ``episodes_s`` one :func:`leaderboard.execute.run_episode` after the
+    other, ``batched_s`` in one :func:`leaderboard.execute.run_cell`; ``equal`` whether the
+    rows agree (but for ``wall_s``)."""
+    from leaderboard import execute
+    from leaderboard.suite import EpisodeTask
+
+    tasks = [
+        EpisodeTask(policy, scenario, "reduced", s, agent_dir=agent_dir,
+                    scenario_overrides=scenario_overrides)
+        for s in range(seeds)
+    ]
+    t0 = time.perf_counter()
+    one = [execute.run_episode(t) for t in tasks]
+    t1 = time.perf_counter()
+    batched = execute.run_cell(tasks)
+    t2 = time.perf_counter()
+
+    def strip(rows):
+        return [repr({k: v for k, v in r.items() if k != "wall_s"}) for r in rows]
+
+    return {"episodes_s": t1 - t0, "batched_s": t2 - t1, "equal": strip(one) == strip(batched)}
+
+
 def _vector_step_s(n: int, seconds: float) -> float:
     from softcontact_env.envs import SoftContactVectorEnv
     from softcontact_env.perf import _time
@@ -117,6 +153,34 @@ def _rls_tick_s(n: int | None, ticks: int = 5000) -> float:
     return (time.perf_counter() - t0) / ticks / (1 if n is None else n)
 
 
+def _emit_cells(entries, scenarios, seeds: int, overrides: tuple) -> None:
+    from softcontact_env.perf import _emit
+
+    total = {"episodes_s": 0.0, "batched_s": 0.0}
+    for name, agent_dir in entries:
+        # warm-up: imports, compiled kernels, the agent's first load
+        cell_wall(name, scenarios[0], min(seeds, 2), agent_dir, overrides)
+        sub = {"episodes_s": 0.0, "batched_s": 0.0}
+        equal = True
+        for scenario in scenarios:
+            one = cell_wall(name, scenario, seeds, agent_dir, overrides)
+            equal &= one["equal"]
+            for k in sub:
+                sub[k] += one[k]
+        for k in total:
+            total[k] += sub[k]
+        _emit(
+            "cell_wall", sub["batched_s"], "s", seeds, policy=name,
+            episodes_s=round(sub["episodes_s"], 3),
+            speedup=round(sub["episodes_s"] / sub["batched_s"], 3), rows_equal=equal,
+        )
+    _emit(
+        "cell_wall_total", total["batched_s"], "s", seeds,
+        episodes_s=round(total["episodes_s"], 3),
+        speedup=round(total["episodes_s"] / total["batched_s"], 3),
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     from leaderboard.execute import _threads_limited
     from softcontact_env.perf import _emit
@@ -132,6 +196,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=10, help="a cell's seeds (default 10)")
     parser.add_argument(
         "--duration", type=float, default=None, help="task.duration_s of the episodes (s)"
+    )
+    parser.add_argument(
+        "--cells", action="store_true",
+        help="also time each policy's cells one episode at a time and batched",
     )
     args = parser.parse_args(argv)
     if args.seeds < 1:
@@ -173,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
                 _emit("vector_env_step", _vector_step_s(n, 0.5) * 1e3, "ms/sub-env step", n)
             _emit("rls_update", _rls_tick_s(None) * 1e6, "us/seed-tick", 1)
             _emit("rls_update", _rls_tick_s(args.seeds) * 1e6, "us/seed-tick", args.seeds)
+            if args.cells:
+                _emit_cells(entries, scenarios, args.seeds, overrides)
     except (ValueError, KeyError) as exc:
         print(f"timing: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2

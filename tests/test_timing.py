@@ -46,3 +46,13 @@ def test_cli_user_error_is_one_line(argv, match, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and match in err
+
+
+def test_cli_cells_times_both_paths_on_equal_rows(capsys):
+    assert main(["--policy", "adaptive_rls", "--scenario", "static_cubes", "--seeds", "2",
+                 "--duration", "0.5", "--cells"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    cell = next(r for r in rows if r["name"] == "cell_wall")
+    assert cell["policy"] == "adaptive_rls" and cell["rows_equal"] is True
+    assert cell["speedup"] == pytest.approx(cell["episodes_s"] / cell["value"], rel=1e-2)
+    assert next(r for r in rows if r["name"] == "cell_wall_total")["N"] == 2
