@@ -15,6 +15,11 @@ can speed the leaderboard's reduced part up:
   :func:`softcontact_env.perf.bench_reduced` does;
 * ``rls_update``: seconds per seed and 1 kHz tick of :class:`RLSAdaptiveForgetting`'s update
   at batch shape ``()`` and ``(seeds,)``: what stepping the estimators batched would save;
+* ``tanh_libm_mismatch``: the share of 50 000 arguments in [0, 3) on which numpy's float64
+  ``tanh`` (SIMD on this CPU) and libm's (``math.tanh``, what numba compiles to) differ: the
+  RLS forgetting law ``mu = tanh(|e| / e0)`` compiled with numba would not be bit-identical
+  to the numpy estimator wherever this is nonzero, so the estimators run batched in numpy
+  (:class:`baselines.estimators.RowBatch`) instead;
 * with ``--cells``, ``cell_wall``: per policy, the wall time of its cells (``--seeds`` seeds
   of each scenario) run one episode at a time (:func:`leaderboard.execute.run_episode`, the
   leaderboard's path before batching) and batched (:func:`leaderboard.execute.run_cell`, one
@@ -125,6 +130,14 @@ def cell_wall(
         return [repr({k: v for k, v in r.items() if k != "wall_s"}) for r in rows]
 
     return {"episodes_s": t1 - t0, "batched_s": t2 - t1, "equal": strip(one) == strip(batched)}
+
+
+def tanh_libm_mismatch(samples: int = 50_000) -> float:
+    """Share of ``samples`` arguments in [0, 3) where ``np.tanh`` and ``math.tanh`` differ."""
+    import math
+
+    x = np.random.default_rng(0).uniform(0.0, 3.0, samples)
+    return float(np.mean(np.tanh(x) != np.array([math.tanh(v) for v in x])))
 
 
 def _vector_step_s(n: int, seconds: float) -> float:
@@ -241,6 +254,7 @@ def main(argv: list[str] | None = None) -> int:
                 _emit("vector_env_step", _vector_step_s(n, 0.5) * 1e3, "ms/sub-env step", n)
             _emit("rls_update", _rls_tick_s(None) * 1e6, "us/seed-tick", 1)
             _emit("rls_update", _rls_tick_s(args.seeds) * 1e6, "us/seed-tick", args.seeds)
+            _emit("tanh_libm_mismatch", tanh_libm_mismatch(), "share", None)
             if args.cells:
                 _emit_cells(entries, scenarios, args.seeds, overrides)
     except (ValueError, KeyError) as exc:
