@@ -942,15 +942,48 @@ class RowBatch:
         """True for a single-stream RLS estimator (what a :class:`RowBatch` can hold)."""
         return isinstance(est, _RLSBase) and est.batch_shape == ()
 
-    def step(self, delta: np.ndarray, force: np.ndarray) -> None:
+    def step(self, delta: np.ndarray, force: np.ndarray, compiled: bool = True) -> None:
         """Every row's ticks of one step: ``delta`` (m) and ``force`` (N) of shape
-        (rows, ticks)."""
+        (rows, ticks). ``compiled``: each tick in the numba kernels of
+        :mod:`baselines.compiled` (the same operations; a tick with a non-finite sample, or
+        after one, takes the estimator's numpy ``update``), else the numpy ``update``."""
         est = self.batched
-        d = np.asarray(delta, dtype=float)
-        f = np.asarray(force, dtype=float)
-        worst = np.zeros(d.shape[0])
-        for k in range(d.shape[1]):
-            est.update(d[:, k], f[:, k])
+        # tick-major: each tick's column contiguous
+        d = np.ascontiguousarray(np.asarray(delta, dtype=float).T)
+        f = np.ascontiguousarray(np.asarray(force, dtype=float).T)
+        n = d.shape[1]
+        worst = np.zeros(n)
+        if compiled:
+            from baselines import compiled as kernels
+
+            kernels.as_state(est)
+            p_bar = np.empty((n, 2, 2))
+            e = np.empty(n)
+            adaptive = isinstance(est, RLSAdaptiveForgetting)
+            gj = est.g * est.J if adaptive else None
+        for k in range(d.shape[0]):
+            dk, fk = d[k], f[k]
+            if not compiled or est._stale.any() or not (
+                np.isfinite(dk).all() and np.isfinite(fk).all()
+            ):
+                est.update(dk, fk)
+                if compiled:
+                    kernels.as_state(est)
+            else:
+                kernels.rls_gain_tick(
+                    dk, fk, est._d_prev, est._f_prev, est._theta, est.P, est._e2, p_bar, e,
+                    est.d_s, est.f_s,
+                )
+                est.error = e * est.f_s
+                est.n_updates += 1
+                if adaptive:
+                    # mu_k = tanh(|e_k| / e0), clipped (numpy's tanh: see baselines.compiled)
+                    mu = np.clip(np.tanh(np.abs(e) * est.f_s / est.e0), *est.mu_bounds)
+                    est.forgetting = mu
+                    kernels.rls_adaptive_cov(mu, p_bar, gj, est.P)
+                else:
+                    kernels.rls_exp_cov(p_bar, est.lam, est.p_max, est.P)
+                    est.forgetting = np.full(est.batch_shape, est.lam)
             # Python's max(worst, |e|): |e| only where it is larger (a NaN never is)
             err = np.abs(est.error)
             worst = np.where(err > worst, err, worst)

@@ -56,27 +56,32 @@ def _probe_data(rng, ticks: int, n: int) -> tuple[np.ndarray, np.ndarray]:
     return d, f
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("cls", [RLSAdaptiveForgetting, RLSExponentialForgetting])
-def test_row_batch_equals_single_estimators(cls):
-    n, steps, t = 5, 60, 20
+def test_row_batch_equals_single_estimators(cls, compiled):
+    n, steps, t = 5, 300, 20
     rng = np.random.default_rng(3)
     d, f = _probe_data(rng, steps * t, n)
     d[417, 2] = np.nan  # one bad sample: row 2 holds its state, the others do not notice
+    d[1000:5000, 3] = 0.0  # no excitation: the exponential variant's trace cap
     singles = [cls(1e-3) for _ in range(n)]
     batch = RowBatch([cls(1e-3) for _ in range(n)])
+    capped = False
     for k in range(steps):
         if k == 25:  # row 1 starts a new episode
             singles[1].reset()
             batch.rows[1].reset()
         sl = slice(k * t, (k + 1) * t)
-        batch.step(d[sl].T, f[sl].T)
+        batch.step(d[sl].T, f[sl].T, compiled=compiled)
         for i in range(n):
             worst = singles[i].update_ticks(d[sl, i], f[sl, i])
             assert batch.rows[i].update_ticks(d[sl, i], f[sl, i]) == worst
             assert batch.rows[i].stiffness == singles[i].stiffness
             assert batch.rows[i].damping == singles[i].damping
             assert batch.rows[i].error == singles[i].error
+        capped |= bool(np.trace(singles[3].P) >= getattr(singles[3], "p_max", np.inf))
     assert singles[2].n_skipped == 1
+    assert capped == (cls is RLSExponentialForgetting)
 
 
 def test_row_batch_refuses_what_it_cannot_batch():

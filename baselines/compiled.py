@@ -1,0 +1,86 @@
+"""The batched RLS tick compiled with numba: bit for bit :class:`baselines.estimators._RLSBase`'s
+numpy update over a batch of independent estimators (one call per tick instead of about 20
+numpy calls).
+
+Every operation is the numpy update's, in its rounding order: IEEE double arithmetic compiled
+without fast-math (no reassociation, no fused multiply-add), each two-term ``einsum``
+``a_0 b_0 + a_1 b_1``. The forgetting law's ``tanh`` is not here: numba compiles it to libm's,
+which differs from numpy's SIMD ``tanh`` in the last bit on about 30 % of arguments
+(``python -m leaderboard.timing`` prints ``tanh_libm_mismatch``), so
+:class:`baselines.estimators.RowBatch` calls ``np.tanh`` between the two kernels. Tested
+against the numpy update in ``tests/test_batched_eval.py``. Cached on disk (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["rls_gain_tick", "rls_adaptive_cov", "rls_exp_cov", "as_state"]
+
+
+@njit(cache=True)
+def rls_gain_tick(delta, force, d_prev, f_prev, theta, P, e2, p_bar, e_out, d_s, f_s):
+    """One tick's regressor and measurement update for every row, in place: ``theta``,
+    ``e2``, ``d_prev``, ``f_prev``; ``p_bar`` and the a-priori residual ``e_out``
+    (normalised) written."""
+    for r in range(delta.shape[0]):
+        # phi_k = [d_k, d_{k-1}] / d_s ;  y_k = (F_k + F_{k-1}) / F_s
+        phi0 = delta[r] / d_s
+        phi1 = d_prev[r] / d_s
+        y = (force[r] + f_prev[r]) / f_s
+        d_prev[r] = delta[r]
+        f_prev[r] = force[r]
+        # e_k = y_k - phi_k theta_k
+        e = y - (phi0 * theta[r, 0] + phi1 * theta[r, 1])
+        # P phi^T
+        pp0 = P[r, 0, 0] * phi0 + P[r, 0, 1] * phi1
+        pp1 = P[r, 1, 0] * phi0 + P[r, 1, 1] * phi1
+        denom = 1.0 + (phi0 * pp0 + phi1 * pp1)
+        # P_bar = P - P phi^T phi P / (1 + phi P phi^T)
+        p_bar[r, 0, 0] = P[r, 0, 0] - pp0 * pp0 / denom
+        p_bar[r, 0, 1] = P[r, 0, 1] - pp0 * pp1 / denom
+        p_bar[r, 1, 0] = P[r, 1, 0] - pp1 * pp0 / denom
+        p_bar[r, 1, 1] = P[r, 1, 1] - pp1 * pp1 / denom
+        # theta_{k+1} = theta_k + P_bar phi^T e_k
+        g0 = p_bar[r, 0, 0] * phi0 + p_bar[r, 0, 1] * phi1
+        g1 = p_bar[r, 1, 0] * phi0 + p_bar[r, 1, 1] * phi1
+        theta[r, 0] = theta[r, 0] + g0 * e
+        theta[r, 1] = theta[r, 1] + g1 * e
+        e2[r] = 0.99 * e2[r] + 0.01 * e * e
+        e_out[r] = e
+
+
+@njit(cache=True)
+def rls_adaptive_cov(mu, p_bar, gj, P):
+    """``P_{k+1} = mu_k P_bar_{k+1} + g J`` for every row (``gj`` = ``g J``), in place."""
+    for r in range(mu.shape[0]):
+        for i in range(2):
+            for j in range(2):
+                P[r, i, j] = mu[r] * p_bar[r, i, j] + gj[i, j]
+
+
+@njit(cache=True)
+def rls_exp_cov(p_bar, lam, p_max, P):
+    """``P_{k+1} = P_bar_{k+1} / lambda`` with its trace capped at ``p_max``, in place."""
+    for r in range(p_bar.shape[0]):
+        a00 = p_bar[r, 0, 0] / lam
+        a01 = p_bar[r, 0, 1] / lam
+        a10 = p_bar[r, 1, 0] / lam
+        a11 = p_bar[r, 1, 1] / lam
+        trace = a00 + a11
+        # np.maximum(trace, 1e-300), np.minimum(1, p_max / .): a NaN propagates
+        t = trace if (trace >= 1e-300 or trace != trace) else 1e-300
+        q = p_max / t
+        scale = q if (q != q or q < 1.0) else 1.0
+        P[r, 0, 0] = a00 * scale
+        P[r, 0, 1] = a01 * scale
+        P[r, 1, 0] = a10 * scale
+        P[r, 1, 1] = a11 * scale
+
+
+def as_state(est) -> None:
+    """Make the batched estimator's running arrays contiguous, writable float64 (the kernels
+    update them in place)."""
+    for key in ("_theta", "P", "_d_prev", "_f_prev", "_e2"):
+        setattr(est, key, np.array(getattr(est, key), dtype=float, order="C", copy=True))
