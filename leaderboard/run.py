@@ -116,14 +116,17 @@ def _preflight_outputs(args) -> list[str]:
 
 def _result_command(argv: list[str]) -> str:
     """The command line that reproduces the results: without the options that change only
-    how they are computed (``--jobs``, ``--ray``, ``--resume``, ``--no-progress``)."""
+    how they are computed (``--jobs``, ``--ray``, ``--resume``, ``--no-progress``,
+    ``--no-batch``)."""
     keep, skip = [], False
     for a in argv:
         if skip:
             skip = False
         elif a in ("--jobs", "--ray"):
             skip = True
-        elif a.startswith(("--jobs=", "--ray=")) or a in ("--resume", "--no-progress"):
+        elif a.startswith(("--jobs=", "--ray=")) or a in (
+            "--resume", "--no-progress", "--no-batch"
+        ):
             continue
         else:
             keep.append(a)
@@ -216,6 +219,12 @@ def main(argv: list[str] | None = None) -> int:
         "(backends.reduced.seeds=2, settle_s=0.5, agents.overrides.total_timesteps=2048)",
     )
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--no-batch",
+        action="store_true",
+        help="run every episode on its own (default: a reduced cell's seeds in one vector env; "
+        "the same rows)",
+    )
     args = parser.parse_args(argv)
     command = _result_command(argv if argv is not None else sys.argv[1:])
     try:
@@ -275,7 +284,10 @@ def main(argv: list[str] | None = None) -> int:
 
     store.start([done[t.key] for t in tasks if t.key in done])
     try:
-        run_tasks(todo, args.jobs, not args.no_progress, args.ray, on_result=save)
+        run_tasks(
+            todo, args.jobs, not args.no_progress, args.ray, on_result=save,
+            batch=not args.no_batch,
+        )
     except KeyboardInterrupt:
         store.close()
         kept = len(store.read_journal()[0])  # what is on disk, wherever the signal landed

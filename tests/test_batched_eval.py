@@ -172,3 +172,24 @@ def test_run_cell_rows_of_a_trained_agent_equal_run_episode_rows(tmp_path):
     ]
     assert all(batchable(t) for t in tasks)
     _same_rows(_run_batched(tasks), [run_episode(t) for t in tasks])
+
+
+def test_bench_cli_no_batch_writes_the_same_tables(tmp_path):
+    from leaderboard.run import main
+
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(
+        "scenarios: [static_cubes]\nbackends: {reduced: {seeds: 2}}\n"
+        "policies: [fixed, adaptive_rls]\nscenario_overrides: {task.duration_s: 1.0}\n"
+        "settle_s: 0.2\n"
+    )
+    outs = []
+    for extra in ([], ["--no-batch"]):
+        out = tmp_path / ("plain" if extra else "batched")
+        args = ["--config", str(cfg), "--out", str(out), "--markdown", "", "--figures", ""]
+        assert main([*args, "--no-progress", "--jobs", "1", *extra]) == 0
+        outs.append(out)
+    batched, plain = ((o / "summary.csv").read_bytes() for o in outs)
+    assert batched == plain
+    # the command that reproduces the results does not name how they were computed
+    assert "--no-batch" not in (outs[1] / "summary.json").read_text()
