@@ -199,10 +199,11 @@ class _NotBatchable(Exception):
 
 
 def _cell_key(task: EpisodeTask) -> tuple:
-    """The tasks that can share a vector env: equal but for the seed."""
+    """The tasks that can share a vector env: equal but for the seed (the overrides by
+    their ``repr``: a nested one holds a dict)."""
     return (
         task.policy, task.scenario, task.backend, task.agent_dir,
-        task.scenario_overrides, task.settle_s, task.label,
+        repr(task.scenario_overrides), task.settle_s, task.label,
     )
 
 
