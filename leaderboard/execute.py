@@ -296,18 +296,6 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
             raise _NotBatchable(f"{p.base.name} reads sim.*[0]")
     batches = _share_estimators(policies)
     obs, _ = venv.reset(seed=[t.seed for t in tasks])
-    # the batched tissue computes E_eff = 1 / (1 / E_s + sum_q ...) for every row once one
-    # row has a layer or nodule, while a tissue without any has E_eff = E_s: equal in exact
-    # arithmetic only, so the two kinds of episodes run in separate batches
-    terms = [bool(c.layers or c.nodules) for c in sim.tissue_configs]
-    if len(set(terms)) > 1:
-        venv.close()
-        parts = [[i for i in range(n) if terms[i] == kind] for kind in (False, True)]
-        rows: list = [None] * n
-        for part in parts:
-            for i, row in zip(part, _run_batched([tasks[i] for i in part]), strict=True):
-                rows[i] = row
-        return rows
     reset_info = sim.reset_info()
     infos = [_row_info(reset_info, i) for i in range(n)]
     for p, info in zip(policies, infos, strict=True):

@@ -157,8 +157,9 @@ def _modulus_at(sphere, modulus, gains, depths, scales, cuts, nl, c1, c2, depth,
             xv = xv - 2.0 * v * (1.0 - g)
         s_wv = w * v if q == 0 else s_wv + w * v
         s_wx = w * xv if q == 0 else s_wx + w * xv
-    # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
-    e = 1.0 / (1.0 / modulus + s_wv)
+    # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q  (E_s itself where no term acts: see
+    # Tissue._effective)
+    e = modulus if s_wv == 0.0 else 1.0 / (1.0 / modulus + s_wv)
     if not sphere:
         return e, 0.0
     return e, -e * e * s_wx / (2.0 * (d if d > 1e-300 else 1e-300))

@@ -179,6 +179,16 @@ class FieldSample:
         return FieldSample(self.modulus_pa[:, k], self.depth_gain_pa[:, k])
 
 
+def _combine(e_s: np.ndarray, compliance: np.ndarray) -> np.ndarray:
+    """``E_eff = 1 / (1 / E_s + sum_q ...)`` (Pa) from the surface modulus (Pa) and the depth
+    terms' summed compliance (1/Pa), and exactly ``E_s`` where no term acts (sum 0): in
+    floating point ``1 / (1 / E_s)`` is not always ``E_s``, and an environment without depth
+    structure (which skips this sum) must get the same numbers alone as in a batch beside
+    environments with layers or nodules."""
+    # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
+    return np.where(compliance == 0.0, e_s, 1.0 / (1.0 / e_s + compliance))
+
+
 class Tissue:
     """A batch of tissues (one per environment) and their contact law.
 
@@ -422,7 +432,7 @@ class Tissue:
         if self.contact_law == "linear":
             # contact radius a = R: 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
             w = self._punch_weights(radius_m, np.shape(depth_m))
-            return 1.0 / (1.0 / e_s + (steps * w).sum(-1)), None
+            return _combine(e_s, (steps * w).sum(-1)), None
         d = np.maximum(depth_m, 0.0)
         # contact radius a = sqrt(R d);  chi = a / h
         a2 = radius_m * d
@@ -435,7 +445,7 @@ class Tissue:
             # d(G V)/dd = G (chi V' - 2 V (1 - G)) / (2 d)  (a^2 = R d)
             xv = xv - 2.0 * v * (1.0 - g)
         # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
-        e = 1.0 / (1.0 / e_s + (w * v).sum(-1))
+        e = _combine(e_s, (w * v).sum(-1))
         # dchi/dd = chi / (2 d):  dE/dd = -E^2 sum dS_q s_q G_q (chi V' - ...) / (2 d)
         return e, -e * e * (w * xv).sum(-1) / (2.0 * np.maximum(d, 1e-300))
 
@@ -497,7 +507,7 @@ class Tissue:
                 xv = xv - 2.0 * v * (1.0 - g)
             s_wv = w * v if s_wv is None else s_wv + w * v
             s_wx = w * xv if s_wx is None else s_wx + w * xv
-        e = 1.0 / (1.0 / modulus_pa + s_wv)
+        e = modulus_pa if s_wv == 0.0 else 1.0 / (1.0 / modulus_pa + s_wv)
         if not sphere:
             return e, 0.0
         return e, -e * e * s_wx / (2.0 * (d if d > 1e-300 else 1e-300))

@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env
 
 import softcontact_env
 from softcontact_env.config import load_scenario
-from softcontact_env.envs import SoftContactEnv
+from softcontact_env.envs import SoftContactEnv, SoftContactVectorEnv
 
 IDS = softcontact_env.ENV_IDS
 
@@ -148,6 +148,51 @@ def test_vector_env_equals_single_envs(env_id):
                 assert dones_v[k][i] == need_reset
             assert np.array_equal(o, trace_v[k + 1][i]), (i, k)
             assert r == rewards_v[k][i]
+
+
+def test_an_env_is_the_same_alone_and_beside_tissues_with_depth_structure():
+    """random_tissue seeds 0-3 in one vector env, whole episodes with their fixed gains: seed
+    2's tissue has neither
+    layer nor nodule while its neighbours have them, and it must step exactly as it does
+    alone (``E_eff = E_s`` where no depth term acts, not ``1 / (1 / E_s)``: they differ in the
+    last bit, and the true contact force of seeds 2 and 3 differed from steps 6 and 65)."""
+    from baselines.policies import make_policy
+
+    n = 4
+    # each env's fixed-gain action (tuned for the stiffest tissue on its path)
+    action = []
+    for i in range(n):
+        env = SoftContactEnv("random_tissue", backend="reduced")
+        obs, info = env.reset(seed=i)
+        policy = make_policy("fixed", env)
+        policy.reset(info)
+        action.append(policy.act(obs, info))
+    action = np.array(action, dtype=np.float32)
+    venv = SoftContactVectorEnv(n, "random_tissue", backend="reduced")
+    obs_v, _ = venv.reset(seed=0)
+    trace, forces = [obs_v], [None]
+    done = np.zeros(n, dtype=bool)
+    while not done.all():
+        o, _, te, tr, info = venv.step(action)
+        trace.append(o)
+        forces.append(info["force_true_ticks"])
+        done |= te | tr
+    structured = []
+    for i in range(n):
+        env = SoftContactEnv("random_tissue", backend="reduced")
+        o, _ = env.reset(seed=i)
+        tissue = env.tissue_config
+        structured.append(bool(tissue.layers or tissue.nodules))
+        assert np.array_equal(o, trace[0][i])
+        for k in range(1, len(trace)):
+            o, _, te, tr, info = env.step(action[i])
+            assert np.array_equal(o, trace[k][i]), (i, k)
+            # the true contact force (the leaderboard's metrics), tick by tick
+            assert np.array_equal(info["force_true_ticks"], forces[k][i]), (i, k)
+            if te or tr:
+                break
+    # the case in question: plain and structured tissues in one batch
+    assert not all(structured) and any(structured), structured
 
 
 def _oracle_episode(env_id, **kw):
