@@ -20,12 +20,13 @@ m); measurement and dynamics over a sample interval ``h``::
 The fundamental is acquired by least squares over a frequency grid once ``acquire_s`` of data
 are buffered (the EKF alone only tracks a rate it starts near), and acquired again when the
 residual grows; with no periodic content above the noise the filter stays trend-only. The
-hand-over is bumpless: the new fit supplies the Fourier part (rate, phase, coefficients), and
-the trend is the running filter's estimate of the motion with that Fourier part taken out, so
-the estimate's value, slope and curvature do not jump. (A fresh least-squares trend read at
-the end of its window -- where, in force control, a stiffness edge has just moved the target
-depth -- restarted the filter with slopes of several mm/s, which a feed-forward across the loop
-delay turned into a jump of the command; ``bumpless=False`` keeps that first version.)
+hand-over is bumpless: the new fit supplies the Fourier part (rate, phase, coefficients) and
+the trend's slope and curvature, and the level is the running filter's estimate of the motion
+now with that Fourier part taken out, so the estimate's value does not jump. (A fresh
+least-squares level read at the end of its window -- where, in force control, a stiffness
+edge has just moved the target depth -- restarted the filter mm away from the data, which a
+feed-forward across the loop delay turned into a jump of the command; ``bumpless=False``
+keeps that first version.)
 """
 
 from __future__ import annotations
@@ -222,28 +223,12 @@ class FourierMotionEKF:
         # a sin(k w t) + b cos(k w t) at theta = w t, t = 0: the coefficients as fitted
         x[5:] = sol[3:]
         if self.bumpless and self.n_updates > 0:
-            # bumpless hand-over: the running filter's estimate of the motion (its value,
-            # slope and curvature now) is kept, the new Fourier part taken out of its trend:
-            # c = y_hat - p(0), c' = y_hat' - p'(0), c'' = y_hat'' - p''(0)
+            # bumpless hand-over: the level keeps the running filter's estimate of the motion
+            # now, the new Fourier part taken out of it: c = y_hat - p(0) (the fit's slope and
+            # curvature are kept: carrying the running filter's over, its periodic motion
+            # included, drove the trend off under large pulsations)
             old = self.ekf.x.ravel()
-            k = np.arange(1, self.harmonics + 1)
-            w = 2 * np.pi * f * k
-            a, b = x[5::2], x[6::2]
-            p0, p1, p2 = np.sum(b), np.sum(a * w), -np.sum(b * w * w)
-            if self.periodic:
-                # the old Fourier part's value and derivatives at its phase now
-                th, om = old[3], old[4]
-                ko = k * om
-                ao, bo = old[5::2], old[6::2]
-                s, c = np.sin(k * th), np.cos(k * th)
-                q0 = np.sum(ao * s + bo * c)
-                q1 = np.sum(ko * (ao * c - bo * s))
-                q2 = -np.sum(ko * ko * (ao * s + bo * c))
-            else:
-                q0 = q1 = q2 = 0.0
-            x[0] = old[0] + q0 - p0
-            x[1] = old[1] + q1 - p1
-            x[2] = old[2] + q2 - p2
+            x[0] = float(self._hx(old)[0, 0]) - float(np.sum(x[6::2]))
         p0 = np.diag(
             [self.r, 1e-6, 1e-4, 1e-4, (2 * np.pi * 0.05) ** 2] + [self.r] * (2 * self.harmonics)
         )
