@@ -24,6 +24,7 @@ from leaderboard.suite import (
     EpisodeTask,
     policy_label,
 )
+from softcontact_env.envs import _SimAccess
 
 __all__ = [
     "METRICS",
@@ -207,7 +208,7 @@ def _cell_key(task: EpisodeTask) -> tuple:
     )
 
 
-class _RowEnv(gym.Env):
+class _RowEnv(_SimAccess, gym.Env):
     """Sub-environment ``i`` of a reduced vector env as a policy sees a single env
     (``unwrapped``, ``scenario``, ``mapper``, ``obs_layout``, the episode's ``tissue_config``
     and ``motion_config``, ``sim`` for its constants, the spaces), for building one policy per
@@ -221,14 +222,6 @@ class _RowEnv(gym.Env):
         self.observation_space = venv.single_observation_space
         self.action_space = venv.single_action_space
         self._i = i
-
-    @property
-    def mapper(self):
-        return self.sim.mapper
-
-    @property
-    def obs_layout(self) -> dict[str, slice]:
-        return self.sim.task.layout
 
     @property
     def tissue_config(self):
