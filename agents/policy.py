@@ -26,10 +26,17 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-__all__ = ["LearnedPolicy", "read_run_config", "read_normalization"]
+__all__ = ["LearnedPolicy", "PREDICT_ROWS", "predict_rows", "read_run_config", "read_normalization"]
 
 #: the files a finished run folder holds (train.json is written last)
 RUN_FILES = ("model.zip", "vecnormalize.npz", "config.yaml", "train.json")
+#: rows of every model call (:func:`predict_rows`). torch's result for a row
+#: depends on the batch's size (a 1-row and a 10-row call of the same input differ by up to
+#: 3.6e-7 in the action) but, at one size, not on the other rows nor on the row's place
+#: (checked on the shipped SAC, TD3, PPO and residual agents over 300 random batches at 10, 16
+#: and 32 rows; tests/test_batched_eval.py): one block size makes an agent act the same
+#: alone and in a batched leaderboard cell
+PREDICT_ROWS = 16
 #: the arrays of vecnormalize.npz
 NORM_KEYS = ("obs_mean", "obs_var", "obs_count", "clip_obs", "epsilon", "norm_obs")
 
@@ -121,6 +128,21 @@ def _custom_objects(model_zip: Path, algo_cls, policy: str, env) -> dict:
     return out
 
 
+def predict_rows(model, x: np.ndarray) -> np.ndarray:
+    """An SB3 model's deterministic actions for the inputs ``x`` (n, D), in blocks of
+    :data:`PREDICT_ROWS` rows (the last one zero-padded): a row's action is then the same
+    whatever the other rows hold and however many there are."""
+    x = np.asarray(x, dtype=np.float32)
+    out = []
+    for start in range(0, x.shape[0], PREDICT_ROWS):
+        rows = x[start : start + PREDICT_ROWS]
+        block = np.zeros((PREDICT_ROWS, *x.shape[1:]), dtype=np.float32)
+        block[: len(rows)] = rows
+        action, _ = model.predict(block, deterministic=True)
+        out.append(np.asarray(action[: len(rows)], dtype=np.float32))
+    return np.concatenate(out, axis=0)
+
+
 class LearnedPolicy:
     """A run folder of ``softcontact-train`` as a policy with ``reset(info)`` and
     ``act(obs, info) -> action``.
@@ -191,6 +213,7 @@ class LearnedPolicy:
         custom = _custom_objects(run / "model.zip", algo_cls, hp["policy"], view)
         try:
             self.model = algo_cls.load(run / "model.zip", device="cpu", custom_objects=custom)
+            stat = (run / "model.zip").stat()
         except Exception as exc:  # torch / SB3 raise many types on a corrupt or foreign file
             msg = " ".join(str(exc).split())[:300]
             raise ValueError(
@@ -209,6 +232,9 @@ class LearnedPolicy:
         self._normalizer.obs_rms.mean = stats["obs_mean"].astype(np.float64)
         self._normalizer.obs_rms.var = stats["obs_var"].astype(np.float64)
         self._normalizer.obs_rms.count = float(stats["obs_count"])
+        # policies of one run folder (same file) share model calls in act_rows
+        self.run_dir = run.resolve()
+        self.model_id = (stat.st_mtime_ns, stat.st_size)
         self._fresh, self._state = True, None
 
     @staticmethod
@@ -224,26 +250,65 @@ class LearnedPolicy:
         if self.base is not None:
             self.base.reset(info)
 
-    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+    def _model_input(self, obs: np.ndarray) -> np.ndarray:
+        """The model's input for ``obs``, shape (1, D): stacked like SB3's ``VecFrameStack``
+        (zeros at reset, the newest observation last), normalised with the training
+        statistics, float32. Advances the frame stack."""
         o = np.asarray(obs, dtype=np.float32)[None]
         if self._stack is not None:
-            # VecFrameStack's order: zeros at reset, the newest observation last
             if self._fresh:
                 o = self._stack.reset(o)
             else:
                 o, _ = self._stack.update(o, np.array([False]), [{}])
-        x = self._normalizer.normalize_obs(o)
-        if self.recurrent:
-            start = np.array([self._fresh])
-            action, self._state = self.model.predict(
-                x, state=self._state, episode_start=start, deterministic=True
-            )
-        else:
-            action, _ = self.model.predict(x, deterministic=True)
+        return self._normalizer.normalize_obs(o)
+
+    def _finish(self, a: np.ndarray, obs: np.ndarray, info: dict | None) -> np.ndarray:
+        """The action sent to the env: the agent's, on top of its reference's (residual)."""
         self._fresh = False
-        a = np.asarray(action[0], dtype=np.float32)
         if self.base is not None:
             from agents.residual import residual_action
 
             a = residual_action(self.base.act(obs, info), a, self.residual_scale)
         return a
+
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+        if self.recurrent:  # one row: the LSTM state is this policy's
+            x = self._model_input(obs)
+            start = np.array([self._fresh])
+            action, self._state = self.model.predict(
+                x, state=self._state, episode_start=start, deterministic=True
+            )
+            return self._finish(np.asarray(action[0], dtype=np.float32), obs, info)
+        a = predict_rows(self.model, self._model_input(obs))[0]
+        return self._finish(a, obs, info)
+
+    @staticmethod
+    def act_rows(policies: list, obs: np.ndarray, infos: list) -> list:
+        """``policies[i].act(obs[i], infos[i])`` for every row, with one model call for the
+        rows of each agent (a vector env's sub-envs, one policy each). Row ``i``'s action
+        equals what ``act`` gives alone, bit for bit (:func:`predict_rows`). Returns, per
+        row, the action or the exception its ``act`` raised (a failing row fails alone)."""
+        out: list = [None] * len(policies)
+        groups: dict[tuple, list[int]] = {}
+        for i, p in enumerate(policies):
+            if isinstance(p, LearnedPolicy) and not p.recurrent:
+                groups.setdefault((p.run_dir, p.model_id), []).append(i)
+            else:
+                try:
+                    out[i] = p.act(obs[i], infos[i])
+                except Exception as exc:  # noqa: BLE001 (handed back to the caller)
+                    out[i] = exc
+        for rows in groups.values():
+            try:
+                x = np.concatenate([policies[i]._model_input(obs[i]) for i in rows], axis=0)
+                actions = predict_rows(policies[rows[0]].model, x)
+            except Exception as exc:  # noqa: BLE001
+                for i in rows:
+                    out[i] = exc
+                continue
+            for i, a in zip(rows, actions, strict=True):
+                try:
+                    out[i] = policies[i]._finish(a, obs[i], infos[i])
+                except Exception as exc:  # noqa: BLE001
+                    out[i] = exc
+        return out

@@ -257,6 +257,22 @@ def _share_estimators(policies: list) -> list:
     return [batch]
 
 
+def _act_rows(policies: list, obs: np.ndarray, infos: list) -> list:
+    """Each policy's ``act`` on its row (the action, or the exception it raised): in one
+    call of the policies' ``act_rows`` where they have one (trained agents: one model call
+    for the cell, :meth:`agents.policy.LearnedPolicy.act_rows`), else one by one."""
+    act_rows = getattr(type(policies[0]), "act_rows", None) if policies else None
+    if act_rows is not None:
+        return act_rows(policies, obs, infos)
+    out = []
+    for p, o, info in zip(policies, obs, infos, strict=True):
+        try:
+            out.append(p.act(o, info))
+        except Exception as exc:  # a failing policy fails its episode only
+            out.append(exc)
+    return out
+
+
 def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
     """The episodes of one cell (:func:`_cell_key`) stepped together in one
     :class:`softcontact_env.envs.SoftContactVectorEnv`, one policy per sub-env; each row is
@@ -305,9 +321,13 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
         for batch in batches:
             batch.step(obs[:, layout["probe_displacement"]], obs[:, layout["probe_force"]])
         acted = []
-        for i in np.flatnonzero(~done):
+        live = np.flatnonzero(~done)
+        results = _act_rows([policies[i] for i in live], obs[live], [infos[i] for i in live])
+        for i, result in zip(live, results, strict=True):
             try:
-                a = np.asarray(policies[i].act(obs[i], infos[i]), dtype=float)
+                if isinstance(result, Exception):
+                    raise result
+                a = np.asarray(result, dtype=float)
                 if not np.all(np.isfinite(a)):
                     raise ValueError(
                         f"act() returned a non-finite action {a.tolist()} at "

@@ -193,3 +193,39 @@ def test_bench_cli_no_batch_writes_the_same_tables(tmp_path):
     assert batched == plain
     # the command that reproduces the results does not name how they were computed
     assert "--no-batch" not in (outs[1] / "summary.json").read_text()
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "tqc"])
+@pytest.mark.parametrize("frames", [1, 4])
+def test_predict_rows_gives_a_row_the_same_action_alone_and_in_any_batch(algo, frames):
+    # torch's action for a row depends on the call's batch size, never on the other rows at
+    # one size: agents.policy.predict_rows always calls in blocks of PREDICT_ROWS
+    import gymnasium as gym
+    import torch
+
+    from agents.policy import PREDICT_ROWS, predict_rows
+    from agents.train import _algo_class
+
+    torch.manual_seed(0)
+    dim = 23 * frames
+    space = gym.spaces.Box(-10.0, 10.0, (dim,), np.float32)
+    action = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+    class _Spaces(gym.Env):
+        observation_space, action_space = space, action
+
+    model = _algo_class(algo)("MlpPolicy", _Spaces(), policy_kwargs={"net_arch": [64, 64]},
+                              device="cpu", seed=0)
+    rng = np.random.default_rng(1)
+    x = rng.normal(0.0, 2.0, (2 * PREDICT_ROWS + 3, dim)).astype(np.float32)
+    together = predict_rows(model, x)
+    alone = np.concatenate([predict_rows(model, x[i : i + 1]) for i in range(len(x))])
+    assert together.shape == (len(x), 3)
+    np.testing.assert_array_equal(together, alone)
+    shuffled = rng.permutation(len(x))
+    np.testing.assert_array_equal(predict_rows(model, x[shuffled]), together[shuffled])
+    # what the block size buys: a plain 1-row call is not always the same as a batch's row
+    single = np.concatenate([model.predict(x[i : i + 1], deterministic=True)[0] for i in
+                             range(len(x))])
+    batch = model.predict(x, deterministic=True)[0]
+    assert np.max(np.abs(single - batch)) < 1e-5
