@@ -34,6 +34,8 @@ step; after ``fallback_s`` without a clean step it returns to the safe value.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from baselines.estimators import ESTIMATORS, force_delay_s, make_estimator
@@ -42,6 +44,15 @@ from baselines.stability import LoopModel, critically_damped_gains
 from softcontact_env.groundtruth import operating_stiffness, target_trajectory
 
 __all__ = ["Policy", "make_policy", "POLICIES"]
+
+
+@functools.lru_cache(maxsize=256)
+def _stiffest_probe(scenario, tissue) -> float:
+    """``max`` of :func:`softcontact_env.groundtruth.operating_stiffness`'s probe stiffness
+    (N/m), cached per (scenario, tissue): its bisection costs ~40 ms, and a leaderboard cell
+    builds and resets one policy per seed on the same configs."""
+    op = operating_stiffness(scenario, tissue)
+    return float(np.max(op["stiffness_probe_n_per_m"]))
 
 
 class Policy:
@@ -74,8 +85,10 @@ class Policy:
 
     def _stiffest(self, tissue) -> float:
         """The stiffest probe stiffness along the path at the operating depth (N/m)."""
-        op = operating_stiffness(self.scenario, tissue)
-        return float(np.max(op["stiffness_probe_n_per_m"]))
+        try:
+            return _stiffest_probe(self.scenario, tissue)
+        except TypeError:  # a config that cannot be hashed: no cache
+            return _stiffest_probe.__wrapped__(self.scenario, tissue)
 
     def reset(self, info: dict | None = None) -> None:
         # the episode's tissue (procedural scenarios draw one per reset)

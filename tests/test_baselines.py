@@ -389,3 +389,23 @@ def test_ff_diagnostics_refuses_a_policy_without_feed_forward(capsys):
 
     assert main(["--policy", "adaptive_rls"]) == 2
     assert "not a feed-forward policy" in capsys.readouterr().err
+
+
+def test_k_safe_is_the_episode_tissues_stiffest_probe_stiffness_cached_or_not():
+    # Policy.k_safe comes from a cache keyed by (scenario, tissue): it must still follow the
+    # episode's tissue and equal the uncached ground truth
+    from baselines.policies import FixedGains, _stiffest_probe
+
+    env = SoftContactEnv("random_tissue", backend="reduced")
+    pol = FixedGains(env)
+    seen = []
+    for seed in (1, 2, 1):
+        _, info = env.reset(seed=seed)
+        pol.reset(info)
+        tissue = env.unwrapped.tissue_config
+        truth = float(np.max(operating_stiffness(env.unwrapped.scenario, tissue)
+                             ["stiffness_probe_n_per_m"]))
+        assert pol.k_safe == truth
+        seen.append(pol.k_safe)
+    assert seen[0] != seen[1] and seen[0] == seen[2]
+    assert _stiffest_probe.cache_info().hits >= 1
