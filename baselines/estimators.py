@@ -101,6 +101,11 @@ def _check_positive(name: str, value: float) -> None:
         raise ValueError(f"{name}={value!r}: must be a finite number > 0")
 
 
+#: single RLS estimators run ``update_ticks`` in the compiled kernels (False: numpy's
+#: ``update`` tick by tick, the reference they are tested against)
+COMPILED_TICKS = True
+
+
 class _Estimator:
     """``K`` and ``D`` from ``theta = [A, B]`` (every estimator here defines ``theta``, SI)."""
 
@@ -235,6 +240,33 @@ class _RLSBase(_Estimator):
         self._e2 = 0.99 * self._e2 + 0.01 * e * e
         self.n_updates += 1
         return e, p_bar
+
+    #: the running state that has the batch's shape (a batch of one adds its axis)
+    _ROW_STATE = ("_theta", "P", "_d_prev", "_f_prev", "error", "forgetting", "_e2",
+                  "n_skipped", "_stale")
+
+    def update_ticks(self, delta, force) -> float:
+        """``update`` on each tick of a step in turn (``delta`` (m), ``force`` (N): equal-length
+        sequences); returns the largest ``|error|`` of the step (N), NaN residuals ignored.
+
+        A single estimator (``batch_shape`` ``()``) runs its ticks as a batch of one through
+        :func:`rls_ticks`'s numba kernels, bit for bit the numpy ``update``
+        (``tests/test_batched_eval.py``) at about a fifth of its cost; a batch runs ``update``
+        tick by tick."""
+        if self.batch_shape != () or not COMPILED_TICKS:
+            return super().update_ticks(delta, force)
+        d = np.asarray(delta, dtype=float).reshape(1, -1)
+        f = np.asarray(force, dtype=float).reshape(1, -1)
+        for key in self._ROW_STATE:
+            setattr(self, key, np.asarray(getattr(self, key))[None])
+        self.batch_shape = (1,)
+        try:
+            worst = rls_ticks(self, d, f)
+        finally:
+            self.batch_shape = ()
+            for key in self._ROW_STATE:
+                setattr(self, key, getattr(self, key)[0, ...])
+        return float(worst[0])
 
     @property
     def theta(self) -> np.ndarray:
@@ -897,6 +929,55 @@ def _same_settings(a: dict, b: dict) -> bool:
     return all(np.array_equal(np.asarray(a[k]), np.asarray(b[k])) for k in a)
 
 
+def rls_ticks(est: _RLSBase, delta, force, compiled: bool = True) -> np.ndarray:
+    """One step's ticks of a batched RLS estimator ``est`` (``batch_shape`` (rows,)):
+    ``delta`` (m) and ``force`` (N) of shape (rows, ticks); returns each row's largest
+    ``|error|`` (N; NaN never counts, as in ``update_ticks``). ``compiled``: each tick in the
+    numba kernels of :mod:`baselines.compiled` (the same operations, bit for bit; a tick with
+    a non-finite sample, or after one, takes the estimator's numpy ``update``), else the
+    numpy ``update``."""
+    # tick-major: each tick's column contiguous
+    d = np.ascontiguousarray(np.asarray(delta, dtype=float).T)
+    f = np.ascontiguousarray(np.asarray(force, dtype=float).T)
+    n = d.shape[1]
+    worst = np.zeros(n)
+    if compiled:
+        from baselines import compiled as kernels
+
+        kernels.as_state(est)
+        p_bar = np.empty((n, 2, 2))
+        e = np.empty(n)
+        adaptive = isinstance(est, RLSAdaptiveForgetting)
+        gj = est.g * est.J if adaptive else None
+    for k in range(d.shape[0]):
+        dk, fk = d[k], f[k]
+        if not compiled or est._stale.any() or not (
+            np.isfinite(dk).all() and np.isfinite(fk).all()
+        ):
+            est.update(dk, fk)
+            if compiled:
+                kernels.as_state(est)
+        else:
+            kernels.rls_gain_tick(
+                dk, fk, est._d_prev, est._f_prev, est._theta, est.P, est._e2, p_bar, e,
+                est.d_s, est.f_s,
+            )
+            est.error = e * est.f_s
+            est.n_updates += 1
+            if adaptive:
+                # mu_k = tanh(|e_k| / e0), clipped (numpy's tanh: see baselines.compiled)
+                mu = np.clip(np.tanh(np.abs(e) * est.f_s / est.e0), *est.mu_bounds)
+                est.forgetting = mu
+                kernels.rls_adaptive_cov(mu, p_bar, gj, est.P)
+            else:
+                kernels.rls_exp_cov(p_bar, est.lam, est.p_max, est.P)
+                est.forgetting = np.full(est.batch_shape, est.lam)
+        # Python's max(worst, |e|): |e| only where it is larger (a NaN never is)
+        err = np.abs(est.error)
+        worst = np.where(err > worst, err, worst)
+    return worst
+
+
 class RowBatch:
     """Independent single-stream RLS estimators of equal settings stepped as one batched
     estimator (one numpy operation per tick for all of them instead of one per estimator).
@@ -948,46 +1029,7 @@ class RowBatch:
         :mod:`baselines.compiled` (the same operations; a tick with a non-finite sample, or
         after one, takes the estimator's numpy ``update``), else the numpy ``update``."""
         est = self.batched
-        # tick-major: each tick's column contiguous
-        d = np.ascontiguousarray(np.asarray(delta, dtype=float).T)
-        f = np.ascontiguousarray(np.asarray(force, dtype=float).T)
-        n = d.shape[1]
-        worst = np.zeros(n)
-        if compiled:
-            from baselines import compiled as kernels
-
-            kernels.as_state(est)
-            p_bar = np.empty((n, 2, 2))
-            e = np.empty(n)
-            adaptive = isinstance(est, RLSAdaptiveForgetting)
-            gj = est.g * est.J if adaptive else None
-        for k in range(d.shape[0]):
-            dk, fk = d[k], f[k]
-            if not compiled or est._stale.any() or not (
-                np.isfinite(dk).all() and np.isfinite(fk).all()
-            ):
-                est.update(dk, fk)
-                if compiled:
-                    kernels.as_state(est)
-            else:
-                kernels.rls_gain_tick(
-                    dk, fk, est._d_prev, est._f_prev, est._theta, est.P, est._e2, p_bar, e,
-                    est.d_s, est.f_s,
-                )
-                est.error = e * est.f_s
-                est.n_updates += 1
-                if adaptive:
-                    # mu_k = tanh(|e_k| / e0), clipped (numpy's tanh: see baselines.compiled)
-                    mu = np.clip(np.tanh(np.abs(e) * est.f_s / est.e0), *est.mu_bounds)
-                    est.forgetting = mu
-                    kernels.rls_adaptive_cov(mu, p_bar, gj, est.P)
-                else:
-                    kernels.rls_exp_cov(p_bar, est.lam, est.p_max, est.P)
-                    est.forgetting = np.full(est.batch_shape, est.lam)
-            # Python's max(worst, |e|): |e| only where it is larger (a NaN never is)
-            err = np.abs(est.error)
-            worst = np.where(err > worst, err, worst)
-        self._worst = worst
+        self._worst = rls_ticks(est, delta, force, compiled)
         self._stiffness = est.stiffness
         self._damping = est.damping
         self._samples = (np.array(delta), np.array(force))

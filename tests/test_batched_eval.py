@@ -84,6 +84,37 @@ def test_row_batch_equals_single_estimators(cls, compiled):
     assert capped == (cls is RLSExponentialForgetting)
 
 
+@pytest.mark.parametrize("cls", [RLSAdaptiveForgetting, RLSExponentialForgetting])
+def test_a_single_estimators_compiled_ticks_equal_its_numpy_update(cls, monkeypatch):
+    # update_ticks of a batch_shape () estimator runs as a batch of one in the numba kernels
+    import baselines.estimators as estimators
+
+    steps, t = 300, 20
+    d, f = _probe_data(np.random.default_rng(4), steps * t, 1)
+    d, f = d[:, 0], f[:, 0]
+    d[417] = np.nan  # a bad sample mid-step, another at a step's first tick
+    f[2000] = np.inf
+    d[3000:5000] = 0.0  # no excitation: the exponential variant's trace cap
+    fast, slow = cls(1e-3), cls(1e-3)
+    for k in range(steps):
+        sl = slice(k * t, (k + 1) * t)
+        if k == 150:
+            assert fast.n_skipped == 2  # both bad samples were seen
+            fast.reset()
+            slow.reset()
+        worst = fast.update_ticks(d[sl], f[sl])
+        monkeypatch.setattr(estimators, "COMPILED_TICKS", False)
+        assert slow.update_ticks(d[sl], f[sl]) == worst
+        monkeypatch.setattr(estimators, "COMPILED_TICKS", True)
+        for key in ("_theta", "P", "error", "forgetting", "_e2", "_d_prev", "_f_prev",
+                    "n_skipped", "_stale"):
+            a, b = np.asarray(getattr(fast, key)), np.asarray(getattr(slow, key))
+            assert a.shape == b.shape and np.array_equal(a, b), (k, key)
+        assert fast.n_updates == slow.n_updates and fast.batch_shape == ()
+        assert fast.stiffness == slow.stiffness and fast.damping == slow.damping
+    assert fast.n_skipped == 0
+
+
 def test_row_batch_refuses_what_it_cannot_batch():
     with pytest.raises(ValueError, match="cannot join"):
         RowBatch([RLSAdaptiveForgetting(1e-3), RLSExponentialForgetting(1e-3)])
