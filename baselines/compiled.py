@@ -16,7 +16,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["rls_gain_tick", "rls_adaptive_cov", "rls_exp_cov", "as_state"]
+__all__ = [
+    "rls_gain_tick", "rls_adaptive_cov", "rls_exp_cov", "rls_tanh_argument", "rls_adaptive_finish",
+    "rls_exp_finish", "as_state",
+]
 
 
 @njit(cache=True)
@@ -77,6 +80,54 @@ def rls_exp_cov(p_bar, lam, p_max, P):
         P[r, 0, 1] = a01 * scale
         P[r, 1, 0] = a10 * scale
         P[r, 1, 1] = a11 * scale
+
+
+@njit(cache=True)
+def rls_tanh_argument(e, f_s, e0, out):
+    """``|e_k| F_s / e0`` for every row (the forgetting law's argument, N / N), into ``out``."""
+    for r in range(e.shape[0]):
+        out[r] = abs(e[r]) * f_s / e0
+
+
+@njit(cache=True)
+def _clip(x, lo, hi):
+    # np.clip(x, lo, hi) = minimum(maximum(x, lo), hi): a NaN stays NaN
+    if x != x:
+        return x
+    y = lo if x < lo else x
+    return hi if y > hi else y
+
+
+@njit(cache=True)
+def rls_adaptive_finish(t, lo, hi, p_bar, gj, P, e, f_s, error, mu, worst):
+    """The rest of an adaptive-forgetting tick for every row, in place, from ``t`` =
+    ``tanh(|e| F_s / e0)`` (numpy's): ``mu = clip(t, lo, hi)``, ``P = mu P_bar + g J``, the
+    error ``e F_s`` (N) and the step's largest ``|error|`` so far (``worst``; a NaN never
+    counts, as in Python's ``max``)."""
+    for r in range(t.shape[0]):
+        m = _clip(t[r], lo, hi)
+        mu[r] = m
+        for i in range(2):
+            for j in range(2):
+                P[r, i, j] = m * p_bar[r, i, j] + gj[i, j]
+        err = e[r] * f_s
+        error[r] = err
+        a = abs(err)
+        if a > worst[r]:
+            worst[r] = a
+
+
+@njit(cache=True)
+def rls_exp_finish(p_bar, lam, p_max, P, e, f_s, error, worst):
+    """The rest of an exponential-forgetting tick for every row, in place: :func:`rls_exp_cov`,
+    the error ``e F_s`` (N) and the step's largest ``|error|`` so far (``worst``)."""
+    rls_exp_cov(p_bar, lam, p_max, P)
+    for r in range(e.shape[0]):
+        err = e[r] * f_s
+        error[r] = err
+        a = abs(err)
+        if a > worst[r]:
+            worst[r] = a
 
 
 def as_state(est) -> None:

@@ -941,6 +941,10 @@ def rls_ticks(est: _RLSBase, delta, force, compiled: bool = True) -> np.ndarray:
     f = np.ascontiguousarray(np.asarray(force, dtype=float).T)
     n = d.shape[1]
     worst = np.zeros(n)
+    if d.shape[0] == 0:
+        return worst
+    if compiled and not est._stale.any() and np.isfinite(d).all() and np.isfinite(f).all():
+        return _rls_ticks_finite(est, d, f, worst)
     if compiled:
         from baselines import compiled as kernels
 
@@ -975,6 +979,40 @@ def rls_ticks(est: _RLSBase, delta, force, compiled: bool = True) -> np.ndarray:
         # Python's max(worst, |e|): |e| only where it is larger (a NaN never is)
         err = np.abs(est.error)
         worst = np.where(err > worst, err, worst)
+    return worst
+
+
+def _rls_ticks_finite(est: _RLSBase, d: np.ndarray, f: np.ndarray, worst: np.ndarray):
+    """:func:`rls_ticks` of a step whose samples are all finite (and no row stale), tick-major
+    ``d``, ``f`` (ticks, rows): three kernel calls and numpy's ``tanh`` a tick."""
+    from baselines import compiled as kernels
+
+    kernels.as_state(est)
+    n = d.shape[1]
+    p_bar = np.empty((n, 2, 2))
+    e = np.empty(n)
+    error = np.empty(n)
+    args = (est._d_prev, est._f_prev, est._theta, est.P, est._e2, p_bar, e, est.d_s, est.f_s)
+    if isinstance(est, RLSAdaptiveForgetting):
+        gj = est.g * est.J
+        lo, hi = est.mu_bounds
+        t = np.empty(n)
+        mu = np.empty(n)
+        for dk, fk in zip(d, f, strict=True):
+            kernels.rls_gain_tick(dk, fk, *args)
+            # mu_k = tanh(|e_k| / e0), clipped (numpy's tanh: see baselines.compiled)
+            kernels.rls_tanh_argument(e, est.f_s, est.e0, t)
+            np.tanh(t, out=t)
+            kernels.rls_adaptive_finish(t, lo, hi, p_bar, gj, est.P, e, est.f_s, error, mu,
+                                        worst)
+        est.forgetting = mu
+    else:
+        for dk, fk in zip(d, f, strict=True):
+            kernels.rls_gain_tick(dk, fk, *args)
+            kernels.rls_exp_finish(p_bar, est.lam, est.p_max, est.P, e, est.f_s, error, worst)
+        est.forgetting = np.full(est.batch_shape, est.lam)
+    est.error = error
+    est.n_updates += d.shape[0]
     return worst
 
 
