@@ -29,6 +29,7 @@ from softcontact_env.task import (
     ForceTrackingTask,
     StepTrace,
 )
+from softcontact_env.tissue import _numpy_sum
 
 __all__ = ["Backend", "ReducedBackend", "robot_discretisation"]
 
@@ -38,9 +39,9 @@ _BLAS_CHECKS: dict[tuple, bool] = {}
 
 def _compiled_kernel_usable(backend: Backend) -> bool:
     """Whether the compiled single-environment step reproduces the batched loop here: numba
-    importable, a step of at most 128 ticks (numpy's pairwise sums, reproduced up to 128
-    terms) and numba's BLAS giving numpy's bits on the step's two FIR products."""
-    if backend.ticks > 128:
+    importable, a step of at most 128 ticks and a tissue of at most 128 depth terms (numpy's
+    pairwise sums, reproduced up to 128 terms) and numba's BLAS giving numpy's bits on the step's two FIR products."""
+    if backend.ticks > 128 or len(backend.physics.tissue._terms[0]) > 128:
         return False
     try:
         from softcontact_env.compiled import blas_agrees
@@ -69,29 +70,6 @@ def robot_discretisation(
     m[:2, 2:] = b
     e = expm(m * dt_s)
     return e[:2, :2], e[:2, 2]
-
-
-def _numpy_sum(values: list[float]) -> float:
-    """``np.sum`` of a 1-D float64 array, for a list of floats, bit for bit: numpy adds
-    fewer than 8 terms left to right and up to 128 pairwise in 8 interleaved partial sums
-    (its ``pairwise_sum``); longer lists are handed to numpy."""
-    n = len(values)
-    if n < 8:
-        total = 0.0
-        for v in values:
-            total += v
-        return total
-    if n > 128:
-        return float(np.sum(values))
-    r = values[:8]
-    end = n - n % 8
-    for i in range(8, end, 8):
-        for j in range(8):
-            r[j] += values[i + j]
-    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
-    for v in values[end:]:
-        total += v
-    return total
 
 
 #: the reward's terms, in the order the single-env paths store them after the reward

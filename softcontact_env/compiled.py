@@ -125,8 +125,9 @@ def _modulus_at(sphere, modulus, gains, depths, scales, cuts, nl, c1, c2, depth,
     inv_s = 1.0 / modulus
     prev, cum = inv_s, 0.0
     r1, r2 = 1.0 / c1, 1.0 / c2
-    s_wv = 0.0
-    s_wx = 0.0
+    # the terms, summed in numpy's order (Tissue._effective's sum: pairwise from 8 on)
+    wv = np.empty(gains.size)
+    wx = np.empty(gains.size)
     for q in range(gains.size):
         gain, h, scale, cut = gains[q], depths[q], scales[q], cuts[q]
         if nl > 1 and q < nl:
@@ -145,8 +146,7 @@ def _modulus_at(sphere, modulus, gains, depths, scales, cuts, nl, c1, c2, depth,
         den = 1.0 / (1.0 + u)
         v = u * den
         if not sphere:
-            w = step * (v * scale / (1.0 + cut * a * a))
-            s_wv = w if q == 0 else s_wv + w
+            wv[q] = step * (v * scale / (1.0 + cut * a * a))
             continue
         xv = (lin + 2.0 * pw) * den * den
         w = step * scale
@@ -155,14 +155,15 @@ def _modulus_at(sphere, modulus, gains, depths, scales, cuts, nl, c1, c2, depth,
             g = 1.0 / (1.0 + cut * a2)
             w = w * g
             xv = xv - 2.0 * v * (1.0 - g)
-        s_wv = w * v if q == 0 else s_wv + w * v
-        s_wx = w * xv if q == 0 else s_wx + w * xv
+        wv[q] = w * v
+        wx[q] = w * xv
+    s_wv = _pairwise_sum(wv, gains.size)
     # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q  (E_s itself where no term acts: see
     # Tissue._effective)
     e = modulus if s_wv == 0.0 else 1.0 / (1.0 / modulus + s_wv)
     if not sphere:
         return e, 0.0
-    return e, -e * e * s_wx / (2.0 * (d if d > 1e-300 else 1e-300))
+    return e, -e * e * _pairwise_sum(wx, gains.size) / (2.0 * (d if d > 1e-300 else 1e-300))
 
 
 @njit(cache=True)

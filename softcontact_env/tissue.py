@@ -179,6 +179,29 @@ class FieldSample:
         return FieldSample(self.modulus_pa[:, k], self.depth_gain_pa[:, k])
 
 
+def _numpy_sum(values: list[float]) -> float:
+    """``np.sum`` of a 1-D float64 array, for a list of floats, bit for bit: numpy adds
+    fewer than 8 terms left to right and up to 128 pairwise in 8 interleaved partial sums
+    (its ``pairwise_sum``); longer lists are handed to numpy."""
+    n = len(values)
+    if n < 8:
+        total = 0.0
+        for v in values:
+            total += v
+        return total
+    if n > 128:
+        return float(np.sum(values))
+    r = values[:8]
+    end = n - n % 8
+    for i in range(8, end, 8):
+        for j in range(8):
+            r[j] += values[i + j]
+    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for v in values[end:]:
+        total += v
+    return total
+
+
 def _combine(e_s: np.ndarray, compliance: np.ndarray) -> np.ndarray:
     """``E_eff = 1 / (1 / E_s + sum_q ...)`` (Pa) from the surface modulus (Pa) and the depth
     terms' summed compliance (1/Pa), and exactly ``E_s`` where no term acts (sum 0): in
@@ -480,7 +503,8 @@ class Tissue:
         prev, cum = inv_s, 0.0
         c1, c2 = self._fit
         r1, r2 = 1.0 / c1, 1.0 / c2
-        s_wv = s_wx = None
+        wv: list[float] = []
+        wx: list[float] = []
         gains = depth_gain_pa.tolist() if isinstance(depth_gain_pa, np.ndarray) else depth_gain_pa
         for q, (gain, (h, scale, cut)) in enumerate(zip(gains, self._terms[env], strict=True)):
             if nl > 1 and q < nl:  # layers in sequence: E_q = E_s + sum_{j <= q} dE_j
@@ -496,8 +520,7 @@ class Tissue:
             den = 1.0 / (1.0 + u)
             v = u * den
             if not sphere:
-                w = step * (v * scale / (1.0 + cut * a * a))
-                s_wv = w if s_wv is None else s_wv + w
+                wv.append(step * (v * scale / (1.0 + cut * a * a)))
                 continue
             xv = (lin + 2.0 * pw) * den * den
             w = step * scale
@@ -505,12 +528,14 @@ class Tissue:
                 g = 1.0 / (1.0 + cut * a2)
                 w = w * g
                 xv = xv - 2.0 * v * (1.0 - g)
-            s_wv = w * v if s_wv is None else s_wv + w * v
-            s_wx = w * xv if s_wx is None else s_wx + w * xv
+            wv.append(w * v)
+            wx.append(w * xv)
+        # the terms summed in numpy's order (pairwise from 8 terms on), as _effective's sum
+        s_wv = _numpy_sum(wv)
         e = modulus_pa if s_wv == 0.0 else 1.0 / (1.0 / modulus_pa + s_wv)
         if not sphere:
             return e, 0.0
-        return e, -e * e * s_wx / (2.0 * (d if d > 1e-300 else 1e-300))
+        return e, -e * e * _numpy_sum(wx) / (2.0 * (d if d > 1e-300 else 1e-300))
 
     # -- stage 2: the contact law at one tick ----------------------------------------------
     def force(

@@ -241,3 +241,25 @@ def test_a_step_of_more_than_128_ticks_is_not_compiled():
     kw = {"decision_ticks": 129, "duration_s": 2.58, "overrides": {"robot.total_delay_s": 0.2}}
     env = SoftContactEnv("static_cubes", backend="reduced", **kw)
     assert env.sim.blocked and not env.sim.compiled
+
+
+@pytest.mark.parametrize("scenario", ["cardiac", "static_cubes"])
+def test_fast_paths_sum_many_depth_terms_in_numpys_order(scenario):
+    # 1 layer + 9 overlapping nodules under the path's start: the batched loop sums the
+    # depth terms with numpy's pairwise sum (8 partial sums from 8 terms on), which a plain
+    # left-to-right sum does not reproduce (it changed force_true on cardiac's Hunt-Crossley
+    # law); static_cubes: the flat punch (linear law)
+    # (stiff ones under the Hertz contact's small radius; soft ones under the punch, where 9
+    # stiff ones would add up to a negative compliance and no contact force at all)
+    modulus = (lambda i: 200e3 + 30e3 * i) if scenario == "cardiac" else (lambda i: 30e3 + 3e3 * i)
+    nodules = [
+        {"center_m": [0.004 + 0.001 * i, 0.001 * (i % 3)], "radius_m": 0.012,
+         "depth_m": 0.002 + 0.0004 * i, "youngs_modulus_pa": modulus(i), "edge_width_m": 0.003}
+        for i in range(9)
+    ]
+    ov = {"tissue.nodules": nodules}
+    slow = _rollout(scenario, "gains", 0, "batched", 300, duration_s=2.4, overrides=ov)
+    for path in ("compiled", "float"):
+        fast = _rollout(scenario, "gains", 0, path, 300, duration_s=2.4, overrides=ov)
+        _assert_identical(fast, slow)
+    assert any(row[4]["in_contact"] for row in slow if not isinstance(row[0], str))
