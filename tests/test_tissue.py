@@ -360,3 +360,51 @@ def test_one_env_fast_plan_follows_the_membrane_too():
         np.testing.assert_allclose(plan.surface_m, one.surface_m, rtol=1e-12, atol=0)
         np.testing.assert_allclose(plan.surface_rate_m_s, one.surface_rate_m_s, rtol=1e-12)
     assert not np.allclose(plans[0].surface_m[0, -1], plans[1].surface_m[0, -1])
+
+
+@pytest.mark.parametrize("law", ["linear", "hertz", "hunt_crossley"])
+def test_compiled_batched_force_equals_numpys_bit_for_bit(law, monkeypatch):
+    # Tissue.force on a vector env's (indentors, envs) tick runs in a numba kernel: the same
+    # operations element by element as _effective and law in numpy (procedural tissues with
+    # layers and nodules, depths in and out of contact, rates that make damping pull)
+    from softcontact_env.config import load_scenario
+    from softcontact_env.scenarios import draw_tissue
+
+    sc = load_scenario("random_tissue")
+    rng = np.random.default_rng(5)
+    cfgs = [replace(draw_tissue(sc, rng)[0], contact_law=law) for _ in range(12)]
+    cfgs[3] = replace(cfgs[3], layers=(), nodules=())  # no depth term beside ones with them
+    radii = np.array([[5e-3], [1.5e-3]])
+    for tissues in (cfgs, [replace(c, layers=(), nodules=()) for c in cfgs]):
+        model = Tissue(tissues)
+        x = rng.uniform(0.0, 0.08, (12, 40))
+        sample = model.field(x, rng.uniform(-0.01, 0.01, (12, 40)))
+        for k in range(40):
+            depth = rng.uniform(-1e-3, 6e-3, (2, 12))
+            rate = rng.normal(0.0, 0.05, (2, 12))
+            assert model._kernel_args(depth, rate, radii, sample.at(k)) is not None
+            f, stiff = model.force(depth, rate, radii, sample.at(k))
+            monkeypatch.setattr(Tissue, "compiled_force", False)
+            f_np, stiff_np = model.force(depth, rate, radii, sample.at(k))
+            monkeypatch.setattr(Tissue, "compiled_force", True)
+            assert np.array_equal(f, f_np) and np.array_equal(stiff, stiff_np)
+        assert (f > 0).any() and (f == 0).any()
+
+
+def test_a_vector_env_steps_the_same_with_the_compiled_contact(monkeypatch):
+    from softcontact_env.envs import SoftContactVectorEnv
+
+    def rollout():
+        env = SoftContactVectorEnv(num_envs=4, scenario="random_tissue", backend="reduced")
+        obs, _ = env.reset(seed=[0, 1, 2, 3])
+        rng = np.random.default_rng(0)
+        out = [obs]
+        for _ in range(120):
+            obs, r, te, tr, info = env.step(rng.uniform(-0.5, 0.5, (4, 3)))
+            out += [obs, r, info["force_true_ticks"]]
+        return out
+
+    fast = rollout()
+    monkeypatch.setattr(Tissue, "compiled_force", False)
+    slow = rollout()
+    assert all(np.array_equal(a, b) for a, b in zip(fast, slow, strict=True))
