@@ -595,6 +595,19 @@ class BatchLeastSquares(_Estimator):
         return np.asarray(v if np.isfinite(v) else 1e12)
 
 
+def _rowdot(a: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``a @ m.T`` for ``a`` of shape (..., L) and ``m`` of shape (K, L), row-invariant.
+
+    ``out[..., k] = sum_l a[..., l] m[k, l]`` as an element-wise product and numpy's pairwise
+    sum along the (contiguous) last axis, whose order of additions depends on ``L`` only: a
+    row of a batch gives the same bits as the row alone. BLAS's matmul does not promise that
+    (its blocking and kernels change with the batch size; measured: a (B, L) @ (L, 4) row
+    differs from the (L,) @ (L, 4) one in the last bits), which would keep a batched
+    :class:`LockInEstimator` from equalling its single estimators.
+    """
+    return np.sum(a[..., None, :] * m, axis=-1)
+
+
 class LockInEstimator(_Estimator):
     """Synchronous (lock-in) demodulation at the probe's known excitation frequency, with a
     polynomial nuisance and residual gating.
@@ -774,10 +787,21 @@ class LockInEstimator(_Estimator):
         """One tick: band-passed (or raw) probe displacement ``delta`` (m), force (N).
 
         Unlike the RLS/KF updates this returns None: the window is fitted when ``stiffness``
-        is read, so that reading once per step costs one fit."""
+        is read, so that reading once per step costs one fit.
+
+        A non-finite sample is skipped (counted in ``n_skipped``). The estimators of a batch
+        share the ring's position and the counts (``_pos``, ``n_updates``, ``n_skipped``), so
+        a batched sample must be finite on every estimator or on none: one non-finite on some
+        only raises ``ValueError`` (:class:`RowBatch` then steps its rows one by one)."""
         d = np.asarray(delta, dtype=float)
         f = np.asarray(force, dtype=float)
-        if not (np.all(np.isfinite(d)) and np.all(np.isfinite(f))):
+        good = np.isfinite(d) & np.isfinite(f)
+        if not good.all():
+            if good.any():
+                raise ValueError(
+                    f"delta/force: non-finite on {int((~good).sum())} of {good.size} estimators "
+                    "of the batch (their windows share one position: all or none)"
+                )
             self.n_skipped += 1
             return None
         n, p, pos = self.window, self.period, self._pos
@@ -790,7 +814,7 @@ class LockInEstimator(_Estimator):
             # residual power of the latest period after its [cos, sin, 1, tau] fit
             proj, x = self._projector(p, 1)
             seg = self._f[..., end - p : end]
-            resid = seg - (seg @ proj.T) @ x.T
+            resid = seg - _rowdot(_rowdot(seg, proj), x)
             power = np.mean(resid * resid, axis=-1)
             self.error = np.sqrt(power)
             if self.gate is not None:
@@ -827,8 +851,8 @@ class LockInEstimator(_Estimator):
             proj, x = self._projector(m, self.detrend)
             dseg = self._d[..., end - m : end]
             fseg = self._f[..., end - m : end]
-            bd = dseg @ proj.T
-            bf = fseg @ proj.T
+            bd = _rowdot(dseg, proj)
+            bf = _rowdot(fseg, proj)
             # X = a - j b for both channels; H = e^{j w tau} X_F / X_d = K + j w C
             xd = bd[..., 0] - 1j * bd[..., 1]
             xf = (bf[..., 0] - 1j * bf[..., 1]) * self._undelay
@@ -836,7 +860,7 @@ class LockInEstimator(_Estimator):
             ok = sel & (a > self.min_displacement_m)
             safe = np.where(ok, xd, 1.0)
             h = np.where(ok, xf / safe, h)
-            resid = fseg - bf @ x.T
+            resid = fseg - _rowdot(bf, x)
             dof = max(m - x.shape[1], 1)
             sig2 = np.sum(resid * resid, axis=-1) / dof
             # var(Re H) = sigma_r^2 / (m |X_d|^2 / 2)
@@ -885,10 +909,23 @@ _RLS_RUNNING = frozenset(
     ("_theta", "P", "_d_prev", "_f_prev", "error", "forgetting", "_e2", "n_updates",
      "n_skipped", "_stale", "batch_shape")
 )
+#: the attributes of a lock-in estimator that change as it runs, per estimator of a batch
+#: (leading batch axis) ...
+_LOCKIN_ROW_STATE = (
+    "_d", "_f", "_h", "_var", "_clean", "_level", "error", "forgetting", "gated", "_starved",
+    "amplitude_m",
+)
+#: ... and shared by the estimators of a batch (the ring's position, the counts, whether
+#: the window was fitted since the last sample)
+_LOCKIN_SHARED_STATE = ("_pos", "n_updates", "n_skipped", "_fitted")
+#: a lock-in estimator's running attributes (the rest are its settings; ``_pinv`` is a cache
+#: of its settings' projectors)
+_LOCKIN_RUNNING = frozenset((*_LOCKIN_ROW_STATE, *_LOCKIN_SHARED_STATE, "batch_shape", "_pinv"))
 
 
-def _rls_settings(est: _RLSBase) -> dict:
-    return {k: v for k, v in vars(est).items() if k not in _RLS_RUNNING}
+def _settings(est) -> dict:
+    running = _LOCKIN_RUNNING if isinstance(est, LockInEstimator) else _RLS_RUNNING
+    return {k: v for k, v in vars(est).items() if k not in running}
 
 
 def _same_settings(a: dict, b: dict) -> bool:
@@ -898,17 +935,27 @@ def _same_settings(a: dict, b: dict) -> bool:
 
 
 class RowBatch:
-    """Independent single-stream RLS estimators of equal settings stepped as one batched
+    """Independent single-stream estimators of equal settings stepped as one batched
     estimator (one numpy operation per tick for all of them instead of one per estimator).
 
-    ``RowBatch(estimators)`` takes ``batch_shape=()`` instances of one RLS class
-    (:class:`RLSAdaptiveForgetting` or :class:`RLSExponentialForgetting`) with the same
-    settings; ``rows[i]`` stands in for ``estimators[i]`` (its ``reset``, ``update_ticks``,
-    ``stiffness``, ``damping``, ``error``). Each step, :meth:`step` runs every row's ticks
-    at once; ``rows[i].update_ticks`` then returns row ``i``'s result (and checks it is given
-    the samples :meth:`step` ran). The RLS updates are element-wise over the batch, so each
-    row equals its own estimator bit for bit
-    (``tests/test_batched_eval.py::test_row_batch_equals_single_estimators``).
+    ``RowBatch(estimators)`` takes ``batch_shape=()`` instances of one class -- an RLS
+    (:class:`RLSAdaptiveForgetting`, :class:`RLSExponentialForgetting`) or the lock-in
+    (:class:`LockInEstimator`) -- with the same settings; ``rows[i]`` stands in for
+    ``estimators[i]`` (its ``reset``, ``update_ticks``, ``stiffness``, ``damping``,
+    ``error``). Each step, :meth:`step` runs every row's ticks at once; ``rows[i].update_ticks``
+    then returns row ``i``'s result (and checks it is given the samples :meth:`step` ran).
+    Each row equals its own estimator bit for bit
+    (``tests/test_batched_eval.py::test_row_batch_equals_single_estimators``,
+    ``::test_lockin_row_batch_equals_single_estimators``): the RLS updates are element-wise
+    over the batch; the lock-in's are element-wise but for its fits' sums, which run in an
+    order that does not depend on the batch (:func:`_rowdot`).
+
+    The lock-in's rows share the ring's position and counts (see
+    :meth:`LockInEstimator.update`). While every row is reset together (a leaderboard
+    cell's episodes start together) and each tick's sample is finite on all rows or on none,
+    they step as one batched estimator; the first step after some rows only were reset, or
+    with a sample non-finite on some rows only, splits the batch into one estimator per row
+    (each the batched one's row, bit for bit), which then step one by one (``split``).
     """
 
     def __init__(self, estimators: list):
@@ -922,31 +969,57 @@ class RowBatch:
                     f"{getattr(est, 'batch_shape', None)!r} cannot join a batch of "
                     f"{type(first).__name__}"
                 )
-            if not _same_settings(_rls_settings(est), _rls_settings(first)):
+            if not _same_settings(_settings(est), _settings(first)):
                 raise ValueError("estimators: their settings differ (one batch needs equal ones)")
         n = len(estimators)
+        self._lockin = isinstance(first, LockInEstimator)
         self._fresh = copy.deepcopy(first)
         self._fresh.reset()
         self.batched = copy.deepcopy(first)
         self.batched.batch_shape = (n,)
         self.batched.reset()
+        #: the lock-in's estimators one per row once the batch was split (None: batched)
+        self.split: list[LockInEstimator] | None = None
+        self._reset = np.zeros(n, dtype=bool)  # lock-in rows reset since the last step
         self.rows = [_BatchRow(self, i) for i in range(n)]
         self._pending = np.zeros(n, dtype=bool)
         self._samples: tuple[np.ndarray, np.ndarray] | None = None
         self._worst = np.zeros(n)
-        self._stiffness = self.batched.stiffness
-        self._damping = self.batched.damping
+        self._read_out()
 
     @staticmethod
     def batchable(est) -> bool:
-        """True for a single-stream RLS estimator (what a :class:`RowBatch` can hold)."""
-        return isinstance(est, _RLSBase) and est.batch_shape == ()
+        """True for a single-stream RLS or lock-in estimator (what a :class:`RowBatch` can
+        hold)."""
+        return isinstance(est, (_RLSBase, LockInEstimator)) and est.batch_shape == ()
+
+    def _read_out(self) -> None:
+        """Cache every row's ``stiffness``, ``damping`` and ``error`` (the lock-in fits its
+        window here, once per step, as a single estimator does when they are read)."""
+        if self.split is None:
+            est = self.batched
+            self._stiffness = est.stiffness
+            self._damping = est.damping
+            self._error = np.array(est.error, copy=True)
+        else:
+            self._stiffness = np.array([s.stiffness for s in self.split])
+            self._damping = np.array([s.damping for s in self.split])
+            self._error = np.array([s.error for s in self.split])
 
     def step(self, delta: np.ndarray, force: np.ndarray, compiled: bool = True) -> None:
         """Every row's ticks of one step: ``delta`` (m) and ``force`` (N) of shape
-        (rows, ticks). ``compiled``: each tick in the numba kernels of
+        (rows, ticks). ``compiled`` (RLS only): each tick in the numba kernels of
         :mod:`baselines.compiled` (the same operations; a tick with a non-finite sample, or
         after one, takes the estimator's numpy ``update``), else the numpy ``update``."""
+        if self._lockin:
+            self._step_lockin(np.asarray(delta, dtype=float), np.asarray(force, dtype=float))
+        else:
+            self._step_rls(delta, force, compiled)
+        self._read_out()
+        self._samples = (np.array(delta), np.array(force))
+        self._pending[:] = True
+
+    def _step_rls(self, delta: np.ndarray, force: np.ndarray, compiled: bool) -> None:
         est = self.batched
         # tick-major: each tick's column contiguous
         d = np.ascontiguousarray(np.asarray(delta, dtype=float).T)
@@ -988,21 +1061,70 @@ class RowBatch:
             err = np.abs(est.error)
             worst = np.where(err > worst, err, worst)
         self._worst = worst
-        self._stiffness = est.stiffness
-        self._damping = est.damping
-        self._samples = (np.array(delta), np.array(force))
-        self._pending[:] = True
+
+    def _step_lockin(self, d: np.ndarray, f: np.ndarray) -> None:
+        est = self.batched
+        if self.split is None and self._reset.any():
+            if self._reset.all():
+                est.reset()
+            else:  # some rows start over, the others go on: their rings part
+                self._split()
+        self._reset[:] = False
+        if self.split is None:
+            good = np.isfinite(d) & np.isfinite(f)
+            # each tick finite on every row or on none (LockInEstimator.update's condition)
+            if np.all(good.all(axis=0) | ~good.any(axis=0)):
+                # tick-major: each tick's column contiguous
+                d, f = np.ascontiguousarray(d.T), np.ascontiguousarray(f.T)
+                worst = np.zeros(d.shape[1])
+                for dk, fk in zip(d, f, strict=True):
+                    est.update(dk, fk)
+                    # Python's max(worst, |error|) of update_ticks
+                    err = np.abs(est.error)
+                    worst = np.where(err > worst, err, worst)
+                self._worst = worst
+                return
+            self._split()
+        self._worst = np.array(
+            [s.update_ticks(di, fi) for s, di, fi in zip(self.split, d, f, strict=True)]
+        )
+
+    def _split(self) -> None:
+        """One lock-in estimator per row, each in its row's state of the batched one (the
+        rows reset since the last step in the fresh state)."""
+        est = self.batched
+        split = []
+        for i in range(len(self.rows)):
+            single = copy.deepcopy(self._fresh)
+            if not self._reset[i]:
+                for key in _LOCKIN_ROW_STATE:
+                    setattr(single, key, np.array(getattr(est, key)[i], copy=True))
+                for key in _LOCKIN_SHARED_STATE:
+                    setattr(single, key, getattr(est, key))
+            split.append(single)
+        self.split = split
 
     def reset_row(self, i: int) -> None:
         """Row ``i`` back to its estimator's state after ``reset``."""
-        est, fresh = self.batched, self._fresh
-        for key in ("_theta", "P", "_d_prev", "_f_prev", "error", "forgetting", "_e2",
-                    "n_skipped", "_stale"):
-            value = np.array(getattr(est, key), copy=True)
-            value[i] = getattr(fresh, key)
-            setattr(est, key, value)
-        self._stiffness = est.stiffness
-        self._damping = est.damping
+        if self._lockin:
+            if self.split is not None:
+                self.split[i].reset()
+            else:  # at the next step: the whole batch, or the split rows
+                self._reset[i] = True
+            self._stiffness = self._stiffness.copy()
+            self._damping = self._damping.copy()
+            self._error = self._error.copy()
+            self._stiffness[i] = self._fresh.stiffness
+            self._damping[i] = self._fresh.damping
+            self._error[i] = self._fresh.error
+        else:
+            est, fresh = self.batched, self._fresh
+            for key in ("_theta", "P", "_d_prev", "_f_prev", "error", "forgetting", "_e2",
+                        "n_skipped", "_stale"):
+                value = np.array(getattr(est, key), copy=True)
+                value[i] = getattr(fresh, key)
+                setattr(est, key, value)
+            self._read_out()
         self._pending[i] = False
 
 
@@ -1033,7 +1155,7 @@ class _BatchRow:
 
     @property
     def error(self) -> np.ndarray:
-        return self._batch.batched.error[self._i]
+        return self._batch._error[self._i]
 
     @property
     def stiffness(self) -> np.ndarray:
