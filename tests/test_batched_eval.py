@@ -1,6 +1,7 @@
 """The leaderboard's batched evaluation (a reduced cell's seeds in one vector env,
 :func:`leaderboard.execute.run_cell`) gives the rows of one episode at a time, and the batched
-RLS rows (:class:`baselines.estimators.RowBatch`) equal single estimators bit for bit."""
+RLS and lock-in rows (:class:`baselines.estimators.RowBatch`) equal single estimators bit for
+bit."""
 
 from __future__ import annotations
 
@@ -11,11 +12,24 @@ import pytest
 
 from baselines.estimators import (
     KalmanRandomWalk,
+    LockInEstimator,
     RLSAdaptiveForgetting,
     RLSExponentialForgetting,
     RowBatch,
+    _rowdot,
 )
-from leaderboard.execute import _run_batched, batchable, cells, run_cell, run_episode, run_tasks
+from leaderboard.execute import (
+    _action_mode,
+    _make_policy,
+    _RowEnv,
+    _run_batched,
+    _share_estimators,
+    batchable,
+    cells,
+    run_cell,
+    run_episode,
+    run_tasks,
+)
 from leaderboard.suite import EpisodeTask
 
 #: every reference policy that runs batched
@@ -97,6 +111,149 @@ def test_row_batch_refuses_what_it_cannot_batch():
     batch.step(np.zeros((2, 3)), np.zeros((2, 3)))
     with pytest.raises(RuntimeError, match="other samples"):
         batch.rows[0].update_ticks(np.ones(3), np.zeros(3))
+
+
+def _lockin_data(rng, ticks: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    # a 20 Hz, 0.05 mm probe (random phase per row) into a spring-damper whose stiffness
+    # steps at a random time per row (with a force step: the band-pass ringing that gates
+    # the lock-in), a slow drift, 3 mN of force noise; shape (ticks, n)
+    t = np.arange(ticks)[:, None] * 1e-3
+    phase = rng.uniform(0.0, 2.0 * np.pi, n)
+    d = 5e-5 * np.sin(2.0 * np.pi * 20.0 * t + phase)
+    v = 5e-5 * 2.0 * np.pi * 20.0 * np.cos(2.0 * np.pi * 20.0 * t + phase)
+    edge = rng.uniform(0.2, 0.8, n) * t[-1]
+    k = np.where(t >= edge, 2000.0, 800.0)
+    f = k * d + 2e-3 * k * v + 0.05 * (t >= edge) + 0.02 * np.sin(2.0 * np.pi * 1.3 * t)
+    return d, f + rng.normal(0.0, 3e-3, d.shape)
+
+
+def test_rowdot_rows_equal_single_rows_over_random_windows():
+    # the lock-in's sums over windows of its doubled ring (at every length it fits, at
+    # random positions): a row of a batch of 1..16 rows gives the bits of the row alone
+    # (shape ()), where BLAS's matmul does not
+    rng = np.random.default_rng(7)
+    est = LockInEstimator(1e-3)
+    p, n = est.period, est.window
+    blas_differs = 0
+    for m in range(p, n + 1, p):
+        for degree in (1, est.detrend):
+            proj, x = est._projector(m, degree)
+            for b in range(1, 17):
+                ring = rng.normal(0.0, 1e-4, (b, 2 * n))
+                end = int(rng.integers(m, 2 * n + 1))
+                seg = ring[..., end - m : end]
+                coef = _rowdot(seg, proj)
+                fit = _rowdot(coef, x)
+                blas = seg @ proj.T
+                for i in range(b):
+                    assert np.array_equal(coef[i], _rowdot(seg[i], proj))
+                    assert np.array_equal(fit[i], _rowdot(coef[i], x))
+                    blas_differs += not np.array_equal(blas[i], seg[i] @ proj.T)
+            assert _rowdot(seg[0], proj).shape == (proj.shape[0],)
+    assert blas_differs > 0  # what the row-invariant sums are for
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 16])
+def test_batched_lockin_rows_equal_single_lockins(n):
+    # a LockInEstimator of batch shape (n,) on n streams through stiffness edges (gated
+    # windows of different lengths per row, the ring wrapping at every position)
+    rng = np.random.default_rng(n)
+    ticks, t = 1400, 20
+    d, f = _lockin_data(rng, ticks, n)
+    batched = LockInEstimator(1e-3, batch_shape=(n,))
+    singles = [LockInEstimator(1e-3) for _ in range(n)]
+    lengths = set()
+    for k in range(ticks // t):
+        for j in range(k * t, (k + 1) * t):
+            batched.update(d[j], f[j])
+            for i, s in enumerate(singles):
+                s.update(d[j, i], f[j, i])
+                assert batched.error[i] == s.error
+        lengths.update(((batched._clean // batched.period) * batched.period).tolist())
+        for i, s in enumerate(singles):
+            assert batched.complex_stiffness[i] == s.complex_stiffness
+            assert batched.stiffness_variance[i] == s.stiffness_variance
+            assert batched.amplitude_m[i] == s.amplitude_m
+            assert batched.gated[i] == s.gated
+    assert len(lengths) > 2  # restarted windows: the fits ran at several lengths at once
+    assert np.all(batched.stiffness > 1500.0)  # each row found its stiffer tissue
+
+
+def test_lockin_row_batch_equals_single_estimators():
+    n, steps, t = 6, 100, 20
+    rng = np.random.default_rng(11)
+    d, f = _lockin_data(rng, steps * t, n)
+    d[700:703, :] = np.nan  # a bad stretch on every row: the batch skips it together
+    f[1234, 4] = np.inf  # one bad sample on row 4 alone: the batch splits at its step
+    singles = [LockInEstimator(1e-3) for _ in range(n)]
+    batch = RowBatch([LockInEstimator(1e-3) for _ in range(n)])
+    for s, row in zip(singles, batch.rows, strict=True):  # every row resets at the start
+        s.reset()
+        row.reset()
+    for k in range(steps):
+        if k == 80:  # row 2 starts a new episode alone
+            singles[2].reset()
+            batch.rows[2].reset()
+            assert batch.rows[2].stiffness == singles[2].stiffness
+        sl = slice(k * t, (k + 1) * t)
+        batch.step(d[sl].T, f[sl].T)
+        assert (batch.split is None) == (k < 1234 // t)
+        for i in range(n):
+            worst = singles[i].update_ticks(d[sl, i], f[sl, i])
+            assert batch.rows[i].update_ticks(d[sl, i], f[sl, i]) == worst
+            assert batch.rows[i].stiffness == singles[i].stiffness
+            assert batch.rows[i].damping == singles[i].damping
+            assert batch.rows[i].error == singles[i].error
+    assert [s.n_skipped for s in singles] == [3, 3, 0, 3, 4, 3]  # row 2 was reset
+    assert batch.split[4].n_skipped == 4
+
+
+def test_lockin_row_batch_splits_when_some_rows_only_reset():
+    n, t = 3, 20
+    d, f = _lockin_data(np.random.default_rng(5), 60 * t, n)
+    singles = [LockInEstimator(1e-3) for _ in range(n)]
+    batch = RowBatch([LockInEstimator(1e-3) for _ in range(n)])
+    for k in range(60):
+        if k == 30:  # every row starts over together: still one batch
+            for s, row in zip(singles, batch.rows, strict=True):
+                s.reset()
+                row.reset()
+        if k == 45:  # row 0 alone
+            singles[0].reset()
+            batch.rows[0].reset()
+        sl = slice(k * t, (k + 1) * t)
+        batch.step(d[sl].T, f[sl].T)
+        assert (batch.split is None) == (k < 45)
+        for i in range(n):
+            assert batch.rows[i].update_ticks(d[sl, i], f[sl, i]) == singles[i].update_ticks(
+                d[sl, i], f[sl, i]
+            )
+            assert batch.rows[i].stiffness == singles[i].stiffness
+
+
+def test_batched_lockin_refuses_a_sample_bad_on_some_rows_only():
+    est = LockInEstimator(1e-3, batch_shape=(3,))
+    with pytest.raises(ValueError, match="non-finite on 1 of 3"):
+        est.update(np.array([0.0, np.nan, 0.0]), np.zeros(3))
+    est.update(np.full(3, np.nan), np.zeros(3))  # bad on every row: skipped together
+    assert est.n_skipped == 1 and est.n_updates == 0
+
+
+@pytest.mark.parametrize("policy", ["adaptive_lockin", "predictive_ff_lockin"])
+def test_a_cells_lockin_estimators_share_one_row_batch(policy):
+    from softcontact_env.envs import SoftContactVectorEnv
+
+    tasks = [EpisodeTask(policy, "static_cubes", "reduced", s) for s in range(3)]
+    venv = SoftContactVectorEnv(
+        num_envs=3, scenario="static_cubes", backend="reduced", action_mode=_action_mode(tasks[0])
+    )
+    try:
+        policies = [_make_policy(t, _RowEnv(venv, i))[0] for i, t in enumerate(tasks)]
+        batches = _share_estimators(policies)
+    finally:
+        venv.close()
+    assert len(batches) == 1 and isinstance(batches[0].batched, LockInEstimator)
+    assert [p.estimator for p in policies] == batches[0].rows
 
 
 @pytest.mark.parametrize("policy", BATCHED_POLICIES)
