@@ -921,10 +921,20 @@ _LOCKIN_SHARED_STATE = ("_pos", "n_updates", "n_skipped", "_fitted")
 #: a lock-in estimator's running attributes (the rest are its settings; ``_pinv`` is a cache
 #: of its settings' projectors)
 _LOCKIN_RUNNING = frozenset((*_LOCKIN_ROW_STATE, *_LOCKIN_SHARED_STATE, "batch_shape", "_pinv"))
+#: the attributes of a Kalman estimator that change as it runs (``kf``: filterpy's filter)
+_KF_RUNNING = frozenset(
+    ("kf", "_d_prev", "_f_prev", "error", "forgetting", "n_updates", "n_skipped", "_stale",
+     "batch_shape")
+)
 
 
 def _settings(est) -> dict:
-    running = _LOCKIN_RUNNING if isinstance(est, LockInEstimator) else _RLS_RUNNING
+    if isinstance(est, LockInEstimator):
+        running = _LOCKIN_RUNNING
+    elif isinstance(est, KalmanRandomWalk):
+        running = _KF_RUNNING
+    else:
+        running = _RLS_RUNNING
     return {k: v for k, v in vars(est).items() if k not in running}
 
 
@@ -934,21 +944,109 @@ def _same_settings(a: dict, b: dict) -> bool:
     return all(np.array_equal(np.asarray(a[k]), np.asarray(b[k])) for k in a)
 
 
+class _KalmanRows:
+    """``n`` :class:`KalmanRandomWalk` filters of one setting as stacked arrays, for
+    :class:`RowBatch`: each tick runs ``filterpy.kalman.KalmanFilter.predict`` and ``update``
+    (filterpy 1.4.5, ``F = I``, no control input, ``alpha = 1``) operation for operation on
+    every row at once, with ``np.matmul`` over the stack where filterpy calls ``np.dot`` on
+    one filter's matrices and ``np.linalg.inv`` of the stacked ``S``. Each stacked product
+    is its row's own 2x2 (or smaller) product, so a row equals its filterpy filter bit for
+    bit (``tests/test_batched_eval.py::test_kalman_row_batch_equals_filterpy_on_a_closed_loop_episode``
+    checks it on a recorded closed-loop ``adaptive_kf`` episode)."""
+
+    def __init__(self, est: KalmanRandomWalk, n: int):
+        self.dt, self.d_s, self.f_s, self.p_max = est.dt, est.d_s, est.f_s, est.p_max
+        self.batch_shape = (n,)
+        kf = est.kf
+        self._x0 = np.array(est._theta0.reshape(2, 1))
+        self._p0 = est.p0 * np.eye(2)
+        self.F, self.Q, self.R = np.array(kf.F), np.array(kf.Q), np.array(kf.R)
+        self._I = np.eye(2)
+        self.reset()
+
+    def reset(self) -> None:
+        n = self.batch_shape[0]
+        self.x = np.broadcast_to(self._x0, (n, 2, 1)).copy()
+        self.P = np.broadcast_to(self._p0, (n, 2, 2)).copy()
+        self._d_prev = np.zeros(n)
+        self._f_prev = np.zeros(n)
+        self.error = np.zeros(n)
+        self.n_updates = np.zeros(n, dtype=int)
+        self.n_skipped = np.zeros(n, dtype=int)
+        self._stale = np.zeros(n, dtype=bool)
+
+    def reset_row(self, i: int) -> None:
+        self.x[i], self.P[i] = self._x0, self._p0
+        self._d_prev[i] = self._f_prev[i] = self.error[i] = 0.0
+        self.n_updates[i] = self.n_skipped[i] = 0
+        self._stale[i] = False
+
+    def update(self, delta: np.ndarray, force: np.ndarray) -> None:
+        """One tick of every row (m, N; shape (n,)); :meth:`KalmanRandomWalk.update` per row:
+        a non-finite sample is skipped, the next one only refills the previous value."""
+        mm, tr = np.matmul, (lambda a: np.swapaxes(a, -1, -2))
+        good = np.isfinite(delta) & np.isfinite(force)
+        run = good & ~self._stale
+        d, f = np.where(good, delta, 0.0), np.where(good, force, 0.0)
+        # phi_k = [d_k, d_{k-1}] / d_s ;  y_k = (F_k + F_{k-1}) / F_s
+        H = (np.stack((d, self._d_prev), axis=-1) / self.d_s)[:, None, :]
+        z = ((f + self._f_prev) / self.f_s)[:, None, None]
+        # predict: x = F x ;  P = alpha^2 F P F' + Q   (theta_{k+1|k} = theta_k, P += Q)
+        x = mm(self.F, self.x)
+        P = 1.0 * mm(mm(self.F, self.P), self.F.T) + self.Q
+        # the cap on P's trace (KalmanRandomWalk.update)
+        trace = np.trace(P, axis1=-2, axis2=-1)
+        capped = trace > self.p_max
+        P = np.where(capped[:, None, None], P * (self.p_max / trace)[:, None, None], P)
+        # update with H = phi_k: y = z - H x ;  S = H P H' + R ;  K = P H' S^-1
+        y = z - mm(H, x)
+        pht = mm(P, tr(H))
+        S = mm(H, pht) + self.R
+        K = mm(pht, np.linalg.inv(S))
+        x = x + mm(K, y)
+        # P = (I - K H) P (I - K H)' + K R K'   (Joseph form)
+        ikh = self._I - mm(K, H)
+        P = mm(mm(ikh, P), tr(ikh)) + mm(mm(K, self.R), tr(K))
+        self.x = np.where(run[:, None, None], x, self.x)
+        self.P = np.where(run[:, None, None], P, self.P)
+        self.error = np.where(run, y[:, 0, 0] * self.f_s, self.error)
+        self.n_updates = self.n_updates + run
+        self.n_skipped = self.n_skipped + ~good
+        self._d_prev = np.where(good, d, self._d_prev)
+        self._f_prev = np.where(good, f, self._f_prev)
+        self._stale = ~good
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        return theta_to_kd(self.x[:, :, 0] * (self.f_s / self.d_s), self.dt)[0]
+
+    @property
+    def damping(self) -> np.ndarray:
+        return theta_to_kd(self.x[:, :, 0] * (self.f_s / self.d_s), self.dt)[1]
+
+
 class RowBatch:
     """Independent single-stream estimators of equal settings stepped as one batched
     estimator (one numpy operation per tick for all of them instead of one per estimator).
 
     ``RowBatch(estimators)`` takes ``batch_shape=()`` instances of one class -- an RLS
-    (:class:`RLSAdaptiveForgetting`, :class:`RLSExponentialForgetting`) or the lock-in
-    (:class:`LockInEstimator`) -- with the same settings; ``rows[i]`` stands in for
+    (:class:`RLSAdaptiveForgetting`, :class:`RLSExponentialForgetting`), the lock-in
+    (:class:`LockInEstimator`) or the Kalman filter (:class:`KalmanRandomWalk`, stacked by
+    :class:`_KalmanRows`) -- with the same settings; ``rows[i]`` stands in for
     ``estimators[i]`` (its ``reset``, ``update_ticks``, ``stiffness``, ``damping``,
     ``error``). Each step, :meth:`step` runs every row's ticks at once; ``rows[i].update_ticks``
     then returns row ``i``'s result (and checks it is given the samples :meth:`step` ran).
     Each row equals its own estimator bit for bit
     (``tests/test_batched_eval.py::test_row_batch_equals_single_estimators``,
-    ``::test_lockin_row_batch_equals_single_estimators``): the RLS updates are element-wise
-    over the batch; the lock-in's are element-wise but for its fits' sums, which run in an
-    order that does not depend on the batch (:func:`_rowdot`).
+    ``::test_lockin_row_batch_equals_single_estimators``,
+    ``::test_kalman_row_batch_equals_filterpy_on_a_closed_loop_episode``): the RLS updates
+    are element-wise over the batch; the lock-in's are element-wise but for its fits' sums,
+    which run in an order that does not depend on the batch (:func:`_rowdot`); the Kalman
+    filter's products are each row's own small matrix products.
+
+    A lock-in row is fitted at every step (a single estimator fits when ``stiffness`` is
+    read, and holds its last estimate where a fit finds too little excitation: rows equal
+    single estimators whose ``stiffness`` is read after every step, as the policies do).
 
     The lock-in's rows share the ring's position and counts (see
     :meth:`LockInEstimator.update`). While every row is reset together (a leaderboard
@@ -973,11 +1071,15 @@ class RowBatch:
                 raise ValueError("estimators: their settings differ (one batch needs equal ones)")
         n = len(estimators)
         self._lockin = isinstance(first, LockInEstimator)
+        self._kalman = isinstance(first, KalmanRandomWalk)
         self._fresh = copy.deepcopy(first)
         self._fresh.reset()
-        self.batched = copy.deepcopy(first)
-        self.batched.batch_shape = (n,)
-        self.batched.reset()
+        if self._kalman:
+            self.batched = _KalmanRows(first, n)
+        else:
+            self.batched = copy.deepcopy(first)
+            self.batched.batch_shape = (n,)
+            self.batched.reset()
         #: the lock-in's estimators one per row once the batch was split (None: batched)
         self.split: list[LockInEstimator] | None = None
         self._reset = np.zeros(n, dtype=bool)  # lock-in rows reset since the last step
@@ -989,9 +1091,10 @@ class RowBatch:
 
     @staticmethod
     def batchable(est) -> bool:
-        """True for a single-stream RLS or lock-in estimator (what a :class:`RowBatch` can
-        hold)."""
-        return isinstance(est, (_RLSBase, LockInEstimator)) and est.batch_shape == ()
+        """True for a single-stream RLS, lock-in or Kalman estimator (what a
+        :class:`RowBatch` can hold)."""
+        kinds = (_RLSBase, LockInEstimator, KalmanRandomWalk)
+        return isinstance(est, kinds) and est.batch_shape == ()
 
     def _read_out(self) -> None:
         """Cache every row's ``stiffness``, ``damping`` and ``error`` (the lock-in fits its
@@ -1013,6 +1116,8 @@ class RowBatch:
         after one, takes the estimator's numpy ``update``), else the numpy ``update``."""
         if self._lockin:
             self._step_lockin(np.asarray(delta, dtype=float), np.asarray(force, dtype=float))
+        elif self._kalman:
+            self._step_ticks(np.asarray(delta, dtype=float), np.asarray(force, dtype=float))
         else:
             self._step_rls(delta, force, compiled)
         self._read_out()
@@ -1074,20 +1179,26 @@ class RowBatch:
             good = np.isfinite(d) & np.isfinite(f)
             # each tick finite on every row or on none (LockInEstimator.update's condition)
             if np.all(good.all(axis=0) | ~good.any(axis=0)):
-                # tick-major: each tick's column contiguous
-                d, f = np.ascontiguousarray(d.T), np.ascontiguousarray(f.T)
-                worst = np.zeros(d.shape[1])
-                for dk, fk in zip(d, f, strict=True):
-                    est.update(dk, fk)
-                    # Python's max(worst, |error|) of update_ticks
-                    err = np.abs(est.error)
-                    worst = np.where(err > worst, err, worst)
-                self._worst = worst
+                self._step_ticks(d, f)
                 return
             self._split()
         self._worst = np.array(
             [s.update_ticks(di, fi) for s, di, fi in zip(self.split, d, f, strict=True)]
         )
+
+    def _step_ticks(self, d: np.ndarray, f: np.ndarray) -> None:
+        """The batched estimator's ``update`` on each tick of (rows, ticks) samples, and each
+        row's largest ``|error|`` (``update_ticks``)."""
+        est = self.batched
+        # tick-major: each tick's column contiguous
+        d, f = np.ascontiguousarray(d.T), np.ascontiguousarray(f.T)
+        worst = np.zeros(d.shape[1])
+        for dk, fk in zip(d, f, strict=True):
+            est.update(dk, fk)
+            # Python's max(worst, |error|) of update_ticks (a NaN is never larger)
+            err = np.abs(est.error)
+            worst = np.where(err > worst, err, worst)
+        self._worst = worst
 
     def _split(self) -> None:
         """One lock-in estimator per row, each in its row's state of the batched one (the
@@ -1117,6 +1228,9 @@ class RowBatch:
             self._stiffness[i] = self._fresh.stiffness
             self._damping[i] = self._fresh.damping
             self._error[i] = self._fresh.error
+        elif self._kalman:
+            self.batched.reset_row(i)
+            self._read_out()
         else:
             est, fresh = self.batched, self._fresh
             for key in ("_theta", "P", "_d_prev", "_f_prev", "error", "forgetting", "_e2",

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from baselines.estimators import (
+    BatchLeastSquares,
     KalmanRandomWalk,
     LockInEstimator,
     RLSAdaptiveForgetting,
@@ -20,6 +21,7 @@ from baselines.estimators import (
 )
 from leaderboard.execute import (
     _action_mode,
+    _make_env,
     _make_policy,
     _RowEnv,
     _run_batched,
@@ -102,7 +104,13 @@ def test_row_batch_refuses_what_it_cannot_batch():
     with pytest.raises(ValueError, match="cannot join"):
         RowBatch([RLSAdaptiveForgetting(1e-3), RLSExponentialForgetting(1e-3)])
     with pytest.raises(ValueError, match="cannot join"):
-        RowBatch([KalmanRandomWalk(1e-3)])
+        RowBatch([BatchLeastSquares(1e-3)])
+    with pytest.raises(ValueError, match="cannot join"):
+        RowBatch([LockInEstimator(1e-3, batch_shape=(2,))])
+    with pytest.raises(ValueError, match="cannot join"):
+        RowBatch([KalmanRandomWalk(1e-3), LockInEstimator(1e-3)])
+    with pytest.raises(ValueError, match="settings differ"):
+        RowBatch([KalmanRandomWalk(1e-3), KalmanRandomWalk(1e-3, q=1e-3)])
     with pytest.raises(ValueError, match="settings differ"):
         RowBatch([RLSAdaptiveForgetting(1e-3), RLSAdaptiveForgetting(1e-3, e0=0.01)])
     batch = RowBatch([RLSAdaptiveForgetting(1e-3) for _ in range(2)])
@@ -237,6 +245,60 @@ def test_batched_lockin_refuses_a_sample_bad_on_some_rows_only():
         est.update(np.array([0.0, np.nan, 0.0]), np.zeros(3))
     est.update(np.full(3, np.nan), np.zeros(3))  # bad on every row: skipped together
     assert est.n_skipped == 1 and est.n_updates == 0
+
+
+def _closed_loop_probe_channel(policy: str, seeds: range, duration_s: float):
+    # the probe channel a policy's estimator sees on closed-loop reduced episodes (one per
+    # seed), shape (ticks, seeds), cut to the shortest episode
+    from softcontact_env.rollout import Rollout
+
+    records = []
+    for seed in seeds:
+        task = EpisodeTask(policy, "random_tissue", "reduced", seed,
+                           scenario_overrides=(("task.duration_s", duration_s),))
+        env = _make_env(task)
+        pol, _ = _make_policy(task, env)
+        seen = []
+        update_ticks = pol.estimator.update_ticks
+
+        def record(d, f, seen=seen, update_ticks=update_ticks):
+            seen.append((np.array(d, dtype=float), np.array(f, dtype=float)))
+            return update_ticks(d, f)
+
+        pol.estimator.update_ticks = record
+        Rollout(env, pol, settle_s=task.settle_s).run(seed)
+        env.close()
+        records.append([np.concatenate(c) for c in zip(*seen, strict=True)])
+    ticks = min(len(d) for d, _ in records)
+    return (np.stack([r[j][:ticks] for r in records], axis=1) for j in (0, 1))
+
+
+def test_kalman_row_batch_equals_filterpy_on_a_closed_loop_episode():
+    # the stacked filter (baselines.estimators._KalmanRows) against filterpy's, tick by tick
+    # on what adaptive_kf's estimator saw in closed loop: the state, P and the residual
+    n, t = 4, 20
+    d, f = _closed_loop_probe_channel("adaptive_kf", range(n), 3.0)
+    d[1000, 1] = np.nan  # one bad sample on row 1: it holds, then refills its regressor
+    singles = [KalmanRandomWalk(1e-3) for _ in range(n)]
+    batch = RowBatch([KalmanRandomWalk(1e-3) for _ in range(n)])
+    rows = batch.batched
+    for k in range(d.shape[0] // t):
+        if k == 120:  # row 3 starts a new episode alone
+            singles[3].reset()
+            batch.rows[3].reset()
+        sl = slice(k * t, (k + 1) * t)
+        batch.step(d[sl].T, f[sl].T)
+        for i in range(n):
+            worst = singles[i].update_ticks(d[sl, i], f[sl, i])
+            assert batch.rows[i].update_ticks(d[sl, i], f[sl, i]) == worst
+            assert batch.rows[i].stiffness == singles[i].stiffness
+            assert batch.rows[i].damping == singles[i].damping
+            assert batch.rows[i].error == singles[i].error
+            assert np.array_equal(rows.x[i], singles[i].kf.x)
+            assert np.array_equal(rows.P[i], singles[i].kf.P)
+    assert [s.n_skipped for s in singles] == rows.n_skipped.tolist() == [0, 1, 0, 0]
+    assert [s.n_updates for s in singles] == rows.n_updates.tolist()
+    assert singles[0].n_updates > 2000
 
 
 @pytest.mark.parametrize("policy", ["adaptive_lockin", "predictive_ff_lockin"])
