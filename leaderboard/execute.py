@@ -239,8 +239,8 @@ def _row_info(info: dict[str, np.ndarray], i: int) -> dict:
 
 
 def _share_estimators(policies: list) -> list:
-    """One :class:`baselines.estimators.RowBatch` for the policies' RLS estimators (all of
-    them or none); each policy's ``estimator`` becomes its row."""
+    """One :class:`baselines.estimators.RowBatch` for the policies' estimators (RLS, lock-in
+    or Kalman; all of them or none); each policy's ``estimator`` becomes its row."""
     from baselines.estimators import RowBatch
 
     # a residual agent's estimator is its reference policy's

@@ -301,6 +301,21 @@ def test_kalman_row_batch_equals_filterpy_on_a_closed_loop_episode():
     assert singles[0].n_updates > 2000
 
 
+def test_kalman_rows_equal_filterpy_at_every_batch_size():
+    # 1 to 16 stacked filters on probe data through a stiffness edge: each row's state and
+    # P are its filterpy filter's, whatever the size of the stack
+    rng = np.random.default_rng(2)
+    d, f = _lockin_data(rng, 300, 16)
+    for n in (1, 2, 3, 5, 8, 13, 16):
+        singles = [KalmanRandomWalk(1e-3) for _ in range(n)]
+        batch = RowBatch([KalmanRandomWalk(1e-3) for _ in range(n)])
+        batch.step(d[:, :n].T, f[:, :n].T)
+        for i, s in enumerate(singles):
+            s.update_ticks(d[:, i], f[:, i])
+            assert np.array_equal(batch.batched.x[i], s.kf.x)
+            assert np.array_equal(batch.batched.P[i], s.kf.P)
+
+
 @pytest.mark.parametrize("policy", ["adaptive_lockin", "predictive_ff_lockin"])
 def test_a_cells_lockin_estimators_share_one_row_batch(policy):
     from softcontact_env.envs import SoftContactVectorEnv
