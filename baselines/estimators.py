@@ -944,6 +944,11 @@ def _same_settings(a: dict, b: dict) -> bool:
     return all(np.array_equal(np.asarray(a[k]), np.asarray(b[k])) for k in a)
 
 
+#: the filterpy release whose ``KalmanFilter.predict``/``update`` :class:`_KalmanRows` replays
+#: (constraints.txt's pin); with another one a Kalman estimator does not join a RowBatch
+_KALMAN_ROWS_FILTERPY = "1.4.5"
+
+
 class _KalmanRows:
     """``n`` :class:`KalmanRandomWalk` filters of one setting as stacked arrays, for
     :class:`RowBatch`: each tick runs ``filterpy.kalman.KalmanFilter.predict`` and ``update``
@@ -1093,8 +1098,11 @@ class RowBatch:
     def batchable(est) -> bool:
         """True for a single-stream RLS, lock-in or Kalman estimator (what a
         :class:`RowBatch` can hold)."""
-        kinds = (_RLSBase, LockInEstimator, KalmanRandomWalk)
-        return isinstance(est, kinds) and est.batch_shape == ()
+        if isinstance(est, KalmanRandomWalk):
+            import filterpy
+
+            return filterpy.__version__ == _KALMAN_ROWS_FILTERPY
+        return isinstance(est, (_RLSBase, LockInEstimator)) and est.batch_shape == ()
 
     def _read_out(self) -> None:
         """Cache every row's ``stiffness``, ``damping`` and ``error`` (the lock-in fits its
