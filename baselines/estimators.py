@@ -1226,10 +1226,12 @@ class RowBatch:
     def reset_row(self, i: int) -> None:
         """Row ``i`` back to its estimator's state after ``reset``."""
         if self._lockin:
+            est = self.batched
             if self.split is not None:
                 self.split[i].reset()
-            else:  # at the next step: the whole batch, or the split rows
+            elif est.n_updates or est.n_skipped:  # at the next step: the whole batch, or split
                 self._reset[i] = True
+            # else no sample since the batch's reset: the row is in its reset state
             self._stiffness = self._stiffness.copy()
             self._damping = self._damping.copy()
             self._error = self._error.copy()

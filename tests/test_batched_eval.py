@@ -221,6 +221,7 @@ def test_lockin_row_batch_splits_when_some_rows_only_reset():
     d, f = _lockin_data(np.random.default_rng(5), 60 * t, n)
     singles = [LockInEstimator(1e-3) for _ in range(n)]
     batch = RowBatch([LockInEstimator(1e-3) for _ in range(n)])
+    batch.rows[1].reset()  # before any sample: nothing to split
     for k in range(60):
         if k == 30:  # every row starts over together: still one batch
             for s, row in zip(singles, batch.rows, strict=True):
