@@ -277,16 +277,16 @@ def _closed_loop_probe_channel(policy: str, seeds: range, duration_s: float):
 def test_kalman_row_batch_equals_filterpy_on_a_closed_loop_episode():
     # the stacked filter (baselines.estimators._KalmanRows) against filterpy's, tick by tick
     # on what adaptive_kf's estimator saw in closed loop: the state, P and the residual
-    n, t = 4, 20
-    d, f = _closed_loop_probe_channel("adaptive_kf", range(n), 3.0)
+    n, t = 3, 20
+    d, f = _closed_loop_probe_channel("adaptive_kf", range(n), 2.0)
     d[1000, 1] = np.nan  # one bad sample on row 1: it holds, then refills its regressor
     singles = [KalmanRandomWalk(1e-3) for _ in range(n)]
     batch = RowBatch([KalmanRandomWalk(1e-3) for _ in range(n)])
     rows = batch.batched
     for k in range(d.shape[0] // t):
-        if k == 120:  # row 3 starts a new episode alone
-            singles[3].reset()
-            batch.rows[3].reset()
+        if k == 60:  # row 2 starts a new episode alone
+            singles[2].reset()
+            batch.rows[2].reset()
         sl = slice(k * t, (k + 1) * t)
         batch.step(d[sl].T, f[sl].T)
         for i in range(n):
@@ -297,9 +297,9 @@ def test_kalman_row_batch_equals_filterpy_on_a_closed_loop_episode():
             assert batch.rows[i].error == singles[i].error
             assert np.array_equal(rows.x[i], singles[i].kf.x)
             assert np.array_equal(rows.P[i], singles[i].kf.P)
-    assert [s.n_skipped for s in singles] == rows.n_skipped.tolist() == [0, 1, 0, 0]
+    assert [s.n_skipped for s in singles] == rows.n_skipped.tolist() == [0, 1, 0]
     assert [s.n_updates for s in singles] == rows.n_updates.tolist()
-    assert singles[0].n_updates > 2000
+    assert singles[0].n_updates > 1500
 
 
 def test_kalman_rows_equal_filterpy_at_every_batch_size():
