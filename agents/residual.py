@@ -8,16 +8,21 @@ e.g. the paper's ``adaptive_rls`` or ``predictive_ff``). Training starts there: 
 output layer is zeroed (:func:`zero_actor_output`).
 
 :class:`ResidualEnv` wraps one gymnasium env with its own reference policy, fed from that
-env's observation and info; a vectorised training env is a ``DummyVecEnv`` of them (one
-reference per sub-env).
+env's observation and info (for users and rl-zoo3). :class:`ResidualVecEnv` is the vectorised
+form the agents train and evaluate on (:func:`agents.train._vec_env`): a ``DummyVecEnv`` of
+plain envs with one reference policy per sub-env whose RLS estimators step as one batch
+(:class:`baselines.estimators.RowBatch`, bit-identical rows); it gives the same observations,
+rewards, dones and infos as a ``DummyVecEnv`` of :class:`ResidualEnv`
+(``tests/test_residual_vec_env.py``).
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper
 
-__all__ = ["ResidualEnv", "residual_action", "zero_actor_output"]
+__all__ = ["ResidualEnv", "ResidualVecEnv", "residual_action", "zero_actor_output"]
 
 
 def residual_action(base: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:
@@ -53,6 +58,78 @@ class ResidualEnv(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(a)
         self._obs, self._info = obs, info
         return obs, reward, terminated, truncated, info
+
+
+class ResidualVecEnv(VecEnvWrapper):
+    """A ``DummyVecEnv`` of plain envs as residual agents see it: sub-env ``i``'s action is
+    the residual on top of its own reference policy ``base`` (a ``baselines.policies`` name),
+    scaled by ``scale``, as in a ``DummyVecEnv`` of :class:`ResidualEnv` but with the
+    references' RLS estimators stepped as one batch
+    (:func:`baselines.estimators.share_estimators`: when they are batchable and of equal
+    settings; otherwise each keeps its own).
+
+    Each step runs the batch on every sub-env's probe samples of its current observation,
+    then each reference acts on its observation and info. SB3's auto-reset: a sub-env whose
+    episode ended is reset by the ``DummyVecEnv``; its reference is reset with that env's
+    reset info (``reset_infos``) and acts on the reset observation next step, exactly as
+    :class:`ResidualEnv` does.
+
+    Parameters
+    ----------
+    venv : DummyVecEnv
+        The plain envs (e.g. reduced ``SoftContactEnv``); each reference policy is built on
+        its sub-env (``venv.envs[i]``).
+    base : str
+        The reference policy.
+    scale : float
+        ``residual_scale`` (> 0): ``a = clip(a_ref + scale * a_agent, -1, 1)``.
+    """
+
+    def __init__(self, venv: DummyVecEnv, base: str, scale: float = 1.0):
+        from baselines.estimators import share_estimators
+        from baselines.policies import make_policy
+
+        if not isinstance(venv, DummyVecEnv):
+            raise ValueError(f"venv={type(venv).__name__}: must be a DummyVecEnv of plain envs")
+        if not scale > 0:
+            raise ValueError(f"residual_scale={scale!r}: must be > 0")
+        super().__init__(venv)
+        self.bases = [make_policy(base, env) for env in venv.envs]
+        self.scale = float(scale)
+        self._batches = share_estimators(self.bases)
+        layout = venv.envs[0].unwrapped.obs_layout
+        self._disp = layout["probe_displacement"]
+        self._force = layout["probe_force"]
+        self._obs: np.ndarray | None = None
+        self._infos: list[dict] = [{} for _ in range(self.num_envs)]
+
+    def reset(self) -> np.ndarray:
+        obs = self.venv.reset()
+        self.reset_infos = self.venv.reset_infos
+        for base, info in zip(self.bases, self.reset_infos, strict=True):
+            base.reset(info)
+        self._obs, self._infos = np.array(obs), list(self.reset_infos)
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        obs, infos = self._obs, self._infos
+        if obs is None:
+            raise RuntimeError("ResidualVecEnv: step before reset")
+        for batch in self._batches:
+            batch.step(obs[:, self._disp], obs[:, self._force])
+        ref = np.stack([base.act(obs[i], infos[i]) for i, base in enumerate(self.bases)])
+        self.venv.step_async(residual_action(ref, actions, self.scale))
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.reset_infos = self.venv.reset_infos
+        self._infos = list(infos)
+        for i in np.flatnonzero(dones):
+            # auto-reset: obs[i] is the reset observation, the reference starts over
+            self.bases[i].reset(self.reset_infos[i])
+            self._infos[i] = self.reset_infos[i]
+        self._obs = np.array(obs)
+        return obs, rewards, dones, infos
 
 
 def zero_actor_output(model) -> None:

@@ -4,7 +4,9 @@ The agent picks the admittance controller's ``K_hat``, ``K_P`` and ``K_I`` multi
 step, like the reference policies do, from the same observation. It trains with a
 stable-baselines3 / sb3-contrib algorithm (SAC, PPO, TD3, TQC, RecurrentPPO) on the batched
 reduced backend (:class:`agents.vec_env.BatchedVecEnv`, N environments in one process;
-residual and domain-randomised agents: a ``DummyVecEnv`` of single envs), with
+residual agents: :class:`agents.residual.ResidualVecEnv`, single envs in a ``DummyVecEnv``
+with their reference policies' RLS estimators stepped as one batch; domain-randomised
+agents: a ``DummyVecEnv`` of single envs), with
 ``VecNormalize`` on observations and rewards and an ``EvalCallback`` on fixed held-out
 validation seeds (:class:`agents.evaluation.FixedSeedEval`).
 
@@ -491,10 +493,18 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     return out
 
 
+#: residual runs on a ``DummyVecEnv`` of :class:`agents.residual.ResidualEnv` (one reference
+#: policy and RLS estimator stepped per sub-env) instead of :class:`agents.residual.ResidualVecEnv`:
+#: the former path, the same model bit for bit (tests/test_residual_vec_env.py), slower; for
+#: that test and for ``python -m agents.residual_timing``
+_RESIDUAL_PER_ENV = False
+
+
 def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     """The SB3 env of a run's settings: the batched reduced backend, or (residual agents) a
-    ``DummyVecEnv`` of reduced ``SoftContactEnv`` each wrapped with its own reference policy
-    (:class:`agents.residual.ResidualEnv`); ``VecMonitor``; ``VecFrameStack`` of the last
+    :class:`agents.residual.ResidualVecEnv` over a ``DummyVecEnv`` of reduced
+    ``SoftContactEnv``, one reference policy per sub-env, their RLS estimators stepped as one
+    batch; ``VecMonitor``; ``VecFrameStack`` of the last
     ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
     ``domain_randomization``, a ``DummyVecEnv`` of :class:`agents.randomization.DomainRandomizedEnv`
     (the evaluation env stays nominal)."""
@@ -503,14 +513,20 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     from agents.vec_env import BatchedVecEnv
 
     if run["residual"] != "none":
-        from agents.residual import ResidualEnv
+        from agents.residual import ResidualEnv, ResidualVecEnv
         from softcontact_env.envs import SoftContactEnv
 
-        def make():
-            env = SoftContactEnv(run["scenario"], backend="reduced", action_mode=run["action_mode"])
-            return ResidualEnv(env, run["residual"], run["residual_scale"])
+        def make_plain():
+            return SoftContactEnv(run["scenario"], backend="reduced", action_mode=run["action_mode"])
 
-        venv = DummyVecEnv([make for _ in range(n)])
+        def make():
+            return ResidualEnv(make_plain(), run["residual"], run["residual_scale"])
+
+        if _RESIDUAL_PER_ENV:  # the former path, kept for the bit-identity test and timing
+            venv = DummyVecEnv([make for _ in range(n)])
+        else:
+            plain = DummyVecEnv([make_plain for _ in range(n)])
+            venv = ResidualVecEnv(plain, run["residual"], run["residual_scale"])
     elif randomize and run["domain_randomization"]:
         from agents.randomization import DomainRandomizedEnv
 

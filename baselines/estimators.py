@@ -36,6 +36,7 @@ __all__ = [
     "RLSAdaptiveForgetting",
     "RLSExponentialForgetting",
     "RowBatch",
+    "share_estimators",
     "KalmanRandomWalk",
     "BatchLeastSquares",
     "LockInEstimator",
@@ -1004,6 +1005,27 @@ class RowBatch:
         self._stiffness = est.stiffness
         self._damping = est.damping
         self._pending[i] = False
+
+
+def share_estimators(policies: list) -> list[RowBatch]:
+    """One :class:`RowBatch` for the RLS estimators of ``policies`` (reference policies, or
+    agents whose reference policy is their ``base``): all of them or none. Each policy's
+    ``estimator`` becomes its row; the caller then runs :meth:`RowBatch.step` on every
+    policy's probe samples before the policies act. Returns ``[batch]``, or ``[]`` when some
+    estimator is not batchable (:meth:`RowBatch.batchable`) or their settings differ (each
+    then keeps its own)."""
+    # a residual agent's estimator is its reference policy's
+    holders = [getattr(p, "base", None) or p for p in policies]
+    ests = [getattr(h, "estimator", None) for h in holders]
+    if not all(RowBatch.batchable(e) for e in ests):
+        return []
+    try:
+        batch = RowBatch(ests)
+    except ValueError:  # settings that differ: each keeps its own
+        return []
+    for h, row in zip(holders, batch.rows, strict=True):
+        h.estimator = row
+    return [batch]
 
 
 class _BatchRow:

@@ -239,22 +239,10 @@ def _row_info(info: dict[str, np.ndarray], i: int) -> dict:
 
 
 def _share_estimators(policies: list) -> list:
-    """One :class:`baselines.estimators.RowBatch` for the policies' RLS estimators (all of
-    them or none); each policy's ``estimator`` becomes its row."""
-    from baselines.estimators import RowBatch
+    """:func:`baselines.estimators.share_estimators` (imported when a cell runs)."""
+    from baselines.estimators import share_estimators
 
-    # a residual agent's estimator is its reference policy's
-    holders = [getattr(p, "base", None) or p for p in policies]
-    ests = [getattr(h, "estimator", None) for h in holders]
-    if not all(RowBatch.batchable(e) for e in ests):
-        return []
-    try:
-        batch = RowBatch(ests)
-    except ValueError:  # settings that differ: each keeps its own
-        return []
-    for h, row in zip(holders, batch.rows, strict=True):
-        h.estimator = row
-    return [batch]
+    return share_estimators(policies)
 
 
 def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
