@@ -28,13 +28,15 @@ def _equal_info(a: dict, b: dict) -> bool:
 def test_residual_vec_env_rolls_out_like_a_dummy_vec_env_of_residual_envs(base, action_mode):
     from baselines.estimators import RowBatch
 
-    n, scale, steps = 3, 0.3, 130
-    # episodes of 40, 50 and 60 steps (dt 0.02 s): they end at different steps and auto-reset
-    durations = [0.8 + 0.2 * i for i in range(n)]
+    n, scale, steps = 3, 0.3, 260
+    # random_tissue: a new tissue (and the reference's k_safe) at every reset; episodes of 80,
+    # 100 and 120 steps (dt 0.02 s), longer than the references' warm-up (the estimate is used
+    # after ~40 steps): they end at different steps and auto-reset
+    durations = [1.6 + 0.4 * i for i in range(n)]
 
     def plain(i):
         return lambda: SoftContactEnv(
-            "cardiac", backend="reduced", action_mode=action_mode, duration_s=durations[i]
+            "random_tissue", backend="reduced", action_mode=action_mode, duration_s=durations[i]
         )
 
     def wrapped(i):
@@ -93,12 +95,13 @@ def test_residual_training_on_the_vec_env_gives_the_former_model_bit_for_bit(
     from stable_baselines3 import SAC
 
     sets = {
-        # 1 s episodes (50 steps): the 150 steps per sub-env run through auto-resets
-        "scenario": _short_scenario(tmp_path, 1.0),
-        "total_timesteps": 300,
+        # 1.2 s episodes (60 steps, beyond the reference's warm-up): the 160 steps per sub-env
+        # run through auto-resets
+        "scenario": _short_scenario(tmp_path, 1.2),
+        "total_timesteps": 320,
         "n_envs": 2,
         "n_eval_episodes": 2,
-        "eval_freq": 60,
+        "eval_freq": 80,
         "learning_starts": 50,
         "batch_size": 32,
         "buffer_size": 1000,
@@ -126,4 +129,4 @@ def test_residual_training_on_the_vec_env_gives_the_former_model_bit_for_bit(
     j_old = json.loads((old / "train.json").read_text())
     j_new = json.loads((new / "train.json").read_text())
     assert j_old["final_eval_return"] == j_new["final_eval_return"]
-    assert j_old["timesteps"] == j_new["timesteps"] == 300
+    assert j_old["timesteps"] == j_new["timesteps"] == 320
