@@ -34,7 +34,9 @@ def residual_action(base: np.ndarray, residual: np.ndarray, scale: float) -> np.
 
 class ResidualEnv(gym.Wrapper):
     """The env as a residual agent sees it: its action is the residual on top of reference
-    policy ``base`` (a ``baselines.policies`` name), scaled by ``scale``."""
+    policy ``base`` (a ``baselines.policies`` name), scaled by ``scale``. One env with its
+    own reference (for users and rl-zoo3); many envs: :class:`ResidualVecEnv`, the same
+    rollouts with the references' RLS estimators stepped as one batch."""
 
     def __init__(self, env: gym.Env, base: str, scale: float = 1.0):
         from baselines.policies import make_policy

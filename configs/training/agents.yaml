@@ -127,7 +127,12 @@ sac_ff:
   tau: 0.005
 
 # residual agents on the motion-compensating reference (gains_ff) and on the paper's method;
-# one reference policy per sub-env (single reduced envs in a DummyVecEnv: slower per step)
+# one reference policy per sub-env: single reduced envs in a DummyVecEnv under
+# agents.residual.ResidualVecEnv, the references' RLS estimators stepped as one batch (1.55x
+# faster training than one estimator per sub-env, the same model bit for bit: `python -m
+# agents.residual_timing --set total_timesteps=8000 --set eval_freq=500`); still slower per
+# step than the batched backend of the other agents (each reference's motion filter and each
+# single env step on their own)
 residual_sac_predictive_ff:
   algo: sac
   action_mode: gains_ff
