@@ -130,3 +130,11 @@ def test_residual_training_on_the_vec_env_gives_the_former_model_bit_for_bit(
     j_new = json.loads((new / "train.json").read_text())
     assert j_old["final_eval_return"] == j_new["final_eval_return"]
     assert j_old["timesteps"] == j_new["timesteps"] == 320
+
+
+def test_residual_timing_refuses_an_agent_without_a_reference(capsys):
+    from agents.residual_timing import main
+
+    assert main(["--algo", "sac"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["agents.residual_timing: --algo='sac': not a residual agent"]

@@ -128,10 +128,11 @@ sac_ff:
 
 # residual agents on the motion-compensating reference (gains_ff) and on the paper's method;
 # one reference policy per sub-env: single reduced envs in a DummyVecEnv under
-# agents.residual.ResidualVecEnv, the references' RLS estimators stepped as one batch (1.55x
-# faster training than one estimator per sub-env, the same model bit for bit: `python -m
-# agents.residual_timing --set total_timesteps=8000 --set eval_freq=500`); still slower per
-# step than the batched backend of the other agents (each reference's motion filter and each
+# agents.residual.ResidualVecEnv, the references' RLS estimators stepped as one batch (training
+# 1.42x faster than with one estimator per sub-env, 243 s against 345 s for
+# residual_sac_predictive_ff's 40000 timesteps on 2 shared cores, the same model bit for bit:
+# `python -m agents.residual_timing --algo residual_sac_predictive_ff`); still slower per step
+# than the batched backend of the other agents (each reference's motion filter and each
 # single env step on their own)
 residual_sac_predictive_ff:
   algo: sac
