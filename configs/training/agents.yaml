@@ -127,7 +127,13 @@ sac_ff:
   tau: 0.005
 
 # residual agents on the motion-compensating reference (gains_ff) and on the paper's method;
-# one reference policy per sub-env (single reduced envs in a DummyVecEnv: slower per step)
+# one reference policy per sub-env: single reduced envs in a DummyVecEnv under
+# agents.residual.ResidualVecEnv, the references' RLS estimators stepped as one batch (training
+# 1.42x faster than with one estimator per sub-env, 243 s against 345 s for
+# residual_sac_predictive_ff's 40000 timesteps on 2 shared cores, the same model bit for bit:
+# `python -m agents.residual_timing --algo residual_sac_predictive_ff`); still slower per step
+# than the batched backend of the other agents (each reference's motion filter and each
+# single env step on their own)
 residual_sac_predictive_ff:
   algo: sac
   action_mode: gains_ff
