@@ -1336,9 +1336,8 @@ class RowBatch:
 def share_estimators(policies: list) -> list[RowBatch]:
     """One :class:`RowBatch` for the estimators (RLS, lock-in or Kalman) of ``policies``
     (reference policies, or agents whose reference policy is their ``base``): all of them or
-    none. Each policy's
-    ``estimator`` becomes its row; the caller then runs :meth:`RowBatch.step` on every
-    policy's probe samples before the policies act. Returns ``[batch]``, or ``[]`` when some
+    none. Each policy's ``estimator`` becomes its row; the caller then runs
+    :meth:`RowBatch.step` on every policy's probe samples before the policies act. Returns ``[batch]``, or ``[]`` when some
     estimator is not batchable (:meth:`RowBatch.batchable`) or their settings differ (each
     then keeps its own)."""
     # a residual agent's estimator is its reference policy's
