@@ -15,11 +15,18 @@ can speed the leaderboard's reduced part up:
   :func:`softcontact_env.perf.bench_reduced` does;
 * ``rls_update``: seconds per seed and 1 kHz tick of :class:`RLSAdaptiveForgetting`'s update
   at batch shape ``()`` and ``(seeds,)``: what stepping the estimators batched would save;
+* ``rls_step``: the same per seed and tick for a whole 20-tick step as the leaderboard runs
+  it: ``update_ticks`` of one estimator (N = 1; compiled, and ``path="numpy"`` with
+  ``baselines.estimators.COMPILED_TICKS`` off) and :meth:`RowBatch.step` of ``--seeds`` of
+  them (N = seeds);
+* ``tissue_force``: microseconds per tick of a vector env's contact (``Tissue.force`` for
+  tool and probe on ``--seeds`` cardiac envs: a layer and a nodule), compiled and with
+  ``Tissue.compiled_force`` off (``path="numpy"``);
 * ``tanh_libm_mismatch``: the share of 50 000 arguments in [0, 3) on which numpy's float64
   ``tanh`` (SIMD on this CPU) and libm's (``math.tanh``, what numba compiles to) differ: the
   RLS forgetting law ``mu = tanh(|e| / e0)`` compiled with numba would not be bit-identical
-  to the numpy estimator wherever this is nonzero, so the estimators run batched in numpy
-  (:class:`baselines.estimators.RowBatch`) instead;
+  to the numpy estimator wherever this is nonzero, so the compiled RLS step
+  (:func:`baselines.estimators.rls_ticks`) leaves the ``tanh`` to numpy between its kernels;
 * with ``--cells``, ``cell_wall``: per policy, the wall time of its cells (``--seeds`` seeds
   of each scenario) run one episode at a time (:func:`leaderboard.execute.run_episode`, the
   leaderboard's path before batching) and batched (:func:`leaderboard.execute.run_cell`, one
@@ -166,6 +173,55 @@ def _rls_tick_s(n: int | None, ticks: int = 5000) -> float:
     return (time.perf_counter() - t0) / ticks / (1 if n is None else n)
 
 
+def _rls_step_s(n: int | None, compiled: bool, steps: int = 250, ticks: int = 20) -> float:
+    import baselines.estimators as estimators
+
+    rows = 1 if n is None else n
+    rng = np.random.default_rng(0)
+    d = rng.normal(0.0, 1e-4, (steps, rows, ticks))
+    f = 500.0 * d + rng.normal(0.0, 1e-2, d.shape)
+    before = estimators.COMPILED_TICKS
+    estimators.COMPILED_TICKS = compiled
+    try:
+        if n is None:
+            est = estimators.RLSAdaptiveForgetting(1e-3)
+            step = lambda k: est.update_ticks(d[k, 0], f[k, 0])  # noqa: E731
+        else:
+            batch = estimators.RowBatch(
+                [estimators.RLSAdaptiveForgetting(1e-3) for _ in range(n)]
+            )
+            step = lambda k: batch.step(d[k], f[k], compiled=compiled)  # noqa: E731
+        step(0)  # warm-up
+        t0 = time.perf_counter()
+        for k in range(steps):
+            step(k)
+        return (time.perf_counter() - t0) / (steps * ticks * rows)
+    finally:
+        estimators.COMPILED_TICKS = before
+
+
+def _tissue_force_s(n: int, compiled: bool, calls: int = 2000) -> float:
+    from softcontact_env.config import load_scenario
+    from softcontact_env.tissue import Tissue
+
+    model = Tissue([load_scenario("cardiac").tissue] * n)
+    rng = np.random.default_rng(0)
+    sample = model.field(rng.uniform(0.0, 0.07, (n, 20)), np.zeros((n, 20))).at(3)
+    depth = rng.uniform(0.0, 3e-3, (2, n))
+    rate = rng.normal(0.0, 0.01, (2, n))
+    radii = np.array([[5e-3], [1.5e-3]])
+    before = Tissue.compiled_force
+    Tissue.compiled_force = compiled
+    try:
+        model.force(depth, rate, radii, sample)  # warm-up
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            model.force(depth, rate, radii, sample)
+        return (time.perf_counter() - t0) / calls
+    finally:
+        Tissue.compiled_force = before
+
+
 def _emit_cells(entries, scenarios, seeds: int, overrides: tuple) -> None:
     from softcontact_env.perf import _emit
 
@@ -254,6 +310,13 @@ def main(argv: list[str] | None = None) -> int:
                 _emit("vector_env_step", _vector_step_s(n, 0.5) * 1e3, "ms/sub-env step", n)
             _emit("rls_update", _rls_tick_s(None) * 1e6, "us/seed-tick", 1)
             _emit("rls_update", _rls_tick_s(args.seeds) * 1e6, "us/seed-tick", args.seeds)
+            for compiled in (True, False):
+                path = "compiled" if compiled else "numpy"
+                _emit("rls_step", _rls_step_s(None, compiled) * 1e6, "us/seed-tick", 1, path=path)
+                _emit("rls_step", _rls_step_s(args.seeds, compiled) * 1e6, "us/seed-tick",
+                      args.seeds, path=path)
+                _emit("tissue_force", _tissue_force_s(args.seeds, compiled) * 1e6, "us/tick",
+                      args.seeds, path=path)
             _emit("tanh_libm_mismatch", tanh_libm_mismatch(), "share", None)
             if args.cells:
                 _emit_cells(entries, scenarios, args.seeds, overrides)
