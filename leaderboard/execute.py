@@ -176,27 +176,17 @@ def run_episode(task: EpisodeTask, with_trace: bool = False):
     return (row, trace) if with_trace else row
 
 
-#: reference policies that read the simulator's state of environment 0 (``sim.*[0]``): they
-#: run one episode at a time
-_READS_SIM0 = frozenset({"clairvoyant"})
-
-
 def batchable(task: EpisodeTask) -> bool:
     """True if ``task`` can run inside a batch of its cell's seeds (:func:`run_cell`): a
-    reduced-backend episode of a reference policy that does not read ``sim.*[0]``, or of a
-    trained agent (one whose residual reference reads it runs alone, see
-    :func:`_run_batched`)."""
+    reduced-backend episode of a reference policy or of a trained agent (a policy that reads
+    the simulator's state reads its own row, ``sim_row`` of :class:`_RowEnv`)."""
     from baselines.policies import POLICIES
 
     if task.backend != "reduced":
         return False
     if task.agent_dir is not None:
         return True
-    return task.policy in POLICIES and task.policy not in _READS_SIM0
-
-
-class _NotBatchable(Exception):
-    """The cell's policies cannot share a vector env (:func:`run_cell` runs them alone)."""
+    return task.policy in POLICIES
 
 
 def _cell_key(task: EpisodeTask) -> tuple:
@@ -222,6 +212,8 @@ class _RowEnv(_SimAccess, gym.Env):
         self.observation_space = venv.single_observation_space
         self.action_space = venv.single_action_space
         self._i = i
+        #: the simulator's row of this sub-env (a policy that reads ``sim`` state reads it)
+        self.sim_row = i
 
     @property
     def tissue_config(self):
@@ -287,10 +279,6 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
     built = [_make_policy(t, _RowEnv(venv, i)) for i, t in enumerate(tasks)]
     policies = [p for p, _ in built]
     kinds = [k for _, k in built]
-    for p in policies:
-        if getattr(getattr(p, "base", None), "name", None) in _READS_SIM0:
-            venv.close()
-            raise _NotBatchable(f"{p.base.name} reads sim.*[0]")
     batches = _share_estimators(policies)
     obs, _ = venv.reset(seed=[t.seed for t in tasks])
     reset_info = sim.reset_info()

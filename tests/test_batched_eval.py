@@ -45,6 +45,7 @@ BATCHED_POLICIES = (
     "adaptive_rls_ff",
     "predictive_ff",
     "predictive_ff_lockin",
+    "clairvoyant",  # reads the simulator's state: its own row's (sim_row)
 )
 #: short episodes whose force limit ends some of them early, at different steps
 SHORT_UNSAFE = (("task.duration_s", 2.0), ("task.force_max_n", 6.0))
@@ -378,7 +379,8 @@ def test_run_cell_rows_equal_run_episode_rows(policy):
     batched = _run_batched(tasks)
     single = [run_episode(t) for t in tasks]
     _same_rows(batched, single)
-    assert len({r["steps"] for r in single}) > 1  # the episodes ended at different steps
+    if policy != "clairvoyant":  # (it keeps under the limit: every episode runs to its end)
+        assert len({r["steps"] for r in single}) > 1  # the episodes ended at different steps
 
 
 def test_run_cell_failed_rows_equal_run_episode_rows(monkeypatch):
@@ -411,14 +413,17 @@ def test_run_tasks_batched_equals_one_at_a_time():
     ]
     tasks.insert(1, EpisodeTask("fixed", "static_cubes", "reduced", 0, scenario_overrides=ov,
                                 settle_s=0.5))
-    assert cells(tasks) == [[0, 2], [1], [3], [4]]
+    assert cells(tasks) == [[0, 2], [1], [3, 4]]
     assert cells(tasks, size=1) == [[0], [1], [2], [3], [4]]
     seen = []
     rows = run_tasks(tasks, progress=False, on_result=lambda t, r: seen.append(t))
     _same_rows(rows, run_tasks(tasks, progress=False, batch=False))
     assert sorted(seen, key=tasks.index) == tasks
     assert [r["policy"] for r in rows] == [t.policy for t in tasks]
-    assert run_cell(tasks[3:]) and not batchable(tasks[3])
+    assert run_cell(tasks[3:]) and batchable(tasks[3])
+    # a task that cannot join a batch (the PyBullet arm) is a cell of its own
+    arm = EpisodeTask("fixed", "static_cubes", "pybullet", 0, scenario_overrides=ov)
+    assert not batchable(arm) and cells([*tasks, arm])[-1] == [5]
 
 
 def test_run_cell_rows_of_a_trained_agent_equal_run_episode_rows(tmp_path):
