@@ -616,8 +616,6 @@ class Clairvoyant(Policy):
                 "action_mode='gains_ff'"
             )
         self.sim = self.env.sim
-        # the simulator's row this policy's env is (a leaderboard cell's sub-env; 0 alone)
-        self.row = int(getattr(self.env, "sim_row", 0))
         robot = self.scenario.robot
         # tau: 0 on the arm (measured: tau = 0 gives 0.037 / 0.043 N on pulsating_membrane /
         # cardiac, tau = 6 ms 0.082 / 0.081 N); 2 zeta / omega for the reduced backend
@@ -636,19 +634,19 @@ class Clairvoyant(Policy):
 
     def _make_plan(self) -> None:
         t = self.scenario.task
-        t0 = float(self.sim.time_s[self.row])
+        t0 = float(self.sim.time_s[0])
         horizon = t.duration_s + self.latency_s + self.lag_s + 2 * self.step_dt - t0
         times = t0 + self.dt * np.arange(int(np.ceil(max(horizon, 0.0) / self.dt)) + 2)
-        target = target_trajectory(self.sim, self.row, times)["target_m"]
+        target = target_trajectory(self.sim, 0, times)["target_m"]
         self._plan_t = times
         self._plan_z = centred_rate_limit(target, self.max_step_m)
 
     def act(self, obs, info=None):
-        if not bool(self.sim.had_contact[self.row]):
+        if not bool(self.sim.had_contact[0]):
             return self._action(self.k_safe)
         if self._plan_t is None:
             self._make_plan()
-        t_now = float(self.sim.time_s[self.row])
+        t_now = float(self.sim.time_s[0])
         # r(t_end) = z*(t_end + T_lat + tau)
         arrive = t_now + self.step_dt + self.latency_s + self.lag_s
         self._contact_s += self.step_dt
@@ -660,7 +658,7 @@ class Clairvoyant(Policy):
             if k_w > 0 and np.isfinite(err):
                 self.offset_m += self.bias_gain * err / k_w
         r_target = float(np.interp(arrive, self._plan_t, self._plan_z)) + self.offset_m
-        r_now = float(self.sim.controller.reference_m[self.row])
+        r_now = float(self.sim.controller.reference_m[0])
         vff = (r_target - r_now) / self.step_dt
         limit = self.mapper.ff_limit
         vff = min(max(vff, -limit), limit)

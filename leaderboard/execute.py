@@ -15,7 +15,6 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
 from leaderboard.entries import PolicyEntry
@@ -24,7 +23,6 @@ from leaderboard.suite import (
     EpisodeTask,
     policy_label,
 )
-from softcontact_env.envs import _SimAccess
 
 __all__ = [
     "METRICS",
@@ -178,8 +176,7 @@ def run_episode(task: EpisodeTask, with_trace: bool = False):
 
 def batchable(task: EpisodeTask) -> bool:
     """True if ``task`` can run inside a batch of its cell's seeds (:func:`run_cell`): a
-    reduced-backend episode of a reference policy or of a trained agent (a policy that reads
-    the simulator's state reads its own row, ``sim_row`` of :class:`_RowEnv`)."""
+    reduced-backend episode of a reference policy or of a trained agent."""
     from baselines.policies import POLICIES
 
     if task.backend != "reduced":
@@ -196,38 +193,6 @@ def _cell_key(task: EpisodeTask) -> tuple:
         task.policy, task.scenario, task.backend, task.agent_dir,
         repr(task.scenario_overrides), task.settle_s, task.label,
     )
-
-
-class _RowEnv(_SimAccess, gym.Env):
-    """Sub-environment ``i`` of a reduced vector env as a policy sees a single env
-    (``unwrapped``, ``scenario``, ``mapper``, ``obs_layout``, the episode's ``tissue_config``
-    and ``motion_config``, ``sim`` for its constants, the spaces), for building one policy per
-    row. It is never reset or stepped (the vector env is)."""
-
-    backend_name = "reduced"
-
-    def __init__(self, venv, i: int):
-        self.sim = venv.sim
-        self.scenario = venv.scenario
-        self.observation_space = venv.single_observation_space
-        self.action_space = venv.single_action_space
-        self._i = i
-        #: the simulator's row of this sub-env (a policy that reads ``sim`` state reads it)
-        self.sim_row = i
-
-    @property
-    def tissue_config(self):
-        return self.sim.tissue_configs[self._i]
-
-    @property
-    def motion_config(self):
-        return self.sim.motion_configs[self._i]
-
-
-def _row_info(info: dict[str, np.ndarray], i: int) -> dict:
-    """Environment ``i``'s entries of a batched info, as a single env's ``info`` holds them
-    (Python scalars, ``(T,)`` arrays for traces)."""
-    return {k: (v[i].item() if v.ndim == 1 else v[i].copy()) for k, v in info.items()}
 
 
 def _share_estimators(policies: list) -> list:
@@ -254,49 +219,50 @@ def _act_rows(policies: list, obs: np.ndarray, infos: list) -> list:
 
 
 def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
-    """The episodes of one cell (:func:`_cell_key`) stepped together in one
-    :class:`softcontact_env.envs.SoftContactVectorEnv`, one policy per sub-env; each row is
-    what :func:`run_episode` gives for its task (the loop of
-    :meth:`softcontact_env.rollout.Rollout.run` per sub-env; a sub-env whose episode ended,
-    or whose policy failed, is stepped on stale noise and its results discarded until the
-    last one ends). ``wall_s`` is the cell's wall time over its episodes."""
-    from softcontact_env.envs import SoftContactVectorEnv
+    """The episodes of one cell (:func:`_cell_key`) stepped together, each in its own env as
+    :func:`run_episode` makes it (the compiled single-env step: faster per env step than a
+    vector env's row) while the policies' side runs batched: their estimators as one
+    :class:`baselines.estimators.RowBatch` (:func:`_share_estimators`), a trained agent's
+    rows in one model call (:func:`_act_rows`). Each row is what :func:`run_episode` gives
+    for its task (the loop of :meth:`softcontact_env.rollout.Rollout.run` per row; a row
+    whose episode ended, or whose policy failed, stops, and its estimator row sees its last
+    samples again until the last one ends). ``wall_s`` is the cell's wall time over its
+    episodes."""
     from softcontact_env.metrics import EpisodeMetrics
 
     t0 = time.perf_counter()
     first_task = tasks[0]
     n = len(tasks)
-    venv = SoftContactVectorEnv(
-        num_envs=n,
-        scenario=first_task.scenario,
-        backend="reduced",
-        action_mode=_action_mode(first_task),
-        overrides=dict(first_task.scenario_overrides),
-    )
-    sim = venv.sim
-    mapper = sim.mapper
-    layout = sim.task.layout
-    built = [_make_policy(t, _RowEnv(venv, i)) for i, t in enumerate(tasks)]
+    envs = []
+    try:
+        for t in tasks:
+            envs.append(_make_env(t))
+        built = [_make_policy(t, env) for t, env in zip(tasks, envs, strict=True)]
+    except Exception:
+        for env in envs:
+            env.close()
+        raise
     policies = [p for p, _ in built]
     kinds = [k for _, k in built]
+    mapper = envs[0].unwrapped.mapper
+    layout = envs[0].unwrapped.obs_layout
     batches = _share_estimators(policies)
-    obs, _ = venv.reset(seed=[t.seed for t in tasks])
-    reset_info = sim.reset_info()
-    infos = [_row_info(reset_info, i) for i in range(n)]
-    for p, info in zip(policies, infos, strict=True):
+    obs = np.zeros((n, *envs[0].observation_space.shape), dtype=envs[0].observation_space.dtype)
+    infos: list[dict] = []
+    for i, (env, t, p) in enumerate(zip(envs, tasks, policies, strict=True)):
+        obs[i], info = env.reset(seed=t.seed)
+        infos.append(info)
         p.reset(info)
-    dt = venv.scenario.task.dt_s
+    dt = envs[0].unwrapped.scenario.task.dt_s
     metrics = [EpisodeMetrics(dt, first_task.settle_s) for _ in range(n)]
     ratios: list[list[float]] = [[] for _ in range(n)]
     first: list[float | None] = [None] * n
     steps = np.zeros(n, dtype=int)
     failed = [""] * n
     done = np.zeros(n, dtype=bool)
-    actions = np.zeros((n, mapper.dim))
     while not done.all():
         for batch in batches:
             batch.step(obs[:, layout["probe_displacement"]], obs[:, layout["probe_force"]])
-        acted = []
         live = np.flatnonzero(~done)
         results = _act_rows([policies[i] for i in live], obs[live], [infos[i] for i in live])
         for i, result in zip(live, results, strict=True):
@@ -309,23 +275,15 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
                         f"act() returned a non-finite action {a.tolist()} at "
                         f"t={infos[i].get('time', 0.0)} s"
                     )
-            except Exception as exc:  # a failing policy fails its episode only
+                obs_i, reward, term, trunc, info_i = envs[i].step(result)
+            except Exception as exc:  # a failing policy (or a rejected action) fails its row
                 failed[i] = _one_line(exc)
                 done[i] = True
                 continue
-            actions[i] = a
-            acted.append((i, a))
-        if not acted:
-            break
-        active = ~done
-        with np.errstate(all="ignore"):  # ended sub-envs run on (and may blow up) unobserved
-            obs_new, reward, term, trunc, info = sim.step(actions, active=active)
-        for i, a in acted:
-            info_i = _row_info(info, i)
             infos[i] = info_i
-            obs[i] = obs_new[i]
+            obs[i] = obs_i
             steps[i] += 1
-            metrics[i].add(float(reward[i]), info_i)
+            metrics[i].add(float(reward), info_i)
             # the loop of Rollout.run: k_hat_error over the settled steps in contact
             k_true = info_i["stiffness_probe_true"]
             if first[i] is None and info_i["in_contact"]:
@@ -334,9 +292,10 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
             if k_true > 0 and settled:
                 k_hat = float(mapper.stiffness(np.clip(a[:1], -1.0, 1.0))[0])
                 ratios[i].append(abs(k_hat / k_true - 1.0))
-            if bool(term[i]) or bool(trunc[i]):
+            if bool(term) or bool(trunc):
                 done[i] = True
-    venv.close()
+    for env in envs:
+        env.close()
     wall = (time.perf_counter() - t0) / n
     nan = float("nan")
     rows = []

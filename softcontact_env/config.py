@@ -12,6 +12,7 @@ Defaults come from the paper (Wijayarathne & Hammond; its equations and paramete
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import math
@@ -130,7 +131,15 @@ def read_yaml_file(path: str | Path, field_name: str = "file") -> Any:
             f"{field_name}={str(path)!r}: not UTF-8 text (byte {raw[exc.start]:#04x} at "
             f"offset {exc.start})"
         ) from None
-    return load_yaml(text, f"{field_name}={str(path)!r}")
+    # a copy: callers may change what they read
+    return copy.deepcopy(_parse_cached(text, f"{field_name}={str(path)!r}"))
+
+
+@functools.lru_cache(maxsize=64)
+def _parse_cached(text: str, source: str) -> Any:
+    """:func:`load_yaml` of a file's text, cached by the text (a scenario file is read by
+    every env made from it; parsing it costs ~30 ms, more than the env itself)."""
+    return load_yaml(text, source)
 
 
 PATCH_SHAPES = ("rectangle", "ellipse", "gaussian")

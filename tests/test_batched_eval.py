@@ -20,10 +20,8 @@ from baselines.estimators import (
     _rowdot,
 )
 from leaderboard.execute import (
-    _action_mode,
     _make_env,
     _make_policy,
-    _RowEnv,
     _run_batched,
     _share_estimators,
     batchable,
@@ -45,7 +43,7 @@ BATCHED_POLICIES = (
     "adaptive_rls_ff",
     "predictive_ff",
     "predictive_ff_lockin",
-    "clairvoyant",  # reads the simulator's state: its own row's (sim_row)
+    "clairvoyant",
 )
 #: short episodes whose force limit ends some of them early, at different steps
 SHORT_UNSAFE = (("task.duration_s", 2.0), ("task.force_max_n", 6.0))
@@ -351,17 +349,10 @@ def test_kalman_rows_equal_filterpy_at_every_batch_size():
 
 @pytest.mark.parametrize("policy", ["adaptive_lockin", "predictive_ff_lockin"])
 def test_a_cells_lockin_estimators_share_one_row_batch(policy):
-    from softcontact_env.envs import SoftContactVectorEnv
-
     tasks = [EpisodeTask(policy, "static_cubes", "reduced", s) for s in range(3)]
-    venv = SoftContactVectorEnv(
-        num_envs=3, scenario="static_cubes", backend="reduced", action_mode=_action_mode(tasks[0])
-    )
-    try:
-        policies = [_make_policy(t, _RowEnv(venv, i))[0] for i, t in enumerate(tasks)]
-        batches = _share_estimators(policies)
-    finally:
-        venv.close()
+    envs = [_make_env(t) for t in tasks]
+    policies = [_make_policy(t, env)[0] for t, env in zip(tasks, envs, strict=True)]
+    batches = _share_estimators(policies)
     assert len(batches) == 1 and isinstance(batches[0].batched, LockInEstimator)
     assert [p.estimator for p in policies] == batches[0].rows
 
