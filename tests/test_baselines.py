@@ -363,7 +363,10 @@ def test_balanced_j_adapts_faster_than_identity_after_a_stiffness_step():
     assert identity > 2 * balanced  # J = I: still off by more than 1 % a second later
 
 
-@pytest.mark.parametrize("scenario", ["pulsating_membrane", "cardiac"])
+# cardiac (~47 s) runs with `make test-slow`: make test stays under 10 minutes on 2 cores
+@pytest.mark.parametrize(
+    "scenario", ["pulsating_membrane", pytest.param("cardiac", marks=pytest.mark.slow)]
+)
 def test_adaptive_rls_ff_feed_forward_beats_no_feed_forward(scenario, capsys):
     """The feed-forward adaptive_rls_ff commands is closer to the velocity of the target it
     must follow (at the command's arrival) than no feed-forward at all, correlates with it,

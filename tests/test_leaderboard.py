@@ -210,6 +210,7 @@ def test_a_privileged_user_policy_is_listed_but_not_ranked(tmp_path, monkeypatch
     assert "| † | `Peeking` | privileged |" in table
 
 
+@pytest.mark.slow  # ~28 s (starts a local Ray cluster): make test stays under 10 minutes
 def test_runs_on_a_local_ray_cluster_like_in_processes(tmp_path):
     ray = pytest.importorskip("ray")
     tables = {}
