@@ -222,8 +222,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--no-batch",
         action="store_true",
-        help="run every episode on its own (default: a reduced cell's seeds in one vector env; "
-        "the same rows)",
+        help="run every episode on its own (default: a reduced cell's seeds together, their "
+        "estimators and agents batched; the same rows)",
     )
     args = parser.parse_args(argv)
     command = _result_command(argv if argv is not None else sys.argv[1:])

@@ -1,8 +1,8 @@
 """Where a reduced-backend leaderboard episode spends its time, one JSON line per figure.
 
 Run as ``python -m leaderboard.timing [--policy P ...] [--scenario S ...] [--agent DIR ...]
-[--seeds N] [--duration S] [--cells]``. It answers whether stepping a (policy, scenario) cell's seeds in one vector env
-can speed the leaderboard's reduced part up:
+[--seeds N] [--duration S] [--cells]``. It answers where batching a (policy, scenario)
+cell's seeds can speed the leaderboard's reduced part up:
 
 * ``episode_split``: per policy, one warm episode per scenario (seed 0, after a warm-up one)
   as :func:`leaderboard.execute.run_episode` plays it, its wall time split into the env's
@@ -29,8 +29,8 @@ can speed the leaderboard's reduced part up:
   (:func:`baselines.estimators.rls_ticks`) leaves the ``tanh`` to numpy between its kernels;
 * with ``--cells``, ``cell_wall``: per policy, the wall time of its cells (``--seeds`` seeds
   of each scenario) run one episode at a time (:func:`leaderboard.execute.run_episode`, the
-  leaderboard's path before batching) and batched (:func:`leaderboard.execute.run_cell`, one
-  vector env per cell), one after the other after a warm-up cell, and their ratio
+  leaderboard's path before batching) and batched (:func:`leaderboard.execute.run_cell`: each row
+  in its own env, the estimators and agents batched), one after the other after a warm-up cell, and their ratio
   ``speedup``; ``cell_wall_total`` sums them over the policies.
 
 Figures of one run compare (the machine may be shared and noisy); each is measured on one
