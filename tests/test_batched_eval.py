@@ -71,6 +71,17 @@ def _probe_data(rng, ticks: int, n: int) -> tuple[np.ndarray, np.ndarray]:
     return d, f
 
 
+def _rows_equal_singles(batch, singles, d, f) -> None:
+    """Each row of a stepped RowBatch equals its single estimator run on the same (ticks, rows)
+    samples ``d``, ``f``: the step's worst residual, stiffness, damping and error."""
+    for i, single in enumerate(singles):
+        worst = single.update_ticks(d[:, i], f[:, i])
+        assert batch.rows[i].update_ticks(d[:, i], f[:, i]) == worst
+        assert batch.rows[i].stiffness == single.stiffness
+        assert batch.rows[i].damping == single.damping
+        assert batch.rows[i].error == single.error
+
+
 @pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("cls", [RLSAdaptiveForgetting, RLSExponentialForgetting])
 def test_row_batch_equals_single_estimators(cls, compiled):
@@ -88,12 +99,7 @@ def test_row_batch_equals_single_estimators(cls, compiled):
             batch.rows[1].reset()
         sl = slice(k * t, (k + 1) * t)
         batch.step(d[sl].T, f[sl].T, compiled=compiled)
-        for i in range(n):
-            worst = singles[i].update_ticks(d[sl, i], f[sl, i])
-            assert batch.rows[i].update_ticks(d[sl, i], f[sl, i]) == worst
-            assert batch.rows[i].stiffness == singles[i].stiffness
-            assert batch.rows[i].damping == singles[i].damping
-            assert batch.rows[i].error == singles[i].error
+        _rows_equal_singles(batch, singles, d[sl], f[sl])
         capped |= bool(np.trace(singles[3].P) >= getattr(singles[3], "p_max", np.inf))
     assert singles[2].n_skipped == 1
     assert capped == (cls is RLSExponentialForgetting)
@@ -236,12 +242,7 @@ def test_lockin_row_batch_equals_single_estimators():
         sl = slice(k * t, (k + 1) * t)
         batch.step(d[sl].T, f[sl].T)
         assert (batch.split is None) == (k < 1234 // t)
-        for i in range(n):
-            worst = singles[i].update_ticks(d[sl, i], f[sl, i])
-            assert batch.rows[i].update_ticks(d[sl, i], f[sl, i]) == worst
-            assert batch.rows[i].stiffness == singles[i].stiffness
-            assert batch.rows[i].damping == singles[i].damping
-            assert batch.rows[i].error == singles[i].error
+        _rows_equal_singles(batch, singles, d[sl], f[sl])
     assert [s.n_skipped for s in singles] == [3, 3, 0, 3, 4, 3]  # row 2 was reset
     assert batch.split[4].n_skipped == 4
 
@@ -319,12 +320,8 @@ def test_kalman_row_batch_equals_filterpy_on_a_closed_loop_episode():
             batch.rows[2].reset()
         sl = slice(k * t, (k + 1) * t)
         batch.step(d[sl].T, f[sl].T)
+        _rows_equal_singles(batch, singles, d[sl], f[sl])
         for i in range(n):
-            worst = singles[i].update_ticks(d[sl, i], f[sl, i])
-            assert batch.rows[i].update_ticks(d[sl, i], f[sl, i]) == worst
-            assert batch.rows[i].stiffness == singles[i].stiffness
-            assert batch.rows[i].damping == singles[i].damping
-            assert batch.rows[i].error == singles[i].error
             assert np.array_equal(rows.x[i], singles[i].kf.x)
             assert np.array_equal(rows.P[i], singles[i].kf.P)
     assert [s.n_skipped for s in singles] == rows.n_skipped.tolist() == [0, 1, 0]
