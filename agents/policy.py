@@ -285,7 +285,7 @@ class LearnedPolicy:
     @staticmethod
     def act_rows(policies: list, obs: np.ndarray, infos: list) -> list:
         """``policies[i].act(obs[i], infos[i])`` for every row, with one model call for the
-        rows of each agent (a vector env's sub-envs, one policy each). Row ``i``'s action
+        rows of each agent (a leaderboard cell's episodes, one policy each). Row ``i``'s action
         equals what ``act`` gives alone, bit for bit (:func:`predict_rows`). Returns, per
         row, the action or the exception its ``act`` raised (a failing row fails alone)."""
         out: list = [None] * len(policies)
