@@ -187,7 +187,7 @@ def batchable(task: EpisodeTask) -> bool:
 
 
 def _cell_key(task: EpisodeTask) -> tuple:
-    """The tasks that can share a vector env: equal but for the seed (the overrides by
+    """The tasks that can share a cell: equal but for the seed (the overrides by
     their ``repr``: a nested one holds a dict)."""
     return (
         task.policy, task.scenario, task.backend, task.agent_dir,
@@ -468,8 +468,9 @@ def run_tasks(
 ) -> list[dict]:
     """Run episodes (see :func:`parallel_map`); rows in the order of ``tasks``;
     ``on_result(task, row)`` as each one finishes. With ``batch`` (default) the reduced
-    episodes of a reference policy on one scenario run together, one cell's seeds in one
-    vector env (:func:`run_cell`; the same rows but for ``wall_s``), else one by one."""
+    episodes of a policy or agent on one scenario run together, a cell's seeds with their
+    estimators and agents batched (:func:`run_cell`; the same rows but for ``wall_s``),
+    else one by one."""
     groups = cells(tasks) if batch else [[i] for i in range(len(tasks))]
     rows: list = [None] * len(tasks)
 
