@@ -252,7 +252,8 @@ class _RLSBase(_Estimator):
 
         A single estimator (``batch_shape`` ``()``) runs its ticks as a batch of one through
         :func:`rls_ticks`'s numba kernels, bit for bit the numpy ``update``
-        (``tests/test_batched_eval.py``) at about a fifth of its cost; a batch runs ``update``
+        (``tests/test_batched_eval.py``; ``rls_step`` of ``python -m leaderboard.timing`` times
+        both); a batch runs ``update``
         tick by tick."""
         if self.batch_shape != () or not COMPILED_TICKS:
             return super().update_ticks(delta, force)
