@@ -939,10 +939,7 @@ class LockInEstimator(_Estimator):
 
 
 #: the attributes of an RLS estimator that change as it runs (the rest are its settings)
-_RLS_RUNNING = frozenset(
-    ("_theta", "P", "_d_prev", "_f_prev", "error", "forgetting", "_e2", "n_updates",
-     "n_skipped", "_stale", "batch_shape")
-)
+_RLS_RUNNING = frozenset((*_RLSBase._ROW_STATE, "n_updates", "batch_shape"))
 #: the attributes of a lock-in estimator that change as it runs, per estimator of a batch
 #: (leading batch axis) ...
 _LOCKIN_ROW_STATE = (
@@ -1325,8 +1322,7 @@ class RowBatch:
             self._read_out()
         else:
             est, fresh = self.batched, self._fresh
-            for key in ("_theta", "P", "_d_prev", "_f_prev", "error", "forgetting", "_e2",
-                        "n_skipped", "_stale"):
+            for key in _RLSBase._ROW_STATE:
                 value = np.array(getattr(est, key), copy=True)
                 value[i] = getattr(fresh, key)
                 setattr(est, key, value)

@@ -1,8 +1,8 @@
 """The leaderboard's execution: an episode task's env and policy, the episode itself (one
 :func:`softcontact_env.rollout.rollout`, its row of ``episodes.csv``), a reduced cell's seeds
-stepped together with their estimators and agents batched (:func:`run_cell`: the same rows), running many in parallel
-processes or on Ray, the preflight that builds every entry first, and training the agents
-that are missing. The tables and figures are :mod:`leaderboard.report`'s; the command
+stepped together with their estimators and agents batched (:func:`run_cell`: the same
+rows), running many in parallel processes or on Ray, the preflight that builds every entry
+first, and training the agents that are missing. The tables and figures are :mod:`leaderboard.report`'s; the command
 line is :mod:`leaderboard.run`'s."""
 
 from __future__ import annotations
