@@ -164,6 +164,10 @@ class Backend:
         #: with :attr:`blocked`, step with the compiled kernel (:meth:`_step_compiled`, the
         #: reduced robot) instead of the plain-float :meth:`_step_one` (same results, bit for bit)
         self.compiled = False
+        #: N > 1: step the rows one after the other with the compiled kernel
+        #: (:meth:`_step_compiled_rows`, the reduced robot at N <= :attr:`ROWS_MAX`) instead
+        #: of the batched loop (same results, bit for bit)
+        self.compiled_rows = False
         self._kernel_out: tuple | None = None  # the compiled step's output buffers
         self._ahead: list | None = None  # _plan_one's plans of the coming steps
         self._slots: dict[int, np.ndarray] = {}  # latency-line slots of a step, by position
@@ -296,6 +300,8 @@ class Backend:
             if self.compiled:
                 return self._step_compiled(action, active)
             return self._step_one(action, active)
+        if self.compiled_rows:
+            return self._step_compiled_rows(action, active)
         n, T = self.n_envs, self.ticks
         a = self.mapper.check(action, n)
         k_hat, kp, ki, vff = self.mapper.to_params(a)
@@ -724,6 +730,9 @@ class ReducedBackend(Backend):
     (``omega = 300 rad/s``, ``zeta = 0.9``; paper Fig. 3), N environments at once."""
 
     name = "reduced"
+    #: the most environments the compiled rows step (:meth:`_step_compiled_rows`) runs;
+    #: more run the batched loop (``python -m softcontact_env.perf reduced`` times both)
+    ROWS_MAX = 256
 
     def __init__(self, scenario: ScenarioConfig, n_envs: int = 1, action_mode: str = "gains"):
         super().__init__(scenario, n_envs, action_mode)
@@ -735,6 +744,12 @@ class ReducedBackend(Backend):
         self.v = np.zeros(self.n_envs)
         self._phi, self._gamma = np.ascontiguousarray(phi), np.ascontiguousarray(gamma)
         self.compiled = self.blocked and _compiled_kernel_usable(self)
+        self.compiled_rows = (
+            not self.blocked
+            and 1 < self.n_envs <= self.ROWS_MAX
+            and self.latency >= self.ticks
+            and _compiled_kernel_usable(self)
+        )
 
     def _run_kernel(self, plan: StepPlan, lateral: list[float], noise: np.ndarray, tail, outs):
         # the robot, the contact and the rest of the step in one compiled call
@@ -770,6 +785,132 @@ class ReducedBackend(Backend):
             *tail,
             *outs,
         )
+
+    def _step_compiled_rows(self, action: np.ndarray, active: np.ndarray | None):
+        """:meth:`step` of N > 1 environments as N compiled single-environment steps in one
+        kernel call (:func:`softcontact_env.compiled.reduced_step_rows`): each row gets the
+        numbers :meth:`_step_compiled` gives it alone, which are the batched loop's, bit for
+        bit (``tests/test_envs_reduced.py::test_compiled_rows_equal_the_batched_loop``). Below
+        :attr:`ROWS_MAX` environments it is faster than the batched loop, whose cost is per
+        numpy call (about 20 a tick) where this one's is per row and tick."""
+        from softcontact_env.compiled import reduced_step_rows
+
+        n, T = self.n_envs, self.ticks
+        a = self.mapper.check(action, n)
+        k_hat, kp, ki, vff = self.mapper.to_params(a)
+        ctl, phys, tissue = self.controller, self.physics, self.physics.tissue
+        ctl.set_gains(k_hat, kp, ki, vff)
+        times = self.time_s[:, None] + self._tick_offsets[None, :]
+        s = self.lateral_distance(times)
+        x = self._path_start[0] + self._path_dir[0] * s
+        y = self._path_start[1] + self._path_dir[1] * s
+        plan = phys.prepare(self.time_s, x, y, active, sensor_offset=False)
+        noise = phys.noise.take(T, active)
+        k = self._kernel
+        # the episode state as the kernel's rows: [time, steps, had_contact, last_contact,
+        # slide_start, first_contact, error_integral]
+        ep = np.stack(
+            (
+                self.time_s,
+                self.step_count.astype(float),
+                self.had_contact.astype(float),
+                self.last_contact_s,
+                self.slide_start_s,
+                self.first_contact_s,
+                self.error_integral,
+            ),
+            axis=1,
+        )
+        adm = np.stack((ctl.error_prev, ctl.reference_m), axis=1)
+        gains = np.empty((n, 3))
+        gains[:, 0], gains[:, 1], gains[:, 2] = ctl._ckp, ctl._ckidt, ctl._ffdt
+        rows = np.empty((n, 9, T))
+        band = np.empty((n, 2, T))
+        values = np.empty((n, 16))
+        flags = np.empty((n, 6), dtype=bool)
+        obs = np.empty((n, self.task.obs_dim), dtype=np.float32)
+        last = np.array(self.last_action, dtype=float)
+        lp, bp = phys.control_filter, phys.probe_filter
+        self._delay_pos, lp._pos, bp._start = reduced_step_rows(
+            self.z,
+            self.v,
+            self._phi,
+            self._gamma,
+            plan.surface_m,
+            plan.surface_rate_m_s,
+            plan.indentor_offset_m[1],
+            plan.indentor_rate_m_s[1],
+            plan.probe_inertia_n,
+            plan.field.modulus_pa,
+            plan.field.depth_gain_pa,
+            plan.probe_measured_m,
+            noise,
+            k["law"],
+            k["plane"],
+            k["tau"],
+            k["alpha"],
+            phys.tool_radius_m,
+            phys.probe_radius_m,
+            tissue._depths,
+            tissue._scale,
+            tissue._cut,
+            k["n_layers"],
+            k["c1"],
+            k["c2"],
+            k["sensor"],
+            self._delay,
+            self._delay_pos,
+            lp._buf[0],
+            lp._pos,
+            lp._h,
+            bp._x,
+            bp._start,
+            bp._H,
+            adm,
+            gains,
+            ctl.max_step,
+            ep,
+            k["task"],
+            np.ascontiguousarray(a, dtype=float),
+            last,
+            self._tick_offsets,
+            np.ascontiguousarray(s[:, -1]),
+            self.task._obs_low64,
+            self.task._obs_high64,
+            rows,
+            band,
+            values,
+            flags,
+            obs,
+        )
+        self.time_s = ep[:, 0].copy()
+        self.step_count = ep[:, 1].astype(np.int64)
+        self.had_contact = ep[:, 2] != 0.0
+        self.last_contact_s = ep[:, 3].copy()
+        self.slide_start_s = ep[:, 4].copy()
+        self.first_contact_s = ep[:, 5].copy()
+        self.error_integral = ep[:, 6].copy()
+        ctl.error_prev, ctl.reference_m = adm[:, 0].copy(), adm[:, 1].copy()
+        self.last_action = a
+        info = {name: values[:, i] for i, name in enumerate(_SINGLE_VALUES)}
+        info.update(
+            in_contact=flags[:, 2],
+            unsafe=flags[:, 0],
+            unsafe_overforce=flags[:, 3],
+            unsafe_contact_loss=flags[:, 4],
+            unsafe_nonfinite=flags[:, 5],
+            force_true_ticks=rows[:, 0],
+            force_ticks=rows[:, 7],
+            stiffness_probe_true_ticks=rows[:, 3],
+            stiffness_tool_true_ticks=rows[:, 2],
+            surface_position_ticks=plan.surface_m,
+            surface_velocity_ticks=plan.surface_rate_m_s,
+            probe_shaft_ticks=plan.probe_measured_m,
+            tool_position_ticks=rows[:, 5],
+        )
+        for i, name in enumerate(REWARD_TERMS):
+            info[f"reward_{name}"] = values[:, 12 + i]
+        return obs, values[:, 11], flags[:, 0], flags[:, 1], info
 
     def _float_ticks(self, plan: StepPlan, refs_m: list[float], lateral_m: list[float]) -> list:
         # the batched loop's robot and contact in its rounding order (contact_at is given the

@@ -148,9 +148,12 @@ class ContactPhysics:
         x_m: np.ndarray,
         y_m: np.ndarray,
         active: np.ndarray | None = None,
+        sensor_offset: bool = True,
     ) -> StepPlan:
         """The step's loop-independent signals for the ticks after ``start_s`` (N,), s, at
-        the tool's lateral positions ``x_m``, ``y_m`` (N, T)."""
+        the tool's lateral positions ``x_m``, ``y_m`` (N, T). ``sensor_offset=False`` leaves
+        ``sensor_offset_n`` None and the noise streams untouched (a caller that draws the
+        step's noise itself: the compiled step)."""
         time_s = start_s[:, None] + self._offsets_s[None, :]
         # the surface moves with the motion's spatial shape at the tool's lateral position
         zs, vs = self.motion.evaluate(time_s, x_m, y_m)
@@ -180,7 +183,11 @@ class ContactPhysics:
             ),
             probe_measured_m=_tick_major(self.probe.measure(p)),
             field=field,
-            sensor_offset_n=_tick_major(self.sensor.offset(self.noise.take(t, active))),
+            sensor_offset_n=(
+                _tick_major(self.sensor.offset(self.noise.take(t, active)))
+                if sensor_offset
+                else None
+            ),
             indentor_offset_m=indentor.transpose(1, 2, 0),
             indentor_rate_m_s=rate.transpose(1, 2, 0),
         )

@@ -522,3 +522,43 @@ def test_admittance_law_run_on_a_block_equals_tick_by_tick():
         f = rng.normal(5.0, 20.0, (3, 20))
         ticks = np.stack([one.tick(f[:, k]).copy() for k in range(20)], axis=1)
         assert np.array_equal(blk.run(f), ticks)
+
+
+def _vector_rollout(scenario, n, compiled_rows, action_mode, steps, seed=3):
+    venv = SoftContactVectorEnv(n, scenario, backend="reduced", action_mode=action_mode,
+                                duration_s=1.0)
+    assert venv.sim.compiled_rows  # the default below ReducedBackend.ROWS_MAX
+    venv.sim.compiled_rows = compiled_rows
+    rng = np.random.default_rng(seed)
+    out = [venv.reset(seed=10)]
+    for _ in range(steps):
+        a = rng.uniform(-1, 1, (n, venv.single_action_space.shape[0])).astype(np.float32)
+        o, r, te, tr, info = venv.step(a)
+        out.append((o.copy(), r.copy(), te.copy(), tr.copy(),
+                    {k: np.array(v) for k, v in info.items()}))
+    return out
+
+
+@pytest.mark.parametrize("action_mode", ["gains", "gains_ff"])
+@pytest.mark.parametrize("scenario", ["static_cubes", "pulsating_membrane", "cardiac",
+                                      "random_tissue"])
+def test_compiled_rows_equal_the_batched_loop(scenario, action_mode):
+    """The vector env's compiled rows (ReducedBackend._step_compiled_rows) against the batched
+    loop, over episodes that end (random actions: over-force, contact loss, truncation) and
+    autoreset: observations, rewards, flags and every info entry equal bit for bit, with the
+    same dtypes and shapes."""
+    n, steps = 3, 60
+    fast = _vector_rollout(scenario, n, True, action_mode, steps)
+    loop = _vector_rollout(scenario, n, False, action_mode, steps)
+    ended = 0
+    for k, (a, b) in enumerate(zip(fast, loop, strict=True)):
+        for x, y in zip(a[:-1], b[:-1], strict=True):
+            assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), k
+        assert a[-1].keys() == b[-1].keys()
+        for key in a[-1]:
+            x, y = a[-1][key], b[-1][key]
+            assert x.dtype == y.dtype and x.shape == y.shape, (k, key)
+            assert np.array_equal(x, y, equal_nan=True), (k, key)
+        if k:
+            ended += int((a[2] | a[3]).sum())
+    assert ended > 0  # the comparison crossed an autoreset
