@@ -60,6 +60,9 @@ class Policy:
 
     name = "policy"
     privileged = False
+    #: reads its env's simulation state while it acts (``env.unwrapped.sim``): the
+    #: leaderboard then steps its episodes each in its own env, not as rows of one backend
+    reads_sim = False
     #: the env's ``action_mode`` the policy acts in
     action_mode = "gains"
 
@@ -601,6 +604,7 @@ class Clairvoyant(Policy):
 
     name = "clairvoyant"
     privileged = True
+    reads_sim = True
     action_mode = "gains_ff"
 
     def __init__(self, env, lag_s: float | None = None, bias_gain: float = 0.1):

@@ -11,10 +11,12 @@ import contextlib
 import json
 import os
 import time
+from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from leaderboard.entries import PolicyEntry
@@ -218,40 +220,188 @@ def _act_rows(policies: list, obs: np.ndarray, infos: list) -> list:
     return out
 
 
+class _RowInfo(Mapping):
+    """Row ``i`` of a batched step ``info`` as a single env's ``info`` (read on access:
+    Python scalars for the (N,) entries, the row's (T,) trace for the ``*_ticks`` ones, as
+    :func:`softcontact_env.envs._first` makes them)."""
+
+    __slots__ = ("_info", "_i")
+
+    def __init__(self, info: dict, i: int):
+        self._info, self._i = info, i
+
+    def __getitem__(self, key):
+        v = self._info[key]
+        return v[self._i].item() if v.ndim == 1 else v[self._i]
+
+    def __iter__(self):
+        return iter(self._info)
+
+    def __len__(self) -> int:
+        return len(self._info)
+
+
+class _RowSim:
+    """What a :class:`_RowEnv` shows of its backend: the constants that describe it (its
+    name and the wrist sensor's delay), none of its state."""
+
+    def __init__(self, sim):
+        self.name = sim.name
+        self.sensor_delay_ticks = sim.sensor_delay_ticks
+
+
+class _RowEnv(gym.Env):
+    """Row ``i`` of a cell's batched reduced backend as the policies see an env when they
+    are built and reset: its scenario, action mapping, observation layout and spaces, and
+    the row's tissue and motion (a ``gymnasium.Env`` for the SB3 views a trained agent
+    builds on its spaces; never stepped itself: :class:`_BatchedRows` steps the rows). Its
+    ``sim`` is a :class:`_RowSim`, no state: a policy that reads the simulation's state
+    (``reads_sim``: ``clairvoyant``) steps its cell one env per row (:class:`_SingleEnvRows`)."""
+
+    backend_name = "reduced"
+
+    def __init__(self, sim, i: int):
+        self._sim, self._i = sim, i
+        self.sim = _RowSim(sim)
+        self.scenario = sim.scenario
+        self.mapper = sim.mapper
+        self.obs_layout = sim.task.layout
+        self.observation_space = sim.task.observation_space
+        self.action_space = sim.mapper.space
+
+    @property
+    def tissue_config(self):
+        return self._sim.tissue_configs[self._i]
+
+    @property
+    def motion_config(self):
+        return self._sim.motion_configs[self._i]
+
+
+class _BatchedRows:
+    """A cell's episodes in one reduced backend of N = seeds environments, stepped in one
+    call (:meth:`ReducedBackend._step_compiled_rows`: each row the numbers of its own single
+    env, bit for bit); row ``i`` is reset as ``SoftContactEnv.reset(seed=seed_i)`` resets
+    its env (a generator from ``gymnasium.utils.seeding.np_random(seed_i)``)."""
+
+    def __init__(self, tasks: list[EpisodeTask]):
+        from softcontact_env.envs import _scenario, make_backend
+
+        t = tasks[0]
+        scenario = _scenario(t.scenario, dict(t.scenario_overrides), None, None, None)
+        self.sim = make_backend(scenario, "reduced", len(tasks), _action_mode(t))
+        self.envs = [_RowEnv(self.sim, i) for i in range(len(tasks))]
+        self.seeds = [t.seed for t in tasks]
+        self._actions = np.zeros((len(tasks), self.sim.mapper.dim))
+
+    def reset(self) -> tuple[np.ndarray, list]:
+        from gymnasium.utils import seeding
+
+        obs = np.stack([self.sim.reset(i, seeding.np_random(s)[0]) for i, s in enumerate(self.seeds)])
+        info = self.sim.reset_info()
+        return obs, [_RowInfo(info, i) for i in range(len(self.seeds))]
+
+    def step(self, actions: dict[int, np.ndarray], live: np.ndarray) -> dict:
+        """Step the rows ``live`` (N,) bool (the others are stepped on their last action,
+        their noise held, their results dropped) with ``actions`` {row: action}; returns
+        {row: (obs, reward, terminated, truncated, info) or the exception that rejected its
+        action}."""
+        out, check = {}, self.sim.mapper.check_one
+        stepped = live.copy()
+        for i, a in actions.items():
+            try:
+                check(a)  # a rejected action (shape, non-finite) fails its row only
+            except ValueError as exc:
+                out[i] = exc
+                stepped[i] = False
+                continue
+            self._actions[i] = a
+        obs, reward, term, trunc, info = self.sim.step(self._actions, active=stepped)
+        for i in np.flatnonzero(stepped).tolist():
+            out[i] = (obs[i], float(reward[i]), bool(term[i]), bool(trunc[i]), _RowInfo(info, i))
+        return out
+
+    def close(self) -> None:
+        pass
+
+
+class _SingleEnvRows:
+    """A cell's episodes each in its own env as :func:`run_episode` makes it (the compiled
+    single-env step), for policies a :class:`_RowEnv` cannot build."""
+
+    def __init__(self, tasks: list[EpisodeTask]):
+        self.envs = []
+        try:
+            for t in tasks:
+                self.envs.append(_make_env(t))
+        except Exception:
+            self.close()
+            raise
+        self.seeds = [t.seed for t in tasks]
+
+    def reset(self) -> tuple[np.ndarray, list]:
+        pairs = [env.reset(seed=s) for env, s in zip(self.envs, self.seeds, strict=True)]
+        return np.stack([o for o, _ in pairs]), [info for _, info in pairs]
+
+    def step(self, actions: dict[int, np.ndarray], live: np.ndarray) -> dict:
+        out = {}
+        for i, a in actions.items():
+            try:
+                out[i] = self.envs[i].step(a)
+            except Exception as exc:  # a rejected action fails its row
+                out[i] = exc
+        return out
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def _cell_rows(tasks: list[EpisodeTask]):
+    """The cell's envs and its policies built on them: one batched backend
+    (:class:`_BatchedRows`), or one env per row (:class:`_SingleEnvRows`) for a policy that
+    reads the simulation's state (``reads_sim``, or one that a :class:`_RowEnv` cannot
+    build: it has no state to read)."""
+    from baselines.policies import POLICIES
+
+    if not getattr(POLICIES.get(tasks[0].policy), "reads_sim", False):
+        rows = _BatchedRows(tasks)
+        try:
+            return rows, [_make_policy(t, env) for t, env in zip(tasks, rows.envs, strict=True)]
+        except AttributeError:  # it reads what a _RowEnv does not have
+            pass
+    rows = _SingleEnvRows(tasks)
+    try:
+        return rows, [_make_policy(t, env) for t, env in zip(tasks, rows.envs, strict=True)]
+    except Exception:
+        rows.close()
+        raise
+
+
 def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
-    """The episodes of one cell (:func:`_cell_key`) stepped together, each in its own env as
-    :func:`run_episode` makes it (the compiled single-env step: faster per env step than a
-    vector env's row) while the policies' side runs batched: their estimators as one
-    :class:`baselines.estimators.RowBatch` (:func:`_share_estimators`), a trained agent's
-    rows in one model call (:func:`_act_rows`). Each row is what :func:`run_episode` gives
-    for its task (the loop of :meth:`softcontact_env.rollout.Rollout.run` per row; a row
-    whose episode ended, or whose policy failed, stops, and its estimator row sees its last
-    samples again until the last one ends). ``wall_s`` is the cell's wall time over its
-    episodes."""
+    """The episodes of one cell (:func:`_cell_key`) stepped together: the envs in one
+    batched backend (:class:`_BatchedRows`; one env per row, :class:`_SingleEnvRows`, for
+    a policy that reads the simulation), the policies' side batched: their estimators as
+    one :class:`baselines.estimators.RowBatch` (:func:`_share_estimators`), a trained
+    agent's rows in one model call (:func:`_act_rows`). Each row is what :func:`run_episode`
+    gives for its task (the loop of :meth:`softcontact_env.rollout.Rollout.run` per row; a
+    row whose episode ended, or whose policy failed, stops, and its estimator row sees its
+    last samples again until the last one ends). ``wall_s`` is the cell's wall time over
+    its episodes."""
     from softcontact_env.metrics import EpisodeMetrics
 
     t0 = time.perf_counter()
     first_task = tasks[0]
     n = len(tasks)
-    envs = []
-    try:
-        for t in tasks:
-            envs.append(_make_env(t))
-        built = [_make_policy(t, env) for t, env in zip(tasks, envs, strict=True)]
-    except Exception:
-        for env in envs:
-            env.close()
-        raise
+    cell, built = _cell_rows(tasks)
+    envs = cell.envs
     policies = [p for p, _ in built]
     kinds = [k for _, k in built]
     mapper = envs[0].unwrapped.mapper
     layout = envs[0].unwrapped.obs_layout
     batches = _share_estimators(policies)
-    obs = np.zeros((n, *envs[0].observation_space.shape), dtype=envs[0].observation_space.dtype)
-    infos: list[dict] = []
-    for i, (env, t, p) in enumerate(zip(envs, tasks, policies, strict=True)):
-        obs[i], info = env.reset(seed=t.seed)
-        infos.append(info)
+    obs, infos = cell.reset()
+    for p, info in zip(policies, infos, strict=True):
         p.reset(info)
     dt = envs[0].unwrapped.scenario.task.dt_s
     metrics = [EpisodeMetrics(dt, first_task.settle_s) for _ in range(n)]
@@ -265,7 +415,8 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
             batch.step(obs[:, layout["probe_displacement"]], obs[:, layout["probe_force"]])
         live = np.flatnonzero(~done)
         results = _act_rows([policies[i] for i in live], obs[live], [infos[i] for i in live])
-        for i, result in zip(live, results, strict=True):
+        actions = {}
+        for i, result in zip(live.tolist(), results, strict=True):
             try:
                 if isinstance(result, Exception):
                     raise result
@@ -275,11 +426,19 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
                         f"act() returned a non-finite action {a.tolist()} at "
                         f"t={infos[i].get('time', 0.0)} s"
                     )
-                obs_i, reward, term, trunc, info_i = envs[i].step(result)
-            except Exception as exc:  # a failing policy (or a rejected action) fails its row
+            except Exception as exc:  # a failing policy fails its row
                 failed[i] = _one_line(exc)
                 done[i] = True
                 continue
+            actions[i] = a
+        stepped = cell.step(actions, ~done)
+        for i, a in actions.items():
+            out = stepped[i]
+            if isinstance(out, Exception):  # the env rejected the action
+                failed[i] = _one_line(out)
+                done[i] = True
+                continue
+            obs_i, reward, term, trunc, info_i = out
             infos[i] = info_i
             obs[i] = obs_i
             steps[i] += 1
@@ -294,8 +453,7 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
                 ratios[i].append(abs(k_hat / k_true - 1.0))
             if bool(term) or bool(trunc):
                 done[i] = True
-    for env in envs:
-        env.close()
+    cell.close()
     wall = (time.perf_counter() - t0) / n
     nan = float("nan")
     rows = []

@@ -371,6 +371,19 @@ def test_run_cell_rows_equal_run_episode_rows(policy):
         assert len({r["steps"] for r in single}) > 1  # the episodes ended at different steps
 
 
+@pytest.mark.parametrize("policy", BATCHED_POLICIES)
+def test_a_cell_steps_one_batched_backend_unless_its_policy_reads_the_sim(policy):
+    # every reference policy builds on a row of the cell's backend but clairvoyant, which
+    # reads the simulation's state (its env's sim) and steps one env per row
+    from leaderboard.execute import _BatchedRows, _cell_rows, _SingleEnvRows
+
+    tasks = [EpisodeTask(policy, "static_cubes", "reduced", s) for s in range(2)]
+    rows, built = _cell_rows(tasks)
+    expected = _SingleEnvRows if policy == "clairvoyant" else _BatchedRows
+    assert type(rows) is expected and len(built) == 2
+    rows.close()
+
+
 def test_run_cell_failed_rows_equal_run_episode_rows(monkeypatch):
     from baselines import policies
 
