@@ -288,7 +288,9 @@ class SoftContactEnv(_SimAccess, gym.Env):
 class SoftContactVectorEnv(_SimAccess, VectorEnv):
     __doc__ = (
         "The batched reduced backend as a native vector env (no subprocess per environment).\n\n"
-        "    ``num_envs`` environments step in one set of numpy operations; sub-environment ``i``\n"
+        "    ``num_envs`` environments step in one call: up to ``ReducedBackend.ROWS_MAX`` (256)\n"
+        "    as compiled single-environment rows, more in one set of numpy operations (the same\n"
+        "    numbers bit for bit; ``python -m softcontact_env.perf reduced`` times both); sub-environment ``i``\n"
         "    equals ``SoftContactEnv(backend='reduced')`` reset with seed ``seed + i``. Autoreset\n"
         "    is NEXT_STEP: the step after an episode ends resets that sub-environment.\n"
         + _DOC_TABLE

@@ -11,9 +11,10 @@ across runs.
   the step's loop-independent work (surface motion, probe command, tissue field along the
   path for the step's 20 ticks) amortised over its ticks; and, for comparison, the same tick
   with the tissue field evaluated every tick.
-* ``reduced``: the reduced vector env stepped with a constant action at N = 1, 64, 1024;
+* ``reduced``: the reduced vector env stepped with a constant action at N = 1, 16, 64, 1024;
   at N = 1 the default (the compiled step, :mod:`softcontact_env.compiled`), the plain-float
-  step and the batched loop, and the ratios.
+  step and the batched loop, and the ratios; at N = 16 the default (the compiled rows, up to
+  ``ReducedBackend.ROWS_MAX`` environments) and the batched loop, and their ratio.
 * ``pybullet``: the PyBullet env stepped with a constant action, and a bare
   ``stepSimulation`` loop of the same URDF, and their ratio; the same with the earlier tick
   loop (``inline_ticks = False``); and the env's tick split into the time inside its
@@ -114,19 +115,26 @@ def bench_reduced(
     seconds: float = 1.0, scenario: str = "static_cubes", repeats: int = 5
 ) -> list[dict]:
 
-    def per_step_s(n: int, blocked: bool | None = None, compiled: bool | None = None) -> float:
+    def per_step_s(
+        n: int,
+        blocked: bool | None = None,
+        compiled: bool | None = None,
+        compiled_rows: bool | None = None,
+    ) -> float:
         env = SoftContactVectorEnv(num_envs=n, scenario=scenario, backend="reduced")
         if blocked is not None:
             env.sim.blocked = blocked
         if compiled is not None:
             env.sim.compiled = compiled
+        if compiled_rows is not None:
+            env.sim.compiled_rows = compiled_rows
         env.reset(seed=0)
         action = np.tile(env.mapper.from_params(530.0), (n, 1))
         return _time(lambda: env.step(action), seconds, repeats)
 
     rows = []
     ticks = load_scenario(scenario).task.decision_ticks
-    for n in (1, 64, 1024):
+    for n in (1, 16, 64, 1024):
         per_step = per_step_s(n)
         rows.append(
             _emit(
@@ -151,6 +159,12 @@ def bench_reduced(
                 _emit("reduced_float_loop_speedup", batched / per_step, "x", 1, target=">= 10")
             )
             rows.append(_emit("reduced_compiled_over_float_loop", floats / per_step, "x", 1))
+        if n == 16:
+            # N <= ReducedBackend.ROWS_MAX: the compiled rows (the default) against the
+            # batched loop, timed right after
+            loop = per_step_s(16, compiled_rows=False)
+            rows.append(_emit("reduced_step_batched_loop", loop * 1e3, "ms/step", 16))
+            rows.append(_emit("reduced_compiled_rows_speedup", loop / per_step, "x", 16))
     return rows
 
 

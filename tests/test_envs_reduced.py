@@ -111,8 +111,10 @@ def test_overshoot_and_unsafe_terms_follow_the_formula_with_other_weights(check_
     assert min(overshoots) < 0
 
 
+@pytest.mark.parametrize("rows", [True, False])
 @pytest.mark.parametrize("env_id", ["SoftContact/StaticCubes-v0", "SoftContact/RandomTissue-v0"])
-def test_vector_env_equals_single_envs(env_id):
+def test_vector_env_equals_single_envs(env_id, rows):
+    # rows: the compiled rows (the default at N = 5) or the batched loop
     n, steps = 5, 40
     venv = gym.make_vec(
         env_id,
@@ -122,6 +124,7 @@ def test_vector_env_equals_single_envs(env_id):
         duration_s=0.5,
     )
     assert isinstance(venv.unwrapped, gym.vector.VectorEnv)
+    venv.unwrapped.sim.compiled_rows = rows
     rng = np.random.default_rng(1)
     actions = rng.uniform(-1, 1, (steps, n, 3)).astype(np.float32)
     obs_v, _ = venv.reset(seed=100)
@@ -150,7 +153,8 @@ def test_vector_env_equals_single_envs(env_id):
             assert r == rewards_v[k][i]
 
 
-def test_an_env_is_the_same_alone_and_beside_tissues_with_depth_structure():
+@pytest.mark.parametrize("rows", [True, False])
+def test_an_env_is_the_same_alone_and_beside_tissues_with_depth_structure(rows):
     """random_tissue seeds 0-3 in one vector env, whole episodes with their fixed gains: seed
     2's tissue has neither
     layer nor nodule while its neighbours have them, and it must step exactly as it does
@@ -169,6 +173,7 @@ def test_an_env_is_the_same_alone_and_beside_tissues_with_depth_structure():
         action.append(policy.act(obs, info))
     action = np.array(action, dtype=np.float32)
     venv = SoftContactVectorEnv(n, "random_tissue", backend="reduced")
+    venv.sim.compiled_rows = rows  # the compiled rows (the default) or the batched loop
     obs_v, _ = venv.reset(seed=0)
     trace, forces = [obs_v], [None]
     done = np.zeros(n, dtype=bool)

@@ -133,18 +133,22 @@ def test_perf_quick_prints_both_single_env_paths():
         "reduced_step_batched_loop",
         "reduced_float_loop_speedup",
         "reduced_compiled_over_float_loop",
+        "reduced_compiled_rows_speedup",
     }
     assert names <= set(rows)
     assert rows["reduced_float_loop_speedup"]["value"] > 0
 
 
-def test_vector_env_of_one_takes_the_fast_path_and_matches_a_batch():
-    # sub-environment 0 of a batch of 3 (the batched loop) equals a vector env of 1 (the
-    # float path), so the vector env keeps its batch-equals-singles guarantee
+@pytest.mark.parametrize("rows", [True, False])
+def test_vector_env_of_one_takes_the_fast_path_and_matches_a_batch(rows):
+    # sub-environment 0 of a batch of 3 (the compiled rows, or the batched loop) equals a
+    # vector env of 1 (the compiled step), so the vector env keeps its batch-equals-singles
+    # guarantee
     actions = np.random.default_rng(2).uniform(-0.5, 0.5, (60, 3, 3))
     one = SoftContactVectorEnv(num_envs=1, scenario="cardiac")
     three = SoftContactVectorEnv(num_envs=3, scenario="cardiac")
-    assert one.sim.blocked and not three.sim.blocked
+    assert one.sim.blocked and not three.sim.blocked and three.sim.compiled_rows
+    three.sim.compiled_rows = rows
     o1, _ = one.reset(seed=4)
     o3, _ = three.reset(seed=4)
     assert np.array_equal(o1[0], o3[0])

@@ -396,6 +396,7 @@ def test_a_vector_env_steps_the_same_with_the_compiled_contact(monkeypatch):
 
     def rollout():
         env = SoftContactVectorEnv(num_envs=4, scenario="random_tissue", backend="reduced")
+        env.sim.compiled_rows = False  # the batched loop: Tissue.force each tick
         obs, _ = env.reset(seed=[0, 1, 2, 3])
         rng = np.random.default_rng(0)
         out = [obs]
