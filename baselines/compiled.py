@@ -16,9 +16,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from softcontact_env.compiled import _pairwise_sum
+
 __all__ = [
     "rls_gain_tick", "rls_adaptive_cov", "rls_exp_cov", "rls_tanh_argument", "rls_adaptive_finish",
-    "rls_exp_finish", "as_state",
+    "rls_exp_finish", "as_state", "lockin_ticks",
 ]
 
 
@@ -135,3 +137,66 @@ def as_state(est) -> None:
     update them in place)."""
     for key in ("_theta", "P", "_d_prev", "_f_prev", "_e2"):
         setattr(est, key, np.array(getattr(est, key), dtype=float, order="C", copy=True))
+
+
+@njit(cache=True)
+def lockin_ticks(d, f, ring_d, ring_f, pos, n_updates, n, p, proj, x, has_gate, gate2,
+                 max_gate, floor2, level, starved, clean, gated, error, worst):
+    """:meth:`baselines.estimators.LockInEstimator.update` on each tick of a step, for every
+    row of a batch whose samples are all finite: ``d``, ``f`` (rows, ticks), m and N; the
+    doubled rings ``ring_d``, ``ring_f`` (rows, 2 n) and the row state (``level``,
+    ``starved``, ``clean``, ``gated``, ``error``) in place, each row's largest ``|error|``
+    into ``worst``; returns the ring's position and the update count. The residual fit of
+    the latest period uses ``proj`` (K, p) and ``x`` (p, K) as ``_rowdot`` does: each
+    ``sum_l a_l m_kl`` as the element-wise products summed in numpy's pairwise order
+    (:func:`softcontact_env.compiled._pairwise_sum`, p <= 128)."""
+    rows, ticks = d.shape
+    kk = proj.shape[0]
+    prod = np.empty(p)
+    coef = np.empty(kk)
+    terms = np.empty(kk)
+    sq = np.empty(p)
+    alpha = 1.0 / n
+    for t in range(ticks):
+        for r in range(rows):
+            ring_d[r, pos] = d[r, t]
+            ring_d[r, pos + n] = d[r, t]
+            ring_f[r, pos] = f[r, t]
+            ring_f[r, pos + n] = f[r, t]
+        end = pos + n + 1
+        pos = (pos + 1) % n
+        n_updates += 1
+        for r in range(rows):
+            if n_updates >= p:
+                start = end - p
+                # the [cos, sin, 1, tau] fit's coefficients: seg @ proj.T
+                for j in range(kk):
+                    for m in range(p):
+                        prod[m] = ring_f[r, start + m] * proj[j, m]
+                    coef[j] = _pairwise_sum(prod, p)
+                # residual power of the latest period: mean((seg - coef @ x.T)^2)
+                for m in range(p):
+                    for j in range(kk):
+                        terms[j] = coef[j] * x[m, j]
+                    res = ring_f[r, start + m] - _pairwise_sum(terms, kk)
+                    sq[m] = res * res
+                power = _pairwise_sum(sq, p) / p
+                error[r] = np.sqrt(power)
+                if has_gate:
+                    g = power > gate2 * level[r]
+                    starved[r] = 0 if clean[r] >= p else starved[r] + 1
+                    stuck = g and starved[r] > max_gate
+                    gated[r] = g and not stuck
+                    # the clean level follows slowly (one window), never below the floor
+                    lv = level[r] if gated[r] else (1 - alpha) * level[r] + alpha * power
+                    if stuck:
+                        lv = power
+                    # np.maximum (a NaN propagates)
+                    level[r] = lv if (lv >= floor2 or lv != lv) else floor2
+                clean[r] = 0 if gated[r] else min(clean[r] + 1, n)
+            else:
+                clean[r] = min(clean[r] + 1, n)
+            a = abs(error[r])
+            if a > worst[r]:
+                worst[r] = a
+    return pos, n_updates

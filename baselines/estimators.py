@@ -102,8 +102,8 @@ def _check_positive(name: str, value: float) -> None:
         raise ValueError(f"{name}={value!r}: must be a finite number > 0")
 
 
-#: single RLS estimators run ``update_ticks`` in the compiled kernels (False: numpy's
-#: ``update`` tick by tick, the reference they are tested against)
+#: RLS and lock-in estimators run ``update_ticks`` (and a RowBatch its step) in the compiled
+#: kernels (False: numpy's ``update`` tick by tick, the reference they are tested against)
 COMPILED_TICKS = True
 
 
@@ -871,6 +871,20 @@ class LockInEstimator(_Estimator):
         self._fitted = False
         return None
 
+    def update_ticks(self, delta, force) -> float:
+        """``update`` on each tick of a step in turn; returns the largest ``|error|`` (N).
+        A single estimator whose step is all finite runs it as a batch of one in
+        :func:`lockin_ticks`' numba kernel (bit for bit the numpy ``update``,
+        ``tests/test_lockin.py``); otherwise, and for a batch, tick by tick."""
+        if self.batch_shape != ():
+            return super().update_ticks(delta, force)
+        d = np.asarray(delta, dtype=float).reshape(1, -1)
+        f = np.asarray(force, dtype=float).reshape(1, -1)
+        worst = lockin_ticks(self, d, f)
+        if worst is None:
+            return super().update_ticks(delta, force)
+        return float(worst[0])
+
     def _fit(self) -> None:
         n, p = self.window, self.period
         end = (self._pos - 1) % n + n + 1
@@ -1059,6 +1073,45 @@ def _rls_ticks_finite(est: _RLSBase, d: np.ndarray, f: np.ndarray, worst: np.nda
         est.forgetting = np.full(est.batch_shape, est.lam)
     est.error = error
     est.n_updates += d.shape[0]
+    return worst
+
+
+def lockin_ticks(est: LockInEstimator, d: np.ndarray, f: np.ndarray) -> np.ndarray | None:
+    """One step's ticks of a lock-in estimator (``batch_shape`` ``()`` as a batch of one, or
+    (rows,)) in :func:`baselines.compiled.lockin_ticks`: ``d`` (m), ``f`` (N) of shape (rows,
+    ticks); returns each row's largest ``|error|`` (N), or None (nothing done) where the
+    kernel does not apply -- a non-finite sample in the step, a period of more than 128
+    samples (numpy's pairwise sum is reproduced up to 128 terms), ``COMPILED_TICKS`` off --
+    and the numpy ``update`` must run tick by tick."""
+    n, p = est.window, est.period
+    if not (COMPILED_TICKS and p <= 128 and np.isfinite(d).all() and np.isfinite(f).all()):
+        return None
+    from baselines import compiled as kernels
+
+    shape = est.batch_shape
+    rows = d.shape[0]
+    state = {
+        key: np.array(getattr(est, key), dtype=dtype, copy=True).reshape(rows, *tail)
+        for key, dtype, tail in (
+            ("_d", float, (2 * n,)), ("_f", float, (2 * n,)), ("_level", float, ()),
+            ("_starved", np.int64, ()), ("_clean", np.int64, ()), ("gated", bool, ()),
+            ("error", float, ()),
+        )
+    }
+    proj, x = est._projector(p, 1)
+    worst = np.zeros(rows)
+    est._pos, est.n_updates = kernels.lockin_ticks(
+        np.ascontiguousarray(d, dtype=float), np.ascontiguousarray(f, dtype=float),
+        state["_d"], state["_f"], est._pos, est.n_updates, n, p, np.ascontiguousarray(proj),
+        np.ascontiguousarray(x), est.gate is not None,
+        0.0 if est.gate is None else est.gate**2, est.max_gate_ticks, est.noise_floor_n**2,
+        state["_level"], state["_starved"], state["_clean"], state["gated"], state["error"],
+        worst,
+    )
+    for key, value in state.items():
+        setattr(est, key, value.reshape((*shape, *value.shape[1:])))
+    if d.shape[1]:
+        est._fitted = False
     return worst
 
 
@@ -1277,6 +1330,10 @@ class RowBatch:
         """The batched estimator's ``update`` on each tick of (rows, ticks) samples, and each
         row's largest ``|error|`` (``update_ticks``)."""
         est = self.batched
+        worst = lockin_ticks(est, d, f) if self._lockin else None
+        if worst is not None:  # the lock-in's compiled ticks
+            self._worst = worst
+            return
         # tick-major: each tick's column contiguous
         d, f = np.ascontiguousarray(d.T), np.ascontiguousarray(f.T)
         worst = np.zeros(d.shape[1])

@@ -225,3 +225,77 @@ def test_bench_diagnose_separates_a_sensor_delay_from_tool_motion():
     assert out["bias_wrist"] == pytest.approx(0.96 * np.cos(W * DT) - 1.0, rel=1e-3)
     assert out["amplitude_ratio"] == pytest.approx(1.0, rel=1e-3)
     assert out["noise_ratio"] < 0.01
+
+
+def _closed_loop_probe_samples(cases, steps=300):
+    """Each step's band-passed probe displacement and force (the lock-in's input) of
+    closed-loop adaptive_lockin episodes, (cases, steps, ticks)."""
+    from leaderboard.execute import _make_env, _make_policy
+    from leaderboard.suite import EpisodeTask
+
+    ds, fs, est = [], [], None
+    for scenario, seed in cases:
+        task = EpisodeTask("adaptive_lockin", scenario, "reduced", seed)
+        env = _make_env(task)
+        policy, _ = _make_policy(task, env)
+        obs, info = env.reset(seed=seed)
+        policy.reset(info)
+        layout, d, f = env.unwrapped.obs_layout, [], []
+        for _ in range(steps):
+            d.append(obs[layout["probe_displacement"]].astype(float))
+            f.append(obs[layout["probe_force"]].astype(float))
+            obs, _, term, trunc, info = env.step(policy.act(obs, info))
+            assert not (term or trunc)
+        ds.append(d)
+        fs.append(f)
+        est = policy.estimator
+    return np.array(ds), np.array(fs), est
+
+
+@pytest.mark.parametrize("gate", ["policy's", None])
+def test_compiled_lockin_ticks_equal_the_numpy_update(gate, monkeypatch):
+    """baselines.estimators.lockin_ticks (one kernel call a step) against the numpy update
+    tick by tick, on closed-loop samples of three scenarios: one estimator (update_ticks)
+    and a batch of three, every running attribute, the step's largest error and the
+    stiffness after every step equal bit for bit, and the gate closed on some ticks."""
+    import copy
+
+    from baselines import estimators as E
+
+    d, f, est = _closed_loop_probe_samples(
+        [("cardiac", 0), ("random_tissue", 1001), ("static_cubes", 3)]
+    )
+    if gate is None:
+        est = copy.deepcopy(est)
+        est.gate = None
+    keys = (*E._LOCKIN_ROW_STATE, *E._LOCKIN_SHARED_STATE)
+    closed = 0
+    for rows in ((), (3,)):
+        fast, slow = copy.deepcopy(est), copy.deepcopy(est)
+        for e in (fast, slow):
+            e.batch_shape = rows
+            e.reset()
+        for k in range(d.shape[1]):
+            dk, fk = (d[0, k], f[0, k]) if rows == () else (d[:, k], f[:, k])
+            monkeypatch.setattr(E, "COMPILED_TICKS", True)
+            if rows == ():
+                w_fast = fast.update_ticks(dk, fk)
+            else:
+                w_fast = E.lockin_ticks(fast, dk, fk)
+                assert w_fast is not None
+            monkeypatch.setattr(E, "COMPILED_TICKS", False)
+            if rows == ():
+                w_slow = slow.update_ticks(dk, fk)
+            else:
+                w_slow = np.zeros(3)
+                for a, b in zip(dk.T, fk.T, strict=True):
+                    slow.update(a, b)
+                    w_slow = np.where(np.abs(slow.error) > w_slow, np.abs(slow.error), w_slow)
+            assert np.array_equal(w_fast, w_slow), (rows, k)
+            for key in keys:
+                x, y = np.asarray(getattr(fast, key)), np.asarray(getattr(slow, key))
+                assert x.dtype == y.dtype and x.shape == y.shape, (rows, k, key)
+                assert np.array_equal(x, y), (rows, k, key)
+            assert np.array_equal(fast.stiffness, slow.stiffness), (rows, k)
+            closed += int(np.sum(fast.gated))
+    assert (closed > 0) == (gate is not None)
