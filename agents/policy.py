@@ -128,6 +128,43 @@ def _custom_objects(model_zip: Path, algo_cls, policy: str, env) -> dict:
     return out
 
 
+#: the SB3 models loaded lately, by file and spaces (:func:`_load_model`)
+_MODELS: dict[tuple, tuple] = {}
+_MODELS_KEPT = 4
+
+
+def _space_key(space) -> tuple:
+    return (type(space).__name__, space.shape, str(space.dtype),
+            np.asarray(space.low).tobytes(), np.asarray(space.high).tobytes())
+
+
+def _load_model(model_zip: Path, algo_cls, algo: str, policy: str, view):
+    """``algo_cls.load(model_zip)`` for the spaces of ``view``, and the file's ``stat``
+    (``ValueError`` naming the file if it cannot be loaded): the same file (path,
+    modification time, size) on the same spaces loads once, and the :class:`LearnedPolicy`
+    instances made from it share the model (they only predict; a leaderboard cell builds
+    one per seed). The last :data:`_MODELS_KEPT` are kept."""
+    stat = model_zip.stat()
+    key = (
+        str(model_zip.resolve()), stat.st_mtime_ns, stat.st_size, algo_cls.__name__, policy,
+        _space_key(view.observation_space), _space_key(view.action_space),
+    )
+    hit = _MODELS.get(key)
+    if hit is None:
+        custom = _custom_objects(model_zip, algo_cls, policy, view)
+        try:
+            model = algo_cls.load(model_zip, device="cpu", custom_objects=custom)
+        except Exception as exc:  # torch / SB3 raise many types on a corrupt or foreign file
+            msg = " ".join(str(exc).split())[:300]
+            raise ValueError(
+                f"{model_zip}: cannot be loaded as a {algo} model ({type(exc).__name__}: {msg})"
+            ) from None
+        while len(_MODELS) >= _MODELS_KEPT:
+            _MODELS.pop(next(iter(_MODELS)))
+        hit = _MODELS[key] = (model, stat)
+    return hit
+
+
 def predict_rows(model, x: np.ndarray) -> np.ndarray:
     """An SB3 model's deterministic actions for the inputs ``x`` (n, D), in blocks of
     :data:`PREDICT_ROWS` rows (the last one zero-padded): a row's action is then the same
@@ -210,16 +247,7 @@ class LearnedPolicy:
         obs_dim = int(np.prod(view.observation_space.shape))
         stats = read_normalization(run / "vecnormalize.npz", obs_dim)
         algo_cls = _algo_class(self.algo)
-        custom = _custom_objects(run / "model.zip", algo_cls, hp["policy"], view)
-        try:
-            self.model = algo_cls.load(run / "model.zip", device="cpu", custom_objects=custom)
-            stat = (run / "model.zip").stat()
-        except Exception as exc:  # torch / SB3 raise many types on a corrupt or foreign file
-            msg = " ".join(str(exc).split())[:300]
-            raise ValueError(
-                f"{run / 'model.zip'}: cannot be loaded as a {self.algo} model "
-                f"({type(exc).__name__}: {msg})"
-            ) from None
+        self.model, stat = _load_model(run / "model.zip", algo_cls, self.algo, hp["policy"], view)
         # the statistics go into an SB3 VecNormalize (a view on env's spaces, never stepped)
         self._normalizer = VecNormalize(
             view,
