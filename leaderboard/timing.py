@@ -11,8 +11,8 @@ cell's seeds can speed the leaderboard's reduced part up:
   ``= 1 / (1 - step share)`` (Amdahl's law): the most any speed-up of the env step alone can
   give the reduced part;
 * ``vector_env_step``: seconds per sub-env step of the reduced vector env at N = 1 and at
-  N = ``--seeds`` (a cell's seeds), stepped with a constant action as
-  :func:`softcontact_env.perf.bench_reduced` does;
+  N = ``--seeds`` (a cell's seeds; its compiled rows, what a cell steps, and the batched
+  loop), stepped with a constant action as :func:`softcontact_env.perf.bench_reduced` does;
 * ``rls_update``: seconds per seed and 1 kHz tick of :class:`RLSAdaptiveForgetting`'s update
   at batch shape ``()`` and ``(seeds,)``: what stepping the estimators batched would save;
 * ``rls_step``: the same per seed and tick for a whole 20-tick step as the leaderboard runs
@@ -29,8 +29,8 @@ cell's seeds can speed the leaderboard's reduced part up:
   (:func:`baselines.estimators.rls_ticks`) leaves the ``tanh`` to numpy between its kernels;
 * with ``--cells``, ``cell_wall``: per policy, the wall time of its cells (``--seeds`` seeds
   of each scenario) run one episode at a time (:func:`leaderboard.execute.run_episode`, the
-  leaderboard's path before batching) and batched (:func:`leaderboard.execute.run_cell`: each row
-  in its own env, the estimators and agents batched), one after the other after a warm-up cell, and their ratio
+  leaderboard's path before batching) and batched (:func:`leaderboard.execute.run_cell`: the rows
+  in one backend, the estimators and agents batched), one after the other after a warm-up cell, and their ratio
   ``speedup``; ``cell_wall_total`` sums them over the policies.
 
 Figures of one run compare (the machine may be shared and noisy); each is measured on one
@@ -147,11 +147,13 @@ def tanh_libm_mismatch(samples: int = 50_000) -> float:
     return float(np.mean(np.tanh(x) != np.array([math.tanh(v) for v in x])))
 
 
-def _vector_step_s(n: int, seconds: float) -> float:
+def _vector_step_s(n: int, seconds: float, rows: bool = True) -> float:
     from softcontact_env.envs import SoftContactVectorEnv
     from softcontact_env.perf import _time
 
     env = SoftContactVectorEnv(num_envs=n, scenario="static_cubes", backend="reduced")
+    if not rows:
+        env.sim.compiled_rows = False
     env.reset(seed=0)
     action = np.tile(env.mapper.from_params(530.0), (n, 1))
     return _time(lambda: env.step(action), seconds, 3) / n
@@ -306,8 +308,12 @@ def main(argv: list[str] | None = None) -> int:
                 # Amdahl: with the env step free, the rest of the time remains
                 bound_if_env_step_free=round(1.0 / (1.0 - share), 3),
             )
-            for n in (1, args.seeds):
-                _emit("vector_env_step", _vector_step_s(n, 0.5) * 1e3, "ms/sub-env step", n)
+            _emit("vector_env_step", _vector_step_s(1, 0.5) * 1e3, "ms/sub-env step", 1)
+            if args.seeds > 1:
+                for rows in (True, False):
+                    _emit("vector_env_step", _vector_step_s(args.seeds, 0.5, rows) * 1e3,
+                          "ms/sub-env step", args.seeds,
+                          path="compiled_rows" if rows else "batched_loop")
             _emit("rls_update", _rls_tick_s(None) * 1e6, "us/seed-tick", 1)
             _emit("rls_update", _rls_tick_s(args.seeds) * 1e6, "us/seed-tick", args.seeds)
             for compiled in (True, False):
