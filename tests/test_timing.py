@@ -30,7 +30,8 @@ def test_cli_prints_the_split_and_the_bound(capsys):
     total = next(r for r in rows if r["name"] == "episode_split_total")
     assert 0 < total["step_share"] < 1
     assert total["bound_if_env_step_free"] == pytest.approx(1 / (1 - total["step_share"]), 1e-2)
-    assert [r["N"] for r in rows if r["name"] == "vector_env_step"] == [1, 2]
+    steps = [(r["N"], r.get("path")) for r in rows if r["name"] == "vector_env_step"]
+    assert steps == [(1, None), (2, "compiled_rows"), (2, "batched_loop")]
     assert [r["N"] for r in rows if r["name"] == "rls_update"] == [1, 2]
     steps = [(r["N"], r["path"]) for r in rows if r["name"] == "rls_step"]
     assert steps == [(1, "compiled"), (2, "compiled"), (1, "numpy"), (2, "numpy")]
