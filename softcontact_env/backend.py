@@ -297,10 +297,12 @@ class Backend:
         ``info`` a dict of arrays of shape (N,) (and ``(N, T)`` for ``*_ticks`` traces).
         """
         if self.blocked:
-            if self.compiled:
+            if self.compiled and self.physics.tissue._depths.shape[1] <= 128:
                 return self._step_compiled(action, active)
             return self._step_one(action, active)
-        if self.compiled_rows:
+        # (at most 128 depth terms: numpy's pairwise sums are reproduced up to 128; a
+        # procedural tissue drawn at a reset may have more)
+        if self.compiled_rows and self.physics.tissue._depths.shape[1] <= 128:
             return self._step_compiled_rows(action, active)
         n, T = self.n_envs, self.ticks
         a = self.mapper.check(action, n)
