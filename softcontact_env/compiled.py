@@ -118,7 +118,8 @@ def _law(law, plane, tau, alpha, depth, rate, radius, e, de, has_de):
 
 @njit(cache=True)
 def _modulus_at(sphere, modulus, gains, depths, scales, cuts, nl, c1, c2, depth, radius):
-    """``Tissue.modulus_at`` in floats: ``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m)."""
+    """``Tissue.modulus_at`` in floats: ``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m), ``E_eff``
+    bounded by the softest and the stiffest modulus present (``E_s`` and every ``E_q``)."""
     d = depth if depth > 0.0 else 0.0
     a2 = radius * d
     a = math.sqrt(a2) if sphere else radius
@@ -128,16 +129,22 @@ def _modulus_at(sphere, modulus, gains, depths, scales, cuts, nl, c1, c2, depth,
     # the terms, summed in numpy's order (Tissue._effective's sum: pairwise from 8 on)
     wv = np.empty(gains.size)
     wx = np.empty(gains.size)
+    e_lo, e_hi = modulus, modulus
     for q in range(gains.size):
         gain, h, scale, cut = gains[q], depths[q], scales[q], cuts[q]
         if nl > 1 and q < nl:
             # layers in sequence: E_q = E_s + sum_{j <= q} dE_j
             cum = gain if q == 0 else cum + gain
-            after = 1.0 / (modulus + cum)
+            e_q = modulus + cum
+            after = 1.0 / e_q
             step = after - prev
             prev = after
-        else:  # one layer, or nodules: against the surface
-            step = 1.0 / (modulus + gain) - inv_s
+        else:  # one layer, or nodules: against the surface, E_q = E_s + dE_q
+            e_q = modulus + gain
+            step = 1.0 / e_q - inv_s
+        # the bounds of E_eff: the softest and the stiffest modulus present
+        e_lo = _pymin(e_lo, e_q)
+        e_hi = _pymax(e_hi, e_q)
         # V = u / (1 + u), u = chi / c1 + (chi / c2)^2
         chi = a / h
         lin, sq = chi * r1, chi * r2
@@ -158,9 +165,18 @@ def _modulus_at(sphere, modulus, gains, depths, scales, cuts, nl, c1, c2, depth,
         wv[q] = w * v
         wx[q] = w * xv
     s_wv = _pairwise_sum(wv, gains.size)
-    # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q  (E_s itself where no term acts: see
-    # Tissue._effective)
-    e = modulus if s_wv == 0.0 else 1.0 / (1.0 / modulus + s_wv)
+    if s_wv == 0.0:  # no term acts: E_s itself (see Tissue._effective)
+        e = modulus
+    else:
+        # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
+        inv = 1.0 / modulus + s_wv
+        # E_min <= E_eff <= E_max  <=>  1 / E_max <= 1 / E_eff <= 1 / E_min; where the bound
+        # binds, E_eff is the bound and dE_eff/dd = 0
+        if inv < 1.0 / e_hi:
+            return e_hi, 0.0
+        if inv > 1.0 / e_lo:
+            return e_lo, 0.0
+        e = 1.0 / inv
     if not sphere:
         return e, 0.0
     return e, -e * e * _pairwise_sum(wx, gains.size) / (2.0 * (d if d > 1e-300 else 1e-300))

@@ -209,14 +209,31 @@ def _numpy_sum(values: list[float]) -> float:
     return total
 
 
-def _combine(e_s: np.ndarray, compliance: np.ndarray) -> np.ndarray:
+def _combine(
+    e_s: np.ndarray, compliance: np.ndarray, e_lo: np.ndarray | None, e_hi: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
     """``E_eff = 1 / (1 / E_s + sum_q ...)`` (Pa) from the surface modulus (Pa) and the depth
-    terms' summed compliance (1/Pa), and exactly ``E_s`` where no term acts (sum 0): in
-    floating point ``1 / (1 / E_s)`` is not always ``E_s``, and an environment without depth
-    structure (which skips this sum) must get the same numbers alone as in a batch beside
-    environments with layers or nodules."""
+    terms' summed compliance (1/Pa), bounded by the softest and the stiffest modulus present,
+    ``e_lo`` and ``e_hi`` (Pa; None: unbounded, the law alone, for
+    :mod:`softcontact_env.tissue_bound`'s comparison); and where the bound binds (a boolean
+    array: there ``dE_eff/dd = 0``).
+
+    Exactly ``E_s`` where no term acts (sum 0): in floating point ``1 / (1 / E_s)`` is not
+    always ``E_s``, and an environment without depth structure (which skips this sum) must get
+    the same numbers alone as in a batch beside environments with layers or nodules. Where the
+    bound does not bind, ``1 / inv`` exactly as without it."""
     # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
-    return np.where(compliance == 0.0, e_s, 1.0 / (1.0 / e_s + compliance))
+    inv = 1.0 / e_s + compliance
+    if e_lo is None or e_hi is None:
+        with np.errstate(divide="ignore", over="ignore"):
+            e = 1.0 / inv
+        return np.where(compliance == 0.0, e_s, e), np.zeros(np.shape(e), dtype=bool)
+    # E_min <= E_eff <= E_max  <=>  1 / E_max <= 1 / E_eff <= 1 / E_min  (also catches
+    # 1 / E_eff <= 0: stiff terms whose compliance steps outweigh 1 / E_s)
+    stiff, soft = inv < 1.0 / e_hi, inv > 1.0 / e_lo
+    binds = stiff | soft
+    e = np.where(binds, np.where(stiff, e_hi, e_lo), 1.0 / np.where(binds, 1.0, inv))
+    return np.where(compliance == 0.0, e_s, e), binds
 
 
 class Tissue:
@@ -426,22 +443,33 @@ class Tissue:
         reach = (xmax >= lo[:, 0]) & (xmin <= hi[:, 0]) & (ymax >= lo[:, 1]) & (ymin <= hi[:, 1])
         return np.flatnonzero(reach).tolist()
 
-    def _compliance_steps(self, e_s: np.ndarray, gain: np.ndarray) -> np.ndarray:
+    def _compliance_steps(
+        self, e_s: np.ndarray, gain: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``1 / E_q - 1 / E_q-1`` (1/Pa) of each depth term from the surface modulus (Pa)
         and the modulus steps ``dE_q`` (Pa): layers in sequence, nodules each against the
-        surface."""
-        inv_s = 1.0 / e_s[..., None]
+        surface; and the softest and the stiffest modulus present, ``min`` and ``max`` of
+        ``E_s`` and every ``E_q`` (Pa), the bounds of ``E_eff``."""
+        e_col = e_s[..., None]
+        inv_s = 1.0 / e_col
         nl = self._n_layers
         if nl <= 1:
-            # one layer and the nodules: each step is against the surface
-            return 1.0 / (e_s[..., None] + gain) - inv_s
-        # E_q = E_s + sum_{j <= q} dE_j
-        after = 1.0 / (e_s[..., None] + np.cumsum(gain[..., :nl], axis=-1))
-        before = np.concatenate([inv_s, after[..., :-1]], axis=-1)
-        parts = [after - before]
-        if self._n_nodules:
-            parts.append(1.0 / (e_s[..., None] + gain[..., nl:]) - inv_s)
-        return np.concatenate(parts, axis=-1)
+            # one layer and the nodules: each step is against the surface, E_q = E_s + dE_q
+            e_q = e_col + gain
+            steps = 1.0 / e_q - inv_s
+        else:
+            # E_q = E_s + sum_{j <= q} dE_j
+            e_layers = e_col + np.cumsum(gain[..., :nl], axis=-1)
+            after = 1.0 / e_layers
+            before = np.concatenate([inv_s, after[..., :-1]], axis=-1)
+            parts, moduli = [after - before], [e_layers]
+            if self._n_nodules:
+                e_nod = e_col + gain[..., nl:]
+                parts.append(1.0 / e_nod - inv_s)
+                moduli.append(e_nod)
+            steps = np.concatenate(parts, axis=-1)
+            e_q = np.concatenate(moduli, axis=-1)
+        return steps, np.minimum(e_s, e_q.min(-1)), np.maximum(e_s, e_q.max(-1))
 
     def _punch_weights(self, radius_m, shape) -> np.ndarray:
         """``s G V(a / h)`` of every term for flat punches of radius ``radius_m`` (m), which
@@ -455,15 +483,19 @@ class Tissue:
             self._punch_cache[key] = hit
         return hit
 
-    def _effective(self, sample: FieldSample, depth_m, radius_m):
+    def _effective(self, sample: FieldSample, depth_m, radius_m, bounded: bool = True):
         """``E_eff`` (Pa) and ``dE_eff/dd`` (Pa/m; None for the flat punch, whose ``E_eff``
-        does not depend on the indentation)."""
+        does not depend on the indentation). ``bounded=False``: without the bounds
+        ``E_min <= E_eff <= E_max`` (the law alone, for comparison; never in the env)."""
         e_s = sample.modulus_pa
-        steps = self._compliance_steps(e_s, sample.depth_gain_pa)
+        steps, e_lo, e_hi = self._compliance_steps(e_s, sample.depth_gain_pa)
+        if not bounded:
+            e_lo = e_hi = None
         if self.contact_law == "linear":
-            # contact radius a = R: 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
+            # contact radius a = R: 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q,
+            # E_min <= E_eff <= E_max
             w = self._punch_weights(radius_m, np.shape(depth_m))
-            return _combine(e_s, (steps * w).sum(-1)), None
+            return _combine(e_s, (steps * w).sum(-1), e_lo, e_hi)[0], None
         d = np.maximum(depth_m, 0.0)
         # contact radius a = sqrt(R d);  chi = a / h
         a2 = radius_m * d
@@ -475,10 +507,12 @@ class Tissue:
             w = w * g
             # d(G V)/dd = G (chi V' - 2 V (1 - G)) / (2 d)  (a^2 = R d)
             xv = xv - 2.0 * v * (1.0 - g)
-        # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
-        e = _combine(e_s, (w * v).sum(-1))
-        # dchi/dd = chi / (2 d):  dE/dd = -E^2 sum dS_q s_q G_q (chi V' - ...) / (2 d)
-        return e, -e * e * (w * xv).sum(-1) / (2.0 * np.maximum(d, 1e-300))
+        # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q,  E_min <= E_eff <= E_max
+        e, binds = _combine(e_s, (w * v).sum(-1), e_lo, e_hi)
+        # dchi/dd = chi / (2 d):  dE/dd = -E^2 sum dS_q s_q G_q (chi V' - ...) / (2 d);
+        # 0 where the bound binds (E_eff = E_min or E_max, whatever d)
+        de = -e * e * (w * xv).sum(-1) / (2.0 * np.maximum(d, 1e-300))
+        return e, np.where(binds, 0.0, de)
 
     def modulus(
         self, sample: FieldSample, depth_m: np.ndarray, radius_m: float | np.ndarray
@@ -513,14 +547,19 @@ class Tissue:
         r1, r2 = 1.0 / c1, 1.0 / c2
         wv: list[float] = []
         wx: list[float] = []
+        e_lo = e_hi = modulus_pa
         gains = depth_gain_pa.tolist() if isinstance(depth_gain_pa, np.ndarray) else depth_gain_pa
         for q, (gain, (h, scale, cut)) in enumerate(zip(gains, self._terms[env], strict=True)):
             if nl > 1 and q < nl:  # layers in sequence: E_q = E_s + sum_{j <= q} dE_j
                 cum = gain if q == 0 else cum + gain
-                after = 1.0 / (modulus_pa + cum)
+                e_q = modulus_pa + cum
+                after = 1.0 / e_q
                 step, prev = after - prev, after
-            else:  # one layer, or nodules: against the surface
-                step = 1.0 / (modulus_pa + gain) - inv_s
+            else:  # one layer, or nodules: against the surface, E_q = E_s + dE_q
+                e_q = modulus_pa + gain
+                step = 1.0 / e_q - inv_s
+            # the bounds of E_eff: the softest and the stiffest modulus present
+            e_lo, e_hi = min(e_lo, e_q), max(e_hi, e_q)
             chi = a / h
             lin, sq = chi * r1, chi * r2
             pw = sq * sq
@@ -540,7 +579,18 @@ class Tissue:
             wx.append(w * xv)
         # the terms summed in numpy's order (pairwise from 8 terms on), as _effective's sum
         s_wv = _numpy_sum(wv)
-        e = modulus_pa if s_wv == 0.0 else 1.0 / (1.0 / modulus_pa + s_wv)
+        if s_wv == 0.0:  # no term acts: E_s itself (see _combine)
+            e = modulus_pa
+        else:
+            # 1 / E_eff = 1 / E_s + sum dS_q s_q G_q V_q
+            inv = 1.0 / modulus_pa + s_wv
+            # E_min <= E_eff <= E_max  <=>  1 / E_max <= 1 / E_eff <= 1 / E_min; where the
+            # bound binds, E_eff is the bound and dE_eff/dd = 0
+            if inv < 1.0 / e_hi:
+                return e_hi, 0.0
+            if inv > 1.0 / e_lo:
+                return e_lo, 0.0
+            e = 1.0 / inv
         if not sphere:
             return e, 0.0
         return e, -e * e * _numpy_sum(wx) / (2.0 * (d if d > 1e-300 else 1e-300))
