@@ -469,7 +469,11 @@ class Tissue:
                 moduli.append(e_nod)
             steps = np.concatenate(parts, axis=-1)
             e_q = np.concatenate(moduli, axis=-1)
-        return steps, np.minimum(e_s, e_q.min(-1)), np.maximum(e_s, e_q.max(-1))
+        # a loop over the few terms: numpy's reductions over a short last axis cost 10x more
+        e_lo = e_hi = e_s
+        for q in range(e_q.shape[-1]):
+            e_lo, e_hi = np.minimum(e_lo, e_q[..., q]), np.maximum(e_hi, e_q[..., q])
+        return steps, e_lo, e_hi
 
     def _punch_weights(self, radius_m, shape) -> np.ndarray:
         """``s G V(a / h)`` of every term for flat punches of radius ``radius_m`` (m), which

@@ -243,23 +243,70 @@ def test_a_step_of_more_than_128_ticks_is_not_compiled():
     assert env.sim.blocked and not env.sim.compiled
 
 
+def _nodules(scenario: str, radius_m: float, depth_m: float, modulus) -> list[dict]:
+    """9 overlapping nodules under the path's start, 1 mm apart (overrides' form)."""
+    return [
+        {"center_m": [0.004 + 0.001 * i, 0.001 * (i % 3)], "radius_m": radius_m,
+         "depth_m": depth_m + 0.0004 * i, "youngs_modulus_pa": modulus(i), "edge_width_m": 0.003}
+        for i in range(9)
+    ]
+
+
+def _binds(scenario: str, nodules: list[dict]) -> bool:
+    """Whether E_min <= E_eff <= E_max binds anywhere on the first 20 mm of the path, for
+    the tool or the probe at 0.01-20 mm (softcontact_env.tissue_bound)."""
+    from softcontact_env.config import NoduleConfig, load_scenario, replace
+    from softcontact_env.tissue import Tissue
+    from softcontact_env.tissue_bound import effective_moduli
+
+    nods = tuple(
+        NoduleConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in n.items()})
+        for n in nodules
+    )
+    tissue = Tissue([replace(load_scenario(scenario).tissue, nodules=nods)])
+    d = np.geomspace(1e-5, 0.02, 40)[:, None]
+    return any(
+        np.any(m["bounded"] != m["unbounded"])
+        for x in np.arange(0.0, 0.02, 0.0005)
+        for radius in (6e-3, 2e-3)
+        for m in [effective_moduli(tissue, float(x), 0.0, d, radius)]
+    )
+
+
 @pytest.mark.parametrize("scenario", ["cardiac", "static_cubes"])
 def test_fast_paths_sum_many_depth_terms_in_numpys_order(scenario):
     # 1 layer + 9 overlapping nodules under the path's start: the batched loop sums the
     # depth terms with numpy's pairwise sum (8 partial sums from 8 terms on), which a plain
-    # left-to-right sum does not reproduce (it changed force_true on cardiac's Hunt-Crossley
-    # law); static_cubes: the flat punch (linear law)
-    # (stiff ones under the Hertz contact's small radius; soft ones under the punch, where 9
-    # stiff ones would add up to a negative compliance and no contact force at all)
+    # left-to-right sum does not reproduce (it changes force_true on both scenarios);
+    # static_cubes: the flat punch (linear law). Small, deep nodules (radius 3 mm, 4-7.2 mm
+    # deep): the bound E_min <= E_eff <= E_max never binds, so the sum's order shows; stiff
+    # ones under the Hertz contact, soft and stiff ones under the punch
     modulus = (lambda i: 200e3 + 30e3 * i) if scenario == "cardiac" else (lambda i: 30e3 + 3e3 * i)
-    nodules = [
-        {"center_m": [0.004 + 0.001 * i, 0.001 * (i % 3)], "radius_m": 0.012,
-         "depth_m": 0.002 + 0.0004 * i, "youngs_modulus_pa": modulus(i), "edge_width_m": 0.003}
-        for i in range(9)
-    ]
+    nodules = _nodules(scenario, 0.003, 0.004, modulus)
+    assert not _binds(scenario, nodules)
     ov = {"tissue.nodules": nodules}
     slow = _rollout(scenario, "gains", 0, "batched", 300, duration_s=2.4, overrides=ov)
     for path in ("compiled", "float"):
         fast = _rollout(scenario, "gains", 0, path, 300, duration_s=2.4, overrides=ov)
         _assert_identical(fast, slow)
+    assert any(row[4]["in_contact"] for row in slow if not isinstance(row[0], str))
+
+
+@pytest.mark.parametrize("scenario", ["cardiac", "static_cubes"])
+def test_fast_paths_agree_where_overlapping_stiff_nodules_hit_the_bound(scenario):
+    # 9 wide (12 mm), shallow (2-5.2 mm), stiff (200-440 kPa) nodules overlapping under the
+    # path's start: their compliance steps add up past 1 / E_s, the law alone gives a negative
+    # E_eff (the tool never touched static_cubes' punch), the bound E_eff = E_max binds; the
+    # three paths agree on it bit for bit and the contact pushes, finite
+    nodules = _nodules(scenario, 0.012, 0.002, lambda i: 200e3 + 30e3 * i)
+    assert _binds(scenario, nodules)
+    ov = {"tissue.nodules": nodules}
+    slow = _rollout(scenario, "gains", 0, "batched", 300, duration_s=2.4, overrides=ov)
+    for path in ("compiled", "float"):
+        fast = _rollout(scenario, "gains", 0, path, 300, duration_s=2.4, overrides=ov)
+        _assert_identical(fast, slow)
+    force = np.concatenate(
+        [row[4]["force_true_ticks"].ravel() for row in slow if not isinstance(row[0], str)]
+    )
+    assert np.all(np.isfinite(force)) and np.any(force > 0.0)
     assert any(row[4]["in_contact"] for row in slow if not isinstance(row[0], str))
