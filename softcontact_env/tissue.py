@@ -39,6 +39,18 @@ off-axis nodule, ``fem_offaxis.csv``, see ``docs/tissue.md``), weighted by a siz
 ``G = 1 / (1 + kappa a^2 / rho^2)`` for an indentor much wider than the nodule
 (:data:`NODULE_FIT`).
 
+The sum is bounded by the materials present: ``E_min <= E_eff <= E_max``, the least and the
+largest of ``E_s`` and every ``E_q``. In linear elasticity the stored energy at a prescribed
+indentation grows pointwise with the modulus field, so the tissue is at least as stiff as a
+homogeneous block of ``E_min`` and at most as one of ``E_max`` (the Voigt-Reuss argument, Hill,
+Proc. Phys. Soc. A 65:349, 1952). The sum itself is sure to stay within them only while the
+weights ``s G V`` of the terms against the surface add up to at most 1; overlapping nodules
+exceed that and would give a negative (or huge) ``E_eff`` from stiff ones, one below the softest material
+from soft ones. Where the bound binds, ``E_eff`` is the bound and ``dE_eff/dd = 0``; where it
+does not (every shipped scenario: ``python -m softcontact_env.tissue_bound scenarios``), the
+numbers are bit for bit the sum's. Every path applies it: :meth:`Tissue._effective` (numpy),
+:meth:`Tissue.modulus_at` (plain floats) and ``softcontact_env.compiled._modulus_at`` (numba).
+
 Because ``a`` is in the law, the probe (r = 2 mm) and the tool (R = 6 mm) see a layered
 tissue differently: the paper's ``c = R / r`` holds on homogeneous tissue only. With the
 flat punch the layered stiffness no longer changes with the indentation (linear elasticity:

@@ -167,22 +167,24 @@ def sphere_weights_max(name: str = "cardiac", depth_m: float = 0.03) -> tuple[fl
 
 
 def _print_nodules() -> None:
-    print("n  law            E_min kPa  E_max kPa  E_eff unbounded kPa  E_eff kPa  F_tool N")
+    print("n  law    kind   E_min kPa  E_max kPa  E_eff kPa: law alone  bounded"
+          "   F_tool N: law alone  bounded")
     for soft in (False, True):
         for n in (1, 3, 9):
             for law in ("linear", "hertz"):
                 tissue = Tissue([overlapping_nodules(n, law, soft=soft)])
                 d = np.array([1e-3])
                 m = effective_moduli(tissue, 0.005, 0.0, d[:, None], 6e-3)
-                f, _ = tissue.force(d, np.zeros(1), 6e-3, tissue.field(
-                    np.array([0.005]), np.array([0.0])))
+                free, bound = m["unbounded"][0], m["bounded"][0]
+                f_free = tissue.law(d, np.zeros(1), 6e-3, free)[0][0]
+                f_bound = tissue.law(d, np.zeros(1), 6e-3, bound)[0][0]
                 kind = "soft" if soft else "stiff"
                 print(
-                    f"{n}  {law:7s} {kind:5s}  {m['e_min'][0, 0] / 1e3:9.1f}  "
-                    f"{m['e_max'][0, 0] / 1e3:9.1f}  {m['unbounded'][0, 0] / 1e3:19.1f}  "
-                    f"{m['bounded'][0, 0] / 1e3:9.1f}  {f[0]:8.3f}"
+                    f"{n}  {law:6s} {kind:5s}  {m['e_min'][0, 0] / 1e3:9.1f}  "
+                    f"{m['e_max'][0, 0] / 1e3:9.1f}  {free[0] / 1e3:20.1f}  {bound[0] / 1e3:7.1f}"
+                    f"  {f_free:19.3f}  {f_bound:7.3f}"
                 )
-    print("(static_cubes, tool R = 6 mm at (5, 0) mm, d = 1 mm; "
+    print("(static_cubes' 50 kPa cube, tool R = 6 mm at (5, 0) mm, d = 1 mm, at rest; "
           "softcontact_env.tissue_bound.overlapping_nodules)")
 
 
