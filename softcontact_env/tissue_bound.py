@@ -10,7 +10,7 @@ indentor). :class:`~softcontact_env.tissue.Tissue` applies it in every path.
 
 ::
 
-    python -m softcontact_env.tissue_bound nodules     # E_eff for 1, 3, 9 overlapping nodules
+    python -m softcontact_env.tissue_bound nodules     # 1, 3, 9 overlapping stiff / soft nodules
     python -m softcontact_env.tissue_bound scenarios   # the shipped scenarios, every seed
 """
 
@@ -24,7 +24,14 @@ import numpy as np
 from softcontact_env.config import NoduleConfig, TissueConfig, load_scenario, replace
 from softcontact_env.tissue import Tissue
 
-__all__ = ["overlapping_nodules", "effective_moduli", "scan_scenario", "main"]
+__all__ = [
+    "overlapping_nodules",
+    "effective_moduli",
+    "scan_scenario",
+    "random_tissue_corner",
+    "sphere_weights_max",
+    "main",
+]
 
 #: the shipped scenarios (``configs/scenarios/*.yaml``)
 SCENARIOS = ("static_cubes", "pulsating_membrane", "cardiac", "random_tissue")
