@@ -30,11 +30,12 @@ benchmark-quick: $(STAMP)
 repro: $(STAMP)
 	$(BIN)/softcontact-repro --update-readme
 
+# the tests on every core (pytest-xdist; `pytest` alone runs them in one process)
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
 
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -q -m slow
+	$(BIN)/python -m pytest -q -n auto -m slow
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
