@@ -833,19 +833,22 @@ class ReducedBackend(Backend):
         obs = np.empty((n, self.task.obs_dim), dtype=np.float32)
         last = np.array(self.last_action, dtype=float)
         lp, bp = phys.control_filter, phys.probe_filter
+        # the plan's (tick-major) arrays as C-contiguous rows: each row's slice then has the
+        # single env's types, and the kernel calls the single env's compiled reduced_step
+        c = np.ascontiguousarray
         self._delay_pos, lp._pos, bp._start = reduced_step_rows(
             self.z,
             self.v,
             self._phi,
             self._gamma,
-            plan.surface_m,
-            plan.surface_rate_m_s,
-            plan.indentor_offset_m[1],
-            plan.indentor_rate_m_s[1],
-            plan.probe_inertia_n,
-            plan.field.modulus_pa,
-            plan.field.depth_gain_pa,
-            plan.probe_measured_m,
+            c(plan.surface_m),
+            c(plan.surface_rate_m_s),
+            c(plan.indentor_offset_m[1]),
+            c(plan.indentor_rate_m_s[1]),
+            c(plan.probe_inertia_n),
+            c(plan.field.modulus_pa),
+            c(plan.field.depth_gain_pa),
+            c(plan.probe_measured_m),
             noise,
             k["law"],
             k["plane"],
