@@ -19,6 +19,7 @@ replaced by the ones rebuilt here from the environment and ``config.yaml`` (SB3'
 
 from __future__ import annotations
 
+import copy
 import json
 import zipfile
 from pathlib import Path
@@ -41,14 +42,30 @@ PREDICT_ROWS = 16
 NORM_KEYS = ("obs_mean", "obs_var", "obs_count", "clip_obs", "epsilon", "norm_obs")
 
 
+#: the run configs read lately, by file (:func:`read_run_config`)
+_RUN_CONFIGS: dict[tuple, dict] = {}
+
+
 def read_run_config(run_dir: str | Path) -> dict:
     """The resolved hyperparameters in ``run_dir/config.yaml``; ``ValueError`` naming the file
-    and what is wrong when it is not a ``softcontact-train`` config."""
-    from agents.train import ALGOS
-
+    and what is wrong when it is not a ``softcontact-train`` config. (The same file -- path,
+    modification time, size -- is parsed once: a leaderboard cell reads it once per seed.)"""
     path = Path(run_dir) / "config.yaml"
     if not path.is_file():
         raise ValueError(f"{path}: no such file (not a softcontact-train run)")
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    if key not in _RUN_CONFIGS:
+        hp = _parse_run_config(path)
+        while len(_RUN_CONFIGS) >= 16:
+            _RUN_CONFIGS.pop(next(iter(_RUN_CONFIGS)))
+        _RUN_CONFIGS[key] = hp
+    return copy.deepcopy(_RUN_CONFIGS[key])
+
+
+def _parse_run_config(path: Path) -> dict:
+    from agents.train import ALGOS
+
     try:
         meta = yaml.safe_load(path.read_bytes().decode("utf-8"))
     except (UnicodeDecodeError, yaml.YAMLError) as exc:
@@ -159,10 +176,26 @@ def _load_model(model_zip: Path, algo_cls, algo: str, policy: str, view):
             raise ValueError(
                 f"{model_zip}: cannot be loaded as a {algo} model ({type(exc).__name__}: {msg})"
             ) from None
+        _eval_mode_once(model.policy)
         while len(_MODELS) >= _MODELS_KEPT:
             _MODELS.pop(next(iter(_MODELS)))
         hit = _MODELS[key] = (model, stat)
     return hit
+
+
+def _eval_mode_once(policy) -> None:
+    """Put an SB3 policy in eval mode once: SB3's ``predict`` sets it again on every call
+    (``set_training_mode(False)``, a walk over every torch module, about a third of a
+    cell's model call); here that call is skipped while the policy is already in eval mode
+    (a loaded model only predicts). ``set_training_mode(True)`` still works."""
+    policy.set_training_mode(False)
+    original = policy.set_training_mode
+
+    def set_training_mode(mode: bool) -> None:
+        if mode or policy.training:
+            original(mode)
+
+    policy.set_training_mode = set_training_mode
 
 
 def predict_rows(model, x: np.ndarray) -> np.ndarray:
