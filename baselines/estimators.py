@@ -1351,6 +1351,20 @@ def share_estimators(policies: list) -> list[RowBatch]:
     return [batch]
 
 
+def _same_samples(a, b) -> bool:
+    """``np.array_equal(a, b, equal_nan=True)``, first as a byte comparison (a row's samples
+    are a copy of the step's: the same bytes) and only when that fails by numpy."""
+    if (
+        isinstance(a, np.ndarray)
+        and a.dtype.kind == "f"
+        and a.dtype == b.dtype
+        and a.shape == b.shape
+        and a.tobytes() == b.tobytes()
+    ):
+        return True
+    return bool(np.array_equal(a, b, equal_nan=True))
+
+
 class _BatchRow:
     """Row ``i`` of a :class:`RowBatch`, used where one estimator was."""
 
@@ -1367,8 +1381,7 @@ class _BatchRow:
         if not b._pending[i]:
             raise RuntimeError(f"row {i}: update_ticks before its RowBatch.step")
         d, f = b._samples
-        if not (np.array_equal(delta, d[i], equal_nan=True)
-                and np.array_equal(force, f[i], equal_nan=True)):
+        if not (_same_samples(delta, d[i]) and _same_samples(force, f[i])):
             raise RuntimeError(f"row {i}: update_ticks on other samples than RowBatch.step ran")
         b._pending[i] = False
         return float(b._worst[i])

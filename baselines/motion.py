@@ -31,12 +31,32 @@ keeps that first version.)
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
+import filterpy
 import numpy as np
+import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
+from numpy import dot
 
 __all__ = ["FourierMotionEKF"]
+
+#: the filterpy release whose ``ExtendedKalmanFilter.predict`` and ``update``
+#: :class:`FourierMotionEKF` replays line for line (another release: filterpy's own calls)
+_EKF_FILTERPY = "1.4.5"
+
+
+def _inverse_1x1(s: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.inv`` of the 1x1 matrix ``s``, as ``[[1 / s]]`` where that is the same
+    number: LAPACK inverts a 1x1 ``[[s]]`` as ``ONE / s`` (``dgetrf`` leaves it as it is,
+    ``dtrtri`` takes the reciprocal of the diagonal, ``dgetri`` has nothing left to do;
+    ``tests/test_motion_replay.py`` checks it on 3e4 numbers across the float range). A
+    non-finite or extreme ``s`` goes to scipy, which raises or warns as filterpy's call would."""
+    v = float(s[0, 0])
+    if 1e-300 < abs(v) < 1e300:
+        return np.array([[1.0 / v]])
+    return scipy.linalg.inv(s)
 
 
 class FourierMotionEKF:
@@ -102,6 +122,11 @@ class FourierMotionEKF:
         self.acquire_s = float(acquire_s)
         self.bumpless = bool(bumpless)
         self.dim = 5 + 2 * harmonics
+        # the harmonic numbers 1..K (integers, as np.arange gives them)
+        self._k = np.arange(1, harmonics + 1)
+        #: replay filterpy's EKF equations without its bookkeeping (same operations, same
+        #: numbers) on the release they were read from; False: filterpy's own calls
+        self.replay = filterpy.__version__ == _EKF_FILTERPY
         self.reset()
 
     # -- set-up --------------------------------------------------------------------------
@@ -115,6 +140,7 @@ class FourierMotionEKF:
         self.n_updates = 0
         self._resid2 = 0.0
         self.ekf = self._new_filter(np.zeros(self.dim), periodic=False)
+        self._memo: dict = {}
 
     def _process_noise(self, periodic: bool) -> np.ndarray:
         h = self.dt
@@ -148,24 +174,35 @@ class FourierMotionEKF:
         return ekf
 
     # -- the model -------------------------------------------------------------------------
-    def _hx(self, x: np.ndarray) -> np.ndarray:
+    def _trig(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """``sin(k theta)``, ``cos(k theta)`` (k = 1..K) of the state ``x``; None if
+        trend-only."""
+        if not self.periodic:
+            return None
+        kt = self._k * np.ravel(x)[3]
+        return np.sin(kt), np.cos(kt)
+
+    def _hx(self, x: np.ndarray, trig=None) -> np.ndarray:
         # y = c + sum_k a_k sin(k theta) + b_k cos(k theta)
         x = np.ravel(x)
-        k = np.arange(1, self.harmonics + 1)
-        a, b = x[5::2], x[6::2]
-        y = x[0] + (np.sum(a * np.sin(k * x[3]) + b * np.cos(k * x[3])) if self.periodic else 0.0)
-        return np.array([[y]])
+        if trig is None:
+            trig = self._trig(x)
+        if trig is None:
+            return np.array([[x[0] + 0.0]])
+        s, c = trig
+        return np.array([[x[0] + np.add.reduce(x[5::2] * s + x[6::2] * c)]])
 
-    def _jacobian(self, x: np.ndarray) -> np.ndarray:
+    def _jacobian(self, x: np.ndarray, trig=None) -> np.ndarray:
         x = np.ravel(x)
         jac = np.zeros((1, self.dim))
         jac[0, 0] = 1.0
-        if self.periodic:
-            k = np.arange(1, self.harmonics + 1)
-            s, c = np.sin(k * x[3]), np.cos(k * x[3])
+        if trig is None:
+            trig = self._trig(x)
+        if trig is not None:
+            s, c = trig
             a, b = x[5::2], x[6::2]
             # dy/dtheta = sum_k k (a_k cos(k theta) - b_k sin(k theta))
-            jac[0, 3] = np.sum(k * (a * c - b * s))
+            jac[0, 3] = np.add.reduce(self._k * (a * c - b * s))
             jac[0, 5::2] = s
             jac[0, 6::2] = c
         return jac
@@ -214,6 +251,7 @@ class FourierMotionEKF:
             x[3:] = 0.0
             self.ekf.Q = self._process_noise(False)
             self.ekf.x = x.reshape(-1, 1)
+            self._memo.clear()
             return
         res, f, sol = best
         x = np.zeros(self.dim)
@@ -236,21 +274,34 @@ class FourierMotionEKF:
         self.ekf = self._new_filter(x, periodic=True, p0=p0)
         self.ekf.x = x.reshape(-1, 1)
         self.frequency_hz = f
+        self._memo.clear()
 
     # -- streaming ---------------------------------------------------------------------------
     def update(self, t_s: float, y_m: float) -> None:
         """One sample ``y_m`` (m) at time ``t_s`` (s, spaced ``dt``)."""
+        ekf = self.ekf
+        self._memo.clear()
         if self.time_s is None:
             x = np.zeros(self.dim)
             x[0] = y_m
-            self.ekf.x = x.reshape(-1, 1)
+            ekf.x = x.reshape(-1, 1)
+        elif self.replay:
+            self._predict_replay()
         else:
-            self.ekf.predict()
+            ekf.predict()
         self.time_s = float(t_s)
-        innovation = float(y_m - self._hx(self.ekf.x)[0, 0])
-        self.ekf.update(np.array([[y_m]]), self._jacobian, self._hx)
-        # keep theta bounded (it only enters through sin/cos)
-        self.ekf.x[3, 0] = np.mod(self.ekf.x[3, 0], 2 * np.pi)
+        # the measurement model at the prior, once (filterpy's update evaluates it again on
+        # the same state: the same number)
+        trig = self._trig(ekf.x)
+        hx = self._hx(ekf.x, trig)
+        innovation = float(y_m - hx[0, 0])
+        if self.replay:
+            self._update_replay(np.array([[y_m]]), self._jacobian(ekf.x, trig), hx)
+        else:
+            ekf.update(np.array([[y_m]]), self._jacobian, self._hx)
+        # keep theta bounded (it only enters through sin/cos); Python's float % is C's fmod
+        # with numpy's sign rule (np.mod's npy_divmod), the same number
+        ekf.x[3, 0] = float(ekf.x[3, 0]) % (2 * np.pi)
         self.buffer.append((self.time_s, float(y_m)))
         self.n_updates += 1
         self._resid2 = 0.95 * self._resid2 + 0.05 * innovation * innovation
@@ -262,18 +313,66 @@ class FourierMotionEKF:
         ):
             self._acquire()
 
+    def _predict_replay(self) -> None:
+        """``filterpy.kalman.ExtendedKalmanFilter.predict()`` of filterpy 1.4.5 (``u = 0``),
+        its lines as they are."""
+        ekf = self.ekf
+        ekf.x = dot(ekf.F, ekf.x) + dot(ekf.B, 0)
+        ekf.P = dot(ekf.F, ekf.P).dot(ekf.F.T) + ekf.Q
+        ekf.x_prior = np.copy(ekf.x)
+        ekf.P_prior = np.copy(ekf.P)
+
+    def _update_replay(self, z: np.ndarray, H: np.ndarray, hx: np.ndarray) -> None:
+        """``filterpy.kalman.ExtendedKalmanFilter.update(z, HJacobian, Hx)`` of filterpy 1.4.5
+        with ``H = HJacobian(x)`` and ``hx = Hx(x)`` given (``R = self.R``, ``residual =
+        np.subtract``): its lines as they are, but the inverse of the 1x1 ``S``
+        (:func:`_inverse_1x1`, the same number) and ``deepcopy(z)`` (``z`` is this call's own
+        array)."""
+        ekf = self.ekf
+        R = ekf.R
+        PHT = dot(ekf.P, H.T)
+        ekf.S = dot(H, PHT) + R
+        ekf.K = PHT.dot(_inverse_1x1(ekf.S))
+        ekf.y = np.subtract(z, hx)
+        ekf.x = ekf.x + dot(ekf.K, ekf.y)
+        # P = (I-KH)P(I-KH)' + KRK'
+        I_KH = ekf._I - dot(ekf.K, H)
+        ekf.P = dot(I_KH, ekf.P).dot(I_KH.T) + dot(ekf.K, R).dot(ekf.K.T)
+        ekf._log_likelihood = None
+        ekf._likelihood = None
+        ekf._mahalanobis = None
+        ekf.z = z
+        ekf.x_post = ekf.x.copy()
+        ekf.P_post = ekf.P.copy()
+
+    def _model(self, ahead_s: float) -> tuple[float, float]:
+        """``(trend, motion)`` ``ahead_s`` after the latest sample (m), from the model;
+        memoized per filter state (:meth:`update`, :meth:`reset` and the acquisition clear
+        it; a zero is keyed with its sign)."""
+        key = (ahead_s, math.copysign(1.0, ahead_s))
+        hit = self._memo.get(key)
+        if hit is not None:
+            return hit
+        x = self.ekf.x
+        x0, x1, x2, x3, x4 = x[:5, 0].tolist()
+        # c(t + a) = c + c' a + c'' a^2 / 2 ;  theta(t + a) = theta + omega a
+        c = x0 + x1 * ahead_s + 0.5 * x2 * ahead_s * ahead_s
+        if self.periodic:
+            kt = self._k * (x3 + x4 * ahead_s)
+            y = float(c + np.add.reduce(x[5::2, 0] * np.sin(kt) + x[6::2, 0] * np.cos(kt)))
+        else:
+            y = c + 0.0
+        self._memo[key] = out = (c, y)
+        return out
+
     def predict(self, ahead_s: float) -> float:
         """The motion ``ahead_s`` seconds after the latest sample (m), from the model."""
-        x = self.ekf.x.ravel().copy()
-        # c(t + a) = c + c' a + c'' a^2 / 2 ;  theta(t + a) = theta + omega a
-        x[0] = x[0] + x[1] * ahead_s + 0.5 * x[2] * ahead_s * ahead_s
-        x[3] = x[3] + x[4] * ahead_s
-        return float(self._hx(x)[0, 0])
+        return self._model(ahead_s)[1]
 
     def periodic_part(self, ahead_s: float = 0.0) -> float:
         """The Fourier part alone ``ahead_s`` after the latest sample (m; 0 if trend-only)."""
-        return self.predict(ahead_s) - self._trend(ahead_s)
+        c, y = self._model(ahead_s)
+        return y - c
 
     def _trend(self, ahead_s: float) -> float:
-        x = self.ekf.x.ravel()
-        return float(x[0] + x[1] * ahead_s + 0.5 * x[2] * ahead_s * ahead_s)
+        return self._model(ahead_s)[0]

@@ -46,6 +46,21 @@ from softcontact_env.groundtruth import operating_stiffness, target_trajectory
 __all__ = ["Policy", "make_policy", "POLICIES"]
 
 
+def _clip(v: float, lo: float, hi: float) -> float:
+    """``float(np.clip(v, lo, hi))`` for floats, in floats: a NaN ``v`` or bound gives NaN,
+    below ``lo`` gives ``lo``, then above ``hi`` gives ``hi``, else ``v`` itself (numpy's
+    clip: a zero keeps its sign against a bound of the other sign;
+    ``tests/test_motion_replay.py::test_float_clip_equals_np_clip`` checks it)."""
+    if v != v:
+        return float(v)
+    if lo != lo:
+        return float(lo)
+    m = lo if v < lo else v
+    if hi != hi:
+        return float(hi)
+    return float(hi if m > hi else m)
+
+
 @functools.lru_cache(maxsize=256)
 def _stiffest_probe(scenario, tissue) -> float:
     """``max`` of :func:`softcontact_env.groundtruth.operating_stiffness`'s probe stiffness
@@ -98,7 +113,7 @@ class Policy:
             self.k_safe = self._stiffest(tissue)
 
     def _action(self, k_hat: float, vff: float = 0.0) -> np.ndarray:
-        k = float(np.clip(k_hat, *self.k_range))
+        k = _clip(float(k_hat), *self.k_range)
         return self.mapper.from_params(k, self.kp_mult, self.ki_mult, vff)
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
@@ -295,7 +310,9 @@ class ReferenceTracker:
     def reset(self) -> None:
         self.reference_m = 0.0
         self.time_s = 0.0
-        self._history = [(0.0, 0.0)]
+        # the references sent (m) and their times (s), for np.interp
+        self._times = [0.0]
+        self._refs = [0.0]
         self._e_prev = self.force_desired
         self._i_prev = 0.0
 
@@ -304,8 +321,9 @@ class ReferenceTracker:
         e = float(obs[self.layout["force_error"]][0])
         integral = float(obs[self.layout["force_error_integral"]][0])
         if sent is not None:
-            a = np.asarray(sent, dtype=float)[None]
-            k_hat, kp, ki, vff = (float(v[0]) for v in self.mapper.to_params(a))
+            # the mapper's to_params in floats (to_params_one: bit for bit the same); `sent`
+            # is an action from_params clipped
+            k_hat, kp, ki, vff = self.mapper.to_params_one(np.asarray(sent, dtype=float).tolist())
             compliance = 1.0 / (self.c * k_hat)
             # dr = v_ff h - C K_P (e_end - e_start) - C K_I dt sum(e), within the rate limit
             dr = (
@@ -315,15 +333,16 @@ class ReferenceTracker:
             )
             self.reference_m += min(max(dr, -self._max_dr), self._max_dr)
             self.time_s += self.step_dt
-            self._history.append((self.time_s, self.reference_m))
-            if len(self._history) > 64:
-                del self._history[:32]
+            self._times.append(self.time_s)
+            self._refs.append(self.reference_m)
+            if len(self._times) > 64:
+                del self._times[:32]
+                del self._refs[:32]
         self._e_prev, self._i_prev = e, integral
 
     def tool_height(self, t_s: float) -> float:
         """The reference that reached the robot at ``t_s``: the tool-face height, m."""
-        t, r = zip(*self._history, strict=True)
-        return float(np.interp(t_s - self.latency_s - self.lag_s, t, r))
+        return float(np.interp(t_s - self.latency_s - self.lag_s, self._times, self._refs))
 
 
 class PredictiveFeedForward(AdaptiveStiffness):
@@ -470,9 +489,10 @@ class PredictiveFeedForward(AdaptiveStiffness):
             # ring at ~1 / (2 delay); over-estimating only slows it)
             # the estimate jitters step to step; the target sample uses it smoothed (in log,
             # a fraction stiffness_smoothing of the way per step)
+            log_k = float(np.log(k_probe))
             if self._log_k is None:
-                self._log_k = float(np.log(k_probe))
-            self._log_k += self.stiffness_smoothing * (float(np.log(k_probe)) - self._log_k)
+                self._log_k = log_k
+            self._log_k += self.stiffness_smoothing * (log_k - self._log_k)
             k_w = (self.c + 1.0) * float(np.exp(self._log_k))
             # the probe's own 20 Hz share of the raw force, (K_probe - m w^2) a sin(w t)
             # (the probe's command is the instrument's, known to its user)
@@ -505,8 +525,8 @@ class PredictiveFeedForward(AdaptiveStiffness):
                 )
                 vff = (target - self.reference_m) / self.step_dt
             limit = self.mapper.ff_limit
-            vff = float(np.clip(vff, -limit, limit))
-            k = float(np.clip(k_probe, *self.k_range))
+            vff = _clip(float(vff), -limit, limit)
+            k = _clip(float(k_probe), *self.k_range)
             if self.level == "deadbeat":
                 a = self.mapper.from_params(k, self.kp_floor, self.kp_floor, vff)
             else:
