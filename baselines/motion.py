@@ -215,6 +215,21 @@ class FourierMotionEKF:
             cols += [np.sin(w * t), np.cos(w * t)]
         return np.column_stack(cols)
 
+    def _designs(self, t: np.ndarray, f_hz: np.ndarray) -> np.ndarray:
+        """:meth:`_design` of every frequency of ``f_hz`` at once, shape ``(len(f_hz),
+        len(t), 3 + 2 K)``: the same numbers (the same products ``w t``, elementwise, and
+        their sin and cos)."""
+        out = np.empty((len(f_hz), len(t), 3 + 2 * self.harmonics))
+        out[:, :, 0] = 1.0
+        out[:, :, 1] = t
+        out[:, :, 2] = t * t
+        for k in range(1, self.harmonics + 1):
+            # w = 2 pi k f, as (2 pi k) f like _design's 2 * np.pi * k * f_hz
+            wt = (2 * np.pi * k * f_hz)[:, None] * t
+            out[:, :, 2 * k + 1] = np.sin(wt)
+            out[:, :, 2 * k + 2] = np.cos(wt)
+        return out
+
     def _acquire(self) -> None:
         """Grid search of the fundamental over the buffer; (re)start the EKF from the best
         least-squares fit, or stay trend-only if the harmonics explain nothing above the
@@ -230,13 +245,12 @@ class FourierMotionEKF:
         lo = max(lo, 1.0 / max(span, 1e-9))  # at least one period in the buffer
         best = None
         if lo < hi:
-            for f in np.arange(lo, hi, 0.2 / max(span, 1e-9) / 4):
-                sol, res, *_ = np.linalg.lstsq(self._design(t, f), y, rcond=None)
-                res = (
-                    float(res[0])
-                    if res.size
-                    else float(np.sum((self._design(t, f) @ sol - y) ** 2))
-                )
+            grid = np.arange(lo, hi, 0.2 / max(span, 1e-9) / 4)
+            # every frequency's design at once (the same matrices as _design's, one by one)
+            designs = self._designs(t, grid)
+            for f, design in zip(grid, designs, strict=True):
+                sol, res, *_ = np.linalg.lstsq(design, y, rcond=None)
+                res = float(res[0]) if res.size else float(np.sum((design @ sol - y) ** 2))
                 # a fundamental must carry its series: a sub-harmonic whose higher harmonic
                 # fits the motion (0.4 Hz for a 1.2 Hz heartbeat) is not one
                 amps = np.hypot(sol[3::2], sol[4::2])
