@@ -27,6 +27,14 @@ least-squares level read at the end of its window -- where, in force control, a 
 edge has just moved the target depth -- restarted the filter mm away from the data, which a
 feed-forward across the loop delay turned into a jump of the command; ``bumpless=False``
 keeps that first version.)
+
+The filter is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`; on filterpy 1.4.5 its
+``predict`` and ``update`` are replayed line for line without their bookkeeping (the same
+numbers: ``tests/test_motion_replay.py`` runs closed-loop episodes beside commit 31b67b1's
+code), the measurement model's ``sin``/``cos`` are shared between ``h(x)`` and
+its Jacobian, the model's predictions are memoized until the next sample, and the
+acquisition builds and solves every grid frequency's least squares at once
+(:func:`lstsq_each`).
 """
 
 from __future__ import annotations
