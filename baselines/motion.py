@@ -90,11 +90,12 @@ def lstsq_each(a: np.ndarray, b: np.ndarray) -> list[tuple[np.ndarray, np.ndarra
 
 
 def _inverse_1x1(s: np.ndarray) -> np.ndarray:
-    """``scipy.linalg.inv`` of the 1x1 matrix ``s``, as ``[[1 / s]]`` where that is the same
-    number: LAPACK inverts a 1x1 ``[[s]]`` as ``ONE / s`` (``dgetrf`` leaves it as it is,
-    ``dtrtri`` takes the reciprocal of the diagonal, ``dgetri`` has nothing left to do;
+    """``scipy.linalg.inv`` of the 1x1 matrix ``s`` (filterpy's ``linalg.inv(S)``), as
+    ``[[1 / s]]`` where that is the same number: the inverse of a 1x1 ``[[s]]`` is LAPACK's
+    ``ONE / s`` (the reciprocal of the triangular factor's diagonal; scipy 1.17 here, and
     ``tests/test_motion_replay.py`` checks it on 3e4 numbers across the float range). A
-    non-finite or extreme ``s`` goes to scipy, which raises or warns as filterpy's call would."""
+    non-finite or extreme ``s`` goes to scipy, which raises or warns as filterpy's call would.
+    """
     v = float(s[0, 0])
     if 1e-300 < abs(v) < 1e300:
         return np.array([[1.0 / v]])
