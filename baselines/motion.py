@@ -27,16 +27,79 @@ least-squares level read at the end of its window -- where, in force control, a 
 edge has just moved the target depth -- restarted the filter mm away from the data, which a
 feed-forward across the loop delay turned into a jump of the command; ``bumpless=False``
 keeps that first version.)
+
+The filter is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`; on filterpy 1.4.5 its
+``predict`` and ``update`` are replayed line for line without their bookkeeping (the same
+numbers: ``tests/test_motion_replay.py`` runs closed-loop episodes beside commit 31b67b1's
+code), the measurement model's ``sin``/``cos`` are shared between ``h(x)`` and
+its Jacobian, the model's predictions are memoized until the next sample, and the
+acquisition builds and solves every grid frequency's least squares at once
+(:func:`lstsq_each`).
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
+import filterpy
 import numpy as np
+import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
+from numpy import dot
 
 __all__ = ["FourierMotionEKF"]
+
+#: the filterpy release whose ``ExtendedKalmanFilter.predict`` and ``update``
+#: :class:`FourierMotionEKF` replays line for line (another release: filterpy's own calls)
+_EKF_FILTERPY = "1.4.5"
+
+
+try:  # the gufunc np.linalg.lstsq calls (numpy 2's, read in numpy 2.4.6)
+    from numpy.linalg import _umath_linalg
+
+    _LSTSQ_GUFUNC = _umath_linalg.lstsq if np.__version__.split(".")[0] == "2" else None
+except (ImportError, AttributeError):
+    _LSTSQ_GUFUNC = None
+
+
+def lstsq_each(a: np.ndarray, b: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``[np.linalg.lstsq(a_i, b, rcond=None)[:2] for a_i in a]`` for a stack ``a`` of
+    (m, n) float64 matrices and one 1-D ``b``: on numpy 2, one call of the gufunc that
+    ``np.linalg.lstsq`` wraps (``numpy.linalg._umath_linalg.lstsq``: LAPACK ``dgelsd`` on each
+    matrix with the workspace queried once for their common shape, as for one), then
+    ``lstsq``'s own steps on each (the solution's added axis squeezed, no residual unless
+    rank ``n`` and ``m > n``); the same numbers. Elsewhere, or if the call trips a
+    floating-point flag (where ``lstsq`` raises): ``np.linalg.lstsq`` one by one."""
+    if _LSTSQ_GUFUNC is not None and a.dtype == np.float64 and b.dtype == np.float64:
+        m, n = a.shape[-2:]
+        rcond = np.finfo(np.float64).eps * max(n, m)
+        try:
+            with np.errstate(invalid="raise", over="ignore", divide="ignore", under="ignore"):
+                x, resids, rank, _ = _LSTSQ_GUFUNC(a, b[:, None], rcond, signature="ddd->ddid")
+        except FloatingPointError:
+            pass
+        else:
+            none = np.array([], dtype=np.float64)
+            full = (rank == n) & (m > n)
+            return [
+                (x[i, :, 0].copy(), resids[i].copy() if full[i] else none.copy())
+                for i in range(len(a))
+            ]
+    return [tuple(np.linalg.lstsq(ai, b, rcond=None)[:2]) for ai in a]
+
+
+def _inverse_1x1(s: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.inv`` of the 1x1 matrix ``s`` (filterpy's ``linalg.inv(S)``), as
+    ``[[1 / s]]`` where that is the same number: the inverse of a 1x1 ``[[s]]`` is LAPACK's
+    ``ONE / s`` (the reciprocal of the triangular factor's diagonal; scipy 1.17 here, and
+    ``tests/test_motion_replay.py`` checks it on 3e4 numbers across the float range). A
+    non-finite or extreme ``s`` goes to scipy, which raises or warns as filterpy's call would.
+    """
+    v = float(s[0, 0])
+    if 1e-300 < abs(v) < 1e300:
+        return np.array([[1.0 / v]])
+    return scipy.linalg.inv(s)
 
 
 class FourierMotionEKF:
@@ -102,6 +165,11 @@ class FourierMotionEKF:
         self.acquire_s = float(acquire_s)
         self.bumpless = bool(bumpless)
         self.dim = 5 + 2 * harmonics
+        # the harmonic numbers 1..K (integers, as np.arange gives them)
+        self._k = np.arange(1, harmonics + 1)
+        #: replay filterpy's EKF equations without its bookkeeping (same operations, same
+        #: numbers) on the release they were read from; False: filterpy's own calls
+        self.replay = filterpy.__version__ == _EKF_FILTERPY
         self.reset()
 
     # -- set-up --------------------------------------------------------------------------
@@ -115,6 +183,7 @@ class FourierMotionEKF:
         self.n_updates = 0
         self._resid2 = 0.0
         self.ekf = self._new_filter(np.zeros(self.dim), periodic=False)
+        self._memo: dict = {}
 
     def _process_noise(self, periodic: bool) -> np.ndarray:
         h = self.dt
@@ -148,24 +217,35 @@ class FourierMotionEKF:
         return ekf
 
     # -- the model -------------------------------------------------------------------------
-    def _hx(self, x: np.ndarray) -> np.ndarray:
+    def _trig(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """``sin(k theta)``, ``cos(k theta)`` (k = 1..K) of the state ``x``; None if
+        trend-only."""
+        if not self.periodic:
+            return None
+        kt = self._k * np.ravel(x)[3]
+        return np.sin(kt), np.cos(kt)
+
+    def _hx(self, x: np.ndarray, trig=None) -> np.ndarray:
         # y = c + sum_k a_k sin(k theta) + b_k cos(k theta)
         x = np.ravel(x)
-        k = np.arange(1, self.harmonics + 1)
-        a, b = x[5::2], x[6::2]
-        y = x[0] + (np.sum(a * np.sin(k * x[3]) + b * np.cos(k * x[3])) if self.periodic else 0.0)
-        return np.array([[y]])
+        if trig is None:
+            trig = self._trig(x)
+        if trig is None:
+            return np.array([[x[0] + 0.0]])
+        s, c = trig
+        return np.array([[x[0] + np.add.reduce(x[5::2] * s + x[6::2] * c)]])
 
-    def _jacobian(self, x: np.ndarray) -> np.ndarray:
+    def _jacobian(self, x: np.ndarray, trig=None) -> np.ndarray:
         x = np.ravel(x)
         jac = np.zeros((1, self.dim))
         jac[0, 0] = 1.0
-        if self.periodic:
-            k = np.arange(1, self.harmonics + 1)
-            s, c = np.sin(k * x[3]), np.cos(k * x[3])
+        if trig is None:
+            trig = self._trig(x)
+        if trig is not None:
+            s, c = trig
             a, b = x[5::2], x[6::2]
             # dy/dtheta = sum_k k (a_k cos(k theta) - b_k sin(k theta))
-            jac[0, 3] = np.sum(k * (a * c - b * s))
+            jac[0, 3] = np.add.reduce(self._k * (a * c - b * s))
             jac[0, 5::2] = s
             jac[0, 6::2] = c
         return jac
@@ -177,6 +257,21 @@ class FourierMotionEKF:
             w = 2 * np.pi * k * f_hz
             cols += [np.sin(w * t), np.cos(w * t)]
         return np.column_stack(cols)
+
+    def _designs(self, t: np.ndarray, f_hz: np.ndarray) -> np.ndarray:
+        """:meth:`_design` of every frequency of ``f_hz`` at once, shape ``(len(f_hz),
+        len(t), 3 + 2 K)``: the same numbers (the same products ``w t``, elementwise, and
+        their sin and cos)."""
+        out = np.empty((len(f_hz), len(t), 3 + 2 * self.harmonics))
+        out[:, :, 0] = 1.0
+        out[:, :, 1] = t
+        out[:, :, 2] = t * t
+        for k in range(1, self.harmonics + 1):
+            # w = 2 pi k f, as (2 pi k) f like _design's 2 * np.pi * k * f_hz
+            wt = (2 * np.pi * k * f_hz)[:, None] * t
+            out[:, :, 2 * k + 1] = np.sin(wt)
+            out[:, :, 2 * k + 2] = np.cos(wt)
+        return out
 
     def _acquire(self) -> None:
         """Grid search of the fundamental over the buffer; (re)start the EKF from the best
@@ -193,13 +288,12 @@ class FourierMotionEKF:
         lo = max(lo, 1.0 / max(span, 1e-9))  # at least one period in the buffer
         best = None
         if lo < hi:
-            for f in np.arange(lo, hi, 0.2 / max(span, 1e-9) / 4):
-                sol, res, *_ = np.linalg.lstsq(self._design(t, f), y, rcond=None)
-                res = (
-                    float(res[0])
-                    if res.size
-                    else float(np.sum((self._design(t, f) @ sol - y) ** 2))
-                )
+            grid = np.arange(lo, hi, 0.2 / max(span, 1e-9) / 4)
+            # every frequency's design at once (the same matrices as _design's, one by one)
+            designs = self._designs(t, grid)
+            fits = lstsq_each(designs, y)
+            for f, design, (sol, res) in zip(grid, designs, fits, strict=True):
+                res = float(res[0]) if res.size else float(np.sum((design @ sol - y) ** 2))
                 # a fundamental must carry its series: a sub-harmonic whose higher harmonic
                 # fits the motion (0.4 Hz for a 1.2 Hz heartbeat) is not one
                 amps = np.hypot(sol[3::2], sol[4::2])
@@ -214,6 +308,7 @@ class FourierMotionEKF:
             x[3:] = 0.0
             self.ekf.Q = self._process_noise(False)
             self.ekf.x = x.reshape(-1, 1)
+            self._memo.clear()
             return
         res, f, sol = best
         x = np.zeros(self.dim)
@@ -236,21 +331,34 @@ class FourierMotionEKF:
         self.ekf = self._new_filter(x, periodic=True, p0=p0)
         self.ekf.x = x.reshape(-1, 1)
         self.frequency_hz = f
+        self._memo.clear()
 
     # -- streaming ---------------------------------------------------------------------------
     def update(self, t_s: float, y_m: float) -> None:
         """One sample ``y_m`` (m) at time ``t_s`` (s, spaced ``dt``)."""
+        ekf = self.ekf
+        self._memo.clear()
         if self.time_s is None:
             x = np.zeros(self.dim)
             x[0] = y_m
-            self.ekf.x = x.reshape(-1, 1)
+            ekf.x = x.reshape(-1, 1)
+        elif self.replay:
+            self._predict_replay()
         else:
-            self.ekf.predict()
+            ekf.predict()
         self.time_s = float(t_s)
-        innovation = float(y_m - self._hx(self.ekf.x)[0, 0])
-        self.ekf.update(np.array([[y_m]]), self._jacobian, self._hx)
-        # keep theta bounded (it only enters through sin/cos)
-        self.ekf.x[3, 0] = np.mod(self.ekf.x[3, 0], 2 * np.pi)
+        # the measurement model at the prior, once (filterpy's update evaluates it again on
+        # the same state: the same number)
+        trig = self._trig(ekf.x)
+        hx = self._hx(ekf.x, trig)
+        innovation = float(y_m - hx[0, 0])
+        if self.replay:
+            self._update_replay(np.array([[y_m]]), self._jacobian(ekf.x, trig), hx)
+        else:
+            ekf.update(np.array([[y_m]]), self._jacobian, self._hx)
+        # keep theta bounded (it only enters through sin/cos); Python's float % is C's fmod
+        # with numpy's sign rule (np.mod's npy_divmod), the same number
+        ekf.x[3, 0] = float(ekf.x[3, 0]) % (2 * np.pi)
         self.buffer.append((self.time_s, float(y_m)))
         self.n_updates += 1
         self._resid2 = 0.95 * self._resid2 + 0.05 * innovation * innovation
@@ -262,18 +370,66 @@ class FourierMotionEKF:
         ):
             self._acquire()
 
+    def _predict_replay(self) -> None:
+        """``filterpy.kalman.ExtendedKalmanFilter.predict()`` of filterpy 1.4.5 (``u = 0``),
+        its lines as they are."""
+        ekf = self.ekf
+        ekf.x = dot(ekf.F, ekf.x) + dot(ekf.B, 0)
+        ekf.P = dot(ekf.F, ekf.P).dot(ekf.F.T) + ekf.Q
+        ekf.x_prior = np.copy(ekf.x)
+        ekf.P_prior = np.copy(ekf.P)
+
+    def _update_replay(self, z: np.ndarray, H: np.ndarray, hx: np.ndarray) -> None:
+        """``filterpy.kalman.ExtendedKalmanFilter.update(z, HJacobian, Hx)`` of filterpy 1.4.5
+        with ``H = HJacobian(x)`` and ``hx = Hx(x)`` given (``R = self.R``, ``residual =
+        np.subtract``): its lines as they are, but the inverse of the 1x1 ``S``
+        (:func:`_inverse_1x1`, the same number) and ``deepcopy(z)`` (``z`` is this call's own
+        array)."""
+        ekf = self.ekf
+        R = ekf.R
+        PHT = dot(ekf.P, H.T)
+        ekf.S = dot(H, PHT) + R
+        ekf.K = PHT.dot(_inverse_1x1(ekf.S))
+        ekf.y = np.subtract(z, hx)
+        ekf.x = ekf.x + dot(ekf.K, ekf.y)
+        # P = (I-KH)P(I-KH)' + KRK'
+        I_KH = ekf._I - dot(ekf.K, H)
+        ekf.P = dot(I_KH, ekf.P).dot(I_KH.T) + dot(ekf.K, R).dot(ekf.K.T)
+        ekf._log_likelihood = None
+        ekf._likelihood = None
+        ekf._mahalanobis = None
+        ekf.z = z
+        ekf.x_post = ekf.x.copy()
+        ekf.P_post = ekf.P.copy()
+
+    def _model(self, ahead_s: float) -> tuple[float, float]:
+        """``(trend, motion)`` ``ahead_s`` after the latest sample (m), from the model;
+        memoized per filter state (:meth:`update`, :meth:`reset` and the acquisition clear
+        it; a zero is keyed with its sign)."""
+        key = (ahead_s, math.copysign(1.0, ahead_s))
+        hit = self._memo.get(key)
+        if hit is not None:
+            return hit
+        x = self.ekf.x
+        x0, x1, x2, x3, x4 = x[:5, 0].tolist()
+        # c(t + a) = c + c' a + c'' a^2 / 2 ;  theta(t + a) = theta + omega a
+        c = x0 + x1 * ahead_s + 0.5 * x2 * ahead_s * ahead_s
+        if self.periodic:
+            kt = self._k * (x3 + x4 * ahead_s)
+            y = float(c + np.add.reduce(x[5::2, 0] * np.sin(kt) + x[6::2, 0] * np.cos(kt)))
+        else:
+            y = c + 0.0
+        self._memo[key] = out = (c, y)
+        return out
+
     def predict(self, ahead_s: float) -> float:
         """The motion ``ahead_s`` seconds after the latest sample (m), from the model."""
-        x = self.ekf.x.ravel().copy()
-        # c(t + a) = c + c' a + c'' a^2 / 2 ;  theta(t + a) = theta + omega a
-        x[0] = x[0] + x[1] * ahead_s + 0.5 * x[2] * ahead_s * ahead_s
-        x[3] = x[3] + x[4] * ahead_s
-        return float(self._hx(x)[0, 0])
+        return self._model(ahead_s)[1]
 
     def periodic_part(self, ahead_s: float = 0.0) -> float:
         """The Fourier part alone ``ahead_s`` after the latest sample (m; 0 if trend-only)."""
-        return self.predict(ahead_s) - self._trend(ahead_s)
+        c, y = self._model(ahead_s)
+        return y - c
 
     def _trend(self, ahead_s: float) -> float:
-        x = self.ekf.x.ravel()
-        return float(x[0] + x[1] * ahead_s + 0.5 * x[2] * ahead_s * ahead_s)
+        return self._model(ahead_s)[0]
