@@ -55,40 +55,6 @@ __all__ = ["FourierMotionEKF"]
 _EKF_FILTERPY = "1.4.5"
 
 
-try:  # the gufunc np.linalg.lstsq calls (numpy 2's, read in numpy 2.4.6)
-    from numpy.linalg import _umath_linalg
-
-    _LSTSQ_GUFUNC = _umath_linalg.lstsq if np.__version__.split(".")[0] == "2" else None
-except (ImportError, AttributeError):
-    _LSTSQ_GUFUNC = None
-
-
-def lstsq_each(a: np.ndarray, b: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``[np.linalg.lstsq(a_i, b, rcond=None)[:2] for a_i in a]`` for a stack ``a`` of
-    (m, n) float64 matrices and one 1-D ``b``: on numpy 2, one call of the gufunc that
-    ``np.linalg.lstsq`` wraps (``numpy.linalg._umath_linalg.lstsq``: LAPACK ``dgelsd`` on each
-    matrix with the workspace queried once for their common shape, as for one), then
-    ``lstsq``'s own steps on each (the solution's added axis squeezed, no residual unless
-    rank ``n`` and ``m > n``); the same numbers. Elsewhere, or if the call trips a
-    floating-point flag (where ``lstsq`` raises): ``np.linalg.lstsq`` one by one."""
-    if _LSTSQ_GUFUNC is not None and a.dtype == np.float64 and b.dtype == np.float64:
-        m, n = a.shape[-2:]
-        rcond = np.finfo(np.float64).eps * max(n, m)
-        try:
-            with np.errstate(invalid="raise", over="ignore", divide="ignore", under="ignore"):
-                x, resids, rank, _ = _LSTSQ_GUFUNC(a, b[:, None], rcond, signature="ddd->ddid")
-        except FloatingPointError:
-            pass
-        else:
-            none = np.array([], dtype=np.float64)
-            full = (rank == n) & (m > n)
-            return [
-                (x[i, :, 0].copy(), resids[i].copy() if full[i] else none.copy())
-                for i in range(len(a))
-            ]
-    return [tuple(np.linalg.lstsq(ai, b, rcond=None)[:2]) for ai in a]
-
-
 def _inverse_1x1(s: np.ndarray) -> np.ndarray:
     """``scipy.linalg.inv`` of the 1x1 matrix ``s`` (filterpy's ``linalg.inv(S)``), as
     ``[[1 / s]]`` where that is the same number: the inverse of a 1x1 ``[[s]]`` is LAPACK's
@@ -291,8 +257,8 @@ class FourierMotionEKF:
             grid = np.arange(lo, hi, 0.2 / max(span, 1e-9) / 4)
             # every frequency's design at once (the same matrices as _design's, one by one)
             designs = self._designs(t, grid)
-            fits = lstsq_each(designs, y)
-            for f, design, (sol, res) in zip(grid, designs, fits, strict=True):
+            for f, design in zip(grid, designs, strict=True):
+                sol, res, *_ = np.linalg.lstsq(design, y, rcond=None)
                 res = float(res[0]) if res.size else float(np.sum((design @ sol - y) ** 2))
                 # a fundamental must carry its series: a sub-harmonic whose higher harmonic
                 # fits the motion (0.4 Hz for a 1.2 Hz heartbeat) is not one

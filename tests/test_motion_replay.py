@@ -16,7 +16,7 @@ from _motion_31b67b1 import (
     action_31b67b1,
 )
 
-from baselines.motion import FourierMotionEKF, _inverse_1x1, lstsq_each
+from baselines.motion import FourierMotionEKF, _inverse_1x1
 from baselines.policies import _clip
 from leaderboard.execute import _make_env, _make_policy
 from leaderboard.suite import EpisodeTask
@@ -154,22 +154,3 @@ def test_float_clip_equals_np_clip():
     for lo, hi in bounds:
         for v in values:
             assert _bits(_clip(float(v), lo, hi)) == _bits(float(np.clip(v, lo, hi))), (v, lo, hi)
-
-
-def test_lstsq_each_equals_numpy_lstsq_one_by_one():
-    """The acquisition's stacked least squares: each solution and residual as
-    ``np.linalg.lstsq`` gives them on that matrix alone, a rank-deficient one (no
-    residual) among them."""
-    rng = np.random.default_rng(5)
-    t = np.arange(-149, 1) * 0.02
-    y = 1e-3 * np.sin(2 * np.pi * 1.2 * t) + 3e-6 * rng.standard_normal(t.size)
-    ekf = FourierMotionEKF(0.02)
-    a = ekf._designs(t, np.arange(0.7, 3.0, 0.05))
-    a[3, :, 4] = a[3, :, 3]  # two equal columns: rank 8 of 9
-    fits = lstsq_each(a, y)
-    assert len(fits) == len(a)
-    for ai, (sol, res) in zip(a, fits, strict=True):
-        want_sol, want_res = np.linalg.lstsq(ai, y, rcond=None)[:2]
-        assert sol.shape == want_sol.shape and sol.tobytes() == want_sol.tobytes()
-        assert res.shape == want_res.shape and res.tobytes() == want_res.tobytes()
-    assert fits[3][1].size == 0 and fits[0][1].size == 1
