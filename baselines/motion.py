@@ -33,8 +33,8 @@ The filter is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`; on filt
 numbers: ``tests/test_motion_replay.py`` runs closed-loop episodes beside commit 31b67b1's
 code), the measurement model's ``sin``/``cos`` are shared between ``h(x)`` and
 its Jacobian, the model's predictions are memoized until the next sample, and the
-acquisition builds and solves every grid frequency's least squares at once
-(:func:`lstsq_each`).
+acquisition builds every grid frequency's design matrix at once (each solved by
+``np.linalg.lstsq``).
 """
 
 from __future__ import annotations
