@@ -189,13 +189,19 @@ def _eval_mode_once(policy) -> None:
     cell's model call); here that call is skipped while the policy is already in eval mode
     (a loaded model only predicts). ``set_training_mode(True)`` still works."""
     policy.set_training_mode(False)
-    original = policy.set_training_mode
+    policy.set_training_mode = _EvalModeOnce(policy, policy.set_training_mode)
 
-    def set_training_mode(mode: bool) -> None:
-        if mode or policy.training:
-            original(mode)
 
-    policy.set_training_mode = set_training_mode
+class _EvalModeOnce:
+    """A policy's ``set_training_mode`` that skips ``False`` while the policy is in eval mode
+    (a module-level class, so that the policy still pickles and deep-copies)."""
+
+    def __init__(self, policy, original):
+        self.policy, self.original = policy, original
+
+    def __call__(self, mode: bool) -> None:
+        if mode or self.policy.training:
+            self.original(mode)
 
 
 def predict_rows(model, x: np.ndarray) -> np.ndarray:

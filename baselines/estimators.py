@@ -124,13 +124,24 @@ class _Estimator:
 
     def update_ticks(self, delta, force) -> float:
         """``update`` on each tick of a step in turn (``delta`` (m), ``force`` (N): equal-length
-        sequences); returns the largest ``|error|`` of the step (N), NaN residuals ignored
-        (Python's ``max``)."""
+        sequences; ``ValueError`` before any update otherwise); returns the largest
+        ``|error|`` of the step (N), NaN residuals ignored (Python's ``max``)."""
+        _check_ticks(delta, force)
         worst = 0.0
         for d, f in zip(delta, force, strict=True):
             self.update(d, f)
             worst = max(worst, abs(float(self.error)))
         return worst
+
+
+def _check_ticks(delta, force) -> None:
+    """``ValueError`` naming both lengths unless a step's ``delta`` and ``force`` have as many
+    samples (checked before any update, so nothing is half done)."""
+    nd, nf = np.size(delta), np.size(force)
+    if nd != nf:
+        raise ValueError(
+            f"delta has {nd} samples and force {nf}: a step's samples must be equal in number"
+        )
 
 
 class _RLSBase(_Estimator):
@@ -257,6 +268,7 @@ class _RLSBase(_Estimator):
         tick by tick."""
         if self.batch_shape != () or not COMPILED_TICKS:
             return super().update_ticks(delta, force)
+        _check_ticks(delta, force)
         d = np.asarray(delta, dtype=float).reshape(1, -1)
         f = np.asarray(force, dtype=float).reshape(1, -1)
         for key in self._ROW_STATE:
@@ -878,6 +890,7 @@ class LockInEstimator(_Estimator):
         ``tests/test_lockin.py``); otherwise, and for a batch, tick by tick."""
         if self.batch_shape != ():
             return super().update_ticks(delta, force)
+        _check_ticks(delta, force)
         d = np.asarray(delta, dtype=float).reshape(1, -1)
         f = np.asarray(force, dtype=float).reshape(1, -1)
         worst = lockin_ticks(self, d, f)
@@ -1080,11 +1093,18 @@ def lockin_ticks(est: LockInEstimator, d: np.ndarray, f: np.ndarray) -> np.ndarr
     """One step's ticks of a lock-in estimator (``batch_shape`` ``()`` as a batch of one, or
     (rows,)) in :func:`baselines.compiled.lockin_ticks`: ``d`` (m), ``f`` (N) of shape (rows,
     ticks); returns each row's largest ``|error|`` (N), or None (nothing done) where the
-    kernel does not apply -- a non-finite sample in the step, a period of more than 128
+    kernel does not apply -- samples of unequal shapes (the numpy path raises), a
+    non-finite sample in the step, a period of more than 128
     samples (numpy's pairwise sum is reproduced up to 128 terms), ``COMPILED_TICKS`` off --
     and the numpy ``update`` must run tick by tick."""
     n, p = est.window, est.period
-    if not (COMPILED_TICKS and p <= 128 and np.isfinite(d).all() and np.isfinite(f).all()):
+    if not (
+        COMPILED_TICKS
+        and p <= 128
+        and d.shape == f.shape
+        and np.isfinite(d).all()
+        and np.isfinite(f).all()
+    ):
         return None
     from baselines import compiled as kernels
 
@@ -1109,7 +1129,9 @@ def lockin_ticks(est: LockInEstimator, d: np.ndarray, f: np.ndarray) -> np.ndarr
         worst,
     )
     for key, value in state.items():
-        setattr(est, key, value.reshape((*shape, *value.shape[1:])))
+        value = value.reshape((*shape, *value.shape[1:]))
+        # a single estimator's scalars as numpy scalars, as its numpy update leaves them
+        setattr(est, key, value[()] if value.ndim == 0 else value)
     if d.shape[1]:
         est._fitted = False
     return worst

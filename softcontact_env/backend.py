@@ -300,8 +300,9 @@ class Backend:
             if self.compiled and self.physics.tissue._depths.shape[1] <= 128:
                 return self._step_compiled(action, active)
             return self._step_one(action, active)
-        # (at most 128 depth terms: numpy's pairwise sums are reproduced up to 128; a
-        # procedural tissue drawn at a reset may have more)
+        # (at most 128 depth terms: numpy's pairwise sums are reproduced up to 128; checked
+        # every step, since a reset may bring another tissue than the one checked at
+        # construction)
         if self.compiled_rows and self.physics.tissue._depths.shape[1] <= 128:
             return self._step_compiled_rows(action, active)
         n, T = self.n_envs, self.ticks
@@ -450,6 +451,8 @@ class Backend:
         terms = self.physics.tissue._terms[0]
         if k.get("terms") is not terms:
             k["terms"] = terms
+            # (a tissue drawn at a reset may have another number of layers)
+            k["n_layers"] = self.physics.tissue._n_layers
             arr = np.array(terms, dtype=float).reshape(-1, 3)
             k["depths"], k["scales"], k["cuts"] = (np.ascontiguousarray(c) for c in arr.T)
         return k

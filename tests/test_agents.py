@@ -97,6 +97,29 @@ def test_train_script_smoke_and_learned_policy_acts(tmp_path):
         LearnedPolicy(
             SoftContactEnv("static_cubes", backend="reduced", action_mode="gains_ff"), out
         )
+    # a second policy of the same run shares the loaded model (loaded once, in eval mode,
+    # which training mode can still leave) and gets its own copy of the run config
+    other = LearnedPolicy(env, out)
+    assert other.model is policy.model and not policy.model.policy.training
+    assert np.array_equal(other.act(obs, info), policy.act(obs, info))
+    from agents.policy import read_run_config
+
+    hp = read_run_config(out)
+    hp["algo"] = "changed"
+    assert read_run_config(out)["algo"] == "ppo"
+    model_policy = policy.model.policy
+    pickle.loads(pickle.dumps(model_policy))  # still pickles with the eval-mode shortcut
+    model_policy.set_training_mode(True)
+    assert model_policy.training
+    model_policy.set_training_mode(False)
+    assert not model_policy.training
+    # a changed model file is loaded anew
+    (out / "model.zip").write_bytes((out / "model.zip").read_bytes() + b"")
+    import os
+
+    st = (out / "model.zip").stat()
+    os.utime(out / "model.zip", ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    assert LearnedPolicy(env, out).model is not policy.model
 
 
 def _saved_obs_statistics(run):

@@ -299,3 +299,13 @@ def test_compiled_lockin_ticks_equal_the_numpy_update(gate, monkeypatch):
             assert np.array_equal(fast.stiffness, slow.stiffness), (rows, k)
             closed += int(np.sum(fast.gated))
     assert (closed > 0) == (gate is not None)
+
+
+@pytest.mark.parametrize("name", ["lockin", "rls", "kf"])
+def test_update_ticks_refuses_samples_of_unequal_length_before_any_update(name):
+    # (the compiled kernels must not read past the shorter one; the numpy path's zip used
+    # to update on the common samples first)
+    est = LockInEstimator(dt=DT) if name == "lockin" else make_estimator(name, dt=DT)
+    with pytest.raises(ValueError, match="delta has 20 samples and force 15"):
+        est.update_ticks(np.zeros(20), np.zeros(15))
+    assert est.n_updates == 0
