@@ -30,8 +30,8 @@ keeps that first version.)
 
 The filter is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`; on filterpy 1.4.5 its
 ``predict`` and ``update`` are replayed line for line without their bookkeeping (the same
-numbers: ``tests/test_motion_replay.py`` runs closed-loop episodes beside commit 31b67b1's
-code), the measurement model's ``sin``/``cos`` are shared between ``h(x)`` and
+numbers: ``tests/test_motion_replay.py`` runs closed-loop episodes beside filterpy's own
+calls with nothing memoized), the measurement model's ``sin``/``cos`` are shared between ``h(x)`` and
 its Jacobian, the model's predictions are memoized until the next sample, and the
 acquisition builds every grid frequency's design matrix at once (each solved by
 ``np.linalg.lstsq``).
@@ -216,24 +216,16 @@ class FourierMotionEKF:
             jac[0, 6::2] = c
         return jac
 
-    def _design(self, t: np.ndarray, f_hz: float) -> np.ndarray:
-        """Least-squares columns: trend ``1, t, t^2`` and the harmonics of ``f_hz``."""
-        cols = [np.ones_like(t), t, t * t]
-        for k in range(1, self.harmonics + 1):
-            w = 2 * np.pi * k * f_hz
-            cols += [np.sin(w * t), np.cos(w * t)]
-        return np.column_stack(cols)
-
     def _designs(self, t: np.ndarray, f_hz: np.ndarray) -> np.ndarray:
-        """:meth:`_design` of every frequency of ``f_hz`` at once, shape ``(len(f_hz),
-        len(t), 3 + 2 K)``: the same numbers (the same products ``w t``, elementwise, and
-        their sin and cos)."""
+        """Least-squares design matrices of every frequency of ``f_hz`` (Hz) at once, shape
+        ``(len(f_hz), len(t), 3 + 2 K)``: columns trend ``1, t, t^2`` and the harmonics'
+        ``sin(w t), cos(w t)``, ``w = 2 pi k f``."""
         out = np.empty((len(f_hz), len(t), 3 + 2 * self.harmonics))
         out[:, :, 0] = 1.0
         out[:, :, 1] = t
         out[:, :, 2] = t * t
         for k in range(1, self.harmonics + 1):
-            # w = 2 pi k f, as (2 pi k) f like _design's 2 * np.pi * k * f_hz
+            # w = 2 pi k f
             wt = (2 * np.pi * k * f_hz)[:, None] * t
             out[:, :, 2 * k + 1] = np.sin(wt)
             out[:, :, 2 * k + 2] = np.cos(wt)
@@ -255,7 +247,7 @@ class FourierMotionEKF:
         best = None
         if lo < hi:
             grid = np.arange(lo, hi, 0.2 / max(span, 1e-9) / 4)
-            # every frequency's design at once (the same matrices as _design's, one by one)
+            # every frequency's design at once
             designs = self._designs(t, grid)
             for f, design in zip(grid, designs, strict=True):
                 sol, res, *_ = np.linalg.lstsq(design, y, rcond=None)

@@ -1,20 +1,12 @@
 """The motion feed-forward's fast path (:class:`baselines.motion.FourierMotionEKF` replaying
-filterpy's EKF equations with its model memoized; the policies' float clip and tracker) is
-the code of commit 31b67b1 bit for bit: whole closed-loop episodes of every feed-forward
-policy on every shipped scenario side by side with that code
-(``tests/_motion_31b67b1.py``, copied from the commit), and the pieces on their own."""
-
-import types
+filterpy's EKF equations with its model memoized) against the reference path of the same
+class -- filterpy's own ``predict``/``update`` calls (``replay = False``) with nothing memoized
+(:class:`_Reference`) -- bit for bit: whole closed-loop episodes of every feed-forward policy
+on every shipped scenario side by side, the filter alone, and the pieces on their own."""
 
 import numpy as np
 import pytest
 import scipy.linalg
-from _motion_31b67b1 import (
-    FourierMotionEKF31b67b1,
-    ReferenceTracker31b67b1,
-    act_31b67b1,
-    action_31b67b1,
-)
 
 from baselines.motion import FourierMotionEKF, _inverse_1x1
 from baselines.policies import _clip
@@ -29,23 +21,27 @@ def _bits(a) -> bytes:
     return np.asarray(a, dtype=float).tobytes()
 
 
-def _as_31b67b1(policy) -> None:
-    """Make ``policy`` (reset) run the code of 31b67b1: its act, action, tracker and motion
-    filter."""
-    policy.act = types.MethodType(act_31b67b1, policy)
-    policy._action = types.MethodType(action_31b67b1, policy)
-    policy.tracker = ReferenceTracker31b67b1(policy.env, policy.lag_s)
-    policy.motion = FourierMotionEKF31b67b1(policy.step_dt, **policy._motion_kwargs)
+class _Reference(FourierMotionEKF):
+    """The filter on filterpy's own calls, every prediction computed afresh (a stale memo
+    would show as a difference)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.replay = False
+
+    def _model(self, ahead_s):
+        self._memo.clear()
+        return super()._model(ahead_s)
 
 
 @pytest.mark.parametrize("policy", FEED_FORWARD)
 @pytest.mark.parametrize("scenario", SCENARIOS)
-def test_feed_forward_episode_equals_31b67b1_bit_for_bit(policy, scenario):
+def test_feed_forward_episode_equals_the_reference_path_bit_for_bit(policy, scenario):
     """A reduced-backend episode (the leaderboard's env and policy; its first 300 steps, 6 s,
     the whole 9 s on random_tissue, whose seed 1 acquires the fundamental twice): every
-    action, and the motion filter's state after every step, equal those of the code of
-    31b67b1 run beside it on its own env of the same seed; on the moving scenarios the
-    filter acquires the fundamental (at ~2.9 s)."""
+    action, and the motion filter's state after every step, equal those of the same policy on
+    the reference filter (:class:`_Reference`) run beside it on its own env of the same seed;
+    on the moving scenarios the filter acquires the fundamental (at ~2.9 s)."""
     seed, max_steps = (1, None) if scenario == "random_tissue" else (0, 300)
     task = EpisodeTask(policy, scenario, "reduced", seed)
     envs = [_make_env(task), _make_env(task)]
@@ -57,8 +53,8 @@ def test_feed_forward_episode_equals_31b67b1_bit_for_bit(policy, scenario):
             p.reset(info)
             obs.append(o)
             infos.append(info)
-        _as_31b67b1(ref)
-        assert new.motion.replay
+        ref.motion = _Reference(ref.step_dt, **ref._motion_kwargs)
+        assert new.motion.replay and not ref.motion.replay
         steps = acquired = 0
         was_periodic = False
         done = False
@@ -96,14 +92,13 @@ def _signal(t):
     )
 
 
-@pytest.mark.parametrize("replay", [True, False])
-def test_motion_filter_equals_31b67b1_bit_for_bit(replay):
-    """The filter alone, replaying filterpy (and on filterpy's own calls, the path of another
-    filterpy release), on a noisy heartbeat with a level step: state and predictions equal
-    those of 31b67b1 after every sample, across acquisitions."""
+def test_motion_filter_equals_the_reference_path_bit_for_bit():
+    """The filter alone, replaying filterpy and memoizing, against :class:`_Reference`, on a
+    noisy heartbeat with a level step: state and predictions (each asked for twice, and in
+    another order) equal after every sample, across acquisitions."""
     rng = np.random.default_rng(3)
-    new, ref = FourierMotionEKF(0.02), FourierMotionEKF31b67b1(0.02)
-    new.replay = replay
+    new, ref = FourierMotionEKF(0.02), _Reference(0.02)
+    assert new.replay
     acquisitions = 0
     for n in range(600):
         t = n * 0.02
@@ -115,7 +110,7 @@ def test_motion_filter_equals_31b67b1_bit_for_bit(replay):
         assert new.periodic == ref.periodic
         assert _bits(new.ekf.x) == _bits(ref.ekf.x) and _bits(new.ekf.P) == _bits(ref.ekf.P)
         assert _bits(new.ekf.K) == _bits(ref.ekf.K) and _bits(new.ekf.y) == _bits(ref.ekf.y)
-        for ahead in (0.0, 0.036, 0.056, 0.076, 0.036):
+        for ahead in (0.0, 0.036, 0.056, 0.076, 0.036, -0.0):
             assert _bits(new.predict(ahead)) == _bits(ref.predict(ahead))
             assert _bits(new.periodic_part(ahead)) == _bits(ref.periodic_part(ahead))
             assert _bits(new._trend(ahead)) == _bits(ref._trend(ahead))
