@@ -26,6 +26,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 POLICIES = textwrap.dedent(
     """
+    import os
     import time
 
     import numpy as np
@@ -34,7 +35,20 @@ POLICIES = textwrap.dedent(
 
 
     class Slow(FixedGains):
-        # the fixed-gain controller, 10 ms per decision: slow enough to be killed mid-run
+        # the fixed-gain controller, 10 ms per decision. Where SOFTCONTACT_TEST_GATE is set
+        # (the interrupted subprocesses), the third episode and every later one wait at their
+        # reset until the process is signalled: the run is still in progress when the test
+        # interrupts it, however fast or loaded the machine is.
+        resets = 0
+
+        def reset(self, info=None):
+            super().reset(info)
+            Slow.resets += 1
+            if os.environ.get("SOFTCONTACT_TEST_GATE") and Slow.resets > 2:
+                deadline = time.monotonic() + 120
+                while time.monotonic() < deadline:
+                    time.sleep(0.05)
+
         def act(self, obs, info=None):
             time.sleep(0.01)
             return super().act(obs, info)
@@ -123,8 +137,15 @@ def _rows(out):
 
 # -- 1 and 3: a SIGKILLed run resumes to the same tables -----------------------------------
 def _interrupt_after_two_episodes(args, out, pythonpath, sig):
-    """Run softcontact-bench in a subprocess; send ``sig`` once two episodes are on disk."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(pythonpath), str(REPO)])}
+    """Run softcontact-bench in a subprocess; send ``sig`` once two episodes are on disk.
+
+    The test waits for a state, not a time: the third episode of ``userpol:Slow`` is held at
+    its reset (``SOFTCONTACT_TEST_GATE``), so the run cannot end before the signal."""
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(pythonpath), str(REPO)]),
+        "SOFTCONTACT_TEST_GATE": "1",  # userpol.Slow holds its third episode until signalled
+    }
     proc = subprocess.Popen(
         [sys.executable, "-m", "leaderboard.run", *args],
         cwd=out.parent,

@@ -59,5 +59,9 @@ def test_cli_cells_times_both_paths_on_equal_rows(capsys):
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     cell = next(r for r in rows if r["name"] == "cell_wall")
     assert cell["policy"] == "adaptive_rls" and cell["rows_equal"] is True
-    assert cell["speedup"] == pytest.approx(cell["episodes_s"] / cell["value"], rel=1e-2)
+    # the figures as printed: speedup and episodes_s to 3 decimals, value to 6 significant
+    # digits; the recomputed ratio may differ from the printed one by their rounding alone
+    ratio = cell["episodes_s"] / cell["value"]
+    bound = 5e-4 + 5e-4 / cell["value"] + ratio * 1e-5
+    assert abs(cell["speedup"] - ratio) <= bound
     assert next(r for r in rows if r["name"] == "cell_wall_total")["N"] == 2
