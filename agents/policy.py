@@ -151,8 +151,13 @@ _MODELS_KEPT = 4
 
 
 def _space_key(space) -> tuple:
-    return (type(space).__name__, space.shape, str(space.dtype),
-            np.asarray(space.low).tobytes(), np.asarray(space.high).tobytes())
+    return (
+        type(space).__name__,
+        space.shape,
+        str(space.dtype),
+        np.asarray(space.low).tobytes(),
+        np.asarray(space.high).tobytes(),
+    )
 
 
 def _load_model(model_zip: Path, algo_cls, algo: str, policy: str, view):
@@ -163,8 +168,13 @@ def _load_model(model_zip: Path, algo_cls, algo: str, policy: str, view):
     one per seed). The last :data:`_MODELS_KEPT` are kept."""
     stat = model_zip.stat()
     key = (
-        str(model_zip.resolve()), stat.st_mtime_ns, stat.st_size, algo_cls.__name__, policy,
-        _space_key(view.observation_space), _space_key(view.action_space),
+        str(model_zip.resolve()),
+        stat.st_mtime_ns,
+        stat.st_size,
+        algo_cls.__name__,
+        policy,
+        _space_key(view.observation_space),
+        _space_key(view.action_space),
     )
     hit = _MODELS.get(key)
     if hit is None:

@@ -517,7 +517,9 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
         from softcontact_env.envs import SoftContactEnv
 
         def make_plain():
-            return SoftContactEnv(run["scenario"], backend="reduced", action_mode=run["action_mode"])
+            return SoftContactEnv(
+                run["scenario"], backend="reduced", action_mode=run["action_mode"]
+            )
 
         def make():
             return ResidualEnv(make_plain(), run["residual"], run["residual_scale"])

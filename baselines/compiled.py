@@ -19,8 +19,14 @@ from numba import njit
 from softcontact_env.compiled import _pairwise_sum
 
 __all__ = [
-    "rls_gain_tick", "rls_adaptive_cov", "rls_exp_cov", "rls_tanh_argument", "rls_adaptive_finish",
-    "rls_exp_finish", "as_state", "lockin_ticks",
+    "rls_gain_tick",
+    "rls_adaptive_cov",
+    "rls_exp_cov",
+    "rls_tanh_argument",
+    "rls_adaptive_finish",
+    "rls_exp_finish",
+    "as_state",
+    "lockin_ticks",
 ]
 
 
@@ -140,8 +146,28 @@ def as_state(est) -> None:
 
 
 @njit(cache=True)
-def lockin_ticks(d, f, ring_d, ring_f, pos, n_updates, n, p, proj, x, has_gate, gate2,
-                 max_gate, floor2, level, starved, clean, gated, error, worst):
+def lockin_ticks(
+    d,
+    f,
+    ring_d,
+    ring_f,
+    pos,
+    n_updates,
+    n,
+    p,
+    proj,
+    x,
+    has_gate,
+    gate2,
+    max_gate,
+    floor2,
+    level,
+    starved,
+    clean,
+    gated,
+    error,
+    worst,
+):
     """:meth:`baselines.estimators.LockInEstimator.update` on each tick of a step, for every
     row of a batch whose samples are all finite: ``d``, ``f`` (rows, ticks), m and N; the
     doubled rings ``ring_d``, ``ring_f`` (rows, 2 n) and the row state (``level``,

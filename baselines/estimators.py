@@ -254,8 +254,17 @@ class _RLSBase(_Estimator):
         return e, p_bar
 
     #: the running state that has the batch's shape (a batch of one adds its axis)
-    _ROW_STATE = ("_theta", "P", "_d_prev", "_f_prev", "error", "forgetting", "_e2",
-                  "n_skipped", "_stale")
+    _ROW_STATE = (
+        "_theta",
+        "P",
+        "_d_prev",
+        "_f_prev",
+        "error",
+        "forgetting",
+        "_e2",
+        "n_skipped",
+        "_stale",
+    )
 
     def update_ticks(self, delta, force) -> float:
         """``update`` on each tick of a step in turn (``delta`` (m), ``force`` (N): equal-length
@@ -970,7 +979,16 @@ _RLS_RUNNING = frozenset((*_RLSBase._ROW_STATE, "n_updates", "batch_shape"))
 #: the attributes of a lock-in estimator that change as it runs, per estimator of a batch
 #: (leading batch axis) ...
 _LOCKIN_ROW_STATE = (
-    "_d", "_f", "_h", "_var", "_clean", "_level", "error", "forgetting", "gated", "_starved",
+    "_d",
+    "_f",
+    "_h",
+    "_var",
+    "_clean",
+    "_level",
+    "error",
+    "forgetting",
+    "gated",
+    "_starved",
     "amplitude_m",
 )
 #: ... and shared by the estimators of a batch (the ring's position, the counts, whether
@@ -981,8 +999,17 @@ _LOCKIN_SHARED_STATE = ("_pos", "n_updates", "n_skipped", "_fitted")
 _LOCKIN_RUNNING = frozenset((*_LOCKIN_ROW_STATE, *_LOCKIN_SHARED_STATE, "batch_shape", "_pinv"))
 #: the attributes of a Kalman estimator that change as it runs (``kf``: filterpy's filter)
 _KF_RUNNING = frozenset(
-    ("kf", "_d_prev", "_f_prev", "error", "forgetting", "n_updates", "n_skipped", "_stale",
-     "batch_shape")
+    (
+        "kf",
+        "_d_prev",
+        "_f_prev",
+        "error",
+        "forgetting",
+        "n_updates",
+        "n_skipped",
+        "_stale",
+        "batch_shape",
+    )
 )
 
 
@@ -1028,16 +1055,27 @@ def rls_ticks(est: _RLSBase, delta, force, compiled: bool = True) -> np.ndarray:
         gj = est.g * est.J if adaptive else None
     for k in range(d.shape[0]):
         dk, fk = d[k], f[k]
-        if not compiled or est._stale.any() or not (
-            np.isfinite(dk).all() and np.isfinite(fk).all()
+        if (
+            not compiled
+            or est._stale.any()
+            or not (np.isfinite(dk).all() and np.isfinite(fk).all())
         ):
             est.update(dk, fk)
             if compiled:
                 kernels.as_state(est)
         else:
             kernels.rls_gain_tick(
-                dk, fk, est._d_prev, est._f_prev, est._theta, est.P, est._e2, p_bar, e,
-                est.d_s, est.f_s,
+                dk,
+                fk,
+                est._d_prev,
+                est._f_prev,
+                est._theta,
+                est.P,
+                est._e2,
+                p_bar,
+                e,
+                est.d_s,
+                est.f_s,
             )
             est.error = e * est.f_s
             est.n_updates += 1
@@ -1076,8 +1114,7 @@ def _rls_ticks_finite(est: _RLSBase, d: np.ndarray, f: np.ndarray, worst: np.nda
             # mu_k = tanh(|e_k| / e0), clipped (numpy's tanh: see baselines.compiled)
             kernels.rls_tanh_argument(e, est.f_s, est.e0, t)
             np.tanh(t, out=t)
-            kernels.rls_adaptive_finish(t, lo, hi, p_bar, gj, est.P, e, est.f_s, error, mu,
-                                        worst)
+            kernels.rls_adaptive_finish(t, lo, hi, p_bar, gj, est.P, e, est.f_s, error, mu, worst)
         est.forgetting = mu
     else:
         for dk, fk in zip(d, f, strict=True):
@@ -1113,19 +1150,37 @@ def lockin_ticks(est: LockInEstimator, d: np.ndarray, f: np.ndarray) -> np.ndarr
     state = {
         key: np.array(getattr(est, key), dtype=dtype, copy=True).reshape(rows, *tail)
         for key, dtype, tail in (
-            ("_d", float, (2 * n,)), ("_f", float, (2 * n,)), ("_level", float, ()),
-            ("_starved", np.int64, ()), ("_clean", np.int64, ()), ("gated", bool, ()),
+            ("_d", float, (2 * n,)),
+            ("_f", float, (2 * n,)),
+            ("_level", float, ()),
+            ("_starved", np.int64, ()),
+            ("_clean", np.int64, ()),
+            ("gated", bool, ()),
             ("error", float, ()),
         )
     }
     proj, x = est._projector(p, 1)
     worst = np.zeros(rows)
     est._pos, est.n_updates = kernels.lockin_ticks(
-        np.ascontiguousarray(d, dtype=float), np.ascontiguousarray(f, dtype=float),
-        state["_d"], state["_f"], est._pos, est.n_updates, n, p, np.ascontiguousarray(proj),
-        np.ascontiguousarray(x), est.gate is not None,
-        0.0 if est.gate is None else est.gate**2, est.max_gate_ticks, est.noise_floor_n**2,
-        state["_level"], state["_starved"], state["_clean"], state["gated"], state["error"],
+        np.ascontiguousarray(d, dtype=float),
+        np.ascontiguousarray(f, dtype=float),
+        state["_d"],
+        state["_f"],
+        est._pos,
+        est.n_updates,
+        n,
+        p,
+        np.ascontiguousarray(proj),
+        np.ascontiguousarray(x),
+        est.gate is not None,
+        0.0 if est.gate is None else est.gate**2,
+        est.max_gate_ticks,
+        est.noise_floor_n**2,
+        state["_level"],
+        state["_starved"],
+        state["_clean"],
+        state["gated"],
+        state["error"],
         worst,
     )
     for key, value in state.items():

@@ -207,7 +207,9 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.video is not None and not args.video.endswith((".mp4", ".gif")):
             raise ValueError(f"--video={args.video!r}: must end in .mp4 or .gif")
-        if args.duration_s is not None and not (np.isfinite(args.duration_s) and args.duration_s > 0):
+        if args.duration_s is not None and not (
+            np.isfinite(args.duration_s) and args.duration_s > 0
+        ):
             raise ValueError(f"--duration-s={args.duration_s!r}: must be a number of seconds > 0")
         if not (np.isfinite(args.settle_s) and args.settle_s >= 0):
             raise ValueError(f"--settle-s={args.settle_s!r}: must be a number of seconds >= 0")

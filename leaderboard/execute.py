@@ -192,8 +192,13 @@ def _cell_key(task: EpisodeTask) -> tuple:
     """The tasks that can share a cell: equal but for the seed (the overrides by
     their ``repr``: a nested one holds a dict)."""
     return (
-        task.policy, task.scenario, task.backend, task.agent_dir,
-        repr(task.scenario_overrides), task.settle_s, task.label,
+        task.policy,
+        task.scenario,
+        task.backend,
+        task.agent_dir,
+        repr(task.scenario_overrides),
+        task.settle_s,
+        task.label,
     )
 
 
@@ -297,7 +302,9 @@ class _BatchedRows:
     def reset(self) -> tuple[np.ndarray, list]:
         from gymnasium.utils import seeding
 
-        obs = np.stack([self.sim.reset(i, seeding.np_random(s)[0]) for i, s in enumerate(self.seeds)])
+        obs = np.stack(
+            [self.sim.reset(i, seeding.np_random(s)[0]) for i, s in enumerate(self.seeds)]
+        )
         info = self.sim.reset_info()
         return obs, [_RowInfo(info, i) for i in range(len(self.seeds))]
 

@@ -453,9 +453,7 @@ def trace_figure(cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, pa
             name = runs.get(entry, entry)
             agent = str(agents_dir / name) if entry in runs else None
             overrides = tuple(sorted(cfg.scenario_overrides.items()))
-            tasks.append(
-                EpisodeTask(name, scenario, backend, seed, agent, overrides, cfg.settle_s)
-            )
+            tasks.append(EpisodeTask(name, scenario, backend, seed, agent, overrides, cfg.settle_s))
     traces = [run_episode(t, with_trace=True)[1] for t in tasks]
     n = len(cfg.scenarios)
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.3 * n), sharex=True, squeeze=False)

@@ -125,7 +125,9 @@ def _result_command(argv: list[str]) -> str:
         elif a in ("--jobs", "--ray"):
             skip = True
         elif a.startswith(("--jobs=", "--ray=")) or a in (
-            "--resume", "--no-progress", "--no-batch"
+            "--resume",
+            "--no-progress",
+            "--no-batch",
         ):
             continue
         else:
@@ -285,7 +287,11 @@ def main(argv: list[str] | None = None) -> int:
     store.start([done[t.key] for t in tasks if t.key in done])
     try:
         run_tasks(
-            todo, args.jobs, not args.no_progress, args.ray, on_result=save,
+            todo,
+            args.jobs,
+            not args.no_progress,
+            args.ray,
+            on_result=save,
             batch=not args.no_batch,
         )
     except KeyboardInterrupt:

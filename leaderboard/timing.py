@@ -80,7 +80,11 @@ def episode_split(
     from softcontact_env.rollout import Rollout
 
     task = EpisodeTask(
-        policy, scenario, "reduced", seed, agent_dir=agent_dir,
+        policy,
+        scenario,
+        "reduced",
+        seed,
+        agent_dir=agent_dir,
         scenario_overrides=scenario_overrides,
     )
     spent = {"step_s": 0.0, "act_s": 0.0}
@@ -123,8 +127,14 @@ def cell_wall(
     from leaderboard.suite import EpisodeTask
 
     tasks = [
-        EpisodeTask(policy, scenario, "reduced", s, agent_dir=agent_dir,
-                    scenario_overrides=scenario_overrides)
+        EpisodeTask(
+            policy,
+            scenario,
+            "reduced",
+            s,
+            agent_dir=agent_dir,
+            scenario_overrides=scenario_overrides,
+        )
         for s in range(seeds)
     ]
     t0 = time.perf_counter()
@@ -189,9 +199,7 @@ def _rls_step_s(n: int | None, compiled: bool, steps: int = 250, ticks: int = 20
             est = estimators.RLSAdaptiveForgetting(1e-3)
             step = lambda k: est.update_ticks(d[k, 0], f[k, 0])  # noqa: E731
         else:
-            batch = estimators.RowBatch(
-                [estimators.RLSAdaptiveForgetting(1e-3) for _ in range(n)]
-            )
+            batch = estimators.RowBatch([estimators.RLSAdaptiveForgetting(1e-3) for _ in range(n)])
             step = lambda k: batch.step(d[k], f[k], compiled=compiled)  # noqa: E731
         step(0)  # warm-up
         t0 = time.perf_counter()
@@ -241,12 +249,20 @@ def _emit_cells(entries, scenarios, seeds: int, overrides: tuple) -> None:
         for k in total:
             total[k] += sub[k]
         _emit(
-            "cell_wall", sub["batched_s"], "s", seeds, policy=name,
+            "cell_wall",
+            sub["batched_s"],
+            "s",
+            seeds,
+            policy=name,
             episodes_s=round(sub["episodes_s"], 3),
-            speedup=round(sub["episodes_s"] / sub["batched_s"], 3), rows_equal=equal,
+            speedup=round(sub["episodes_s"] / sub["batched_s"], 3),
+            rows_equal=equal,
         )
     _emit(
-        "cell_wall_total", total["batched_s"], "s", seeds,
+        "cell_wall_total",
+        total["batched_s"],
+        "s",
+        seeds,
         episodes_s=round(total["episodes_s"], 3),
         speedup=round(total["episodes_s"] / total["batched_s"], 3),
     )
@@ -269,7 +285,8 @@ def main(argv: list[str] | None = None) -> int:
         "--duration", type=float, default=None, help="task.duration_s of the episodes (s)"
     )
     parser.add_argument(
-        "--cells", action="store_true",
+        "--cells",
+        action="store_true",
         help="also time each policy's cells one episode at a time and batched",
     )
     args = parser.parse_args(argv)
@@ -296,13 +313,20 @@ def main(argv: list[str] | None = None) -> int:
                 for k in total:
                     total[k] += sub[k]
                 _emit(
-                    "episode_split", sub["wall_s"], "s", None, policy=name,
+                    "episode_split",
+                    sub["wall_s"],
+                    "s",
+                    None,
+                    policy=name,
                     step_share=round(sub["step_s"] / sub["wall_s"], 4),
                     act_share=round(sub["act_s"] / sub["wall_s"], 4),
                 )
             share = total["step_s"] / total["wall_s"]
             _emit(
-                "episode_split_total", total["wall_s"], "s", None,
+                "episode_split_total",
+                total["wall_s"],
+                "s",
+                None,
                 step_share=round(share, 4),
                 act_share=round(total["act_s"] / total["wall_s"], 4),
                 # Amdahl: with the env step free, the rest of the time remains
@@ -311,18 +335,32 @@ def main(argv: list[str] | None = None) -> int:
             _emit("vector_env_step", _vector_step_s(1, 0.5) * 1e3, "ms/sub-env step", 1)
             if args.seeds > 1:
                 for rows in (True, False):
-                    _emit("vector_env_step", _vector_step_s(args.seeds, 0.5, rows) * 1e3,
-                          "ms/sub-env step", args.seeds,
-                          path="compiled_rows" if rows else "batched_loop")
+                    _emit(
+                        "vector_env_step",
+                        _vector_step_s(args.seeds, 0.5, rows) * 1e3,
+                        "ms/sub-env step",
+                        args.seeds,
+                        path="compiled_rows" if rows else "batched_loop",
+                    )
             _emit("rls_update", _rls_tick_s(None) * 1e6, "us/seed-tick", 1)
             _emit("rls_update", _rls_tick_s(args.seeds) * 1e6, "us/seed-tick", args.seeds)
             for compiled in (True, False):
                 path = "compiled" if compiled else "numpy"
                 _emit("rls_step", _rls_step_s(None, compiled) * 1e6, "us/seed-tick", 1, path=path)
-                _emit("rls_step", _rls_step_s(args.seeds, compiled) * 1e6, "us/seed-tick",
-                      args.seeds, path=path)
-                _emit("tissue_force", _tissue_force_s(args.seeds, compiled) * 1e6, "us/tick",
-                      args.seeds, path=path)
+                _emit(
+                    "rls_step",
+                    _rls_step_s(args.seeds, compiled) * 1e6,
+                    "us/seed-tick",
+                    args.seeds,
+                    path=path,
+                )
+                _emit(
+                    "tissue_force",
+                    _tissue_force_s(args.seeds, compiled) * 1e6,
+                    "us/tick",
+                    args.seeds,
+                    path=path,
+                )
             _emit("tanh_libm_mismatch", tanh_libm_mismatch(), "share", None)
             if args.cells:
                 _emit_cells(entries, scenarios, args.seeds, overrides)

@@ -183,8 +183,25 @@ def _modulus_at(sphere, modulus, gains, depths, scales, cuts, nl, c1, c2, depth,
 
 
 @njit(cache=True)
-def tissue_force(law, plane, tau, alpha, n_layers, c1, c2, depth, rate, radius, modulus, gains,
-                 depths, scales, cuts, f_out, k_out):
+def tissue_force(
+    law,
+    plane,
+    tau,
+    alpha,
+    n_layers,
+    c1,
+    c2,
+    depth,
+    rate,
+    radius,
+    modulus,
+    gains,
+    depths,
+    scales,
+    cuts,
+    f_out,
+    k_out,
+):
     """``Tissue.force`` of a batch, element by element: indentors ``i`` (rows of ``depth``,
     ``rate``, m and m/s, and ``radius`` (I,), m) on environments ``n`` (columns; surface
     modulus ``modulus`` (N,), Pa, depth gains ``gains`` (N, Q), Pa, and each environment's
@@ -197,12 +214,24 @@ def tissue_force(law, plane, tau, alpha, n_layers, c1, c2, depth, rate, radius, 
         r = radius[i]
         for n in range(depth.shape[1]):
             if has_gains:
-                e, de = _modulus_at(sphere, modulus[n], gains[n], depths[n], scales[n],
-                                    cuts[n], n_layers, c1, c2, depth[i, n], r)
+                e, de = _modulus_at(
+                    sphere,
+                    modulus[n],
+                    gains[n],
+                    depths[n],
+                    scales[n],
+                    cuts[n],
+                    n_layers,
+                    c1,
+                    c2,
+                    depth[i, n],
+                    r,
+                )
                 f, k = _law(law, plane, tau, alpha, depth[i, n], rate[i, n], r, e, de, sphere)
             else:
-                f, k = _law(law, plane, tau, alpha, depth[i, n], rate[i, n], r, modulus[n],
-                            0.0, False)
+                f, k = _law(
+                    law, plane, tau, alpha, depth[i, n], rate[i, n], r, modulus[n], 0.0, False
+                )
             f_out[i, n] = f
             k_out[i, n] = k
 

@@ -183,9 +183,7 @@ class Rollout:
 _TRACE = ("time_s", "action", "k_hat_n_per_m", "stiffness_probe_n_per_m", "in_contact", "reward")
 
 
-def rollout(
-    env: gym.Env, policy: Policy, seed: int | None = None, **kwargs: Any
-) -> RolloutResult:
+def rollout(env: gym.Env, policy: Policy, seed: int | None = None, **kwargs: Any) -> RolloutResult:
     """One episode of ``policy`` in ``env`` from ``env.reset(seed=seed)``; ``kwargs`` are
     :class:`Rollout`'s (``settle_s``, ``trace``, ``max_steps``, ``after_reset``,
     ``before_step``, ``after_step``)."""

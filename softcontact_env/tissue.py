@@ -668,16 +668,24 @@ class Tissue:
             from softcontact_env.compiled import LAW_CODES
 
             k = self._kernel_consts = (
-                LAW_CODES[self.contact_law], self._plane, self.damping_time_constant_s,
-                self.hunt_crossley_alpha_s_per_m, self._n_layers, float(self._fit[0]),
+                LAW_CODES[self.contact_law],
+                self._plane,
+                self.damping_time_constant_s,
+                self.hunt_crossley_alpha_s_per_m,
+                self._n_layers,
+                float(self._fit[0]),
                 float(self._fit[1]),
             )
         return (
-            *k, np.ascontiguousarray(depth_m, dtype=float),
+            *k,
+            np.ascontiguousarray(depth_m, dtype=float),
             np.ascontiguousarray(rate_m_s, dtype=float),
             np.ascontiguousarray(np.asarray(radius_m, dtype=float)[:, 0]),
-            np.ascontiguousarray(e, dtype=float), np.ascontiguousarray(gains, dtype=float),
-            self._depths, self._scale, self._cut,
+            np.ascontiguousarray(e, dtype=float),
+            np.ascontiguousarray(gains, dtype=float),
+            self._depths,
+            self._scale,
+            self._cut,
         )
 
     def law(self, depth_m, rate_m_s, radius_m, modulus_pa, modulus_slope_pa_per_m=None, xp=np):

@@ -151,8 +151,15 @@ def random_tissue_corner() -> tuple[float, float]:
     cfg = replace(
         sc.tissue,
         layers=(LayerConfig(depth_m=0.006, youngs_modulus_pa=150e3),),
-        nodules=(NoduleConfig(center_m=(0.0, 0.0), radius_m=0.008, depth_m=0.003,
-                              youngs_modulus_pa=150e3, edge_width_m=0.004),),
+        nodules=(
+            NoduleConfig(
+                center_m=(0.0, 0.0),
+                radius_m=0.008,
+                depth_m=0.003,
+                youngs_modulus_pa=150e3,
+                edge_width_m=0.004,
+            ),
+        ),
     )
     tissue = Tissue([cfg])
     return tuple(
@@ -174,8 +181,10 @@ def sphere_weights_max(name: str = "cardiac", depth_m: float = 0.03) -> tuple[fl
 
 
 def _print_nodules() -> None:
-    print("n  law    kind   E_min kPa  E_max kPa  E_eff kPa: law alone  bounded"
-          "   F_tool N: law alone  bounded")
+    print(
+        "n  law    kind   E_min kPa  E_max kPa  E_eff kPa: law alone  bounded"
+        "   F_tool N: law alone  bounded"
+    )
     for soft in (False, True):
         for n in (1, 3, 9):
             for law in ("linear", "hertz"):
@@ -191,8 +200,10 @@ def _print_nodules() -> None:
                     f"{m['e_max'][0, 0] / 1e3:9.1f}  {free[0] / 1e3:20.1f}  {bound[0] / 1e3:7.1f}"
                     f"  {f_free:19.3f}  {f_bound:7.3f}"
                 )
-    print("(static_cubes' 50 kPa cube, tool R = 6 mm at (5, 0) mm, d = 1 mm, at rest; "
-          "softcontact_env.tissue_bound.overlapping_nodules)")
+    print(
+        "(static_cubes' 50 kPa cube, tool R = 6 mm at (5, 0) mm, d = 1 mm, at rest; "
+        "softcontact_env.tissue_bound.overlapping_nodules)"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -200,8 +211,12 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m softcontact_env.tissue_bound", description=__doc__.splitlines()[0]
     )
     parser.add_argument("what", choices=("nodules", "scenarios"))
-    parser.add_argument("--train", type=int, default=None,
-                        help="random_tissue: only the first TRAIN train seeds (default all)")
+    parser.add_argument(
+        "--train",
+        type=int,
+        default=None,
+        help="random_tissue: only the first TRAIN train seeds (default all)",
+    )
     args = parser.parse_args(argv)
     if args.train is not None and args.train < 0:
         print(f"--train={args.train}: must be >= 0", file=sys.stderr)
@@ -219,8 +234,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {label + ':':37s} {tool:.4f} / {probe:.4f}")
     for name in SCENARIOS:
         r = scan_scenario(name, train=args.train)
-        print(f"{name}: {r['tissues']}: {r['points']} points, bound binds at {r['binds']}, "
-              f"largest closeness {r['closeness']:.4f} (binds above 1)")
+        print(
+            f"{name}: {r['tissues']}: {r['points']} points, bound binds at {r['binds']}, "
+            f"largest closeness {r['closeness']:.4f} (binds above 1)"
+        )
     return 0
 
 

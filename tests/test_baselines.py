@@ -406,8 +406,9 @@ def test_k_safe_is_the_episode_tissues_stiffest_probe_stiffness_cached_or_not():
         _, info = env.reset(seed=seed)
         pol.reset(info)
         tissue = env.unwrapped.tissue_config
-        truth = float(np.max(operating_stiffness(env.unwrapped.scenario, tissue)
-                             ["stiffness_probe_n_per_m"]))
+        truth = float(
+            np.max(operating_stiffness(env.unwrapped.scenario, tissue)["stiffness_probe_n_per_m"])
+        )
         assert pol.k_safe == truth
         seen.append(pol.k_safe)
     assert seen[0] != seen[1] and seen[0] == seen[2]

@@ -127,8 +127,17 @@ def test_a_single_estimators_compiled_ticks_equal_its_numpy_update(cls, monkeypa
         monkeypatch.setattr(estimators, "COMPILED_TICKS", False)
         assert slow.update_ticks(d[sl], f[sl]) == worst
         monkeypatch.setattr(estimators, "COMPILED_TICKS", True)
-        for key in ("_theta", "P", "error", "forgetting", "_e2", "_d_prev", "_f_prev",
-                    "n_skipped", "_stale"):
+        for key in (
+            "_theta",
+            "P",
+            "error",
+            "forgetting",
+            "_e2",
+            "_d_prev",
+            "_f_prev",
+            "n_skipped",
+            "_stale",
+        ):
             a, b = np.asarray(getattr(fast, key)), np.asarray(getattr(slow, key))
             assert a.shape == b.shape and np.array_equal(a, b), (k, key)
         assert fast.n_updates == slow.n_updates and fast.batch_shape == ()
@@ -286,8 +295,13 @@ def _closed_loop_probe_channel(policy: str, seeds: range, duration_s: float):
 
     records = []
     for seed in seeds:
-        task = EpisodeTask(policy, "random_tissue", "reduced", seed,
-                           scenario_overrides=(("task.duration_s", duration_s),))
+        task = EpisodeTask(
+            policy,
+            "random_tissue",
+            "reduced",
+            seed,
+            scenario_overrides=(("task.duration_s", duration_s),),
+        )
         env = _make_env(task)
         pol, _ = _make_policy(task, env)
         seen = []
@@ -359,8 +373,9 @@ def test_run_cell_rows_equal_run_episode_rows(policy):
     # random tissue: a tissue each seed, with and without layers and nodules; the force
     # limit ends episodes at different steps, the others run on in the batch
     tasks = [
-        EpisodeTask(policy, "random_tissue", "reduced", s, scenario_overrides=SHORT_UNSAFE,
-                    settle_s=0.5)
+        EpisodeTask(
+            policy, "random_tissue", "reduced", s, scenario_overrides=SHORT_UNSAFE, settle_s=0.5
+        )
         for s in range(4)
     ]
     assert all(batchable(t) for t in tasks)
@@ -395,8 +410,14 @@ def test_run_cell_failed_rows_equal_run_episode_rows(monkeypatch):
 
     monkeypatch.setattr(policies.FixedGains, "act", act)
     tasks = [
-        EpisodeTask("fixed", "static_cubes", "reduced", s,
-                    scenario_overrides=(("task.duration_s", 1.5),), settle_s=0.5)
+        EpisodeTask(
+            "fixed",
+            "static_cubes",
+            "reduced",
+            s,
+            scenario_overrides=(("task.duration_s", 1.5),),
+            settle_s=0.5,
+        )
         for s in range(3)
     ]
     batched = _run_batched(tasks)
@@ -412,8 +433,9 @@ def test_run_tasks_batched_equals_one_at_a_time():
         for p in ("adaptive_rls", "clairvoyant")
         for s in range(2)
     ]
-    tasks.insert(1, EpisodeTask("fixed", "static_cubes", "reduced", 0, scenario_overrides=ov,
-                                settle_s=0.5))
+    tasks.insert(
+        1, EpisodeTask("fixed", "static_cubes", "reduced", 0, scenario_overrides=ov, settle_s=0.5)
+    )
     assert cells(tasks) == [[0, 2], [1], [3, 4]]
     assert cells(tasks, size=1) == [[0], [1], [2], [3], [4]]
     seen = []
@@ -434,12 +456,27 @@ def test_run_cell_rows_of_a_trained_agent_equal_run_episode_rows(tmp_path):
 
     agent = "residual_sac_predictive_ff"
     out = tmp_path / agent
-    sets = {"total_timesteps": 200, "n_envs": 2, "learning_starts": 50, "batch_size": 32,
-            "buffer_size": 1000, "gradient_steps": 1, "n_eval_episodes": 1, "eval_freq": 1000}
+    sets = {
+        "total_timesteps": 200,
+        "n_envs": 2,
+        "learning_starts": 50,
+        "batch_size": 32,
+        "buffer_size": 1000,
+        "gradient_steps": 1,
+        "n_eval_episodes": 1,
+        "eval_freq": 1000,
+    }
     train(TrainArgs(agent, 0, out, None, sets))
     tasks = [
-        EpisodeTask(f"{agent}-seed0", "random_tissue", "reduced", s, agent_dir=str(out),
-                    scenario_overrides=SHORT_UNSAFE, settle_s=0.5)
+        EpisodeTask(
+            f"{agent}-seed0",
+            "random_tissue",
+            "reduced",
+            s,
+            agent_dir=str(out),
+            scenario_overrides=SHORT_UNSAFE,
+            settle_s=0.5,
+        )
         for s in range(3)
     ]
     assert all(batchable(t) for t in tasks)
@@ -486,8 +523,9 @@ def test_predict_rows_gives_a_row_the_same_action_alone_and_in_any_batch(algo, f
     class _Spaces(gym.Env):
         observation_space, action_space = space, action
 
-    model = _algo_class(algo)("MlpPolicy", _Spaces(), policy_kwargs={"net_arch": [64, 64]},
-                              device="cpu", seed=0)
+    model = _algo_class(algo)(
+        "MlpPolicy", _Spaces(), policy_kwargs={"net_arch": [64, 64]}, device="cpu", seed=0
+    )
     rng = np.random.default_rng(1)
     x = rng.normal(0.0, 2.0, (2 * PREDICT_ROWS + 3, dim)).astype(np.float32)
     together = predict_rows(model, x)
@@ -497,7 +535,8 @@ def test_predict_rows_gives_a_row_the_same_action_alone_and_in_any_batch(algo, f
     shuffled = rng.permutation(len(x))
     np.testing.assert_array_equal(predict_rows(model, x[shuffled]), together[shuffled])
     # what the block size buys: a plain 1-row call is not always the same as a batch's row
-    single = np.concatenate([model.predict(x[i : i + 1], deterministic=True)[0] for i in
-                             range(len(x))])
+    single = np.concatenate(
+        [model.predict(x[i : i + 1], deterministic=True)[0] for i in range(len(x))]
+    )
     batch = model.predict(x, deterministic=True)[0]
     assert np.max(np.abs(single - batch)) < 1e-5

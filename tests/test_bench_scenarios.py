@@ -64,7 +64,9 @@ def test_cli_entries_replace_scenarios_and_keep_the_score_anchors(my_tissue):
 
 def _only_reduced(my_tissue):
     path = my_tissue.with_name("reduced_only.yaml")
-    path.write_text("scenarios: [static_cubes]\nbackends: {reduced: {seeds: 1}}\npolicies: [fixed]\n")
+    path.write_text(
+        "scenarios: [static_cubes]\nbackends: {reduced: {seeds: 1}}\npolicies: [fixed]\n"
+    )
     return path
 
 

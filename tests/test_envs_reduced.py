@@ -530,8 +530,9 @@ def test_admittance_law_run_on_a_block_equals_tick_by_tick():
 
 
 def _vector_rollout(scenario, n, compiled_rows, action_mode, steps, seed=3):
-    venv = SoftContactVectorEnv(n, scenario, backend="reduced", action_mode=action_mode,
-                                duration_s=1.0)
+    venv = SoftContactVectorEnv(
+        n, scenario, backend="reduced", action_mode=action_mode, duration_s=1.0
+    )
     assert venv.sim.compiled_rows  # the default below ReducedBackend.ROWS_MAX
     venv.sim.compiled_rows = compiled_rows
     rng = np.random.default_rng(seed)
@@ -539,14 +540,16 @@ def _vector_rollout(scenario, n, compiled_rows, action_mode, steps, seed=3):
     for _ in range(steps):
         a = rng.uniform(-1, 1, (n, venv.single_action_space.shape[0])).astype(np.float32)
         o, r, te, tr, info = venv.step(a)
-        out.append((o.copy(), r.copy(), te.copy(), tr.copy(),
-                    {k: np.array(v) for k, v in info.items()}))
+        out.append(
+            (o.copy(), r.copy(), te.copy(), tr.copy(), {k: np.array(v) for k, v in info.items()})
+        )
     return out
 
 
 @pytest.mark.parametrize("action_mode", ["gains", "gains_ff"])
-@pytest.mark.parametrize("scenario", ["static_cubes", "pulsating_membrane", "cardiac",
-                                      "random_tissue"])
+@pytest.mark.parametrize(
+    "scenario", ["static_cubes", "pulsating_membrane", "cardiac", "random_tissue"]
+)
 def test_compiled_rows_equal_the_batched_loop(scenario, action_mode):
     """The vector env's compiled rows (ReducedBackend._step_compiled_rows) against the batched
     loop, over episodes that end (random actions: over-force, contact loss, truncation) and

@@ -250,8 +250,13 @@ def test_a_step_of_more_than_128_ticks_is_not_compiled():
 def _nodules(scenario: str, radius_m: float, depth_m: float, modulus) -> list[dict]:
     """9 overlapping nodules under the path's start, 1 mm apart (overrides' form)."""
     return [
-        {"center_m": [0.004 + 0.001 * i, 0.001 * (i % 3)], "radius_m": radius_m,
-         "depth_m": depth_m + 0.0004 * i, "youngs_modulus_pa": modulus(i), "edge_width_m": 0.003}
+        {
+            "center_m": [0.004 + 0.001 * i, 0.001 * (i % 3)],
+            "radius_m": radius_m,
+            "depth_m": depth_m + 0.0004 * i,
+            "youngs_modulus_pa": modulus(i),
+            "edge_width_m": 0.003,
+        }
         for i in range(9)
     ]
 

@@ -88,9 +88,7 @@ def _short_scenario(tmp_path, duration_s: float) -> str:
     return str(path)
 
 
-def test_residual_training_on_the_vec_env_gives_the_former_model_bit_for_bit(
-    tmp_path, monkeypatch
-):
+def test_residual_training_on_the_vec_env_gives_the_former_model_bit_for_bit(tmp_path, monkeypatch):
     import torch
     from stable_baselines3 import SAC
 

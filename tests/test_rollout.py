@@ -19,8 +19,7 @@ def _env(scenario="pulsating_membrane", mode="gains"):
 def _same(a: dict, b: dict) -> bool:
     """Equal dicts, NaN equal to NaN."""
     return a.keys() == b.keys() and all(
-        a[k] == b[k] or (isinstance(a[k], float) and np.isnan(a[k]) and np.isnan(b[k]))
-        for k in a
+        a[k] == b[k] or (isinstance(a[k], float) and np.isnan(a[k]) and np.isnan(b[k])) for k in a
     )
 
 

@@ -24,8 +24,12 @@ def test_episode_split_times_the_leaderboard_episode(policy):
 
 
 def test_cli_prints_the_split_and_the_bound(capsys):
-    assert main(["--policy", "fixed", "--scenario", "static_cubes", "--seeds", "2",
-                 "--duration", "0.5"]) == 0
+    assert (
+        main(
+            ["--policy", "fixed", "--scenario", "static_cubes", "--seeds", "2", "--duration", "0.5"]
+        )
+        == 0
+    )
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     total = next(r for r in rows if r["name"] == "episode_split_total")
     assert 0 < total["step_share"] < 1
@@ -54,8 +58,22 @@ def test_cli_user_error_is_one_line(argv, match, capsys):
 
 
 def test_cli_cells_times_both_paths_on_equal_rows(capsys):
-    assert main(["--policy", "adaptive_rls", "--scenario", "static_cubes", "--seeds", "2",
-                 "--duration", "0.5", "--cells"]) == 0
+    assert (
+        main(
+            [
+                "--policy",
+                "adaptive_rls",
+                "--scenario",
+                "static_cubes",
+                "--seeds",
+                "2",
+                "--duration",
+                "0.5",
+                "--cells",
+            ]
+        )
+        == 0
+    )
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     cell = next(r for r in rows if r["name"] == "cell_wall")
     assert cell["policy"] == "adaptive_rls" and cell["rows_equal"] is True

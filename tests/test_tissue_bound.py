@@ -45,9 +45,17 @@ def _three_paths(tissue: Tissue, radius: float, monkeypatch):
         e, de = tissue.modulus_at(0, e_s, gains, float(d), radius)
         assert (e, de) == (e_np[j, 0], de_np[j, 0])
         e_nb, de_nb = compiled._modulus_at(
-            sphere, e_s, np.ascontiguousarray(gains), tissue._depths[0], tissue._scale[0],
-            tissue._cut[0], tissue._n_layers, float(tissue._fit[0]), float(tissue._fit[1]),
-            float(d), radius,
+            sphere,
+            e_s,
+            np.ascontiguousarray(gains),
+            tissue._depths[0],
+            tissue._scale[0],
+            tissue._cut[0],
+            tissue._n_layers,
+            float(tissue._fit[0]),
+            float(tissue._fit[1]),
+            float(d),
+            radius,
         )
         assert (e_nb, de_nb) == (e, de)
         # as the PyBullet loop calls it (softcontact_env/physics.py)
