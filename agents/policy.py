@@ -34,7 +34,7 @@ RUN_FILES = ("model.zip", "vecnormalize.npz", "config.yaml", "train.json")
 #: rows of every model call (:func:`predict_rows`). torch's result for a row
 #: depends on the batch's size (a 1-row and a 10-row call of the same input differ by up to
 #: 3.6e-7 in the action) but, at one size, not on the other rows nor on the row's place
-#: (tests/test_batched_eval.py::test_predict_rows_gives_a_row_the_same_action_alone_and_in_any_batch:
+#: (tests/leaderboard/test_batched_eval.py::test_predict_rows_gives_a_row_the_same_action_alone_and_in_any_batch:
 #: SAC, TD3, PPO and TQC, 1 and 4 stacked frames): one block size makes an agent act the
 #: same alone and in a batched leaderboard cell
 PREDICT_ROWS = 16

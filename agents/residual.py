@@ -13,7 +13,7 @@ form the agents train and evaluate on (:func:`agents.train._vec_env`): a ``Dummy
 plain envs with one reference policy per sub-env whose RLS estimators step as one batch
 (:class:`baselines.estimators.RowBatch`, bit-identical rows); it gives the same observations,
 rewards, dones and infos as a ``DummyVecEnv`` of :class:`ResidualEnv`
-(``tests/test_residual_vec_env.py``).
+(``tests/agents/test_residual_vec_env.py``).
 """
 
 from __future__ import annotations

@@ -109,7 +109,7 @@ def _read_file(path: str | os.PathLike | None) -> dict:
     loader (``budgets`` as :class:`BudgetConfig` entries, the others as
     :class:`HyperparamBlock`): unknown keys and values of the wrong type raise ``ValueError``
     naming the dotted field (``sac.learning_rate``)."""
-    from softcontact_env.config import _convert, from_dict, read_yaml_file
+    from softcontact_env.config import convert, from_dict, read_yaml_file
 
     if path is None:
         res = resources.files("softcontact_env.configs") / "training" / "agents.yaml"
@@ -125,7 +125,7 @@ def _read_file(path: str | os.PathLike | None) -> dict:
             if value is not None and not isinstance(value, dict):
                 raise ValueError(f"{block}={value!r}: a block must be a mapping")
             if block == "budgets":
-                out[block] = _convert(dict[str, BudgetConfig], value or {}, block)
+                out[block] = convert(dict[str, BudgetConfig], value or {}, block)
             else:
                 out[block] = _set_keys(from_dict(HyperparamBlock, value, block))
     except ValueError as exc:
@@ -297,7 +297,7 @@ def load_hyperparams(
     (:func:`softcontact_env.config.from_dict`): an override takes its field's type (``"1e-3"``
     and ``1e-3`` are floats); unknown keys, values of the wrong type and values out of range
     (``gamma`` in (0, 1], ...) raise ``ValueError`` naming the dotted key."""
-    from softcontact_env.config import _set_dotted, from_dict
+    from softcontact_env.config import from_dict, set_dotted
 
     data = _read_file(path)
     if algo in NON_AGENT_BLOCKS or algo not in data:
@@ -318,7 +318,7 @@ def load_hyperparams(
             hp[key] = max(1, int(round(hp[key] * factor)))
     if overrides:
         for key, value in overrides.items():
-            _set_dotted(hp, HyperparamBlock, key, value, "")
+            set_dotted(hp, HyperparamBlock, key, value, "")
         hp = _set_keys(from_dict(HyperparamBlock, hp))
     for key in ("scenario", "action_mode", "n_envs", "total_timesteps", "normalize"):
         if key not in hp:
@@ -401,7 +401,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
 
     from agents.evaluation import FixedSeedEval, validation_seeds
     from softcontact_env.config import load_scenario
-    from softcontact_env.io import write_text_atomic
+    from softcontact_env.tools.io import write_text_atomic
 
     hp = load_hyperparams(args.algo, args.hyperparams, args.overrides, args.budget)
     digest = hyperparams_digest(args.algo, args.seed, hp)
@@ -495,7 +495,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
 
 #: residual runs on a ``DummyVecEnv`` of :class:`agents.residual.ResidualEnv` (one reference
 #: policy and RLS estimator stepped per sub-env) instead of :class:`agents.residual.ResidualVecEnv`:
-#: the former path, the same model bit for bit (tests/test_residual_vec_env.py), slower; for
+#: the former path, the same model bit for bit (tests/agents/test_residual_vec_env.py), slower; for
 #: that test and for ``python -m agents.residual_timing``
 _RESIDUAL_PER_ENV = False
 
@@ -564,7 +564,7 @@ def make_eval_env(run: dict, n_episodes: int):
 def save_normalization(venv, path: Path) -> None:
     """The observation statistics of a ``VecNormalize`` as plain arrays (``.npz``, written
     atomically): what :class:`agents.policy.LearnedPolicy` needs, without a pickle."""
-    from softcontact_env.io import atomic_output
+    from softcontact_env.tools.io import atomic_output
 
     rms = venv.obs_rms
     with atomic_output(path) as tmp:

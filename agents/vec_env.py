@@ -1,6 +1,6 @@
 """stable-baselines3 view of the batched reduced backend: N environments in one process.
 
-:class:`BatchedVecEnv` is an SB3 ``VecEnv`` over :class:`softcontact_env.backend.ReducedBackend`,
+:class:`BatchedVecEnv` is an SB3 ``VecEnv`` over :class:`softcontact_env.backends.reduced.ReducedBackend`,
 so SAC/PPO/TD3 train on 1 024 environments stepped by numpy, without a subprocess per
 environment. SB3's conventions: an environment that ends is reset in the same step, its last
 observation goes into ``infos[i]["terminal_observation"]`` and a time-limit end sets
@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from softcontact_env.backend import ReducedBackend
+from softcontact_env.backends.reduced import ReducedBackend
 from softcontact_env.config import load_scenario
 
 __all__ = ["BatchedVecEnv"]

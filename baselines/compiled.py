@@ -8,7 +8,7 @@ without fast-math (no reassociation, no fused multiply-add), each two-term ``ein
 which differs from numpy's SIMD ``tanh`` in the last bit on about 30 % of arguments
 (``python -m leaderboard.timing`` prints ``tanh_libm_mismatch``), so
 :class:`baselines.estimators.RowBatch` calls ``np.tanh`` between the two kernels. Tested
-against the numpy update in ``tests/test_batched_eval.py``. Cached on disk (``cache=True``).
+against the numpy update in ``tests/leaderboard/test_batched_eval.py``. Cached on disk (``cache=True``).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from softcontact_env.compiled import _pairwise_sum
+from softcontact_env.kernels import pairwise_sum
 
 __all__ = [
     "rls_gain_tick",
@@ -175,7 +175,7 @@ def lockin_ticks(
     into ``worst``; returns the ring's position and the update count. The residual fit of
     the latest period uses ``proj`` (K, p) and ``x`` (p, K) as ``_rowdot`` does: each
     ``sum_l a_l m_kl`` as the element-wise products summed in numpy's pairwise order
-    (:func:`softcontact_env.compiled._pairwise_sum`, p <= 128)."""
+    (:func:`softcontact_env.kernels.pairwise_sum`, p <= 128)."""
     rows, ticks = d.shape
     kk = proj.shape[0]
     prod = np.empty(p)
@@ -199,14 +199,14 @@ def lockin_ticks(
                 for j in range(kk):
                     for m in range(p):
                         prod[m] = ring_f[r, start + m] * proj[j, m]
-                    coef[j] = _pairwise_sum(prod, p)
+                    coef[j] = pairwise_sum(prod, p)
                 # residual power of the latest period: mean((seg - coef @ x.T)^2)
                 for m in range(p):
                     for j in range(kk):
                         terms[j] = coef[j] * x[m, j]
-                    res = ring_f[r, start + m] - _pairwise_sum(terms, kk)
+                    res = ring_f[r, start + m] - pairwise_sum(terms, kk)
                     sq[m] = res * res
-                power = _pairwise_sum(sq, p) / p
+                power = pairwise_sum(sq, p) / p
                 error[r] = np.sqrt(power)
                 if has_gate:
                     g = power > gate2 * level[r]

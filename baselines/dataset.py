@@ -8,7 +8,7 @@ imitation learning). Needs the ``offline`` extra (``pip install "softcontact[off
     # -> softcontact/PulsatingMembrane/adaptive_rls-v0 in $MINARI_DATASETS_PATH
     python -c "import minari; print(minari.load_dataset('softcontact/PulsatingMembrane/adaptive_rls-v0'))"
 
-The recorder itself is :func:`softcontact_env.dataset.record_dataset` (any policy).
+The recorder itself is :func:`softcontact_env.tools.dataset.record_dataset` (any policy).
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
             'softcontact-dataset: needs minari: pip install "softcontact[offline]"', file=sys.stderr
         )
         return 2
-    from softcontact_env.dataset import record_dataset
+    from softcontact_env.tools.dataset import record_dataset
 
     if args.env not in softcontact_env.ENV_IDS:
         print(

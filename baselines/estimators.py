@@ -86,7 +86,7 @@ def balanced_j(excitation_hz: float, dt: float) -> np.ndarray:
     the stiffness estimate; ``J = s s^T + w w^T / tan^2(w T / 2)`` (``s, w`` the unit vectors
     along ``[1, 1]`` and ``[1, -1]``) evens that out: on noiseless 20 Hz data K is back within
     1 % of a doubled K in 0.35 s, against still off after 1 s with ``J = I``
-    (``tests/test_baselines.py::test_balanced_j_adapts_faster_than_identity_after_a_stiffness_step``).
+    (``tests/baselines/test_baselines.py::test_balanced_j_adapts_faster_than_identity_after_a_stiffness_step``).
     """
     s = np.array([1.0, 1.0]) / np.sqrt(2.0)
     w = np.array([1.0, -1.0]) / np.sqrt(2.0)
@@ -272,7 +272,7 @@ class _RLSBase(_Estimator):
 
         A single estimator (``batch_shape`` ``()``) runs its ticks as a batch of one through
         :func:`rls_ticks`'s numba kernels, bit for bit the numpy ``update``
-        (``tests/test_batched_eval.py``; ``rls_step`` of ``python -m leaderboard.timing`` times
+        (``tests/leaderboard/test_batched_eval.py``; ``rls_step`` of ``python -m leaderboard.timing`` times
         both); a batch runs ``update``
         tick by tick."""
         if self.batch_shape != () or not COMPILED_TICKS:
@@ -710,7 +710,7 @@ class LockInEstimator(_Estimator):
         number of samples.
     periods : int
         Whole periods of ``f0`` in the full window (default 8: 0.4 s at 20 Hz; measured by
-        ``python -m baselines.estimator_bench``: 4 periods leave 6.7 % median error on the
+        ``python -m baselines.studies.estimator_bench``: 4 periods leave 6.7 % median error on the
         softest cube, 8 periods 3.8 %, at equal edge re-convergence).
     detrend : int or None
         Degree of the polynomial nuisance (None: none).
@@ -736,7 +736,7 @@ class LockInEstimator(_Estimator):
         On the PyBullet arm the wrist sensor reads the previous tick's contact
         (:func:`force_delay_s` of an env gives it): 1 ms, -7.2 degrees at 20 Hz, +2.4 % on
         ``K`` with the tissue's ``C = 2 ms K`` (measured by
-        ``python -m baselines.estimator_bench --diagnose``).
+        ``python -m baselines.studies.estimator_bench --diagnose``).
     batch_shape : tuple
         Leading shape of a batch of independent estimators.
     """
@@ -896,7 +896,7 @@ class LockInEstimator(_Estimator):
         """``update`` on each tick of a step in turn; returns the largest ``|error|`` (N).
         A single estimator whose step is all finite runs it as a batch of one in
         :func:`lockin_ticks`' numba kernel (bit for bit the numpy ``update``,
-        ``tests/test_lockin.py``); otherwise, and for a batch, tick by tick."""
+        ``tests/baselines/test_lockin.py``); otherwise, and for a batch, tick by tick."""
         if self.batch_shape != ():
             return super().update_ticks(delta, force)
         _check_ticks(delta, force)
@@ -1204,7 +1204,7 @@ class _KalmanRows:
     every row at once, with ``np.matmul`` over the stack where filterpy calls ``np.dot`` on
     one filter's matrices and ``np.linalg.inv`` of the stacked ``S``. Each stacked product
     is its row's own 2x2 (or smaller) product, so a row equals its filterpy filter bit for
-    bit (``tests/test_batched_eval.py::test_kalman_row_batch_equals_filterpy_on_a_closed_loop_episode``
+    bit (``tests/leaderboard/test_batched_eval.py::test_kalman_row_batch_equals_filterpy_on_a_closed_loop_episode``
     checks it on a recorded closed-loop ``adaptive_kf`` episode)."""
 
     def __init__(self, est: KalmanRandomWalk, n: int):
@@ -1290,7 +1290,7 @@ class RowBatch:
     ``error``). Each step, :meth:`step` runs every row's ticks at once; ``rows[i].update_ticks``
     then returns row ``i``'s result (and checks it is given the samples :meth:`step` ran).
     Each row equals its own estimator bit for bit
-    (``tests/test_batched_eval.py::test_row_batch_equals_single_estimators``,
+    (``tests/leaderboard/test_batched_eval.py::test_row_batch_equals_single_estimators``,
     ``::test_lockin_row_batch_equals_single_estimators``,
     ``::test_kalman_row_batch_equals_filterpy_on_a_closed_loop_episode``): the RLS updates
     are element-wise over the batch; the lock-in's are element-wise but for its fits' sums,
@@ -1573,7 +1573,7 @@ def estimate_record(
 
     Both raw channels -- probe shaft displacement (m) and wrist force (N), sampled every
     ``dt`` s -- go through the same band-pass the environments use
-    (:func:`softcontact_env.filters.bandpass_taps`, ``scipy.signal.lfilter``), which removes
+    (:func:`softcontact_env.physics.filters.bandpass_taps`, ``scipy.signal.lfilter``), which removes
     the static contact force and slow motion and keeps the probe's response; then the
     estimator runs sample by sample.
 
@@ -1583,7 +1583,7 @@ def estimate_record(
     """
     from scipy import signal
 
-    from softcontact_env.filters import bandpass_taps
+    from softcontact_env.physics.filters import bandpass_taps
 
     _check_positive("dt", dt)
     try:

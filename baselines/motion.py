@@ -30,7 +30,7 @@ keeps that first version.)
 
 The filter is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`; on filterpy 1.4.5 its
 ``predict`` and ``update`` are replayed line for line without their bookkeeping (the same
-numbers: ``tests/test_motion_replay.py`` runs closed-loop episodes beside filterpy's own
+numbers: ``tests/baselines/test_motion_replay.py`` runs closed-loop episodes beside filterpy's own
 calls with nothing memoized), the measurement model's ``sin``/``cos`` are shared between ``h(x)`` and
 its Jacobian, the model's predictions are memoized until the next sample, and the
 acquisition builds every grid frequency's design matrix at once (each solved by
@@ -59,7 +59,7 @@ def _inverse_1x1(s: np.ndarray) -> np.ndarray:
     """``scipy.linalg.inv`` of the 1x1 matrix ``s`` (filterpy's ``linalg.inv(S)``), as
     ``[[1 / s]]`` where that is the same number: the inverse of a 1x1 ``[[s]]`` is LAPACK's
     ``ONE / s`` (the reciprocal of the triangular factor's diagonal; scipy 1.17 here, and
-    ``tests/test_motion_replay.py`` checks it on 3e4 numbers across the float range). A
+    ``tests/baselines/test_motion_replay.py`` checks it on 3e4 numbers across the float range). A
     non-finite or extreme ``s`` goes to scipy, which raises or warns as filterpy's call would.
     """
     v = float(s[0, 0])

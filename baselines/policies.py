@@ -50,7 +50,7 @@ def _clip(v: float, lo: float, hi: float) -> float:
     """``float(np.clip(v, lo, hi))`` for floats, in floats: a NaN ``v`` or bound gives NaN,
     below ``lo`` gives ``lo``, then above ``hi`` gives ``hi``, else ``v`` itself (numpy's
     clip: a zero keeps its sign against a bound of the other sign;
-    ``tests/test_motion_replay.py::test_float_clip_equals_np_clip`` checks it)."""
+    ``tests/baselines/test_motion_replay.py::test_float_clip_equals_np_clip`` checks it)."""
     if v != v:
         return float(v)
     if lo != lo:
@@ -547,7 +547,7 @@ class AdaptiveFeedForward(PredictiveFeedForward):
 
     Its first version (a Kalman filter on force, tool position integrated from one velocity
     sample per step, and tool velocity) fed forward mostly noise: ``python -m
-    baselines.ff_diagnostics`` measured 6.6 mm/s of feed-forward error against 2.2 mm/s of
+    baselines.studies.ff_diagnostics`` measured 6.6 mm/s of feed-forward error against 2.2 mm/s of
     surface velocity on pulsating_membrane (correlation 0.39). The tool's motion now comes
     from the whole step (:class:`ReferenceTracker`).
     """
@@ -571,7 +571,7 @@ class PredictiveLockIn(PredictiveFeedForward):
     """``predictive_ff`` with the gated lock-in estimator
     (:class:`baselines.estimators.LockInEstimator`, the best on the estimator bench) on the
     probe channel instead of the paper's RLS: the same loop, listed apart so the leaderboard
-    shows what a better estimate buys inside it (``python -m baselines.estimator_bench --loop``
+    shows what a better estimate buys inside it (``python -m baselines.studies.estimator_bench --loop``
     measures the same pair)."""
 
     name = "predictive_ff_lockin"

@@ -37,7 +37,7 @@ import numpy as np
 
 from leaderboard.entries import PolicyEntry, resolve_policy
 from leaderboard.execute import METRICS
-from softcontact_env.io import atomic_output, write_text_atomic
+from softcontact_env.tools.io import atomic_output, write_text_atomic
 
 __all__ = ["EVAL_COLUMNS", "evaluate", "trace_figure", "main"]
 
@@ -255,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     trace_figure(first, title, sc.task.force_desired_n, out / "trace.png")
     print(f"wrote {out}/ (episodes.csv, summary.json, trace.png)")
     if args.video is not None:
-        from softcontact_env.render import record_episode
+        from softcontact_env.tools.render import record_episode
 
         try:
             n = record_episode(

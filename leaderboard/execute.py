@@ -3,17 +3,14 @@
 stepped together with their estimators and agents batched (:func:`run_cell`: the same
 rows), running many in parallel processes or on Ray, the preflight that builds every entry
 first, and training the agents that are missing. The tables and figures are :mod:`leaderboard.report`'s; the command
-line is :mod:`leaderboard.run`'s."""
+line is :mod:`leaderboard.cli`'s."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import time
 from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
 from pathlib import Path
 
 import gymnasium as gym
@@ -25,6 +22,7 @@ from leaderboard.suite import (
     EpisodeTask,
     policy_label,
 )
+from softcontact_env.tools.parallel import parallel_map
 
 __all__ = [
     "METRICS",
@@ -80,19 +78,6 @@ COLUMN_TYPES = {
     "failed": str,
     "config": str,
 }
-
-
-def _limit_threads() -> None:
-    # one process per core: keep BLAS and torch to one thread each
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(1)
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover
-        pass
 
 
 def _policy_entry(task: EpisodeTask) -> PolicyEntry:
@@ -290,10 +275,10 @@ class _BatchedRows:
     its env (a generator from ``gymnasium.utils.seeding.np_random(seed_i)``)."""
 
     def __init__(self, tasks: list[EpisodeTask]):
-        from softcontact_env.envs import _scenario, make_backend
+        from softcontact_env.envs import make_backend, resolve_scenario
 
         t = tasks[0]
-        scenario = _scenario(t.scenario, dict(t.scenario_overrides), None, None, None)
+        scenario = resolve_scenario(t.scenario, dict(t.scenario_overrides), None, None, None)
         self.sim = make_backend(scenario, "reduced", len(tasks), _action_mode(t))
         self.envs = [_RowEnv(self.sim, i) for i in range(len(tasks))]
         self.seeds = [t.seed for t in tasks]
@@ -491,7 +476,7 @@ def run_cell(tasks: list[EpisodeTask]) -> list[dict]:
     """The rows of ``tasks`` (one cell's seeds, equal but for the seed): batched
     (:func:`_run_batched`) if they are :func:`batchable`, else one :func:`run_episode`
     each. Both give the same rows but for ``wall_s``
-    (``tests/test_batched_eval.py::test_run_cell_rows_equal_run_episode_rows``)."""
+    (``tests/leaderboard/test_batched_eval.py::test_run_cell_rows_equal_run_episode_rows``)."""
     if len(tasks) > 1 and all(batchable(t) for t in tasks):
         if len({_cell_key(t) for t in tasks}) != 1:
             raise ValueError("run_cell: the tasks must differ in their seed only")
@@ -519,108 +504,6 @@ def cells(tasks: list[EpisodeTask], size: int | None = None) -> list[list[int]]:
             out.append(group)
         group.append(i)
     return out
-
-
-@contextlib.contextmanager
-def _threads_limited():
-    """:func:`_limit_threads` inside the block, in this process; the caller's BLAS and torch
-    thread counts are restored after it (a library call leaves the process as it found it)."""
-    from threadpoolctl import threadpool_limits
-
-    try:
-        import torch
-    except ImportError:  # pragma: no cover
-        torch = None
-    before = torch.get_num_threads() if torch is not None else None
-    with threadpool_limits(1):
-        if torch is not None:
-            torch.set_num_threads(1)
-        try:
-            yield
-        finally:
-            if torch is not None:
-                torch.set_num_threads(before)
-
-
-def _call(fn, args):
-    return fn(*args)
-
-
-def _call_limited(fn, args):
-    _limit_threads()
-    return fn(*args)
-
-
-def parallel_map(
-    fn,
-    args_list: list[tuple],
-    jobs: int = 1,
-    ray_address: str | None = None,
-    desc: str = "tasks",
-    progress: bool = True,
-    on_result=None,
-) -> list:
-    """``fn(*args)`` for every tuple of ``args_list``, results in order.
-
-    Locally: in this process (``jobs`` = 1) or in ``jobs`` spawned processes (torch and
-    PyBullet are not fork-safe once initialised). With ``ray_address``: as Ray tasks of one
-    CPU each, on the cluster at that address (``"auto"``: the one this machine belongs to;
-    ``"local"``: start one here). On a cluster, every node needs softcontact installed and
-    the results and agents folders on a shared file system.
-
-    ``on_result(i, result)`` is called in this process as soon as task ``i`` finishes (in
-    the order they finish), e.g. to save each result before the next one arrives.
-    """
-    from tqdm import tqdm
-
-    done = on_result if on_result is not None else (lambda i, r: None)
-    out: list = [None] * len(args_list)
-    bar = tqdm(total=len(args_list), disable=not progress, desc=desc)
-    if ray_address is not None:
-        try:
-            import ray
-        except ImportError:
-            raise ValueError(
-                "--ray: ray is not installed (pip install 'softcontact[ray]')"
-            ) from None
-        if not ray.is_initialized():
-            address = None if ray_address == "local" else ray_address
-            ray.init(address=address, include_dashboard=False, log_to_driver=False)
-        remote = ray.remote(num_cpus=1)(_call_limited)
-        refs = [remote.remote(fn, args) for args in args_list]
-        index = {ref: i for i, ref in enumerate(refs)}
-        pending = list(refs)
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            for ref in ready:
-                out[index[ref]] = ray.get(ref)
-                done(index[ref], out[index[ref]])
-            bar.update(len(ready))
-        bar.close()
-        return out
-    if jobs <= 1:
-        with _threads_limited():  # the caller's thread settings are restored afterwards
-            for i, args in enumerate(args_list):
-                out[i] = fn(*args)
-                done(i, out[i])
-                bar.update()
-        bar.close()
-        return out
-    with ProcessPoolExecutor(
-        jobs, mp_context=get_context("spawn"), initializer=_limit_threads
-    ) as ex:
-        futures = {ex.submit(_call, fn, args): i for i, args in enumerate(args_list)}
-        try:
-            for fut in as_completed(futures):
-                i = futures[fut]
-                out[i] = fut.result()
-                done(i, out[i])
-                bar.update()
-        except BaseException:
-            ex.shutdown(wait=False, cancel_futures=True)
-            raise
-        bar.close()
-        return out
 
 
 def run_tasks(

@@ -17,7 +17,7 @@ from leaderboard.suite import (
     BenchmarkConfig,
     EpisodeTask,
 )
-from softcontact_env.io import atomic_output
+from softcontact_env.tools.io import atomic_output
 
 __all__ = [
     "aggregate",

@@ -5,7 +5,7 @@ it finishes, as one CSV line, flushed and ``fsync``-ed before the next one is ta
 that is killed (even by SIGKILL or a power cut) loses at most the episodes that were still
 running, and ``softcontact-bench --resume`` continues from the rows on disk. At the end of
 the run ``episodes.csv`` is written atomically in task order
-(:func:`softcontact_env.io.write_text_atomic`) and the journal removed; until then the
+(:func:`softcontact_env.tools.io.write_text_atomic`) and the journal removed; until then the
 previous ``episodes.csv`` (and the summaries made from it) stay as they were.
 
 Numbers round-trip exactly: a float is written as its ``repr`` (the shortest string that
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from softcontact_env.io import write_text_atomic
+from softcontact_env.tools.io import write_text_atomic
 
 __all__ = ["EpisodeStore"]
 

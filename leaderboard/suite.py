@@ -15,7 +15,7 @@ from typing import Any
 from agents.train import agent_names, load_hyperparams
 from baselines.policies import POLICIES
 from softcontact_env.config import (
-    _convert,
+    convert,
     from_dict,
     load_scenario,
     read_yaml_file,
@@ -168,7 +168,7 @@ class BenchmarkConfig:
         # the types first (a YAML file can hold anything), with the scenarios' converter
         hints = typing.get_type_hints(type(self))
         for f in fields(self):
-            setattr(self, f.name, _convert(hints[f.name], getattr(self, f.name), f.name))
+            setattr(self, f.name, convert(hints[f.name], getattr(self, f.name), f.name))
         for i, s in enumerate(self.scenarios):
             if is_scenario_file(s):
                 if not Path(s).is_file():

@@ -12,7 +12,7 @@ cell's seeds can speed the leaderboard's reduced part up:
   give the reduced part;
 * ``vector_env_step``: seconds per sub-env step of the reduced vector env at N = 1 and at
   N = ``--seeds`` (a cell's seeds; its compiled rows, what a cell steps, and the batched
-  loop), stepped with a constant action as :func:`softcontact_env.perf.bench_reduced` does;
+  loop), stepped with a constant action as :func:`softcontact_env.tools.perf.bench_reduced` does;
 * ``rls_update``: seconds per seed and 1 kHz tick of :class:`RLSAdaptiveForgetting`'s update
   at batch shape ``()`` and ``(seeds,)``: what stepping the estimators batched would save;
 * ``rls_step``: the same per seed and tick for a whole 20-tick step as the leaderboard runs
@@ -34,7 +34,7 @@ cell's seeds can speed the leaderboard's reduced part up:
   ``speedup``; ``cell_wall_total`` sums them over the policies.
 
 Figures of one run compare (the machine may be shared and noisy); each is measured on one
-thread (BLAS and torch limited with :func:`leaderboard.execute._threads_limited`).
+thread (BLAS and torch limited with :func:`softcontact_env.tools.parallel.threads_limited`).
 """
 
 from __future__ import annotations
@@ -159,14 +159,14 @@ def tanh_libm_mismatch(samples: int = 50_000) -> float:
 
 def _vector_step_s(n: int, seconds: float, rows: bool = True) -> float:
     from softcontact_env.envs import SoftContactVectorEnv
-    from softcontact_env.perf import _time
+    from softcontact_env.tools.perf import best_time
 
     env = SoftContactVectorEnv(num_envs=n, scenario="static_cubes", backend="reduced")
     if not rows:
         env.sim.compiled_rows = False
     env.reset(seed=0)
     action = np.tile(env.mapper.from_params(530.0), (n, 1))
-    return _time(lambda: env.step(action), seconds, 3) / n
+    return best_time(lambda: env.step(action), seconds, 3) / n
 
 
 def _rls_tick_s(n: int | None, ticks: int = 5000) -> float:
@@ -212,7 +212,7 @@ def _rls_step_s(n: int | None, compiled: bool, steps: int = 250, ticks: int = 20
 
 def _tissue_force_s(n: int, compiled: bool, calls: int = 2000) -> float:
     from softcontact_env.config import load_scenario
-    from softcontact_env.tissue import Tissue
+    from softcontact_env.physics.tissue import Tissue
 
     model = Tissue([load_scenario("cardiac").tissue] * n)
     rng = np.random.default_rng(0)
@@ -233,7 +233,7 @@ def _tissue_force_s(n: int, compiled: bool, calls: int = 2000) -> float:
 
 
 def _emit_cells(entries, scenarios, seeds: int, overrides: tuple) -> None:
-    from softcontact_env.perf import _emit
+    from softcontact_env.tools.perf import emit
 
     total = {"episodes_s": 0.0, "batched_s": 0.0}
     for name, agent_dir in entries:
@@ -248,7 +248,7 @@ def _emit_cells(entries, scenarios, seeds: int, overrides: tuple) -> None:
                 sub[k] += one[k]
         for k in total:
             total[k] += sub[k]
-        _emit(
+        emit(
             "cell_wall",
             sub["batched_s"],
             "s",
@@ -258,7 +258,7 @@ def _emit_cells(entries, scenarios, seeds: int, overrides: tuple) -> None:
             speedup=round(sub["episodes_s"] / sub["batched_s"], 3),
             rows_equal=equal,
         )
-    _emit(
+    emit(
         "cell_wall_total",
         total["batched_s"],
         "s",
@@ -269,8 +269,8 @@ def _emit_cells(entries, scenarios, seeds: int, overrides: tuple) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from leaderboard.execute import _threads_limited
-    from softcontact_env.perf import _emit
+    from softcontact_env.tools.parallel import threads_limited
+    from softcontact_env.tools.perf import emit
 
     parser = argparse.ArgumentParser(
         prog="python -m leaderboard.timing", description=__doc__.splitlines()[0]
@@ -302,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
     scenarios = args.scenario or DEFAULT_SCENARIOS
     total = {"wall_s": 0.0, "step_s": 0.0, "act_s": 0.0}
     try:
-        with _threads_limited():
+        with threads_limited():
             for name, agent_dir in entries:
                 sub = dict.fromkeys(total, 0.0)
                 for scenario in scenarios:
@@ -312,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
                         sub[k] += one[k]
                 for k in total:
                     total[k] += sub[k]
-                _emit(
+                emit(
                     "episode_split",
                     sub["wall_s"],
                     "s",
@@ -322,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
                     act_share=round(sub["act_s"] / sub["wall_s"], 4),
                 )
             share = total["step_s"] / total["wall_s"]
-            _emit(
+            emit(
                 "episode_split_total",
                 total["wall_s"],
                 "s",
@@ -332,36 +332,36 @@ def main(argv: list[str] | None = None) -> int:
                 # Amdahl: with the env step free, the rest of the time remains
                 bound_if_env_step_free=round(1.0 / (1.0 - share), 3),
             )
-            _emit("vector_env_step", _vector_step_s(1, 0.5) * 1e3, "ms/sub-env step", 1)
+            emit("vector_env_step", _vector_step_s(1, 0.5) * 1e3, "ms/sub-env step", 1)
             if args.seeds > 1:
                 for rows in (True, False):
-                    _emit(
+                    emit(
                         "vector_env_step",
                         _vector_step_s(args.seeds, 0.5, rows) * 1e3,
                         "ms/sub-env step",
                         args.seeds,
                         path="compiled_rows" if rows else "batched_loop",
                     )
-            _emit("rls_update", _rls_tick_s(None) * 1e6, "us/seed-tick", 1)
-            _emit("rls_update", _rls_tick_s(args.seeds) * 1e6, "us/seed-tick", args.seeds)
+            emit("rls_update", _rls_tick_s(None) * 1e6, "us/seed-tick", 1)
+            emit("rls_update", _rls_tick_s(args.seeds) * 1e6, "us/seed-tick", args.seeds)
             for compiled in (True, False):
                 path = "compiled" if compiled else "numpy"
-                _emit("rls_step", _rls_step_s(None, compiled) * 1e6, "us/seed-tick", 1, path=path)
-                _emit(
+                emit("rls_step", _rls_step_s(None, compiled) * 1e6, "us/seed-tick", 1, path=path)
+                emit(
                     "rls_step",
                     _rls_step_s(args.seeds, compiled) * 1e6,
                     "us/seed-tick",
                     args.seeds,
                     path=path,
                 )
-                _emit(
+                emit(
                     "tissue_force",
                     _tissue_force_s(args.seeds, compiled) * 1e6,
                     "us/tick",
                     args.seeds,
                     path=path,
                 )
-            _emit("tanh_libm_mismatch", tanh_libm_mismatch(), "share", None)
+            emit("tanh_libm_mismatch", tanh_libm_mismatch(), "share", None)
             if args.cells:
                 _emit_cells(entries, scenarios, args.seeds, overrides)
     except (ValueError, KeyError) as exc:

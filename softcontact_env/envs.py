@@ -14,17 +14,17 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from softcontact_env.backend import Backend, ReducedBackend
+from softcontact_env.backends.reduced import Backend, ReducedBackend
 from softcontact_env.config import ScenarioConfig, load_scenario
 from softcontact_env.task import ACTION_MODES
 
-__all__ = ["SoftContactEnv", "SoftContactVectorEnv", "make_backend", "BACKENDS"]
+__all__ = ["SoftContactEnv", "SoftContactVectorEnv", "make_backend", "resolve_scenario", "BACKENDS"]
 
 BACKENDS = ("reduced", "pybullet")
 DEFAULT_BACKEND = "pybullet"
 
 
-def _scenario(
+def resolve_scenario(
     scenario: str | ScenarioConfig,
     overrides: Mapping[str, Any] | None,
     force_desired_n: float | None,
@@ -58,7 +58,7 @@ def make_backend(
 ) -> Backend:
     """Construct the named backend for ``n_envs`` environments; ``backend_options`` are the
     PyBullet backend's keyword arguments (``solver_iterations``, ``jacobian_every``, ...;
-    see :class:`softcontact_env.pybullet_backend.PyBulletBackend`)."""
+    see :class:`softcontact_env.backends.pybullet.PyBulletBackend`)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r}: must be one of {BACKENDS}")
     if action_mode not in ACTION_MODES:
@@ -81,7 +81,7 @@ def make_backend(
             f"num_envs={n_envs}: the pybullet backend runs one environment per "
             "physics client; use gymnasium's AsyncVectorEnv or SB3's SubprocVecEnv"
         )
-    from softcontact_env.pybullet_backend import PyBulletBackend
+    from softcontact_env.backends.pybullet import PyBulletBackend
 
     allowed = set(inspect.signature(PyBulletBackend).parameters) - {
         "scenario",
@@ -230,7 +230,9 @@ class SoftContactEnv(_SimAccess, gym.Env):
                 f"render_mode={render_mode!r}: must be one of "
                 f"{self.metadata['render_modes']} or None"
             )
-        self.scenario = _scenario(scenario, overrides, force_desired_n, duration_s, decision_ticks)
+        self.scenario = resolve_scenario(
+            scenario, overrides, force_desired_n, duration_s, decision_ticks
+        )
         self.render_mode = render_mode
         self.backend_name = backend
         self.sim = make_backend(
@@ -318,7 +320,9 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
             )
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r}: the reduced vector env does not render")
-        self.scenario = _scenario(scenario, overrides, force_desired_n, duration_s, decision_ticks)
+        self.scenario = resolve_scenario(
+            scenario, overrides, force_desired_n, duration_s, decision_ticks
+        )
         self.sim = make_backend(self.scenario, backend, num_envs, action_mode)
         self.num_envs = self.sim.n_envs
         self.max_episode_steps = max_episode_steps

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from softcontact_env.config import ScenarioConfig, TissueConfig
-from softcontact_env.tissue import Tissue
+from softcontact_env.physics.tissue import Tissue
 
 __all__ = ["operating_stiffness", "target_trajectory"]
 

@@ -1,0 +1,367 @@
+"""The leaderboard (``softcontact-bench``, ``make benchmark``).
+
+Every policy x scenario x seed on both backends: the classical reference policies of
+:mod:`baselines.policies` and the learned gain-scheduling agents of :mod:`agents` (trained
+first by ``softcontact-train`` when their run folder is missing). One episode is one task;
+tasks run in parallel processes (``--jobs``). Writes::
+
+    results/leaderboard/episodes.csv   one row per episode (the raw results)
+    results/leaderboard/summary.csv    mean, spread and 95 % interval per policy/scenario/backend
+    results/leaderboard/summary.json   the same, with the ranking and the run's settings
+    LEADERBOARD.md                     the tables (``--markdown``)
+    docs/leaderboard/*.png             the figures (``--figures``)
+
+Every file is written atomically (temporary file, then rename), so an interrupted run never
+leaves a half-written table. While it runs, each episode is appended to the journal
+``episodes.partial.csv`` (:mod:`leaderboard.store`), flushed and fsynced as it finishes, so a
+killed run loses only the episodes in flight, and ``--resume`` reuses the rows of both files
+run under the same settings (floats are written exactly: the resumed tables equal an
+uninterrupted run's).
+
+An episode that fails (the policy raises or returns a non-finite action, an agent's files do
+not load) is recorded with its error in the ``failed`` column and counted as unsafe; the run
+goes on and exits 1 at the end with one line per failure on stderr. Before any episode, a
+preflight checks that the output folders are writable and that every policy and agent builds
+on each backend's env (exit 2 with one line per problem).
+
+The command line is here; the episodes run in :mod:`leaderboard.execute`, the tables and
+figures are written by :mod:`leaderboard.report` (both re-exported here).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from leaderboard.execute import (  # noqa: F401 (re-exported: the names this module always had)
+    COLUMN_TYPES,
+    COLUMNS,
+    METRICS,
+    TRAIN_JSON,
+    _action_mode,
+    _kind,
+    _make_env,
+    _make_policy,
+    _one_line,
+    _train_command,
+    _train_missing,
+    agent_is_stale,
+    parallel_map,
+    preflight,
+    read_train_json,
+    run_episode,
+    run_tasks,
+)
+from leaderboard.report import (  # noqa: F401 (re-exported)
+    _agent_digests,
+    _agent_table,
+    _csv_text,
+    aggregate,
+    figure,
+    learning_curve_figure,
+    markdown,
+    ranking,
+    score_figure,
+    trace_figure,
+)
+from leaderboard.score import HIGH, LOW, REFERENCE, episode_scores
+from leaderboard.store import EpisodeStore
+from leaderboard.suite import (
+    BACKENDS,
+    BenchmarkConfig,
+    EpisodeTask,
+    load_benchmark,
+)
+from softcontact_env.config import parse_set, to_dict
+from softcontact_env.tools.io import write_text_atomic
+
+__all__ = [
+    "run_episode",
+    "run_tasks",
+    "parallel_map",
+    "aggregate",
+    "ranking",
+    "markdown",
+    "read_train_json",
+    "with_cli_entries",
+    "main",
+]
+
+
+def _writable(folder: Path) -> str | None:
+    """None if files can be created in ``folder`` (made if missing), else why not."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".softcontact-write-test-"):
+            pass
+    except OSError as exc:
+        return f"{folder}: not writable ({exc.strerror or exc})"
+    return None
+
+
+def _preflight_outputs(args) -> list[str]:
+    folders = [("--out", Path(args.out))]
+    if args.markdown:
+        folders.append(("--markdown", Path(args.markdown).parent))
+    if args.figures:
+        folders.append(("--figures", Path(args.figures)))
+    return [f"{opt} {why}" for opt, folder in folders if (why := _writable(folder))]
+
+
+def _result_command(argv: list[str]) -> str:
+    """The command line that reproduces the results: without the options that change only
+    how they are computed (``--jobs``, ``--ray``, ``--resume``, ``--no-progress``,
+    ``--no-batch``)."""
+    keep, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a in ("--jobs", "--ray"):
+            skip = True
+        elif a.startswith(("--jobs=", "--ray=")) or a in (
+            "--resume",
+            "--no-progress",
+            "--no-batch",
+        ):
+            continue
+        else:
+            keep.append(a)
+    return " ".join(["softcontact-bench", *keep])
+
+
+def with_cli_entries(
+    cfg: BenchmarkConfig,
+    scenarios: list[str],
+    policies: list[str],
+    backends: list[str] | None = None,
+) -> BenchmarkConfig:
+    """``cfg`` with the command line's entries: without ``scenarios``, ``policies`` are added
+    to the config's; with ``scenarios`` (shipped names or YAML paths), those replace the
+    config's and the entries ranked are ``policies`` (the config's policies if none) plus
+    the score's anchors (:data:`~leaderboard.score.LOW`, ``HIGH``) and the paper's method
+    (``REFERENCE``), without agents and without the stress setting. ``backends`` keeps only
+    those of the config's (their seeds)."""
+    settings = dict(vars(cfg))
+    if scenarios:
+        chosen = policies or cfg.policies
+        anchors = [p for p in (LOW, REFERENCE, HIGH) if p not in chosen]
+        settings.update(
+            scenarios=list(dict.fromkeys(scenarios)),
+            policies=list(dict.fromkeys([*anchors, *chosen])),
+            agents={},
+            stress=None,
+            name=f"{cfg.name}+scenarios",
+        )
+    elif policies:
+        settings["policies"] = list(dict.fromkeys([*cfg.policies, *policies]))
+    if backends:
+        missing = [b for b in backends if b not in cfg.backends]
+        if missing:
+            raise ValueError(
+                f"--backend {missing[0]}: not in the config's backends {sorted(cfg.backends)}"
+            )
+        settings["backends"] = {b: cfg.backends[b] for b in dict.fromkeys(backends)}
+    return BenchmarkConfig(**settings)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="softcontact-bench", description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default="default", help="default, quick, or a YAML file")
+    parser.add_argument("--out", default="results/leaderboard")
+    parser.add_argument("--agents-dir", default="results/agents")
+    parser.add_argument("--markdown", default="LEADERBOARD.md", help="'' to skip")
+    parser.add_argument("--figures", default="docs/leaderboard", help="'' to skip")
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument(
+        "--policy",
+        action="append",
+        default=[],
+        metavar="NAME|MODULE:CLASS",
+        help="add a policy to the run (repeatable; with --scenario: the entries to rank)",
+    )
+    parser.add_argument(
+        "--scenario",
+        action="append",
+        default=[],
+        metavar="NAME|FILE.yaml",
+        help="rank on these scenarios instead of the config's (repeatable; no agents, no "
+        "stress setting; the score's anchors and the paper's method are always run)",
+    )
+    parser.add_argument(
+        "--backend",
+        action="append",
+        default=[],
+        choices=BACKENDS,
+        help="only these of the config's backends (repeatable)",
+    )
+    parser.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS",
+        help="run on a Ray cluster ('auto', an address, or 'local' to start one here)",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted run: reuse the episodes.csv rows of the same settings",
+    )
+    parser.add_argument("--retrain", action="store_true", help="train the agents again")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one setting of the config, a dotted key with a YAML value "
+        "(backends.reduced.seeds=2, settle_s=0.5, agents.overrides.total_timesteps=2048)",
+    )
+    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--no-batch",
+        action="store_true",
+        help="run every episode on its own (default: a reduced cell's seeds together, their "
+        "estimators and agents batched; the same rows)",
+    )
+    args = parser.parse_args(argv)
+    command = _result_command(argv if argv is not None else sys.argv[1:])
+    try:
+        if args.jobs < 1:
+            raise ValueError(f"--jobs={args.jobs}: must be >= 1")
+        if args.ray is not None and importlib.util.find_spec("ray") is None:
+            raise ValueError("--ray: ray is not installed (pip install 'softcontact[ray]')")
+        cfg = with_cli_entries(
+            load_benchmark(args.config, **parse_set(args.set)),
+            args.scenario,
+            args.policy,
+            args.backend,
+        )
+    except ValueError as exc:
+        print(f"softcontact-bench: {exc}", file=sys.stderr)
+        return 2
+    out, agents_dir = Path(args.out), Path(args.agents_dir)
+    t0 = time.perf_counter()
+    tasks = cfg.tasks(agents_dir)
+    # preflight: every output folder writable, every entry buildable, before any episode
+    problems = _preflight_outputs(args) or preflight([t for t in tasks if t.agent_dir is None])
+    if not problems:
+        try:
+            _train_missing(cfg, agents_dir, args.jobs, args.retrain, args.ray)
+            problems = preflight([t for t in tasks if t.agent_dir is not None])
+            # rows are reusable only under the same settings, columns and agents
+            digest = cfg.digest(COLUMNS + tuple(_agent_digests(cfg, agents_dir)))
+        except ValueError as exc:
+            problems = [str(exc)]
+    if problems:
+        for p in problems:
+            print(f"softcontact-bench: {p}", file=sys.stderr)
+        return 2
+    store = EpisodeStore(out / "episodes.csv", COLUMNS, COLUMN_TYPES)
+    keys = {t.key for t in tasks}
+    done: dict[tuple, dict] = {}
+    if args.resume:
+        reusable, notes = store.read()
+        for note in notes:
+            print(f"note: {note}", flush=True)
+        for r in reusable:
+            key = (r["policy"], r["scenario"], r["backend"], r["seed"])
+            # failed episodes are run again
+            if r["config"] == digest and not r["failed"] and key in keys:
+                done.setdefault(key, r)
+    todo = [t for t in tasks if t.key not in done]
+    print(
+        f"{len(tasks)} episodes ({len(tasks) - len(todo)} reused), {args.jobs} job(s)", flush=True
+    )
+    fresh: dict[tuple, dict] = {}
+
+    def save(task: EpisodeTask, row: dict) -> None:
+        # exactly what a resumed run will read back; durable before the next episode lands
+        row = store.roundtrip({**row, "config": digest})
+        store.append(row)
+        fresh[task.key] = row
+
+    store.start([done[t.key] for t in tasks if t.key in done])
+    try:
+        run_tasks(
+            todo,
+            args.jobs,
+            not args.no_progress,
+            args.ray,
+            on_result=save,
+            batch=not args.no_batch,
+        )
+    except KeyboardInterrupt:
+        store.close()
+        kept = len(store.read_journal()[0])  # what is on disk, wherever the signal landed
+        print(
+            f"softcontact-bench: interrupted; {kept} of {len(tasks)} episodes "
+            f"are in {store.journal} (--resume continues from them)",
+            file=sys.stderr,
+        )
+        return 130
+    finally:
+        store.close()
+    rows = [fresh[t.key] if t.key in fresh else done[t.key] for t in tasks]
+    for r, score in zip(rows, episode_scores(rows), strict=True):
+        r["score"] = score
+    # the rows as the file holds them, whether they were run now or reused
+    rows = [store.roundtrip(r) for r in rows]
+    store.finish(rows)
+    summary = aggregate(rows)
+    cols = list(summary[0])
+    write_text_atomic(out / "summary.csv", _csv_text(summary, cols))
+    agents = _agent_table(cfg, agents_dir)
+    ranks = {
+        b: ranking(summary, b, cfg.scenario_labels, rows, cfg.stress_scenarios)
+        for b in cfg.backends
+    }
+    result = {
+        "command": command,
+        "config": {
+            "name": cfg.name,
+            "digest": digest,
+            "scenarios": cfg.scenarios,
+            "backends": to_dict(cfg.backends),
+            "policies": cfg.policies,
+            "agents": to_dict(cfg.agents),
+            "scenario_overrides": cfg.scenario_overrides,
+            "settle_s": cfg.settle_s,
+            "stress": cfg.stress,
+            "score": {"low": LOW, "high": HIGH, "reference": REFERENCE},
+        },
+        "ranking": ranks,
+        "summary": summary,
+        "agents": agents,
+    }
+    write_text_atomic(out / "summary.json", json.dumps(result, indent=2, default=float))
+    fig = Path(args.figures) / "rmse.png" if args.figures else None
+    if fig is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")  # the CLI draws to files (never in library functions)
+        figure(cfg, summary, fig)
+        score_figure(cfg, ranks, fig.with_name("score.png"))
+        trace_figure(cfg, summary, agents_dir, fig.with_name("traces.png"))
+        learning_curve_figure(cfg, agents_dir, fig.with_name("learning_curves.png"))
+    for path in [out / "LEADERBOARD.md"] + ([Path(args.markdown)] if args.markdown else []):
+        link = os.path.relpath(fig, path.parent) if fig is not None else None
+        md = markdown(cfg, summary, agents, command, link, digest, ranks)
+        write_text_atomic(path, md + "\n")
+    print(md)
+    print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
+    failures = [r for r in rows if r["failed"]]
+    for r in failures:
+        print(
+            f"softcontact-bench: episode failed: {r['policy']} on {r['scenario']} "
+            f"({r['backend']}, seed {r['seed']}): {r['failed']}",
+            file=sys.stderr,
+        )
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
