@@ -136,37 +136,60 @@ def _rows(out):
 
 
 # -- 1 and 3: a SIGKILLed run resumes to the same tables -----------------------------------
+def _default_signals() -> None:
+    # the child starts with SIGINT and SIGTERM at their defaults and unblocked, whatever the
+    # test process inherited or set (dispositions set to "ignore" and blocked masks survive exec)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _interrupt_after_two_episodes(args, out, pythonpath, sig):
     """Run softcontact-bench in a subprocess; send ``sig`` once two episodes are on disk.
 
     The test waits for a state, not a time: the third episode of ``userpol:Slow`` is held at
-    its reset (``SOFTCONTACT_TEST_GATE``), so the run cannot end before the signal."""
+    its reset (``SOFTCONTACT_TEST_GATE``), so the run cannot end before the signal. The
+    child's stderr goes to a file, not a pipe: a pipe nobody reads fills up and blocks the
+    child's last words."""
     env = {
         **os.environ,
         "PYTHONPATH": os.pathsep.join([str(pythonpath), str(REPO)]),
         "SOFTCONTACT_TEST_GATE": "1",  # userpol.Slow holds its third episode until signalled
     }
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "leaderboard.cli", *args],
-        cwd=out.parent,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    csv_path = out / "episodes.partial.csv"
-    deadline = time.monotonic() + 120
-    try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            if csv_path.is_file() and csv_path.read_bytes().count(b"\n") >= 3:
-                break  # the header and two episodes are on disk
-            time.sleep(0.02)
-        assert proc.poll() is None, "the run ended before it could be interrupted"
-        proc.send_signal(sig)
-    finally:
-        proc.wait(timeout=60)
-    proc.stderr_text = proc.stderr.read()
-    proc.stderr.close()
+    err_path = out.parent / f"stderr-{sig.name}.txt"
+    with open(err_path, "w") as err:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "leaderboard.cli", *args],
+            cwd=out.parent,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            text=True,
+            preexec_fn=_default_signals,
+        )
+        csv_path = out / "episodes.partial.csv"
+        deadline = time.monotonic() + 120
+        try:
+            while time.monotonic() < deadline and proc.poll() is None:
+                if csv_path.is_file() and csv_path.read_bytes().count(b"\n") >= 3:
+                    break  # the header and two episodes are on disk
+                time.sleep(0.02)
+            assert proc.poll() is None, "the run ended before it could be interrupted"
+            proc.send_signal(sig)
+            try:
+                proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+                pytest.fail(
+                    f"no exit 60 s after {sig.name}; stderr: {err_path.read_text()[-3000:]}"
+                )
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    proc.stderr_text = err_path.read_text()
     return proc
 
 
