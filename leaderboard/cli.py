@@ -24,8 +24,9 @@ goes on and exits 1 at the end with one line per failure on stderr. Before any e
 preflight checks that the output folders are writable and that every policy and agent builds
 on each backend's env (exit 2 with one line per problem).
 
-The command line is here; the episodes run in :mod:`leaderboard.execute`, the tables and
-figures are written by :mod:`leaderboard.report` (both re-exported here).
+The command line is here; an episode is :mod:`leaderboard.episodes`', a cell's seeds stepped
+together :mod:`leaderboard.cells`', the agents' training :mod:`leaderboard.training`'s, the
+tables and figures are written by :mod:`leaderboard.report` (all re-exported here).
 """
 
 from __future__ import annotations
@@ -39,24 +40,19 @@ import tempfile
 import time
 from pathlib import Path
 
-from leaderboard.execute import (  # noqa: F401 (re-exported: the names this module always had)
+# the names this module always had, re-exported from the modules that hold them now
+from leaderboard.cells import run_tasks
+from leaderboard.episodes import (  # noqa: F401 (re-exported)
     COLUMN_TYPES,
     COLUMNS,
     METRICS,
-    TRAIN_JSON,
     _action_mode,
     _kind,
     _make_env,
     _make_policy,
     _one_line,
-    _train_command,
-    _train_missing,
-    agent_is_stale,
-    parallel_map,
     preflight,
-    read_train_json,
     run_episode,
-    run_tasks,
 )
 from leaderboard.report import (  # noqa: F401 (re-exported)
     _agent_digests,
@@ -78,8 +74,16 @@ from leaderboard.suite import (
     EpisodeTask,
     load_benchmark,
 )
+from leaderboard.training import (  # noqa: F401 (re-exported)
+    TRAIN_JSON,
+    _train_command,
+    _train_missing,
+    agent_is_stale,
+    read_train_json,
+)
 from softcontact_env.config import parse_set, to_dict
 from softcontact_env.tools.io import write_text_atomic
+from softcontact_env.tools.parallel import parallel_map  # noqa: F401 (re-exported)
 
 __all__ = [
     "run_episode",

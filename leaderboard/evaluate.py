@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from leaderboard.entries import PolicyEntry, resolve_policy
-from leaderboard.execute import METRICS
+from leaderboard.episodes import METRICS
 from softcontact_env.tools.io import atomic_output, write_text_atomic
 
 __all__ = ["EVAL_COLUMNS", "evaluate", "trace_figure", "main"]

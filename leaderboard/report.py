@@ -1,6 +1,6 @@
 """The leaderboard's aggregation and report: the summary per policy, scenario and backend
 (mean, spread, 95 % interval), the ranking by normalised score, ``LEADERBOARD.md`` and the
-figures. The episodes are :mod:`leaderboard.execute`'s."""
+figures. The episodes are :mod:`leaderboard.episodes`'."""
 
 from __future__ import annotations
 
@@ -11,12 +11,13 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from leaderboard.execute import METRICS, read_train_json, run_episode
+from leaderboard.episodes import METRICS, run_episode
 from leaderboard.score import REFERENCE, aggregate_scores
 from leaderboard.suite import (
     BenchmarkConfig,
     EpisodeTask,
 )
+from leaderboard.training import read_train_json
 from softcontact_env.tools.io import atomic_output
 
 __all__ = [

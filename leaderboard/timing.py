@@ -5,7 +5,7 @@ Run as ``python -m leaderboard.timing [--policy P ...] [--scenario S ...] [--age
 cell's seeds can speed the leaderboard's reduced part up:
 
 * ``episode_split``: per policy, one warm episode per scenario (seed 0, after a warm-up one)
-  as :func:`leaderboard.execute.run_episode` plays it, its wall time split into the env's
+  as :func:`leaderboard.episodes.run_episode` plays it, its wall time split into the env's
   ``step``, the policy's ``act`` and the rest (env and policy construction, the metrics);
 * ``episode_split_total``: the same summed over every policy, and ``bound_if_env_step_free``
   ``= 1 / (1 - step share)`` (Amdahl's law): the most any speed-up of the env step alone can
@@ -28,8 +28,8 @@ cell's seeds can speed the leaderboard's reduced part up:
   to the numpy estimator wherever this is nonzero, so the compiled RLS step
   (:func:`baselines.estimators.rls_ticks`) leaves the ``tanh`` to numpy between its kernels;
 * with ``--cells``, ``cell_wall``: per policy, the wall time of its cells (``--seeds`` seeds
-  of each scenario) run one episode at a time (:func:`leaderboard.execute.run_episode`, the
-  leaderboard's path before batching) and batched (:func:`leaderboard.execute.run_cell`: the rows
+  of each scenario) run one episode at a time (:func:`leaderboard.episodes.run_episode`, the
+  leaderboard's path before batching) and batched (:func:`leaderboard.cells.run_cell`: the rows
   in one backend, the estimators and agents batched), one after the other after a warm-up cell, and their ratio
   ``speedup``; ``cell_wall_total`` sums them over the policies.
 
@@ -71,11 +71,11 @@ def episode_split(
     scenario_overrides: tuple = (),
 ) -> dict[str, float]:
     """One reduced episode of ``policy`` on ``scenario`` as the leaderboard plays it (its env
-    and policy built the way :func:`leaderboard.execute.run_episode` builds them); returns
+    and policy built the way :func:`leaderboard.episodes.run_episode` builds them); returns
     ``wall_s`` (construction included, as in ``episodes.csv``), ``step_s`` (inside the env's
     ``step``), ``act_s`` (inside the policy's ``act``) and ``steps``. ``ValueError`` if the
     episode fails."""
-    from leaderboard import execute
+    from leaderboard import episodes
     from leaderboard.suite import EpisodeTask
     from softcontact_env.rollout import Rollout
 
@@ -99,9 +99,9 @@ def episode_split(
         return call
 
     t0 = time.perf_counter()
-    env = execute._make_env(task)
+    env = episodes._make_env(task)
     try:
-        policy_obj, _ = execute._make_policy(task, env)
+        policy_obj, _ = episodes._make_policy(task, env)
         # instance attributes shadow the methods for this episode only
         env.step = timed(env.step, "step_s")
         policy_obj.act = timed(policy_obj.act, "act_s")
@@ -120,10 +120,11 @@ def cell_wall(
     scenario_overrides: tuple = (),
 ) -> dict[str, float]:
     """Wall time of one reduced cell (``seeds`` episodes of ``policy`` on ``scenario``, seeds
-    ``0..seeds-1``): ``episodes_s`` one :func:`leaderboard.execute.run_episode` after the
-    other, ``batched_s`` in one :func:`leaderboard.execute.run_cell`; ``equal`` whether the
+    ``0..seeds-1``): ``episodes_s`` one :func:`leaderboard.episodes.run_episode` after the
+    other, ``batched_s`` in one :func:`leaderboard.cells.run_cell`; ``equal`` whether the
     rows agree (but for ``wall_s``)."""
-    from leaderboard import execute
+    from leaderboard.cells import run_cell
+    from leaderboard.episodes import run_episode
     from leaderboard.suite import EpisodeTask
 
     tasks = [
@@ -138,9 +139,9 @@ def cell_wall(
         for s in range(seeds)
     ]
     t0 = time.perf_counter()
-    one = [execute.run_episode(t) for t in tasks]
+    one = [run_episode(t) for t in tasks]
     t1 = time.perf_counter()
-    batched = execute.run_cell(tasks)
+    batched = run_cell(tasks)
     t2 = time.perf_counter()
 
     def strip(rows):

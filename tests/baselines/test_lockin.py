@@ -230,7 +230,7 @@ def test_bench_diagnose_separates_a_sensor_delay_from_tool_motion():
 def _closed_loop_probe_samples(cases, steps=300):
     """Each step's band-passed probe displacement and force (the lock-in's input) of
     closed-loop adaptive_lockin episodes, (cases, steps, ticks)."""
-    from leaderboard.execute import _make_env, _make_policy
+    from leaderboard.episodes import _make_env, _make_policy
     from leaderboard.suite import EpisodeTask
 
     ds, fs, est = [], [], None

@@ -10,7 +10,7 @@ import scipy.linalg
 
 from baselines.motion import FourierMotionEKF, _inverse_1x1
 from baselines.policies import _clip
-from leaderboard.execute import _make_env, _make_policy
+from leaderboard.episodes import _make_env, _make_policy
 from leaderboard.suite import EpisodeTask
 
 SCENARIOS = ["static_cubes", "pulsating_membrane", "cardiac", "random_tissue"]

@@ -1,5 +1,5 @@
 """The leaderboard's batched evaluation (a reduced cell's seeds in one vector env,
-:func:`leaderboard.execute.run_cell`) gives the rows of one episode at a time, and the batched
+:func:`leaderboard.cells.run_cell`) gives the rows of one episode at a time, and the batched
 RLS and lock-in rows (:class:`baselines.estimators.RowBatch`) equal single estimators bit for
 bit."""
 
@@ -19,17 +19,15 @@ from baselines.estimators import (
     RowBatch,
     _rowdot,
 )
-from leaderboard.execute import (
-    _make_env,
-    _make_policy,
+from leaderboard.cells import (
     _run_batched,
     _share_estimators,
     batchable,
     cells,
     run_cell,
-    run_episode,
     run_tasks,
 )
+from leaderboard.episodes import _make_env, _make_policy, run_episode
 from leaderboard.suite import EpisodeTask
 
 #: every reference policy that runs batched
@@ -390,7 +388,7 @@ def test_run_cell_rows_equal_run_episode_rows(policy):
 def test_a_cell_steps_one_batched_backend_unless_its_policy_reads_the_sim(policy):
     # every reference policy builds on a row of the cell's backend but clairvoyant, which
     # reads the simulation's state (its env's sim) and steps one env per row
-    from leaderboard.execute import _BatchedRows, _cell_rows, _SingleEnvRows
+    from leaderboard.cells import _BatchedRows, _cell_rows, _SingleEnvRows
 
     tasks = [EpisodeTask(policy, "static_cubes", "reduced", s) for s in range(2)]
     rows, built = _cell_rows(tasks)

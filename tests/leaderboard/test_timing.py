@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from leaderboard.execute import run_episode
+from leaderboard.episodes import run_episode
 from leaderboard.suite import EpisodeTask
 from leaderboard.timing import episode_split, main
 

@@ -1,164 +1,35 @@
-"""The leaderboard's execution: an episode task's env and policy, the episode itself (one
-:func:`softcontact_env.rollout.rollout`, its row of ``episodes.csv``), a reduced cell's seeds
-stepped together with their estimators and agents batched (:func:`run_cell`: the same
-rows), running many in parallel processes or on Ray, the preflight that builds every entry
-first, and training the agents that are missing. The tables and figures are :mod:`leaderboard.report`'s; the command
-line is :mod:`leaderboard.cli`'s."""
+"""A reduced cell's seeds stepped together: the episodes of one policy or agent on one
+scenario that differ only in their seed, in one batched reduced backend with their estimators
+and agents batched (:func:`run_cell`: the rows :func:`leaderboard.episodes.run_episode` gives
+one by one), and many cells run in parallel processes or on Ray (:func:`run_tasks`)."""
 
 from __future__ import annotations
 
-import json
-import os
 import time
 from collections.abc import Mapping
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-from leaderboard.entries import PolicyEntry
-from leaderboard.suite import (
-    BenchmarkConfig,
-    EpisodeTask,
-    policy_label,
+from leaderboard.episodes import (
+    COLUMN_TYPES,
+    COLUMNS,
+    METRICS,
+    _action_mode,
+    _make_env,
+    _make_policy,
+    _one_line,
+    run_episode,
 )
+from leaderboard.suite import EpisodeTask, policy_label
 from softcontact_env.tools.parallel import parallel_map
 
 __all__ = [
-    "METRICS",
-    "COLUMNS",
-    "COLUMN_TYPES",
-    "run_episode",
+    "batchable",
+    "cells",
     "run_cell",
     "run_tasks",
-    "parallel_map",
-    "preflight",
-    "read_train_json",
-    "agent_is_stale",
 ]
-
-
-#: the metrics aggregated over seeds
-METRICS = (
-    "rmse_n",
-    "mae_n",
-    "max_overshoot_n",
-    "time_in_band",
-    "ripple_n",
-    "k_hat_error",
-    "return",
-    "score",
-)
-#: the per-episode columns of episodes.csv, in order
-COLUMNS = (
-    "policy",
-    "kind",
-    "scenario",
-    "backend",
-    "seed",
-    *METRICS,
-    "steps",
-    "unsafe",
-    "unsafe_cause",
-    "first_contact_s",
-    "wall_s",
-    "failed",
-    "config",
-)
-#: the type of each episodes.csv column that is not a float
-COLUMN_TYPES = {
-    "policy": str,
-    "kind": str,
-    "scenario": str,
-    "backend": str,
-    "seed": int,
-    "steps": int,
-    "unsafe": bool,
-    "unsafe_cause": str,
-    "failed": str,
-    "config": str,
-}
-
-
-def _policy_entry(task: EpisodeTask) -> PolicyEntry:
-    return PolicyEntry(task.policy, task.agent_dir)
-
-
-def _action_mode(task: EpisodeTask) -> str:
-    """The action mode the task's policy acts in (:meth:`PolicyEntry.action_mode`)."""
-    return _policy_entry(task).action_mode()
-
-
-def _make_policy(task: EpisodeTask, env):
-    return _policy_entry(task).build(env)
-
-
-def _kind(task: EpisodeTask) -> str:
-    """The kind of an entry without building it (for the row of an episode that failed)."""
-    return _policy_entry(task).kind()
-
-
-def _one_line(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:500]
-
-
-def _make_env(task: EpisodeTask):
-    from softcontact_env.envs import SoftContactEnv
-
-    return SoftContactEnv(
-        task.scenario,
-        backend=task.backend,
-        action_mode=_action_mode(task),
-        overrides=dict(task.scenario_overrides),
-    )
-
-
-def run_episode(task: EpisodeTask, with_trace: bool = False):
-    """One episode; returns its row of ``episodes.csv`` (see :data:`COLUMNS`), and with
-    ``with_trace`` also the per-tick true force (N).
-
-    ``k_hat_error`` is the median of ``|K_hat / K_probe - 1|`` over the steps in contact
-    after the settling time, ``K_hat`` being the stiffness the action selects and ``K_probe``
-    the true probe stiffness -- how well the policy's gain schedule knows the tissue.
-
-    An episode that fails -- the policy or agent cannot be built or loaded, ``act`` raises,
-    returns a non-finite action or one the env rejects -- is a result too: its row has the
-    error in ``failed``, counts as unsafe (``unsafe_cause = "failed"``) and its metrics are
-    NaN. Only ``KeyboardInterrupt`` and ``SystemExit`` propagate."""
-    from softcontact_env.rollout import Rollout
-
-    t0 = time.perf_counter()
-    env, kind, failed, loop, result = None, None, "", None, None
-    try:
-        env = _make_env(task)
-        policy, kind = _make_policy(task, env)
-        loop = Rollout(env, policy, settle_s=task.settle_s)
-        result = loop.run(task.seed)
-    except Exception as exc:  # any failure of the policy or its files is recorded
-        failed = _one_line(exc)
-    finally:
-        if env is not None:
-            env.close()
-    nan = float("nan")
-    if failed:
-        row = {c: nan for c in METRICS}
-        row.update(steps=loop.steps if loop else 0, unsafe=True)
-        row.update(unsafe_cause="failed", first_contact_s=nan)
-    else:
-        row = dict(result.metrics)
-    row.update(
-        policy=policy_label(task.policy),
-        kind=kind or _kind(task),
-        scenario=task.reported_scenario,
-        backend=task.backend,
-        seed=task.seed,
-        wall_s=time.perf_counter() - t0,
-        failed=failed,
-    )
-    row = {c: row.get(c, "" if COLUMN_TYPES.get(c, float) is str else nan) for c in COLUMNS}
-    del row["config"]
-    trace = result.force_n if result is not None else np.zeros(0)
-    return (row, trace) if with_trace else row
 
 
 def batchable(task: EpisodeTask) -> bool:
@@ -531,110 +402,3 @@ def run_tasks(
     args = [([tasks[i] for i in g],) for g in groups]
     parallel_map(run_cell, args, jobs, ray_address, "cells", progress, done)
     return rows
-
-
-def _train_missing(
-    cfg: BenchmarkConfig,
-    agents_dir: Path,
-    jobs: int,
-    retrain: bool,
-    ray_address: str | None = None,
-) -> None:
-    from agents.train import TrainArgs, train
-
-    todo = []
-    for algo, seed in cfg.agent_runs:
-        args = TrainArgs(
-            algo,
-            seed,
-            agents_dir / f"{algo}-seed{seed}",
-            cfg.agents.hyperparams,
-            dict(cfg.agents.overrides),
-            cfg.agents.budget,
-        )
-        if retrain or agent_is_stale(args):
-            todo.append(args)
-    if not todo:
-        return
-    print(f"training {len(todo)} agent(s) into {agents_dir}/ ...", flush=True)
-    args = [(a, _train_command(a)) for a in todo]
-    parallel_map(train, args, min(jobs, len(todo)), ray_address, "training", progress=False)
-
-
-#: the entries of train.json and their types
-TRAIN_JSON = {
-    "hyperparams_digest": str,
-    "seconds": (int, float),
-    "timesteps": int,
-    "final_eval_return": (int, float),
-}
-
-
-def read_train_json(run_dir: str | os.PathLike, keys=tuple(TRAIN_JSON)) -> dict:
-    """``run_dir/train.json`` (what a finished ``softcontact-train`` run wrote last), with
-    ``keys`` checked; ``ValueError`` naming the file and what is wrong."""
-    path = Path(run_dir) / "train.json"
-    try:
-        info = json.loads(path.read_bytes().decode("utf-8"))
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no such file (the agent was not trained)") from None
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise ValueError(
-            f"{path}: not valid JSON ({type(exc).__name__}); delete the run folder or pass "
-            "--retrain"
-        ) from None
-    if not isinstance(info, dict):
-        raise ValueError(f"{path}: must hold a JSON object")
-    for key in keys:
-        tp = TRAIN_JSON[key]
-        if not isinstance(info.get(key), tp) or isinstance(info.get(key), bool):
-            raise ValueError(f"{path}: {key}={info.get(key)!r} is missing or of the wrong type")
-    return info
-
-
-def agent_is_stale(args) -> bool:
-    """True if the run folder lacks a file of a finished run (``train.json`` is written last:
-    an interrupted or missing run) or was trained with other hyperparameters than ``args``
-    resolve to now. A ``train.json`` that does not parse raises ``ValueError`` naming it."""
-    from agents.policy import RUN_FILES
-    from agents.train import hyperparams_digest, load_hyperparams
-
-    run = Path(args.out)
-    if not all((run / name).is_file() for name in RUN_FILES):
-        return True
-    hp = load_hyperparams(args.algo, args.hyperparams, args.overrides, args.budget)
-    saved = read_train_json(run, ("hyperparams_digest",))["hyperparams_digest"]
-    return saved != hyperparams_digest(args.algo, args.seed, hp)
-
-
-def _train_command(args) -> str:
-    sets = " ".join(f"--set {k}={v}" for k, v in args.overrides.items())
-    if args.budget != "default":
-        sets = f"--budget {args.budget} {sets}"
-    return (
-        f"softcontact-train --algo {args.algo} --seed {args.seed} --out {args.out} {sets}".strip()
-    )
-
-
-def preflight(tasks: list[EpisodeTask]) -> list[str]:
-    """One line per entry of ``tasks`` that cannot be built on one of its backends' envs (a
-    user class without ``reset``/``act``, a wrong ``action_mode``, an agent whose files do
-    not load), so that it is found before any episode runs. Each (entry, backend) is built
-    once, on the env of its first task."""
-    problems, seen, envs = [], set(), {}
-    try:
-        for t in tasks:
-            if (t.policy, t.backend) in seen:
-                continue
-            seen.add((t.policy, t.backend))
-            try:
-                key = (t.backend, _action_mode(t), t.scenario, repr(t.scenario_overrides))
-                if key not in envs:
-                    envs[key] = _make_env(t)
-                _make_policy(t, envs[key])
-            except Exception as exc:  # whatever the user's code raises
-                problems.append(f"{policy_label(t.policy)} on {t.backend}: {_one_line(exc)}")
-    finally:
-        for env in envs.values():
-            env.close()
-    return problems

@@ -1,0 +1,170 @@
+"""One leaderboard episode: an episode task's env and policy, the episode itself (one
+:func:`softcontact_env.rollout.rollout`, its row of ``episodes.csv``: :data:`COLUMNS`), and the
+preflight that builds every entry on its backends' envs before any episode runs. A cell's
+seeds stepped together are :mod:`leaderboard.cells`', the agents' training
+:mod:`leaderboard.training`'s, the tables and figures :mod:`leaderboard.report`'s, the command
+line :mod:`leaderboard.cli`'s."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from leaderboard.entries import PolicyEntry
+from leaderboard.suite import EpisodeTask, policy_label
+
+__all__ = [
+    "METRICS",
+    "COLUMNS",
+    "COLUMN_TYPES",
+    "run_episode",
+    "preflight",
+]
+
+
+#: the metrics aggregated over seeds
+METRICS = (
+    "rmse_n",
+    "mae_n",
+    "max_overshoot_n",
+    "time_in_band",
+    "ripple_n",
+    "k_hat_error",
+    "return",
+    "score",
+)
+#: the per-episode columns of episodes.csv, in order
+COLUMNS = (
+    "policy",
+    "kind",
+    "scenario",
+    "backend",
+    "seed",
+    *METRICS,
+    "steps",
+    "unsafe",
+    "unsafe_cause",
+    "first_contact_s",
+    "wall_s",
+    "failed",
+    "config",
+)
+#: the type of each episodes.csv column that is not a float
+COLUMN_TYPES = {
+    "policy": str,
+    "kind": str,
+    "scenario": str,
+    "backend": str,
+    "seed": int,
+    "steps": int,
+    "unsafe": bool,
+    "unsafe_cause": str,
+    "failed": str,
+    "config": str,
+}
+
+
+def _policy_entry(task: EpisodeTask) -> PolicyEntry:
+    return PolicyEntry(task.policy, task.agent_dir)
+
+
+def _action_mode(task: EpisodeTask) -> str:
+    """The action mode the task's policy acts in (:meth:`PolicyEntry.action_mode`)."""
+    return _policy_entry(task).action_mode()
+
+
+def _make_policy(task: EpisodeTask, env):
+    return _policy_entry(task).build(env)
+
+
+def _kind(task: EpisodeTask) -> str:
+    """The kind of an entry without building it (for the row of an episode that failed)."""
+    return _policy_entry(task).kind()
+
+
+def _one_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:500]
+
+
+def _make_env(task: EpisodeTask):
+    from softcontact_env.envs import SoftContactEnv
+
+    return SoftContactEnv(
+        task.scenario,
+        backend=task.backend,
+        action_mode=_action_mode(task),
+        overrides=dict(task.scenario_overrides),
+    )
+
+
+def run_episode(task: EpisodeTask, with_trace: bool = False):
+    """One episode; returns its row of ``episodes.csv`` (see :data:`COLUMNS`), and with
+    ``with_trace`` also the per-tick true force (N).
+
+    ``k_hat_error`` is the median of ``|K_hat / K_probe - 1|`` over the steps in contact
+    after the settling time, ``K_hat`` being the stiffness the action selects and ``K_probe``
+    the true probe stiffness -- how well the policy's gain schedule knows the tissue.
+
+    An episode that fails -- the policy or agent cannot be built or loaded, ``act`` raises,
+    returns a non-finite action or one the env rejects -- is a result too: its row has the
+    error in ``failed``, counts as unsafe (``unsafe_cause = "failed"``) and its metrics are
+    NaN. Only ``KeyboardInterrupt`` and ``SystemExit`` propagate."""
+    from softcontact_env.rollout import Rollout
+
+    t0 = time.perf_counter()
+    env, kind, failed, loop, result = None, None, "", None, None
+    try:
+        env = _make_env(task)
+        policy, kind = _make_policy(task, env)
+        loop = Rollout(env, policy, settle_s=task.settle_s)
+        result = loop.run(task.seed)
+    except Exception as exc:  # any failure of the policy or its files is recorded
+        failed = _one_line(exc)
+    finally:
+        if env is not None:
+            env.close()
+    nan = float("nan")
+    if failed:
+        row = {c: nan for c in METRICS}
+        row.update(steps=loop.steps if loop else 0, unsafe=True)
+        row.update(unsafe_cause="failed", first_contact_s=nan)
+    else:
+        row = dict(result.metrics)
+    row.update(
+        policy=policy_label(task.policy),
+        kind=kind or _kind(task),
+        scenario=task.reported_scenario,
+        backend=task.backend,
+        seed=task.seed,
+        wall_s=time.perf_counter() - t0,
+        failed=failed,
+    )
+    row = {c: row.get(c, "" if COLUMN_TYPES.get(c, float) is str else nan) for c in COLUMNS}
+    del row["config"]
+    trace = result.force_n if result is not None else np.zeros(0)
+    return (row, trace) if with_trace else row
+
+
+def preflight(tasks: list[EpisodeTask]) -> list[str]:
+    """One line per entry of ``tasks`` that cannot be built on one of its backends' envs (a
+    user class without ``reset``/``act``, a wrong ``action_mode``, an agent whose files do
+    not load), so that it is found before any episode runs. Each (entry, backend) is built
+    once, on the env of its first task."""
+    problems, seen, envs = [], set(), {}
+    try:
+        for t in tasks:
+            if (t.policy, t.backend) in seen:
+                continue
+            seen.add((t.policy, t.backend))
+            try:
+                key = (t.backend, _action_mode(t), t.scenario, repr(t.scenario_overrides))
+                if key not in envs:
+                    envs[key] = _make_env(t)
+                _make_policy(t, envs[key])
+            except Exception as exc:  # whatever the user's code raises
+                problems.append(f"{policy_label(t.policy)} on {t.backend}: {_one_line(exc)}")
+    finally:
+        for env in envs.values():
+            env.close()
+    return problems
