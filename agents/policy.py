@@ -64,7 +64,7 @@ def read_run_config(run_dir: str | Path) -> dict:
 
 
 def _parse_run_config(path: Path) -> dict:
-    from agents.train import ALGOS
+    from agents.algos import ALGOS
 
     try:
         meta = yaml.safe_load(path.read_bytes().decode("utf-8"))
@@ -254,7 +254,7 @@ class LearnedPolicy:
         from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
         from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
 
-        from agents.train import _algo_class
+        from agents.algos import _algo_class
 
         run = Path(run_dir)
         # train.json is written last: without it the run did not finish

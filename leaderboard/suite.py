@@ -12,7 +12,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from agents.train import agent_names, load_hyperparams
+from agents.hyperparams import agent_names, load_hyperparams
 from baselines.policies import POLICIES
 from softcontact_env.config import (
     convert,

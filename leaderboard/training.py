@@ -81,8 +81,8 @@ def agent_is_stale(args) -> bool:
     """True if the run folder lacks a file of a finished run (``train.json`` is written last:
     an interrupted or missing run) or was trained with other hyperparameters than ``args``
     resolve to now. A ``train.json`` that does not parse raises ``ValueError`` naming it."""
+    from agents.hyperparams import hyperparams_digest, load_hyperparams
     from agents.policy import RUN_FILES
-    from agents.train import hyperparams_digest, load_hyperparams
 
     run = Path(args.out)
     if not all((run / name).is_file() for name in RUN_FILES):
