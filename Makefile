@@ -19,7 +19,8 @@ $(STAMP): pyproject.toml constraints.txt
 # the leaderboard: trains the agents that are missing (results/agents/), then every policy x
 # scenario x seed on both backends -> results/leaderboard/, LEADERBOARD.md, docs/leaderboard/
 benchmark: $(STAMP)
-	$(BIN)/softcontact-bench --config default
+	$(BIN)/softcontact-bench --config default --out results/leaderboard \
+		--markdown LEADERBOARD.md --figures docs/leaderboard
 
 # the same pipeline in about a minute (2 scenarios, short episodes, a tiny agent)
 benchmark-quick: $(STAMP)

@@ -3,13 +3,17 @@
 Every policy x scenario x seed on both backends: the classical reference policies of
 :mod:`baselines.policies` and the learned gain-scheduling agents of :mod:`agents` (trained
 first by ``softcontact-train`` when their run folder is missing). One episode is one task;
-tasks run in parallel processes (``--jobs``). Writes::
+tasks run in parallel processes (``--jobs``). Writes into ``--out`` (``results/leaderboard``)::
 
-    results/leaderboard/episodes.csv   one row per episode (the raw results)
-    results/leaderboard/summary.csv    mean, spread and 95 % interval per policy/scenario/backend
-    results/leaderboard/summary.json   the same, with the ranking and the run's settings
-    LEADERBOARD.md                     the tables (``--markdown``)
-    docs/leaderboard/*.png             the figures (``--figures``)
+    episodes.csv     one row per episode (the raw results)
+    summary.csv      mean, spread and 95 % interval per policy/scenario/backend
+    summary.json     the same, with the ranking and the run's settings
+    LEADERBOARD.md   the tables (``--markdown PATH`` writes a copy there too)
+    figures/*.png    the figures (``--figures DIR`` draws them there instead)
+
+and nothing outside it unless told: ``make benchmark`` passes ``--markdown LEADERBOARD.md
+--figures docs/leaderboard``, the committed tables and figures. A Markdown file's figure links
+are relative to its own folder (``figures/score.png`` in ``--out``).
 
 Every file is written atomically (temporary file, then rename), so an interrupted run never
 leaves a half-written table. While it runs, each episode is appended to the journal
@@ -118,17 +122,22 @@ def _preflight_outputs(args) -> list[str]:
     return [f"{opt} {why}" for opt, folder in folders if (why := _writable(folder))]
 
 
+#: the options that change only how the results are computed or where they are written, not
+#: what they are (each takes a value)
+_NOT_RESULT_OPTIONS = ("--jobs", "--ray", "--out", "--markdown", "--figures")
+
+
 def _result_command(argv: list[str]) -> str:
     """The command line that reproduces the results: without the options that change only
     how they are computed (``--jobs``, ``--ray``, ``--resume``, ``--no-progress``,
-    ``--no-batch``)."""
+    ``--no-batch``) or where they are written (``--out``, ``--markdown``, ``--figures``)."""
     keep, skip = [], False
     for a in argv:
         if skip:
             skip = False
-        elif a in ("--jobs", "--ray"):
+        elif a in _NOT_RESULT_OPTIONS:
             skip = True
-        elif a.startswith(("--jobs=", "--ray=")) or a in (
+        elif a.startswith(tuple(f"{o}=" for o in _NOT_RESULT_OPTIONS)) or a in (
             "--resume",
             "--no-progress",
             "--no-batch",
@@ -177,11 +186,38 @@ def with_cli_entries(
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="softcontact-bench", description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="default", help="default, quick, or a YAML file")
-    parser.add_argument("--out", default="results/leaderboard")
-    parser.add_argument("--agents-dir", default="results/agents")
-    parser.add_argument("--markdown", default="LEADERBOARD.md", help="'' to skip")
-    parser.add_argument("--figures", default="docs/leaderboard", help="'' to skip")
-    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument(
+        "--out",
+        default="results/leaderboard",
+        metavar="DIR",
+        help="the run's folder: episodes.csv, summary.csv, summary.json, LEADERBOARD.md and "
+        "(by default) figures/ (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--agents-dir",
+        default="results/agents",
+        metavar="DIR",
+        help="the agents' run folders, trained there when missing (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--markdown",
+        default=None,
+        metavar="PATH",
+        help="the tables as Markdown, their figure links relative to PATH's folder (default: "
+        "DIR/LEADERBOARD.md, always written; PATH adds a copy there, '' adds none)",
+    )
+    parser.add_argument(
+        "--figures",
+        default=None,
+        metavar="FOLDER",
+        help="the figures' folder (default: DIR/figures; '' to skip them)",
+    )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="parallel processes (default: the smaller of 2 and the CPU count, %(default)s)",
+    )
     parser.add_argument(
         "--policy",
         action="append",
@@ -224,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
         help="override one setting of the config, a dotted key with a YAML value "
         "(backends.reduced.seeds=2, settle_s=0.5, agents.overrides.total_timesteps=2048)",
     )
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
         "--no-batch",
         action="store_true",
@@ -232,6 +268,11 @@ def main(argv: list[str] | None = None) -> int:
         "estimators and agents batched; the same rows)",
     )
     args = parser.parse_args(argv)
+    # the outputs stay in --out unless told otherwise
+    if args.markdown is None:
+        args.markdown = str(Path(args.out) / "LEADERBOARD.md")
+    if args.figures is None:
+        args.figures = str(Path(args.out) / "figures")
     command = _result_command(argv if argv is not None else sys.argv[1:])
     try:
         if args.jobs < 1:
@@ -343,6 +384,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     write_text_atomic(out / "summary.json", json.dumps(result, indent=2, default=float))
     fig = Path(args.figures) / "rmse.png" if args.figures else None
+    curves = False  # whether the learning curves were drawn (not without agents)
     if fig is not None:
         import matplotlib
 
@@ -350,10 +392,14 @@ def main(argv: list[str] | None = None) -> int:
         figure(cfg, summary, fig)
         score_figure(cfg, ranks, fig.with_name("score.png"))
         trace_figure(cfg, summary, agents_dir, fig.with_name("traces.png"))
-        learning_curve_figure(cfg, agents_dir, fig.with_name("learning_curves.png"))
-    for path in [out / "LEADERBOARD.md"] + ([Path(args.markdown)] if args.markdown else []):
+        curves = learning_curve_figure(cfg, agents_dir, fig.with_name("learning_curves.png"))
+    paths = [out / "LEADERBOARD.md"] + ([Path(args.markdown)] if args.markdown else [])
+    # each file once (the default --markdown is DIR/LEADERBOARD.md)
+    paths = list({os.path.abspath(p): p for p in paths}.values())
+    for path in paths:
+        # the figures' links are relative to the folder of the Markdown file that holds them
         link = os.path.relpath(fig, path.parent) if fig is not None else None
-        md = markdown(cfg, summary, agents, command, link, digest, ranks)
+        md = markdown(cfg, summary, agents, command, link, digest, ranks, curves)
         write_text_atomic(path, md + "\n")
     print(md)
     print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")

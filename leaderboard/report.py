@@ -226,11 +226,14 @@ def markdown(
     figure_link: str | None = None,
     digest: str = "",
     ranks: dict[str, list[dict]] | None = None,
+    learning_curves: bool = True,
 ) -> str:
     """LEADERBOARD.md: the ranking per backend, the secondary metrics, the agents' training;
-    ``figure_link`` is the RMSE figure's path relative to the Markdown file, ``digest`` the
-    run's settings digest, ``ranks`` the rankings per backend (:func:`ranking`; computed
-    from ``summary`` alone if not given)."""
+    ``figure_link`` is the RMSE figure's path relative to the Markdown file (the other
+    figures' links are beside it), ``digest`` the run's settings digest, ``ranks`` the
+    rankings per backend (:func:`ranking`; computed from ``summary`` alone if not given),
+    ``learning_curves`` whether the learning-curve figure was drawn
+    (:func:`learning_curve_figure`: not without agents; no link to it if not)."""
     sc = cfg.scenario_labels
     stress = cfg.stress_scenarios
     if ranks is None:
@@ -342,11 +345,13 @@ def markdown(
         traces = str(Path(figure_link).with_name("traces.png"))
         score = str(Path(figure_link).with_name("score.png"))
         curves = str(Path(figure_link).with_name("learning_curves.png"))
+        lines += [f"![normalised score per policy with 95 % intervals]({score})", ""]
+        if learning_curves:
+            lines += [
+                f"![learning curves: validation force RMSE against environment steps]({curves})",
+                "",
+            ]
         lines += [
-            f"![normalised score per policy with 95 % intervals]({score})",
-            "",
-            f"![learning curves: validation force RMSE against environment steps]({curves})",
-            "",
             f"![force RMSE per scenario and policy]({figure_link})",
             "",
             f"![force traces of the best agent, the paper's method and fixed gains]({traces})",
@@ -476,11 +481,11 @@ def trace_figure(cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, pa
     plt.close(fig)
 
 
-def learning_curve_figure(cfg: BenchmarkConfig, agents_dir: Path, path: Path) -> None:
+def learning_curve_figure(cfg: BenchmarkConfig, agents_dir: Path, path: Path) -> bool:
     """Per algorithm: the leaderboard's metric (force RMSE after first contact + settle,
     mean over the fixed validation episodes) against environment steps, the mean over training
     seeds with their min/max band, from each run's ``evaluations.npz``; unsafe validation
-    episodes count as missing. Nothing is drawn without agents."""
+    episodes count as missing. Nothing is drawn without agents. Returns whether it drew."""
     import matplotlib.pyplot as plt
 
     curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
@@ -494,7 +499,7 @@ def learning_curve_figure(cfg: BenchmarkConfig, agents_dir: Path, path: Path) ->
             rmse = np.where(d["unsafe"], np.nan, d["rmse_n"])
             curves.setdefault(algo, []).append((d["timesteps"], _nanmean(rmse, 1)))
     if not curves:
-        return
+        return False
     fig, axes = plt.subplots(1, len(curves), figsize=(4.2 * len(curves), 3.3), squeeze=False)
     for ax, (algo, runs) in zip(axes[0], sorted(curves.items()), strict=True):
         n = min(len(t) for t, _ in runs)
@@ -513,6 +518,7 @@ def learning_curve_figure(cfg: BenchmarkConfig, agents_dir: Path, path: Path) ->
     with atomic_output(path) as tmp:
         fig.savefig(tmp, dpi=100)
     plt.close(fig)
+    return True
 
 
 def _nanmean(a: np.ndarray, axis: int) -> np.ndarray:
