@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: benchmark benchmark-quick repro test test-slow lint perf clean-venv
+.PHONY: benchmark benchmark-quick repro test test-slow lint perf docs clean-venv
 
 # (PYTHONWARNINGS: setuptools' editable build warns about the flat layout on every install)
 $(STAMP): pyproject.toml constraints.txt
@@ -42,6 +42,10 @@ lint: $(STAMP)
 
 perf: $(STAMP)
 	$(BIN)/python -m softcontact_env.perf all
+
+# the documentation site (mkdocs.yml) -> site/; --strict: a broken link or reference fails it
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict --site-dir site
 
 clean-venv:
 	rm -rf $(VENV)
