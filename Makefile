@@ -26,9 +26,9 @@ benchmark-quick: $(STAMP)
 	$(BIN)/softcontact-bench --config quick --out results/leaderboard-quick \
 		--agents-dir results/agents-quick --markdown '' --figures ''
 
-# the paper's experiments in full (PyBullet arm, 5 trials) and the README tables
+# the paper's experiments in full (PyBullet arm, 5 trials) and the tables of docs/paper.md
 repro: $(STAMP)
-	$(BIN)/softcontact-repro --update-readme
+	$(BIN)/softcontact-repro --update-docs
 
 # the tests on every core (pytest-xdist; `pytest` alone runs them in one process)
 test: $(STAMP)

@@ -16,9 +16,9 @@ Writes ``results/paper/`` (or ``--out``):
    work); ``force_pulsating.png``.
 4. **Stability analysis** (Sec. IV-A, Fig. 4): margins vs ``K_hat/K``, ``bode.png``.
 
-``summary.json`` holds every number of ``summary.md``'s tables; ``--update-readme`` replaces
-the block between ``<!-- repro:begin -->`` and ``<!-- repro:end -->`` in README.md with it and
-copies the figures to ``docs/paper/``.
+``summary.json`` holds every number of ``summary.md``'s tables; ``--update-docs`` replaces
+the block between ``<!-- repro:begin -->`` and ``<!-- repro:end -->`` in docs/paper.md with it
+and copies the figures to ``docs/paper/`` (``--update-readme``: the earlier name of the flag).
 """
 
 from __future__ import annotations
@@ -298,14 +298,21 @@ def summary_markdown(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def update_readme(readme: Path, block: str) -> None:
-    text = readme.read_text()
+#: the page whose repro block ``--update-docs`` rewrites
+DOCS_PAGE = Path("docs") / "paper.md"
+
+
+def update_docs(page: Path, block: str) -> None:
+    text = page.read_text()
     begin, end = "<!-- repro:begin -->", "<!-- repro:end -->"
     if begin not in text or end not in text:
-        raise ValueError(f"{readme}: has no {begin} ... {end} block")
+        raise ValueError(f"{page}: has no {begin} ... {end} block")
     head, rest = text.split(begin, 1)
     _, tail = rest.split(end, 1)
-    write_text_atomic(readme, f"{head}{begin}\n{block}\n{end}{tail}")
+    write_text_atomic(page, f"{head}{begin}\n{block}\n{end}{tail}")
+
+
+update_readme = update_docs  # the earlier name (the tables were in README.md)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -319,9 +326,13 @@ def main(argv: list[str] | None = None) -> int:
         help="reduced backend, 2 trials: a fast check that everything runs",
     )
     parser.add_argument(
-        "--update-readme",
+        "--update-docs",
         action="store_true",
-        help="write the tables into README.md between the repro markers",
+        help=f"write the tables into {DOCS_PAGE} between the repro markers",
+    )
+    # the earlier name of --update-docs (the tables were in README.md)
+    parser.add_argument(
+        "--update-readme", dest="update_docs", action="store_true", help=argparse.SUPPRESS
     )
     args = parser.parse_args(argv)
     if args.trials < 1:
@@ -369,13 +380,13 @@ def main(argv: list[str] | None = None) -> int:
     md = summary_markdown(summary)
     write_text_atomic(out / "summary.md", md + "\n")
     print(md)
-    if args.update_readme:
-        # the README shows the figures: keep a copy next to it in docs/paper/
+    if args.update_docs:
+        # docs/paper.md shows the figures: keep a copy next to it in docs/paper/
         docs = Path("docs") / "paper"
         docs.mkdir(parents=True, exist_ok=True)
         for name in ("stiffness.png", "force_static.png", "force_pulsating.png", "bode.png"):
             shutil.copyfile(out / name, docs / name)
-        update_readme(Path("README.md"), md)
+        update_docs(DOCS_PAGE, md)
     print(f"wrote {out}/ in {summary['seconds']:.0f} s")
     return 0
 
