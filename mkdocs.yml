@@ -26,7 +26,7 @@ theme:
 hooks:
   - docs/hooks/root_files.py
 
-# the hook is code, not a page
+# the hooks (docs/hooks/: the mkdocs hook, the griffe extension) are code, not pages
 exclude_docs: |
   /hooks/
 
@@ -53,6 +53,8 @@ plugins:
         python:
           paths: [.]
           options:
+            extensions:
+              - docs/hooks/runtime_docstrings.py:RuntimeDocstrings
             docstring_style: numpy
             show_source: false
             show_root_heading: true
