@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: benchmark benchmark-quick repro test test-slow lint perf clean-venv
+.PHONY: benchmark benchmark-quick repro test test-slow lint perf docs clean-venv
 
 # (PYTHONWARNINGS: setuptools' editable build warns about the flat layout on every install)
 $(STAMP): pyproject.toml constraints.txt
@@ -27,9 +27,9 @@ benchmark-quick: $(STAMP)
 	$(BIN)/softcontact-bench --config quick --out results/leaderboard-quick \
 		--agents-dir results/agents-quick --markdown '' --figures ''
 
-# the paper's experiments in full (PyBullet arm, 5 trials) and the README tables
+# the paper's experiments in full (PyBullet arm, 5 trials) and the tables of docs/paper.md
 repro: $(STAMP)
-	$(BIN)/softcontact-repro --update-readme
+	$(BIN)/softcontact-repro --update-docs
 
 # the tests on every core (pytest-xdist; `pytest` alone runs them in one process)
 test: $(STAMP)
@@ -43,6 +43,10 @@ lint: $(STAMP)
 
 perf: $(STAMP)
 	$(BIN)/python -m softcontact_env.perf all
+
+# the documentation site (mkdocs.yml) -> site/; --strict: a broken link or reference fails it
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict --site-dir site
 
 clean-venv:
 	rm -rf $(VENV)
