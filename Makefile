@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: benchmark benchmark-quick repro test test-slow lint perf docs clean-venv
+.PHONY: benchmark benchmark-quick repro test test-slow test-all lint format check-codestyle type perf docs clean-venv
 
 # (PYTHONWARNINGS: setuptools' editable build warns about the flat layout on every install)
 $(STAMP): pyproject.toml constraints.txt
@@ -31,15 +31,35 @@ benchmark-quick: $(STAMP)
 repro: $(STAMP)
 	$(BIN)/softcontact-repro --update-docs
 
-# the tests on every core (pytest-xdist; `pytest` alone runs them in one process)
+# the tests on every core (pytest-xdist; `pytest` alone runs them in one process): the fast
+# tier, everything not marked slow (under 3 minutes on 2 cores)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n auto
 
+# the heavy tier alone: integration runs marked @pytest.mark.slow (the quick benchmark, rl-zoo3
+# training, interrupted runs, the Ray cluster, the soak)
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -n auto -m slow
 
+# every test: the fast tier, then the heavy tier (what .ci/run runs)
+test-all: test test-slow
+
 lint: $(STAMP)
 	$(BIN)/ruff check .
+
+# rewrite the code in the formatter's layout
+format: $(STAMP)
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+# what CI checks of the layout: the linter and the formatter (no rewrite)
+check-codestyle: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+# mypy, with a baseline of allowed errors per file that only shrinks (.ci/mypy-baseline.json)
+type: $(STAMP)
+	$(BIN)/python .ci/typecheck.py
 
 perf: $(STAMP)
 	$(BIN)/python -m softcontact_env.perf all

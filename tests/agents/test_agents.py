@@ -35,6 +35,7 @@ def test_batched_vec_env_equals_single_envs_with_sb3_autoreset():
             assert np.array_equal(o, ov[i])
 
 
+@pytest.mark.slow  # ~17 s: SAC training (make test-all)
 def test_sac_trains_a_few_hundred_steps_on_the_batched_backend(tmp_path):
     from stable_baselines3 import SAC
     from stable_baselines3.common.vec_env import VecMonitor

@@ -92,6 +92,7 @@ def _std_and_convergence(make, noise=0.002, seeds=range(4)):
     return float(np.mean(stds)), float(np.mean(conv))
 
 
+@pytest.mark.slow  # ~7 s (make test-all)
 def test_adaptive_forgetting_beats_fixed_lambda_at_equal_noise():
     std_a, conv_a = _std_and_convergence(lambda: RLSAdaptiveForgetting(DT))
     # tune lambda so the fixed-forgetting RLS has the same steady-state noise

@@ -106,6 +106,7 @@ def test_aggregate_and_rank():
     assert rank[0]["mean_rmse_n"] == pytest.approx((1.0 + 0.6) / 2)
 
 
+@pytest.mark.slow  # ~55 s: the quick benchmark end to end, twice (make test-all)
 def test_quick_benchmark_end_to_end_and_resume(tmp_path, capsys):
     out, agents = tmp_path / "lb", tmp_path / "agents"
     md, figs = tmp_path / "LB.md", tmp_path / "figs"

@@ -193,6 +193,7 @@ def _interrupt_after_two_episodes(args, out, pythonpath, sig):
     return proc
 
 
+@pytest.mark.slow  # ~16 s: a run, a killed run, a resume (make test-all)
 def test_sigkilled_run_resumes_to_the_uninterrupted_tables_byte_for_byte(
     tmp_path, user_policies, capsys
 ):
@@ -216,6 +217,7 @@ def test_sigkilled_run_resumes_to_the_uninterrupted_tables_byte_for_byte(
         assert (out / name).read_bytes() == data, name
 
 
+@pytest.mark.slow  # ~20 s: a subprocess run, interrupted (make test-all)
 def test_ctrl_c_keeps_the_finished_episodes_and_says_how_to_resume(tmp_path, user_policies):
     cfg = _config(tmp_path, "'userpol:Slow'", seeds=6)
     out = tmp_path / "lb"

@@ -168,6 +168,7 @@ def _names_a_field(message: str, keys) -> bool:
     return any(re.search(rf"\b{re.escape(f)}\b", message) for f in fields if f)
 
 
+@pytest.mark.slow  # ~17 s: hypothesis over documents (make test-all)
 @settings(max_examples=600, deadline=None, derandomize=True)
 @given(ov=overrides, as_yaml=st.booleans())
 def test_any_overrides_or_yaml_document_loads_or_raises_value_error_naming_a_field(
@@ -307,6 +308,7 @@ def test_batched_vec_env_refuses_actions_of_another_shape():
             venv.step(bad)
 
 
+@pytest.mark.slow  # ~19 s: every field x every extreme value (make test-all)
 def test_every_field_with_every_extreme_value_loads_or_raises_value_error_naming_it():
     # exhaustive boundary values on every leaf of every section (the property test above
     # samples structure; this sweep is complete on values)

@@ -256,6 +256,7 @@ def zoo_run(tmp_path_factory):
     return folder
 
 
+@pytest.mark.slow  # ~40 s: rl-zoo3 trains an agent (make test-all)
 def test_rl_zoo3_train_runs_on_the_shipped_hyperparameters(zoo_run):
     run = zoo_run / "ppo" / "SoftContact-StaticCubes-v0_1"
     assert (run / "SoftContact-StaticCubes-v0.zip").is_file()
@@ -263,6 +264,7 @@ def test_rl_zoo3_train_runs_on_the_shipped_hyperparameters(zoo_run):
     assert "backend: reduced" in saved and "- 64" in saved  # n_steps / net_arch from the file
 
 
+@pytest.mark.slow  # ~25 s: trains, then records a video (make test-all)
 def test_zoo_shim_records_a_video_of_the_trained_agent(zoo_run):
     pytest.importorskip("moviepy")
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
@@ -299,6 +301,7 @@ def test_record_video_wrapper_writes_an_mp4(tmp_path, monkeypatch):
     assert len(videos) == 1 and videos[0].stat().st_size > 1000
 
 
+@pytest.mark.slow  # ~7 s (make test-all)
 def test_library_functions_leave_the_callers_process_settings_alone(tmp_path):
     import matplotlib
     import torch
