@@ -261,6 +261,7 @@ def test_compiled_lockin_ticks_equal_the_numpy_update(gate, monkeypatch):
     import copy
 
     from baselines import estimators as E
+    from baselines.estimators import lockin
 
     d, f, est = _closed_loop_probe_samples(
         [("cardiac", 0), ("random_tissue", 1001), ("static_cubes", 3)]
@@ -268,7 +269,7 @@ def test_compiled_lockin_ticks_equal_the_numpy_update(gate, monkeypatch):
     if gate is None:
         est = copy.deepcopy(est)
         est.gate = None
-    keys = (*E._LOCKIN_ROW_STATE, *E._LOCKIN_SHARED_STATE)
+    keys = (*lockin._LOCKIN_ROW_STATE, *lockin._LOCKIN_SHARED_STATE)
     closed = 0
     for rows in ((), (3,)):
         fast, slow = copy.deepcopy(est), copy.deepcopy(est)

@@ -17,8 +17,8 @@ from baselines.estimators import (
     RLSAdaptiveForgetting,
     RLSExponentialForgetting,
     RowBatch,
-    _rowdot,
 )
+from baselines.estimators.lockin import _rowdot
 from leaderboard.execute import (
     _make_env,
     _make_policy,

@@ -1,4 +1,4 @@
-"""The batched RLS tick compiled with numba: bit for bit :class:`baselines.estimators._RLSBase`'s
+"""The batched RLS tick compiled with numba: bit for bit :class:`baselines.estimators.rls._RLSBase`'s
 numpy update over a batch of independent estimators (one call per tick instead of about 20
 numpy calls).
 
