@@ -397,7 +397,8 @@ def test_ff_diagnostics_refuses_a_policy_without_feed_forward(capsys):
 def test_k_safe_is_the_episode_tissues_stiffest_probe_stiffness_cached_or_not():
     # Policy.k_safe comes from a cache keyed by (scenario, tissue): it must still follow the
     # episode's tissue and equal the uncached ground truth
-    from baselines.policies import FixedGains, _stiffest_probe
+    from baselines.policies import FixedGains
+    from baselines.policies.base import _stiffest_probe
 
     env = SoftContactEnv("random_tissue", backend="reduced")
     pol = FixedGains(env)

@@ -9,7 +9,7 @@ import pytest
 import scipy.linalg
 
 from baselines.motion import FourierMotionEKF, _inverse_1x1
-from baselines.policies import _clip
+from baselines.policies.base import _clip
 from leaderboard.execute import _make_env, _make_policy
 from leaderboard.suite import EpisodeTask
 
