@@ -1,0 +1,7 @@
+"""``python -m baselines.studies.estimator_bench``."""
+
+import sys
+
+from baselines.studies.estimator_bench.cli import main
+
+sys.exit(main())
