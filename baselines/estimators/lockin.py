@@ -322,6 +322,7 @@ class LockInEstimator(_Estimator):
         """``[A, B]`` of the bilinear model with this ``K`` and ``C`` (N/m):
         ``A = K + 2 C / T``, ``B = K - 2 C / T``."""
         k, c = self.stiffness, self.damping
+        # A = K + 2 C / T ;  B = K - 2 C / T
         return np.stack((k + 2 * c / self.dt, k - 2 * c / self.dt), axis=-1)
 
     @property
