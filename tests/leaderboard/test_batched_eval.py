@@ -17,8 +17,8 @@ from baselines.estimators import (
     RLSAdaptiveForgetting,
     RLSExponentialForgetting,
     RowBatch,
-    _rowdot,
 )
+from baselines.estimators.lockin import _rowdot
 from leaderboard.cells import (
     _run_batched,
     _share_estimators,
@@ -318,7 +318,7 @@ def _closed_loop_probe_channel(policy: str, seeds: range, duration_s: float):
 
 
 def test_kalman_row_batch_equals_filterpy_on_a_closed_loop_episode():
-    # the stacked filter (baselines.estimators._KalmanRows) against filterpy's, tick by tick
+    # the stacked filter (baselines.estimators.kalman._KalmanRows) against filterpy's, tick by tick
     # on what adaptive_kf's estimator saw in closed loop: the state, P and the residual
     n, t = 3, 20
     d, f = _closed_loop_probe_channel("adaptive_kf", range(n), 2.0)
