@@ -9,13 +9,8 @@ import pytest
 import scipy.linalg
 
 from baselines.motion import FourierMotionEKF, _inverse_1x1
-<<<<<<< HEAD
-from baselines.policies import _clip
-from leaderboard.episodes import _make_env, _make_policy
-=======
 from baselines.policies.base import _clip
-from leaderboard.execute import _make_env, _make_policy
->>>>>>> estim
+from leaderboard.episodes import _make_env, _make_policy
 from leaderboard.suite import EpisodeTask
 
 SCENARIOS = ["static_cubes", "pulsating_membrane", "cardiac", "random_tissue"]
