@@ -66,7 +66,7 @@ perf: $(STAMP)
 
 # the documentation site (mkdocs.yml) -> site/; --strict: a broken link or reference fails it
 docs: $(STAMP)
-	$(BIN)/mkdocs build --strict --site-dir site
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
 
 clean-venv:
 	rm -rf $(VENV)
