@@ -273,15 +273,17 @@ def _rollout(env, act, first_seed: int) -> dict:
     first_contact = np.full(n, -1)
     forces: list[list[np.ndarray]] = [[] for _ in range(n)]
     log_ratio = []  # log(K_hat / K_probe_true) in contact
+    gains = []  # (K_hat N/m, K_P / K_hat m/N, K_I / K_hat m/(N s)) per step
     causes: list[str] = [""] * n
     while alive.any():
         a = np.asarray(act(obs), dtype=np.float64).reshape(n, -1)
         obs, reward, dones, infos = env.step(a.astype(np.float32))
         clipped = np.clip(a, -1.0, 1.0)
-        k_hat = mapper.stiffness(clipped[:, 0])
+        k_hat, kp, ki, _ = mapper.to_params(clipped)
         for i in np.flatnonzero(alive):
             info = infos[i]
             actions.append(clipped[i])
+            gains.append((k_hat[i], kp[i] / k_hat[i], ki[i] / k_hat[i]))
             for k in REWARD_TERMS:
                 terms[k].append(float(info[f"reward_{k}"]))
             ret[i] += float(reward[i])
@@ -304,6 +306,8 @@ def _rollout(env, act, first_seed: int) -> dict:
         force_metrics(np.concatenate(f), t.force_desired_n, t.dt_s, 1.0)["rmse_n"] for f in forces
     ]
     acts = np.asarray(actions)
+    g = np.asarray(gains)
+    k0, kp0, ki0, _ = (float(v[0]) for v in mapper.to_params(np.zeros((1, mapper.dim))))
     return {
         "episodes": n,
         "return_mean": float(ret.mean()),
@@ -322,6 +326,12 @@ def _rollout(env, act, first_seed: int) -> dict:
         "k_hat_over_k_true_iqr": (
             np.exp(np.percentile(log_ratio, [25, 75])).round(4).tolist() if log_ratio else None
         ),
+        # the admittance law's increment is linear in C K_P and C K_I (C = 1/(c K_hat)): their
+        # mean over the steps against the zero action's is the loop's effective gain
+        "k_hat_geometric_mean_n_per_m": float(np.exp(np.log(g[:, 0]).mean())),
+        "k_hat_harmonic_mean_n_per_m": float(1.0 / (1.0 / g[:, 0]).mean()),
+        "kp_over_k_hat_vs_zero_action": float(g[:, 1].mean() / (kp0 / k0)),
+        "ki_over_k_hat_vs_zero_action": float(g[:, 2].mean() / (ki0 / k0)),
         "_tissues": tissues,
     }
 
@@ -577,6 +587,7 @@ def diagnose(settings: DiagnoseSettings, command: str | None = None) -> dict:
             for kk in ("unsafe", "unsafe_causes", "length_mean", "length_min", "actions")
         }
     report = {
+        "exploration_scale": _exploration_scale(model, record),
         "settings": {**asdict(settings), "out": str(out)},
         "command": command,
         "algo": run["algo"],
@@ -594,6 +605,20 @@ def diagnose(settings: DiagnoseSettings, command: str | None = None) -> dict:
     write_text_atomic(out / "diagnosis.json", json.dumps(report, indent=2, default=_json))
     write_text_atomic(out / "diagnosis.md", to_markdown(report))
     return report
+
+
+def _exploration_scale(model, record: _Record) -> dict:
+    """PPO's state-independent ``log_std`` before and after training; SAC's entropy
+    coefficient after training."""
+    out: dict[str, Any] = {}
+    if "log_std" in record.initial_state:
+        out["log_std_initial"] = record.initial_state["log_std"].tolist()
+        out["log_std_trained"] = model.policy.log_std.detach().numpy().round(4).tolist()
+    if getattr(model, "log_ent_coef", None) is not None:
+        out["ent_coef_trained"] = float(model.log_ent_coef.exp().item())
+    elif getattr(model, "ent_coef_tensor", None) is not None:
+        out["ent_coef_trained"] = float(model.ent_coef_tensor.item())
+    return out
 
 
 def _json(o):
@@ -623,8 +648,8 @@ def to_markdown(report: dict) -> str:
         "| policy | return | "
         + " | ".join(f"r_{t}/step" for t in REWARD_TERMS)
         + " | RMSE (N) | unsafe (causes) | length mean [min] | first contact step "
-        "| K_hat/K_true median |",
-        "|---" * (8 + len(REWARD_TERMS)) + "|",
+        "| K_hat/K_true median | K_hat harmonic (N/m) | C K_P, C K_I vs zero action |",
+        "|---" * (10 + len(REWARD_TERMS)) + "|",
     ]
     rows = dict(report["policies"])
     rows["zero_action"] = report["zero_action"]["zero_action_episodes"]
@@ -635,7 +660,9 @@ def to_markdown(report: dict) -> str:
             + " | ".join(_g(r["terms_mean_per_step"][t]) for t in REWARD_TERMS)
             + f" | {_g(r['rmse_n_mean'])} | {r['unsafe']}/{r['episodes']} ({causes}) "
             f"| {r['length_mean']:.0f} [{r['length_min']}] | {_g(r['first_contact_step_mean'])} "
-            f"| {_g(r['k_hat_over_k_true_median'])} |"
+            f"| {_g(r['k_hat_over_k_true_median'])} | {_g(r['k_hat_harmonic_mean_n_per_m'])} "
+            f"| {_g(r['kp_over_k_hat_vs_zero_action'], 3)}, "
+            f"{_g(r['ki_over_k_hat_vs_zero_action'], 3)} |"
         )
     lines += ["", "Actions (mean / std / fraction at |a| >= 0.99) per dimension:", ""]
     dims = list(next(iter(rows.values()))["actions"])
@@ -677,6 +704,8 @@ def to_markdown(report: dict) -> str:
         f"{_g(n['normalised_reward']['std'])}, {_g(n['normalised_reward']['frac_at_clip'])} of "
         f"steps at clip {n['normalised_reward']['clip_reward']}; gamma {n['gamma']}: horizon "
         f"{_g(n['effective_horizon_steps'])} steps against {n['episode_steps']} per episode.",
+        "",
+        f"Exploration scale: {report['exploration_scale']}",
         "",
         "Truncation: " + ", ".join(f"{k} {_g(v)}" for k, v in report["truncation"].items()),
         "",
