@@ -461,6 +461,8 @@ def _normalisation(record: _Record, run: dict, hp: dict, cfg) -> dict:
             obs[name] = {
                 "mean": _fmt(m),
                 "std": _fmt(np.sqrt(v)),
+                # the std the policy sees: VecNormalize divides by sqrt(var + epsilon)
+                "normalised_std": _fmt(np.sqrt(v / (v + venv.epsilon))),
             }
         out["obs_rms"] = obs
     out["obs_rms_count"] = float(rms.count)

@@ -137,3 +137,28 @@ def test_unsafe_penalty_keeps_its_steps_left_scaling_after_reward_normalisation(
     early = venv.normalize_reward(np.array([-(t.weight_unsafe + t.max_episode_steps - 1)]))
     late = venv.normalize_reward(np.array([-(t.weight_unsafe + 100.0)]))
     assert early[0] < late[0]  # an unsafe end 449 steps early costs more than 100 steps early
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "issue 25 (docs/agents-diagnosis.md): the probe displacement samples (m) have a std "
+        "of 2-6e-5 m after training; VecNormalize's epsilon 1e-8 (on the variance) then "
+        "shrinks them to a normalised std of 0.2-0.5 instead of 1"
+    ),
+)
+def test_probe_displacement_keeps_unit_scale_after_observation_normalisation():
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from agents.hyperparams import load_hyperparams
+    from softcontact_env.envs import SoftContactEnv
+
+    hp = load_hyperparams("ppo")
+    env = SoftContactEnv(hp["scenario"], backend="reduced")
+    venv = VecNormalize(DummyVecEnv([lambda: env]), **hp["normalize"])
+    sl = env.obs_layout["probe_displacement"]
+    std = 3.36e-5  # m, the running std measured after 100k PPO steps (seed 0)
+    venv.obs_rms.var[sl] = std**2
+    sample = np.zeros(env.observation_space.shape, dtype=np.float32)
+    sample[sl] = std  # one standard deviation
+    assert venv.normalize_obs(sample)[sl].min() > 0.9
