@@ -73,7 +73,9 @@ nav:
   - Physics: physics.md
   - Tissue: tissue.md
   - The reference method: reference-method.md
-  - Agents: agents.md
+  - Agents:
+      - Training and tools: agents.md
+      - Why they do not learn yet: agents-diagnosis.md
   - Leaderboard:
       - How it works: leaderboard.md
       - The tables: leaderboard-table.md
