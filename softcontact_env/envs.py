@@ -55,10 +55,12 @@ def make_backend(
     action_mode: str,
     render_mode: str | None = None,
     backend_options: Mapping[str, Any] | None = None,
+    step_path: str = "auto",
 ) -> Backend:
     """Construct the named backend for ``n_envs`` environments; ``backend_options`` are the
     PyBullet backend's keyword arguments (``solver_iterations``, ``jacobian_every``, ...;
-    see :class:`softcontact_env.backends.pybullet.PyBulletBackend`)."""
+    see :class:`softcontact_env.backends.pybullet.PyBulletBackend`); ``step_path`` the
+    step's path (:data:`softcontact_env.backends.base.STEP_PATHS`)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r}: must be one of {BACKENDS}")
     if action_mode not in ACTION_MODES:
@@ -75,7 +77,7 @@ def make_backend(
                 f"backend_options={options!r}: the reduced backend takes none "
                 "(its robot is set in the scenario's robot section)"
             )
-        return ReducedBackend(scenario, n_envs, action_mode)
+        return ReducedBackend(scenario, n_envs, action_mode, step_path=step_path)
     if n_envs != 1:
         raise ValueError(
             f"num_envs={n_envs}: the pybullet backend runs one environment per "
@@ -88,11 +90,14 @@ def make_backend(
         "n_envs",
         "action_mode",
         "render_mode",
+        "step_path",
     }
     for key in options:
         if key not in allowed:
             raise ValueError(f"backend_options.{key}: not an option (one of {sorted(allowed)})")
-    return PyBulletBackend(scenario, action_mode=action_mode, render_mode=render_mode, **options)
+    return PyBulletBackend(
+        scenario, action_mode=action_mode, render_mode=render_mode, step_path=step_path, **options
+    )
 
 
 _DOC_TABLE = """
@@ -181,6 +186,7 @@ _DOC_TABLE = """
     | ``overrides`` | ``None`` | any config field by dotted key, e.g. ``{"sensor.noise_std_n": 0.0}`` |
     | ``render_mode`` | ``None`` | ``"rgb_array"`` or ``"human"`` (pybullet backend; ``"human"`` needs a display) |
     | ``backend_options`` | ``None`` | the PyBullet backend's settings, e.g. ``{"solver_iterations": 50}`` |
+    | ``step_path`` | ``"auto"`` | how a step is computed, the same numbers bit for bit on every path: ``"auto"`` (the fastest that runs here), ``"reference"`` (the batched numpy loop every fast path is checked against), ``"batched"`` (that loop with the contact law compiled), ``"float"`` (N = 1 in plain floats), ``"compiled"`` (numba kernels; ``ValueError`` where they cannot run). The choice and its reason: ``env.unwrapped.sim.step_path``, ``env.unwrapped.sim.step_path_reason`` |
 
     ## Version history
     * v0: initial release.
@@ -224,6 +230,7 @@ class SoftContactEnv(_SimAccess, gym.Env):
         overrides: Mapping[str, Any] | None = None,
         render_mode: str | None = None,
         backend_options: Mapping[str, Any] | None = None,
+        step_path: str = "auto",
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -236,7 +243,7 @@ class SoftContactEnv(_SimAccess, gym.Env):
         self.render_mode = render_mode
         self.backend_name = backend
         self.sim = make_backend(
-            self.scenario, backend, 1, action_mode, render_mode, backend_options
+            self.scenario, backend, 1, action_mode, render_mode, backend_options, step_path
         )
         self.action_space = self.sim.mapper.space
         self.observation_space = self.sim.task.observation_space
@@ -312,6 +319,7 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
         overrides: Mapping[str, Any] | None = None,
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
+        step_path: str = "auto",
     ):
         if backend != "reduced":
             raise ValueError(
@@ -323,7 +331,7 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
         self.scenario = resolve_scenario(
             scenario, overrides, force_desired_n, duration_s, decision_ticks
         )
-        self.sim = make_backend(self.scenario, backend, num_envs, action_mode)
+        self.sim = make_backend(self.scenario, backend, num_envs, action_mode, step_path=step_path)
         self.num_envs = self.sim.n_envs
         self.max_episode_steps = max_episode_steps
         self.single_action_space = self.sim.mapper.space

@@ -62,7 +62,7 @@ import pybullet
 import pybullet_data
 from pybullet_utils import bullet_client
 
-from softcontact_env.backends.reduced import Backend, _compiled_kernel_usable
+from softcontact_env.backends.base import Backend
 from softcontact_env.config import ScenarioConfig, load_scenario
 from softcontact_env.physics.contact import ContactState, StepPlan
 from softcontact_env.tools.io import write_text_atomic
@@ -193,6 +193,7 @@ class PyBulletBackend(Backend):
         cartesian_gain: float = 0.05,
         lateral_tolerance_m: float = 5e-5,
         solver_iterations: int = 10,
+        step_path: str = "auto",
     ):
         if n_envs != 1:
             raise ValueError(f"n_envs={n_envs}: the pybullet backend runs one environment")
@@ -265,7 +266,7 @@ class PyBulletBackend(Backend):
         self._tick = 0
         # the step's block (sensor, filters, admittance law, bookkeeping) compiled; the ticks
         # stay the arm's own PyBullet calls
-        self.compiled = self.blocked and _compiled_kernel_usable(self)
+        self._select_step_path(step_path)
         self._resolved_rate_kernel = None
         #: with :attr:`compiled`, run the step's ticks in :meth:`_inline_ticks` (one loop,
         #: state in local variables) instead of tick by tick through :meth:`_arm_tick` and

@@ -13,8 +13,10 @@ across runs.
   with the tissue field evaluated every tick.
 * ``reduced``: the reduced vector env stepped with a constant action at N = 1, 16, 64, 1024;
   at N = 1 the default (the compiled step, :mod:`softcontact_env.kernels`), the plain-float
-  step and the batched loop, and the ratios; at N = 16 the default (the compiled rows, up to
-  ``ReducedBackend.ROWS_MAX`` environments) and the batched loop, and their ratio.
+  step, the batched loop and the reference (``step_path`` ``"float"``, ``"batched"``,
+  ``"reference"``), and the ratios; at N = 16 the default (the compiled rows, up to
+  ``ReducedBackend.ROWS_MAX`` environments), the batched loop and the reference; at N = 1024
+  the default (the batched loop), the compiled rows and the reference.
 * ``pybullet``: the PyBullet env stepped with a constant action, and a bare
   ``stepSimulation`` loop of the same URDF, and their ratio; the same with the earlier tick
   loop (``inline_ticks = False``); and the env's tick split into the time inside its
@@ -125,19 +127,10 @@ def bench_reduced(
     seconds: float = 1.0, scenario: str = "static_cubes", repeats: int = 5
 ) -> list[dict]:
 
-    def per_step_s(
-        n: int,
-        blocked: bool | None = None,
-        compiled: bool | None = None,
-        compiled_rows: bool | None = None,
-    ) -> float:
-        env = SoftContactVectorEnv(num_envs=n, scenario=scenario, backend="reduced")
-        if blocked is not None:
-            env.sim.blocked = blocked
-        if compiled is not None:
-            env.sim.compiled = compiled
-        if compiled_rows is not None:
-            env.sim.compiled_rows = compiled_rows
+    def per_step_s(n: int, step_path: str = "auto") -> float:
+        env = SoftContactVectorEnv(
+            num_envs=n, scenario=scenario, backend="reduced", step_path=step_path
+        )
         env.reset(seed=0)
         action = np.tile(env.mapper.from_params(530.0), (n, 1))
         return best_time(lambda: env.step(action), seconds, repeats)
@@ -160,10 +153,12 @@ def bench_reduced(
             # the earlier paths of N = 1, timed right after the default (the compiled step;
             # figures of one run compare, the machine may be noisy): the plain-float step
             # and the batched tick-by-tick loop
-            floats = per_step_s(1, compiled=False)
+            floats = per_step_s(1, "float")
             rows.append(emit("reduced_step_float_loop", floats * 1e3, "ms/step", 1))
-            batched = per_step_s(1, blocked=False)
+            batched = per_step_s(1, "batched")
             rows.append(emit("reduced_step_batched_loop", batched * 1e3, "ms/step", 1))
+            reference = per_step_s(1, "reference")
+            rows.append(emit("reduced_step_reference", reference * 1e3, "ms/step", 1))
             # the default single-env step (compiled where numba is there) over the batched loop
             rows.append(
                 emit("reduced_float_loop_speedup", batched / per_step, "x", 1, target=">= 10")
@@ -172,9 +167,17 @@ def bench_reduced(
         if n == 16:
             # N <= ReducedBackend.ROWS_MAX: the compiled rows (the default) against the
             # batched loop, timed right after
-            loop = per_step_s(16, compiled_rows=False)
+            loop = per_step_s(16, "batched")
             rows.append(emit("reduced_step_batched_loop", loop * 1e3, "ms/step", 16))
             rows.append(emit("reduced_compiled_rows_speedup", loop / per_step, "x", 16))
+            reference = per_step_s(16, "reference")
+            rows.append(emit("reduced_step_reference", reference * 1e3, "ms/step", 16))
+        if n == 1024:
+            # beyond ROWS_MAX the batched loop (the default) against the compiled rows
+            # and the reference, timed right after
+            for path in ("compiled", "reference"):
+                other = per_step_s(n, path)
+                rows.append(emit(f"reduced_step_{path}", other * 1e3, "ms/step", n))
     return rows
 
 

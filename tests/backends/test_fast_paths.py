@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from softcontact_env.backends.reduced import _numpy_sum
 from softcontact_env.envs import SoftContactEnv, SoftContactVectorEnv
 from softcontact_env.physics.filters import StreamingFIR, lowpass_taps
+from softcontact_env.physics.tissue import _numpy_sum
 
 SCENARIOS = ["static_cubes", "pulsating_membrane", "cardiac", "random_tissue"]
 
@@ -31,15 +31,11 @@ def _actions(mode: str, rng: np.random.Generator, k: int, episode: int) -> np.nd
     return a
 
 
-def _rollout(scenario: str, mode: str, seed: int, path: str | bool, steps: int, **kw):
-    """A rollout on ``path``: "compiled", "float" (True: the default), or "batched" (False)."""
-    env = SoftContactEnv(scenario, backend="reduced", action_mode=mode, **kw)
-    assert env.sim.blocked  # a fast path is the default at N = 1
-    assert env.sim.compiled  # numba is a dependency: the compiled step is the default
-    path = {True: "default", False: "batched"}.get(path, path)
-    env.sim.blocked = path != "batched"
-    if path == "float":
-        env.sim.compiled = False
+def _rollout(scenario: str, mode: str, seed: int, path: str, steps: int, **kw):
+    """A rollout on ``step_path=path``: "auto", "compiled", "float", "reference"."""
+    env = SoftContactEnv(scenario, backend="reduced", action_mode=mode, step_path=path, **kw)
+    # numba is a dependency: the compiled step is the default at N = 1
+    assert env.sim.step_path == ("compiled" if path == "auto" else path)
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     out = [("reset", obs)]
@@ -77,7 +73,7 @@ def test_single_reduced_env_fast_path_equals_the_batched_loop_bit_for_bit(scenar
     seeds = [0, 7, 1_000_003] if scenario == "random_tissue" else [0]
     ends = set()
     for seed in seeds:
-        slow = _rollout(scenario, mode, seed, "batched", 300, duration_s=2.4)
+        slow = _rollout(scenario, mode, seed, "reference", 300, duration_s=2.4)
         for path in ("compiled", "float"):
             fast = _rollout(scenario, mode, seed, path, 300, duration_s=2.4)
             _assert_identical(fast, slow)
@@ -104,14 +100,45 @@ def test_single_reduced_env_fast_path_equals_the_batched_loop_bit_for_bit(scenar
 @pytest.mark.parametrize("ticks", [7, 50])
 def test_fast_path_equals_the_batched_loop_for_other_step_lengths(ticks):
     # 7 ticks: low-pass windows that are no multiple of 8; 50: the step as long as the latency
-    slow = _rollout("cardiac", "gains_ff", 1, "batched", 150, duration_s=1.5, decision_ticks=ticks)
+    slow = _rollout(
+        "cardiac", "gains_ff", 1, "reference", 150, duration_s=1.5, decision_ticks=ticks
+    )
     for path in ("compiled", "float"):
         fast = _rollout("cardiac", "gains_ff", 1, path, 150, duration_s=1.5, decision_ticks=ticks)
         _assert_identical(fast, slow)
 
 
 def test_a_step_longer_than_the_latency_runs_the_batched_loop():
-    assert not SoftContactEnv("static_cubes", backend="reduced", decision_ticks=60).sim.blocked
+    sim = SoftContactEnv("static_cubes", backend="reduced", decision_ticks=60).sim
+    assert sim.step_path == "batched"
+    assert "latency (50 ticks) is shorter than the step (60 ticks)" in sim.step_path_reason
+    with pytest.raises(ValueError, match="step_path='compiled': the command latency"):
+        SoftContactEnv("static_cubes", backend="reduced", decision_ticks=60, step_path="compiled")
+
+
+@pytest.mark.parametrize(
+    ("n", "path", "reason"),
+    [
+        (1, "compiled", "compiled: numba available, N=1"),
+        (3, "compiled", "compiled: numba available, N=3 <= ROWS_MAX=256"),
+        (257, "batched", "batched: N=257 > ROWS_MAX=256"),
+    ],
+)
+def test_auto_chooses_one_path_and_says_why(n, path, reason):
+    sim = SoftContactVectorEnv(num_envs=n, scenario="static_cubes").sim
+    assert (sim.step_path, sim.step_path_reason) == (path, reason)
+
+
+def test_step_path_is_set_through_gym_make_and_checked():
+    import gymnasium as gym
+
+    env = gym.make("SoftContact/StaticCubes-v0", backend="reduced", step_path="reference")
+    assert env.unwrapped.sim.step_path == "reference"
+    assert env.unwrapped.sim.step_path_reason.startswith("reference: requested")
+    with pytest.raises(ValueError, match="step_path='fast'"):
+        SoftContactEnv("static_cubes", backend="reduced", step_path="fast")
+    with pytest.raises(ValueError, match="step_path='float': N=2"):
+        SoftContactVectorEnv(num_envs=2, scenario="static_cubes", step_path="float")
 
 
 def test_perf_quick_prints_both_single_env_paths():
@@ -147,16 +174,15 @@ def test_perf_quick_prints_both_single_env_paths():
     assert rows["reduced_float_loop_speedup"]["value"] > 0
 
 
-@pytest.mark.parametrize("rows", [True, False])
-def test_vector_env_of_one_takes_the_fast_path_and_matches_a_batch(rows):
+@pytest.mark.parametrize("path", ["compiled", "reference"])
+def test_vector_env_of_one_takes_the_fast_path_and_matches_a_batch(path):
     # sub-environment 0 of a batch of 3 (the compiled rows, or the batched loop) equals a
     # vector env of 1 (the compiled step), so the vector env keeps its batch-equals-singles
     # guarantee
     actions = np.random.default_rng(2).uniform(-0.5, 0.5, (60, 3, 3))
     one = SoftContactVectorEnv(num_envs=1, scenario="cardiac")
-    three = SoftContactVectorEnv(num_envs=3, scenario="cardiac")
-    assert one.sim.blocked and not three.sim.blocked and three.sim.compiled_rows
-    three.sim.compiled_rows = rows
+    three = SoftContactVectorEnv(num_envs=3, scenario="cardiac", step_path=path)
+    assert one.sim.step_path == "compiled" and three.sim.step_path == path
     o1, _ = one.reset(seed=4)
     o3, _ = three.reset(seed=4)
     assert np.array_equal(o1[0], o3[0])
@@ -236,14 +262,16 @@ def test_compiled_pairwise_sum_is_numpys_sum(n):
 def test_compiled_step_needs_numbas_blas_to_agree_with_numpys(monkeypatch):
     # the kernel's two FIR products go through scipy's BLAS: where it does not sum as numpy's
     # does (checked on the step's shapes), the plain-float step runs instead
-    import softcontact_env.backends.reduced as backend
+    import softcontact_env.backends.base as backend
     import softcontact_env.kernels as compiled
 
-    assert SoftContactEnv("cardiac", backend="reduced").sim.compiled
+    assert SoftContactEnv("cardiac", backend="reduced").sim.step_path == "compiled"
     monkeypatch.setattr(backend, "_BLAS_CHECKS", {})
     monkeypatch.setattr(compiled, "blas_agrees", lambda *args: False)
     env = SoftContactEnv("cardiac", backend="reduced")
-    assert env.sim.blocked and not env.sim.compiled
+    assert env.sim.step_path == "float" and "BLAS" in env.sim.step_path_reason
+    with pytest.raises(ValueError, match="step_path='compiled': numba's BLAS"):
+        SoftContactEnv("cardiac", backend="reduced", step_path="compiled")
     env.reset(seed=0)
     assert np.isfinite(env.step(env.action_space.sample())[1])
 
@@ -252,7 +280,7 @@ def test_a_step_of_more_than_128_ticks_is_not_compiled():
     # numpy's pairwise sums are reproduced up to 128 terms
     kw = {"decision_ticks": 129, "duration_s": 2.58, "overrides": {"robot.total_delay_s": 0.2}}
     env = SoftContactEnv("static_cubes", backend="reduced", **kw)
-    assert env.sim.blocked and not env.sim.compiled
+    assert env.sim.step_path == "float" and "129 ticks" in env.sim.step_path_reason
 
 
 def _nodules(scenario: str, radius_m: float, depth_m: float, modulus) -> list[dict]:
@@ -302,7 +330,7 @@ def test_fast_paths_sum_many_depth_terms_in_numpys_order(scenario):
     nodules = _nodules(scenario, 0.003, 0.004, modulus)
     assert not _binds(scenario, nodules)
     ov = {"tissue.nodules": nodules}
-    slow = _rollout(scenario, "gains", 0, "batched", 300, duration_s=2.4, overrides=ov)
+    slow = _rollout(scenario, "gains", 0, "reference", 300, duration_s=2.4, overrides=ov)
     for path in ("compiled", "float"):
         fast = _rollout(scenario, "gains", 0, path, 300, duration_s=2.4, overrides=ov)
         _assert_identical(fast, slow)
@@ -318,7 +346,7 @@ def test_fast_paths_agree_where_overlapping_stiff_nodules_hit_the_bound(scenario
     nodules = _nodules(scenario, 0.012, 0.002, lambda i: 200e3 + 30e3 * i)
     assert _binds(scenario, nodules)
     ov = {"tissue.nodules": nodules}
-    slow = _rollout(scenario, "gains", 0, "batched", 300, duration_s=2.4, overrides=ov)
+    slow = _rollout(scenario, "gains", 0, "reference", 300, duration_s=2.4, overrides=ov)
     for path in ("compiled", "float"):
         fast = _rollout(scenario, "gains", 0, path, 300, duration_s=2.4, overrides=ov)
         _assert_identical(fast, slow)

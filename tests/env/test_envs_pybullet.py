@@ -210,10 +210,8 @@ def test_blocked_loop_equals_the_batched_loop():
     # (compiled=False) or compiled (the default), gives what the generic tick-by-tick loop of
     # Backend gives, bit for bit
     def rollout(path):
-        env = SoftContactEnv("cardiac", backend="pybullet")
-        assert env.sim.blocked and env.sim.compiled
-        env.sim.blocked = path != "batched"
-        env.sim.compiled = path == "compiled"
+        env = SoftContactEnv("cardiac", backend="pybullet", step_path=path)
+        assert env.sim.step_path == path
         env.reset(seed=3)
         rows, infos = [], []
         for k in range(40):
@@ -223,7 +221,7 @@ def test_blocked_loop_equals_the_batched_loop():
         env.close()
         return np.array(rows), infos
 
-    slow, slow_infos = rollout("batched")
+    slow, slow_infos = rollout("reference")
     for path in ("compiled", "float"):
         fast, fast_infos = rollout(path)
         assert np.array_equal(fast, slow), path

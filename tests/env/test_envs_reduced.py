@@ -111,10 +111,10 @@ def test_overshoot_and_unsafe_terms_follow_the_formula_with_other_weights(check_
     assert min(overshoots) < 0
 
 
-@pytest.mark.parametrize("rows", [True, False])
+@pytest.mark.parametrize("path", ["auto", "reference"])
 @pytest.mark.parametrize("env_id", ["SoftContact/StaticCubes-v0", "SoftContact/RandomTissue-v0"])
-def test_vector_env_equals_single_envs(env_id, rows):
-    # rows: the compiled rows (the default at N = 5) or the batched loop
+def test_vector_env_equals_single_envs(env_id, path):
+    # the compiled rows (the default at N = 5) or the batched numpy loop
     n, steps = 5, 40
     venv = gym.make_vec(
         env_id,
@@ -122,9 +122,10 @@ def test_vector_env_equals_single_envs(env_id, rows):
         vectorization_mode="vector_entry_point",
         backend="reduced",
         duration_s=0.5,
+        step_path=path,
     )
     assert isinstance(venv.unwrapped, gym.vector.VectorEnv)
-    venv.unwrapped.sim.compiled_rows = rows
+    assert venv.unwrapped.sim.step_path == ("compiled" if path == "auto" else path)
     rng = np.random.default_rng(1)
     actions = rng.uniform(-1, 1, (steps, n, 3)).astype(np.float32)
     obs_v, _ = venv.reset(seed=100)
@@ -172,8 +173,10 @@ def test_an_env_is_the_same_alone_and_beside_tissues_with_depth_structure(rows):
         policy.reset(info)
         action.append(policy.act(obs, info))
     action = np.array(action, dtype=np.float32)
-    venv = SoftContactVectorEnv(n, "random_tissue", backend="reduced")
-    venv.sim.compiled_rows = rows  # the compiled rows (the default) or the batched loop
+    # the compiled rows (the default) or the batched numpy loop
+    venv = SoftContactVectorEnv(
+        n, "random_tissue", backend="reduced", step_path="compiled" if rows else "reference"
+    )
     obs_v, _ = venv.reset(seed=0)
     trace, forces = [obs_v], [None]
     done = np.zeros(n, dtype=bool)
@@ -529,12 +532,12 @@ def test_admittance_law_run_on_a_block_equals_tick_by_tick():
         assert np.array_equal(blk.run(f), ticks)
 
 
-def _vector_rollout(scenario, n, compiled_rows, action_mode, steps, seed=3):
+def _vector_rollout(scenario, n, path, action_mode, steps, seed=3):
     venv = SoftContactVectorEnv(
-        n, scenario, backend="reduced", action_mode=action_mode, duration_s=1.0
+        n, scenario, backend="reduced", action_mode=action_mode, duration_s=1.0, step_path=path
     )
-    assert venv.sim.compiled_rows  # the default below ReducedBackend.ROWS_MAX
-    venv.sim.compiled_rows = compiled_rows
+    # the compiled rows are the default below ReducedBackend.ROWS_MAX
+    assert venv.sim.step_path == ("compiled" if path == "auto" else path)
     rng = np.random.default_rng(seed)
     out = [venv.reset(seed=10)]
     for _ in range(steps):
@@ -556,8 +559,8 @@ def test_compiled_rows_equal_the_batched_loop(scenario, action_mode):
     autoreset: observations, rewards, flags and every info entry equal bit for bit, with the
     same dtypes and shapes."""
     n, steps = 3, 60
-    fast = _vector_rollout(scenario, n, True, action_mode, steps)
-    loop = _vector_rollout(scenario, n, False, action_mode, steps)
+    fast = _vector_rollout(scenario, n, "auto", action_mode, steps)
+    loop = _vector_rollout(scenario, n, "reference", action_mode, steps)
     ended = 0
     for k, (a, b) in enumerate(zip(fast, loop, strict=True)):
         for x, y in zip(a[:-1], b[:-1], strict=True):
