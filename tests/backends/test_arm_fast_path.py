@@ -114,8 +114,8 @@ def test_inline_ticks_equal_the_earlier_loop_bit_for_bit(scenario, options, mode
 
 
 def test_inline_ticks_need_the_compiled_step():
-    env = SoftContactEnv("static_cubes", backend="pybullet")
-    env.sim.compiled = False  # the plain-float step runs the earlier loop, inline or not
+    # the plain-float step runs the earlier loop, inline or not
+    env = SoftContactEnv("static_cubes", backend="pybullet", step_path="float")
     calls = []
     env.sim._inline_ticks = lambda *args: calls.append(args)
     env.reset(seed=0)
