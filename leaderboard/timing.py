@@ -11,17 +11,14 @@ cell's seeds can speed the leaderboard's reduced part up:
   ``= 1 / (1 - step share)`` (Amdahl's law): the most any speed-up of the env step alone can
   give the reduced part;
 * ``vector_env_step``: seconds per sub-env step of the reduced vector env at N = 1 and at
-  N = ``--seeds`` (a cell's seeds; its compiled rows, what a cell steps, and the batched
-  loop), stepped with a constant action as :func:`softcontact_env.tools.perf.bench_reduced` does;
+  N = ``--seeds`` (a cell's seeds; its compiled rows, what a cell steps, ``step_path``
+  ``"compiled"``, and the batched loop, ``"reference"``), stepped with a constant action as :func:`softcontact_env.tools.perf.bench_reduced` does;
 * ``rls_update``: seconds per seed and 1 kHz tick of :class:`RLSAdaptiveForgetting`'s update
   at batch shape ``()`` and ``(seeds,)``: what stepping the estimators batched would save;
 * ``rls_step``: the same per seed and tick for a whole 20-tick step as the leaderboard runs
   it: ``update_ticks`` of one estimator (N = 1; compiled, and ``path="numpy"`` with
   ``baselines.estimators.COMPILED_TICKS`` off) and :meth:`RowBatch.step` of ``--seeds`` of
   them (N = seeds);
-* ``tissue_force``: microseconds per tick of a vector env's contact (``Tissue.force`` for
-  tool and probe on ``--seeds`` cardiac envs: a layer and a nodule), compiled and with
-  ``Tissue.compiled_force`` off (``path="numpy"``);
 * ``tanh_libm_mismatch``: the share of 50 000 arguments in [0, 3) on which numpy's float64
   ``tanh`` (SIMD on this CPU) and libm's (``math.tanh``, what numba compiles to) differ: the
   RLS forgetting law ``mu = tanh(|e| / e0)`` compiled with numba would not be bit-identical
@@ -161,9 +158,10 @@ def _vector_step_s(n: int, seconds: float, rows: bool = True) -> float:
     from softcontact_env.envs import SoftContactVectorEnv
     from softcontact_env.tools.perf import best_time
 
-    env = SoftContactVectorEnv(num_envs=n, scenario="static_cubes", backend="reduced")
-    if not rows:
-        env.sim.compiled_rows = False
+    path = "auto" if rows else "reference"
+    env = SoftContactVectorEnv(
+        num_envs=n, scenario="static_cubes", backend="reduced", step_path=path
+    )
     env.reset(seed=0)
     action = np.tile(env.mapper.from_params(530.0), (n, 1))
     return best_time(lambda: env.step(action), seconds, 3) / n
@@ -208,28 +206,6 @@ def _rls_step_s(n: int | None, compiled: bool, steps: int = 250, ticks: int = 20
         return (time.perf_counter() - t0) / (steps * ticks * rows)
     finally:
         estimators.COMPILED_TICKS = before
-
-
-def _tissue_force_s(n: int, compiled: bool, calls: int = 2000) -> float:
-    from softcontact_env.config import load_scenario
-    from softcontact_env.physics.tissue import Tissue
-
-    model = Tissue([load_scenario("cardiac").tissue] * n)
-    rng = np.random.default_rng(0)
-    sample = model.field(rng.uniform(0.0, 0.07, (n, 20)), np.zeros((n, 20))).at(3)
-    depth = rng.uniform(0.0, 3e-3, (2, n))
-    rate = rng.normal(0.0, 0.01, (2, n))
-    radii = np.array([[5e-3], [1.5e-3]])
-    before = Tissue.compiled_force
-    Tissue.compiled_force = compiled
-    try:
-        model.force(depth, rate, radii, sample)  # warm-up
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            model.force(depth, rate, radii, sample)
-        return (time.perf_counter() - t0) / calls
-    finally:
-        Tissue.compiled_force = before
 
 
 def _emit_cells(entries, scenarios, seeds: int, overrides: tuple) -> None:
@@ -351,13 +327,6 @@ def main(argv: list[str] | None = None) -> int:
                     "rls_step",
                     _rls_step_s(args.seeds, compiled) * 1e6,
                     "us/seed-tick",
-                    args.seeds,
-                    path=path,
-                )
-                emit(
-                    "tissue_force",
-                    _tissue_force_s(args.seeds, compiled) * 1e6,
-                    "us/tick",
                     args.seeds,
                     path=path,
                 )

@@ -183,60 +183,6 @@ def _modulus_at(sphere, modulus, gains, depths, scales, cuts, nl, c1, c2, depth,
 
 
 @njit(cache=True)
-def tissue_force(
-    law,
-    plane,
-    tau,
-    alpha,
-    n_layers,
-    c1,
-    c2,
-    depth,
-    rate,
-    radius,
-    modulus,
-    gains,
-    depths,
-    scales,
-    cuts,
-    f_out,
-    k_out,
-):
-    """``Tissue.force`` of a batch, element by element: indentors ``i`` (rows of ``depth``,
-    ``rate``, m and m/s, and ``radius`` (I,), m) on environments ``n`` (columns; surface
-    modulus ``modulus`` (N,), Pa, depth gains ``gains`` (N, Q), Pa, and each environment's
-    depth terms ``depths``, ``scales``, ``cuts`` (N, Q)): force (N) and stiffness (N/m) into
-    ``f_out``, ``k_out`` (I, N). The operations of :func:`_modulus_at` and :func:`_law`,
-    which reproduce ``Tissue._effective`` and ``Tissue.law`` bit for bit."""
-    sphere = law != 0
-    has_gains = gains.shape[1] > 0
-    for i in range(depth.shape[0]):
-        r = radius[i]
-        for n in range(depth.shape[1]):
-            if has_gains:
-                e, de = _modulus_at(
-                    sphere,
-                    modulus[n],
-                    gains[n],
-                    depths[n],
-                    scales[n],
-                    cuts[n],
-                    n_layers,
-                    c1,
-                    c2,
-                    depth[i, n],
-                    r,
-                )
-                f, k = _law(law, plane, tau, alpha, depth[i, n], rate[i, n], r, e, de, sphere)
-            else:
-                f, k = _law(
-                    law, plane, tau, alpha, depth[i, n], rate[i, n], r, modulus[n], 0.0, False
-                )
-            f_out[i, n] = f
-            k_out[i, n] = k
-
-
-@njit(cache=True)
 def reduced_step(
     # robot: height z (1,), m, and velocity z' (1,), m/s; Phi (2, 2), Gamma (2,)
     robot_z,

@@ -17,12 +17,10 @@ A step runs on one of these paths, all giving the same numbers bit for bit (each
 has an ``==`` test against ``"reference"``); :func:`choose_step_path` picks it, once, at
 construction (``step_path="auto"``, the default) or checks the one asked for:
 
-* ``"reference"``: the batched loop, tick by tick over the N environments, numpy's contact
-  law (:meth:`Backend._ticks`, :meth:`Backend._finish_step`): what every fast path is checked
-  against;
-* ``"batched"``: the same loop with the contact law compiled
-  (:func:`softcontact_env.kernels.tissue_force`, where numba is there): ``"auto"`` beyond
-  ``ROWS_MAX`` environments, or where the command latency is shorter than the step;
+* ``"reference"``: the batched loop, tick by tick over the N environments in numpy
+  (:meth:`Backend._ticks`, :meth:`Backend._finish_step`): what every fast path is checked
+  against, and ``"auto"`` beyond ``ROWS_MAX`` environments or where the command latency is
+  shorter than the step;
 * ``"float"``: N = 1, the robot and the contact in plain floats, the rest once per step
   (:meth:`Backend._step_one`): ``"auto"`` at N = 1 where the compiled step cannot run;
 * ``"compiled"``: the numba kernels (:mod:`softcontact_env.kernels`): the whole step of the
@@ -52,7 +50,7 @@ from softcontact_env.task import (
 __all__ = ["Backend", "STEP_PATHS", "choose_step_path", "compiled_unusable"]
 
 #: the values of the backends' ``step_path`` option
-STEP_PATHS = ("auto", "reference", "batched", "float", "compiled")
+STEP_PATHS = ("auto", "reference", "float", "compiled")
 
 #: the compiled step's checks of numba's BLAS against numpy's, by FIR shapes
 _BLAS_CHECKS: dict[tuple, bool] = {}
@@ -91,9 +89,7 @@ def choose_step_path(backend: Backend, requested: str = "auto") -> tuple[str, st
         raise ValueError(f"step_path={requested!r}: must be one of {STEP_PATHS}")
     n, L, T, rows_max = backend.n_envs, backend.latency, backend.ticks, backend.ROWS_MAX
     if requested == "reference":
-        return "reference", "reference: requested (the batched loop, numpy's contact law)"
-    if requested == "batched":
-        return "batched", "batched: requested (the batched loop, the contact law compiled)"
+        return "reference", "reference: requested (the batched numpy loop)"
     covers = L >= T
     short = f"the command latency ({L} ticks) is shorter than the step ({T} ticks)"
     if requested == "float":
@@ -122,7 +118,7 @@ def choose_step_path(backend: Backend, requested: str = "auto") -> tuple[str, st
         why = f"N={n} > ROWS_MAX={rows_max}"
     else:
         why = why_not
-    return "batched", f"batched: {why}"
+    return "reference", f"reference: {why}"
 
 
 #: the reward's terms, in the order the single-env paths store them after the reward
@@ -228,12 +224,6 @@ class Backend:
         """Take the path :func:`choose_step_path` gives for ``requested`` (subclasses call
         this at the end of their construction, when the robot is set up)."""
         self.step_path, self.step_path_reason = choose_step_path(self, requested)
-        # the reference is numpy's contact law; the other paths compile it where they can
-        tissue = self.physics.tissue
-        if self.step_path == "reference":
-            tissue.compiled_force = False
-        else:
-            tissue.__dict__.pop("compiled_force", None)  # the class's switch (True)
 
     @property
     def compiled(self) -> bool:

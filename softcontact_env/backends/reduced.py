@@ -46,7 +46,8 @@ class ReducedBackend(Backend):
 
     name = "reduced"
     #: the most environments the compiled rows step (:meth:`_step_compiled_rows`) runs;
-    #: more run the batched loop (``python -m softcontact_env.perf reduced`` times both)
+    #: more run the batched loop, ``step_path`` ``"reference"`` (``python -m
+    #: softcontact_env.perf reduced`` times both)
     ROWS_MAX = 256
 
     def __init__(
@@ -65,17 +66,6 @@ class ReducedBackend(Backend):
         self.v = np.zeros(self.n_envs)
         self._phi, self._gamma = np.ascontiguousarray(phi), np.ascontiguousarray(gamma)
         self._select_step_path(step_path)
-
-    @property
-    def compiled_rows(self) -> bool:
-        """Whether :meth:`step` runs the compiled rows (``step_path == "compiled"`` at
-        N > 1). Setting it is the older switch, kept for code outside the backends that
-        still sets it: True is ``step_path="compiled"``, False ``"batched"``."""
-        return self.compiled and self.n_envs > 1
-
-    @compiled_rows.setter
-    def compiled_rows(self, on: bool) -> None:
-        self._select_step_path("compiled" if on else "batched")
 
     def _run_kernel(self, plan: StepPlan, lateral: list[float], noise: np.ndarray, tail, outs):
         # the robot, the contact and the rest of the step in one compiled call

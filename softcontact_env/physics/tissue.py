@@ -69,13 +69,6 @@ import numpy as np
 
 from softcontact_env.config import TissueConfig
 
-try:  # the batched contact's compiled kernel (Tissue.force)
-    import numba  # noqa: F401
-
-    _HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - numba is a dependency
-    _HAVE_NUMBA = False
-
 __all__ = [
     "Tissue",
     "FieldSample",
@@ -335,7 +328,6 @@ class Tissue:
         )
         self._has_cut = self._n_nodules > 0
         self._punch_cache: dict = {}
-        self.__dict__.pop("_kernel_consts", None)  # n_layers may have changed
         # the same in plain floats, per environment, for modulus_at
         self._terms = [
             list(
@@ -626,67 +618,10 @@ class Tissue:
         is the stiffness: the tissue never pulls on the tool. Several indentors at once: give
         ``depth_m`` and ``rate_m_s`` of shape (I, N) and ``radius_m`` of shape (I, 1).
         """
-        kernel = self._kernel_args(depth_m, rate_m_s, radius_m, sample)
-        if kernel is not None:
-            from softcontact_env.kernels import tissue_force
-
-            f = np.empty(depth_m.shape)
-            k = np.empty(depth_m.shape)
-            tissue_force(*kernel, f, k)
-            return f, k
         if sample.depth_gain_pa.shape[-1] == 0:
             return self.law(depth_m, rate_m_s, radius_m, sample.modulus_pa)
         e, de = self._effective(sample, depth_m, radius_m)
         return self.law(depth_m, rate_m_s, radius_m, e, de)
-
-    #: ``force`` of a vector env's tick runs in :func:`softcontact_env.kernels.tissue_force`
-    #: (the same operations element by element, bit for bit; False: numpy's, the reference)
-    compiled_force = True
-
-    def _kernel_args(self, depth_m, rate_m_s, radius_m, sample: FieldSample):
-        """The compiled ``force``'s inputs for a tick of the batch, or None where numpy's runs
-        (numba missing, other shapes than (I, N) indentors on the N environments, more than
-        128 depth terms)."""
-        if not (self.compiled_force and _HAVE_NUMBA):
-            return None
-        e, gains = sample.modulus_pa, sample.depth_gain_pa
-        if not (
-            isinstance(depth_m, np.ndarray)
-            and depth_m.ndim == 2
-            and depth_m.shape[1] == self.n_envs
-            and isinstance(rate_m_s, np.ndarray)
-            and rate_m_s.shape == depth_m.shape
-            and np.shape(radius_m) == (depth_m.shape[0], 1)
-            and e.shape == (self.n_envs,)
-            and gains.shape[:1] == (self.n_envs,)
-            and gains.ndim == 2
-            and gains.shape[1] <= 128
-        ):
-            return None
-        k = self.__dict__.get("_kernel_consts")
-        if k is None:
-            from softcontact_env.kernels import LAW_CODES
-
-            k = self._kernel_consts = (
-                LAW_CODES[self.contact_law],
-                self._plane,
-                self.damping_time_constant_s,
-                self.hunt_crossley_alpha_s_per_m,
-                self._n_layers,
-                float(self._fit[0]),
-                float(self._fit[1]),
-            )
-        return (
-            *k,
-            np.ascontiguousarray(depth_m, dtype=float),
-            np.ascontiguousarray(rate_m_s, dtype=float),
-            np.ascontiguousarray(np.asarray(radius_m, dtype=float)[:, 0]),
-            np.ascontiguousarray(e, dtype=float),
-            np.ascontiguousarray(gains, dtype=float),
-            self._depths,
-            self._scale,
-            self._cut,
-        )
 
     def law(self, depth_m, rate_m_s, radius_m, modulus_pa, modulus_slope_pa_per_m=None, xp=np):
         """The contact law for the effective modulus ``E`` (Pa) and its slope ``dE/dd``

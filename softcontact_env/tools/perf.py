@@ -13,14 +13,13 @@ across runs.
   with the tissue field evaluated every tick.
 * ``reduced``: the reduced vector env stepped with a constant action at N = 1, 16, 64, 1024;
   at N = 1 the default (the compiled step, :mod:`softcontact_env.kernels`), the plain-float
-  step, the batched loop and the reference (``step_path`` ``"float"``, ``"batched"``,
-  ``"reference"``), and the ratios; at N = 16 the default (the compiled rows, up to
-  ``ReducedBackend.ROWS_MAX`` environments), the batched loop and the reference; at N = 1024
-  the default (the batched loop), the compiled rows and the reference.
+  step and the batched loop (``step_path`` ``"float"``, ``"reference"``), and the ratios; at
+  N = 16 the default (the compiled rows, up to ``ReducedBackend.ROWS_MAX`` environments) and
+  the batched loop; at N = 1024 the default (the batched loop) and the compiled rows.
 * ``pybullet``: the PyBullet env stepped with a constant action, and a bare
-  ``stepSimulation`` loop of the same URDF, and their ratio; the same with the earlier tick
-  loop (``inline_ticks = False``); and the env's tick split into the time inside its
-  ``stepSimulation`` and the rest.
+  ``stepSimulation`` loop of the same URDF, and their ratio; the same with the tick loop of
+  the plain-float step (``step_path="float"``: through ``_arm_tick`` and ``_measure``); and
+  the env's tick split into the time inside its ``stepSimulation`` and the rest.
 * ``render``: one ``render()`` frame of the PyBullet env (``rgb_array``), in contact.
 """
 
@@ -155,10 +154,8 @@ def bench_reduced(
             # and the batched tick-by-tick loop
             floats = per_step_s(1, "float")
             rows.append(emit("reduced_step_float_loop", floats * 1e3, "ms/step", 1))
-            batched = per_step_s(1, "batched")
+            batched = per_step_s(1, "reference")
             rows.append(emit("reduced_step_batched_loop", batched * 1e3, "ms/step", 1))
-            reference = per_step_s(1, "reference")
-            rows.append(emit("reduced_step_reference", reference * 1e3, "ms/step", 1))
             # the default single-env step (compiled where numba is there) over the batched loop
             rows.append(
                 emit("reduced_float_loop_speedup", batched / per_step, "x", 1, target=">= 10")
@@ -167,17 +164,14 @@ def bench_reduced(
         if n == 16:
             # N <= ReducedBackend.ROWS_MAX: the compiled rows (the default) against the
             # batched loop, timed right after
-            loop = per_step_s(16, "batched")
+            loop = per_step_s(16, "reference")
             rows.append(emit("reduced_step_batched_loop", loop * 1e3, "ms/step", 16))
             rows.append(emit("reduced_compiled_rows_speedup", loop / per_step, "x", 16))
-            reference = per_step_s(16, "reference")
-            rows.append(emit("reduced_step_reference", reference * 1e3, "ms/step", 16))
         if n == 1024:
-            # beyond ROWS_MAX the batched loop (the default) against the compiled rows
-            # and the reference, timed right after
-            for path in ("compiled", "reference"):
-                other = per_step_s(n, path)
-                rows.append(emit(f"reduced_step_{path}", other * 1e3, "ms/step", n))
+            # beyond ROWS_MAX the batched loop (the default) against the compiled rows,
+            # timed right after
+            other = per_step_s(n, "compiled")
+            rows.append(emit("reduced_step_compiled", other * 1e3, "ms/step", n))
     return rows
 
 

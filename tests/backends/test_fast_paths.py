@@ -110,7 +110,7 @@ def test_fast_path_equals_the_batched_loop_for_other_step_lengths(ticks):
 
 def test_a_step_longer_than_the_latency_runs_the_batched_loop():
     sim = SoftContactEnv("static_cubes", backend="reduced", decision_ticks=60).sim
-    assert sim.step_path == "batched"
+    assert sim.step_path == "reference"
     assert "latency (50 ticks) is shorter than the step (60 ticks)" in sim.step_path_reason
     with pytest.raises(ValueError, match="step_path='compiled': the command latency"):
         SoftContactEnv("static_cubes", backend="reduced", decision_ticks=60, step_path="compiled")
@@ -121,7 +121,7 @@ def test_a_step_longer_than_the_latency_runs_the_batched_loop():
     [
         (1, "compiled", "compiled: numba available, N=1"),
         (3, "compiled", "compiled: numba available, N=3 <= ROWS_MAX=256"),
-        (257, "batched", "batched: N=257 > ROWS_MAX=256"),
+        (257, "reference", "reference: N=257 > ROWS_MAX=256"),
     ],
 )
 def test_auto_chooses_one_path_and_says_why(n, path, reason):

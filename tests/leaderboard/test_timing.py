@@ -39,8 +39,7 @@ def test_cli_prints_the_split_and_the_bound(capsys):
     assert [r["N"] for r in rows if r["name"] == "rls_update"] == [1, 2]
     steps = [(r["N"], r["path"]) for r in rows if r["name"] == "rls_step"]
     assert steps == [(1, "compiled"), (2, "compiled"), (1, "numpy"), (2, "numpy")]
-    force = {r["path"]: r["value"] for r in rows if r["name"] == "tissue_force"}
-    assert set(force) == {"compiled", "numpy"} and min(force.values()) > 0
+    assert not [r for r in rows if r["name"] == "tissue_force"]  # the path is gone
 
 
 @pytest.mark.parametrize(

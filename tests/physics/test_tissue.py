@@ -362,11 +362,49 @@ def test_one_env_fast_plan_follows_the_membrane_too():
     assert not np.allclose(plans[0].surface_m[0, -1], plans[1].surface_m[0, -1])
 
 
+def _compiled_force(model: Tissue, depth, rate, radii, sample):
+    """``Tissue.force`` of (indentors, envs) element by element in the compiled step's contact
+    law (``softcontact_env.kernels._modulus_at`` and ``_law``, as ``reduced_step`` and
+    ``contact_one`` call them)."""
+    from softcontact_env import kernels
+
+    law = kernels.LAW_CODES[model.contact_law]
+    sphere = law != 0
+    gains = sample.depth_gain_pa
+    f, stiff = np.empty(depth.shape), np.empty(depth.shape)
+    for i in range(depth.shape[0]):
+        r = float(radii[i, 0])
+        for n in range(depth.shape[1]):
+            d, v, e = float(depth[i, n]), float(rate[i, n]), float(sample.modulus_pa[n])
+            de, has_de = 0.0, False
+            if gains.shape[1] > 0:
+                e, de = kernels._modulus_at(
+                    sphere,
+                    e,
+                    np.ascontiguousarray(gains[n]),
+                    model._depths[n],
+                    model._scale[n],
+                    model._cut[n],
+                    model._n_layers,
+                    float(model._fit[0]),
+                    float(model._fit[1]),
+                    d,
+                    r,
+                )
+                has_de = sphere
+            tau, alpha = model.damping_time_constant_s, model.hunt_crossley_alpha_s_per_m
+            f[i, n], stiff[i, n] = kernels._law(
+                law, model._plane, tau, alpha, d, v, r, e, de, has_de
+            )
+    return f, stiff
+
+
 @pytest.mark.parametrize("law", ["linear", "hertz", "hunt_crossley"])
-def test_compiled_batched_force_equals_numpys_bit_for_bit(law, monkeypatch):
-    # Tissue.force on a vector env's (indentors, envs) tick runs in a numba kernel: the same
-    # operations element by element as _effective and law in numpy (procedural tissues with
-    # layers and nodules, depths in and out of contact, rates that make damping pull)
+def test_compiled_contact_law_equals_numpys_bit_for_bit(law):
+    # the compiled steps' contact law (softcontact_env.kernels._modulus_at, _law) on a vector
+    # env's (indentors, envs) tick: the same operations element by element as Tissue.force
+    # in numpy (procedural tissues with layers and nodules, depths in and out of contact,
+    # rates that make damping pull)
     from softcontact_env.config import load_scenario
     from softcontact_env.physics.scenarios import draw_tissue
 
@@ -382,30 +420,7 @@ def test_compiled_batched_force_equals_numpys_bit_for_bit(law, monkeypatch):
         for k in range(40):
             depth = rng.uniform(-1e-3, 6e-3, (2, 12))
             rate = rng.normal(0.0, 0.05, (2, 12))
-            assert model._kernel_args(depth, rate, radii, sample.at(k)) is not None
-            f, stiff = model.force(depth, rate, radii, sample.at(k))
-            monkeypatch.setattr(Tissue, "compiled_force", False)
+            f, stiff = _compiled_force(model, depth, rate, radii, sample.at(k))
             f_np, stiff_np = model.force(depth, rate, radii, sample.at(k))
-            monkeypatch.setattr(Tissue, "compiled_force", True)
             assert np.array_equal(f, f_np) and np.array_equal(stiff, stiff_np)
         assert (f > 0).any() and (f == 0).any()
-
-
-def test_a_vector_env_steps_the_same_with_the_compiled_contact(monkeypatch):
-    from softcontact_env.envs import SoftContactVectorEnv
-
-    def rollout():
-        env = SoftContactVectorEnv(num_envs=4, scenario="random_tissue", backend="reduced")
-        env.sim.compiled_rows = False  # the batched loop: Tissue.force each tick
-        obs, _ = env.reset(seed=[0, 1, 2, 3])
-        rng = np.random.default_rng(0)
-        out = [obs]
-        for _ in range(120):
-            obs, r, te, tr, info = env.step(rng.uniform(-0.5, 0.5, (4, 3)))
-            out += [obs, r, info["force_true_ticks"]]
-        return out
-
-    fast = rollout()
-    monkeypatch.setattr(Tissue, "compiled_force", False)
-    slow = rollout()
-    assert all(np.array_equal(a, b) for a, b in zip(fast, slow, strict=True))

@@ -24,23 +24,20 @@ def _bounds(tissue: Tissue, sample) -> tuple[float, float]:
     return min(e_s, float(e_q.min())), max(e_s, float(e_q.max()))
 
 
-def _three_paths(tissue: Tissue, radius: float, monkeypatch):
+def _three_paths(tissue: Tissue, radius: float):
     """E_eff, dE_eff/dd, F and dF/dd at DEPTHS (rate 0.01 m/s) from numpy (Tissue.modulus and
-    Tissue.force without the kernel), plain floats (modulus_at, law) and numba (_modulus_at,
-    Tissue.force's kernel); asserts the three agree bit for bit."""
+    Tissue.force), plain floats (modulus_at, law) and numba (the compiled steps' _modulus_at
+    and _law); asserts the three agree bit for bit."""
     sample = tissue.field(np.array([X]), np.array([0.0]))
     depth = DEPTHS[:, None]
     rate = np.full_like(depth, 0.01)
     radii = np.full((DEPTHS.size, 1), radius)
     e_np, de_np = tissue.modulus(sample, depth, radius)
-    monkeypatch.setattr(Tissue, "compiled_force", False)
     f_np, k_np = tissue.force(depth, rate, radii, sample)
-    monkeypatch.setattr(Tissue, "compiled_force", True)
-    assert tissue._kernel_args(depth, rate, radii, sample) is not None
-    f_nb, k_nb = tissue.force(depth, rate, radii, sample)
-    assert np.array_equal(f_nb, f_np) and np.array_equal(k_nb, k_np)
     e_s, gains = float(sample.modulus_pa[0]), sample.depth_gain_pa[0]
     sphere = tissue.contact_law != "linear"
+    law = compiled.LAW_CODES[tissue.contact_law]
+    tau, alpha = tissue.damping_time_constant_s, tissue.hunt_crossley_alpha_s_per_m
     for j, d in enumerate(DEPTHS):
         e, de = tissue.modulus_at(0, e_s, gains, float(d), radius)
         assert (e, de) == (e_np[j, 0], de_np[j, 0])
@@ -58,6 +55,9 @@ def _three_paths(tissue: Tissue, radius: float, monkeypatch):
             radius,
         )
         assert (e_nb, de_nb) == (e, de)
+        # the compiled steps' contact law on it (reduced_step, contact_one)
+        f_nb = compiled._law(law, tissue._plane, tau, alpha, float(d), 0.01, radius, e, de, sphere)
+        assert f_nb == (f_np[j, 0], k_np[j, 0])
         # as the PyBullet loop calls it (softcontact_env/physics/contact.py)
         assert tissue.law(float(d), 0.01, radius, e, de, FLOAT_OPS) == (f_np[j, 0], k_np[j, 0])
     return e_np[:, 0], f_np[:, 0], _bounds(tissue, sample)
@@ -66,11 +66,11 @@ def _three_paths(tissue: Tissue, radius: float, monkeypatch):
 @pytest.mark.parametrize("radius", [R, r])
 @pytest.mark.parametrize("law", ["linear", "hertz", "hunt_crossley"])
 @pytest.mark.parametrize("n", [3, 9])
-def test_overlapping_stiff_nodules_stay_within_the_moduli_present(n, law, radius, monkeypatch):
+def test_overlapping_stiff_nodules_stay_within_the_moduli_present(n, law, radius):
     # 3 or 9 stiff nodules (200-260 kPa) overlapping under the indentor: their compliance
     # steps add up past 1 / E_s; the law alone gave E_eff < 0 (no force) or huge
     tissue = Tissue([overlapping_nodules(n, law)])
-    e, f, (e_min, e_max) = _three_paths(tissue, radius, monkeypatch)
+    e, f, (e_min, e_max) = _three_paths(tissue, radius)
     assert e_min == 50e3 and e_max > 200e3
     assert np.all((e >= e_min) & (e <= e_max))
     assert np.all(np.isfinite(f)) and np.all(f > 0.0)
@@ -78,9 +78,9 @@ def test_overlapping_stiff_nodules_stay_within_the_moduli_present(n, law, radius
 
 
 @pytest.mark.parametrize("law", ["linear", "hertz"])
-def test_overlapping_soft_inclusions_do_not_go_below_the_softest(law, monkeypatch):
+def test_overlapping_soft_inclusions_do_not_go_below_the_softest(law):
     tissue = Tissue([overlapping_nodules(9, law, soft=True)])
-    e, f, (e_min, e_max) = _three_paths(tissue, R, monkeypatch)
+    e, f, (e_min, e_max) = _three_paths(tissue, R)
     assert e_min == 13e3 and e_max == 50e3
     assert np.all((e >= e_min) & (e <= e_max)) and np.any(e == e_min)
     assert np.all(np.isfinite(f)) and np.all(f > 0.0)
