@@ -28,9 +28,10 @@ The 1 kHz loop (like KUKA FRI)
 3. ``stepSimulation``; read joint states, the tool and tip frames, and the wrist sensor, tared
    for the tool's weight like a real sensor.
 
-With the compiled step (the default at N = 1) a step's ticks run in one loop,
-:meth:`PyBulletBackend._inline_ticks`, the state in local variables; ``inline_ticks = False``
-runs the same calls through :meth:`~PyBulletBackend._arm_tick` (same results, bit for bit).
+With the compiled step (``step_path="compiled"``, the default) a step's ticks run in one
+loop, :meth:`PyBulletBackend._inline_ticks`, the state in local variables; the plain-float
+step (``"float"``) and the batched loop (``"reference"``) run the same calls tick by tick
+through :meth:`~PyBulletBackend._arm_tick` (same results, bit for bit).
 
 The Jacobian (``calculateJacobian`` needs every movable joint, the probe slide included) and
 its damped pseudo-inverse are refreshed every ``jacobian_every`` ticks (default 20, one step):
@@ -268,10 +269,6 @@ class PyBulletBackend(Backend):
         # stay the arm's own PyBullet calls
         self._select_step_path(step_path)
         self._resolved_rate_kernel = None
-        #: with :attr:`compiled`, run the step's ticks in :meth:`_inline_ticks` (one loop,
-        #: state in local variables) instead of tick by tick through :meth:`_arm_tick` and
-        #: :meth:`_measure` (same calls, same results bit for bit; False: the earlier loop)
-        self.inline_ticks = True
         if self.compiled:
             from softcontact_env.kernels import resolved_rate
 
@@ -522,8 +519,9 @@ class PyBulletBackend(Backend):
         return face[2] - o[2], self._face_vel[2], q_probe, self._qd7, field
 
     def _float_ticks(self, plan: StepPlan, refs_m: list[float], lateral_m: list[float]) -> list:
-        # the arm and the contact in plain floats (Backend._step_one runs the rest on the block)
-        if self.compiled and self.inline_ticks:
+        # the arm and the contact in plain floats (Backend._step_one runs the rest on the block);
+        # the compiled step writes the same ticks out in one loop
+        if self.compiled:
             return self._inline_ticks(plan, refs_m, lateral_m)
         self._load_step(plan, lateral_m)
         oz = self._origin_floats[2]
@@ -532,17 +530,6 @@ class PyBulletBackend(Backend):
         modulus = plan.field.modulus_pa[0].tolist()
         gains = plan.field.depth_gain_pa[0].tolist() if plan.field.depth_gain_pa.shape[-1] else None
         contact_at = self.physics.contact_at
-        if self.compiled:
-            # the same contact law compiled (softcontact_env.kernels.contact_one)
-            from softcontact_env.kernels import contact_one
-
-            kc = self._kernel
-            consts = (
-                kc["law"], kc["plane"], kc["tau"], kc["alpha"], self.physics.tool_radius_m,
-                self.physics.probe_radius_m, kc["depths"], kc["scales"], kc["cuts"],
-                kc["n_layers"], kc["c1"], kc["c2"],
-            )  # fmt: skip
-            gain_rows = plan.field.depth_gain_pa[0]  # (T, Q), Q = 0 without depth structure
         rows = []
         for k, ref in enumerate(refs_m):
             self._arm_tick(k, oz + ref)
@@ -550,22 +537,12 @@ class PyBulletBackend(Backend):
             # during the next step), plus the tool's and the probe slide's inertia
             wrist = self._wrist_n
             z, v, q, qd, field = self._measure(plan, k)
-            if self.compiled:
-                e, g = modulus[k], gain_rows[k]
-                if field is not None:
-                    e, g = float(field.modulus_pa[0]), field.depth_gain_pa[0]
-                f_t, f_p, k_t, k_p, d_t = contact_one(
-                    *consts, surface[k], surface_rate[k], z, v, q, qd, e, g
-                )
+            if field is None:
+                e, g = modulus[k], None if gains is None else gains[k]
             else:
-                if field is None:
-                    e, g = modulus[k], None if gains is None else gains[k]
-                else:
-                    e = float(field.modulus_pa[0])
-                    g = field.depth_gain_pa[0] if gains is not None else None
-                f_t, f_p, k_t, k_p, d_t = contact_at(
-                    0, surface[k], surface_rate[k], z, v, q, qd, e, g
-                )
+                e = float(field.modulus_pa[0])
+                g = field.depth_gain_pa[0] if gains is not None else None
+            f_t, f_p, k_t, k_p, d_t = contact_at(0, surface[k], surface_rate[k], z, v, q, qd, e, g)
             self._pending = (f_t, f_p)
             rows.append((f_t + f_p, wrist, k_t, k_p, d_t, z, v))
         return rows
@@ -573,12 +550,15 @@ class PyBulletBackend(Backend):
     def _inline_ticks(self, plan: StepPlan, refs_m: list[float], lateral_m: list[float]) -> list:
         """:meth:`_float_ticks` of the compiled path with each tick's work written out in one
         loop: the same PyBullet calls with the same arguments (positional, in their keyword
-        order), the same kernels (:func:`~softcontact_env.kernels.resolved_rate`,
-        :func:`~softcontact_env.kernels.contact_one`) on the same floats in the same order,
-        so the same rows and the same arm state bit for bit; the state lives in local
-        variables during the step instead of attributes and the tick's helpers
-        (:meth:`_arm_tick`, :meth:`_command`, :meth:`_read_state`, :meth:`_measure`) are not
-        called (they remain the batched loop's and the reset's)."""
+        order), the resolved rate and the contact law compiled
+        (:func:`~softcontact_env.kernels.resolved_rate_into`,
+        :func:`~softcontact_env.kernels.contact_one`: the same operations on the same floats
+        in the same order), so the same rows and the same arm state bit for bit
+        (``tests/backends/test_arm_fast_path.py``, against ``step_path="reference"``); the
+        state lives in local variables during the step instead of attributes and the tick's
+        helpers (:meth:`_arm_tick`, :meth:`_command`, :meth:`_read_state`, :meth:`_measure`)
+        are not called (they remain the plain-float step's, the batched loop's and the
+        reset's)."""
         from softcontact_env.kernels import contact_one, resolved_rate_into
 
         self._load_step(plan, lateral_m)

@@ -180,14 +180,14 @@ def bench_env_tick(
     seconds: float = 2.0,
     repeats: int = 3,
     split: bool = False,
-    inline: bool = True,
+    step_path: str = "auto",
 ) -> float | tuple[float, float]:
-    """Microseconds per 1 kHz tick of the whole env stepped with a constant action; with
+    """Microseconds per 1 kHz tick of the whole env stepped with a constant action on
+    ``step_path`` (``"auto"``: the compiled step's inline tick loop; ``"float"``: the
+    tick-by-tick loop through ``_arm_tick`` and ``_measure``, same results bit for bit); with
     ``split``, also the microseconds of it spent inside ``stepSimulation`` (timed per call,
-    which adds its own small cost to the first figure). ``inline=False`` times the earlier
-    tick loop (``PyBulletBackend.inline_ticks = False``: same results, bit for bit)."""
-    env = SoftContactEnv(scenario, backend="pybullet")
-    env.sim.inline_ticks = inline
+    which adds its own small cost to the first figure)."""
+    env = SoftContactEnv(scenario, backend="pybullet", step_path=step_path)
     inside = [0.0]
     if split:
         step = env.sim._step_simulation
@@ -225,15 +225,16 @@ def bench_pybullet(
 
     env_us = bench_env_tick(scenario, seconds, repeats)
     bare_us = bench_bare_step(seconds, repeats)
-    # the earlier tick loop (through _arm_tick and _measure), timed right after the default
-    earlier_us = bench_env_tick(scenario, seconds, repeats, inline=False)
+    # the plain-float step's tick loop (through _arm_tick and _measure), timed right after
+    # the default
+    float_us = bench_env_tick(scenario, seconds, repeats, step_path="float")
     timed_us, inside_us = bench_env_tick(scenario, seconds, repeats, split=True)
     return [
         emit("pybullet_env_tick", env_us, "us/tick", 1, target="<= 66"),
         emit("pybullet_bare_step", bare_us, "us/tick", 1),
         emit("pybullet_ratio_to_bare", env_us / bare_us, "x", 1, target="<= 1.5"),
-        emit("pybullet_env_tick_earlier_loop", earlier_us, "us/tick", 1),
-        emit("pybullet_ratio_to_bare_earlier_loop", earlier_us / bare_us, "x", 1),
+        emit("pybullet_env_tick_float", float_us, "us/tick", 1),
+        emit("pybullet_ratio_to_bare_float", float_us / bare_us, "x", 1),
         emit("pybullet_real_time_factor", 1e3 / env_us, "x real time", 1, target=">= 15"),
         # what the ratio is made of: the env's own stepSimulation (8 position motors and the
         # contact forces make it dearer than the bare one) and everything else in a tick

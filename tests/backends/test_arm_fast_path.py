@@ -1,10 +1,11 @@
-"""The PyBullet arm's inline tick loop gives exactly what the earlier loop gives.
+"""The PyBullet arm's fast paths give exactly what its batched loop gives.
 
-``PyBulletBackend._inline_ticks`` (the default of the compiled step) runs a step's ticks in
-one loop with the arm's state in local variables; ``inline_ticks = False`` keeps the loop
-through ``_arm_tick`` / ``_command`` / ``_read_state`` / ``_measure``. Both make the same
-PyBullet calls with the same floats, so rollouts must agree bit for bit: compared with
-``==``, not a tolerance, together with the arm's state after every step.
+``PyBulletBackend._inline_ticks`` (the compiled step, the default) runs a step's ticks in
+one loop with the arm's state in local variables; the plain-float step (``step_path=
+"float"``) runs them through ``_arm_tick`` / ``_command`` / ``_read_state`` / ``_measure``,
+and so does the batched loop of ``Backend`` (``"reference"``) tick by tick. All make the
+same PyBullet calls with the same floats, so rollouts must agree bit for bit: compared
+with ``==``, not a tolerance, together with the arm's state after every step.
 """
 
 from __future__ import annotations
@@ -56,10 +57,14 @@ def _arm_state(env) -> list:
     ]
 
 
-def _rollout(scenario: str, mode: str, inline: bool, steps: int, **kw) -> list:
-    env = SoftContactEnv(scenario, backend="pybullet", action_mode=mode, duration_s=0.6, **kw)
-    assert env.sim.compiled and env.sim.inline_ticks  # the inline loop is the default
-    env.sim.inline_ticks = inline
+def _rollout(scenario: str, mode: str, path: str, steps: int, **kw) -> list:
+    """A rollout on ``step_path=path`` and the number of the ticks' tissue-field calls (at
+    the measured face: 1-D positions; a step's plan asks for (N, T) ones)."""
+    env = SoftContactEnv(
+        scenario, backend="pybullet", action_mode=mode, duration_s=0.6, step_path=path, **kw
+    )
+    # the inline loop is the default
+    assert env.sim.step_path == ("compiled" if path == "auto" else path)
     obs, _ = env.reset(seed=1)
     rng = np.random.default_rng(0)
     out, k, field_calls = [("reset", obs, _arm_state(env))], 0, 0
@@ -68,7 +73,7 @@ def _rollout(scenario: str, mode: str, inline: bool, steps: int, **kw) -> list:
 
     def counted(*args):
         nonlocal field_calls
-        field_calls += 1
+        field_calls += np.ndim(args[0]) == 1
         return field(*args)
 
     tissue.field = counted
@@ -86,10 +91,11 @@ def _rollout(scenario: str, mode: str, inline: bool, steps: int, **kw) -> list:
 
 @pytest.mark.parametrize("mode", ["gains", "gains_ff"])
 @pytest.mark.parametrize(("scenario", "options"), CASES)
-def test_inline_ticks_equal_the_earlier_loop_bit_for_bit(scenario, options, mode):
+@pytest.mark.parametrize("path", ["auto", "float"])
+def test_inline_ticks_equal_the_batched_loop_bit_for_bit(scenario, options, mode, path):
     # 40 steps of 20 ticks: through the approach, contact, an episode end (0.6 s) and a reset
-    fast, fast_fields = _rollout(scenario, mode, True, 40, **options)
-    slow, slow_fields = _rollout(scenario, mode, False, 40, **options)
+    fast, fast_fields = _rollout(scenario, mode, path, 40, **options)
+    slow, slow_fields = _rollout(scenario, mode, "reference", 40, **options)
     assert len(fast) == len(slow)
     assert fast_fields == slow_fields
     contact = resets = 0
@@ -124,12 +130,12 @@ def test_inline_ticks_need_the_compiled_step():
     assert calls == []
 
 
-def test_perf_prints_the_inline_and_the_earlier_loop():
+def test_perf_prints_the_inline_and_the_float_loop():
     from softcontact_env.tools.perf import bench_pybullet
 
     rows = {r["name"]: r for r in bench_pybullet(0.05, repeats=1)}
-    for name in ("pybullet_env_tick", "pybullet_env_tick_earlier_loop"):
+    for name in ("pybullet_env_tick", "pybullet_env_tick_float"):
         assert rows[name]["value"] > 0 and rows[name]["unit"] == "us/tick"
     bare = rows["pybullet_bare_step"]["value"]
-    ratio = rows["pybullet_env_tick_earlier_loop"]["value"] / bare
-    assert rows["pybullet_ratio_to_bare_earlier_loop"]["value"] == pytest.approx(ratio, rel=1e-4)
+    ratio = rows["pybullet_env_tick_float"]["value"] / bare
+    assert rows["pybullet_ratio_to_bare_float"]["value"] == pytest.approx(ratio, rel=1e-4)
