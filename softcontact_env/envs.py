@@ -60,7 +60,7 @@ def make_backend(
     """Construct the named backend for ``n_envs`` environments; ``backend_options`` are the
     PyBullet backend's keyword arguments (``solver_iterations``, ``jacobian_every``, ...;
     see :class:`softcontact_env.backends.pybullet.PyBulletBackend`); ``step_path`` the
-    step's path (:data:`softcontact_env.backends.base.STEP_PATHS`)."""
+    step's path (:data:`softcontact_env.backends.paths.STEP_PATHS`)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r}: must be one of {BACKENDS}")
     if action_mode not in ACTION_MODES:
@@ -186,7 +186,7 @@ _DOC_TABLE = """
     | ``overrides`` | ``None`` | any config field by dotted key, e.g. ``{"sensor.noise_std_n": 0.0}`` |
     | ``render_mode`` | ``None`` | ``"rgb_array"`` or ``"human"`` (pybullet backend; ``"human"`` needs a display) |
     | ``backend_options`` | ``None`` | the PyBullet backend's settings, e.g. ``{"solver_iterations": 50}`` |
-    | ``step_path`` | ``"auto"`` | how a step is computed, the same numbers bit for bit on every path: ``"auto"`` (the fastest that runs here), ``"reference"`` (the batched numpy loop every fast path is checked against), ``"batched"`` (that loop with the contact law compiled), ``"float"`` (N = 1 in plain floats), ``"compiled"`` (numba kernels; ``ValueError`` where they cannot run). The choice and its reason: ``env.unwrapped.sim.step_path``, ``env.unwrapped.sim.step_path_reason`` |
+    | ``step_path`` | ``"auto"`` | how a step is computed, the same numbers bit for bit on every path: ``"auto"`` (the fastest that runs here), ``"reference"`` (the batched numpy loop every fast path is checked against; ``"auto"`` beyond the reduced backend's 256 environments, or where the command latency is shorter than the step), ``"float"`` (N = 1 in plain floats), ``"compiled"`` (numba kernels; ``ValueError`` where they cannot run). The choice and its reason: ``env.unwrapped.sim.step_path``, ``env.unwrapped.sim.step_path_reason`` |
 
     ## Version history
     * v0: initial release.

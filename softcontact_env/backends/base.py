@@ -1,4 +1,4 @@
-"""The batched step of the force-tracking task that both backends share, and its one switch.
+"""The force-tracking step that both backends share, and its batched loop (the reference).
 
 :class:`Backend` holds everything both simulations share -- the physics core, the admittance
 controller, the action mapping, the episode bookkeeping, observation and reward -- and runs a
@@ -11,36 +11,25 @@ Subclasses supply only the robot: :class:`~softcontact_env.backends.reduced.Redu
 (a 2nd-order lag along the normal, N environments at once) and the PyBullet arm
 (:mod:`softcontact_env.backends.pybullet`, N = 1).
 
-Step paths
-----------
-A step runs on one of these paths, all giving the same numbers bit for bit (each fast path
-has an ``==`` test against ``"reference"``); :func:`choose_step_path` picks it, once, at
-construction (``step_path="auto"``, the default) or checks the one asked for:
-
-* ``"reference"``: the batched loop, tick by tick over the N environments in numpy
-  (:meth:`Backend._ticks`, :meth:`Backend._finish_step`): what every fast path is checked
-  against, and ``"auto"`` beyond ``ROWS_MAX`` environments or where the command latency is
-  shorter than the step;
-* ``"float"``: N = 1, the robot and the contact in plain floats, the rest once per step
-  (:meth:`Backend._step_one`): ``"auto"`` at N = 1 where the compiled step cannot run;
-* ``"compiled"``: the numba kernels (:mod:`softcontact_env.kernels`): the whole step of the
-  reduced robot in one call (N = 1: ``reduced_step``; N > 1: ``reduced_step_rows``, each row
-  its single environment's numbers), or the PyBullet arm's ticks with the compiled step
-  block (:meth:`Backend._step_compiled`).
+A step runs on one of the paths of :mod:`softcontact_env.backends.paths`, chosen once at
+construction (``step_path``, :func:`~softcontact_env.backends.paths.choose_step_path`), all
+giving the same numbers bit for bit: this module's batched loop (``"reference"``:
+:meth:`Backend._ticks`, :meth:`Backend._finish_step`), the plain-float step (``"float"``,
+:mod:`softcontact_env.backends.float_step`) and the compiled step (``"compiled"``,
+:mod:`softcontact_env.backends.compiled`), which :class:`Backend` takes from its two mixins.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from softcontact_env.backends.compiled import CompiledStep
+from softcontact_env.backends.float_step import FloatStep
+from softcontact_env.backends.paths import STEP_PATHS, choose_step_path, compiled_unusable
 from softcontact_env.config import ScenarioConfig
 from softcontact_env.physics.contact import ContactPhysics, ContactState, StepPlan
 from softcontact_env.physics.scenarios import draw_tissue
-from softcontact_env.physics.tissue import _numpy_sum
 from softcontact_env.task import (
-    REWARD_SETTLE_S,
     ActionMapper,
     AdmittanceController,
     ForceTrackingTask,
@@ -49,116 +38,8 @@ from softcontact_env.task import (
 
 __all__ = ["Backend", "STEP_PATHS", "choose_step_path", "compiled_unusable"]
 
-#: the values of the backends' ``step_path`` option
-STEP_PATHS = ("auto", "reference", "float", "compiled")
 
-#: the compiled step's checks of numba's BLAS against numpy's, by FIR shapes
-_BLAS_CHECKS: dict[tuple, bool] = {}
-
-
-def compiled_unusable(backend: Backend) -> str | None:
-    """Why the compiled single-environment step cannot reproduce the batched loop here, or
-    None where it can: numba importable, a step of at most 128 ticks and a tissue of at most
-    128 depth terms (numpy's pairwise sums, reproduced up to 128 terms) and numba's BLAS
-    giving numpy's bits on the step's two FIR products."""
-    if backend.ticks > 128:
-        return f"a step of {backend.ticks} ticks (numpy's sums reproduced up to 128)"
-    terms = len(backend.physics.tissue._terms[0])
-    if terms > 128:
-        return f"a tissue of {terms} depth terms (numpy's sums reproduced up to 128)"
-    try:
-        from softcontact_env.kernels import blas_agrees
-    except ImportError:
-        return "numba missing"
-    lp, bp = backend.physics.control_filter, backend.physics.probe_filter
-    rows = -(-backend.ticks // 8) * 8
-    key = (rows, lp._h.tobytes(), bp._H.shape, bp._H.tobytes())
-    if key not in _BLAS_CHECKS:
-        _BLAS_CHECKS[key] = blas_agrees(rows, lp._h, bp._H)
-    if not _BLAS_CHECKS[key]:
-        return "numba's BLAS does not sum as numpy's on the step's FIR products"
-    return None
-
-
-def choose_step_path(backend: Backend, requested: str = "auto") -> tuple[str, str]:
-    """The step path of ``backend`` for the option ``step_path=requested`` (one of
-    :data:`STEP_PATHS`), and the reason, e.g. ``("compiled", "compiled: numba available,
-    N=1")``. ``"auto"`` takes the fastest path that runs here; a path asked for that cannot
-    run raises ``ValueError`` saying why."""
-    if requested not in STEP_PATHS:
-        raise ValueError(f"step_path={requested!r}: must be one of {STEP_PATHS}")
-    n, L, T, rows_max = backend.n_envs, backend.latency, backend.ticks, backend.ROWS_MAX
-    if requested == "reference":
-        return "reference", "reference: requested (the batched numpy loop)"
-    covers = L >= T
-    short = f"the command latency ({L} ticks) is shorter than the step ({T} ticks)"
-    if requested == "float":
-        if n != 1 or not covers:
-            why = f"N={n} (it steps one environment)" if n != 1 else short
-            raise ValueError(f"step_path='float': {why}")
-        return "float", "float: requested, N=1"
-    why_not = compiled_unusable(backend)
-    if requested == "compiled":
-        if why_not is not None:
-            raise ValueError(f"step_path='compiled': {why_not}")
-        if not covers:
-            raise ValueError(f"step_path='compiled': {short}")
-        if n > 1 and rows_max <= 1:
-            raise ValueError(f"step_path='compiled': N={n} ({backend.name} compiles N = 1 only)")
-        return "compiled", f"compiled: requested, numba available, N={n}"
-    # auto
-    if why_not is None and covers and n <= rows_max:
-        more = "" if n == 1 else f" <= ROWS_MAX={rows_max}"
-        return "compiled", f"compiled: numba available, N={n}{more}"
-    if n == 1 and covers:
-        return "float", f"float: {why_not}, N=1"
-    if not covers:
-        why = short
-    elif n > rows_max:
-        why = f"N={n} > ROWS_MAX={rows_max}"
-    else:
-        why = why_not
-    return "reference", f"reference: {why}"
-
-
-#: the reward's terms, in the order the single-env paths store them after the reward
-REWARD_TERMS = ("tracking", "overshoot", "action_rate", "unsafe")
-#: the single-env step's scalar values, in their order in the step's value vector
-_SINGLE_VALUES = (
-    "force",
-    "force_filtered",
-    "force_true",
-    "force_desired",
-    "stiffness_tool_true",
-    "stiffness_probe_true",
-    "surface_position",
-    "indentation",
-    "tool_position",
-    "lateral_position",
-    "time",
-)
-
-
-def _single_info(one: list, flags: np.ndarray, reward_names, **ticks) -> dict:
-    """The ``info`` of a single-env step (both fast paths): ``one`` the step's values as
-    (1,) views (:data:`_SINGLE_VALUES`, the reward at 11, its terms from 12), ``flags``
-    (unsafe, truncated, in contact, over-force, contact loss, non-finite), ``ticks`` the
-    per-tick traces."""
-    info = {name: one[i] for i, name in enumerate(_SINGLE_VALUES)}
-    info.update(
-        in_contact=flags[2:3],
-        unsafe=flags[0:1],
-        unsafe_overforce=flags[3:4],
-        unsafe_contact_loss=flags[4:5],
-        unsafe_nonfinite=flags[5:6],
-        **ticks,
-    )
-    for i, name in enumerate(reward_names):
-        info[f"reward_{name}"] = one[12 + i]
-    return info
-
-
-class Backend:
+class Backend(CompiledStep, FloatStep):
     """The batched force-tracking step; subclasses provide the robot (see module docstring)."""
 
     name = "abstract"
@@ -216,7 +97,6 @@ class Backend:
         self.step_path = "reference"
         #: why :func:`choose_step_path` chose it, e.g. "compiled: numba available, N=1"
         self.step_path_reason = ""
-        self._kernel_out: tuple | None = None  # the compiled step's output buffers
         self._ahead: list | None = None  # _plan_one's plans of the coming steps
         self._slots: dict[int, np.ndarray] = {}  # latency-line slots of a step, by position
 
@@ -232,6 +112,7 @@ class Backend:
 
     # -- robot interface (subclasses) -----------------------------------------------------
     def _reset_robot(self, i: int, z0_m: float) -> None:
+        """Put environment ``i``'s robot at rest with its tool face at ``z0_m`` (m)."""
         raise NotImplementedError
 
     def _robot_tick(
@@ -359,9 +240,7 @@ class Backend:
         # reproduced up to 128; checked every step, since a reset may bring another tissue
         # than the one checked at construction; more run the float step or the batched loop)
         if path == "compiled" and self.physics.tissue._depths.shape[1] <= 128:
-            if self.n_envs == 1:
-                return self._step_compiled(action, active)
-            return self._step_compiled_rows(action, active)
+            return self._step_compiled(action, active)
         if path == "float" or (path == "compiled" and self.n_envs == 1):
             return self._step_one(action, active)
         n, T = self.n_envs, self.ticks
@@ -379,326 +258,6 @@ class Backend:
         self._ticks(plan, tr)
         tr.probe_displacement, tr.probe_force = self.physics.probe_channel(plan, tr.force_raw)
         return self._finish_step(tr, a, times, plan)
-
-    def _step_compiled(self, action: np.ndarray, active: np.ndarray | None):
-        """:meth:`_step_one` with the compiled kernels of :mod:`softcontact_env.kernels`
-        (:meth:`_run_kernel`): the same operations in the same order, so the same results
-        bit for bit, without the step's Python and numpy calls."""
-        a, av = self.mapper.check_one(action)
-        self.controller.set_gains(*self.mapper.to_params_one(av))
-        t0 = float(self.time_s[0])
-        plan, lateral = self._plan_one(t0)
-        phys, ctl = self.physics, self.controller
-        noise = phys.noise.take(self.ticks, active)[0]
-        k = self._kernel
-        if self._kernel_out is None:
-            T = self.ticks
-            self._kernel_out = (
-                np.empty((9, T)),
-                np.empty((2, T)),
-                np.empty(16),
-                np.empty(6, dtype=bool),
-            )
-        rows, band, values, flags = self._kernel_out = tuple(o.copy() for o in self._kernel_out)
-        obs = np.empty((1, self.task.obs_dim), dtype=np.float32)
-        outs = (rows, band, values, flags, obs[0])
-        ep, adm = k["ep"], k["adm"]
-        ep[:] = (
-            t0,
-            float(self.step_count[0]),
-            float(self.had_contact[0]),
-            float(self.last_contact_s[0]),
-            float(self.slide_start_s[0]),
-            float(self.first_contact_s[0]),
-            float(self.error_integral[0]),
-        )
-        adm[0], adm[1] = float(ctl.error_prev[0]), float(ctl.reference_m[0])
-        k["adm_gains"][:] = (ctl._ckp, ctl._ckidt, ctl._ffdt)
-        lp, bp = phys.control_filter, phys.probe_filter
-        tail = (
-            k["sensor"],
-            self._delay[0],
-            self._delay_pos,
-            lp._buf[0, 0],
-            lp._pos,
-            lp._h,
-            bp._x[:, 0, :],
-            bp._start,
-            bp._H,
-            adm,
-            k["adm_gains"],
-            ctl.max_step,
-            ep,
-            k["task"],
-            np.array(av),
-            self.last_action[0].astype(float),
-            self._tick_offsets,
-            lateral[-1],
-            self.task._obs_low64,
-            self.task._obs_high64,
-        )
-        self._delay_pos, lp._pos, bp._start = self._run_kernel(plan, lateral, noise, tail, outs)
-        self.time_s[0] = ep[0]
-        self.step_count[0] = int(ep[1])
-        self.had_contact[0] = bool(ep[2])
-        self.last_contact_s[0] = ep[3]
-        self.slide_start_s[0] = ep[4]
-        self.first_contact_s[0] = ep[5]
-        self.error_integral[0] = ep[6]
-        ctl.error_prev[0], ctl.reference_m[0] = adm[0], adm[1]
-        self.last_action = a
-        plan.sensor_offset_n = None  # drawn inside the kernel, not kept
-        one = list(values[:, None])  # (1,) views, one per value
-        info = _single_info(
-            one,
-            flags,
-            REWARD_TERMS,
-            force_true_ticks=rows[0:1],
-            force_ticks=rows[7:8],
-            stiffness_probe_true_ticks=rows[3:4],
-            stiffness_tool_true_ticks=rows[2:3],
-            surface_position_ticks=plan.surface_m,
-            surface_velocity_ticks=plan.surface_rate_m_s,
-            tool_position_ticks=rows[5:6],
-            probe_shaft_ticks=plan.probe_measured_m,
-        )
-        return obs, one[11], flags[0:1], flags[1:2], info
-
-    @property
-    def _kernel(self) -> dict:
-        """The compiled step's constant inputs and state buffers (made on first use)."""
-        k = self.__dict__.get("_kernel_args")
-        if k is None:
-            from softcontact_env.kernels import LAW_CODES
-
-            s, t, tissue = self.scenario, self.scenario.task, self.physics.tissue
-            sc = s.sensor
-            k = self._kernel_args = {
-                "law": LAW_CODES[tissue.contact_law],
-                "plane": tissue._plane,
-                "tau": tissue.damping_time_constant_s,
-                "alpha": tissue.hunt_crossley_alpha_s_per_m,
-                "n_layers": tissue._n_layers,
-                "c1": float(tissue._fit[0]),
-                "c2": float(tissue._fit[1]),
-                "sensor": np.array(
-                    [sc.bias_n, sc.noise_std_n, sc.resolution_n or 0.0, sc.saturation_n or 0.0],
-                    dtype=float,
-                ),
-                "task": np.array(
-                    [
-                        t.force_desired_n,
-                        t.dt_s,
-                        t.contact_loss_timeout_s,
-                        t.step_dt_s,
-                        t.slide_delay_s,
-                        t.force_max_n,
-                        t.max_episode_steps,
-                        t.overshoot_tolerance_n,
-                        t.weight_overshoot,
-                        t.weight_action_rate,
-                        t.weight_unsafe,
-                        REWARD_SETTLE_S,
-                    ],
-                    dtype=float,
-                ),
-                "ep": np.zeros(7),
-                "adm": np.zeros(2),
-                "adm_gains": np.zeros(3),
-            }
-        # the depth terms change with the tissue (drawn at reset by procedural scenarios)
-        terms = self.physics.tissue._terms[0]
-        if k.get("terms") is not terms:
-            k["terms"] = terms
-            # (a tissue drawn at a reset may have another number of layers)
-            k["n_layers"] = self.physics.tissue._n_layers
-            arr = np.array(terms, dtype=float).reshape(-1, 3)
-            k["depths"], k["scales"], k["cuts"] = (np.ascontiguousarray(c) for c in arr.T)
-        return k
-
-    def _reset_robot(self, i: int, z0_m: float) -> None:
-        self.z[i] = z0_m
-        self.v[i] = 0.0
-
-    def _run_kernel(self, plan: StepPlan, lateral: list[float], noise: np.ndarray, tail, outs):
-        """The compiled step's kernel call: the ticks, then
-        :func:`softcontact_env.kernels.finish_step` with the arguments ``tail`` and the
-        outputs ``outs`` ``(rows, band, values, flags, obs)``; returns its positions. This
-        default runs the ticks with :meth:`_float_ticks` (the robot's own calls)."""
-        from softcontact_env.kernels import finish_step
-
-        pos, L, T = self._delay_pos, self.latency, self.ticks
-        held = self._delay[0].tolist()
-        refs = [held[(pos + j) % L] for j in range(T)]
-        rows = outs[0]
-        rows[:7] = np.array(self._float_ticks(plan, refs, lateral)).T
-        return finish_step(
-            rows, float(plan.surface_m[0, -1]), plan.probe_measured_m[0], noise, *tail, *outs[1:]
-        )
-
-    def _step_one(self, action: np.ndarray, active: np.ndarray | None):
-        """:meth:`step` for one environment, its equations in plain floats in the batched
-        path's rounding order (numpy's sums of fewer than 129 terms reproduced by
-        :func:`_numpy_sum`), so the results are equal bit for bit, without the ~200 numpy
-        calls on 1-element arrays a step costs there. When the command latency covers the
-        step, every reference the robot follows in it was computed before it: only the robot
-        and the contact run tick by tick (:meth:`_float_ticks`); the sensor model and the
-        control low-pass run once on the step's block (``sense_block``), and the admittance
-        law after them (``AdmittanceController.run_one``). Transcendental functions stay
-        numpy's (surface motion, probe, tissue field, the action's exponentials)."""
-        t = self.scenario.task
-        T, L, dt = self.ticks, self.latency, self.dt
-        a, av = self.mapper.check_one(action)
-        self.controller.set_gains(*self.mapper.to_params_one(av))
-        t0 = float(self.time_s[0])
-        plan, lateral = self._plan_one(t0)
-        self.physics.draw_sensor_offset(plan, active)
-        times = [t0 + o for o in self._tick_offsets_list]
-        # the references of this step's ticks left the admittance law `latency` ticks ago
-        pos = self._delay_pos
-        slots = self._slots.get(pos)
-        if slots is None:
-            slots = self._slots[pos] = np.arange(pos, pos + T) % L
-        line = self._delay[0]
-        held = line.tolist()
-        rows = self._float_ticks(plan, [held[i] for i in slots.tolist()], lateral)
-        f_true, wrist, k_tool, k_probe, depth, z, vel = columns = list(zip(*rows, strict=True))
-        cols = np.array(columns)
-        raw, lp = self.physics.sense_block(plan, cols[1:2])
-        line[slots] = self.controller.run_one(lp[0].tolist())
-        self._delay_pos = (pos + T) % L
-        pdisp, pforce = self.physics.probe_channel(plan, raw)
-        lp_l, raw_last = lp[0].tolist(), float(raw[0, -1])
-        # -- _finish_step in floats ---------------------------------------------------------
-        fd = t.force_desired_n
-        t_end = times[-1]
-        self.time_s[0] = t_end
-        self.step_count[0] += 1
-        # error integral of the measured (low-passed) force, N s
-        self.error_integral[0] = (
-            float(self.error_integral[0]) + _numpy_sum([fd - f for f in lp_l]) * dt
-        )
-        prev_had = bool(self.had_contact[0])
-        had = prev_had
-        last = float(self.last_contact_s[0]) if prev_had else -math.inf
-        lost, first_time, timeout = False, None, t.contact_loss_timeout_s
-        for tk, f in zip(times, f_true, strict=True):
-            if f > 0.0:
-                last, had = max(last, tk), True
-                if first_time is None:
-                    first_time = tk
-            if had and tk - last > timeout:
-                lost = True
-        if not prev_had and first_time is not None:
-            self.first_contact_s[0] = first_time
-            # the slide starts on the first decision boundary after contact + slide_delay
-            step_dt = t.step_dt_s
-            start = float(math.ceil((first_time + t.slide_delay_s) / step_dt - 1e-9)) * step_dt
-            self.slide_start_s[0] = max(start, t_end)
-        self.had_contact[0] = had
-        self.last_contact_s[0] = last if math.isfinite(last) else 0.0
-        finite = all(map(math.isfinite, f_true)) and all(map(math.isfinite, z))
-        over = any(f > t.force_max_n for f in f_true)
-        unsafe = over or lost or not finite
-        truncated = not unsafe and int(self.step_count[0]) >= t.max_episode_steps
-        # reward_terms in floats (a non-finite force counts as 10 F_max): -mean s min(d^2, 1)
-        # with d = (F_d - F) / F_d, -w_o mean max(0, F - F_d - tol) / F_d,
-        # -w_a mean (a - a_prev)^2, -(w_u + steps left) if unsafe
-        fr = [f if math.isfinite(f) else t.force_max_n * 10 for f in f_true]
-        tol = t.overshoot_tolerance_n
-        prev = self.last_action[0].tolist()
-        t_c = float(self.first_contact_s[0])
-        t_s = t_c + (REWARD_SETTLE_S - 0.5 * dt)
-        ds = [(fd - f) / fd for f in fr]
-        err2 = [
-            min(d * d, 1.0) if (tk < t_c or tk >= t_s) else 0.0
-            for d, tk in zip(ds, times, strict=True)
-        ]
-        left = float(t.max_episode_steps - int(self.step_count[0]))
-        terms = {
-            "tracking": -(_numpy_sum(err2) / T),
-            "overshoot": -t.weight_overshoot
-            * (_numpy_sum([max(f - fd - tol, 0.0) for f in fr]) / T)
-            / fd,
-            "action_rate": -t.weight_action_rate
-            * (_numpy_sum([(q - r) * (q - r) for q, r in zip(av, prev, strict=True)]) / len(av)),
-            "unsafe": -(t.weight_unsafe + left) * float(unsafe),
-        }
-        reward = 0
-        for value in terms.values():
-            reward = reward + value
-        tr = StepTrace(
-            force_true=cols[0:1],
-            force_raw=raw,
-            force_filtered=lp,
-            stiffness_tool=cols[2:3],
-            stiffness_probe=cols[3:4],
-            surface_position=plan.surface_m,
-            indentation=cols[4:5],
-            tool_position=cols[5:6],
-            tool_velocity=cols[6:7],
-            probe_displacement=pdisp,
-            probe_force=pforce,
-            lateral_position=np.array([lateral]),
-        )
-        obs = self.task.observe(tr, self.error_integral, a)
-        self.last_action = a
-        values = np.array(
-            [
-                raw_last,
-                lp_l[-1],
-                f_true[-1],
-                fd,
-                k_tool[-1],
-                k_probe[-1],
-                float(plan.surface_m[0, -1]),
-                depth[-1],
-                z[-1],
-                lateral[-1],
-                t_end,
-                reward,
-                *terms.values(),
-            ]
-        )
-        flags = np.array([unsafe, truncated, f_true[-1] > 0, over, lost, not finite])
-        one = [values[i : i + 1] for i in range(values.size)]
-        info = _single_info(
-            one,
-            flags,
-            terms,
-            force_true_ticks=tr.force_true,
-            force_ticks=raw,
-            stiffness_probe_true_ticks=tr.stiffness_probe,
-            stiffness_tool_true_ticks=tr.stiffness_tool,
-            surface_position_ticks=plan.surface_m,
-            surface_velocity_ticks=plan.surface_rate_m_s,
-            tool_position_ticks=tr.tool_position,
-            probe_shaft_ticks=plan.probe_measured_m,
-        )
-        return obs, one[11], flags[0:1], flags[1:2], info
-
-    def _plan_one(self, t0: float) -> tuple[StepPlan, list[float]]:
-        """The plan of the step starting at ``t0`` (s) and its distances along the path (m),
-        from plans of the coming :attr:`PLAN_AHEAD` steps made at once (the steps' start
-        times follow as ``times[-1]`` does, the path from the slide's start; both checked,
-        and a reset drops the plans)."""
-        ss = float(self.slide_start_s[0])
-        ahead = self._ahead
-        if not ahead or ahead[0] != (t0, ss):
-            starts = [t0]
-            for _ in range(self.PLAN_AHEAD - 1):
-                starts.append(starts[-1] + self._tick_offsets_list[-1])
-            starts = np.array(starts)
-            times = starts[:, None] + self._tick_offsets[None, :]
-            s = self.lateral_distance(times)
-            x = self._path_start[0] + self._path_dir[0] * s
-            y = self._path_start[1] + self._path_dir[1] * s
-            plans = self.physics.prepare_ahead(starts, x, y)
-            ahead = self._ahead = [None, list(zip(plans, s.tolist(), strict=True))[::-1]]
-        plan, lateral = ahead[1].pop()
-        # the key of the next step's plan: its start and the slide start it was made with
-        ahead[0] = (float(plan.time_s[0, -1]), ss) if ahead[1] else None
-        return plan, lateral
 
     def _ticks(self, plan: StepPlan, tr: StepTrace) -> None:
         """The step's T ticks, everything tick by tick, batched over the N environments."""

@@ -583,11 +583,10 @@ class PyBulletBackend(Backend):
         modulus = plan.field.modulus_pa[0].tolist()
         # the rows (Q,) of the depth gains (T, Q), Q = 0 without depth structure
         gain_rows = list(plan.field.depth_gain_pa[0])
-        kc = self._kernel
+        kc = self._step_consts()
         consts = (
-            kc["law"], kc["plane"], kc["tau"], kc["alpha"], self.physics.tool_radius_m,
-            self.physics.probe_radius_m, kc["depths"], kc["scales"], kc["cuts"],
-            kc["n_layers"], kc["c1"], kc["c2"],
+            kc.law, kc.plane, kc.tau, kc.alpha, kc.tool_radius, kc.probe_radius,
+            tissue._depths[0], tissue._scale[0], tissue._cut[0], kc.n_layers, kc.c1, kc.c2,
         )  # fmt: skip
         # the arm's state after the last tick (what _read_state stored)
         f_tool, f_probe = self._pending

@@ -262,7 +262,7 @@ def test_compiled_pairwise_sum_is_numpys_sum(n):
 def test_compiled_step_needs_numbas_blas_to_agree_with_numpys(monkeypatch):
     # the kernel's two FIR products go through scipy's BLAS: where it does not sum as numpy's
     # does (checked on the step's shapes), the plain-float step runs instead
-    import softcontact_env.backends.base as backend
+    import softcontact_env.backends.paths as backend
     import softcontact_env.kernels as compiled
 
     assert SoftContactEnv("cardiac", backend="reduced").sim.step_path == "compiled"

@@ -554,7 +554,7 @@ def _vector_rollout(scenario, n, path, action_mode, steps, seed=3):
     "scenario", ["static_cubes", "pulsating_membrane", "cardiac", "random_tissue"]
 )
 def test_compiled_rows_equal_the_batched_loop(scenario, action_mode):
-    """The vector env's compiled rows (ReducedBackend._step_compiled_rows) against the batched
+    """The vector env's compiled rows (CompiledStep._step_compiled, N > 1) against the batched
     loop, over episodes that end (random actions: over-force, contact loss, truncation) and
     autoreset: observations, rewards, flags and every info entry equal bit for bit, with the
     same dtypes and shapes."""
