@@ -13,12 +13,13 @@ across runs.
   with the tissue field evaluated every tick.
 * ``reduced``: the reduced vector env stepped with a constant action at N = 1, 16, 64, 1024;
   at N = 1 the default (the compiled step, :mod:`softcontact_env.kernels`), the plain-float
-  step and the batched loop, and the ratios; at N = 16 the default (the compiled rows, up to
-  ``ReducedBackend.ROWS_MAX`` environments) and the batched loop, and their ratio.
+  step and the batched loop (``step_path`` ``"float"``, ``"reference"``), and the ratios; at
+  N = 16 the default (the compiled rows, up to ``ReducedBackend.ROWS_MAX`` environments) and
+  the batched loop; at N = 1024 the default (the batched loop) and the compiled rows.
 * ``pybullet``: the PyBullet env stepped with a constant action, and a bare
-  ``stepSimulation`` loop of the same URDF, and their ratio; the same with the earlier tick
-  loop (``inline_ticks = False``); and the env's tick split into the time inside its
-  ``stepSimulation`` and the rest.
+  ``stepSimulation`` loop of the same URDF, and their ratio; the same with the tick loop of
+  the plain-float step (``step_path="float"``: through ``_arm_tick`` and ``_measure``); and
+  the env's tick split into the time inside its ``stepSimulation`` and the rest.
 * ``render``: one ``render()`` frame of the PyBullet env (``rgb_array``), in contact.
 """
 
@@ -125,19 +126,10 @@ def bench_reduced(
     seconds: float = 1.0, scenario: str = "static_cubes", repeats: int = 5
 ) -> list[dict]:
 
-    def per_step_s(
-        n: int,
-        blocked: bool | None = None,
-        compiled: bool | None = None,
-        compiled_rows: bool | None = None,
-    ) -> float:
-        env = SoftContactVectorEnv(num_envs=n, scenario=scenario, backend="reduced")
-        if blocked is not None:
-            env.sim.blocked = blocked
-        if compiled is not None:
-            env.sim.compiled = compiled
-        if compiled_rows is not None:
-            env.sim.compiled_rows = compiled_rows
+    def per_step_s(n: int, step_path: str = "auto") -> float:
+        env = SoftContactVectorEnv(
+            num_envs=n, scenario=scenario, backend="reduced", step_path=step_path
+        )
         env.reset(seed=0)
         action = np.tile(env.mapper.from_params(530.0), (n, 1))
         return best_time(lambda: env.step(action), seconds, repeats)
@@ -160,9 +152,9 @@ def bench_reduced(
             # the earlier paths of N = 1, timed right after the default (the compiled step;
             # figures of one run compare, the machine may be noisy): the plain-float step
             # and the batched tick-by-tick loop
-            floats = per_step_s(1, compiled=False)
+            floats = per_step_s(1, "float")
             rows.append(emit("reduced_step_float_loop", floats * 1e3, "ms/step", 1))
-            batched = per_step_s(1, blocked=False)
+            batched = per_step_s(1, "reference")
             rows.append(emit("reduced_step_batched_loop", batched * 1e3, "ms/step", 1))
             # the default single-env step (compiled where numba is there) over the batched loop
             rows.append(
@@ -172,9 +164,14 @@ def bench_reduced(
         if n == 16:
             # N <= ReducedBackend.ROWS_MAX: the compiled rows (the default) against the
             # batched loop, timed right after
-            loop = per_step_s(16, compiled_rows=False)
+            loop = per_step_s(16, "reference")
             rows.append(emit("reduced_step_batched_loop", loop * 1e3, "ms/step", 16))
             rows.append(emit("reduced_compiled_rows_speedup", loop / per_step, "x", 16))
+        if n == 1024:
+            # beyond ROWS_MAX the batched loop (the default) against the compiled rows,
+            # timed right after
+            other = per_step_s(n, "compiled")
+            rows.append(emit("reduced_step_compiled", other * 1e3, "ms/step", n))
     return rows
 
 
@@ -183,14 +180,14 @@ def bench_env_tick(
     seconds: float = 2.0,
     repeats: int = 3,
     split: bool = False,
-    inline: bool = True,
+    step_path: str = "auto",
 ) -> float | tuple[float, float]:
-    """Microseconds per 1 kHz tick of the whole env stepped with a constant action; with
+    """Microseconds per 1 kHz tick of the whole env stepped with a constant action on
+    ``step_path`` (``"auto"``: the compiled step's inline tick loop; ``"float"``: the
+    tick-by-tick loop through ``_arm_tick`` and ``_measure``, same results bit for bit); with
     ``split``, also the microseconds of it spent inside ``stepSimulation`` (timed per call,
-    which adds its own small cost to the first figure). ``inline=False`` times the earlier
-    tick loop (``PyBulletBackend.inline_ticks = False``: same results, bit for bit)."""
-    env = SoftContactEnv(scenario, backend="pybullet")
-    env.sim.inline_ticks = inline
+    which adds its own small cost to the first figure)."""
+    env = SoftContactEnv(scenario, backend="pybullet", step_path=step_path)
     inside = [0.0]
     if split:
         step = env.sim._step_simulation
@@ -228,15 +225,16 @@ def bench_pybullet(
 
     env_us = bench_env_tick(scenario, seconds, repeats)
     bare_us = bench_bare_step(seconds, repeats)
-    # the earlier tick loop (through _arm_tick and _measure), timed right after the default
-    earlier_us = bench_env_tick(scenario, seconds, repeats, inline=False)
+    # the plain-float step's tick loop (through _arm_tick and _measure), timed right after
+    # the default
+    float_us = bench_env_tick(scenario, seconds, repeats, step_path="float")
     timed_us, inside_us = bench_env_tick(scenario, seconds, repeats, split=True)
     return [
         emit("pybullet_env_tick", env_us, "us/tick", 1, target="<= 66"),
         emit("pybullet_bare_step", bare_us, "us/tick", 1),
         emit("pybullet_ratio_to_bare", env_us / bare_us, "x", 1, target="<= 1.5"),
-        emit("pybullet_env_tick_earlier_loop", earlier_us, "us/tick", 1),
-        emit("pybullet_ratio_to_bare_earlier_loop", earlier_us / bare_us, "x", 1),
+        emit("pybullet_env_tick_float", float_us, "us/tick", 1),
+        emit("pybullet_ratio_to_bare_float", float_us / bare_us, "x", 1),
         emit("pybullet_real_time_factor", 1e3 / env_us, "x real time", 1, target=">= 15"),
         # what the ratio is made of: the env's own stepSimulation (8 position motors and the
         # contact forces make it dearer than the bare one) and everything else in a tick
