@@ -141,7 +141,7 @@ class _RowEnv(gym.Env):
 
 class _BatchedRows:
     """A cell's episodes in one reduced backend of N = seeds environments, stepped in one
-    call (:meth:`ReducedBackend._step_compiled_rows`: each row the numbers of its own single
+    call (:class:`softcontact_env.backends.compiled.CompiledStep`: each row the numbers of its own single
     env, bit for bit); row ``i`` is reset as ``SoftContactEnv.reset(seed=seed_i)`` resets
     its env (a generator from ``gymnasium.utils.seeding.np_random(seed_i)``)."""
 

@@ -1,4 +1,4 @@
-"""The PyBullet picture's deforming surface (softcontact_env.backends.surface_mesh): the deflection
+"""The PyBullet picture's deforming surface (softcontact_env.backends.pybullet.surface_mesh): the deflection
 profiles, the relief shading, and the rendered depth buffer under the tool; rendering leaves
 the physics untouched."""
 
@@ -10,7 +10,7 @@ import numpy as np
 import pybullet
 import pytest
 
-from softcontact_env.backends.surface_mesh import (
+from softcontact_env.backends.pybullet.surface_mesh import (
     contour_lines,
     deflection_profile,
     grid_axis,
