@@ -18,12 +18,13 @@ from __future__ import annotations
 import numpy as np
 
 from softcontact_env.backends.float_step import _SINGLE_VALUES, REWARD_TERMS
+from softcontact_env.backends.state import BackendState
 from softcontact_env.physics.contact import StepPlan
 
 __all__ = ["CompiledStep"]
 
 
-class CompiledStep:
+class CompiledStep(BackendState):
     """The compiled step of :class:`~softcontact_env.backends.base.Backend` (a mixin: it uses
     the backend's physics, controller, task and episode state)."""
 

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from softcontact_env.backends.state import BackendState
 from softcontact_env.physics.contact import StepPlan
 from softcontact_env.physics.tissue import _numpy_sum
 from softcontact_env.task import REWARD_SETTLE_S, StepTrace
@@ -58,7 +59,7 @@ def _single_info(one: list, flags: np.ndarray, reward_names, **ticks) -> dict:
     return info
 
 
-class FloatStep:
+class FloatStep(BackendState):
     """The plain-float step of :class:`~softcontact_env.backends.base.Backend` (a mixin: it
     uses the backend's physics, controller, task and episode state)."""
 

@@ -4,6 +4,8 @@ only: the contact forces never use the drawn surface)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pybullet
 
@@ -16,6 +18,20 @@ class PictureMixin:
     """The picture methods of :class:`~softcontact_env.backends.pybullet.PyBulletBackend`
     (they read its client ``_p``, ``physics``, ``scenario``, ``origin``, the path, the tool
     face and the probe travel)."""
+
+    # what the pictures read of the backend (set by its __init__ and its ticks)
+    _p: Any  # the arm's bullet client
+    _surface: Any
+    _face: Any  # the tool face's position (world frame, m, 3,)
+    _q7: float  # the probe slide's travel (m)
+    _path_start: Any
+    _path_dir: Any
+    path_length_m: float
+    origin: Any  # the scenario frame's origin in the world (m, 3,)
+    physics: Any
+    scenario: Any
+    time_s: Any
+    render_mode: str | None
 
     def _ensure_surface(self):
         """The :class:`~softcontact_env.backends.pybullet.surface_mesh.SurfaceMesh` over the path (+- 1 cm along,
