@@ -334,8 +334,8 @@ def markdown(
         "",
         "A simulation benchmark: the tissue is an analytic contact law over a stiffness field "
         "(its depth law calibrated against axisymmetric finite elements, docs/tissue.md), not "
-        "FEM at run time, and the arm is PyBullet's iiwa model with rough inertias (README, "
-        "*Physics and its sources*). The score's 100 is a privileged controller, not a bound "
+        "FEM at run time, and the arm is PyBullet's iiwa model with rough inertias "
+        "(docs/physics.md). The score's 100 is a privileged controller, not a bound "
         "any causal policy can reach: it knows the tissue ahead of the tool. The agents' budgets are small (minutes on two CPU cores); their "
         "ranks say what such a budget buys against the classical reference, not what RL can "
         "reach. A few seeds per cell: read the intervals before the ranks.",

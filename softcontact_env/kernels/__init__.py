@@ -20,7 +20,7 @@ arm runs its own ticks (with :func:`resolved_rate_into` and :func:`contact_one`)
   use before the compiled step is taken (else the plain-float step runs).
 
 The kernels are cached on disk (``cache=True``): the first use on a machine compiles them
-(about 10 s, see the README's performance section), later processes load them.
+(about 10-25 s, see docs/performance.md), later processes load them.
 
 Modules, by job: :mod:`~softcontact_env.kernels.law` (the contact law, :func:`pairwise_sum`),
 :mod:`~softcontact_env.kernels.step` (the reduced step, :func:`finish_step`,
