@@ -64,7 +64,9 @@ def main(argv: list[str] | None = None) -> int:
     shrunk = {f: b for f, b in baseline.items() if counts.get(f, 0) < b}
     if args.update and shrunk:
         new = {f: min(b, counts.get(f, 0)) for f, b in baseline.items()}
-        BASELINE.write_text(json.dumps({f: n for f, n in sorted(new.items()) if n}, indent=1) + "\n")
+        BASELINE.write_text(
+            json.dumps({f: n for f, n in sorted(new.items()) if n}, indent=1) + "\n"
+        )
         print(f"typecheck: baseline shrunk to {total} errors (was {allowed})")
         return 0
     hint = " (python .ci/typecheck.py --update shrinks the baseline)" if shrunk else ""
