@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
@@ -57,6 +58,7 @@ class BatchedVecEnv(VecEnv):
         self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
         self._actions = np.zeros((num_envs, self.sim.mapper.dim), dtype=np.float32)
         self.info_keys = tuple(info_keys)
+        self._needs_reset = True
 
     def reset(self) -> np.ndarray:
         seeds = getattr(self, "_seeds", [None] * self.num_envs)
@@ -66,16 +68,23 @@ class BatchedVecEnv(VecEnv):
                 self._rngs[i], _ = seeding.np_random(int(seeds[i]))
             obs[i] = self.sim.reset(i, self._rngs[i])
         self._reset_seeds()
+        self._needs_reset = False
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
         """``actions`` of shape ``(num_envs, action dim)`` exactly: anything else (a transposed
-        or flattened array) would scramble actions across environments."""
-        a = np.asarray(actions, dtype=np.float32)
+        or flattened array) would scramble actions across environments. Out-of-range values
+        are clipped to [-1, 1] (NaN stays NaN, and the backend refuses it); a step before
+        :meth:`reset` raises ``gymnasium.error.ResetNeeded``."""
+        if self._needs_reset:
+            raise ResetNeeded("BatchedVecEnv.step before reset(): call reset() first")
+        a = np.asarray(actions, dtype=np.float64)
         expected = (self.num_envs, self.sim.mapper.dim)
         if a.shape != expected:
             raise ValueError(f"actions.shape={a.shape}: must be (num_envs, dim) = {expected}")
-        self._actions = a
+        # clipped to the action space before the float32 cast, as SoftContactEnv clips: a
+        # huge action (1e300) is the bound, not an overflow to inf (in range, the same bits)
+        self._actions = np.clip(a, -1.0, 1.0).astype(np.float32)
 
     def step_wait(self):
         obs, reward, terminated, truncated, info = self.sim.step(self._actions)

@@ -210,3 +210,28 @@ def test_training_seeds_stay_inside_the_train_split():
     assert _train_seed(cfg, 3, 16) == lo + 48
     with pytest.raises(ValueError, match="train_seeds"):
         _train_seed(cfg, hi // 16, 16)
+
+
+def test_batched_vec_env_refuses_a_step_before_reset():
+    # issue 29, item 9: it stepped silently from the state of its construction
+    from gymnasium.error import ResetNeeded
+
+    venv = BatchedVecEnv("static_cubes", num_envs=2)
+    with pytest.raises(ResetNeeded, match="before reset"):
+        venv.step(np.zeros((2, venv.action_space.shape[0])))
+    venv.reset()
+    venv.step(np.zeros((2, venv.action_space.shape[0])))
+
+
+def test_batched_vec_env_clips_a_huge_action_as_the_single_env_does():
+    # issue 29, item 9: 1e300 was refused (an overflow to inf in float32); the single env clips
+    venv = BatchedVecEnv("static_cubes", num_envs=1)
+    venv.seed(3)
+    venv.reset()
+    obs, reward, _, _ = venv.step(np.array([[1e300, -1e300, 1e300]]))
+    env = SoftContactEnv("static_cubes", backend="reduced")
+    env.reset(seed=3)
+    obs1, reward1, *_ = env.step(np.array([1e300, -1e300, 1e300]))
+    assert np.isfinite(obs).all() and np.isfinite(reward).all()
+    np.testing.assert_array_equal(obs[0], obs1.astype(np.float32))
+    assert reward[0] == np.float32(reward1)
