@@ -64,6 +64,7 @@ from agents.hyperparams import (  # noqa: F401
     hyperparams_digest,
     load_hyperparams,
 )
+from softcontact_env.tools.io import shell_join
 
 __all__ = [
     "ALGOS",
@@ -345,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--seed={args.seed}: must be >= 0")
         overrides = _parse_set(args.set)
         out = Path(args.out or f"results/agents/{args.algo}-seed{args.seed}")
-        command = " ".join(["softcontact-train", *(argv if argv is not None else sys.argv[1:])])
+        command = shell_join(["softcontact-train", *(argv if argv is not None else sys.argv[1:])])
         targs = TrainArgs(args.algo, args.seed, out, args.hyperparams, overrides, args.budget)
         run = train(targs, command)
     except (ValueError, FileNotFoundError) as exc:

@@ -86,7 +86,7 @@ from leaderboard.training import (  # noqa: F401 (re-exported)
     read_train_json,
 )
 from softcontact_env.config import parse_set, to_dict
-from softcontact_env.tools.io import write_text_atomic
+from softcontact_env.tools.io import shell_join, write_text_atomic
 from softcontact_env.tools.parallel import parallel_map  # noqa: F401 (re-exported)
 
 __all__ = [
@@ -145,7 +145,7 @@ def _result_command(argv: list[str]) -> str:
             continue
         else:
             keep.append(a)
-    return " ".join(["softcontact-bench", *keep])
+    return shell_join(["softcontact-bench", *keep])
 
 
 def with_cli_entries(

@@ -37,7 +37,7 @@ import numpy as np
 
 from leaderboard.entries import PolicyEntry, resolve_policy
 from leaderboard.episodes import METRICS
-from softcontact_env.tools.io import atomic_output, write_text_atomic
+from softcontact_env.tools.io import atomic_output, shell_join, write_text_atomic
 
 __all__ = ["EVAL_COLUMNS", "evaluate", "trace_figure", "main"]
 
@@ -200,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="record the first seed's episode on the PyBullet arm")  # fmt: skip
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
-    command = " ".join(["softcontact-eval", *(argv if argv is not None else sys.argv[1:])])
+    command = shell_join(["softcontact-eval", *(argv if argv is not None else sys.argv[1:])])
     t0 = time.perf_counter()
     try:
         from softcontact_env.config import load_scenario

@@ -9,6 +9,7 @@ import os
 from pathlib import Path
 
 from leaderboard.suite import BenchmarkConfig
+from softcontact_env.tools.io import shell_join
 from softcontact_env.tools.parallel import parallel_map
 
 __all__ = [
@@ -93,9 +94,10 @@ def agent_is_stale(args) -> bool:
 
 
 def _train_command(args) -> str:
-    sets = " ".join(f"--set {k}={v}" for k, v in args.overrides.items())
+    argv = ["softcontact-train", "--algo", args.algo, "--seed", str(args.seed)]
+    argv += ["--out", str(args.out)]
     if args.budget != "default":
-        sets = f"--budget {args.budget} {sets}"
-    return (
-        f"softcontact-train --algo {args.algo} --seed {args.seed} --out {args.out} {sets}".strip()
-    )
+        argv += ["--budget", args.budget]
+    for k, v in args.overrides.items():
+        argv += ["--set", f"{k}={v}"]
+    return shell_join(argv)

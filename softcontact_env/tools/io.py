@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shlex
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_output", "write_text_atomic"]
+__all__ = ["atomic_output", "write_text_atomic", "shell_join", "code_span"]
 
 
 @contextlib.contextmanager
@@ -36,3 +37,38 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` to ``path`` atomically (see the module docstring)."""
     with atomic_output(path) as tmp:
         tmp.write_text(text)
+
+
+def shell_join(args: list[str]) -> str:
+    """A command line that a POSIX shell reads back as exactly ``args``, on one line.
+
+    Each argument is quoted by :func:`shlex.quote` (an empty one is ``''``), except one
+    holding a control character (a newline, a tab), which is written in ``$'...'`` form with
+    escapes: the line never breaks, and a recorded command pasted into a shell runs what
+    was typed, nothing more (a backtick or ``;`` inside an argument stays quoted)."""
+    out = []
+    for a in args:
+        if any(ord(c) < 32 or ord(c) == 127 for c in a):
+            body = "".join(
+                {"\\": "\\\\", "'": "\\'", "\n": "\\n", "\t": "\\t", "\r": "\\r"}.get(c)
+                or (f"\\x{ord(c):02x}" if ord(c) < 32 or ord(c) == 127 else c)
+                for c in a
+            )
+            out.append(f"$'{body}'")
+        else:
+            out.append(shlex.quote(a))
+    return " ".join(out)
+
+
+def code_span(text: str) -> str:
+    """``text`` as a Markdown inline code span that no backtick inside it can end early (the
+    fence is one backtick longer than the longest run inside, CommonMark 6.1); line breaks
+    become spaces."""
+    text = " ".join(text.splitlines())
+    longest = run = 0
+    for c in text:
+        run = run + 1 if c == "`" else 0
+        longest = max(longest, run)
+    fence = "`" * (longest + 1)
+    pad = " " if text.startswith("`") or text.endswith("`") else ""
+    return f"{fence}{pad}{text}{pad}{fence}"
