@@ -312,7 +312,6 @@ def update_docs(page: Path, block: str) -> None:
     write_text_atomic(page, f"{head}{begin}\n{block}\n{end}{tail}")
 
 
-update_readme = update_docs  # the earlier name (the tables were in README.md)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -40,15 +40,15 @@ def test_repro_quick_writes_every_table(tmp_path):
     assert f"{cubes[2]['model_exact_n_per_m']:.0f}" in md
 
 
-def test_update_readme_replaces_only_the_block(tmp_path):
+def test_update_docs_replaces_only_the_block(tmp_path):
     readme = tmp_path / "README.md"
     readme.write_text("head\n<!-- repro:begin -->\nold\n<!-- repro:end -->\ntail\n")
-    repro.update_readme(readme, "new table")
+    repro.update_docs(readme, "new table")
     assert readme.read_text() == "head\n<!-- repro:begin -->\nnew table\n<!-- repro:end -->\ntail\n"
     bad = tmp_path / "other.md"
     bad.write_text("no markers")
     with pytest.raises(ValueError, match="repro:begin"):
-        repro.update_readme(bad, "x")
+        repro.update_docs(bad, "x")
 
 
 @pytest.mark.parametrize(
