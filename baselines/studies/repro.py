@@ -312,8 +312,6 @@ def update_docs(page: Path, block: str) -> None:
     write_text_atomic(page, f"{head}{begin}\n{block}\n{end}{tail}")
 
 
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="softcontact-repro", description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/paper")
