@@ -48,6 +48,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -69,6 +70,10 @@ from softcontact_env.tools.io import shell_join
 __all__ = [
     "ALGOS",
     "TrainArgs",
+    "TrainingRun",
+    "build_run",
+    "learn_run",
+    "finish_run",
     "hyperparams_digest",
     "load_hyperparams",
     "make_eval_env",
@@ -119,18 +124,80 @@ def _train_seed(cfg, seed: int, n_envs: int) -> int:
     return first
 
 
-def train(args: TrainArgs, command: str | None = None) -> Path:
-    """Train one agent; returns its run folder (see the module docstring)."""
-    import stable_baselines3
-    import torch
-    from stable_baselines3.common.evaluation import evaluate_policy
-    from stable_baselines3.common.logger import configure
+@dataclass
+class TrainingRun:
+    """What :func:`build_run` sets up for one training run, before ``learn``: the one code
+    path that builds a run's env, model and evaluation (:func:`train`, and every trial of
+    ``softcontact-train --optimize``, :mod:`agents.optimize`).
+
+    Attributes
+    ----------
+    args : TrainArgs
+        The run's settings.
+    hp : dict
+        The SB3 / sb3-contrib constructor's resolved hyperparameters (``policy`` included).
+    run : dict
+        The run's resolved settings (:data:`agents.hyperparams.RUN_KEYS`).
+    digest : str
+        :func:`hyperparams_digest` of the resolved hyperparameters.
+    seeds : list of int
+        The validation seeds the evaluations reset to (:func:`agents.evaluation.validation_seeds`).
+    venv : VecNormalize
+        The training env.
+    eval_env : VecNormalize
+        The evaluation env (:func:`make_eval_env`).
+    callback : FixedSeedEval
+        The periodic evaluation (or the subclass given to :func:`build_run`).
+    model : BaseAlgorithm
+        The SB3 model, not trained yet.
+    """
+
+    args: TrainArgs
+    hp: dict
+    run: dict
+    digest: str
+    seeds: list
+    venv: Any
+    eval_env: Any
+    callback: Any
+    model: Any
+
+    def close(self) -> None:
+        """Close the training and the evaluation env."""
+        self.venv.close()
+        self.eval_env.close()
+
+
+def build_run(
+    args: TrainArgs, eval_callback: type | None = None, **callback_kwargs: Any
+) -> TrainingRun:
+    """Resolve ``args``' hyperparameters and build the run's env, evaluation and model.
+
+    Parameters
+    ----------
+    args : TrainArgs
+        The run; its ``out`` folder is the evaluation's ``log_path`` (not created here).
+    eval_callback : type or None
+        The periodic evaluation's class: :class:`agents.evaluation.FixedSeedEval` (None) or a
+        subclass taking the same arguments plus ``callback_kwargs``.
+    **callback_kwargs
+        Further arguments of ``eval_callback``.
+
+    Returns
+    -------
+    TrainingRun
+        Ready for :func:`learn_run`.
+
+    Raises
+    ------
+    ValueError
+        Bad hyperparameters (named), also those SB3 or torch reject.
+    """
     from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
+    from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.evaluation import FixedSeedEval, validation_seeds
     from softcontact_env.config import load_scenario
-    from softcontact_env.tools.io import write_text_atomic
 
     hp = load_hyperparams(args.algo, args.hyperparams, args.overrides, args.budget)
     digest = hyperparams_digest(args.algo, args.seed, hp)
@@ -147,7 +214,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     # evaluation on the held-out validation seeds (agents.evaluation), reset to the same
     # seeds every time, observations normalised with the training statistics (synchronised)
     eval_env = make_eval_env(run, n_eval)
-    callback = FixedSeedEval(
+    callback = (eval_callback or FixedSeedEval)(
         eval_env,
         first_seed=seeds[0],
         force_desired_n=cfg.task.force_desired_n,
@@ -157,6 +224,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         log_path=str(out),
         deterministic=True,
         verbose=0,
+        **callback_kwargs,
     )
     kwargs = dict(hp)
     policy = kwargs.pop("policy")
@@ -171,21 +239,38 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         )
     except (TypeError, ValueError, KeyError, AssertionError) as exc:
         # SB3 and torch reject bad policy_kwargs, policies, ... with many exception types
+        venv.close()
+        eval_env.close()
         msg = " ".join(str(exc).split())
         raise ValueError(f"{args.algo} hyperparameters: {type(exc).__name__}: {msg}") from None
     if run["residual"] != "none":
         from agents.residual import zero_actor_output
 
         zero_actor_output(model)  # a residual agent starts as its reference policy
-    # the run folder exists only once everything was accepted
+    return TrainingRun(args, hp, run, digest, seeds, venv, eval_env, callback, model)
+
+
+def learn_run(r: TrainingRun, command: str | None = None) -> float:
+    """Train ``r``'s model for its ``total_timesteps`` and write the run folder's
+    ``model.zip``, ``vecnormalize.npz``, ``config.yaml`` and ``logs/``; returns the wall time
+    of ``learn`` (s). The folder is created here: it exists only once everything was
+    accepted."""
+    import stable_baselines3
+    import torch
+    from stable_baselines3.common.logger import configure
+
+    from softcontact_env.tools.io import write_text_atomic
+
+    args, run, hp, model = r.args, r.run, r.hp, r.model
+    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     # SB3's training log as CSV in the run folder (logs/progress.csv), not in the temp dir
     model.set_logger(configure(str(out / "logs"), ["csv"]))
     t0 = time.perf_counter()
-    model.learn(total_timesteps=run["total_timesteps"], callback=callback)
+    model.learn(total_timesteps=run["total_timesteps"], callback=r.callback)
     seconds = time.perf_counter() - t0
     model.save(out / "model.zip")
-    save_normalization(venv, out / "vecnormalize.npz")
+    save_normalization(r.venv, out / "vecnormalize.npz")
     resolved = {"agent": args.algo, "seed": args.seed, "budget": args.budget, **run, **hp}
     meta = {
         "command": command or f"softcontact-train --algo {args.algo} --seed {args.seed}",
@@ -198,28 +283,50 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         },
     }
     write_text_atomic(out / "config.yaml", yaml.safe_dump(meta, sort_keys=False))
+    return seconds
+
+
+def finish_run(r: TrainingRun, seconds: float) -> None:
+    """The run's last evaluation and ``train.json`` (written last: a folder without it is an
+    interrupted run). ``seconds``: the wall time of ``learn`` (s, :func:`learn_run`)."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
+    from softcontact_env.tools.io import write_text_atomic
+
+    model, eval_env, seeds = r.model, r.eval_env, r.seeds
+    n_eval = r.run["n_eval_episodes"]
     # a last evaluation with the final statistics, whatever eval_freq was: plain SB3
     # evaluate_policy on the validation seeds (reproducible from the saved files)
-    sync_envs_normalization(venv, eval_env)
+    sync_envs_normalization(r.venv, eval_env)
     eval_env.seed(seeds[0])
     final, _ = evaluate_policy(model, eval_env, n_eval_episodes=n_eval, deterministic=True)
     write_text_atomic(
-        out / "train.json",
+        Path(r.args.out) / "train.json",
         json.dumps(
             {
-                "hyperparams_digest": digest,
+                "hyperparams_digest": r.digest,
                 "seconds": seconds,
                 "timesteps": int(model.num_timesteps),
                 "final_eval_return": float(final),
                 "eval_seeds": seeds,
-                "evaluations": len(callback.evaluations_results),
+                "evaluations": len(r.callback.evaluations_results),
             },
             indent=2,
         ),
     )
-    venv.close()
-    eval_env.close()
-    return out
+
+
+def train(args: TrainArgs, command: str | None = None) -> Path:
+    """Train one agent; returns its run folder (see the module docstring):
+    :func:`build_run`, :func:`learn_run`, :func:`finish_run`."""
+    r = build_run(args)
+    try:
+        seconds = learn_run(r, command)
+        finish_run(r, seconds)
+    finally:
+        r.close()
+    return Path(args.out)
 
 
 #: residual runs on a ``DummyVecEnv`` of :class:`agents.residual.ResidualEnv` (one reference
