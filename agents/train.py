@@ -38,6 +38,11 @@ Examples
 
     softcontact-train --algo sac --seed 0 --out results/agents/sac-seed0
     softcontact-train --algo ppo --seed 1 --set total_timesteps=20000
+    softcontact-train --algo ppo --optimize --n-trials 50 --n-timesteps 100000
+
+``--optimize`` runs an Optuna search of the agent's hyperparameters instead
+(:mod:`agents.optimize`; ``--n-trials``, ``--n-timesteps``, ``--n-startup-trials``,
+``--n-evaluations``, ``--study-out``): every trial is a run built by :func:`build_run`.
 """
 
 from __future__ import annotations
@@ -428,6 +433,38 @@ def _version() -> str:
         return "unknown"
 
 
+#: the options of ``--optimize`` only
+_OPTIMIZE_FLAGS = ("n_trials", "n_timesteps", "n_startup_trials", "n_evaluations", "study_out")
+
+
+def _optimize(args: argparse.Namespace, overrides: dict, command: str) -> int:
+    """``--optimize``: :func:`agents.optimize.optimize`, its summary line printed; 1 when no
+    trial completed."""
+    from agents.optimize import OptimizeArgs, optimize
+
+    for flag in ("n_trials", "n_timesteps"):
+        if getattr(args, flag) is None:
+            raise ValueError(f"--{flag.replace('_', '-')}: required with --optimize")
+    if args.out is not None:
+        raise ValueError("--out: not used by --optimize (its folder is --study-out)")
+    if args.budget != "default":
+        raise ValueError(f"--budget={args.budget!r}: not used by --optimize (--n-timesteps is)")
+    oargs = OptimizeArgs(
+        args.algo,
+        args.n_trials,
+        args.n_timesteps,
+        n_startup_trials=5 if args.n_startup_trials is None else args.n_startup_trials,
+        n_evaluations=10 if args.n_evaluations is None else args.n_evaluations,
+        seed=args.seed,
+        study_out=Path(args.study_out) if args.study_out else None,
+        hyperparams=args.hyperparams,
+        overrides=overrides,
+    )
+    result = optimize(oargs, command)
+    print(result.summary)
+    return 0 if result.best_yaml is not None else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="softcontact-train", description=__doc__.splitlines()[0])
     parser.add_argument("--algo", required=True, help="an agent of the file (sac, ppo, ...)")
@@ -442,6 +479,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override one key"
     )
+    opt = parser.add_argument_group("hyperparameter search (agents.optimize)")
+    opt.add_argument(
+        "--optimize", action="store_true", help="an Optuna study instead of one training run"
+    )
+    opt.add_argument("--n-trials", type=int, default=None, help="finished trials of the study")
+    opt.add_argument("--n-timesteps", type=int, default=None, help="env steps of each trial")
+    opt.add_argument(
+        "--n-startup-trials", type=int, default=None, help="random trials before TPE (5)"
+    )
+    opt.add_argument(
+        "--n-evaluations", type=int, default=None, help="evaluations of each trial (10)"
+    )
+    opt.add_argument(
+        "--study-out", default=None, help="study folder (default results/optimize/ALGO)"
+    )
     args = parser.parse_args(argv)
     import torch
 
@@ -452,8 +504,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.seed < 0:
             raise ValueError(f"--seed={args.seed}: must be >= 0")
         overrides = _parse_set(args.set)
-        out = Path(args.out or f"results/agents/{args.algo}-seed{args.seed}")
         command = shell_join(["softcontact-train", *(argv if argv is not None else sys.argv[1:])])
+        if args.optimize:
+            return _optimize(args, overrides, command)
+        for flag in _OPTIMIZE_FLAGS:
+            if getattr(args, flag) is not None:
+                raise ValueError(f"--{flag.replace('_', '-')}: only with --optimize")
+        out = Path(args.out or f"results/agents/{args.algo}-seed{args.seed}")
         targs = TrainArgs(args.algo, args.seed, out, args.hyperparams, overrides, args.budget)
         run = train(targs, command)
     except (ValueError, FileNotFoundError) as exc:
