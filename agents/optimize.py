@@ -16,10 +16,11 @@ the tissue or ended unsafe counts as at least ``force_desired_n`` (the RMSE of n
 at all), averaged over the ``n_eval_episodes`` episodes. ``-0.25`` is a mean RMSE of 0.25 N.
 
 Sampler and pruner: ``TPESampler(n_startup_trials=K, seed=S, multivariate=True)`` (the first
-K trials random) and ``MedianPruner(n_startup_trials=K, n_warmup_steps=n_evaluations // 3)``
-(a trial is stopped after an evaluation whose value is below the median of the earlier
-trials' at the same evaluation, never in the first third of its evaluations nor while fewer
-than K trials have finished). The pruner's steps are the evaluations (1, 2, ...): a trial
+K trials random) and ``MedianPruner(n_startup_trials=K, n_warmup_steps=n_evaluations // 3 +
+1)`` (a trial is stopped after an evaluation whose value is below the median of the earlier
+trials' at the same evaluation, never in its first ``n_evaluations // 3`` evaluations nor
+while fewer than K trials have finished). The pruner's steps are the evaluations (1, 2, ...;
+Optuna prunes from ``step == n_warmup_steps`` on, hence the + 1): a trial
 evaluates every ``eval_freq = n_timesteps // (n_evaluations * n_envs)`` steps of its
 sub-environments (unless ``--set eval_freq`` fixes it). Every trial trains with seed S.
 
@@ -365,7 +366,7 @@ def optimize(
     command : str or None
         The command line, recorded in the study and ``best.yaml``.
     pruner : optuna.pruners.BasePruner or None
-        None: ``MedianPruner(n_startup_trials, n_warmup_steps=n_evaluations // 3)``.
+        None: ``MedianPruner(n_startup_trials, n_warmup_steps=n_evaluations // 3 + 1)``.
 
     Returns
     -------
@@ -392,7 +393,9 @@ def optimize(
         n_startup_trials=args.n_startup_trials, seed=args.seed, multivariate=True
     )
     if pruner is None:
-        warmup = args.n_evaluations // 3
+        # the steps are the evaluations from 1; Optuna prunes from step == n_warmup_steps on:
+        # the first n_evaluations // 3 evaluations are never pruned
+        warmup = args.n_evaluations // 3 + 1
         pruner = optuna.pruners.MedianPruner(
             n_startup_trials=args.n_startup_trials, n_warmup_steps=warmup
         )

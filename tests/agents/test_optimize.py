@@ -101,6 +101,8 @@ def test_two_trial_study_end_to_end_and_its_best_block_trains(tmp_path, capsys):
     ):
         assert part in text
     assert "# command: softcontact-train --algo ppo --optimize --n-trials 2" in text
+    # 2 evaluations: none in the first third (2 // 3 = 0), pruning from the first on
+    assert "MedianPruner(n_startup_trials=2, n_warmup_steps=1)" in text
     hp = load_hyperparams("ppo", folder / "best.yaml")
     for key, value in best.user_attrs["hyperparams"].items():
         section, _, sub = key.partition(".")
