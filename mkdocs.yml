@@ -93,4 +93,5 @@ nav:
       - baselines.estimators: api/estimators.md
       - baselines.stability: api/stability.md
       - agents.policy: api/agents-policy.md
+      - agents.optimize: api/agents-optimize.md
       - leaderboard.score: api/score.md
