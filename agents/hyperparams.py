@@ -47,6 +47,7 @@ RUN_KEYS = (
     "eval_freq",
     "n_eval_episodes",
     "action_noise_std",
+    "observe_estimator",
 )
 
 
@@ -136,6 +137,7 @@ class HyperparamBlock:
     residual_scale: float | None = None
     domain_randomization: dict[str, dict[str, list[float]]] | None = None
     action_noise_std: float | None = None
+    observe_estimator: str | None = None
     # the SB3 / sb3-contrib constructors'
     policy: str | None = None
     learning_rate: float | None = None
@@ -226,6 +228,14 @@ def _check_hyperparams(hp: dict) -> None:
             raise ValueError(f"{key}={v!r}: must lie in {interval}")
     if isinstance(hp.get("ent_coef"), str) and not hp["ent_coef"].startswith("auto"):
         raise ValueError(f"ent_coef={hp['ent_coef']!r}: must be a number or 'auto[_<init>]'")
+    est = hp.get("observe_estimator", "none")
+    if est != "none":
+        from baselines.scheduling import ESTIMATORS_OBSERVED
+
+        if est not in ESTIMATORS_OBSERVED:
+            raise ValueError(
+                f"observe_estimator={est!r}: must be 'none' or one of {ESTIMATORS_OBSERVED}"
+            )
     if hp.get("domain_randomization"):
         from agents.randomization import check_ranges
 
@@ -262,6 +272,7 @@ def load_hyperparams(
     hp.setdefault("residual", "none")
     hp.setdefault("residual_scale", 1.0)
     hp.setdefault("domain_randomization", {})
+    hp.setdefault("observe_estimator", "none")
     if hp["algo"] not in ALGOS:
         raise ValueError(f"{algo}.algo={hp['algo']!r}: must be one of {ALGOS}")
     factor = _budget_factor(data.get("budgets", {}), budget)

@@ -284,14 +284,28 @@ class LearnedPolicy:
             # on a privileged reference (oracle, clairvoyant) the agent is privileged too
             self.privileged = bool(self.base.privileged)
             self.residual_scale = float(hp.get("residual_scale", 1.0))
-        # the agent's view: the env's observation, stacked like SB3's VecFrameStack
+        # the agent's view: the env's observation (with the scheduling features of
+        # observe_estimator, agents.features), stacked like SB3's VecFrameStack
         view = DummyVecEnv([lambda: env])
+        obs_space = env.observation_space
+        self._features = None
+        estimator = hp.get("observe_estimator", "none")
+        if estimator != "none":
+            from agents.features import VecSchedulingFeatures, augmented_space
+            from baselines.estimators import force_delay_s
+            from baselines.scheduling import SchedulingFeatures
+
+            base_env = env.unwrapped
+            # raises ValueError naming an unknown estimator
+            self._features = SchedulingFeatures(
+                base_env.scenario, base_env.obs_layout, str(estimator), 1, force_delay_s(env)
+            )
+            view = VecSchedulingFeatures(view, str(estimator))
+            obs_space = augmented_space(obs_space)
         if self.frame_stack > 1:
             view = VecFrameStack(view, self.frame_stack)
         self._stack = (
-            StackedObservations(1, self.frame_stack, env.observation_space)
-            if self.frame_stack > 1
-            else None
+            StackedObservations(1, self.frame_stack, obs_space) if self.frame_stack > 1 else None
         )
         obs_dim = int(np.prod(view.observation_space.shape))
         stats = read_normalization(run / "vecnormalize.npz", obs_dim)
@@ -324,14 +338,22 @@ class LearnedPolicy:
         policy (residual agents) is reset with ``info``."""
         self._fresh = True
         self._state = None
+        if self._features is not None:
+            self._features.reset()
         if self.base is not None:
             self.base.reset(info)
 
     def _model_input(self, obs: np.ndarray) -> np.ndarray:
         """The model's input for ``obs``, shape (1, D): stacked like SB3's ``VecFrameStack``
         (zeros at reset, the newest observation last), normalised with the training
-        statistics, float32. Advances the frame stack."""
+        statistics, float32. Advances the frame stack and the scheduling features'
+        estimator."""
         o = np.asarray(obs, dtype=np.float32)[None]
+        if self._features is not None:
+            # at reset the fresh estimator's features, then each observation's samples fed
+            # (agents.features.VecSchedulingFeatures)
+            feats = self._features.features() if self._fresh else self._features(o)
+            o = np.concatenate([o, feats], axis=1)
         if self._stack is not None:
             if self._fresh:
                 o = self._stack.reset(o)

@@ -233,7 +233,8 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     """The SB3 env of a run's settings: the batched reduced backend, or (residual agents) a
     :class:`agents.residual.ResidualVecEnv` over a ``DummyVecEnv`` of reduced
     ``SoftContactEnv``, one reference policy per sub-env, their RLS estimators stepped as one
-    batch; ``VecMonitor``; ``VecFrameStack`` of the last
+    batch; the scheduling features (``observe_estimator``:
+    :class:`agents.features.VecSchedulingFeatures`); ``VecMonitor``; ``VecFrameStack`` of the last
     ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
     ``domain_randomization``, a ``DummyVecEnv`` of :class:`agents.randomization.DomainRandomizedEnv`
     (the evaluation env stays nominal)."""
@@ -271,6 +272,10 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
         venv = BatchedVecEnv(
             run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys
         )
+    if run.get("observe_estimator", "none") != "none":
+        from agents.features import VecSchedulingFeatures
+
+        venv = VecSchedulingFeatures(venv, run["observe_estimator"])
     venv = VecMonitor(venv)
     if run["frame_stack"] > 1:
         venv = VecFrameStack(venv, run["frame_stack"])

@@ -60,6 +60,11 @@ class BatchedVecEnv(VecEnv):
         self.info_keys = tuple(info_keys)
         self._needs_reset = True
 
+    @property
+    def obs_layout(self) -> dict[str, slice]:
+        """Where each component sits in the observation (``SoftContactEnv.obs_layout``)."""
+        return self.sim.task.layout
+
     def reset(self) -> np.ndarray:
         seeds = getattr(self, "_seeds", [None] * self.num_envs)
         obs = np.zeros((self.num_envs, self.observation_space.shape[0]), dtype=np.float32)

@@ -5,57 +5,53 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from baselines.estimators import make_estimator
+from baselines.scheduling import FEATURE_HIGH, FEATURE_LOW, SchedulingFeatures
 
 __all__ = ["StiffnessEstimate"]
 
 
 class StiffnessEstimate(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
-    """Runs a stiffness estimator on the probe channel of every tick and appends
-    ``[log K_hat, variance of K_hat, forgetting factor]`` to the observation.
+    """Runs a stiffness estimator on the probe channel of every step's ticks and appends the
+    scheduling variable (:mod:`baselines.scheduling`) to the observation:
+    ``[k_hat_action, k_hat_log_rel_std]``, the estimate (plus the probe's inertia) as the
+    action coordinate that selects it, in ``[-1, 1]``, and ``ln(sigma_K / K)``.
 
-    ``log K_hat`` is the natural log of the probe stiffness estimate in N/m (clipped to
-    ``[0, 12]``, so non-positive estimates read 0); the variance is in (N/m)^2 relative to
-    ``K_hat^2`` (i.e. of ``log K_hat``, clipped to ``[0, 1e3]``); the forgetting factor is the
-    estimator's current ``mu`` (adaptive RLS) or ``lambda``.
+    The same features the agents trained with ``observe_estimator`` see
+    (``agents.features.VecSchedulingFeatures``, the batched form).
 
     Parameters
     ----------
     env : gymnasium.Env
         A softcontact environment (single, not vector).
-    estimator : {"rls", "rls_exp", "kf"}
-        Which estimator (see :mod:`baselines.estimators`); keyword arguments go to it.
+    estimator : str
+        One of :data:`baselines.estimators.ESTIMATORS` (``rls``: the paper's).
     """
 
-    def __init__(self, env: gym.Env, estimator: str = "rls", **estimator_kwargs):
-        gym.utils.RecordConstructorArgs.__init__(self, estimator=estimator, **estimator_kwargs)
+    def __init__(self, env: gym.Env, estimator: str = "rls"):
+        from baselines.estimators import force_delay_s
+
+        gym.utils.RecordConstructorArgs.__init__(self, estimator=estimator)
         gym.ObservationWrapper.__init__(self, env)
         base = env.unwrapped
-        self.layout = base.obs_layout
-        self.estimator = make_estimator(estimator, base.scenario.task.dt_s, **estimator_kwargs)
+        self.features = SchedulingFeatures(
+            base.scenario, base.obs_layout, estimator, 1, force_delay_s(env)
+        )
         space = env.observation_space
-        low = np.concatenate([space.low, np.array([0.0, 0.0, 0.0], np.float32)])
-        high = np.concatenate([space.high, np.array([12.0, 1e3, 1.0], np.float32)])
+        low = np.concatenate([space.low, FEATURE_LOW])
+        high = np.concatenate([space.high, FEATURE_HIGH])
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
 
     def reset(self, **kwargs):
-        self.estimator.reset()
-        return super().reset(**kwargs)
+        """At a reset the fresh estimator's features (a reset observation carries no probe
+        response: nothing is fed)."""
+        obs, info = self.env.reset(**kwargs)
+        self.features.reset()
+        return self._append(obs, self.features.features()[0]), info
 
     def observation(self, observation):
-        disp = observation[self.layout["probe_displacement"]]
-        force = observation[self.layout["probe_force"]]
-        for d, f in zip(disp, force, strict=True):
-            self.estimator.update(float(d), float(f))
-        k = float(self.estimator.stiffness)
-        log_k = float(np.clip(np.log(k), 0.0, 12.0)) if k > 0 else 0.0
-        rel_var = float(self.estimator.stiffness_variance) / max(k * k, 1.0)
-        extra = np.array(
-            [
-                log_k,
-                np.clip(rel_var, 0.0, 1e3),
-                np.clip(float(np.mean(self.estimator.forgetting)), 0.0, 1.0),
-            ],
-            dtype=np.float32,
-        )
+        """A step's observation: its probe samples fed to the estimator, then its features."""
+        return self._append(observation, self.features(np.asarray(observation)[None])[0])
+
+    @staticmethod
+    def _append(observation, extra) -> np.ndarray:
         return np.concatenate([observation, extra]).astype(np.float32)

@@ -204,3 +204,9 @@ class _KalmanRows:
     @property
     def damping(self) -> np.ndarray:
         return theta_to_kd(self.x[:, :, 0] * (self.f_s / self.d_s), self.dt)[1]
+
+    @property
+    def stiffness_variance(self) -> np.ndarray:
+        """Every row's :attr:`KalmanRandomWalk.stiffness_variance`, (N/m)^2, shape (n,)."""
+        w = np.array([0.5, 0.5])
+        return (self.f_s / self.d_s) ** 2 * np.einsum("i,nij,j->n", w, self.P, w)

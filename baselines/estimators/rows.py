@@ -121,6 +121,19 @@ class RowBatch:
         self._worst = np.zeros(n)
         self._read_out()
 
+    @property
+    def stiffness(self) -> np.ndarray:
+        """Every row's stiffness estimate after the last step, N/m, shape (rows,)."""
+        return self._stiffness
+
+    @property
+    def stiffness_variance(self) -> np.ndarray:
+        """Every row's ``stiffness_variance`` after the last step, (N/m)^2, shape (rows,)."""
+        if self.split is not None:
+            return np.array([float(s.stiffness_variance) for s in self.split])
+        n = len(self.rows)
+        return np.broadcast_to(np.asarray(self.batched.stiffness_variance, dtype=float), (n,))
+
     @staticmethod
     def batchable(est) -> bool:
         """True for a single-stream RLS, lock-in or Kalman estimator (what a

@@ -32,7 +32,14 @@ default:
   action_mode: gains
   n_envs: 16
   total_timesteps: 100000
-  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, gamma: 0.99}
+  # VecNormalize: epsilon 1e-12 (SB3: 1e-8, added to the variance) keeps the probe
+  # displacement samples (std 2-6e-5 m, variance 4e-10-4e-9 m^2) at unit scale; clip_reward 100
+  # (SB3: 10) keeps the unsafe term -(w_u + steps_left) growing with the steps left after
+  # normalisation (return std 7.7-9.4: up to -49), docs/agents-diagnosis.md
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 100.0, epsilon: 1.0e-12, gamma: 0.99}
+  # the observation: the env's (none), or with a reference estimator's K_hat and its
+  # uncertainty appended (rls, rls_exp, kf, lockin: agents/features.py)
+  observe_estimator: none
   eval_freq: 1000
   n_eval_episodes: 8
   policy: MlpPolicy

@@ -1,5 +1,6 @@
 """agents.diagnose: the smoke run of the tool, its errors, that its probe changes no number of
-the training, and the defect its runs found (docs/agents-diagnosis.md), as a strict xfail."""
+the training, and the two defects its runs found (docs/agents-diagnosis.md), fixed in the
+shipped normalize block: each test fails with SB3's defaults (epsilon 1e-8, clip_reward 10)."""
 
 import json
 from pathlib import Path
@@ -9,6 +10,7 @@ import pytest
 import yaml
 
 from agents.diagnose import DiagnoseSettings, main
+from agents.hyperparams import agent_names
 from softcontact_env.config import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
@@ -111,22 +113,14 @@ def test_diagnose_settings_check_their_fields():
     assert DiagnoseSettings(algo="sac", seed=3).folder.as_posix() == "results/diagnose/sac-seed3"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "issue 25 (docs/agents-diagnosis.md): the shipped normalize block (norm_reward, SB3's "
-        "clip_reward=10) clips the unsafe term -(w_u + steps_left) to the same value whatever "
-        "the steps left once the return std is ~9 (measured after 100k PPO / 30k SAC steps): "
-        "the term's 'ending early never pays' scaling is lost in what the agents optimise"
-    ),
-)
-def test_unsafe_penalty_keeps_its_steps_left_scaling_after_reward_normalisation():
+@pytest.mark.parametrize("agent", agent_names())
+def test_unsafe_penalty_keeps_its_steps_left_scaling_after_reward_normalisation(agent):
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     from agents.hyperparams import load_hyperparams
     from softcontact_env.envs import SoftContactEnv
 
-    hp = load_hyperparams("ppo")
+    hp = load_hyperparams(agent)
     cfg = load_scenario(hp["scenario"])
     t = cfg.task
     venv = VecNormalize(
@@ -139,21 +133,14 @@ def test_unsafe_penalty_keeps_its_steps_left_scaling_after_reward_normalisation(
     assert early[0] < late[0]  # an unsafe end 449 steps early costs more than 100 steps early
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "issue 25 (docs/agents-diagnosis.md): the probe displacement samples (m) have a std "
-        "of 2-6e-5 m after training; VecNormalize's epsilon 1e-8 (on the variance) then "
-        "shrinks them to a normalised std of 0.2-0.5 instead of 1"
-    ),
-)
-def test_probe_displacement_keeps_unit_scale_after_observation_normalisation():
+@pytest.mark.parametrize("agent", agent_names())
+def test_probe_displacement_keeps_unit_scale_after_observation_normalisation(agent):
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     from agents.hyperparams import load_hyperparams
     from softcontact_env.envs import SoftContactEnv
 
-    hp = load_hyperparams("ppo")
+    hp = load_hyperparams(agent)
     env = SoftContactEnv(hp["scenario"], backend="reduced")
     venv = VecNormalize(DummyVecEnv([lambda: env]), **hp["normalize"])
     sl = env.obs_layout["probe_displacement"]

@@ -307,11 +307,16 @@ def test_stiffness_estimate_wrapper():
 
     check_env(env.unwrapped, skip_render_check=True)
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (51,)
+    assert obs.shape == (50,)
+    assert obs[-2] == -1.0  # no estimate yet: the softest stiffness
     for _ in range(100):
         obs, *_ = env.step(np.zeros(3, np.float32))
     assert env.observation_space.contains(obs)
-    assert np.exp(obs[-3]) == pytest.approx(266.7, rel=0.1)  # the first cube's probe stiffness
+    # feature 0 is the action coordinate that selects the estimate: the first cube's probe
+    # stiffness
+    k = float(env.unwrapped.mapper.stiffness(obs[-2]))
+    assert k == pytest.approx(266.7, rel=0.1)
+    assert -12.0 < obs[-1] < -1.0  # ln(sigma_K / K): a settled estimate, under 37 %
 
 
 @pytest.mark.parametrize("estimator", ["rls", "rls_exp", "kf"])
