@@ -484,12 +484,13 @@ def optimize(
         f"{counts[s]} {s.name.lower()}" for s in TrialState if counts[s] and s != TrialState.WAITING
     )
     head = f"optimized {args.algo}" + (" (interrupted)" if interrupted else "")
+    n_trials = f"{len(trials)} trial{'' if len(trials) == 1 else 's'}"
     if best is None:
-        summary = f"{head}: {len(trials)} trials ({states}), none completed -> {folder}"
+        summary = f"{head}: {n_trials} ({states}), none completed -> {folder}"
     else:
         t = study.best_trial
         summary = (
-            f"{head}: {len(trials)} trials ({states}) of {args.n_timesteps} steps in "
+            f"{head}: {n_trials} ({states}) of {args.n_timesteps} steps in "
             f"{seconds:.0f} s, best trial {t.number}: validation RMSE {-study.best_value:.4g} N -> {best}"
         )
     return OptimizeResult(study, folder, best, summary)
