@@ -350,10 +350,11 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
     ``domain_randomization``, a ``DummyVecEnv`` of :class:`agents.randomization.DomainRandomizedEnv`
     (the evaluation env stays nominal)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecFrameStack, VecMonitor
 
     from agents.vec_env import BatchedVecEnv
 
+    venv: VecEnv  # the kinds below, then their wrappers
     if run["residual"] != "none":
         from agents.residual import ResidualEnv, ResidualVecEnv
         from softcontact_env.envs import SoftContactEnv
