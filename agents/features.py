@@ -23,8 +23,10 @@ from baselines.scheduling import FEATURE_HIGH, FEATURE_LOW, SchedulingFeatures
 __all__ = ["VecSchedulingFeatures", "augmented_space"]
 
 
-def augmented_space(space: spaces.Box) -> spaces.Box:
-    """``space`` with the scheduling features' bounds appended."""
+def augmented_space(space) -> spaces.Box:
+    """``space`` (a ``Box``) with the scheduling features' bounds appended."""
+    if not isinstance(space, spaces.Box):
+        raise ValueError(f"observation_space={space!r}: must be a Box")
     low = np.concatenate([space.low, FEATURE_LOW]).astype(np.float32)
     high = np.concatenate([space.high, FEATURE_HIGH]).astype(np.float32)
     return spaces.Box(low, high, dtype=np.float32)
@@ -56,7 +58,7 @@ class VecSchedulingFeatures(VecEnvWrapper):
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
         self.features.reset()
-        return self._append(obs, self.features.features())
+        return self._append(np.asarray(obs), self.features.features())
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()

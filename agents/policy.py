@@ -251,7 +251,12 @@ class LearnedPolicy:
     privileged = False
 
     def __init__(self, env, run_dir: str | Path):
-        from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
+        from stable_baselines3.common.vec_env import (
+            DummyVecEnv,
+            VecEnv,
+            VecFrameStack,
+            VecNormalize,
+        )
         from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
 
         from agents.algos import _algo_class
@@ -286,7 +291,7 @@ class LearnedPolicy:
             self.residual_scale = float(hp.get("residual_scale", 1.0))
         # the agent's view: the env's observation (with the scheduling features of
         # observe_estimator, agents.features), stacked like SB3's VecFrameStack
-        view = DummyVecEnv([lambda: env])
+        view: VecEnv = DummyVecEnv([lambda: env])
         obs_space = env.observation_space
         self._features = None
         estimator = hp.get("observe_estimator", "none")
