@@ -196,6 +196,9 @@ class PredictiveFeedForward(AdaptiveStiffness):
             self.tracker.reset()
         self._sent = None
         self.predicting = False
+        #: the latest target sample z*_n (m, relative to the reference at reset; None when not
+        #: predicting)
+        self.last_sample_m: float | None = None
         self._log_k = None
 
     def _probe_offset(self, t_s: float) -> float:
@@ -213,8 +216,17 @@ class PredictiveFeedForward(AdaptiveStiffness):
     def _tool_height(self, t_s: float) -> float:
         return self.tracker.tool_height(t_s)
 
+    def act_after(self, obs, info, sent) -> np.ndarray:
+        """:meth:`act` after the action ``sent`` ran (None at a reset) instead of the one this
+        policy proposed last: the policy follows another controller's commands (its reference
+        tracker rebuilds what was really commanded) and proposes its own action
+        (:class:`baselines.scheduling.MotionFeatures` reads its motion model)."""
+        self._sent = None if sent is None else np.asarray(sent, dtype=float)
+        return self.act(obs, info)
+
     def act(self, obs, info=None):
         self.tracker.update(obs, self._sent)
+        self.last_sample_m = None
         k_probe = self.update_estimate(obs)
         force = float(obs[self.layout["force_raw"]][0])
         fd = self.scenario.task.force_desired_n
@@ -240,6 +252,7 @@ class PredictiveFeedForward(AdaptiveStiffness):
             # (the probe's command is the instrument's, known to its user)
             force -= (k_probe - self.inertia_n_per_m) * self._probe_offset(self.time_s)
             sample = self._tool_height(self.time_s) + (force - fd) / k_w
+            self.last_sample_m = sample
             self.motion.update(self.time_s, sample)
             lead = self.latency_s + self.lag_s
             trend_slope = float(self.motion.ekf.x[1, 0])
