@@ -12,7 +12,7 @@ import numpy as np
 from scipy import stats
 
 from leaderboard.episodes import METRICS, run_episode
-from leaderboard.score import REFERENCE, aggregate_scores
+from leaderboard.score import REFERENCE, agent_run, aggregate_scores
 from leaderboard.suite import (
     BenchmarkConfig,
     EpisodeTask,
@@ -21,6 +21,7 @@ from leaderboard.training import read_train_json
 from softcontact_env.tools.io import atomic_output, code_span
 
 __all__ = [
+    "MIN_TRAINING_SEEDS",
     "aggregate",
     "ranking",
     "markdown",
@@ -31,11 +32,15 @@ __all__ = [
 ]
 
 
+#: training seeds a learned entry needs for its intervals to count: with fewer, the table
+#: marks them (a bootstrap over 2 or 3 runs says little about another set of runs)
+MIN_TRAINING_SEEDS = 5
+
+
 # -- aggregation --------------------------------------------------------------------------
 def _entry(policy: str) -> str:
     """Agents are reported per algorithm, over their training seeds."""
-    name, sep, seed = policy.rpartition("-seed")
-    return name if sep and seed.isdigit() else policy
+    return agent_run(policy)[0]
 
 
 def _ci95(values: np.ndarray) -> float:
@@ -204,18 +209,41 @@ def _finite_mean(values) -> float:
     return float(v.mean()) if v.size else float("nan")
 
 
+def _few_seeds(e: dict) -> bool:
+    """True if ``e``'s runs are training seeds and fewer than :data:`MIN_TRAINING_SEEDS`."""
+    sc = e.get("score", {})
+    return sc.get("runs_are") == "training seeds" and sc.get("runs", 0) < MIN_TRAINING_SEEDS
+
+
+#: the mark of an interval over fewer than MIN_TRAINING_SEEDS training seeds
+FEW_SEEDS = "‡"
+
+
 def _score_cell(e: dict) -> str:
     sc = e.get("score", {})
     if not np.isfinite(sc.get("iqm", float("nan"))):
         return "–"
-    return f"{sc['iqm']:.0f} [{sc['iqm_low']:.0f}, {sc['iqm_high']:.0f}]"
+    mark = f" {FEW_SEEDS}" if _few_seeds(e) else ""
+    return f"{sc['iqm']:.0f} [{sc['iqm_low']:.0f}, {sc['iqm_high']:.0f}]{mark}"
 
 
 def _p_cell(e: dict) -> str:
     sc = e.get("score", {})
     if not np.isfinite(sc.get("p_improve", float("nan"))):
         return "–"
-    return f"{sc['p_improve']:.2f} [{sc['p_low']:.2f}, {sc['p_high']:.2f}]"
+    mark = f" {FEW_SEEDS}" if _few_seeds(e) else ""
+    return f"{sc['p_improve']:.2f} [{sc['p_low']:.2f}, {sc['p_high']:.2f}]{mark}"
+
+
+def _runs_cell(e: dict) -> str:
+    """How many runs per scenario the entry's intervals resample, and what they are."""
+    sc = e.get("score", {})
+    if "runs" not in sc:
+        return "–"
+    n, what = sc["runs"], sc["runs_are"]
+    if what == "training seeds":
+        return f"{n} training seed{'s' if n != 1 else ''}"
+    return f"{n} episode{'s' if n != 1 else ''}"
 
 
 def markdown(
@@ -247,9 +275,19 @@ def markdown(
         "**Score**: per episode `100 (RMSE_fixed - RMSE) / (RMSE_fixed - RMSE_clairvoyant)` on "
         "the same scenario, backend and seed, so 0 is the paper's fixed-gain controller and 100 "
         "the privileged limit (`clairvoyant`: exact knowledge of tissue, motion and path, fed "
-        "forward across the loop delay); the table gives its interquartile mean over the "
-        "scenarios' episodes with a stratified-bootstrap 95 % interval and the probability of "
-        f"improvement over `{REFERENCE}` (rliable, Agarwal et al. NeurIPS 2021). "
+        "forward across the loop delay); the table gives its interquartile mean over runs x "
+        "scenarios with a 95 % interval from a bootstrap of the runs stratified by scenario, "
+        f"and the probability of improvement over `{REFERENCE}` with its interval (rliable, "
+        "Agarwal et al. NeurIPS 2021, where a run is an independent training run). "
+        "**Runs** (column `runs`, per scenario): for a learned agent a run is a training seed, "
+        "scored on a scenario by the mean over its episodes, so its interval covers the "
+        "spread between training runs, what another set of training seeds would give on the "
+        "same episodes; its P compares each training seed's mean with "
+        f"`{REFERENCE}`'s mean over the same episodes. A reference policy is deterministic: "
+        "its runs are its episodes, and its interval covers the choice of episode seeds, its "
+        f"P episodes against `{REFERENCE}`'s episodes. {FEW_SEEDS}: fewer than "
+        f"{MIN_TRAINING_SEEDS} training seeds, intervals short of the bar (a bootstrap over so "
+        "few runs says little about another set of them). "
         "Force RMSE in N of the true contact force against F_d = 5 N, per 1 kHz tick, from "
         f"first contact + {cfg.settle_s:g} s; mean ± 95 % t-interval over the episodes. Ranked by "
         "unsafe episodes (over-force, contact loss, divergence), then by the score. Episode "
@@ -272,19 +310,27 @@ def markdown(
         lines += [f"## Backend `{backend}`", ""]
         stress_head = " stress unsafe |" if stress else ""
         head = (
-            f"| rank | policy | kind | score | P(better than {REFERENCE}) | mean RMSE (N) | "
-            f"unsafe |{stress_head} " + " | ".join(sc) + " |"
+            f"| rank | policy | kind | runs | score | P(better than {REFERENCE}) | "
+            f"mean RMSE (N) | unsafe |{stress_head} " + " | ".join(sc) + " |"
         )
-        lines += [head, "|" + "---|" * (7 + bool(stress) + len(sc))]
+        lines += [head, "|" + "---|" * (8 + bool(stress) + len(sc))]
         for e in rank:
             cells = [_pm(*e["rmse"].get(s, (float("nan"), 0.0))) for s in sc]
             stress_cell = f" {e['stress_unsafe']}/{e['stress_episodes']} |" if stress else ""
             lines.append(
-                f"| {e.get('rank', '†')} | `{e['policy']}` | {e['kind']} | {_score_cell(e)} | "
-                f"{_p_cell(e)} | {e['mean_rmse_n']:.2f} | {e['unsafe']}/{e['episodes']} |"
-                f"{stress_cell} " + " | ".join(cells) + " |"
+                f"| {e.get('rank', '†')} | `{e['policy']}` | {e['kind']} | {_runs_cell(e)} | "
+                f"{_score_cell(e)} | {_p_cell(e)} | {e['mean_rmse_n']:.2f} | "
+                f"{e['unsafe']}/{e['episodes']} |{stress_cell} " + " | ".join(cells) + " |"
             )
         lines.append("")
+        few = [e["policy"] for e in rank if _few_seeds(e)]
+        if few:
+            lines += [
+                f"{FEW_SEEDS} fewer than {MIN_TRAINING_SEEDS} training seeds: "
+                + ", ".join(f"`{p}`" for p in few)
+                + ": their intervals fall short of the bar; read their ranks as provisional.",
+                "",
+            ]
         lines += [
             f"Secondary metrics on `{backend}` (mean over scenarios and episodes): time within "
             "±10 % of F_d, max overshoot (N), force ripple above 5 Hz (RMS, N: chatter of the "
@@ -362,7 +408,8 @@ def markdown(
 
 def score_figure(cfg: BenchmarkConfig, ranks: dict[str, list[dict]], path: Path) -> None:
     """The aggregate normalised score of every entry with its 95 % interval, one panel per
-    backend (0: fixed gains, 100: clairvoyant)."""
+    backend (0: fixed gains, 100: clairvoyant); a learned entry labelled with its number of
+    training seeds (and :data:`FEW_SEEDS` below :data:`MIN_TRAINING_SEEDS`)."""
     import matplotlib.pyplot as plt
 
     backends = list(cfg.backends)
@@ -388,7 +435,7 @@ def score_figure(cfg: BenchmarkConfig, ranks: dict[str, list[dict]], path: Path)
                 color=color,
                 capsize=3,
             )
-        ax.set_yticks(y, [e["policy"] for e in rank])
+        ax.set_yticks(y, [_figure_label(e) for e in rank])
         ax.axvline(0, color="k", lw=0.6, ls=":")
         ax.axvline(100, color="k", lw=0.6, ls=":")
         ax.set_xlabel("normalised score (IQM, 95 % CI): 0 fixed gains, 100 clairvoyant")
@@ -398,6 +445,15 @@ def score_figure(cfg: BenchmarkConfig, ranks: dict[str, list[dict]], path: Path)
     with atomic_output(path) as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
+
+
+def _figure_label(e: dict) -> str:
+    """An entry's name in the score figure: a learned one with its training seeds."""
+    sc = e["score"]
+    if sc.get("runs_are") != "training seeds":
+        return e["policy"]
+    mark = f" {FEW_SEEDS}" if _few_seeds(e) else ""
+    return f"{e['policy']} ({sc['runs']} seeds){mark}"
 
 
 def figure(cfg: BenchmarkConfig, summary: list[dict], path: Path) -> None:

@@ -9,8 +9,23 @@ worse than fixed gains scores below 0. Over the scenarios of a backend the score
 aggregated with the interquartile mean (IQM) and stratified-bootstrap 95 % intervals of
 ``rliable`` (Agarwal, Schwarzer, Castro, Courville, Bellemare, "Deep reinforcement learning
 at the edge of the statistical precipice", NeurIPS 2021), with each entry's probability of
-improvement over the paper's method (``adaptive_rls``). An entry's runs are its episodes
-(agents: every training seed x episode seed); the scenarios are the tasks.
+improvement over the paper's method (``adaptive_rls``). The scenarios are the tasks; a run
+is what is random in an entry (Agarwal et al.: an independent training run):
+
+* a learned entry (its rows' policy names carry a training seed, ``sac-seed1``): a run is a
+  training seed, its score on a scenario the mean over that seed's episodes
+  (:func:`seed_score_matrix`); the interval says how far another set of training seeds
+  could move the IQM;
+* a reference entry (deterministic: its only randomness is the episode): a run is an episode
+  (:func:`score_matrix`); the interval says how far another set of episode seeds could.
+
+The probability of improvement of a learned entry compares each training seed's mean with
+the reference's mean over the same episodes (one run per scenario), not with its single
+episodes: the two are evaluated on the same episode seeds, so the spread between episodes
+(one tissue is harder than another) is shared by both sides, and a seed's mean against
+single episodes would count that shared spread as a difference. A deterministic reference
+evaluated again on those seeds gives that mean again, so its per-seed matrix would be that
+one row repeated (the same probability). Reference entries keep episodes against episodes.
 """
 
 from __future__ import annotations
@@ -24,7 +39,9 @@ __all__ = [
     "HIGH",
     "REFERENCE",
     "episode_scores",
+    "agent_run",
     "score_matrix",
+    "seed_score_matrix",
     "aggregate_scores",
     "probability_of_improvement",
 ]
@@ -52,9 +69,71 @@ def episode_scores(rows: list[dict], low: str = LOW, high: str = HIGH) -> list[f
     return out
 
 
+def agent_run(policy: str) -> tuple[str, int | None]:
+    """The entry a row's policy name is reported under and its training seed:
+    ``("sac", 1)`` for an agent's ``sac-seed1``, ``(policy, None)`` for any other policy."""
+    name, sep, seed = policy.rpartition("-seed")
+    return (name, int(seed)) if sep and seed.isdigit() else (policy, None)
+
+
+def seed_score_matrix(
+    rows: list[dict], entry: str, backend: str, scenarios: list[str]
+) -> np.ndarray:
+    """``(training seeds, tasks)`` matrix of a learned entry on one backend: per training
+    seed (rows in ascending seed order, read from the rows' ``policy``, :func:`agent_run`)
+    and scenario, the mean ``score`` over that seed's episodes (in episode-seed order).
+
+    Parameters
+    ----------
+    rows : list of dict
+        Episode rows with ``entry``, ``policy``, ``scenario``, ``backend``, ``seed`` and
+        ``score``.
+    entry, backend : str
+        The entry (rows whose ``entry`` key names it) and the backend.
+    scenarios : list of str
+        The tasks, one column each.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(n_training_seeds, len(scenarios))``; ``(0, len(scenarios))`` without rows.
+
+    Raises
+    ------
+    ValueError
+        If a row of the entry has no training seed, a training seed has no episode on a
+        scenario, or the training seeds hold different numbers of episodes on one scenario.
+    """
+    cells: dict[tuple[int, str], list[tuple[int, float]]] = {}
+    for r in rows:
+        if r["entry"] != entry or r["backend"] != backend:
+            continue
+        train_seed = agent_run(r["policy"])[1]
+        if train_seed is None:
+            raise ValueError(
+                f"{entry} on {backend}: policy={r['policy']!r} has no training seed "
+                "(a learned entry's rows are named <agent>-seed<N>)"
+            )
+        cells.setdefault((train_seed, r["scenario"]), []).append(
+            (int(r["seed"]), float(r["score"]))
+        )
+    train_seeds = sorted({k for k, _ in cells})
+    out = np.empty((len(train_seeds), len(scenarios)))
+    for j, s in enumerate(scenarios):
+        sizes = {k: len(cells.get((k, s), ())) for k in train_seeds}
+        if len(set(sizes.values())) > 1 or 0 in sizes.values():
+            raise ValueError(
+                f"{entry} on {backend}, {s}: episodes per training seed differ {sizes}"
+            )
+        for i, k in enumerate(train_seeds):
+            out[i, j] = np.mean([v for _, v in sorted(cells[(k, s)])])
+    return out
+
+
 def score_matrix(rows: list[dict], entry: str, backend: str, scenarios: list[str]) -> np.ndarray:
     """``(runs, tasks)`` matrix of ``rows``' ``score`` for one entry (rows whose ``entry``
-    key names it) on one backend, one column per scenario, runs in seed order. Raises
+    key names it) on one backend, one column per scenario, a run per episode in seed order
+    (a reference entry's runs; a learned entry's are :func:`seed_score_matrix`'s). Raises
     ``ValueError`` if the scenarios hold different numbers of episodes."""
     cols = []
     for s in scenarios:
@@ -83,12 +162,14 @@ def aggregate_scores(
     reference: str = REFERENCE,
     reps: int = 2000,
     seed: int = 0,
-) -> dict[str, dict[str, float]]:
+) -> dict[str, dict]:
     """IQM of the score with its 95 % stratified-bootstrap interval, and the probability of
     improvement over ``reference`` with its interval, per entry (rliable, ``reps``
-    replications from ``numpy.random.RandomState(seed)``: reproducible). Rows need
-    ``entry``, ``policy``, ``scenario``, ``backend``, ``seed`` and ``score``; entries with a
-    non-finite score are reported as NaN."""
+    replications from ``numpy.random.RandomState(seed)``: reproducible), with ``runs``,
+    how many runs per scenario the interval resamples, and ``runs_are`` what they are
+    (``"training seeds"`` for a learned entry, ``"episodes"`` for a reference one: the
+    module's docstring). Rows need ``entry``, ``policy``, ``scenario``, ``backend``,
+    ``seed`` and ``score``; entries with a non-finite score are reported as NaN."""
     state = np.random.get_state()  # noqa: NPY002 - rliable uses the legacy global generator
     # rliable 1.2.0 draws its stratified resampling indices from numpy's global generator
     # (its random_state reaches only arch's own draws): seed it for this call, then restore
@@ -127,17 +208,40 @@ def probability_of_improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> fl
     return np.mean(per_task)
 
 
+def _is_learned(rows: list[dict], entry: str, backend: str) -> bool:
+    """True if ``entry``'s rows on ``backend`` carry a training seed (:func:`agent_run`);
+    ``ValueError`` if some do and some do not."""
+    kinds = {
+        agent_run(r["policy"])[1] is not None
+        for r in rows
+        if r["entry"] == entry and r["backend"] == backend
+    }
+    if len(kinds) > 1:
+        raise ValueError(f"{entry} on {backend}: rows with and without a training seed")
+    return kinds == {True}
+
+
 def _aggregate(rows, backend, scenarios, entries, reference, reps, seed):
     from rliable import library as rly
     from rliable import metrics
 
-    out: dict[str, dict[str, float]] = {}
-    mats = {e: score_matrix(rows, e, backend, scenarios) for e in entries}
+    learned = {e: _is_learned(rows, e, backend) for e in entries}
+    mats = {
+        e: (seed_score_matrix if learned[e] else score_matrix)(rows, e, backend, scenarios)
+        for e in entries
+    }
     ref = mats.get(reference)
-    for e, m in mats.items():
-        res = {
+    out: dict[str, dict] = {}
+    # the reference entries first: the bootstrap draws from numpy's global generator, seeded
+    # once per call, so each entry's interval depends on the matrices before it; this way the
+    # references' do not depend on the agents' (the same as without agents, tested)
+    for e in sorted(entries, key=lambda e: learned[e]):
+        m = mats[e]
+        res: dict = {
             k: float("nan") for k in ("iqm", "iqm_low", "iqm_high", "p_improve", "p_low", "p_high")
         }
+        res["runs"] = int(m.shape[0])
+        res["runs_are"] = "training seeds" if learned[e] else "episodes"
         if m.size and np.all(np.isfinite(m)):
             point, interval = rly.get_interval_estimates(
                 {e: m},
@@ -148,9 +252,16 @@ def _aggregate(rows, backend, scenarios, entries, reference, reps, seed):
             res["iqm"] = float(point[e][0])
             res["iqm_low"], res["iqm_high"] = (float(v) for v in interval[e][:, 0])
             if ref is not None and ref.size and np.all(np.isfinite(ref)) and e != reference:
+                x, y = m, ref
+                # a deterministic side against training seeds: its mean over the same
+                # episodes, one run per scenario (the module's docstring says why)
+                if learned[e] and not learned[reference]:
+                    y = ref.mean(axis=0, keepdims=True)
+                elif learned[reference] and not learned[e]:
+                    x = m.mean(axis=0, keepdims=True)
                 key = f"{e},{reference}"
                 point, interval = rly.get_interval_estimates(
-                    {key: [m, ref]},
+                    {key: [x, y]},
                     lambda x, y: np.array([probability_of_improvement(x, y)]),
                     reps=reps,
                     random_state=np.random.RandomState(seed),
@@ -158,4 +269,4 @@ def _aggregate(rows, backend, scenarios, entries, reference, reps, seed):
                 res["p_improve"] = float(point[key][0])
                 res["p_low"], res["p_high"] = (float(v) for v in interval[key][:, 0])
         out[e] = res
-    return out
+    return {e: out[e] for e in entries}
