@@ -8,10 +8,11 @@ backends:
 # the classical policies of baselines.policies; oracle and clairvoyant are privileged (shown,
 # not ranked); fixed and clairvoyant define the normalised score's 0 and 100
 policies: [fixed, adaptive_rls, adaptive_rls_exp, adaptive_kf, adaptive_lockin, adaptive_rls_ff, predictive_ff, predictive_ff_lockin, oracle, clairvoyant]
-# learned gain-scheduling agents, trained by softcontact-train when their run folder is missing
+# learned gain-scheduling agents, trained by softcontact-train when their run folder is missing;
+# an agent's runs in the score's interval are its training seeds: 5 (the report marks fewer)
 agents:
   algos: [ppo, sac, sac_dr, td3, residual_sac_predictive_ff]
-  seeds: [0, 1]
+  seeds: [0, 1, 2, 3, 4]
   hyperparams: null  # null: the shipped configs/training/agents.yaml
   overrides: {}
 # dotted scenario keys applied to every evaluation episode (none: the shipped scenarios)
