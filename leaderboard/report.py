@@ -279,15 +279,13 @@ def markdown(
         "scenarios with a 95 % interval from a bootstrap of the runs stratified by scenario, "
         f"and the probability of improvement over `{REFERENCE}` with its interval (rliable, "
         "Agarwal et al. NeurIPS 2021, where a run is an independent training run). "
-        "**Runs** (column `runs`, per scenario): for a learned agent a run is a training seed, "
-        "scored on a scenario by the mean over its episodes, so its interval covers the "
-        "spread between training runs, what another set of training seeds would give on the "
-        "same episodes; its P compares each training seed's mean with "
-        f"`{REFERENCE}`'s mean over the same episodes. A reference policy is deterministic: "
-        "its runs are its episodes, and its interval covers the choice of episode seeds, its "
-        f"P episodes against `{REFERENCE}`'s episodes. {FEW_SEEDS}: fewer than "
-        f"{MIN_TRAINING_SEEDS} training seeds, intervals short of the bar (a bootstrap over so "
-        "few runs says little about another set of them). "
+        "**Runs** (column `runs`, per scenario): a learned agent's run is a training seed, "
+        "scored on a scenario by the mean over its episodes, so its interval covers the spread "
+        "between training runs on the same episodes, and its P compares each seed's mean with "
+        f"`{REFERENCE}`'s mean over those episodes. A reference policy is deterministic: its "
+        "runs are its episodes, its interval covers the choice of episode seeds, and its P "
+        f"compares its episodes with `{REFERENCE}`'s. {FEW_SEEDS}: fewer than "
+        f"{MIN_TRAINING_SEEDS} training seeds, too few runs for the interval to meet the bar. "
         "Force RMSE in N of the true contact force against F_d = 5 N, per 1 kHz tick, from "
         f"first contact + {cfg.settle_s:g} s; mean ± 95 % t-interval over the episodes. Ranked by "
         "unsafe episodes (over-force, contact loss, divergence), then by the score. Episode "
@@ -326,9 +324,9 @@ def markdown(
         few = [e["policy"] for e in rank if _few_seeds(e)]
         if few:
             lines += [
-                f"{FEW_SEEDS} fewer than {MIN_TRAINING_SEEDS} training seeds: "
-                + ", ".join(f"`{p}`" for p in few)
-                + ": their intervals fall short of the bar; read their ranks as provisional.",
+                f"{FEW_SEEDS} " + ", ".join(f"`{p}`" for p in few) + f": fewer than "
+                f"{MIN_TRAINING_SEEDS} training seeds, so the interval does not meet the bar; "
+                "read the rank as provisional.",
                 "",
             ]
         lines += [
@@ -453,7 +451,8 @@ def _figure_label(e: dict) -> str:
     if sc.get("runs_are") != "training seeds":
         return e["policy"]
     mark = f" {FEW_SEEDS}" if _few_seeds(e) else ""
-    return f"{e['policy']} ({sc['runs']} seeds){mark}"
+    n = sc["runs"]
+    return f"{e['policy']} ({n} seed{'s' if n != 1 else ''}){mark}"
 
 
 def figure(cfg: BenchmarkConfig, summary: list[dict], path: Path) -> None:

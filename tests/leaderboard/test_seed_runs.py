@@ -145,13 +145,13 @@ def test_report_marks_a_learned_row_with_fewer_than_5_training_seeds(n_seeds):
     assert f"| learned | {seeds} |" in table["sac"]
     assert table["sac"].count("‡") == 2  # the score's interval and P's
     assert "‡" not in table["adaptive_rls"] and "| 4 episodes |" in table["adaptive_rls"]
-    assert "‡ fewer than 5 training seeds: `sac`" in md
+    assert "‡ `sac`: fewer than 5 training seeds" in md
 
 
 def test_report_does_not_mark_5_training_seeds():
     md, table = _board(MIN_TRAINING_SEEDS)
     assert "| learned | 5 training seeds |" in table["sac"]
     assert "‡" not in table["sac"]
-    assert "‡ fewer than" not in md
+    assert "‡ `" not in md
     # the header still says what each kind's interval covers
-    assert "a run is a training seed" in md and "its runs are its episodes" in md
+    assert "agent's run is a training seed" in md and "its runs are its episodes" in md
