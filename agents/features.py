@@ -10,6 +10,11 @@ order, before its features are read. An episode's last observation (SB3's
 ``infos[i]["terminal_observation"]``) gets the features of its samples, then that sub-env's
 estimator starts over. ``agents.policy.LearnedPolicy`` computes the same features for one env
 of either backend, so an agent acts on the leaderboard with what it trained on.
+
+:class:`VecMotionFeatures` (``observe_motion``) appends the motion filter's prediction
+(:class:`baselines.scheduling.MotionFeatures`): one ``predictive_ff`` per sub-env follows the
+actions the agent really sent. Its flow is the policy's own: at a reset it takes the reset
+observation, every step the step's observation after the action that ran.
 """
 
 from __future__ import annotations
@@ -18,18 +23,26 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from baselines.scheduling import FEATURE_HIGH, FEATURE_LOW, SchedulingFeatures
+from baselines.scheduling import (
+    FEATURE_HIGH,
+    FEATURE_LOW,
+    MOTION_HIGH,
+    MOTION_LOW,
+    MotionFeatures,
+    SchedulingFeatures,
+)
 
-__all__ = ["VecSchedulingFeatures", "augmented_space"]
+__all__ = ["VecSchedulingFeatures", "VecMotionFeatures", "augmented_space"]
 
 
-def augmented_space(space) -> spaces.Box:
-    """``space`` (a ``Box``) with the scheduling features' bounds appended."""
+def augmented_space(space, low=FEATURE_LOW, high=FEATURE_HIGH) -> spaces.Box:
+    """``space`` (a ``Box``) with the features' bounds ``low``, ``high`` appended (default
+    the scheduling features')."""
     if not isinstance(space, spaces.Box):
         raise ValueError(f"observation_space={space!r}: must be a Box")
-    low = np.concatenate([space.low, FEATURE_LOW]).astype(np.float32)
-    high = np.concatenate([space.high, FEATURE_HIGH]).astype(np.float32)
-    return spaces.Box(low, high, dtype=np.float32)
+    lo = np.concatenate([space.low, low]).astype(np.float32)
+    hi = np.concatenate([space.high, high]).astype(np.float32)
+    return spaces.Box(lo, hi, dtype=np.float32)
 
 
 class VecSchedulingFeatures(VecEnvWrapper):
@@ -78,3 +91,65 @@ class VecSchedulingFeatures(VecEnvWrapper):
     @staticmethod
     def _append(obs: np.ndarray, feats: np.ndarray) -> np.ndarray:
         return np.concatenate([np.asarray(obs, dtype=np.float32), feats], axis=1)
+
+
+class VecMotionFeatures(VecEnvWrapper):
+    """Appends :class:`baselines.scheduling.MotionFeatures` to the observations of a
+    ``DummyVecEnv`` of softcontact envs (``action_mode="gains_ff"``): one motion-compensating
+    reference policy per sub-env, fed the actions the agent sent (clipped to [-1, 1] and
+    float32, as the env applies them).
+
+    Parameters
+    ----------
+    venv : DummyVecEnv
+        The plain envs; each reference is built on its sub-env (``venv.envs[i]``).
+    reference : str
+        ``predictive_ff`` (default), ``predictive_ff_lockin`` or ``adaptive_rls_ff``.
+    """
+
+    def __init__(self, venv, reference: str = "predictive_ff"):
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        if not isinstance(venv, DummyVecEnv):
+            raise ValueError(f"venv={type(venv).__name__}: must be a DummyVecEnv of plain envs")
+        self.motion = [MotionFeatures(env, reference) for env in venv.envs]
+        self._sent: np.ndarray | None = None
+        super().__init__(
+            venv,
+            observation_space=augmented_space(venv.observation_space, MOTION_LOW, MOTION_HIGH),
+        )
+
+    def reset(self) -> np.ndarray:
+        obs = np.asarray(self.venv.reset())
+        infos = self.venv.reset_infos
+        feats = []
+        for i, m in enumerate(self.motion):
+            m.reset(infos[i])
+            feats.append(m(obs[i], infos[i], None))
+        self._sent = None
+        return VecSchedulingFeatures._append(obs, np.stack(feats))
+
+    def step_async(self, actions: np.ndarray) -> None:
+        # what the envs apply: the action clipped to [-1, 1] as float32 (SoftContactEnv)
+        a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0).astype(np.float32)
+        self._sent = a.astype(np.float64)
+        self.venv.step_async(actions)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        obs = np.asarray(obs)
+        resets = self.venv.reset_infos
+        sent = self._sent
+        if sent is None:
+            raise RuntimeError("VecMotionFeatures: step_wait before step_async")
+        feats = []
+        for i, m in enumerate(self.motion):
+            if dones[i]:
+                term = np.asarray(infos[i]["terminal_observation"])
+                last = m(term, infos[i], sent[i])
+                infos[i]["terminal_observation"] = np.concatenate([term, last]).astype(np.float32)
+                m.reset(resets[i])
+                feats.append(m(obs[i], resets[i], None))
+            else:
+                feats.append(m(obs[i], infos[i], sent[i]))
+        return VecSchedulingFeatures._append(obs, np.stack(feats)), rewards, dones, infos

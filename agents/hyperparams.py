@@ -32,6 +32,9 @@ __all__ = [
 #: blocks of the hyperparameter file that are not agents
 NON_AGENT_BLOCKS = ("default", "budgets")
 
+#: the reference policies whose motion filter an agent can observe (``observe_motion``)
+MOTION_REFERENCES = ("predictive_ff", "predictive_ff_lockin", "adaptive_rls_ff")
+
 #: keys of a hyperparameter block that configure the run, not the SB3 constructor
 RUN_KEYS = (
     "algo",
@@ -48,6 +51,7 @@ RUN_KEYS = (
     "n_eval_episodes",
     "action_noise_std",
     "observe_estimator",
+    "observe_motion",
 )
 
 
@@ -138,6 +142,7 @@ class HyperparamBlock:
     domain_randomization: dict[str, dict[str, list[float]]] | None = None
     action_noise_std: float | None = None
     observe_estimator: str | None = None
+    observe_motion: str | None = None
     # the SB3 / sb3-contrib constructors'
     policy: str | None = None
     learning_rate: float | None = None
@@ -236,6 +241,21 @@ def _check_hyperparams(hp: dict) -> None:
             raise ValueError(
                 f"observe_estimator={est!r}: must be 'none' or one of {ESTIMATORS_OBSERVED}"
             )
+    motion = hp.get("observe_motion", "none")
+    if motion != "none":
+        if motion not in MOTION_REFERENCES:
+            raise ValueError(
+                f"observe_motion={motion!r}: must be 'none' or one of {MOTION_REFERENCES}"
+            )
+        if hp.get("action_mode") != "gains_ff":
+            raise ValueError(
+                f"observe_motion={motion!r}: needs action_mode='gains_ff' "
+                f"(is {hp.get('action_mode')!r})"
+            )
+        if hp.get("residual", "none") != "none" or hp.get("domain_randomization"):
+            raise ValueError(
+                f"observe_motion={motion!r}: not available for residual or domain-randomised agents"
+            )
     if hp.get("domain_randomization"):
         from agents.randomization import check_ranges
 
@@ -273,6 +293,7 @@ def load_hyperparams(
     hp.setdefault("residual_scale", 1.0)
     hp.setdefault("domain_randomization", {})
     hp.setdefault("observe_estimator", "none")
+    hp.setdefault("observe_motion", "none")
     if hp["algo"] not in ALGOS:
         raise ValueError(f"{algo}.algo={hp['algo']!r}: must be one of {ALGOS}")
     factor = _budget_factor(data.get("budgets", {}), budget)

@@ -202,6 +202,21 @@ def _eval_mode_once(policy) -> None:
     policy.set_training_mode = _EvalModeOnce(policy, policy.set_training_mode)
 
 
+class _SpaceView:
+    """A vector env's stand-in with another observation space (the model's, with the
+    features appended): only its spaces and ``num_envs`` are read."""
+
+    def __init__(self, venv, observation_space):
+        self.venv = venv
+        self.observation_space = observation_space
+        self.action_space = venv.action_space
+        self.num_envs = venv.num_envs
+        self.render_mode = None
+
+    def __getattr__(self, name):
+        return getattr(self.venv, name)
+
+
 class _EvalModeOnce:
     """A policy's ``set_training_mode`` that skips ``False`` while the policy is in eval mode
     (a module-level class, so that the policy still pickles and deep-copies)."""
@@ -294,9 +309,19 @@ class LearnedPolicy:
         view: VecEnv = DummyVecEnv([lambda: env])
         obs_space = env.observation_space
         self._features = None
+        self._motion = None
+        self._sent: np.ndarray | None = None
+        motion = hp.get("observe_motion", "none")
+        if motion != "none":
+            from agents.features import augmented_space
+            from baselines.scheduling import MOTION_HIGH, MOTION_LOW, MotionFeatures
+
+            # raises ValueError naming an unknown reference or the wrong action mode
+            self._motion = MotionFeatures(env, str(motion))
+            obs_space = augmented_space(obs_space, MOTION_LOW, MOTION_HIGH)
         estimator = hp.get("observe_estimator", "none")
         if estimator != "none":
-            from agents.features import VecSchedulingFeatures, augmented_space
+            from agents.features import augmented_space
             from baselines.estimators import force_delay_s
             from baselines.scheduling import SchedulingFeatures
 
@@ -305,8 +330,10 @@ class LearnedPolicy:
             self._features = SchedulingFeatures(
                 base_env.scenario, base_env.obs_layout, str(estimator), 1, force_delay_s(env)
             )
-            view = VecSchedulingFeatures(view, str(estimator))
             obs_space = augmented_space(obs_space)
+        if self._motion is not None or self._features is not None:
+            # the model's spaces: the observation with the features (the view is never stepped)
+            view = _SpaceView(view, obs_space)
         if self.frame_stack > 1:
             view = VecFrameStack(view, self.frame_stack)
         self._stack = (
@@ -343,8 +370,11 @@ class LearnedPolicy:
         policy (residual agents) is reset with ``info``."""
         self._fresh = True
         self._state = None
+        self._sent = None
         if self._features is not None:
             self._features.reset()
+        if self._motion is not None:
+            self._motion.reset(info)
         if self.base is not None:
             self.base.reset(info)
 
@@ -354,6 +384,10 @@ class LearnedPolicy:
         statistics, float32. Advances the frame stack and the scheduling features'
         estimator."""
         o = np.asarray(obs, dtype=np.float32)[None]
+        if self._motion is not None:
+            # the reference follows the actions this policy sent (None at the reset)
+            m = self._motion(np.asarray(obs), None, None if self._fresh else self._sent)
+            o = np.concatenate([o, m[None]], axis=1)
         if self._features is not None:
             # at reset the fresh estimator's features, then each observation's samples fed
             # (agents.features.VecSchedulingFeatures)
@@ -373,6 +407,10 @@ class LearnedPolicy:
             from agents.residual import residual_action
 
             a = residual_action(self.base.act(obs, info), a, self.residual_scale)
+        if self._motion is not None:
+            # as the env applies it (VecMotionFeatures.step_async)
+            clipped = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0).astype(np.float32)
+            self._sent = clipped.astype(np.float64)
         return a
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:

@@ -345,8 +345,9 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     """The SB3 env of a run's settings: the batched reduced backend, or (residual agents) a
     :class:`agents.residual.ResidualVecEnv` over a ``DummyVecEnv`` of reduced
     ``SoftContactEnv``, one reference policy per sub-env, their RLS estimators stepped as one
-    batch; the scheduling features (``observe_estimator``:
-    :class:`agents.features.VecSchedulingFeatures`); ``VecMonitor``; ``VecFrameStack`` of the last
+    batch; with ``observe_motion``, a :class:`agents.features.VecMotionFeatures` over a
+    ``DummyVecEnv`` of reduced ``SoftContactEnv``; the scheduling features
+    (``observe_estimator``: :class:`agents.features.VecSchedulingFeatures`); ``VecMonitor``; ``VecFrameStack`` of the last
     ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
     ``domain_randomization``, a ``DummyVecEnv`` of :class:`agents.randomization.DomainRandomizedEnv`
     (the evaluation env stays nominal)."""
@@ -381,6 +382,19 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
             )
 
         venv = DummyVecEnv([make_dr for _ in range(n)])
+    elif run.get("observe_motion", "none") != "none":
+        # one reference policy per sub-env follows the agent's actions (agents.features)
+        from agents.features import VecMotionFeatures
+        from softcontact_env.envs import SoftContactEnv
+
+        def make_single():
+            return SoftContactEnv(
+                run["scenario"], backend="reduced", action_mode=run["action_mode"]
+            )
+
+        venv = VecMotionFeatures(
+            DummyVecEnv([make_single for _ in range(n)]), run["observe_motion"]
+        )
     else:
         venv = BatchedVecEnv(
             run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys
@@ -427,7 +441,9 @@ def save_normalization(venv, path: Path) -> None:
 
 
 def _obs_only(normalize: dict) -> dict:
-    return {k: v for k, v in normalize.items() if k in ("norm_obs", "clip_obs")}
+    """The ``VecNormalize`` arguments of the observations' normalisation (an evaluation env
+    normalises as the training env did: its ``epsilon`` too)."""
+    return {k: v for k, v in normalize.items() if k in ("norm_obs", "clip_obs", "epsilon")}
 
 
 def _version() -> str:

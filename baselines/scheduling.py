@@ -30,7 +30,8 @@ schedules on the estimate.
 :class:`SchedulingFeatures` is the batched computation (one
 :class:`baselines.estimators.RowBatch`, each row bit for bit its own estimator);
 :class:`baselines.wrappers.StiffnessEstimate` appends it to a gymnasium env's observation,
-``agents.features.VecSchedulingFeatures`` to an SB3 vector env's.
+``agents.features.VecSchedulingFeatures`` to an SB3 vector env's. :class:`MotionFeatures`
+is the motion filter's prediction of the target trajectory (``observe_motion``).
 """
 
 from __future__ import annotations
@@ -132,3 +133,96 @@ class SchedulingFeatures:
             log_rel_std = np.where(rel > 0, 0.5 * np.log(np.where(rel > 0, rel, 1.0)), 3.0)
         out = np.stack([a_k, log_rel_std], axis=1)
         return np.clip(out, FEATURE_LOW, FEATURE_HIGH).astype(np.float32)
+
+
+#: the motion features (:class:`MotionFeatures`), in order
+MOTION_FEATURE_NAMES = ("target_offset", "motion_ahead", "motion_step", "trend", "predicting")
+#: their bounds
+MOTION_LOW = np.array([-5.0, -5.0, -5.0, -5.0, 0.0], dtype=np.float32)
+MOTION_HIGH = np.array([5.0, 5.0, 5.0, 5.0, 1.0], dtype=np.float32)
+
+
+class MotionFeatures:
+    """The motion filter's prediction of the target trajectory, for one env: what
+    :class:`baselines.policies.PredictiveFeedForward` (``predictive_ff``) knows of the
+    tissue motion, with its reference tracker fed the actions that really ran (another
+    controller's, e.g. a learned agent's: :meth:`PredictiveFeedForward.act_after`).
+
+    Each step the policy rebuilds the commanded reference ``r`` from the sent actions, forms the
+    target sample ``z*_n`` (where the force would have been ``F_d``) and updates its
+    Fourier-series EKF (:class:`baselines.motion.FourierMotionEKF`, periodic part ``p``, trend
+    slope ``s``). With ``h`` the step (s), ``v`` the feed-forward action's limit (m/s),
+    ``T`` the loop's lead (command latency + robot lag, s) and ``A = h + T``:
+
+    ================= ============================================== ===========
+    feature           value                                          unit
+    ================= ============================================== ===========
+    ``target_offset`` ``(z*_n - r_n) / (h v)``: the velocity that    action of v
+                      closes the gap to the latest target in a step
+    ``motion_ahead``  ``(p(A) - p(0)) / (h v)``: the predicted       action of v
+                      periodic motion until the command's step ends
+    ``motion_step``   ``(p(A) - p(T)) / (h v)``: over the step the   action of v
+                      command acts in
+    ``trend``         ``s / v``                                      action of v
+    ``predicting``    1 once the filter runs (in contact, after the  --
+                      policy's warm-up), else 0 (and the rest 0)
+    ================= ============================================== ===========
+
+    each clipped to ``[-5, 5]``. ``predictive_ff``'s deadbeat feed-forward is linear in them:
+    ``v_ff / v = g (target_offset + motion_ahead + w trend A / h) + (1 - g) motion_step``
+    (``g`` its ``correction``, ``w`` its ``slope_weight``), clipped to [-1, 1].
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        The env it follows (``action_mode="gains_ff"``); the policy reads its scenario and,
+        at each reset, its episode's tissue (as ``predictive_ff`` does).
+    reference : str
+        A :class:`PredictiveFeedForward` policy of :mod:`baselines.policies`
+        (``predictive_ff``, ``predictive_ff_lockin``, ``adaptive_rls_ff``).
+    """
+
+    def __init__(self, env, reference: str = "predictive_ff"):
+        from baselines.policies import PredictiveFeedForward, make_policy
+
+        policy = make_policy(reference, env)  # raises ValueError naming it
+        if not isinstance(policy, PredictiveFeedForward):
+            raise ValueError(
+                f"observe_motion={reference!r}: must be a motion-compensating policy "
+                "(predictive_ff, predictive_ff_lockin, adaptive_rls_ff)"
+            )
+        self.policy = policy
+        self.reference = reference
+        self._scale = policy.step_dt * policy.mapper.ff_limit  # h v (m)
+        self._v = policy.mapper.ff_limit
+
+    @property
+    def estimator(self):
+        """The policy's stiffness estimator (a :class:`baselines.estimators.RowBatch` row can
+        stand in for it)."""
+        return self.policy.estimator
+
+    def reset(self, info: dict | None = None) -> None:
+        self.policy.reset(info)
+
+    def __call__(self, obs: np.ndarray, info: dict | None, sent) -> np.ndarray:
+        """The features after the step that returned ``obs``, whose action was ``sent``
+        (None at a reset; the action as the env applied it: clipped to [-1, 1]), shape (5,),
+        float32."""
+        self.policy.act_after(obs, info, sent)
+        return self.features()
+
+    def features(self) -> np.ndarray:
+        p = self.policy
+        out = np.zeros(5)
+        if p.predicting and p.last_sample_m is not None:
+            lead = p.latency_s + p.lag_s
+            ahead = p.step_dt + lead
+            m = p.motion
+            out[0] = (p.last_sample_m - p.reference_m) / self._scale
+            out[1] = (m.periodic_part(ahead) - m.periodic_part(0.0)) / self._scale
+            out[2] = (m.periodic_part(ahead) - m.periodic_part(lead)) / self._scale
+            out[3] = float(m.ekf.x[1, 0]) / self._v
+            out[4] = 1.0
+        out = np.where(np.isfinite(out), out, 0.0)
+        return np.clip(out, MOTION_LOW, MOTION_HIGH).astype(np.float32)

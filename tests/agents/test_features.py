@@ -98,10 +98,24 @@ def test_unknown_or_unbatchable_estimator_is_a_value_error_naming_it():
         load_hyperparams("ppo", overrides={"observe_estimator": "nope"})
 
 
-def test_an_agent_observing_the_estimate_acts_on_the_leaderboard_as_it_trained(tmp_path):
-    """LearnedPolicy computes the features itself (one env, its own estimator): its return
-    on the validation seed is train.json's final evaluation (SB3 evaluate_policy on the
-    batched env with VecSchedulingFeatures)."""
+@pytest.mark.parametrize(
+    "observe",
+    [
+        {"observe_estimator": "rls"},
+        {"observe_motion": "predictive_ff", "action_mode": "gains_ff"},
+        {
+            "observe_motion": "predictive_ff",
+            "observe_estimator": "lockin",
+            "frame_stack": 2,
+            "action_mode": "gains_ff",
+        },
+    ],
+    ids=["estimator", "motion", "both_stacked"],
+)
+def test_an_agent_observing_the_features_acts_on_the_leaderboard_as_it_trained(tmp_path, observe):
+    """LearnedPolicy computes the features itself (one env, its own estimator and reference
+    policy): its return on the validation seed is train.json's final evaluation (SB3
+    evaluate_policy on the training code's vector env with the feature wrappers)."""
     import json
 
     from agents.policy import LearnedPolicy
@@ -114,12 +128,14 @@ def test_an_agent_observing_the_estimate_acts_on_the_leaderboard_as_it_trained(t
         "batch_size": 64,
         "n_eval_episodes": 1,
         "eval_freq": 1000,
-        "observe_estimator": "rls",
+        **observe,
     }
-    out = tmp_path / "ppo_rls"
+    out = tmp_path / "run"
     train(TrainArgs("ppo", 0, out, None, sets))
     info = json.loads((out / "train.json").read_text())
-    env = SoftContactEnv("random_tissue", backend="reduced")
+    env = SoftContactEnv(
+        "random_tissue", backend="reduced", action_mode=LearnedPolicy.action_mode_of(out)
+    )
     policy = LearnedPolicy(env, out)
     obs, i = env.reset(seed=info["eval_seeds"][0])
     policy.reset(i)
@@ -129,3 +145,93 @@ def test_an_agent_observing_the_estimate_acts_on_the_leaderboard_as_it_trained(t
         total += r
         done = te or tr
     assert total == pytest.approx(info["final_eval_return"], rel=1e-4)
+
+
+def test_motion_features_give_predictive_ff_its_own_feed_forward_as_a_linear_law():
+    """A MotionFeatures shadow fed predictive_ff's actions: its features reproduce the
+    policy's deadbeat feed-forward through the documented linear law, every step it
+    predicts (to float32 rounding)."""
+    from baselines.scheduling import MotionFeatures
+
+    env = SoftContactEnv("cardiac", backend="reduced", action_mode="gains_ff")
+    ctrl = make_policy("predictive_ff", env)
+    shadow = MotionFeatures(env)
+    obs, info = env.reset(seed=0)
+    ctrl.reset(info)
+    shadow.reset(info)
+    g, w = ctrl.correction, ctrl.slope_weight
+    lead_step = (ctrl.step_dt + ctrl.latency_s + ctrl.lag_s) / ctrl.step_dt  # A / h
+    sent, predicted, done = None, 0, False
+    while not done:
+        f = shadow(obs, info, sent)
+        a = ctrl.act(obs, info)
+        if f[4] == 1.0:
+            predicted += 1
+            law = g * (f[0] + f[1] + w * f[3] * lead_step) + (1.0 - g) * f[2]
+            assert float(np.clip(law, -1, 1)) == pytest.approx(float(a[3]), abs=1e-6)
+        else:
+            assert not np.any(f)
+        sent = np.asarray(a, dtype=float)
+        obs, _, te, tr, info = env.step(a)
+        done = te or tr
+    assert predicted > 300  # in contact for most of the episode
+
+
+def test_vec_motion_features_equal_one_shadow_per_env_across_a_reset():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.features import VecMotionFeatures
+    from baselines.scheduling import MotionFeatures
+
+    n, seed = 2, 5
+
+    def make():
+        return SoftContactEnv("pulsating_membrane", backend="reduced", action_mode="gains_ff")
+
+    venv = VecMotionFeatures(DummyVecEnv([make, make]))
+    venv.seed(seed)
+    envs = [make() for _ in range(n)]
+    shadows = [MotionFeatures(e) for e in envs]
+    obs = venv.reset()
+    singles, feats = [], []
+    for i, (e, m) in enumerate(zip(envs, shadows, strict=True)):
+        o, info = e.reset(seed=seed + i)
+        m.reset(info)
+        singles.append(o)
+        feats.append(m(o, info, None))
+    rng = np.random.default_rng(1)
+    steps = envs[0].unwrapped.scenario.task.max_episode_steps
+    ended = 0
+    for _ in range(steps + 5):
+        for i in range(n):
+            expected = np.concatenate([singles[i], feats[i]]).astype(np.float32)
+            assert obs[i].tobytes() == expected.tobytes()
+        a = rng.uniform(-0.3, 0.3, size=(n, 4)).astype(np.float32)
+        a[:, 3] = rng.uniform(-1.5, 1.5, size=n)  # out of range: clipped as the env does
+        obs, _, dones, infos = venv.step(a)
+        for i in range(n):
+            sent = np.clip(a[i], -1, 1).astype(np.float32).astype(float)
+            o, _, te, tr, info = envs[i].step(a[i])
+            f = shadows[i](o, info, sent)
+            if te or tr:
+                ended += 1
+                term = infos[i]["terminal_observation"]
+                assert term.tobytes() == np.concatenate([o, f]).astype(np.float32).tobytes()
+                o, info = envs[i].reset()
+                shadows[i].reset(info)
+                f = shadows[i](o, info, None)
+            singles[i], feats[i] = o, f
+            assert bool(dones[i]) == (te or tr)
+    assert ended == n
+    assert venv.observation_space.contains(obs[0])
+
+
+def test_observe_motion_needs_the_feed_forward_action_and_a_motion_reference():
+    from agents.hyperparams import load_hyperparams
+
+    with pytest.raises(ValueError, match="needs action_mode='gains_ff'"):
+        load_hyperparams("ppo", overrides={"observe_motion": "predictive_ff"})
+    with pytest.raises(ValueError, match="observe_motion='adaptive_rls'"):
+        load_hyperparams(
+            "ppo", overrides={"observe_motion": "adaptive_rls", "action_mode": "gains_ff"}
+        )
