@@ -146,6 +146,15 @@ def _exact(tp: type, value: Any) -> bool:
     return isinstance(value, tp)
 
 
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    """``typing.get_type_hints(cls)``, once per class: the annotations are strings (``from
+    __future__ import annotations``), evaluated anew on every call otherwise, which was most
+    of a procedural scenario's reset (:func:`replace` at every episode start). The dict is
+    shared: read it, never change it."""
+    return typing.get_type_hints(cls)
+
+
 def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
     """Build the dataclass ``cls`` from a mapping, rejecting unknown keys.
 
@@ -159,7 +168,7 @@ def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
         data = {}
     if not isinstance(data, Mapping):
         _fail(path or cls.__name__, data, "must be a mapping")
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     where = f"{path}." if path else ""
     unknown = [k for k in data if k not in fields]
@@ -217,7 +226,7 @@ def set_dotted(data: dict, cls: Any, key: Any, value: Any, prefix: str) -> None:
                 raise ValueError(
                     f"unknown key '{here}' for {tp.__name__}; valid keys: {sorted(names)}"
                 )
-            sub = _unwrap_optional(typing.get_type_hints(tp)[part])
+            sub = _unwrap_optional(_type_hints(tp)[part])
         else:
             here = ".".join(filter(None, [prefix, *parts[: i + 1]]))
             raise ValueError(f"unknown key '{here}': {done} holds a value, not a section with keys")

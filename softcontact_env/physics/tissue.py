@@ -313,23 +313,38 @@ class Tissue:
         self._slot_full = self.patch_active.all(axis=0)
         self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
 
-    def _depth_terms(self) -> None:
+    def _depth_terms(self, row: int | None = None) -> None:
         """Per depth term (layers, then nodules): depth (m), size factor ``s`` and
-        ``kappa / rho^2`` (1/m^2; 0 for a layer); ``(c1, c2)`` of the indentor kind."""
+        ``kappa / rho^2`` (1/m^2; 0 for a layer); ``(c1, c2)`` of the indentor kind.
+
+        ``row``: only environment ``row``'s terms changed (a reset's :meth:`set_config`): its
+        row of the arrays is recomputed in place, by the same element-wise operations, so
+        the arrays equal a full recomputation bit for bit; the others are left alone (a full
+        recomputation at every reset made resetting all N environments cost O(N^2)).
+        """
         kind = "punch" if self.contact_law == "linear" else "sphere"
-        self._depths = np.concatenate([self.layer_depth, self.nodule_depth], axis=1)
         self._fit = LAYER_FIT[kind]
         k, p, kappa = NODULE_FIT[kind]
-        # s = (rho / t)^p / (k + (rho / t)^p)
-        size = (self.nodule_radius / self.nodule_depth) ** p
-        self._scale = np.concatenate([np.ones_like(self.layer_depth), size / (k + size)], axis=1)
-        self._cut = np.concatenate(
-            [np.zeros_like(self.layer_depth), kappa / self.nodule_radius**2], axis=1
+        r = slice(None) if row is None else slice(row, row + 1)
+        layer_depth, radius, depth = (
+            self.layer_depth[r],
+            self.nodule_radius[r],
+            self.nodule_depth[r],
         )
+        depths = np.concatenate([layer_depth, depth], axis=1)
+        # s = (rho / t)^p / (k + (rho / t)^p)
+        size = (radius / depth) ** p
+        scale = np.concatenate([np.ones_like(layer_depth), size / (k + size)], axis=1)
+        cut = np.concatenate([np.zeros_like(layer_depth), kappa / radius**2], axis=1)
+        if row is None:
+            self._depths, self._scale, self._cut = depths, scale, cut
+        else:
+            self._depths[r], self._scale[r], self._cut[r] = depths, scale, cut
         self._has_cut = self._n_nodules > 0
         self._punch_cache: dict = {}
         # the same in plain floats, per environment, for modulus_at
-        self._terms = [
+        rows = range(self.n_envs) if row is None else (row,)
+        terms = [
             list(
                 zip(
                     self._depths[i].tolist(),
@@ -338,8 +353,12 @@ class Tissue:
                     strict=True,
                 )
             )
-            for i in range(self.n_envs)
+            for i in rows
         ]
+        if row is None:
+            self._terms = terms
+        else:
+            self._terms[row] = terms[0]
 
     def _write(self, i: int, c: TissueConfig) -> None:
         self.background_pa[i] = c.background_youngs_modulus_pa
@@ -383,7 +402,7 @@ class Tissue:
             self._write(i, config)
             self._slot_full = self.patch_active.all(axis=0)
             self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
-            self._depth_terms()
+            self._depth_terms(i)
         else:
             self._build()
 

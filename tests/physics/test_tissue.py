@@ -196,6 +196,37 @@ def test_set_config_replaces_one_environment():
     assert s.modulus_pa[1, 0] == 2e5
 
 
+@pytest.mark.parametrize("law", ["linear", "hertz"])
+def test_set_config_recomputes_its_rows_terms_as_a_full_build_would(law):
+    # a reset's set_config recomputes only its own row of the depth terms, in place: the
+    # arrays and the plain-float terms must equal a full recomputation bit for bit, after
+    # resets of rows to tissues with and without layers and nodules
+    from softcontact_env.config import load_scenario
+    from softcontact_env.physics.scenarios import draw_tissue
+
+    sc = load_scenario("random_tissue")
+    rng = np.random.default_rng(11)
+    cfgs = [replace(draw_tissue(sc, rng)[0], contact_law=law) for _ in range(40)]
+    with_both = [c for c in cfgs if c.layers and c.nodules]
+    assert with_both and any(not (c.layers or c.nodules) for c in cfgs)
+    t = Tissue([with_both[0]] * 5)  # every row has the slots of a layer and a nodule
+    rows_updated = 0
+    for k, new in enumerate(cfgs[:20]):
+        i = (3 * k) % 5
+        before = t._depths
+        t.set_config(i, new)
+        if t._depths is not before:
+            continue  # it did not fit the slots: rebuilt in full
+        rows_updated += 1
+        got = {name: getattr(t, name).copy() for name in ("_depths", "_scale", "_cut")}
+        terms = [list(row) for row in t._terms]
+        t._depth_terms()  # the full recomputation, as before
+        for name, value in got.items():
+            assert np.array_equal(value, getattr(t, name)), name
+        assert terms == t._terms
+    assert rows_updated >= 10
+
+
 @pytest.mark.parametrize("scenario", ["static_cubes", "cardiac"])
 def test_contact_at_in_floats_equals_the_batched_contact(scenario):
     # the PyBullet loop's float path and the batched path compute the same contact
