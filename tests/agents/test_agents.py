@@ -35,6 +35,51 @@ def test_batched_vec_env_equals_single_envs_with_sb3_autoreset():
             assert np.array_equal(o, ov[i])
 
 
+@pytest.mark.parametrize("info_keys", [(), ("force_true_ticks", "unsafe")])
+def test_batched_vec_env_equals_single_envs_exactly_on_a_procedural_scenario(info_keys):
+    # what a training run sees, bit for bit (issue 25 item 3: step_wait's info dicts built
+    # only where needed, a procedural reset recomputing only its own row): observations,
+    # float32 rewards, dones and every info dict entry of BatchedVecEnv against one
+    # SoftContactEnv(backend="reduced") per sub-env, across SB3 autoresets that draw new
+    # random tissues; episodes of different lengths (a low force limit ends one early)
+    n, steps = 4, 45
+    over = {"task.duration_s": 0.3, "task.force_max_n": 6.0}
+    venv = BatchedVecEnv("random_tissue", num_envs=n, overrides=over, info_keys=info_keys)
+    venv.seed(7)
+    obs_v = venv.reset()
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, (steps, n, 3)).astype(np.float32)
+    trace = []
+    for k in range(steps):
+        o, r, d, infos = venv.step(actions[k])
+        assert o.dtype == np.float32 and r.dtype == np.float32 and d.dtype == bool
+        trace.append((o.copy(), r.copy(), d.copy(), infos))
+    ended, unsafe = 0, 0
+    for i in range(n):
+        env = SoftContactEnv("random_tissue", backend="reduced", overrides=over)
+        o, _ = env.reset(seed=7 + i)
+        assert np.array_equal(o, obs_v[i])
+        for k in range(steps):
+            o, r, te, tr, info = env.step(actions[k, i])
+            ov, rv, dv, infos = trace[k]
+            assert rv[i] == np.float32(r)
+            assert dv[i] == (te or tr)
+            want = {key: info[key] for key in info_keys}
+            if te or tr:  # SB3: same-step reset, the last observation in the info
+                ended += 1
+                want["terminal_observation"] = o
+                want["TimeLimit.truncated"] = tr and not te
+                want["unsafe"] = bool(info["unsafe"])
+                unsafe += te
+                o, _ = env.reset()
+            assert infos[i].keys() == want.keys()
+            for key, value in want.items():
+                assert np.array_equal(infos[i][key], value), key
+                assert np.asarray(infos[i][key]).dtype == np.asarray(value).dtype, key
+            assert np.array_equal(o, ov[i])
+    assert ended >= 2 * n and unsafe >= 1  # every sub-env reset twice, one ended early
+
+
 @pytest.mark.slow  # ~17 s: SAC training (make test-all)
 def test_sac_trains_a_few_hundred_steps_on_the_batched_backend(tmp_path):
     from stable_baselines3 import SAC
