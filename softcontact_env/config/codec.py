@@ -146,13 +146,19 @@ def _exact(tp: type, value: Any) -> bool:
     return isinstance(value, tp)
 
 
-@functools.cache
-def _type_hints(cls: type) -> dict[str, Any]:
+#: ``typing.get_type_hints`` of each class seen, see :func:`_type_hints`
+_HINTS: dict[Any, dict[str, Any]] = {}
+
+
+def _type_hints(cls: Any) -> dict[str, Any]:
     """``typing.get_type_hints(cls)``, once per class: the annotations are strings (``from
     __future__ import annotations``), evaluated anew on every call otherwise, which was most
     of a procedural scenario's reset (:func:`replace` at every episode start). The dict is
     shared: read it, never change it."""
-    return typing.get_type_hints(cls)
+    hints = _HINTS.get(cls)
+    if hints is None:
+        hints = _HINTS[cls] = typing.get_type_hints(cls)
+    return hints
 
 
 def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
