@@ -30,6 +30,7 @@ import json
 import sys
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +40,8 @@ from softcontact_env.envs import SoftContactEnv, SoftContactVectorEnv
 __all__ = [
     "main",
     "emit",
+    "plugins",
+    "PLUGIN_GROUP",
     "best_time",
     "bench_core",
     "bench_reduced",
@@ -275,16 +278,50 @@ BENCHES = {
     "render": bench_render,
 }
 
+#: the entry-point group of the figures other packages add (``[project.entry-points
+#: ."softcontact_env.perf"]`` of ``pyproject.toml``: ``train = "agents.perf:bench_train"``);
+#: softcontact_env may not import them (its layers), it finds them by name
+PLUGIN_GROUP = "softcontact_env.perf"
 
-def main(argv: list[str] | None = None) -> int:
+
+def plugins(entry_points=None) -> dict[str, Any]:
+    """The figures of the other packages, ``{name: entry point}``, not loaded yet: the
+    entry points of :data:`PLUGIN_GROUP` (``entry_points``: an iterable of objects with
+    ``name`` and ``load()`` given instead, for tests). :func:`main` loads a plugin only to
+    run it and calls it ``bench(seconds, repeats=R, quick=Q)``, plus ``scenario=S`` when
+    ``--scenario`` is given; it returns the rows it emitted (:func:`emit`).
+
+    Raises
+    ------
+    ValueError
+        When a plugin's name is one of :data:`BENCHES` or ``all``.
+    """
+    if entry_points is None:
+        from importlib.metadata import entry_points as installed
+
+        entry_points = installed(group=PLUGIN_GROUP)
+    out = {}
+    for ep in entry_points:
+        if ep.name in BENCHES or ep.name == "all":
+            raise ValueError(f"perf plugin name={ep.name!r}: taken by a built-in figure")
+        out[ep.name] = ep
+    return out
+
+
+def main(argv: list[str] | None = None, plugin_benches: dict | None = None) -> int:
+    """The command line; ``plugin_benches`` (``{name: bench or entry point}``) replaces the
+    installed plugins (:func:`plugins`), for tests."""
+    extra = plugins() if plugin_benches is None else dict(plugin_benches)
     parser = argparse.ArgumentParser(
         prog="python -m softcontact_env.perf", description=__doc__.splitlines()[0]
     )
-    parser.add_argument("which", nargs="?", default="all", choices=[*BENCHES, "all"])
+    parser.add_argument("which", nargs="?", default="all", choices=[*BENCHES, *extra, "all"])
     parser.add_argument(
         "--seconds", type=float, default=None, help="seconds per timing repeat (default 1)"
     )
-    parser.add_argument("--scenario", default="static_cubes")
+    parser.add_argument(
+        "--scenario", default=None, help="scenario (default: each figure's, static_cubes)"
+    )
     parser.add_argument(
         "--quick",
         action="store_true",
@@ -298,13 +335,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from threadpoolctl import threadpool_limits
 
+    kwargs = {} if args.scenario is None else {"scenario": args.scenario}
     with threadpool_limits(limits=1):
         for name, bench in BENCHES.items():
             if args.which in (name, "all"):
                 if args.quick:
-                    bench(seconds, args.scenario, repeats=2)
+                    bench(seconds, repeats=2, **kwargs)
                 else:
-                    bench(seconds, args.scenario)
+                    bench(seconds, **kwargs)
+        for name, plugin in extra.items():
+            if args.which in (name, "all"):
+                bench = plugin.load() if hasattr(plugin, "load") else plugin
+                bench(seconds, repeats=2 if args.quick else 5, quick=args.quick, **kwargs)
     return 0
 
 
