@@ -7,6 +7,8 @@ cycle rectangle, ellipse, gaussian by index so that a batch shares one shape per
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from softcontact_env.config import (
@@ -16,7 +18,6 @@ from softcontact_env.config import (
     PatchConfig,
     ScenarioConfig,
     TissueConfig,
-    replace,
 )
 
 __all__ = ["draw_tissue", "SHAPE_CYCLE"]
@@ -79,7 +80,12 @@ def draw_tissue(
                 edge_width_m=0.004,
             ),
         )
-    tissue = replace(
+    # dataclasses.replace, not the config codec's: every value is already of its field's
+    # type (Python floats, tuples of configs), which the codec's round trip through plain
+    # dicts only re-converted (it validates types, not ranges: the sections' ranges are
+    # checked by ScenarioConfig); it cost most of a reset, 0.5-1 ms per environment. The
+    # configs are equal (tests/physics/test_tissue.py checks against the codec's replace)
+    tissue = dataclasses.replace(
         scenario.tissue,
         background_youngs_modulus_pa=background,
         patches=tuple(patches),
@@ -87,5 +93,5 @@ def draw_tissue(
         nodules=nodules,
     )
     kind = rt.motion_kinds[int(rng.integers(len(rt.motion_kinds)))]
-    motion = replace(scenario.motion, kind=kind)
+    motion = dataclasses.replace(scenario.motion, kind=kind)
     return tissue, motion

@@ -196,6 +196,27 @@ def test_set_config_replaces_one_environment():
     assert s.modulus_pa[1, 0] == 2e5
 
 
+def test_drawn_tissues_equal_the_config_codecs_replace():
+    # draw_tissue builds its configs with dataclasses.replace (the codec's round trip cost
+    # most of a reset): the same configs, value and type, as the codec's validated replace
+    # of the same draws (what it called before)
+    from softcontact_env.config import load_scenario
+    from softcontact_env.physics.scenarios import draw_tissue
+
+    sc = load_scenario("random_tissue")
+    rng = np.random.default_rng(3)
+    kinds = set()
+    for _ in range(60):
+        tissue, motion = draw_tissue(sc, rng)
+        fields = ("background_youngs_modulus_pa", "patches", "layers", "nodules")
+        codec = replace(sc.tissue, **{f: getattr(tissue, f) for f in fields})
+        assert codec == tissue and repr(codec) == repr(tissue)
+        codec_motion = replace(sc.motion, kind=motion.kind)
+        assert codec_motion == motion and repr(codec_motion) == repr(motion)
+        kinds.add((bool(tissue.layers), bool(tissue.nodules), motion.kind))
+    assert len(kinds) >= 4
+
+
 @pytest.mark.parametrize("law", ["linear", "hertz"])
 def test_set_config_recomputes_its_rows_terms_as_a_full_build_would(law):
     # a reset's set_config recomputes only its own row of the depth terms, in place: the
