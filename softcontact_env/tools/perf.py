@@ -1,7 +1,8 @@
 """Performance benchmarks, one JSON line per figure.
 
-Run as ``python -m softcontact_env.perf core|reduced|pybullet|render|all [--seconds S] [--quick]``
-(``--quick``: short timings, ``all`` in about 10 s, for the CI log). Each figure
+Run as ``python -m softcontact_env.perf core|reduced|pybullet|render|train|all [--seconds S]
+[--quick]`` (``--quick``: short timings, ``all`` in about 10 s and ``train``'s 5 s, about 3 s
+of it torch's import, for the CI log). Each figure
 is measured on one thread (BLAS limited to one thread with threadpoolctl) and printed as
 ``{"name": ..., "value": ..., "unit": ..., "N": ...}``. Figures measured side by side in one
 run are comparable (the machine may be shared and noisy); compare ratios, not absolutes
@@ -21,6 +22,16 @@ across runs.
   the plain-float step (``step_path="float"``: through ``_arm_tick`` and ``_measure``); and
   the env's tick split into the time inside its ``stepSimulation`` and the rest.
 * ``render``: one ``render()`` frame of the PyBullet env (``rgb_array``), in contact.
+* ``train`` (a plugin, :mod:`agents.perf`): training env-steps/s including the learner (SB3
+  PPO with the shipped ``ppo`` settings at n_envs N = 64, 256, 1 024; ``--quick``: 64; and
+  SAC at its 16) beside the bare ``BatchedVecEnv``'s steps/s at the same N over the same
+  steps, and their ratio, training / bare (target >= 0.25: the learner costs at most 3x
+  the env).
+
+Plugins: softcontact_env may not import the packages above it (``agents``), so their figures
+are entry points of the group ``softcontact_env.perf`` (:data:`PLUGIN_GROUP`, declared in
+``pyproject.toml``), listed by :func:`plugins`, loaded only to run, part of ``all``. A new
+entry point needs the package re-installed (``pip install -e .``) to be found.
 """
 
 from __future__ import annotations
