@@ -310,8 +310,15 @@ class Tissue:
         for i, c in enumerate(self.configs):
             self._write(i, c)
         self._depth_terms()
+        self._refresh_bounds()
+
+    def _refresh_bounds(self) -> None:
+        """Which slots every environment fills, and each slot's reach over the batch (m):
+        reductions over all N rows, so a reset marks them stale (``_bounds_stale``) and
+        :meth:`field` refreshes them once, however many rows were reset since."""
         self._slot_full = self.patch_active.all(axis=0)
         self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
+        self._bounds_stale = False
 
     def _depth_terms(self, row: int | None = None) -> None:
         """Per depth term (layers, then nodules): depth (m), size factor ``s`` and
@@ -400,8 +407,7 @@ class Tissue:
         )
         if fits:
             self._write(i, config)
-            self._slot_full = self.patch_active.all(axis=0)
-            self._reach_box = (self._reach_lo.min(axis=0), self._reach_hi.max(axis=0))
+            self._bounds_stale = True
             self._depth_terms(i)
         else:
             self._build()
@@ -409,6 +415,8 @@ class Tissue:
     # -- stage 1: the field at lateral positions -----------------------------------------
     def field(self, x_m: np.ndarray, y_m: np.ndarray) -> FieldSample:
         """Surface modulus and depth gains at lateral positions ``(x, y)``, each shape (N, ...)."""
+        if self._bounds_stale:
+            self._refresh_bounds()
         x = np.asarray(x_m, dtype=float)
         y = np.asarray(y_m, dtype=float)
         extra = (None,) * (x.ndim - 1)

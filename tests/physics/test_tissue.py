@@ -196,6 +196,26 @@ def test_set_config_replaces_one_environment():
     assert s.modulus_pa[1, 0] == 2e5
 
 
+def test_a_reset_rows_patch_is_seen_where_the_old_ones_did_not_reach():
+    # set_config leaves the batch's slot reach stale until the next field(): a patch moved
+    # out of every row's former reach must still be painted, as a tissue built anew paints it
+    def cube(x_m):
+        patch = PatchConfig(
+            shape="rectangle", center_m=(x_m, 0.0), size_m=(0.01, 0.01), youngs_modulus_pa=3e5
+        )
+        return TissueConfig(patches=(patch,))
+
+    t = Tissue([cube(0.0), cube(0.0)])
+    x, y = np.full((2, 3), 0.07), np.zeros((2, 3))
+    before = t.field(x, y).modulus_pa
+    t.set_config(1, cube(0.07))
+    t.set_config(0, cube(0.07))
+    after = t.field(x, y).modulus_pa
+    fresh = Tissue(list(t.configs)).field(x, y).modulus_pa
+    assert (before == TissueConfig().background_youngs_modulus_pa).all()
+    assert np.array_equal(after, fresh) and (after == 3e5).all()
+
+
 def test_drawn_tissues_equal_the_config_codecs_replace():
     # draw_tissue builds its configs with dataclasses.replace (the codec's round trip cost
     # most of a reset): the same configs, value and type, as the codec's validated replace
