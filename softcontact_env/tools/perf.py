@@ -1,7 +1,7 @@
 """Performance benchmarks, one JSON line per figure.
 
 Run as ``python -m softcontact_env.perf core|reduced|pybullet|render|train|all [--seconds S]
-[--quick]`` (``--quick``: short timings, ``all`` in about 10 s and ``train``'s 5 s, about 3 s
+[--quick]`` (``--quick``: short timings, ``all`` in about 15 s, 5 of them ``train``'s, 3 s
 of it torch's import, for the CI log). Each figure
 is measured on one thread (BLAS limited to one thread with threadpoolctl) and printed as
 ``{"name": ..., "value": ..., "unit": ..., "N": ...}``. Figures measured side by side in one
@@ -337,7 +337,7 @@ def main(argv: list[str] | None = None, plugin_benches: dict | None = None) -> i
         "--quick",
         action="store_true",
         help="short timings (0.25 s per repeat unless --seconds is given, 2 repeats): "
-        "`all` in about 10 s, noisier figures",
+        "`all` in about 15 s, noisier figures",
     )
     args = parser.parse_args(argv)
     seconds = args.seconds if args.seconds is not None else (0.25 if args.quick else 1.0)
