@@ -1,7 +1,8 @@
 """Performance benchmarks, one JSON line per figure.
 
-Run as ``python -m softcontact_env.perf core|reduced|pybullet|render|all [--seconds S] [--quick]``
-(``--quick``: short timings, ``all`` in about 10 s, for the CI log). Each figure
+Run as ``python -m softcontact_env.perf core|reduced|pybullet|render|train|all [--seconds S]
+[--quick]`` (``--quick``: short timings, ``all`` in about 15 s, 5 of them ``train``'s, 3 s
+of it torch's import, for the CI log). Each figure
 is measured on one thread (BLAS limited to one thread with threadpoolctl) and printed as
 ``{"name": ..., "value": ..., "unit": ..., "N": ...}``. Figures measured side by side in one
 run are comparable (the machine may be shared and noisy); compare ratios, not absolutes
@@ -21,6 +22,16 @@ across runs.
   the plain-float step (``step_path="float"``: through ``_arm_tick`` and ``_measure``); and
   the env's tick split into the time inside its ``stepSimulation`` and the rest.
 * ``render``: one ``render()`` frame of the PyBullet env (``rgb_array``), in contact.
+* ``train`` (a plugin, :mod:`agents.perf`): training env-steps/s including the learner (SB3
+  PPO with the shipped ``ppo`` settings at n_envs N = 64, 256, 1 024; ``--quick``: 64; and
+  SAC at its 16) beside the bare ``BatchedVecEnv``'s steps/s at the same N over the same
+  steps, and their ratio, training / bare (target >= 0.25: the learner costs at most 3x
+  the env).
+
+Plugins: softcontact_env may not import the packages above it (``agents``), so their figures
+are entry points of the group ``softcontact_env.perf`` (:data:`PLUGIN_GROUP`, declared in
+``pyproject.toml``), listed by :func:`plugins`, loaded only to run, part of ``all``. A new
+entry point needs the package re-installed (``pip install -e .``) to be found.
 """
 
 from __future__ import annotations
@@ -30,6 +41,7 @@ import json
 import sys
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +51,8 @@ from softcontact_env.envs import SoftContactEnv, SoftContactVectorEnv
 __all__ = [
     "main",
     "emit",
+    "plugins",
+    "PLUGIN_GROUP",
     "best_time",
     "bench_core",
     "bench_reduced",
@@ -275,21 +289,55 @@ BENCHES = {
     "render": bench_render,
 }
 
+#: the entry-point group of the figures other packages add (``[project.entry-points
+#: ."softcontact_env.perf"]`` of ``pyproject.toml``: ``train = "agents.perf:bench_train"``);
+#: softcontact_env may not import them (its layers), it finds them by name
+PLUGIN_GROUP = "softcontact_env.perf"
 
-def main(argv: list[str] | None = None) -> int:
+
+def plugins(entry_points=None) -> dict[str, Any]:
+    """The figures of the other packages, ``{name: entry point}``, not loaded yet: the
+    entry points of :data:`PLUGIN_GROUP` (``entry_points``: an iterable of objects with
+    ``name`` and ``load()`` given instead, for tests). :func:`main` loads a plugin only to
+    run it and calls it ``bench(seconds, repeats=R, quick=Q)``, plus ``scenario=S`` when
+    ``--scenario`` is given; it returns the rows it emitted (:func:`emit`).
+
+    Raises
+    ------
+    ValueError
+        When a plugin's name is one of :data:`BENCHES` or ``all``.
+    """
+    if entry_points is None:
+        from importlib.metadata import entry_points as installed
+
+        entry_points = installed(group=PLUGIN_GROUP)
+    out = {}
+    for ep in entry_points:
+        if ep.name in BENCHES or ep.name == "all":
+            raise ValueError(f"perf plugin name={ep.name!r}: taken by a built-in figure")
+        out[ep.name] = ep
+    return out
+
+
+def main(argv: list[str] | None = None, plugin_benches: dict | None = None) -> int:
+    """The command line; ``plugin_benches`` (``{name: bench or entry point}``) replaces the
+    installed plugins (:func:`plugins`), for tests."""
+    extra = plugins() if plugin_benches is None else dict(plugin_benches)
     parser = argparse.ArgumentParser(
         prog="python -m softcontact_env.perf", description=__doc__.splitlines()[0]
     )
-    parser.add_argument("which", nargs="?", default="all", choices=[*BENCHES, "all"])
+    parser.add_argument("which", nargs="?", default="all", choices=[*BENCHES, *extra, "all"])
     parser.add_argument(
         "--seconds", type=float, default=None, help="seconds per timing repeat (default 1)"
     )
-    parser.add_argument("--scenario", default="static_cubes")
+    parser.add_argument(
+        "--scenario", default=None, help="scenario (default: each figure's, static_cubes)"
+    )
     parser.add_argument(
         "--quick",
         action="store_true",
         help="short timings (0.25 s per repeat unless --seconds is given, 2 repeats): "
-        "`all` in about 10 s, noisier figures",
+        "`all` in about 15 s, noisier figures",
     )
     args = parser.parse_args(argv)
     seconds = args.seconds if args.seconds is not None else (0.25 if args.quick else 1.0)
@@ -298,13 +346,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from threadpoolctl import threadpool_limits
 
+    kwargs = {} if args.scenario is None else {"scenario": args.scenario}
     with threadpool_limits(limits=1):
         for name, bench in BENCHES.items():
             if args.which in (name, "all"):
                 if args.quick:
-                    bench(seconds, args.scenario, repeats=2)
+                    bench(seconds, repeats=2, **kwargs)
                 else:
-                    bench(seconds, args.scenario)
+                    bench(seconds, **kwargs)
+        for name, plugin in extra.items():
+            if args.which in (name, "all"):
+                bench = plugin.load() if hasattr(plugin, "load") else plugin
+                bench(seconds, repeats=2 if args.quick else 5, quick=args.quick, **kwargs)
     return 0
 
 

@@ -196,6 +196,78 @@ def test_set_config_replaces_one_environment():
     assert s.modulus_pa[1, 0] == 2e5
 
 
+def test_a_reset_rows_patch_is_seen_where_the_old_ones_did_not_reach():
+    # set_config leaves the batch's slot reach stale until the next field(): a patch moved
+    # out of every row's former reach must still be painted, as a tissue built anew paints it
+    def cube(x_m):
+        patch = PatchConfig(
+            shape="rectangle", center_m=(x_m, 0.0), size_m=(0.01, 0.01), youngs_modulus_pa=3e5
+        )
+        return TissueConfig(patches=(patch,))
+
+    t = Tissue([cube(0.0), cube(0.0)])
+    x, y = np.full((2, 3), 0.07), np.zeros((2, 3))
+    before = t.field(x, y).modulus_pa
+    t.set_config(1, cube(0.07))
+    t.set_config(0, cube(0.07))
+    after = t.field(x, y).modulus_pa
+    fresh = Tissue(list(t.configs)).field(x, y).modulus_pa
+    assert (before == TissueConfig().background_youngs_modulus_pa).all()
+    assert np.array_equal(after, fresh) and (after == 3e5).all()
+
+
+def test_drawn_tissues_equal_the_config_codecs_replace():
+    # draw_tissue builds its configs with dataclasses.replace (the codec's round trip cost
+    # most of a reset): the same configs, value and type, as the codec's validated replace
+    # of the same draws (what it called before)
+    from softcontact_env.config import load_scenario
+    from softcontact_env.physics.scenarios import draw_tissue
+
+    sc = load_scenario("random_tissue")
+    rng = np.random.default_rng(3)
+    kinds = set()
+    for _ in range(60):
+        tissue, motion = draw_tissue(sc, rng)
+        fields = ("background_youngs_modulus_pa", "patches", "layers", "nodules")
+        codec = replace(sc.tissue, **{f: getattr(tissue, f) for f in fields})
+        assert codec == tissue and repr(codec) == repr(tissue)
+        codec_motion = replace(sc.motion, kind=motion.kind)
+        assert codec_motion == motion and repr(codec_motion) == repr(motion)
+        kinds.add((bool(tissue.layers), bool(tissue.nodules), motion.kind))
+    assert len(kinds) >= 4
+
+
+@pytest.mark.parametrize("law", ["linear", "hertz"])
+def test_set_config_recomputes_its_rows_terms_as_a_full_build_would(law):
+    # a reset's set_config recomputes only its own row of the depth terms, in place: the
+    # arrays and the plain-float terms must equal a full recomputation bit for bit, after
+    # resets of rows to tissues with and without layers and nodules
+    from softcontact_env.config import load_scenario
+    from softcontact_env.physics.scenarios import draw_tissue
+
+    sc = load_scenario("random_tissue")
+    rng = np.random.default_rng(11)
+    cfgs = [replace(draw_tissue(sc, rng)[0], contact_law=law) for _ in range(40)]
+    with_both = [c for c in cfgs if c.layers and c.nodules]
+    assert with_both and any(not (c.layers or c.nodules) for c in cfgs)
+    t = Tissue([with_both[0]] * 5)  # every row has the slots of a layer and a nodule
+    rows_updated = 0
+    for k, new in enumerate(cfgs[:20]):
+        i = (3 * k) % 5
+        before = t._depths
+        t.set_config(i, new)
+        if t._depths is not before:
+            continue  # it did not fit the slots: rebuilt in full
+        rows_updated += 1
+        got = {name: getattr(t, name).copy() for name in ("_depths", "_scale", "_cut")}
+        terms = [list(row) for row in t._terms]
+        t._depth_terms()  # the full recomputation, as before
+        for name, value in got.items():
+            assert np.array_equal(value, getattr(t, name)), name
+        assert terms == t._terms
+    assert rows_updated >= 10
+
+
 @pytest.mark.parametrize("scenario", ["static_cubes", "cardiac"])
 def test_contact_at_in_floats_equals_the_batched_contact(scenario):
     # the PyBullet loop's float path and the batched path compute the same contact
