@@ -40,6 +40,9 @@ default:
   # the observation: the env's (none), or with a reference estimator's K_hat and its
   # uncertainty appended (rls, rls_exp, kf, lockin: agents/features.py)
   observe_estimator: none
+  # gains_ff agents: with the motion filter's prediction of a motion-compensating reference
+  # (predictive_ff, predictive_ff_lockin, adaptive_rls_ff) that follows the agent's actions
+  observe_motion: none
   eval_freq: 1000
   n_eval_episodes: 8
   policy: MlpPolicy

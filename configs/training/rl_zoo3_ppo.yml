@@ -11,7 +11,7 @@ SoftContact/RandomTissue-v0: &ppo
   n_envs: 64
   n_timesteps: !!float 4e5
   policy: MlpPolicy
-  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 100.0, epsilon: !!float 1e-12}
   gamma: 0.99
   learning_rate: !!float 3e-4
   n_steps: 64

@@ -8,7 +8,7 @@ SoftContact/RandomTissue-v0: &sac
   n_envs: 16
   n_timesteps: !!float 6e4
   policy: MlpPolicy
-  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 100.0, epsilon: !!float 1e-12}
   gamma: 0.99
   learning_rate: !!float 3e-4
   learning_starts: 2000
