@@ -23,6 +23,7 @@ import copy
 import json
 import zipfile
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import yaml
@@ -333,7 +334,7 @@ class LearnedPolicy:
             obs_space = augmented_space(obs_space)
         if self._motion is not None or self._features is not None:
             # the model's spaces: the observation with the features (the view is never stepped)
-            view = _SpaceView(view, obs_space)
+            view = cast(VecEnv, _SpaceView(view, obs_space))
         if self.frame_stack > 1:
             view = VecFrameStack(view, self.frame_stack)
         self._stack = (
