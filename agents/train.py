@@ -492,6 +492,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--algo", required=True, help="an agent of the file (sac, ppo, ...)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads (default 1: the fastest for these small MLPs, and what the "
+        "leaderboard trains with; a model is bit for bit the same only at the same count)",
+    )
+    parser.add_argument(
         "--out", default=None, help="run folder (default results/agents/ALGO-seedN)"
     )
     parser.add_argument("--hyperparams", default=None, help="YAML file (default: the shipped one)")
@@ -521,7 +528,10 @@ def main(argv: list[str] | None = None) -> int:
 
     # the command's process trains one small MLP: one thread is fastest (train() itself leaves
     # the caller's thread settings alone)
-    torch.set_num_threads(1)
+    if args.threads < 1:
+        print(f"softcontact-train: --threads={args.threads}: must be >= 1", file=sys.stderr)
+        return 2
+    torch.set_num_threads(args.threads)
     try:
         if args.seed < 0:
             raise ValueError(f"--seed={args.seed}: must be >= 0")

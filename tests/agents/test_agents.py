@@ -280,3 +280,22 @@ def test_batched_vec_env_clips_a_huge_action_as_the_single_env_does():
     assert np.isfinite(obs).all() and np.isfinite(reward).all()
     np.testing.assert_array_equal(obs[0], obs1.astype(np.float32))
     assert reward[0] == np.float32(reward1)
+
+
+def test_a_run_reproduces_bit_for_bit_at_the_same_seed_and_thread_count(tmp_path, capsys):
+    """What the README's 'What reproduces where' promises of the agents: the same model
+    file bytes from the same seed and torch thread count (softcontact-train --threads)."""
+    import zipfile
+
+    from agents.train import main
+
+    sets = ["total_timesteps=512", "n_envs=4", "n_steps=32", "batch_size=64", "n_eval_episodes=1"]
+    weights = []
+    for run in ("a", "b"):
+        out = tmp_path / run
+        argv = ["--algo", "ppo", "--seed", "3", "--threads", "1", "--out", str(out)]
+        assert main(argv + [x for s in sets for x in ("--set", s)]) == 0
+        weights.append(zipfile.ZipFile(out / "model.zip").read("policy.pth"))
+    assert weights[0] == weights[1]
+    assert main(["--algo", "ppo", "--threads", "0", "--out", str(tmp_path / "c")]) == 2
+    assert "--threads=0" in capsys.readouterr().err
