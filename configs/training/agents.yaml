@@ -60,6 +60,31 @@ ppo:
   clip_range: 0.2
   ent_coef: 0.0
 
+# PPO that schedules on the paper's RLS estimate (observe_estimator: K_hat and its uncertainty
+# appended to the observation), throughput-first on 256 batched envs. learning_rate, gamma,
+# gae_lambda, n_epochs, clip_range, ent_coef, log_std_init and net_arch are the best trial
+# (0, validation RMSE 0.643 N) of an Optuna study (TPE seeded 0, median pruner; 12 trials of
+# 400 000 steps, 6 complete, 6 pruned, 246 s): configs/training/studies/ppo_sched/, from
+#   softcontact-train --algo ppo --optimize --n-trials 12 --n-timesteps 400000 --n-evaluations 5
+#     --n-startup-trials 4 --seed 0 --set n_envs=256 --set n_steps=64 --set batch_size=2048
+#     --set observe_estimator=rls
+# n_envs, n_steps, batch_size were fixed for the study; total_timesteps and eval_freq are ours.
+ppo_sched:
+  algo: ppo
+  observe_estimator: rls
+  n_envs: 256
+  total_timesteps: 409600
+  eval_freq: 200
+  n_steps: 64
+  batch_size: 2048
+  learning_rate: 1.8316240381848904e-4
+  gamma: 0.980421102798787
+  gae_lambda: 0.9898398224152409
+  n_epochs: 1
+  clip_range: 0.2
+  ent_coef: 5.0380727944402004e-5
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.295866316718203}
+
 sac:
   total_timesteps: 60000
   learning_starts: 2000
