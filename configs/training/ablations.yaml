@@ -15,7 +15,5 @@ variants:
     set: {policy_kwargs.log_std_init: -1.0}
   - name: K_hat observed (observe_estimator rls)
     set: {observe_estimator: rls}
-  - name: K_hat observed, log_std_init -1
-    set: {observe_estimator: rls, policy_kwargs.log_std_init: -1.0}
   - name: 256 envs, batch 2048, K_hat observed, log_std_init -1
     set: {n_envs: 256, n_steps: 64, batch_size: 2048, eval_freq: 250, observe_estimator: rls, policy_kwargs.log_std_init: -1.0}
