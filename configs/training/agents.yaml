@@ -103,6 +103,27 @@ td3:
   gradient_steps: 4
   action_noise_std: 0.1
 
+# TD3 from scratch with what predictive_ff schedules on: the feed-forward action (gains_ff), the
+# motion filter's prediction of the target (observe_motion: predictive_ff, following the
+# agent's own actions) and the RLS estimate (observe_estimator). One gradient step per vector
+# step (TD3's block: 4): the per-env reference that computes the features costs most of a step,
+# and measured on seed 0 (python -m agents.ablation's curve format) the validation RMSE fell to
+# 0.36 N by 256 k steps (gradient_steps 4 at 16 envs: 0.35 N at 320 k, at 1.7x the time; 2 at 32
+# envs: 0.94 N at 320 k). Not searched by Optuna yet.
+td3_ffs:
+  algo: td3
+  action_mode: gains_ff
+  observe_motion: predictive_ff
+  observe_estimator: rls
+  total_timesteps: 256000
+  eval_freq: 4000
+  learning_starts: 2000
+  batch_size: 256
+  buffer_size: 100000
+  train_freq: 1
+  gradient_steps: 1
+  action_noise_std: 0.1
+
 # sb3-contrib: TQC beside SAC/TD3, RecurrentPPO (LSTM policy: the task is partially observed)
 tqc:
   total_timesteps: 60000
