@@ -140,6 +140,27 @@ def ranking(
     return ranked + [e for e in table if e["kind"] == "privileged"]
 
 
+def _budget_lines(agents: list[dict]) -> list[str]:
+    """Each agent kind's budget: its training seeds, env steps per seed, and the CPU-hours of
+    all its seeds' training (one torch thread per run: wall time = CPU time)."""
+    from leaderboard.score import agent_run
+
+    kinds: dict[str, list[dict]] = {}
+    for a in agents:
+        kinds.setdefault(agent_run(a["name"])[0], []).append(a)
+    lines = [
+        "Budgets per agent kind (each run on one CPU thread: its wall time is its CPU time):",
+        "",
+        "| agent | training seeds | env steps per seed | CPU-hours, all seeds |",
+        "|---|---|---|---|",
+    ]
+    for kind, runs in kinds.items():
+        steps = sorted({int(r["timesteps"]) for r in runs})
+        cpu_h = sum(float(r["seconds"]) for r in runs) / 3600.0
+        lines.append(f"| `{kind}` | {len(runs)} | {', '.join(map(str, steps))} | {cpu_h:.2f} |")
+    return [*lines, ""]
+
+
 def randomization_lines(ranks: dict[str, list[dict]]) -> list[str]:
     """The sim-to-sim question of domain randomisation, answered from the rankings: every
     agent ``X_dr`` beside its ``X`` (the same algorithm and budget trained without it), score
@@ -372,6 +393,7 @@ def markdown(
                 f"{a['final_eval_return']:.1f} |"
             )
         lines.append("")
+        lines += _budget_lines(agents)
     lines += randomization_lines(ranks)
     lines += [
         "## What this is not",

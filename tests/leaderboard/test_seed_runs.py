@@ -155,3 +155,15 @@ def test_report_does_not_mark_5_training_seeds():
     assert "‡ `" not in md
     # the header still says what each kind's interval covers
     assert "agent's run is a training seed" in md and "its runs are its episodes" in md
+
+
+def test_budget_table_sums_each_kinds_training_over_its_seeds():
+    from leaderboard.report import _budget_lines
+
+    agents = [
+        {"name": f"ppo-seed{s}", "timesteps": 401408, "seconds": 360.0, "final_eval_return": 0}
+        for s in range(5)
+    ] + [{"name": "td3_ffs-seed0", "timesteps": 256000, "seconds": 7200.0, "final_eval_return": 0}]
+    lines = _budget_lines(agents)
+    assert "| `ppo` | 5 | 401408 | 0.50 |" in lines  # 5 x 360 s = 0.5 CPU-h
+    assert "| `td3_ffs` | 1 | 256000 | 2.00 |" in lines
