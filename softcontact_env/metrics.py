@@ -31,16 +31,23 @@ def force_metrics(
       high-pass) over the ``rmse_n`` window: chatter of the gain schedule, on top of the
       probe's own 20 Hz ripple (NaN if the window is shorter than 0.1 s);
     * ``first_contact_s``: time of the first tick with force (NaN if never).
+
+    An episode that never touches has no contact window: its ``rmse_n``, ``rmse_all_n`` and
+    ``mae_n`` are ``F_d`` (the error of its zero force at every tick), its overshoot 0.
     """
     f = np.asarray(force_n, dtype=float)
     contact = np.flatnonzero(f > 0)
     if contact.size == 0:
+        # never touched: no contact window, so the errors are over the whole episode, where
+        # the force stayed 0 -- |0 - F_d| = F_d at every tick (the worst a causal controller
+        # that never presses can do; a ranking never rewards staying away)
         nan = float("nan")
+        fd = float(abs(desired_n))
         return {
-            "rmse_n": nan,
-            "rmse_all_n": nan,
-            "mae_n": nan,
-            "max_overshoot_n": nan,
+            "rmse_n": fd,
+            "rmse_all_n": fd,
+            "mae_n": fd,
+            "max_overshoot_n": 0.0,
             "time_in_band": 0.0,
             "ripple_n": nan,
             "first_contact_s": nan,

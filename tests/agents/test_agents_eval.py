@@ -148,7 +148,7 @@ def test_learning_curve_figure_draws_the_validation_rmse_of_every_algorithm(tmp_
         return real_plot(ax, x, y, *a, **k)
 
     for seed, scale in ((0, 1.0), (1, 3.0)):
-        run = tmp_path / f"sac-seed{seed}"
+        run = tmp_path / f"ppo-seed{seed}"
         run.mkdir()
         rmse = scale * np.array([[2.0, 4.0], [1.0, 9.0]])
         unsafe = np.array([[False, False], [False, True]])
@@ -159,7 +159,7 @@ def test_learning_curve_figure_draws_the_validation_rmse_of_every_algorithm(tmp_
     finally:
         plt.Axes.plot = real_plot
     assert (tmp_path / "curves.png").read_bytes()[:4] == b"\x89PNG"
-    ((steps, mean),) = drawn  # one panel: only sac has runs
+    ((steps, mean),) = drawn  # one panel: only ppo has runs
     # per seed: mean over safe episodes (3, 1) and (9, 3); then the mean over seeds
     assert list(steps) == [100, 200] and mean == pytest.approx([6.0, 2.0])
     # no agent folders: no figure

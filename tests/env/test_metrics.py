@@ -30,6 +30,11 @@ def test_ripple_is_the_rms_of_the_fast_part():
     assert m["ripple_n"] == pytest.approx(a / np.sqrt(2), rel=0.03)
 
 
-def test_no_contact_gives_nan_not_an_error():
+def test_no_contact_scores_the_error_of_a_zero_force_not_nan_nor_an_error():
     m = force_metrics(np.zeros(100), 5.0, DT)
-    assert np.isnan(m["rmse_n"]) and np.isnan(m["ripple_n"]) and m["time_in_band"] == 0.0
+    # the force stayed 0 against F_d = 5 N at every tick
+    assert m["rmse_n"] == m["rmse_all_n"] == m["mae_n"] == 5.0
+    assert np.isnan(m["ripple_n"]) and np.isnan(m["first_contact_s"])
+    assert m["time_in_band"] == 0.0 and m["max_overshoot_n"] == 0.0
+    # worse than any trace that touches and tracks within F_d
+    assert force_metrics(np.full(100, 1.0), 5.0, DT, settle_s=0.0)["rmse_n"] < m["rmse_n"]
