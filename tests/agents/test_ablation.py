@@ -23,6 +23,7 @@ def _config(tmp_path, variants):
     return path
 
 
+@pytest.mark.slow  # four tiny trainings, twice read back
 def test_a_tiny_ablation_table_end_to_end(tmp_path, capsys):
     cfg = _config(
         tmp_path,

@@ -101,16 +101,20 @@ def test_unknown_or_unbatchable_estimator_is_a_value_error_naming_it():
 @pytest.mark.parametrize(
     "observe",
     [
-        {"observe_estimator": "rls"},
-        {"observe_motion": "predictive_ff", "action_mode": "gains_ff"},
-        {
-            "observe_motion": "predictive_ff",
-            "observe_estimator": "lockin",
-            "frame_stack": 2,
-            "action_mode": "gains_ff",
-        },
+        pytest.param({"observe_estimator": "rls"}, id="estimator"),
+        pytest.param({"observe_motion": "predictive_ff", "action_mode": "gains_ff"}, id="motion"),
+        # the heavy tier: both feature sets, stacked
+        pytest.param(
+            {
+                "observe_motion": "predictive_ff",
+                "observe_estimator": "lockin",
+                "frame_stack": 2,
+                "action_mode": "gains_ff",
+            },
+            id="both_stacked",
+            marks=pytest.mark.slow,
+        ),
     ],
-    ids=["estimator", "motion", "both_stacked"],
 )
 def test_an_agent_observing_the_features_acts_on_the_leaderboard_as_it_trained(tmp_path, observe):
     """LearnedPolicy computes the features itself (one env, its own estimator and reference
