@@ -92,6 +92,8 @@ nav:
       - baselines.policies: api/policies.md
       - baselines.estimators: api/estimators.md
       - baselines.stability: api/stability.md
+      - baselines.scheduling: api/scheduling.md
       - agents.policy: api/agents-policy.md
       - agents.optimize: api/agents-optimize.md
+      - agents.features: api/agents-features.md
       - leaderboard.score: api/score.md
