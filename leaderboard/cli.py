@@ -86,7 +86,7 @@ from leaderboard.training import (  # noqa: F401 (re-exported)
     read_train_json,
 )
 from softcontact_env.config import parse_set, to_dict
-from softcontact_env.tools.io import shell_join, write_text_atomic
+from softcontact_env.tools.io import hold_folder, shell_join, write_text_atomic
 from softcontact_env.tools.parallel import parallel_map  # noqa: F401 (re-exported)
 
 __all__ = [
@@ -305,112 +305,122 @@ def main(argv: list[str] | None = None) -> int:
         for p in problems:
             print(f"softcontact-bench: {p}", file=sys.stderr)
         return 2
-    store = EpisodeStore(out / "episodes.csv", COLUMNS, COLUMN_TYPES)
-    keys = {t.key for t in tasks}
-    done: dict[tuple, dict] = {}
-    if args.resume:
-        reusable, notes = store.read()
-        for note in notes:
-            print(f"note: {note}", flush=True)
-        for r in reusable:
-            key = (r["policy"], r["scenario"], r["backend"], r["seed"])
-            # failed episodes are run again
-            if r["config"] == digest and not r["failed"] and key in keys:
-                done.setdefault(key, r)
-    todo = [t for t in tasks if t.key not in done]
-    print(
-        f"{len(tasks)} episodes ({len(tasks) - len(todo)} reused), {args.jobs} job(s)", flush=True
-    )
-    fresh: dict[tuple, dict] = {}
-
-    def save(task: EpisodeTask, row: dict) -> None:
-        # exactly what a resumed run will read back; durable before the next episode lands
-        row = store.roundtrip({**row, "config": digest})
-        store.append(row)
-        fresh[task.key] = row
-
-    store.start([done[t.key] for t in tasks if t.key in done])
+    # one run per output folder: a second run into it exits here, naming the first
     try:
-        run_tasks(
-            todo,
-            args.jobs,
-            not args.no_progress,
-            args.ray,
-            on_result=save,
-            batch=not args.no_batch,
-        )
-    except KeyboardInterrupt:
-        store.close()
-        kept = len(store.read_journal()[0])  # what is on disk, wherever the signal landed
+        lock = hold_folder(out, "softcontact-bench", command)
+    except ValueError as exc:
+        print(f"softcontact-bench: {exc}", file=sys.stderr)
+        return 2
+    try:
+        store = EpisodeStore(out / "episodes.csv", COLUMNS, COLUMN_TYPES)
+        keys = {t.key for t in tasks}
+        done: dict[tuple, dict] = {}
+        if args.resume:
+            reusable, notes = store.read()
+            for note in notes:
+                print(f"note: {note}", flush=True)
+            for r in reusable:
+                key = (r["policy"], r["scenario"], r["backend"], r["seed"])
+                # failed episodes are run again
+                if r["config"] == digest and not r["failed"] and key in keys:
+                    done.setdefault(key, r)
+        todo = [t for t in tasks if t.key not in done]
         print(
-            f"softcontact-bench: interrupted; {kept} of {len(tasks)} episodes "
-            f"are in {store.journal} (--resume continues from them)",
-            file=sys.stderr,
+            f"{len(tasks)} episodes ({len(tasks) - len(todo)} reused), {args.jobs} job(s)",
+            flush=True,
         )
-        return 130
-    finally:
-        store.close()
-    rows = [fresh[t.key] if t.key in fresh else done[t.key] for t in tasks]
-    for r, score in zip(rows, episode_scores(rows), strict=True):
-        r["score"] = score
-    # the rows as the file holds them, whether they were run now or reused
-    rows = [store.roundtrip(r) for r in rows]
-    store.finish(rows)
-    summary = aggregate(rows)
-    cols = list(summary[0])
-    write_text_atomic(out / "summary.csv", _csv_text(summary, cols))
-    agents = _agent_table(cfg, agents_dir)
-    ranks = {
-        b: ranking(summary, b, cfg.scenario_labels, rows, cfg.stress_scenarios)
-        for b in cfg.backends
-    }
-    result = {
-        "command": command,
-        "config": {
-            "name": cfg.name,
-            "digest": digest,
-            "scenarios": cfg.scenarios,
-            "backends": to_dict(cfg.backends),
-            "policies": cfg.policies,
-            "agents": to_dict(cfg.agents),
-            "scenario_overrides": cfg.scenario_overrides,
-            "settle_s": cfg.settle_s,
-            "stress": cfg.stress,
-            "score": {"low": LOW, "high": HIGH, "reference": REFERENCE},
-        },
-        "ranking": ranks,
-        "summary": summary,
-        "agents": agents,
-    }
-    write_text_atomic(out / "summary.json", json.dumps(result, indent=2, default=float))
-    fig = Path(args.figures) / "rmse.png" if args.figures else None
-    curves = False  # whether the learning curves were drawn (not without agents)
-    if fig is not None:
-        import matplotlib
+        fresh: dict[tuple, dict] = {}
 
-        matplotlib.use("Agg")  # the CLI draws to files (never in library functions)
-        figure(cfg, summary, fig)
-        score_figure(cfg, ranks, fig.with_name("score.png"))
-        trace_figure(cfg, summary, agents_dir, fig.with_name("traces.png"))
-        curves = learning_curve_figure(cfg, agents_dir, fig.with_name("learning_curves.png"))
-    paths = [out / "LEADERBOARD.md"] + ([Path(args.markdown)] if args.markdown else [])
-    # each file once (the default --markdown is DIR/LEADERBOARD.md)
-    paths = list({os.path.abspath(p): p for p in paths}.values())
-    for path in paths:
-        # the figures' links are relative to the folder of the Markdown file that holds them
-        link = os.path.relpath(fig, path.parent) if fig is not None else None
-        md = markdown(cfg, summary, agents, command, link, digest, ranks, curves)
-        write_text_atomic(path, md + "\n")
-    print(md)
-    print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
-    failures = [r for r in rows if r["failed"]]
-    for r in failures:
-        print(
-            f"softcontact-bench: episode failed: {r['policy']} on {r['scenario']} "
-            f"({r['backend']}, seed {r['seed']}): {r['failed']}",
-            file=sys.stderr,
-        )
-    return 1 if failures else 0
+        def save(task: EpisodeTask, row: dict) -> None:
+            # exactly what a resumed run will read back; durable before the next episode lands
+            row = store.roundtrip({**row, "config": digest})
+            store.append(row)
+            fresh[task.key] = row
+
+        store.start([done[t.key] for t in tasks if t.key in done])
+        try:
+            run_tasks(
+                todo,
+                args.jobs,
+                not args.no_progress,
+                args.ray,
+                on_result=save,
+                batch=not args.no_batch,
+            )
+        except KeyboardInterrupt:
+            store.close()
+            kept = len(store.read_journal()[0])  # what is on disk, wherever the signal landed
+            print(
+                f"softcontact-bench: interrupted; {kept} of {len(tasks)} episodes "
+                f"are in {store.journal} (--resume continues from them)",
+                file=sys.stderr,
+            )
+            return 130
+        finally:
+            store.close()
+        rows = [fresh[t.key] if t.key in fresh else done[t.key] for t in tasks]
+        for r, score in zip(rows, episode_scores(rows), strict=True):
+            r["score"] = score
+        # the rows as the file holds them, whether they were run now or reused
+        rows = [store.roundtrip(r) for r in rows]
+        store.finish(rows)
+        summary = aggregate(rows)
+        cols = list(summary[0])
+        write_text_atomic(out / "summary.csv", _csv_text(summary, cols))
+        agents = _agent_table(cfg, agents_dir)
+        ranks = {
+            b: ranking(summary, b, cfg.scenario_labels, rows, cfg.stress_scenarios)
+            for b in cfg.backends
+        }
+        result = {
+            "command": command,
+            "config": {
+                "name": cfg.name,
+                "digest": digest,
+                "scenarios": cfg.scenarios,
+                "backends": to_dict(cfg.backends),
+                "policies": cfg.policies,
+                "agents": to_dict(cfg.agents),
+                "scenario_overrides": cfg.scenario_overrides,
+                "settle_s": cfg.settle_s,
+                "stress": cfg.stress,
+                "score": {"low": LOW, "high": HIGH, "reference": REFERENCE},
+            },
+            "ranking": ranks,
+            "summary": summary,
+            "agents": agents,
+        }
+        write_text_atomic(out / "summary.json", json.dumps(result, indent=2, default=float))
+        fig = Path(args.figures) / "rmse.png" if args.figures else None
+        curves = False  # whether the learning curves were drawn (not without agents)
+        if fig is not None:
+            import matplotlib
+
+            matplotlib.use("Agg")  # the CLI draws to files (never in library functions)
+            figure(cfg, summary, fig)
+            score_figure(cfg, ranks, fig.with_name("score.png"))
+            trace_figure(cfg, summary, agents_dir, fig.with_name("traces.png"))
+            curves = learning_curve_figure(cfg, agents_dir, fig.with_name("learning_curves.png"))
+        paths = [out / "LEADERBOARD.md"] + ([Path(args.markdown)] if args.markdown else [])
+        # each file once (the default --markdown is DIR/LEADERBOARD.md)
+        paths = list({os.path.abspath(p): p for p in paths}.values())
+        for path in paths:
+            # the figures' links are relative to the folder of the Markdown file that holds them
+            link = os.path.relpath(fig, path.parent) if fig is not None else None
+            md = markdown(cfg, summary, agents, command, link, digest, ranks, curves)
+            write_text_atomic(path, md + "\n")
+        print(md)
+        print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
+        failures = [r for r in rows if r["failed"]]
+        for r in failures:
+            print(
+                f"softcontact-bench: episode failed: {r['policy']} on {r['scenario']} "
+                f"({r['backend']}, seed {r['seed']}): {r['failed']}",
+                file=sys.stderr,
+            )
+        return 1 if failures else 0
+    finally:
+        lock.release()
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ import shlex
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_output", "write_text_atomic", "shell_join", "code_span"]
+__all__ = ["hold_folder", "atomic_output", "write_text_atomic", "shell_join", "code_span"]
 
 
 @contextlib.contextmanager
@@ -72,3 +72,37 @@ def code_span(text: str) -> str:
     fence = "`" * (longest + 1)
     pad = " " if text.startswith("`") or text.endswith("`") else ""
     return f"{fence}{pad}{text}{pad}{fence}"
+
+
+def hold_folder(folder: str | os.PathLike, tool: str, command: str = ""):
+    """An exclusive lock on the output folder ``folder`` for one run of ``tool`` (a
+    ``filelock.FileLock`` on ``folder/.lock``, held until :meth:`release` or the process
+    ends; the holder's pid, start time and command in ``folder/.lock.owner``). A folder
+    another run holds raises ``ValueError`` naming that run. Creates the folder."""
+    import datetime
+    import getpass
+
+    import filelock
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    lock = filelock.FileLock(str(folder / ".lock"), timeout=0)
+    owner = folder / ".lock.owner"
+    try:
+        lock.acquire()
+    except filelock.Timeout:
+        try:
+            holder = owner.read_text(encoding="utf-8").strip() or "unknown"
+        except OSError:
+            holder = "unknown"
+        raise ValueError(
+            f"--out={str(folder)!r}: another run writes into it ({holder}); wait for it to "
+            "finish or choose another --out"
+        ) from None
+    started = datetime.datetime.now().isoformat(timespec="seconds")
+    try:
+        user = getpass.getuser()
+    except (KeyError, OSError):  # pragma: no cover - no user name in some containers
+        user = "?"
+    write_text_atomic(owner, f"{tool}, pid {os.getpid()} of {user}, since {started}: {command}")
+    return lock

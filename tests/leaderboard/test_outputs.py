@@ -5,6 +5,7 @@ committed LEADERBOARD.md and figures, its command line shown as before."""
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
 from pathlib import Path
@@ -118,3 +119,25 @@ def test_the_command_shown_leaves_out_where_and_how_the_results_were_made():
     assert _result_command(argv) == (
         "softcontact-bench --config quick --set settle_s=0.5 --agents-dir d"
     )
+
+
+def test_a_second_run_into_a_held_out_folder_exits_2_naming_the_first(tmp_path, capsys):
+    """One run per output folder (issue 29 item 1): while a run holds --out, another run into
+    it writes nothing and exits 2 with one line naming the holder; once released, it runs."""
+    from softcontact_env.tools.io import hold_folder
+
+    out = tmp_path / "out"
+    held = hold_folder(out, "softcontact-bench", "softcontact-bench --out out (the first run)")
+    try:
+        cfg = tmp_path / "tiny.yaml"
+        cfg.write_text(TINY)
+        args = ["--config", str(cfg), "--out", str(out), "--agents-dir", str(tmp_path / "a")]
+        assert main([*args, "--jobs", "1", "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "another run writes into it" in err[0]
+        assert "(the first run)" in err[0] and f"pid {os.getpid()}" in err[0]
+        assert not (out / "episodes.csv").exists()
+    finally:
+        held.release()
+    _run(tmp_path, str(out))  # released: the folder is free again
+    assert (out / "LEADERBOARD.md").is_file()
