@@ -37,7 +37,7 @@ import numpy as np
 
 from leaderboard.entries import PolicyEntry, resolve_policy
 from leaderboard.episodes import METRICS
-from softcontact_env.tools.io import atomic_output, shell_join, write_text_atomic
+from softcontact_env.tools.io import atomic_output, hold_folder, shell_join, write_text_atomic
 
 __all__ = ["EVAL_COLUMNS", "evaluate", "trace_figure", "main"]
 
@@ -219,6 +219,21 @@ def main(argv: list[str] | None = None) -> int:
         seeds = _seeds(args.seeds, args.scenario)
         name = Path(args.scenario).stem
         out = Path(args.out or f"results/eval/{entry.label}_{name}")
+        # one run per output folder: a second run into it exits here, naming the first
+        lock = hold_folder(out, "softcontact-eval", command)
+    except ValueError as exc:
+        print(f"softcontact-eval: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    try:
+        return _run_held(args, entry, name, out, seeds, overrides, sc, command, t0)
+    finally:
+        lock.release()
+
+
+def _run_held(args, entry, name, out, seeds, overrides, sc, command, t0) -> int:
+    """The episodes, the tables and the figure of a ``softcontact-eval`` run that holds
+    ``out``."""
+    try:
         rows, first = evaluate(
             entry,
             args.scenario,

@@ -99,3 +99,22 @@ def test_eval_user_errors_are_one_line_exit_2(extra, message, tmp_path):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("softcontact-eval: ") and message in lines[0]
+
+
+def test_eval_into_a_folder_another_run_holds_exits_2_naming_it(tmp_path, capsys):
+    import os
+
+    from softcontact_env.tools.io import hold_folder
+
+    out = tmp_path / "held"
+    held = hold_folder(out, "softcontact-eval", "softcontact-eval --out held (the first run)")
+    argv = ["--policy", "fixed", "--scenario", "static_cubes", "--backend", "reduced"]
+    try:
+        assert main([*argv, *SHORT, "--out", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "(the first run)" in err[0] and f"pid {os.getpid()}" in err[0]
+        assert not (out / "episodes.csv").exists()
+    finally:
+        held.release()
+    assert main([*argv, *SHORT, "--out", str(out), "--no-progress"]) == 0
+    assert (out / "episodes.csv").is_file()
