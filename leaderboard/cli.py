@@ -55,6 +55,7 @@ from leaderboard.episodes import (  # noqa: F401 (re-exported)
     _make_env,
     _make_policy,
     _one_line,
+    implausible,
     preflight,
     run_episode,
 )
@@ -323,6 +324,10 @@ def main(argv: list[str] | None = None) -> int:
                 key = (r["policy"], r["scenario"], r["backend"], r["seed"])
                 # failed episodes are run again
                 if r["config"] == digest and not r["failed"] and key in keys:
+                    why = implausible(r)
+                    if why is not None:  # a row that parses but cannot be true
+                        print(f"note: dropped the reused row of {key}: {why}; it runs again")
+                        continue
                     done.setdefault(key, r)
         todo = [t for t in tasks if t.key not in done]
         print(

@@ -15,6 +15,7 @@ from leaderboard.entries import PolicyEntry
 from leaderboard.suite import EpisodeTask, policy_label
 
 __all__ = [
+    "implausible",
     "METRICS",
     "COLUMNS",
     "COLUMN_TYPES",
@@ -168,3 +169,37 @@ def preflight(tasks: list[EpisodeTask]) -> list[str]:
         for env in envs.values():
             env.close()
     return problems
+
+
+def implausible(row: dict) -> str | None:
+    """Why a finished, non-failed episode row cannot be true (``None``: it can): a force
+    error that is negative or not finite, a fraction outside [0, 1], a step count below 1, a
+    negative time or overshoot. ``--resume`` drops such a row and runs its episode again."""
+    import math
+
+    def num(key: str) -> float:
+        try:
+            return float(row[key])
+        except (KeyError, TypeError, ValueError):
+            return float("nan")
+
+    # must be finite and >= 0: the errors (an episode without contact scores F_d), the
+    # overshoot, the episode's wall time
+    for key in ("rmse_n", "mae_n", "max_overshoot_n", "wall_s"):
+        v = num(key)
+        if not (math.isfinite(v) and v >= 0):
+            return f"{key}={row.get(key)!r} is not a finite number >= 0"
+    v = num("time_in_band")
+    if not 0.0 <= v <= 1.0:
+        return f"time_in_band={row.get('time_in_band')!r} is not a fraction in [0, 1]"
+    # NaN or >= 0: undefined for a short window / no contact
+    for key in ("ripple_n", "k_hat_error", "first_contact_s"):
+        v = num(key)
+        if v < 0 or v == math.inf:
+            return f"{key}={row.get(key)!r} is negative or infinite"
+    if not math.isfinite(num("return")):
+        return f"return={row.get('return')!r} is not finite"
+    steps = row.get("steps")
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
+        return f"steps={steps!r} is not a step count >= 1"
+    return None

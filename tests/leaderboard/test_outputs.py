@@ -141,3 +141,50 @@ def test_a_second_run_into_a_held_out_folder_exits_2_naming_the_first(tmp_path, 
         held.release()
     _run(tmp_path, str(out))  # released: the folder is free again
     assert (out / "LEADERBOARD.md").is_file()
+
+
+def test_resume_drops_a_reused_row_that_cannot_be_true_and_runs_it_again(tmp_path, capsys):
+    """A row that parses but cannot be true (issue 29 item 3: a negative RMSE) is not reused:
+    --resume notes it, runs its episode again, and ends with the uninterrupted run's rows."""
+    import csv
+    import io
+
+    out = tmp_path / "out"
+    _run(tmp_path, str(out))
+    path = out / "episodes.csv"
+    original = path.read_text()
+    rows = list(csv.reader(io.StringIO(original)))
+    col = rows[0].index("rmse_n")
+    rows[1][col] = "-5.0"
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(rows)
+    path.write_text(buf.getvalue())
+    capsys.readouterr()
+    _run(tmp_path, str(out), "--resume")
+    printed = capsys.readouterr().out
+    assert "note: dropped the reused row of ('fixed', 'static_cubes', 'reduced', 0)" in printed
+    assert "rmse_n='-5.0'" in printed or "rmse_n=-5.0" in printed
+    assert "1 episodes (0 reused)" in printed
+
+    def without_wall(text: str) -> list[list[str]]:
+        table = list(csv.reader(io.StringIO(text)))
+        wall = table[0].index("wall_s")
+        return [r[:wall] + r[wall + 1 :] for r in table]
+
+    assert without_wall(path.read_text()) == without_wall(original)  # all but the wall time
+
+
+def test_implausible_names_the_first_impossible_field():
+    from leaderboard.episodes import implausible
+
+    good = {
+        "rmse_n": 0.5, "mae_n": 0.4, "max_overshoot_n": 1.0, "wall_s": 0.2,
+        "time_in_band": 0.7, "ripple_n": float("nan"), "k_hat_error": 0.1,
+        "first_contact_s": 0.3, "return": -20.0, "steps": 450,
+    }  # fmt: skip
+    assert implausible(good) is None
+    for key, value in [
+        ("rmse_n", -5.0), ("mae_n", float("nan")), ("time_in_band", 1.5), ("ripple_n", -1.0),
+        ("first_contact_s", float("inf")), ("return", float("-inf")), ("steps", 0),
+    ]:  # fmt: skip
+        assert implausible({**good, key: value}).startswith(f"{key}=")
