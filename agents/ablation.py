@@ -221,14 +221,9 @@ def table(cfg: AblationConfig, rows: list[dict], command: str) -> str:
 
 def update_readme(text: str, readme: Path) -> None:
     """Replace the README's text between the ablation markers with ``text``."""
-    from softcontact_env.tools.io import write_text_atomic
+    from softcontact_env.tools.io import write_marked_block
 
-    old = readme.read_text()
-    if BEGIN not in old or END not in old:
-        raise ValueError(f"{readme}: no {BEGIN} ... {END} section")
-    head, rest = old.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    write_text_atomic(readme, f"{head}{BEGIN}\n{text}{END}{tail}")
+    write_marked_block(readme, BEGIN, END, text.removesuffix("\n"))
 
 
 def main(argv: list[str] | None = None) -> int:

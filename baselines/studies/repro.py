@@ -40,7 +40,7 @@ from softcontact_env.envs import SoftContactEnv
 from softcontact_env.groundtruth import operating_stiffness
 from softcontact_env.physics.tissue import Tissue
 from softcontact_env.rollout import rollout
-from softcontact_env.tools.io import write_text_atomic
+from softcontact_env.tools.io import write_marked_block, write_text_atomic
 
 __all__ = ["main", "run_episode", "cyclic_indentation_ground_truth"]
 
@@ -303,13 +303,8 @@ DOCS_PAGE = Path("docs") / "paper.md"
 
 
 def update_docs(page: Path, block: str) -> None:
-    text = page.read_text()
-    begin, end = "<!-- repro:begin -->", "<!-- repro:end -->"
-    if begin not in text or end not in text:
-        raise ValueError(f"{page}: has no {begin} ... {end} block")
-    head, rest = text.split(begin, 1)
-    _, tail = rest.split(end, 1)
-    write_text_atomic(page, f"{head}{begin}\n{block}\n{end}{tail}")
+    """Write ``block`` between the page's repro markers."""
+    write_marked_block(page, "<!-- repro:begin -->", "<!-- repro:end -->", block)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -106,3 +106,17 @@ def hold_folder(folder: str | os.PathLike, tool: str, command: str = ""):
         user = "?"
     write_text_atomic(owner, f"{tool}, pid {os.getpid()} of {user}, since {started}: {command}")
     return lock
+
+
+def write_marked_block(path: str | os.PathLike, begin: str, end: str, block: str) -> None:
+    """Replace the text between the markers ``begin`` and ``end`` in the file ``path`` with
+    ``block`` (one newline after ``begin`` and before ``end``), atomically; ``ValueError``
+    naming the file when a marker is missing. The generated sections of README.md and
+    docs/paper.md."""
+    path = Path(path)
+    text = path.read_text()
+    if begin not in text or end not in text:
+        raise ValueError(f"{path}: has no {begin} ... {end} block")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    write_text_atomic(path, f"{head}{begin}\n{block}\n{end}{tail}")
