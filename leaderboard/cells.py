@@ -6,9 +6,7 @@ one by one), and many cells run in parallel processes or on Ray (:func:`run_task
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
 
-import gymnasium as gym
 import numpy as np
 
 from leaderboard.episodes import (
@@ -22,6 +20,7 @@ from leaderboard.episodes import (
     run_episode,
 )
 from leaderboard.suite import EpisodeTask, policy_label
+from softcontact_env.backends.rows import RowEnv, RowInfo
 from softcontact_env.tools.parallel import parallel_map
 
 __all__ = [
@@ -81,64 +80,6 @@ def _act_rows(policies: list, obs: np.ndarray, infos: list) -> list:
     return out
 
 
-class _RowInfo(Mapping):
-    """Row ``i`` of a batched step ``info`` as a single env's ``info`` (read on access:
-    Python scalars for the (N,) entries, the row's (T,) trace for the ``*_ticks`` ones, as
-    :func:`softcontact_env.envs._first` makes them)."""
-
-    __slots__ = ("_info", "_i")
-
-    def __init__(self, info: dict, i: int):
-        self._info, self._i = info, i
-
-    def __getitem__(self, key):
-        v = self._info[key]
-        return v[self._i].item() if v.ndim == 1 else v[self._i]
-
-    def __iter__(self):
-        return iter(self._info)
-
-    def __len__(self) -> int:
-        return len(self._info)
-
-
-class _RowSim:
-    """What a :class:`_RowEnv` shows of its backend: the constants that describe it (its
-    name and the wrist sensor's delay), none of its state."""
-
-    def __init__(self, sim):
-        self.name = sim.name
-        self.sensor_delay_ticks = sim.sensor_delay_ticks
-
-
-class _RowEnv(gym.Env):
-    """Row ``i`` of a cell's batched reduced backend as the policies see an env when they
-    are built and reset: its scenario, action mapping, observation layout and spaces, and
-    the row's tissue and motion (a ``gymnasium.Env`` for the SB3 views a trained agent
-    builds on its spaces; never stepped itself: :class:`_BatchedRows` steps the rows). Its
-    ``sim`` is a :class:`_RowSim`, no state: a policy that reads the simulation's state
-    (``reads_sim``: ``clairvoyant``) steps its cell one env per row (:class:`_SingleEnvRows`)."""
-
-    backend_name = "reduced"
-
-    def __init__(self, sim, i: int):
-        self._sim, self._i = sim, i
-        self.sim = _RowSim(sim)
-        self.scenario = sim.scenario
-        self.mapper = sim.mapper
-        self.obs_layout = sim.task.layout
-        self.observation_space = sim.task.observation_space
-        self.action_space = sim.mapper.space
-
-    @property
-    def tissue_config(self):
-        return self._sim.tissue_configs[self._i]
-
-    @property
-    def motion_config(self):
-        return self._sim.motion_configs[self._i]
-
-
 class _BatchedRows:
     """A cell's episodes in one reduced backend of N = seeds environments, stepped in one
     call (:class:`softcontact_env.backends.compiled.CompiledStep`: each row the numbers of its own single
@@ -151,7 +92,7 @@ class _BatchedRows:
         t = tasks[0]
         scenario = resolve_scenario(t.scenario, dict(t.scenario_overrides), None, None, None)
         self.sim = make_backend(scenario, "reduced", len(tasks), _action_mode(t))
-        self.envs = [_RowEnv(self.sim, i) for i in range(len(tasks))]
+        self.envs = [RowEnv(self.sim, i) for i in range(len(tasks))]
         self.seeds = [t.seed for t in tasks]
         self._actions = np.zeros((len(tasks), self.sim.mapper.dim))
 
@@ -162,7 +103,7 @@ class _BatchedRows:
             [self.sim.reset(i, seeding.np_random(s)[0]) for i, s in enumerate(self.seeds)]
         )
         info = self.sim.reset_info()
-        return obs, [_RowInfo(info, i) for i in range(len(self.seeds))]
+        return obs, [RowInfo(info, i) for i in range(len(self.seeds))]
 
     def step(self, actions: dict[int, np.ndarray], live: np.ndarray) -> dict:
         """Step the rows ``live`` (N,) bool (the others are stepped on their last action,
@@ -181,7 +122,7 @@ class _BatchedRows:
             self._actions[i] = a
         obs, reward, term, trunc, info = self.sim.step(self._actions, active=stepped)
         for i in np.flatnonzero(stepped).tolist():
-            out[i] = (obs[i], float(reward[i]), bool(term[i]), bool(trunc[i]), _RowInfo(info, i))
+            out[i] = (obs[i], float(reward[i]), bool(term[i]), bool(trunc[i]), RowInfo(info, i))
         return out
 
     def close(self) -> None:
@@ -190,7 +131,7 @@ class _BatchedRows:
 
 class _SingleEnvRows:
     """A cell's episodes each in its own env as :func:`run_episode` makes it (the compiled
-    single-env step), for policies a :class:`_RowEnv` cannot build."""
+    single-env step), for policies a :class:`RowEnv` cannot build."""
 
     def __init__(self, tasks: list[EpisodeTask]):
         self.envs = []
@@ -223,7 +164,7 @@ class _SingleEnvRows:
 def _cell_rows(tasks: list[EpisodeTask]):
     """The cell's envs and its policies built on them: one batched backend
     (:class:`_BatchedRows`), or one env per row (:class:`_SingleEnvRows`) for a policy that
-    reads the simulation's state (``reads_sim``, or one that a :class:`_RowEnv` cannot
+    reads the simulation's state (``reads_sim``, or one that a :class:`RowEnv` cannot
     build: it has no state to read)."""
     from baselines.policies import POLICIES
 
@@ -231,7 +172,7 @@ def _cell_rows(tasks: list[EpisodeTask]):
         rows = _BatchedRows(tasks)
         try:
             return rows, [_make_policy(t, env) for t, env in zip(tasks, rows.envs, strict=True)]
-        except AttributeError:  # it reads what a _RowEnv does not have
+        except AttributeError:  # it reads what a RowEnv does not have
             pass
     rows = _SingleEnvRows(tasks)
     try:
