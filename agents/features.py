@@ -95,14 +95,23 @@ class VecSchedulingFeatures(VecEnvWrapper):
 
 class VecMotionFeatures(VecEnvWrapper):
     """Appends :class:`baselines.scheduling.MotionFeatures` to the observations of a
-    ``DummyVecEnv`` of softcontact envs (``action_mode="gains_ff"``): one motion-compensating
-    reference policy per sub-env, fed the actions the agent sent (clipped to [-1, 1] and
-    float32, as the env applies them).
+    softcontact vector env (``action_mode="gains_ff"``): one motion-compensating reference
+    policy per sub-env, fed the actions the agent sent (clipped to [-1, 1] and float32, as the
+    env applies them).
+
+    On an :class:`agents.vec_env.BatchedVecEnv` each reference is built on its row
+    (:class:`softcontact_env.backends.rows.RowEnv`); on a ``DummyVecEnv`` of ``SoftContactEnv``
+    on its sub-env. The references' RLS estimators step as one batch
+    (:class:`baselines.estimators.RowBatch`; a sub-env whose episode ended steps its row alone
+    on its reset observation, :meth:`~baselines.estimators.RowBatch.step_row`); other
+    estimators (lock-in) each step on their own. Both give the features of one shadow
+    reference per single env, bit for bit
+    (``tests/agents/test_features.py::test_vec_motion_features_equal_one_shadow_per_env_across_a_reset``).
 
     Parameters
     ----------
-    venv : DummyVecEnv
-        The plain envs; each reference is built on its sub-env (``venv.envs[i]``).
+    venv : BatchedVecEnv or DummyVecEnv
+        The plain envs.
     reference : str
         ``predictive_ff`` (default), ``predictive_ff_lockin`` or ``adaptive_rls_ff``.
     """
@@ -110,22 +119,49 @@ class VecMotionFeatures(VecEnvWrapper):
     def __init__(self, venv, reference: str = "predictive_ff"):
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        if not isinstance(venv, DummyVecEnv):
-            raise ValueError(f"venv={type(venv).__name__}: must be a DummyVecEnv of plain envs")
-        self.motion = [MotionFeatures(env, reference) for env in venv.envs]
+        from agents.vec_env import BatchedVecEnv
+        from baselines.estimators import RowBatch, share_estimators
+        from softcontact_env.backends.rows import RowEnv
+
+        if isinstance(venv, BatchedVecEnv):
+            envs = [RowEnv(venv.sim, i) for i in range(venv.num_envs)]
+            self._batched_env = True
+        elif isinstance(venv, DummyVecEnv):
+            envs = venv.envs
+            self._batched_env = False
+        else:
+            raise ValueError(
+                f"venv={type(venv).__name__}: must be a BatchedVecEnv or a DummyVecEnv of plain envs"
+            )
+        self.motion = [MotionFeatures(env, reference) for env in envs]
+        policies = [m.policy for m in self.motion]
+        # one batch for the references' RLS estimators (rows that can also step alone)
+        alone = all(RowBatch.steps_rows_alone(p.estimator) for p in policies)
+        self._batches = share_estimators(policies) if alone else []
+        layout = envs[0].unwrapped.obs_layout
+        self._disp, self._force = layout["probe_displacement"], layout["probe_force"]
         self._sent: np.ndarray | None = None
         super().__init__(
             venv,
             observation_space=augmented_space(venv.observation_space, MOTION_LOW, MOTION_HIGH),
         )
 
+    def _reset_infos(self) -> list:
+        if self._batched_env:  # a RowEnv gives its policy the row's tissue
+            return [None] * self.num_envs
+        return list(self.venv.reset_infos)
+
+    def _step_batch(self, obs: np.ndarray) -> None:
+        for batch in self._batches:
+            batch.step(obs[:, self._disp], obs[:, self._force])
+
     def reset(self) -> np.ndarray:
         obs = np.asarray(self.venv.reset())
-        infos = self.venv.reset_infos
-        feats = []
-        for i, m in enumerate(self.motion):
-            m.reset(infos[i])
-            feats.append(m(obs[i], infos[i], None))
+        infos = self._reset_infos()
+        for m, info in zip(self.motion, infos, strict=True):
+            m.reset(info)
+        self._step_batch(obs)
+        feats = [m(obs[i], infos[i], None) for i, m in enumerate(self.motion)]
         self._sent = None
         return VecSchedulingFeatures._append(obs, np.stack(feats))
 
@@ -138,17 +174,24 @@ class VecMotionFeatures(VecEnvWrapper):
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         obs = np.asarray(obs)
-        resets = self.venv.reset_infos
+        resets = self._reset_infos()
         sent = self._sent
         if sent is None:
             raise RuntimeError("VecMotionFeatures: step_wait before step_async")
+        # the samples of each sub-env's step: an ended episode's are in its last observation
+        stepped = np.array(obs, copy=True)
+        for i in np.flatnonzero(dones):
+            stepped[i] = infos[i]["terminal_observation"]
+        self._step_batch(stepped)
         feats = []
         for i, m in enumerate(self.motion):
             if dones[i]:
-                term = np.asarray(infos[i]["terminal_observation"])
+                term = stepped[i]
                 last = m(term, infos[i], sent[i])
                 infos[i]["terminal_observation"] = np.concatenate([term, last]).astype(np.float32)
                 m.reset(resets[i])
+                for batch in self._batches:  # its row starts over on the reset observation
+                    batch.step_row(i, obs[i, self._disp], obs[i, self._force])
                 feats.append(m(obs[i], resets[i], None))
             else:
                 feats.append(m(obs[i], infos[i], sent[i]))

@@ -345,8 +345,8 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     """The SB3 env of a run's settings: the batched reduced backend, or (residual agents) a
     :class:`agents.residual.ResidualVecEnv` over a ``DummyVecEnv`` of reduced
     ``SoftContactEnv``, one reference policy per sub-env, their RLS estimators stepped as one
-    batch; with ``observe_motion``, a :class:`agents.features.VecMotionFeatures` over a
-    ``DummyVecEnv`` of reduced ``SoftContactEnv``; the scheduling features
+    batch; with ``observe_motion``, a :class:`agents.features.VecMotionFeatures` over the
+    batched reduced backend; the scheduling features
     (``observe_estimator``: :class:`agents.features.VecSchedulingFeatures`); ``VecMonitor``; ``VecFrameStack`` of the last
     ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
     ``domain_randomization``, a ``DummyVecEnv`` of :class:`agents.randomization.DomainRandomizedEnv`
@@ -383,18 +383,14 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
 
         venv = DummyVecEnv([make_dr for _ in range(n)])
     elif run.get("observe_motion", "none") != "none":
-        # one reference policy per sub-env follows the agent's actions (agents.features)
+        # one reference policy per row of the batched backend follows the agent's actions,
+        # their RLS estimators as one batch (agents.features)
         from agents.features import VecMotionFeatures
-        from softcontact_env.envs import SoftContactEnv
 
-        def make_single():
-            return SoftContactEnv(
-                run["scenario"], backend="reduced", action_mode=run["action_mode"]
-            )
-
-        venv = VecMotionFeatures(
-            DummyVecEnv([make_single for _ in range(n)]), run["observe_motion"]
+        plain = BatchedVecEnv(
+            run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys
         )
+        venv = VecMotionFeatures(plain, run["observe_motion"])
     else:
         venv = BatchedVecEnv(
             run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys

@@ -144,6 +144,12 @@ class RowBatch:
             return filterpy.__version__ == _KALMAN_ROWS_FILTERPY
         return isinstance(est, (_RLSBase, LockInEstimator)) and est.batch_shape == ()
 
+    @staticmethod
+    def steps_rows_alone(est) -> bool:
+        """True for a single-stream RLS estimator: its rows of a batch can also step one at a
+        time (:meth:`step_row`)."""
+        return isinstance(est, _RLSBase) and est.batch_shape == ()
+
     def _read_out(self) -> None:
         """Cache every row's ``stiffness``, ``damping`` and ``error`` (the lock-in fits its
         window here, once per step, as a single estimator does when they are read)."""
@@ -172,6 +178,37 @@ class RowBatch:
         self._read_out()
         self._samples = (np.array(delta), np.array(force))
         self._pending[:] = True
+
+    def step_row(self, i: int, delta: np.ndarray, force: np.ndarray) -> None:
+        """One step's ticks on row ``i`` alone, ``delta`` (m) and ``force`` (N) of shape
+        (ticks,); the other rows keep their state and their last :meth:`step`'s results. RLS
+        rows only: the row's state runs in a single estimator of the batch's settings
+        (``update_ticks``, the same numbers as a row of the batch: RLS updates are element-wise)
+        and is written back. For a row that starts over within a step (an auto-reset env's
+        reset observation, :class:`agents.features.VecMotionFeatures`)."""
+        if self._lockin or self._kalman:
+            raise ValueError(
+                f"step_row: {type(self._fresh).__name__} rows step together only (RLS rows alone)"
+            )
+        est = self.batched
+        single = copy.deepcopy(self._fresh)
+        for key in _RLSBase._ROW_STATE:
+            setattr(single, key, np.array(getattr(est, key)[i], copy=True))
+        worst = single.update_ticks(delta, force)
+        for key in _RLSBase._ROW_STATE:
+            value = np.array(getattr(est, key), copy=True)
+            value[i] = getattr(single, key)
+            setattr(est, key, value)
+        self._read_out()
+        self._worst = np.array(self._worst, copy=True)
+        self._worst[i] = worst
+        if self._samples is None:
+            n, t = len(self.rows), np.shape(delta)[0]
+            self._samples = (np.full((n, t), np.nan), np.full((n, t), np.nan))
+        d, f = (np.array(s, copy=True) for s in self._samples)
+        d[i], f[i] = delta, force
+        self._samples = (d, f)
+        self._pending[i] = True
 
     def _step_rls(self, delta: np.ndarray, force: np.ndarray, compiled: bool) -> None:
         est = self.batched

@@ -181,10 +181,14 @@ def test_motion_features_give_predictive_ff_its_own_feed_forward_as_a_linear_law
     assert predicted > 300  # in contact for most of the episode
 
 
-def test_vec_motion_features_equal_one_shadow_per_env_across_a_reset():
+@pytest.mark.parametrize("kind", ["batched", "dummy"])
+def test_vec_motion_features_equal_one_shadow_per_env_across_a_reset(kind):
+    """Both vector forms (rows of one batched backend, or single envs), their references' RLS
+    estimators as one batch, equal one shadow reference per single env, bit for bit."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.features import VecMotionFeatures
+    from agents.vec_env import BatchedVecEnv
     from baselines.scheduling import MotionFeatures
 
     n, seed = 2, 5
@@ -192,7 +196,12 @@ def test_vec_motion_features_equal_one_shadow_per_env_across_a_reset():
     def make():
         return SoftContactEnv("pulsating_membrane", backend="reduced", action_mode="gains_ff")
 
-    venv = VecMotionFeatures(DummyVecEnv([make, make]))
+    if kind == "batched":
+        plain = BatchedVecEnv("pulsating_membrane", num_envs=n, action_mode="gains_ff")
+    else:
+        plain = DummyVecEnv([make, make])
+    venv = VecMotionFeatures(plain)
+    assert venv._batches, "the references' RLS estimators step as one batch"
     venv.seed(seed)
     envs = [make() for _ in range(n)]
     shadows = [MotionFeatures(e) for e in envs]
@@ -205,7 +214,7 @@ def test_vec_motion_features_equal_one_shadow_per_env_across_a_reset():
         feats.append(m(o, info, None))
     rng = np.random.default_rng(1)
     steps = envs[0].unwrapped.scenario.task.max_episode_steps
-    ended = 0
+    ended = predicted = 0
     for _ in range(steps + 5):
         for i in range(n):
             expected = np.concatenate([singles[i], feats[i]]).astype(np.float32)
@@ -225,8 +234,11 @@ def test_vec_motion_features_equal_one_shadow_per_env_across_a_reset():
                 shadows[i].reset(info)
                 f = shadows[i](o, info, None)
             singles[i], feats[i] = o, f
+            predicted += int(f[4] == 1.0)
             assert bool(dones[i]) == (te or tr)
     assert ended == n
+    # the motion filter ran (in contact, after the warm-up) on part of the steps
+    assert predicted > 50, predicted
     assert venv.observation_space.contains(obs[0])
 
 
