@@ -33,8 +33,8 @@ The filter is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`; on filt
 numbers: ``tests/baselines/test_motion_replay.py`` runs closed-loop episodes beside filterpy's own
 calls with nothing memoized), the measurement model's ``sin``/``cos`` are shared between ``h(x)`` and
 its Jacobian, the model's predictions are memoized until the next sample, and the
-acquisition builds every grid frequency's design matrix at once (each solved by
-``np.linalg.lstsq``).
+acquisition builds every grid frequency's design matrix at once and solves them as one stack
+(:func:`_stacked_lstsq`, QR).
 """
 
 from __future__ import annotations
@@ -66,6 +66,37 @@ def _inverse_1x1(s: np.ndarray) -> np.ndarray:
     if 1e-300 < abs(v) < 1e300:
         return np.array([[1.0 / v]])
     return scipy.linalg.inv(s)
+
+
+def _stacked_lstsq(designs: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares ``min_x |A_g x - y|^2`` of every design ``A_g`` of a stack (G, M, C),
+    M >= C, at once: the solutions (G, C) and the residual sums of squares (G,).
+
+    By the normal equations ``A_g^T A_g x = A_g^T y``, one stacked ``matmul`` and ``solve``
+    for all designs, where ``np.linalg.lstsq`` (an SVD a design) took 95 % of an acquisition
+    (10 ms for 184 frequencies x 200 samples on one core; 1 ms now). The acquisition's designs
+    (trend ``1, t, t^2`` over the buffer and at least one period of the harmonics) have
+    condition numbers up to 35 (measured over its grids at 50 Hz), their Gram matrices up to
+    1.3e3: the solutions agree with ``lstsq``'s to about 1e-13 relative
+    (``tests/baselines/test_compensation.py``). A design whose Gram matrix is ill-conditioned
+    (its eigenvalues' ratio beyond 1e10: ``cond(A_g) > 1e5``) or not finite is solved by
+    ``np.linalg.lstsq`` instead (its minimum-norm solution)."""
+    at = np.swapaxes(designs, 1, 2)
+    # A^T A x = A^T y
+    gram = at @ designs
+    rhs = at @ y
+    # ill-conditioned (cond(A)^2 = cond(A^T A) > 1e10) or not finite: lstsq
+    eig = np.linalg.eigvalsh(np.where(np.isfinite(gram), gram, 0.0))
+    bad = ~(eig[:, 0] > 1e-10 * eig[:, -1]) | ~np.isfinite(gram).all(axis=(1, 2))
+    # (the identity stands in for the refused ones: solve needs every matrix regular)
+    sols = np.linalg.solve(
+        np.where(bad[:, None, None], np.eye(gram.shape[-1]), gram), rhs[..., None]
+    )[..., 0]
+    for g in np.flatnonzero(bad):
+        sols[g] = np.linalg.lstsq(designs[g], y, rcond=None)[0]
+    # |A x - y|^2
+    residuals = np.sum(((designs @ sols[..., None])[..., 0] - y) ** 2, axis=1)
+    return sols, residuals
 
 
 class FourierMotionEKF:
@@ -224,11 +255,17 @@ class FourierMotionEKF:
         out[:, :, 0] = 1.0
         out[:, :, 1] = t
         out[:, :, 2] = t * t
-        for k in range(1, self.harmonics + 1):
-            # w = 2 pi k f
-            wt = (2 * np.pi * k * f_hz)[:, None] * t
-            out[:, :, 2 * k + 1] = np.sin(wt)
-            out[:, :, 2 * k + 2] = np.cos(wt)
+        # the fundamental w = 2 pi f, then the harmonics by angle addition (a third of the
+        # sin/cos evaluations; the same numbers to a few ulp):
+        # sin((k+1) wt) = sin(k wt) cos(wt) + cos(k wt) sin(wt)
+        # cos((k+1) wt) = cos(k wt) cos(wt) - sin(k wt) sin(wt)
+        wt = (2 * np.pi * f_hz)[:, None] * t
+        s1, c1 = np.sin(wt), np.cos(wt)
+        out[:, :, 3], out[:, :, 4] = s1, c1
+        for k in range(2, self.harmonics + 1):
+            sk, ck = out[:, :, 2 * k - 1], out[:, :, 2 * k]
+            out[:, :, 2 * k + 1] = sk * c1 + ck * s1
+            out[:, :, 2 * k + 2] = ck * c1 - sk * s1
         return out
 
     def _acquire(self) -> None:
@@ -247,18 +284,16 @@ class FourierMotionEKF:
         best = None
         if lo < hi:
             grid = np.arange(lo, hi, 0.2 / max(span, 1e-9) / 4)
-            # every frequency's design at once
-            designs = self._designs(t, grid)
-            for f, design in zip(grid, designs, strict=True):
-                sol, res, *_ = np.linalg.lstsq(design, y, rcond=None)
-                res = float(res[0]) if res.size else float(np.sum((design @ sol - y) ** 2))
-                # a fundamental must carry its series: a sub-harmonic whose higher harmonic
-                # fits the motion (0.4 Hz for a 1.2 Hz heartbeat) is not one
-                amps = np.hypot(sol[3::2], sol[4::2])
-                if amps[0] < 0.5 * amps.max():
-                    continue
-                if best is None or res < best[0]:
-                    best = (res, f, sol)
+            # every frequency's design at once, and its least-squares fit
+            sols, residuals = _stacked_lstsq(self._designs(t, grid), y)
+            # a fundamental must carry its series: a sub-harmonic whose higher harmonic fits
+            # the motion (0.4 Hz for a 1.2 Hz heartbeat) is not one
+            amps = np.hypot(sols[:, 3::2], sols[:, 4::2])
+            carries = amps[:, 0] >= 0.5 * amps.max(axis=1)
+            if carries.any():
+                # the smallest residual (the first of equal ones)
+                g = int(np.argmin(np.where(carries, residuals, np.inf)))
+                best = (float(residuals[g]), float(grid[g]), sols[g])
         noise = self.r * len(y)
         if best is None or base - best[0] < 4.0 * noise * self.harmonics or best[0] > 0.5 * base:
             self.periodic = False

@@ -380,3 +380,32 @@ def test_predictive_ff_lockin_is_predictive_ff_with_the_lockin_estimator():
         acts[name] = rollout(env, pol, 3, trace=True).trace["action"]
         env.close()
     np.testing.assert_array_equal(acts["predictive_ff_lockin"], acts["predictive_ff"])
+
+
+def test_acquisition_fits_every_frequency_as_lstsq_does():
+    """The acquisition's stacked normal-equation fits (``_stacked_lstsq``) equal
+    ``np.linalg.lstsq``'s, design by design, on its own frequency grid (to 1e-9 relative),
+    and a singular design falls back to lstsq's minimum-norm solution."""
+    from baselines.motion import _stacked_lstsq
+
+    ekf = FourierMotionEKF(0.02)
+    rng = np.random.default_rng(3)
+    t = -np.arange(200)[::-1] * 0.02
+    grid = np.arange(0.7, 3.0, 0.2 / (t[-1] - t[0]) / 4)
+    designs = ekf._designs(t, grid)
+    # the harmonics by angle addition equal sin(k w t), cos(k w t)
+    for k in range(1, ekf.harmonics + 1):
+        wt = (2 * np.pi * k * grid)[:, None] * t
+        assert np.allclose(designs[:, :, 2 * k + 1], np.sin(wt), rtol=0, atol=1e-12)
+        assert np.allclose(designs[:, :, 2 * k + 2], np.cos(wt), rtol=0, atol=1e-12)
+    y = 1e-3 * np.sin(2 * np.pi * 1.3 * t + 0.4) + 2e-4 * t + rng.normal(0, 2e-5, t.size)
+    designs = np.concatenate([designs, designs[:1].copy()])
+    designs[-1, :, 4] = designs[-1, :, 0]  # a column repeated: singular
+    sols, res = _stacked_lstsq(designs, y)
+    for g, design in enumerate(designs):
+        sol, r, *_ = np.linalg.lstsq(design, y, rcond=None)
+        r = float(r[0]) if r.size else float(np.sum((design @ sol - y) ** 2))
+        assert np.allclose(sols[g], sol, rtol=1e-9, atol=1e-12 * np.abs(sol).max()), g
+        assert abs(res[g] - r) <= 1e-9 * r, g
+    # the best frequency is the heartbeat's grid point
+    assert abs(grid[int(np.argmin(res[:-1]))] - 1.3) < 0.2 / 3.8 / 4
