@@ -9,8 +9,9 @@ output layer is zeroed (:func:`zero_actor_output`).
 
 :class:`ResidualEnv` wraps one gymnasium env with its own reference policy, fed from that
 env's observation and info (for users and rl-zoo3). :class:`ResidualVecEnv` is the vectorised
-form the agents train and evaluate on (:func:`agents.train._vec_env`): a ``DummyVecEnv`` of
-plain envs with one reference policy per sub-env whose RLS estimators step as one batch
+form the agents train and evaluate on (:func:`agents.train._vec_env`): the batched reduced
+backend (or a ``DummyVecEnv`` of plain envs) with one reference policy per sub-env whose RLS
+estimators step as one batch
 (:class:`baselines.estimators.RowBatch`, bit-identical rows); it gives the same observations,
 rewards, dones and infos as a ``DummyVecEnv`` of :class:`ResidualEnv`
 (``tests/agents/test_residual_vec_env.py``).
@@ -63,7 +64,7 @@ class ResidualEnv(gym.Wrapper):
 
 
 class ResidualVecEnv(VecEnvWrapper):
-    """A ``DummyVecEnv`` of plain envs as residual agents see it: sub-env ``i``'s action is
+    """A vector env of plain envs as residual agents see it: sub-env ``i``'s action is
     the residual on top of its own reference policy ``base`` (a ``baselines.policies`` name),
     scaled by ``scale``, as in a ``DummyVecEnv`` of :class:`ResidualEnv` but with the
     references' RLS estimators stepped as one batch
@@ -78,28 +79,39 @@ class ResidualVecEnv(VecEnvWrapper):
 
     Parameters
     ----------
-    venv : DummyVecEnv
-        The plain envs (e.g. reduced ``SoftContactEnv``); each reference policy is built on
-        its sub-env (``venv.envs[i]``).
+    venv : BatchedVecEnv or DummyVecEnv
+        The plain envs: rows of the batched reduced backend (each reference policy built on
+        its row, :class:`softcontact_env.backends.rows.RowEnv`: what training uses), or a
+        ``DummyVecEnv`` of plain envs (e.g. reduced ``SoftContactEnv``; each reference built
+        on its sub-env).
     base : str
         The reference policy.
     scale : float
         ``residual_scale`` (> 0): ``a = clip(a_ref + scale * a_agent, -1, 1)``.
     """
 
-    def __init__(self, venv: DummyVecEnv, base: str, scale: float = 1.0):
+    def __init__(self, venv, base: str, scale: float = 1.0):
+        from agents.vec_env import BatchedVecEnv
         from baselines.estimators import share_estimators
         from baselines.policies import make_policy
+        from softcontact_env.backends.rows import RowEnv
 
-        if not isinstance(venv, DummyVecEnv):
-            raise ValueError(f"venv={type(venv).__name__}: must be a DummyVecEnv of plain envs")
+        if isinstance(venv, BatchedVecEnv):
+            envs = [RowEnv(venv.sim, i) for i in range(venv.num_envs)]
+        elif isinstance(venv, DummyVecEnv):
+            envs = venv.envs
+        else:
+            raise ValueError(
+                f"venv={type(venv).__name__}: must be a BatchedVecEnv or a DummyVecEnv of plain envs"
+            )
         if not scale > 0:
             raise ValueError(f"residual_scale={scale!r}: must be > 0")
         super().__init__(venv)
-        self.bases = [make_policy(base, env) for env in venv.envs]
+        self._rows = isinstance(venv, BatchedVecEnv)
+        self.bases = [make_policy(base, env) for env in envs]
         self.scale = float(scale)
         self._batches = share_estimators(self.bases)
-        layout = venv.envs[0].unwrapped.obs_layout
+        layout = envs[0].unwrapped.obs_layout
         self._disp = layout["probe_displacement"]
         self._force = layout["probe_force"]
         self._obs: np.ndarray | None = None
@@ -109,7 +121,8 @@ class ResidualVecEnv(VecEnvWrapper):
         obs = self.venv.reset()
         self.reset_infos = self.venv.reset_infos
         for base, info in zip(self.bases, self.reset_infos, strict=True):
-            base.reset(info)
+            # (a RowEnv gives its policy the row's tissue; a single env's reset info)
+            base.reset(None if self._rows else info)
         self._obs, self._infos = np.array(obs), list(self.reset_infos)
         return obs
 
@@ -128,7 +141,7 @@ class ResidualVecEnv(VecEnvWrapper):
         self._infos = list(infos)
         for i in np.flatnonzero(dones):
             # auto-reset: obs[i] is the reset observation, the reference starts over
-            self.bases[i].reset(self.reset_infos[i])
+            self.bases[i].reset(None if self._rows else self.reset_infos[i])
             self._infos[i] = self.reset_infos[i]
         self._obs = np.array(obs)
         return obs, rewards, dones, infos

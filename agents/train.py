@@ -343,9 +343,8 @@ _RESIDUAL_PER_ENV = False
 
 def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     """The SB3 env of a run's settings: the batched reduced backend, or (residual agents) a
-    :class:`agents.residual.ResidualVecEnv` over a ``DummyVecEnv`` of reduced
-    ``SoftContactEnv``, one reference policy per sub-env, their RLS estimators stepped as one
-    batch; with ``observe_motion``, a :class:`agents.features.VecMotionFeatures` over the
+    :class:`agents.residual.ResidualVecEnv` over the batched reduced backend, one reference
+    policy per sub-env, their RLS estimators stepped as one batch; with ``observe_motion``, a :class:`agents.features.VecMotionFeatures` over the
     batched reduced backend; the scheduling features
     (``observe_estimator``: :class:`agents.features.VecSchedulingFeatures`); ``VecMonitor``; ``VecFrameStack`` of the last
     ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
@@ -370,8 +369,10 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
 
         if _RESIDUAL_PER_ENV:  # the former path, kept for the bit-identity test and timing
             venv = DummyVecEnv([make for _ in range(n)])
-        else:
-            plain = DummyVecEnv([make_plain for _ in range(n)])
+        else:  # the rows of one batched backend, each with its reference
+            plain = BatchedVecEnv(
+                run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys
+            )
             venv = ResidualVecEnv(plain, run["residual"], run["residual_scale"])
     elif randomize and run["domain_randomization"]:
         from agents.randomization import DomainRandomizedEnv

@@ -22,10 +22,14 @@ def _equal_info(a: dict, b: dict) -> bool:
     )
 
 
+@pytest.mark.parametrize("kind", ["dummy", "batched"])
 @pytest.mark.parametrize(
     "base,action_mode", [("predictive_ff", "gains_ff"), ("adaptive_rls", "gains")]
 )
-def test_residual_vec_env_rolls_out_like_a_dummy_vec_env_of_residual_envs(base, action_mode):
+def test_residual_vec_env_rolls_out_like_a_dummy_vec_env_of_residual_envs(base, action_mode, kind):
+    """Over a DummyVecEnv of plain envs or the rows of the batched backend (each reference on
+    its RowEnv; its infos carry only the done entries), the same rollouts."""
+    from agents.vec_env import BatchedVecEnv
     from baselines.estimators import RowBatch
 
     n, scale, steps = 3, 0.3, 260
@@ -33,6 +37,8 @@ def test_residual_vec_env_rolls_out_like_a_dummy_vec_env_of_residual_envs(base, 
     # 100 and 120 steps (dt 0.02 s), longer than the references' warm-up (the estimate is used
     # after ~40 steps): they end at different steps and auto-reset
     durations = [1.6 + 0.4 * i for i in range(n)]
+    if kind == "batched":  # one backend: one episode length for every row
+        durations = [1.6] * n
 
     def plain(i):
         return lambda: SoftContactEnv(
@@ -43,14 +49,28 @@ def test_residual_vec_env_rolls_out_like_a_dummy_vec_env_of_residual_envs(base, 
         return lambda: ResidualEnv(plain(i)(), base, scale)
 
     old = DummyVecEnv([wrapped(i) for i in range(n)])
-    new = ResidualVecEnv(DummyVecEnv([plain(i) for i in range(n)]), base, scale)
+    if kind == "dummy":
+        new = ResidualVecEnv(DummyVecEnv([plain(i) for i in range(n)]), base, scale)
+    else:
+        rows = BatchedVecEnv(
+            "random_tissue",
+            num_envs=n,
+            action_mode=action_mode,
+            overrides={"task.duration_s": durations[0]},
+        )
+        new = ResidualVecEnv(rows, base, scale)
+
+    def same_infos(a: dict, b: dict) -> bool:
+        # the batched backend's infos carry only the entries of an episode's end
+        return _equal_info(a, b) if kind == "dummy" else _equal_info({k: a[k] for k in b}, b)
+
     # the references' estimators share one batch, each a row of it
     assert len(new._batches) == 1 and isinstance(new._batches[0], RowBatch)
     old.seed(7)
     new.seed(7)
     o_old, o_new = old.reset(), new.reset()
     assert np.array_equal(o_old, o_new)
-    assert all(_equal_info(a, b) for a, b in zip(old.reset_infos, new.reset_infos, strict=True))
+    assert all(same_infos(a, b) for a, b in zip(old.reset_infos, new.reset_infos, strict=True))
     rng = np.random.default_rng(0)
     dim = old.action_space.shape[0]
     k_hats, resets = [], 0
@@ -61,9 +81,9 @@ def test_residual_vec_env_rolls_out_like_a_dummy_vec_env_of_residual_envs(base, 
         assert np.array_equal(o_old, o_new)
         assert np.array_equal(r_old, r_new)
         assert np.array_equal(d_old, d_new)
-        assert all(_equal_info(a, b) for a, b in zip(i_old, i_new, strict=True))
+        assert all(same_infos(a, b) for a, b in zip(i_old, i_new, strict=True))
         for i in np.flatnonzero(d_new):
-            assert _equal_info(old.reset_infos[i], new.reset_infos[i])
+            assert same_infos(old.reset_infos[i], new.reset_infos[i])
         resets += int(d_new.sum())
         k_hats.append([float(b.estimator.stiffness) for b in new.bases])
     # every sub-env ended at least twice, and the estimators did estimate (not a constant)
@@ -75,7 +95,7 @@ def test_residual_vec_env_refuses_bad_input():
     mk = lambda: SoftContactEnv("cardiac", backend="reduced")  # noqa: E731
     with pytest.raises(ValueError, match="residual_scale"):
         ResidualVecEnv(DummyVecEnv([mk]), "adaptive_rls", 0.0)
-    with pytest.raises(ValueError, match="DummyVecEnv"):
+    with pytest.raises(ValueError, match="BatchedVecEnv or a DummyVecEnv"):
         ResidualVecEnv(ResidualVecEnv(DummyVecEnv([mk]), "adaptive_rls"), "adaptive_rls")
 
 
