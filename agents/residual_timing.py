@@ -1,6 +1,7 @@
 """Residual training side by side: the former ``DummyVecEnv`` of
 :class:`agents.residual.ResidualEnv` (one RLS estimator stepped per sub-env and step) against
-:class:`agents.residual.ResidualVecEnv` (the references' estimators stepped as one batch), in
+:class:`agents.residual.ResidualVecEnv` on the rows of the batched reduced backend (the
+references' estimators stepped as one batch), in
 one process, one after the other, with the same settings; prints the seconds of each
 ``model.learn`` (``train.json``'s ``seconds``), their ratio, and whether the two trained
 models are equal bit for bit.
@@ -75,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     steps = hp["total_timesteps"]
     print(f"{args.algo} seed {args.seed}, {steps} timesteps, {hp['n_envs']} envs:")
     print(f"  DummyVecEnv of ResidualEnv (former): {seconds[True]:8.1f} s")
-    print(f"  ResidualVecEnv (batched RLS):        {seconds[False]:8.1f} s")
+    print(f"  ResidualVecEnv (backend rows):       {seconds[False]:8.1f} s")
     print(f"  ratio former / batched: {seconds[True] / seconds[False]:.2f}x")
     print(f"  models equal bit for bit: {same}")
     return 0 if same else 1
