@@ -52,6 +52,7 @@ RUN_KEYS = (
     "action_noise_std",
     "observe_estimator",
     "observe_motion",
+    "actor_output_init",
 )
 
 
@@ -143,6 +144,7 @@ class HyperparamBlock:
     action_noise_std: float | None = None
     observe_estimator: str | None = None
     observe_motion: str | None = None
+    actor_output_init: float | None = None
     # the SB3 / sb3-contrib constructors'
     policy: str | None = None
     learning_rate: float | None = None
@@ -204,6 +206,7 @@ BOUNDS = {
     "ent_coef": (0.0, math.inf, True, False),
     "action_noise_std": (0.0, math.inf, True, False),
     "residual_scale": (0.0, math.inf, False, False),
+    "actor_output_init": (0.0, math.inf, True, False),
     "batch_size": (1, math.inf, True, False),
     "buffer_size": (1, math.inf, True, False),
     "n_steps": (1, math.inf, True, False),

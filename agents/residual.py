@@ -23,7 +23,13 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper
 
-__all__ = ["ResidualEnv", "ResidualVecEnv", "residual_action", "zero_actor_output"]
+__all__ = [
+    "ResidualEnv",
+    "ResidualVecEnv",
+    "init_actor_output",
+    "residual_action",
+    "zero_actor_output",
+]
 
 
 def residual_action(base: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:
@@ -147,10 +153,8 @@ class ResidualVecEnv(VecEnvWrapper):
         return obs, rewards, dones, infos
 
 
-def zero_actor_output(model) -> None:
-    """Zero the weights and bias of the actor's output layer (SAC, TQC, TD3, PPO,
-    RecurrentPPO), so that the deterministic action is 0: a residual agent starts as its
-    reference policy."""
+def _actor_output_layers(model) -> list:
+    """The actor's output layers of an SB3 model (SAC, TQC, TD3, PPO, RecurrentPPO)."""
     import torch
 
     policy = model.policy
@@ -163,11 +167,44 @@ def zero_actor_output(model) -> None:
         # SAC / TQC: a Linear before tanh; TD3: Sequential(..., Linear, Tanh)
         layers.append(mu if isinstance(mu, torch.nn.Linear) else mu[-2])
     if not layers:
-        raise ValueError(f"{type(model).__name__}: no actor output layer to zero")
-    with torch.no_grad():
-        for layer in layers:
-            layer.weight.zero_()
-            layer.bias.zero_()
+        raise ValueError(f"{type(model).__name__}: no actor output layer")
+    return layers
+
+
+def _sync_actor_target(model) -> None:
+    policy = model.policy
     target = getattr(policy, "actor_target", None)
     if target is not None:
-        target.load_state_dict(actor.state_dict())
+        target.load_state_dict(policy.actor.state_dict())
+
+
+def zero_actor_output(model) -> None:
+    """Zero the weights and bias of the actor's output layer (SAC, TQC, TD3, PPO,
+    RecurrentPPO), so that the deterministic action is 0: a residual agent starts as its
+    reference policy."""
+    import torch
+
+    with torch.no_grad():
+        for layer in _actor_output_layers(model):
+            layer.weight.zero_()
+            layer.bias.zero_()
+    _sync_actor_target(model)
+
+
+def init_actor_output(model, bound: float) -> None:
+    """Draw the weights and bias of the actor's output layer from ``U[-bound, bound]``, as
+    DDPG does (Lillicrap et al., ICLR 2016: 3e-3), from torch's generator (seeded by the
+    model's seed): a from-scratch agent's first actions are near 0 (the middle of every
+    action coordinate: ``K_hat`` at the geometric middle of its range, the nominal PI gains,
+    no feed-forward), with the hidden layers' random features intact (``agents.yaml``:
+    ``actor_output_init``; measured on the reset observations: |a| <= 0.002 at 3e-3, 0.1
+    with SB3's default init)."""
+    import torch
+
+    if not (bound >= 0 and np.isfinite(bound)):
+        raise ValueError(f"actor_output_init={bound!r}: must be a finite number >= 0")
+    with torch.no_grad():
+        for layer in _actor_output_layers(model):
+            layer.weight.uniform_(-bound, bound)
+            layer.bias.uniform_(-bound, bound)
+    _sync_actor_target(model)

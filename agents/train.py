@@ -252,6 +252,10 @@ def build_run(
         from agents.residual import zero_actor_output
 
         zero_actor_output(model)  # a residual agent starts as its reference policy
+    elif run.get("actor_output_init") is not None:
+        from agents.residual import init_actor_output
+
+        init_actor_output(model, run["actor_output_init"])  # DDPG's small output layer
     return TrainingRun(args, hp, run, digest, seeds, venv, eval_env, callback, model)
 
 

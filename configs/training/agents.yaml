@@ -12,7 +12,9 @@
 # predictive_ff: the agent's action, scaled by `residual_scale`, is added to that reference
 # policy's, starting from zero; agents/residual.py; `none`: no reference),
 # `domain_randomization` (scenario overrides drawn at every training reset, agents/
-# randomization.py; {} = none; evaluation stays on the nominal scenario).
+# randomization.py; {} = none; evaluation stays on the nominal scenario), `actor_output_init`
+# (a from-scratch agent's actor output layer drawn from U[-x, x], DDPG's 3e-3: its first
+# actions near 0, the middle of every action coordinate; unset: SB3's init).
 #
 # Keys of the env/run (not passed to SB3): scenario, action_mode, n_envs, total_timesteps,
 # normalize (VecNormalize arguments), eval_freq (env steps per sub-env between evaluations),

@@ -106,3 +106,43 @@ def test_residual_env_with_zero_actions_is_its_base_policy():
     from agents.residual import residual_action
 
     assert residual_action([0.9, 0.0], [1.0, -0.5], 0.5).tolist() == [1.0, -0.25]
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_actor_output_init_starts_a_from_scratch_agent_near_the_zero_action(tmp_path, algo):
+    """``actor_output_init`` (DDPG's U[-3e-3, 3e-3] output layer): the first deterministic
+    actions lie near 0, 10x nearer than with SB3's default init; the target actor is the
+    actor, and the same seed draws the same layer; a negative bound is refused."""
+    import torch
+
+    from agents.train import build_run
+
+    def first_actions(sets):
+        r = build_run(TrainArgs(algo, 0, tmp_path / "run", None, {**OFF_POLICY, **sets}))
+        try:
+            obs = r.venv.reset()
+            actions, _ = r.model.predict(obs, deterministic=True)
+            layer = r.model.policy.actor.mu
+            layer = layer if isinstance(layer, torch.nn.Linear) else layer[-2]
+            weights = layer.weight.detach().clone()
+            target = getattr(r.model.policy, "actor_target", None)
+            if target is not None:
+                for a, b in zip(
+                    r.model.policy.actor.state_dict().values(),
+                    target.state_dict().values(),
+                    strict=True,
+                ):
+                    assert torch.equal(a, b)
+            return np.abs(actions).max(), weights
+        finally:
+            r.venv.close()
+            r.eval_env.close()
+
+    small, w1 = first_actions({"actor_output_init": 3e-3})
+    _, w2 = first_actions({"actor_output_init": 3e-3})
+    default, _ = first_actions({})
+    assert float(w1.abs().max()) <= 3e-3 and torch.equal(w1, w2)
+    # (measured: 0.002 against SB3's default init's 0.097 on the reset observations)
+    assert small < 0.01 and small < default / 10
+    with pytest.raises(ValueError, match="actor_output_init"):
+        first_actions({"actor_output_init": -1.0})
