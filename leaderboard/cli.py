@@ -88,7 +88,11 @@ from leaderboard.training import (  # noqa: F401 (re-exported)
 )
 from softcontact_env.config import parse_set, to_dict
 from softcontact_env.tools.io import hold_folder, shell_join, write_text_atomic
-from softcontact_env.tools.parallel import parallel_map  # noqa: F401 (re-exported)
+from softcontact_env.tools.parallel import (  # noqa: F401 (parallel_map re-exported)
+    Terminated,
+    parallel_map,
+    sigterm_interrupts,
+)
 
 __all__ = [
     "run_episode",
@@ -184,7 +188,26 @@ def with_cli_entries(
     return BenchmarkConfig(**settings)
 
 
+def _interrupt_code(exc: KeyboardInterrupt) -> int:
+    """The exit code of a run stopped by ``exc``: 128 + the signal's number (130 for
+    SIGINT, 143 for SIGTERM), as a shell reports a process its signal ended."""
+    return 128 + (exc.signum if isinstance(exc, Terminated) else 2)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """``softcontact-bench`` (see the module docstring); the exit code.
+
+    SIGTERM ends a run as Ctrl-C does: the workers end, the episodes kept are counted and
+    the line says how to resume (exit 143; 130 for SIGINT)."""
+    with sigterm_interrupts():
+        try:
+            return _main(argv)
+        except KeyboardInterrupt as exc:  # outside the episodes (e.g. training agents)
+            print("softcontact-bench: interrupted", file=sys.stderr)
+            return _interrupt_code(exc)
+
+
+def _main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="softcontact-bench", description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="default", help="default, quick, or a YAML file")
     parser.add_argument(
@@ -352,7 +375,7 @@ def main(argv: list[str] | None = None) -> int:
                 on_result=save,
                 batch=not args.no_batch,
             )
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             store.close()
             kept = len(store.read_journal()[0])  # what is on disk, wherever the signal landed
             print(
@@ -360,7 +383,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"are in {store.journal} (--resume continues from them)",
                 file=sys.stderr,
             )
-            return 130
+            return _interrupt_code(exc)
         finally:
             store.close()
         rows = [fresh[t.key] if t.key in fresh else done[t.key] for t in tasks]
