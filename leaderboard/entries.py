@@ -9,6 +9,7 @@ and the video recorder take the same three forms).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -94,9 +95,13 @@ def resolve_policy(spec: str) -> PolicyEntry:
         if not (path / "train.json").is_file():
             raise ValueError(f"policy={spec!r}: no train.json (the training did not finish)")
         return PolicyEntry(f"{hp.get('agent', hp['algo'])}-seed{hp['seed']}", str(path))
+    if path.exists():
+        raise ValueError(f"policy={spec!r}: is a file, not a training run folder")
     if ":" in spec:
         load_user_policy(spec)  # ValueError if it cannot be imported
         return PolicyEntry(spec)
+    if "/" in spec or os.sep in spec or spec.startswith("."):
+        raise ValueError(f"policy={spec!r}: no such run folder")
     raise ValueError(
         f"policy={spec!r}: not a reference policy (one of {sorted(POLICIES)}), "
         "a training run folder, or module:Class"

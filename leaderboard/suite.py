@@ -281,6 +281,12 @@ def load_user_policy(spec: str):
     if not isinstance(spec, str):
         raise ValueError(f"policies: {spec!r} must be a 'module:Class' string")
     module, _, attr = spec.partition(":")
+    dotted = module.split(".")
+    if not (all(part.isidentifier() for part in dotted) and attr.isidentifier()):
+        raise ValueError(
+            f"policies: {spec!r}: must be 'module:Class', an absolute dotted module name and "
+            "a name in it (no relative '.module', no empty part)"
+        )
     try:
         obj = getattr(importlib.import_module(module), attr)
     except (ImportError, AttributeError) as exc:
