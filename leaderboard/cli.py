@@ -40,7 +40,6 @@ import importlib.util
 import json
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -68,6 +67,7 @@ from leaderboard.report import (  # noqa: F401 (re-exported)
     learning_curve_figure,
     markdown,
     ranking,
+    read_evaluations,
     score_figure,
     trace_figure,
 )
@@ -87,7 +87,12 @@ from leaderboard.training import (  # noqa: F401 (re-exported)
     read_train_json,
 )
 from softcontact_env.config import parse_set, to_dict
-from softcontact_env.tools.io import hold_folder, shell_join, write_text_atomic
+from softcontact_env.tools.io import (
+    folder_problem,
+    hold_folder,
+    shell_join,
+    write_text_atomic,
+)
 from softcontact_env.tools.parallel import (  # noqa: F401 (parallel_map re-exported)
     Terminated,
     parallel_map,
@@ -109,22 +114,72 @@ __all__ = [
 
 def _writable(folder: Path) -> str | None:
     """None if files can be created in ``folder`` (made if missing), else why not."""
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".softcontact-write-test-"):
-            pass
-    except OSError as exc:
-        return f"{folder}: not writable ({exc.strerror or exc})"
+    return folder_problem(folder)
+
+
+#: the files a run writes into --out (each replaced atomically at the end)
+_OUT_FILES = (
+    "episodes.csv",
+    "episodes.partial.csv",
+    "summary.csv",
+    "summary.json",
+    "LEADERBOARD.md",
+)
+
+#: the figures a run draws into --figures
+_FIGURES = ("rmse.png", "score.png", "traces.png", "learning_curves.png")
+
+
+def _not_a_file_path(opt: str, path: Path) -> str | None:
+    """Why a file cannot be written at ``path`` (an existing folder there), else None."""
+    if path.is_dir():
+        return f"{opt} {path}: is a folder, not a file"
     return None
 
 
 def _preflight_outputs(args) -> list[str]:
-    folders = [("--out", Path(args.out))]
+    """One line per output that cannot be written: every folder writable (made if missing),
+    no folder where a file goes (``--markdown``, the files in ``--out`` and ``--figures``),
+    before any episode runs."""
+    out = Path(args.out)
+    folders = [("--out", out)]
+    files = [("--out", out / name) for name in _OUT_FILES]
     if args.markdown:
         folders.append(("--markdown", Path(args.markdown).parent))
+        files.append(("--markdown", Path(args.markdown)))
     if args.figures:
+        if Path(args.figures).is_file():
+            return [f"--figures {args.figures}: is a file, not a folder"]
         folders.append(("--figures", Path(args.figures)))
-    return [f"{opt} {why}" for opt, folder in folders if (why := _writable(folder))]
+        files += [("--figures", Path(args.figures) / name) for name in _FIGURES]
+    problems = [why for opt, path in files if (why := _not_a_file_path(opt, path))]
+    problems += [f"{opt} {why}" for opt, folder in folders if (why := _writable(folder))]
+    return problems
+
+
+def _preflight_inputs(cfg: BenchmarkConfig, agents_dir: Path) -> list[str]:
+    """One line per input file the report reads that does not parse (each agent's
+    ``train.json`` and ``evaluations.npz``), before any episode runs."""
+    problems = []
+    for algo, seed in cfg.agent_runs:
+        run = agents_dir / f"{algo}-seed{seed}"
+        for read in (read_train_json, read_evaluations):
+            try:
+                read(run)
+            except ValueError as exc:
+                problems.append(str(exc))
+    return problems
+
+
+def _kept(store: EpisodeStore) -> tuple[int, Path]:
+    """How many episodes are on disk for ``--resume``, and in which file (the journal while
+    the run goes on, ``episodes.csv`` once it is written)."""
+    path = store.journal if store.journal.exists() else store.path
+    try:
+        rows = store.read_journal()[0] if path == store.journal else store.read()[0]
+    except OSError:
+        return 0, path
+    return len(rows), path
 
 
 #: the options that change only how the results are computed or where they are written, not
@@ -321,6 +376,7 @@ def _main(argv: list[str] | None = None) -> int:
         try:
             _train_missing(cfg, agents_dir, args.jobs, args.retrain, args.ray)
             problems = preflight([t for t in tasks if t.agent_dir is not None])
+            problems += _preflight_inputs(cfg, agents_dir)
             # rows are reusable only under the same settings, columns and agents
             digest = cfg.digest(COLUMNS + tuple(_agent_digests(cfg, agents_dir)))
         except ValueError as exc:
@@ -335,120 +391,142 @@ def _main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"softcontact-bench: {exc}", file=sys.stderr)
         return 2
+    store = EpisodeStore(out / "episodes.csv", COLUMNS, COLUMN_TYPES)
     try:
-        store = EpisodeStore(out / "episodes.csv", COLUMNS, COLUMN_TYPES)
-        keys = {t.key for t in tasks}
-        done: dict[tuple, dict] = {}
-        if args.resume:
-            reusable, notes = store.read()
-            for note in notes:
-                print(f"note: {note}", flush=True)
-            for r in reusable:
-                key = (r["policy"], r["scenario"], r["backend"], r["seed"])
-                # failed episodes are run again
-                if r["config"] == digest and not r["failed"] and key in keys:
-                    why = implausible(r)
-                    if why is not None:  # a row that parses but cannot be true
-                        print(f"note: dropped the reused row of {key}: {why}; it runs again")
-                        continue
-                    done.setdefault(key, r)
-        todo = [t for t in tasks if t.key not in done]
+        return _run(args, cfg, tasks, store, digest, command, t0)
+    except OSError as exc:  # a full disk, a folder gone: the episodes on disk are kept
+        store.close()
+        kept, path = _kept(store)
+        where = f"{exc.filename}: " if exc.filename else ""
         print(
-            f"{len(tasks)} episodes ({len(tasks) - len(todo)} reused), {args.jobs} job(s)",
-            flush=True,
+            f"softcontact-bench: {where}{exc.strerror or exc}; {kept} of {len(tasks)} "
+            f"episodes are in {path} (--resume continues from them)",
+            file=sys.stderr,
         )
-        fresh: dict[tuple, dict] = {}
-
-        def save(task: EpisodeTask, row: dict) -> None:
-            # exactly what a resumed run will read back; durable before the next episode lands
-            row = store.roundtrip({**row, "config": digest})
-            store.append(row)
-            fresh[task.key] = row
-
-        store.start([done[t.key] for t in tasks if t.key in done])
-        try:
-            run_tasks(
-                todo,
-                args.jobs,
-                not args.no_progress,
-                args.ray,
-                on_result=save,
-                batch=not args.no_batch,
-            )
-        except KeyboardInterrupt as exc:
-            store.close()
-            kept = len(store.read_journal()[0])  # what is on disk, wherever the signal landed
-            print(
-                f"softcontact-bench: interrupted; {kept} of {len(tasks)} episodes "
-                f"are in {store.journal} (--resume continues from them)",
-                file=sys.stderr,
-            )
-            return _interrupt_code(exc)
-        finally:
-            store.close()
-        rows = [fresh[t.key] if t.key in fresh else done[t.key] for t in tasks]
-        for r, score in zip(rows, episode_scores(rows), strict=True):
-            r["score"] = score
-        # the rows as the file holds them, whether they were run now or reused
-        rows = [store.roundtrip(r) for r in rows]
-        store.finish(rows)
-        summary = aggregate(rows)
-        cols = list(summary[0])
-        write_text_atomic(out / "summary.csv", _csv_text(summary, cols))
-        agents = _agent_table(cfg, agents_dir)
-        ranks = {
-            b: ranking(summary, b, cfg.scenario_labels, rows, cfg.stress_scenarios)
-            for b in cfg.backends
-        }
-        result = {
-            "command": command,
-            "config": {
-                "name": cfg.name,
-                "digest": digest,
-                "scenarios": cfg.scenarios,
-                "backends": to_dict(cfg.backends),
-                "policies": cfg.policies,
-                "agents": to_dict(cfg.agents),
-                "scenario_overrides": cfg.scenario_overrides,
-                "settle_s": cfg.settle_s,
-                "stress": cfg.stress,
-                "score": {"low": LOW, "high": HIGH, "reference": REFERENCE},
-            },
-            "ranking": ranks,
-            "summary": summary,
-            "agents": agents,
-        }
-        write_text_atomic(out / "summary.json", json.dumps(result, indent=2, default=float))
-        fig = Path(args.figures) / "rmse.png" if args.figures else None
-        curves = False  # whether the learning curves were drawn (not without agents)
-        if fig is not None:
-            import matplotlib
-
-            matplotlib.use("Agg")  # the CLI draws to files (never in library functions)
-            figure(cfg, summary, fig)
-            score_figure(cfg, ranks, fig.with_name("score.png"))
-            trace_figure(cfg, summary, agents_dir, fig.with_name("traces.png"))
-            curves = learning_curve_figure(cfg, agents_dir, fig.with_name("learning_curves.png"))
-        paths = [out / "LEADERBOARD.md"] + ([Path(args.markdown)] if args.markdown else [])
-        # each file once (the default --markdown is DIR/LEADERBOARD.md)
-        paths = list({os.path.abspath(p): p for p in paths}.values())
-        for path in paths:
-            # the figures' links are relative to the folder of the Markdown file that holds them
-            link = os.path.relpath(fig, path.parent) if fig is not None else None
-            md = markdown(cfg, summary, agents, command, link, digest, ranks, curves)
-            write_text_atomic(path, md + "\n")
-        print(md)
-        print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
-        failures = [r for r in rows if r["failed"]]
-        for r in failures:
-            print(
-                f"softcontact-bench: episode failed: {r['policy']} on {r['scenario']} "
-                f"({r['backend']}, seed {r['seed']}): {r['failed']}",
-                file=sys.stderr,
-            )
-        return 1 if failures else 0
+        return 1
     finally:
         lock.release()
+
+
+def _run(args, cfg: BenchmarkConfig, tasks, store: EpisodeStore, digest: str, command, t0):
+    """The episodes not reused, then the tables and figures; the exit code."""
+    out, agents_dir = Path(args.out), Path(args.agents_dir)
+    keys = {t.key for t in tasks}
+    done: dict[tuple, dict] = {}
+    if args.resume:
+        reusable, notes = store.read()
+        for note in notes:
+            print(f"note: {note}", flush=True)
+        for r in reusable:
+            key = (r["policy"], r["scenario"], r["backend"], r["seed"])
+            # failed episodes are run again
+            if r["config"] == digest and not r["failed"] and key in keys:
+                why = implausible(r)
+                if why is not None:  # a row that parses but cannot be true
+                    print(f"note: dropped the reused row of {key}: {why}; it runs again")
+                    continue
+                done.setdefault(key, r)
+    todo = [t for t in tasks if t.key not in done]
+    print(
+        f"{len(tasks)} episodes ({len(tasks) - len(todo)} reused), {args.jobs} job(s)",
+        flush=True,
+    )
+    fresh: dict[tuple, dict] = {}
+
+    def save(task: EpisodeTask, row: dict) -> None:
+        # exactly what a resumed run will read back; durable before the next episode lands
+        row = store.roundtrip({**row, "config": digest})
+        store.append(row)
+        fresh[task.key] = row
+
+    store.start([done[t.key] for t in tasks if t.key in done])
+    try:
+        run_tasks(
+            todo,
+            args.jobs,
+            not args.no_progress,
+            args.ray,
+            on_result=save,
+            batch=not args.no_batch,
+        )
+    except KeyboardInterrupt as exc:
+        store.close()
+        kept = len(store.read_journal()[0])  # what is on disk, wherever the signal landed
+        print(
+            f"softcontact-bench: interrupted; {kept} of {len(tasks)} episodes "
+            f"are in {store.journal} (--resume continues from them)",
+            file=sys.stderr,
+        )
+        return _interrupt_code(exc)
+    finally:
+        store.close()
+    rows = [fresh[t.key] if t.key in fresh else done[t.key] for t in tasks]
+    for r, score in zip(rows, episode_scores(rows), strict=True):
+        r["score"] = score
+    # the rows as the file holds them, whether they were run now or reused
+    rows = [store.roundtrip(r) for r in rows]
+    store.finish(rows)
+    summary = aggregate(rows)
+    cols = list(summary[0])
+    write_text_atomic(out / "summary.csv", _csv_text(summary, cols))
+    agents = _agent_table(cfg, agents_dir)
+    ranks = {
+        b: ranking(summary, b, cfg.scenario_labels, rows, cfg.stress_scenarios)
+        for b in cfg.backends
+    }
+    result = {
+        "command": command,
+        "config": {
+            "name": cfg.name,
+            "digest": digest,
+            "scenarios": cfg.scenarios,
+            "backends": to_dict(cfg.backends),
+            "policies": cfg.policies,
+            "agents": to_dict(cfg.agents),
+            "scenario_overrides": cfg.scenario_overrides,
+            "settle_s": cfg.settle_s,
+            "stress": cfg.stress,
+            "score": {"low": LOW, "high": HIGH, "reference": REFERENCE},
+        },
+        "ranking": ranks,
+        "summary": summary,
+        "agents": agents,
+    }
+    write_text_atomic(out / "summary.json", json.dumps(result, indent=2, default=float))
+    fig = Path(args.figures) / "rmse.png" if args.figures else None
+    curves = False  # whether the learning curves were drawn (not without agents)
+    late: list[str] = []  # what went wrong after the episodes, with the tables still written
+    if fig is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")  # the CLI draws to files (never in library functions)
+        figure(cfg, summary, fig)
+        score_figure(cfg, ranks, fig.with_name("score.png"))
+        trace_figure(cfg, summary, agents_dir, fig.with_name("traces.png"))
+        try:
+            curves = learning_curve_figure(cfg, agents_dir, fig.with_name("learning_curves.png"))
+        except ValueError as exc:  # an agent's evaluations.npz changed since the preflight
+            late.append(f"learning curves not drawn: {exc}")
+    paths = [out / "LEADERBOARD.md"] + ([Path(args.markdown)] if args.markdown else [])
+    # each file once (the default --markdown is DIR/LEADERBOARD.md)
+    paths = list({os.path.abspath(p): p for p in paths}.values())
+    for path in paths:
+        # the figures' links are relative to the folder of the Markdown file that holds them
+        link = os.path.relpath(fig, path.parent) if fig is not None else None
+        md = markdown(cfg, summary, agents, command, link, digest, ranks, curves)
+        write_text_atomic(path, md + "\n")
+    print(md)
+    print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
+    failures = [r for r in rows if r["failed"]]
+    for r in failures:
+        print(
+            f"softcontact-bench: episode failed: {r['policy']} on {r['scenario']} "
+            f"({r['backend']}, seed {r['seed']}): {r['failed']}",
+            file=sys.stderr,
+        )
+    for line in late:
+        print(f"softcontact-bench: {line}", file=sys.stderr)
+    return 1 if failures or late else 0
 
 
 if __name__ == "__main__":

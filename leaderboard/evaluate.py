@@ -36,8 +36,15 @@ from typing import Any
 import numpy as np
 
 from leaderboard.entries import PolicyEntry, resolve_policy
-from leaderboard.episodes import METRICS
-from softcontact_env.tools.io import atomic_output, hold_folder, shell_join, write_text_atomic
+from leaderboard.episodes import METRICS, _one_line
+from softcontact_env.tools.io import (
+    atomic_output,
+    file_problem,
+    folder_problem,
+    hold_folder,
+    shell_join,
+    write_text_atomic,
+)
 
 __all__ = ["EVAL_COLUMNS", "evaluate", "trace_figure", "main"]
 
@@ -50,6 +57,9 @@ EVAL_COLUMNS = (
     "unsafe",
     "unsafe_cause",
 )
+#: the files a run writes into --out
+OUT_FILES = ("episodes.csv", "summary.json", "trace.png")
+
 #: the numeric columns averaged over seeds
 MEAN_COLUMNS = EVAL_COLUMNS[:8]
 
@@ -66,7 +76,9 @@ def evaluate(
     """One episode per seed of ``entry`` on ``scenario``/``backend`` (a fresh env and policy
     each, like the leaderboard); returns one metrics row per seed (with ``seed`` and
     ``kind``) and the first seed's :class:`~softcontact_env.rollout.RolloutResult` with its
-    per-step trace. ``ValueError`` if the env or policy cannot be built."""
+    per-step trace. ``ValueError`` if the env cannot be built, and naming the entry, the
+    seed and the error when the policy cannot be built or fails in its episode (raises in
+    ``reset``/``act``, returns a non-finite action)."""
     from tqdm import tqdm
 
     from softcontact_env.envs import SoftContactEnv
@@ -81,6 +93,11 @@ def evaluate(
         try:
             policy, kind = entry.build(env)
             result = rollout(env, policy, seed, settle_s=settle_s, trace=i == 0)
+        except Exception as exc:  # whatever the user's code raises: one line, not a traceback
+            raise ValueError(
+                f"policy {entry.label} on {scenario} ({backend}, seed {seed}) failed: "
+                f"{_one_line(exc)}"
+            ) from exc
         finally:
             env.close()
         if i == 0:
@@ -219,6 +236,16 @@ def main(argv: list[str] | None = None) -> int:
         seeds = _seeds(args.seeds, args.scenario)
         name = Path(args.scenario).stem
         out = Path(args.out or f"results/eval/{entry.label}_{name}")
+        # every output checked before any episode runs
+        if out.is_file():
+            raise ValueError(f"--out {out}: is a file, not a folder")
+        for opt, why in [
+            ("--out", folder_problem(out)),
+            *[("--out", file_problem(out / f)) for f in OUT_FILES],
+            ("--video", file_problem(args.video) if args.video is not None else None),
+        ]:
+            if why is not None:
+                raise ValueError(f"{opt} {why}")
         # one run per output folder: a second run into it exits here, naming the first
         lock = hold_folder(out, "softcontact-eval", command)
     except ValueError as exc:
@@ -226,6 +253,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return _run_held(args, entry, name, out, seeds, overrides, sc, command, t0)
+    except OSError as exc:  # a full disk, a folder removed while it ran
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(
+            f"softcontact-eval: {where}{exc.strerror or exc}; the outputs in {out}/ are the "
+            "ones written before it (run again to write them all)",
+            file=sys.stderr,
+        )
+        return 1
     finally:
         lock.release()
 

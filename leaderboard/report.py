@@ -29,6 +29,7 @@ __all__ = [
     "score_figure",
     "trace_figure",
     "learning_curve_figure",
+    "read_evaluations",
 ]
 
 
@@ -567,14 +568,11 @@ def learning_curve_figure(cfg: BenchmarkConfig, agents_dir: Path, path: Path) ->
 
     curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     for algo, seed in cfg.agent_runs:
-        f = agents_dir / f"{algo}-seed{seed}" / "evaluations.npz"
-        if not f.is_file():
+        d = read_evaluations(agents_dir / f"{algo}-seed{seed}")
+        if d is None:
             continue
-        with np.load(f, allow_pickle=False) as d:
-            if "rmse_n" not in d.files or d["rmse_n"].size == 0:
-                continue
-            rmse = np.where(d["unsafe"], np.nan, d["rmse_n"])
-            curves.setdefault(algo, []).append((d["timesteps"], _nanmean(rmse, 1)))
+        rmse = np.where(d["unsafe"], np.nan, d["rmse_n"])
+        curves.setdefault(algo, []).append((d["timesteps"], _nanmean(rmse, 1)))
     if not curves:
         return False
     fig, axes = plt.subplots(1, len(curves), figsize=(4.2 * len(curves), 3.3), squeeze=False)
@@ -596,6 +594,59 @@ def learning_curve_figure(cfg: BenchmarkConfig, agents_dir: Path, path: Path) ->
         fig.savefig(tmp, dpi=100)
     plt.close(fig)
     return True
+
+
+def read_evaluations(run_dir: str | Path) -> dict[str, np.ndarray] | None:
+    """The periodic evaluations of the run folder ``run_dir`` (``evaluations.npz``: the
+    arrays ``timesteps`` (env steps), ``rmse_n`` (N) and ``unsafe``, one row per
+    evaluation), or None when the file is missing or holds no RMSE.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        An agent's run folder.
+
+    Returns
+    -------
+    dict or None
+        ``timesteps`` (n,), ``rmse_n`` (n, episodes) and ``unsafe`` (n, episodes).
+
+    Raises
+    ------
+    ValueError
+        Naming the file, when it is not a readable npz or its arrays do not fit together.
+    """
+    import zipfile
+
+    path = Path(run_dir) / "evaluations.npz"
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            if "rmse_n" not in d.files:
+                return None
+            out = {k: np.asarray(d[k]) for k in ("timesteps", "rmse_n", "unsafe") if k in d}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise ValueError(
+            f"{path}: not a readable npz ({type(exc).__name__}: {exc}); delete the run "
+            "folder or pass --retrain"
+        ) from None
+    if out["rmse_n"].size == 0:
+        return None
+    missing = [k for k in ("timesteps", "unsafe") if k not in out]
+    if missing:
+        raise ValueError(f"{path}: has no {missing[0]!r} array")
+    n = out["timesteps"].shape[0] if out["timesteps"].ndim == 1 else -1
+    if out["rmse_n"].ndim != 2 or out["rmse_n"].shape[0] != n:
+        raise ValueError(
+            f"{path}: rmse_n has shape {out['rmse_n'].shape}, expected ({n}, episodes) for "
+            f"its {n} timesteps"
+        )
+    if out["unsafe"].shape != out["rmse_n"].shape:
+        raise ValueError(
+            f"{path}: unsafe has shape {out['unsafe'].shape}, expected {out['rmse_n'].shape}"
+        )
+    return out
 
 
 def _nanmean(a: np.ndarray, axis: int) -> np.ndarray:

@@ -14,7 +14,15 @@ import shlex
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["hold_folder", "atomic_output", "write_text_atomic", "shell_join", "code_span"]
+__all__ = [
+    "hold_folder",
+    "atomic_output",
+    "write_text_atomic",
+    "shell_join",
+    "code_span",
+    "folder_problem",
+    "file_problem",
+]
 
 
 @contextlib.contextmanager
@@ -31,6 +39,55 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def folder_problem(folder: str | os.PathLike) -> str | None:
+    """Why files cannot be created in ``folder`` (made, with its parents, if missing), or
+    None if they can: a preflight check before a run's work, so a bad output is found before
+    any of it is done.
+
+    Parameters
+    ----------
+    folder : str or PathLike
+        The output folder.
+
+    Returns
+    -------
+    str or None
+        ``"<folder>: not writable (<reason>)"``, or None.
+    """
+    import tempfile
+
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".softcontact-write-test-"):
+            pass
+    except OSError as exc:
+        return f"{folder}: not writable ({exc.strerror or exc})"
+    return None
+
+
+def file_problem(path: str | os.PathLike) -> str | None:
+    """Why the file ``path`` cannot be written (a folder in its place, an existing file that
+    is read-only, a parent folder that cannot be made or written), or None if it can.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The output file.
+
+    Returns
+    -------
+    str or None
+        One line naming ``path``, or None.
+    """
+    path = Path(path)
+    if path.is_dir():
+        return f"{path}: is a folder, not a file"
+    if path.exists() and not os.access(path, os.W_OK):
+        return f"{path}: not writable (an existing read-only file)"
+    return folder_problem(path.parent)
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:
