@@ -194,6 +194,10 @@ def _set_keys(block: HyperparamBlock) -> dict[str, Any]:
     return out
 
 
+#: the most observations an agent stacks (``frame_stack``): the stack is a buffer of
+#: n_envs x frame_stack observations, so a typo's extra zeros would be a ``MemoryError``
+MAX_FRAME_STACK = 1024
+
 #: open/closed bounds of numeric hyperparameters: (low, high, low included, high included)
 BOUNDS = {
     "gamma": (0.0, 1.0, False, True),
@@ -214,8 +218,16 @@ BOUNDS = {
     "total_timesteps": (1, math.inf, True, False),
     "eval_freq": (1, math.inf, True, False),
     "n_eval_episodes": (1, math.inf, True, False),
-    "frame_stack": (1, math.inf, True, False),
+    "frame_stack": (1, MAX_FRAME_STACK, True, True),
 }
+
+
+def _finite(v) -> bool:
+    """``v`` is a finite number (an int beyond the largest float is not: it overflows)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def _check_hyperparams(hp: dict) -> None:
@@ -226,8 +238,9 @@ def _check_hyperparams(hp: dict) -> None:
             continue  # SAC's learned entropy coefficient
         if not isinstance(v, (int, float)):
             continue  # not set, or train_freq as (n, "episode")
-        if not math.isfinite(v):
-            raise ValueError(f"{key}={v!r}: must be a finite number")
+        if not _finite(v):
+            text = f"<an integer of {v.bit_length()} bits>" if isinstance(v, int) else repr(v)
+            raise ValueError(f"{key}={text}: must be a finite number")
         if (v < lo or (v == lo and not lo_in)) or (v > hi or (v == hi and not hi_in)):
             interval = f"{'[' if lo_in else '('}{lo}, {hi}{']' if hi_in else ')'}"
             raise ValueError(f"{key}={v!r}: must lie in {interval}")

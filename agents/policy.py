@@ -66,11 +66,17 @@ def read_run_config(run_dir: str | Path) -> dict:
 
 def _parse_run_config(path: Path) -> dict:
     from agents.algos import ALGOS
+    from softcontact_env.config.yaml_io import safe_load_bounded
+    from softcontact_env.tools.io import read_bounded
 
     try:
-        meta = yaml.safe_load(path.read_bytes().decode("utf-8"))
+        meta = safe_load_bounded(read_bounded(path, "config.yaml").decode("utf-8"))
     except (UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise ValueError(f"{path}: not a readable YAML file ({type(exc).__name__})") from None
+        why = getattr(exc, "problem", None) if isinstance(exc, yaml.YAMLError) else None
+        detail = f": {why}" if why and "nested deeper" in why else ""
+        raise ValueError(
+            f"{path}: not a readable YAML file ({type(exc).__name__}{detail})"
+        ) from None
     hp = meta.get("hyperparams") if isinstance(meta, dict) else None
     if not isinstance(hp, dict):
         raise ValueError(f"{path}: has no 'hyperparams' mapping")
@@ -294,8 +300,13 @@ class LearnedPolicy:
                 f"{hp['action_mode']!r}"
             )
         self.action_mode = mode
-        if not (isinstance(self.frame_stack, int) and self.frame_stack >= 1):
-            raise ValueError(f"{run / 'config.yaml'}: frame_stack={self.frame_stack!r}")
+        from agents.hyperparams import MAX_FRAME_STACK
+
+        if not (isinstance(self.frame_stack, int) and 1 <= self.frame_stack <= MAX_FRAME_STACK):
+            raise ValueError(
+                f"{run / 'config.yaml'}: frame_stack={self.frame_stack!r}: must be an integer "
+                f"in [1, {MAX_FRAME_STACK}]"
+            )
         residual = hp.get("residual", "none")
         self.base = None
         if residual != "none":

@@ -182,21 +182,30 @@ def _csv(rows: list[dict]) -> str:
 
 
 def _seeds(text: str, scenario: str) -> list[int]:
-    from leaderboard.suite import episode_seeds
+    from leaderboard.suite import MAX_EPISODE_SEEDS, episode_seeds
 
+    if len(text) > 20 * MAX_EPISODE_SEEDS:
+        raise ValueError(f"--seeds: {len(text)} characters, more than {MAX_EPISODE_SEEDS} seeds")
     try:
         if "," in text:
             seeds = [int(s) for s in text.split(",")]
-            if any(s < 0 for s in seeds):
+            if any(not 0 <= s < 2**32 for s in seeds):
                 raise ValueError
+            if len(seeds) > MAX_EPISODE_SEEDS:
+                raise ValueError(f"--seeds: {len(seeds)} seeds, at most {MAX_EPISODE_SEEDS}")
             return seeds
         n = int(text)
-    except ValueError:
+    except ValueError as exc:
+        if str(exc).startswith("--seeds"):
+            raise
         raise ValueError(
-            f"--seeds={text!r}: a count (5) or a comma-separated list of seeds >= 0 (0,3,7)"
+            f"--seeds={text[:40]!r}: a count (5) or a comma-separated list of seeds in "
+            "[0, 2**32) (0,3,7)"
         ) from None
     if n < 1:
         raise ValueError(f"--seeds={text!r}: the count must be >= 1")
+    if n > MAX_EPISODE_SEEDS:
+        raise ValueError(f"--seeds={text!r}: the count must be <= {MAX_EPISODE_SEEDS}")
     return episode_seeds(scenario, n)
 
 

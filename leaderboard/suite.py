@@ -63,6 +63,15 @@ class EpisodeTask:
         return (policy_label(self.policy), self.reported_scenario, self.backend, self.seed)
 
 
+#: the most episodes per scenario and policy on one backend (``backends.<name>.seeds``,
+#: ``softcontact-eval --seeds``): a bound that no real run reaches, and a typo's ten zeros
+#: a one-line error instead of a ``MemoryError``
+MAX_EPISODE_SEEDS = 10_000
+
+#: the most training seeds per agent (``agents.seeds``)
+MAX_TRAINING_SEEDS = 1_000
+
+
 @dataclass(frozen=True)
 class BackendRuns:
     """How many episodes each scenario and policy gets on one backend.
@@ -78,6 +87,10 @@ class BackendRuns:
     def validate(self, path: str) -> None:
         if self.seeds < 1:
             raise ValueError(f"{path}.seeds={self.seeds!r}: must be an integer >= 1")
+        if self.seeds > MAX_EPISODE_SEEDS:
+            raise ValueError(
+                f"{path}.seeds={self.seeds!r}: must be an integer <= {MAX_EPISODE_SEEDS}"
+            )
 
 
 @dataclass(frozen=True)
@@ -109,9 +122,15 @@ class AgentsConfig:
         for i, a in enumerate(self.algos):
             if a not in names:
                 raise ValueError(f"{path}.algos[{i}]={a!r}: is not one of the agents {names}")
+        if len(self.seeds) > MAX_TRAINING_SEEDS:
+            raise ValueError(
+                f"{path}.seeds: {len(self.seeds)} training seeds, at most {MAX_TRAINING_SEEDS}"
+            )
         for i, s in enumerate(self.seeds):
             if s < 0:
                 raise ValueError(f"{path}.seeds[{i}]={s!r}: must be an integer >= 0")
+            if s >= 2**32:
+                raise ValueError(f"{path}.seeds[{i}]={s!r}: must be an integer < 2**32")
         for a in self.algos:  # bad overrides and budgets fail here, not after training
             try:
                 load_hyperparams(a, self.hyperparams, dict(self.overrides), self.budget)

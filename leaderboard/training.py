@@ -9,7 +9,7 @@ import os
 from pathlib import Path
 
 from leaderboard.suite import BenchmarkConfig
-from softcontact_env.tools.io import shell_join
+from softcontact_env.tools.io import load_json_bounded, read_bounded, shell_join
 from softcontact_env.tools.parallel import parallel_map
 
 __all__ = [
@@ -61,10 +61,10 @@ def read_train_json(run_dir: str | os.PathLike, keys=tuple(TRAIN_JSON)) -> dict:
     ``keys`` checked; ``ValueError`` naming the file and what is wrong."""
     path = Path(run_dir) / "train.json"
     try:
-        info = json.loads(path.read_bytes().decode("utf-8"))
+        info = load_json_bounded(read_bounded(path, "train.json").decode("utf-8"), str(path))
     except FileNotFoundError:
         raise ValueError(f"{path}: no such file (the agent was not trained)") from None
-    except (UnicodeDecodeError, ValueError) as exc:
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(
             f"{path}: not valid JSON ({type(exc).__name__}); delete the run folder or pass "
             "--retrain"

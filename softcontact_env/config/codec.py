@@ -26,7 +26,10 @@ __all__ = ["convert", "from_dict", "to_dict", "set_dotted", "parse_set", "replac
 
 
 def _fail(path: str, value: Any, why: str) -> None:
-    raise ValueError(f"{path}={value!r}: {why}")
+    # repr of an int of more than 4300 digits raises (sys.int_info.str_digits_check_threshold)
+    big = isinstance(value, int) and abs(value) >= 10**30
+    text = f"<an integer of {value.bit_length()} bits>" if big else repr(value)
+    raise ValueError(f"{path}={text}: {why}")
 
 
 def _is_number(value: Any) -> bool:
@@ -119,7 +122,10 @@ def convert(tp: Any, value: Any, path: str) -> Any:
             return float(value.replace("_", ""))
         if not _is_number(value):
             _fail(path, value, "must be a number")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond the largest float
+            _fail(path, value, "is too large for a float")
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             _fail(path, value, "must be an integer")

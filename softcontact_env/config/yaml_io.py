@@ -12,11 +12,40 @@ from typing import Any
 
 import yaml
 
-__all__ = ["load_yaml", "read_yaml_file"]
+from softcontact_env.tools.io import MAX_NESTING, read_bounded
+
+__all__ = ["load_yaml", "read_yaml_file", "safe_load_bounded"]
 
 
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads ``5e3`` and ``1.0e-3`` as floats (YAML 1.2 style)."""
+class _DepthLimited:
+    """A YAML loader mixin: nesting deeper than :data:`MAX_NESTING` levels is a
+    ``ComposerError`` at the node that goes too deep (PyYAML composes recursively: without
+    the limit, deep nesting is a ``RecursionError``)."""
+
+    _depth = 0
+
+    def compose_node(self, parent, index):
+        self._depth += 1
+        try:
+            if self._depth > MAX_NESTING:
+                raise yaml.composer.ComposerError(
+                    None,
+                    None,
+                    f"nested deeper than {MAX_NESTING} levels",
+                    self.peek_event().start_mark,
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+class _SafeBounded(_DepthLimited, yaml.SafeLoader):
+    """PyYAML's SafeLoader with the nesting limit."""
+
+
+class _Loader(_DepthLimited, yaml.SafeLoader):
+    """SafeLoader that also reads ``5e3`` and ``1.0e-3`` as floats (YAML 1.2 style), with
+    the nesting limit."""
 
 
 _Loader.add_implicit_resolver(
@@ -73,12 +102,22 @@ def load_yaml(text: str, source: str = "YAML"):
         raise ValueError(f"{source}{where}: {' '.join(str(what).split())}") from None
 
 
+def safe_load_bounded(text: str, source: str = "YAML") -> Any:
+    """``yaml.safe_load(text)`` as it is (YAML 1.1 resolution, the last of duplicate keys
+    wins) but with the nesting limit: ``yaml.YAMLError`` on a syntax error or nesting deeper
+    than :data:`~softcontact_env.tools.io.MAX_NESTING` levels. For files other tools wrote
+    (a run folder's ``config.yaml``), read as those tools read them."""
+    return yaml.load(text, Loader=_SafeBounded)
+
+
 def read_yaml_file(path: str | Path, field_name: str = "file") -> Any:
     """Parse a YAML file with :func:`load_yaml`; ``ValueError`` naming ``field_name`` and the
-    file if it is missing, binary, not UTF-8, or not valid YAML."""
+    file if it is missing, larger than
+    :data:`~softcontact_env.tools.io.MAX_INPUT_BYTES`, binary, not UTF-8, nested deeper
+    than :data:`~softcontact_env.tools.io.MAX_NESTING` levels, or not valid YAML."""
     path = Path(path)
     try:
-        raw = path.read_bytes()
+        raw = read_bounded(path, field_name)
     except OSError as exc:
         raise ValueError(f"{field_name}={str(path)!r}: cannot be read ({exc.strerror})") from None
     if b"\x00" in raw:

@@ -22,7 +22,19 @@ __all__ = [
     "code_span",
     "folder_problem",
     "file_problem",
+    "MAX_INPUT_BYTES",
+    "MAX_NESTING",
+    "read_bounded",
+    "nesting_depth",
+    "load_json_bounded",
 ]
+
+#: the largest file the tools read as a setting (a scenario or benchmark YAML, a run
+#: folder's config.yaml or train.json), in bytes: more is refused, never read to the end
+MAX_INPUT_BYTES = 16 * 1024 * 1024
+
+#: the deepest nesting of lists and mappings a settings file may hold
+MAX_NESTING = 64
 
 
 @contextlib.contextmanager
@@ -39,6 +51,76 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def read_bounded(
+    path: str | os.PathLike, field_name: str = "file", max_bytes: int = MAX_INPUT_BYTES
+) -> bytes:
+    """The bytes of the file ``path``, at most ``max_bytes`` of them: a larger file (or a
+    device such as ``/dev/zero`` that never ends) is a ``ValueError`` naming ``field_name``
+    and the limit, after reading ``max_bytes + 1`` bytes, never more.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file.
+    field_name : str
+        The option or field that named it, for the message.
+    max_bytes : int
+        The limit, in bytes.
+
+    Raises
+    ------
+    ValueError
+        The file is larger than ``max_bytes``.
+    OSError
+        It cannot be opened or read.
+    """
+    with open(path, "rb") as f:
+        data = f.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise ValueError(
+            f"{field_name}={str(path)!r}: larger than {max_bytes} bytes (the limit for a "
+            "settings file)"
+        )
+    return data
+
+
+def nesting_depth(obj, limit: int = MAX_NESTING) -> int:
+    """How deeply lists, tuples and mappings nest in ``obj`` (a scalar: 0, ``[1]``: 1),
+    counted without recursion and up to ``limit + 1`` (a deeper object stops the count)."""
+    depth, stack = 0, [(obj, 0)]
+    while stack:
+        item, d = stack.pop()
+        if isinstance(item, dict):
+            children = item.values()
+        elif isinstance(item, (list, tuple)):
+            children = item
+        else:
+            continue
+        depth = max(depth, d + 1)
+        if depth > limit:
+            return depth
+        stack.extend((c, d + 1) for c in children)
+    return depth
+
+
+def load_json_bounded(text: str | bytes, source: str, max_depth: int = MAX_NESTING):
+    """``json.loads(text)``, with nesting deeper than ``max_depth`` a ``ValueError`` naming
+    ``source`` (never a ``RecursionError``); invalid JSON raises ``json.JSONDecodeError``
+    (a ``ValueError``) as ``json.loads`` does."""
+    import json
+
+    try:
+        obj = json.loads(text)
+    except RecursionError:
+        obj = None
+        deep = True
+    else:
+        deep = nesting_depth(obj, max_depth) > max_depth
+    if deep:
+        raise ValueError(f"{source}: nested deeper than {max_depth} levels")
+    return obj
 
 
 def folder_problem(folder: str | os.PathLike) -> str | None:
