@@ -30,13 +30,30 @@ def estimate_record(
 
     Returns arrays of the record's length: ``stiffness`` (N/m), ``damping`` (N s/m),
     ``forgetting`` and ``error`` (N); and the filtered channels ``displacement_bp``,
-    ``force_bp``. The filter delays the estimate by ``(numtaps - 1) / 2`` samples.
+    ``force_bp``; ``skipped``, True where the estimator skipped the sample (beyond its
+    bounds, e.g. an RLS's ``max_abs_force_n``; the estimate holds its last value there). The
+    filter delays the estimate by ``(numtaps - 1) / 2`` samples.
+
+    ``ValueError`` naming the argument for a ``dt`` too coarse for ``band_hz`` (the band must
+    lie below the Nyquist frequency ``1 / (2 dt)``), a bad ``band_hz`` or bad records.
     """
     from scipy import signal
 
     from softcontact_env.physics.filters import bandpass_taps
 
     _check_positive("dt", dt)
+    try:
+        lo, hi = (float(b) for b in band_hz)
+    except (TypeError, ValueError):
+        raise ValueError(f"band_hz={band_hz!r}: must be two frequencies (Hz)") from None
+    if not (0.0 < lo < hi):
+        raise ValueError(f"band_hz={band_hz!r}: must satisfy 0 < low < high (Hz)")
+    if hi >= 0.5 / dt:
+        raise ValueError(
+            f"dt={dt!r}: samples at {1.0 / dt:.6g} Hz, too slow for band_hz={band_hz!r} (the "
+            f"band's upper edge must lie below the Nyquist frequency 1/(2 dt) = "
+            f"{0.5 / dt:.6g} Hz)"
+        )
     try:
         d = np.asarray(displacement_m, dtype=float)
         f = np.asarray(force_n, dtype=float)
@@ -57,12 +74,17 @@ def estimate_record(
     f_bp = signal.lfilter(taps, [1.0], f, zi=zi * f[0])[0]
     est = make_estimator(estimator, dt, **kwargs)
     out = {k: np.empty(d.size) for k in ("stiffness", "damping", "forgetting", "error")}
+    skipped = np.zeros(d.size, dtype=bool)
+    counts = hasattr(est, "n_skipped")
     for i in range(d.size):
+        before = int(np.sum(est.n_skipped)) if counts else 0
         est.update(d_bp[i], f_bp[i])
+        skipped[i] = counts and int(np.sum(est.n_skipped)) > before
         out["stiffness"][i] = float(est.stiffness)
         out["damping"][i] = float(est.damping)
         out["forgetting"][i] = float(np.mean(est.forgetting))
         out["error"][i] = float(est.error)
     out["displacement_bp"] = d_bp
     out["force_bp"] = f_bp
+    out["skipped"] = skipped
     return out

@@ -24,12 +24,22 @@ from baselines.estimators.base import (
 )
 
 __all__ = [
+    "MAX_ABS_DELTA_M",
+    "MAX_ABS_FORCE_N",
     "PRESETS",
     "balanced_j",
     "RLSAdaptiveForgetting",
     "RLSExponentialForgetting",
     "rls_ticks",
 ]
+
+#: the default bound on a sample's band-passed probe displacement, m: the probe moves about
+#: 5e-5 m, so a larger sample is a fault, skipped like a NaN (``max_abs_delta_m``)
+MAX_ABS_DELTA_M = 1.0
+
+#: the default bound on a sample's band-passed force, N: far beyond the wrist sensor's
+#: +/- 290 N range (``SensorConfig.saturation_n``), skipped like a NaN (``max_abs_force_n``)
+MAX_ABS_FORCE_N = 1e4
 
 #: Named parameter sets of :class:`RLSAdaptiveForgetting`.
 PRESETS = {
@@ -64,7 +74,8 @@ def balanced_j(excitation_hz: float, dt: float) -> np.ndarray:
 class _RLSBase(_Estimator):
     """Shared state and bookkeeping of the recursive least-squares estimators.
 
-    Every subclass's ``update`` skips non-finite samples (:meth:`_skip_nonfinite`); how many
+    Every subclass's ``update`` skips non-finite samples and samples beyond the bounds
+    ``max_abs_delta_m`` (m) and ``max_abs_force_n`` (N) (:meth:`_skip_nonfinite`); how many
     each estimator of the batch skipped is ``n_skipped``."""
 
     #: the state a skipped sample leaves unchanged
@@ -79,10 +90,12 @@ class _RLSBase(_Estimator):
     def _skip_nonfinite(update):
         """Wrap an RLS ``update`` so that a non-finite sample leaves the estimate as it was.
 
-        Where ``delta`` or ``force`` is NaN or infinite the estimator's state (``theta``, ``P``,
-        ``error``, ``forgetting``) is kept, the sample is counted in ``n_skipped`` and the next
-        sample only refills the regressor's previous value (``phi_k = [d_k, d_{k-1}]`` needs two
-        good samples in a row). One bad sample otherwise turns ``K`` into NaN for good."""
+        Where ``delta`` or ``force`` is NaN, infinite or absurd (``|delta| > max_abs_delta_m``
+        or ``|force| > max_abs_force_n``) the estimator's state (``theta``, ``P``, ``error``,
+        ``forgetting``) is kept, the sample is counted in ``n_skipped`` and the next sample
+        only refills the regressor's previous value (``phi_k = [d_k, d_{k-1}]`` needs two good
+        samples in a row). One bad sample otherwise turns ``K`` into NaN for good (a finite
+        1e154 squares to infinity in ``phi P phi^T``)."""
 
         import functools
 
@@ -90,7 +103,7 @@ class _RLSBase(_Estimator):
         def wrapper(self, delta, force):
             d = np.asarray(delta, dtype=float)
             f = np.asarray(force, dtype=float)
-            bad = ~(np.isfinite(d) & np.isfinite(f))
+            bad = ~self.usable(d, f)
             hold = bad | self._stale
             if not hold.any():
                 return update(self, d, f)
@@ -116,9 +129,15 @@ class _RLSBase(_Estimator):
         force_scale_n: float,
         batch_shape: tuple[int, ...],
         theta0: tuple[float, float] | None,
+        max_abs_delta_m: float = MAX_ABS_DELTA_M,
+        max_abs_force_n: float = MAX_ABS_FORCE_N,
     ):
         _check_positive("dt", dt)
         _check_positive("p0", p0)
+        _check_positive("max_abs_delta_m", max_abs_delta_m)
+        _check_positive("max_abs_force_n", max_abs_force_n)
+        self.max_abs_delta_m = float(max_abs_delta_m)
+        self.max_abs_force_n = float(max_abs_force_n)
         _check_positive("displacement_scale_m", displacement_scale_m)
         _check_positive("force_scale_n", force_scale_n)
         self.dt = float(dt)
@@ -143,6 +162,18 @@ class _RLSBase(_Estimator):
         self.n_updates = 0
         self.n_skipped = np.zeros(shape, dtype=int)
         self._stale = np.zeros(shape, dtype=bool)
+
+    def usable(self, delta, force) -> np.ndarray:
+        """Where a sample is one the estimator takes: ``delta`` (m) and ``force`` (N) finite
+        and within ``max_abs_delta_m`` and ``max_abs_force_n`` (elementwise, a bool array;
+        NaN compares False, so one comparison each covers both)."""
+        return (np.abs(delta) <= self.max_abs_delta_m) & (np.abs(force) <= self.max_abs_force_n)
+
+    @property
+    def skipped_samples(self) -> np.ndarray:
+        """``n_skipped``: the samples each estimator of the batch skipped (non-finite or
+        beyond the bounds)."""
+        return self.n_skipped
 
     def _regress(self, delta: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         delta = np.asarray(delta, dtype=float)
@@ -266,6 +297,11 @@ class RLSAdaptiveForgetting(_RLSBase):
         Leading shape of a batch of independent estimators.
     theta0 : (float, float), optional
         Initial ``[A, B]`` in N/m.
+    max_abs_delta_m, max_abs_force_n : float
+        A sample with ``|delta|`` above ``max_abs_delta_m`` (m) or ``|force|`` above
+        ``max_abs_force_n`` (N) is skipped as a non-finite one is (counted in ``n_skipped``):
+        defaults :data:`MAX_ABS_DELTA_M`, :data:`MAX_ABS_FORCE_N`, which no sample of a
+        working probe or sensor reaches.
     """
 
     def __init__(
@@ -282,6 +318,8 @@ class RLSAdaptiveForgetting(_RLSBase):
         batch_shape: tuple[int, ...] = (),
         theta0: tuple[float, float] | None = None,
         excitation_hz: float = 20.0,
+        max_abs_delta_m: float = MAX_ABS_DELTA_M,
+        max_abs_force_n: float = MAX_ABS_FORCE_N,
     ):
         if preset not in PRESETS:
             raise ValueError(f"preset={preset!r}: must be one of {sorted(PRESETS)}")
@@ -314,7 +352,7 @@ class RLSAdaptiveForgetting(_RLSBase):
         self.J = J
         self.e0 = float(e0)
         self.mu_bounds = (float(lo), float(hi))
-        super().__init__(dt, p0, d_s, f_s, batch_shape, theta0)
+        super().__init__(dt, p0, d_s, f_s, batch_shape, theta0, max_abs_delta_m, max_abs_force_n)
 
     def update(self, delta, force):
         """One tick: band-passed probe displacement ``delta`` (m) and force ``force`` (N)."""
@@ -334,7 +372,8 @@ class RLSExponentialForgetting(_RLSBase):
         P_{k+1} = P_bar_{k+1} / lambda
 
     with the trace of ``P`` capped at ``p_max`` (without excitation ``P`` would otherwise grow
-    as ``lambda^-k``: covariance wind-up).
+    as ``lambda^-k``: covariance wind-up). Samples beyond ``max_abs_delta_m`` (m) or
+    ``max_abs_force_n`` (N), or non-finite, are skipped (see :class:`RLSAdaptiveForgetting`).
     """
 
     def __init__(
@@ -347,13 +386,24 @@ class RLSExponentialForgetting(_RLSBase):
         force_scale_n: float = 1e-2,
         batch_shape: tuple[int, ...] = (),
         theta0: tuple[float, float] | None = None,
+        max_abs_delta_m: float = MAX_ABS_DELTA_M,
+        max_abs_force_n: float = MAX_ABS_FORCE_N,
     ):
         if not (0.0 < lam <= 1.0):
             raise ValueError(f"lam={lam!r}: must lie in (0, 1]")
         _check_positive("p_max", p_max)
         self.lam = float(lam)
         self.p_max = float(p_max)
-        super().__init__(dt, p0, displacement_scale_m, force_scale_n, batch_shape, theta0)
+        super().__init__(
+            dt,
+            p0,
+            displacement_scale_m,
+            force_scale_n,
+            batch_shape,
+            theta0,
+            max_abs_delta_m,
+            max_abs_force_n,
+        )
         self.forgetting = np.full(self.batch_shape, self.lam)
 
     def update(self, delta, force):
@@ -373,7 +423,8 @@ def rls_ticks(est: _RLSBase, delta, force, compiled: bool = True) -> np.ndarray:
     ``delta`` (m) and ``force`` (N) of shape (rows, ticks); returns each row's largest
     ``|error|`` (N; NaN never counts, as in ``update_ticks``). ``compiled``: each tick in the
     numba kernels of :mod:`baselines.estimators.kernels` (the same operations, bit for bit; a
-    tick with a non-finite sample, or after one, takes the estimator's numpy ``update``), else
+    tick with a sample the estimator skips (non-finite or beyond its bounds, see
+    :meth:`_RLSBase.usable`), or after one, takes the estimator's numpy ``update``), else
     the numpy ``update``."""
     # tick-major: each tick's column contiguous
     d = np.ascontiguousarray(np.asarray(delta, dtype=float).T)
@@ -382,7 +433,7 @@ def rls_ticks(est: _RLSBase, delta, force, compiled: bool = True) -> np.ndarray:
     worst = np.zeros(n)
     if d.shape[0] == 0:
         return worst
-    if compiled and not est._stale.any() and np.isfinite(d).all() and np.isfinite(f).all():
+    if compiled and not est._stale.any() and est.usable(d, f).all():
         return _rls_ticks_finite(est, d, f, worst)
     if compiled:
         from baselines.estimators import kernels
@@ -394,11 +445,7 @@ def rls_ticks(est: _RLSBase, delta, force, compiled: bool = True) -> np.ndarray:
         gj = est.g * est.J if adaptive else None
     for k in range(d.shape[0]):
         dk, fk = d[k], f[k]
-        if (
-            not compiled
-            or est._stale.any()
-            or not (np.isfinite(dk).all() and np.isfinite(fk).all())
-        ):
+        if not compiled or est._stale.any() or not est.usable(dk, fk).all():
             est.update(dk, fk)
             if compiled:
                 kernels.as_state(est)
@@ -433,7 +480,7 @@ def rls_ticks(est: _RLSBase, delta, force, compiled: bool = True) -> np.ndarray:
 
 
 def _rls_ticks_finite(est: _RLSBase, d: np.ndarray, f: np.ndarray, worst: np.ndarray):
-    """:func:`rls_ticks` of a step whose samples are all finite (and no row stale), tick-major
+    """:func:`rls_ticks` of a step whose samples are all usable (and no row stale), tick-major
     ``d``, ``f`` (ticks, rows): three kernel calls and numpy's ``tanh`` a tick."""
     from baselines.estimators import kernels
 
