@@ -25,8 +25,12 @@ uninterrupted run's).
 An episode that fails (the policy raises or returns a non-finite action, an agent's files do
 not load) is recorded with its error in the ``failed`` column and counted as unsafe; the run
 goes on and exits 1 at the end with one line per failure on stderr. Before any episode, a
-preflight checks that the output folders are writable and that every policy and agent builds
-on each backend's env (exit 2 with one line per problem).
+preflight checks that every output can be written (the folders writable, no folder where a
+file goes), that every input file the report reads parses (each agent's ``train.json`` and
+``evaluations.npz``) and that every policy and agent builds on each backend's env (exit 2
+with one line per problem). An ``OSError`` later (a full disk) is one line saying how many
+episodes are on disk and that ``--resume`` continues from them (exit 1). SIGTERM and SIGINT
+end the workers and print the same line (exit 143 and 130); a worker dies with its run.
 
 The command line is here; an episode is :mod:`leaderboard.episodes`', a cell's seeds stepped
 together :mod:`leaderboard.cells`', the agents' training :mod:`leaderboard.training`'s, the
