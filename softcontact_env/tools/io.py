@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shlex
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 __all__ = [
@@ -92,6 +92,7 @@ def nesting_depth(obj, limit: int = MAX_NESTING) -> int:
     depth, stack = 0, [(obj, 0)]
     while stack:
         item, d = stack.pop()
+        children: Iterable
         if isinstance(item, dict):
             children = item.values()
         elif isinstance(item, (list, tuple)):
