@@ -114,9 +114,12 @@ class VecMotionFeatures(VecEnvWrapper):
         The plain envs.
     reference : str
         ``predictive_ff`` (default), ``predictive_ff_lockin`` or ``adaptive_rls_ff``.
+    batch_estimators : bool
+        Step the references' RLS estimators as one batch (default); False: each its own (the
+        former form, for ``python -m softcontact_env.perf train``).
     """
 
-    def __init__(self, venv, reference: str = "predictive_ff"):
+    def __init__(self, venv, reference: str = "predictive_ff", batch_estimators: bool = True):
         from stable_baselines3.common.vec_env import DummyVecEnv
 
         from agents.vec_env import BatchedVecEnv
@@ -137,7 +140,7 @@ class VecMotionFeatures(VecEnvWrapper):
         policies = [m.policy for m in self.motion]
         # one batch for the references' RLS estimators (rows that can also step alone)
         alone = all(RowBatch.steps_rows_alone(p.estimator) for p in policies)
-        self._batches = share_estimators(policies) if alone else []
+        self._batches = share_estimators(policies) if alone and batch_estimators else []
         layout = envs[0].unwrapped.obs_layout
         self._disp, self._force = layout["probe_displacement"], layout["probe_force"]
         self._sent: np.ndarray | None = None

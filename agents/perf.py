@@ -19,7 +19,14 @@ What it measures, one JSON line per figure (:func:`softcontact_env.tools.perf.em
 * ``train_ppo_over_bare`` (x): their ratio, training / bare; the target of issue 25 is
   ``>= 0.25`` (the learner costing at most 3x the env);
 * ``train_sac_*``: the same for SAC at its shipped ``n_envs`` (16), timed after its
-  ``learning_starts`` (the gradient steps running).
+  ``learning_starts`` (the gradient steps running);
+* ``train_motion_features_env_steps_per_s`` (N = 16, the off-policy agents' n_envs):
+  ``observe_motion``'s env (:class:`agents.features.VecMotionFeatures`, one ``predictive_ff``
+  per sub-env) on the rows of the batched backend with the references' RLS estimators as one
+  batch (what ``softcontact-train`` builds), beside ``..._per_env_env_steps_per_s``, the
+  former form (a ``DummyVecEnv`` of single envs, each reference its own estimator), zero
+  actions (the tool in contact: the motion filter runs), the same steps in one run, and
+  ``train_motion_features_speedup`` (x), their ratio.
 
 Full mode times enough steps to include one episode end of every environment (all N
 reset in the same step, as in training: 450 steps of 20 ms for the shipped scenario), after
@@ -92,6 +99,7 @@ def bench_train(
         for n in sizes:
             rows += _bench_algo("ppo", n, scenario, quick, hyperparams)
         rows += _bench_algo("sac", None, scenario, quick, hyperparams)
+        rows += _bench_motion_features(16, scenario or "random_tissue", quick)
     finally:
         torch.set_num_threads(threads)
     return rows
@@ -187,3 +195,38 @@ def _bare_seconds(run: dict, n: int, first_seed: int, warm: int, timed: int) -> 
     for a in actions:
         env.step(a)
     return time.perf_counter() - t0
+
+
+def _bench_motion_features(n: int, scenario: str, quick: bool) -> list[dict]:
+    """``observe_motion``'s env on the batched rows against the former per-env form, the
+    same zero actions, one after the other (module docstring)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.features import VecMotionFeatures
+    from agents.vec_env import BatchedVecEnv
+    from softcontact_env.envs import SoftContactEnv
+
+    warm, timed = (20, 30) if quick else (100, 450)
+
+    def per_env():
+        return SoftContactEnv(scenario, backend="reduced", action_mode="gains_ff")
+
+    def seconds(venv) -> float:
+        venv.seed(0)
+        venv.reset()
+        a = np.zeros((n, 4), dtype=np.float32)
+        for _ in range(warm):
+            venv.step(a)
+        t0 = time.perf_counter()
+        for _ in range(timed):
+            venv.step(a)
+        return time.perf_counter() - t0
+
+    rows_s = seconds(VecMotionFeatures(BatchedVecEnv(scenario, n, "gains_ff")))
+    single_s = seconds(VecMotionFeatures(DummyVecEnv([per_env] * n), batch_estimators=False))
+    steps = n * timed
+    return [
+        emit("train_motion_features_env_steps_per_s", steps / rows_s, "env-steps/s", n),
+        emit("train_motion_features_per_env_env_steps_per_s", steps / single_s, "env-steps/s", n),
+        emit("train_motion_features_speedup", single_s / rows_s, "x", n),
+    ]

@@ -95,7 +95,12 @@ def test_the_train_figure_quick_on_tiny_settings(tmp_path, capsys):
         ("train_sac_env_steps_per_s", 16),
         ("train_bare_env_steps_per_s", 16),
         ("train_sac_over_bare", 16),
+        ("train_motion_features_env_steps_per_s", 16),
+        ("train_motion_features_per_env_env_steps_per_s", 16),
+        ("train_motion_features_speedup", 16),
     ]
+    rows_f, single_f, speedup = rows[6:9]
+    assert speedup["value"] == pytest.approx(rows_f["value"] / single_f["value"], rel=1e-4)
     for k in (0, 3):
         train, bare, ratio = rows[k : k + 3]
         assert train["unit"] == bare["unit"] == "env-steps/s" and ratio["unit"] == "x"
