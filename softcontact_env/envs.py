@@ -18,10 +18,40 @@ from softcontact_env.backends.reduced import Backend, ReducedBackend
 from softcontact_env.config import ScenarioConfig, load_scenario
 from softcontact_env.task import ACTION_MODES
 
-__all__ = ["SoftContactEnv", "SoftContactVectorEnv", "make_backend", "resolve_scenario", "BACKENDS"]
+__all__ = [
+    "SoftContactEnv",
+    "SoftContactVectorEnv",
+    "make_backend",
+    "make_vector_env",
+    "resolve_scenario",
+    "BACKENDS",
+    "DEFAULT_BACKEND",
+    "resolve_autoreset_mode",
+]
 
 BACKENDS = ("reduced", "pybullet")
+#: the backend of ``gym.make(ID)`` and of ``gym.make_vec(ID)`` in every vectorization mode
+#: (the IDs ``SoftContact/<Name>-Reduced-v0`` and ``-Arm-v0`` fix their own)
 DEFAULT_BACKEND = "pybullet"
+
+
+def resolve_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
+    """Gymnasium's :class:`~gymnasium.vector.AutoresetMode` from itself, its value
+    (``"NextStep"``, ``"SameStep"``, ``"Disabled"``) or its name in any case (``"same_step"``).
+
+    Raises
+    ------
+    ValueError
+        ``autoreset_mode`` names no mode.
+    """
+    if isinstance(mode, AutoresetMode):
+        return mode
+    if isinstance(mode, str):
+        for member in AutoresetMode:
+            if mode in (member.value, member.name) or mode.upper() == member.name:
+                return member
+    names = [m.name for m in AutoresetMode]
+    raise ValueError(f"autoreset_mode={mode!r}: must be an AutoresetMode or one of {names}")
 
 
 def resolve_scenario(
@@ -300,8 +330,17 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
         "    ``num_envs`` environments step in one call: up to ``ReducedBackend.ROWS_MAX`` (256)\n"
         "    as compiled single-environment rows, more in one set of numpy operations (the same\n"
         "    numbers bit for bit; ``python -m softcontact_env.perf reduced`` times both); sub-environment ``i``\n"
-        "    equals ``SoftContactEnv(backend='reduced')`` reset with seed ``seed + i``. Autoreset\n"
-        "    is NEXT_STEP: the step after an episode ends resets that sub-environment.\n"
+        "    equals ``SoftContactEnv(backend='reduced')`` reset with seed ``seed + i``.\n\n"
+        "    ``autoreset_mode`` (gymnasium's ``AutoresetMode`` or its name; also\n"
+        "    ``env.autoreset_mode`` and ``metadata['autoreset_mode']``) as gymnasium 1.x defines it:\n"
+        "    ``NEXT_STEP`` (default): the step after an episode ends resets that sub-environment\n"
+        "    (reward 0, not done, its reset info); ``SAME_STEP``: the step that ends an episode\n"
+        "    returns the reset observation and reset info, the last observation in\n"
+        "    ``info['final_obs']`` (object array, ``None`` where ``info['_final_obs']`` is False)\n"
+        "    and the last step's info in ``info['final_info']`` (masked by ``_final_info`` and its\n"
+        "    own ``_key`` masks); ``DISABLED``: no reset, ``reset(options={'reset_mask': done})``\n"
+        "    resets the ended ones and stepping an ended one raises ``ResetNeeded``. Episode\n"
+        "    statistics: ``gymnasium.wrappers.vector.RecordEpisodeStatistics`` (every mode).\n"
         + _DOC_TABLE
     )
 
@@ -312,6 +351,7 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
         num_envs: int = 1,
         scenario: str | ScenarioConfig = "static_cubes",
         backend: str = "reduced",
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         action_mode: str = "gains",
         force_desired_n: float | None = None,
         duration_s: float | None = None,
@@ -328,6 +368,8 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
             )
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r}: the reduced vector env does not render")
+        self.autoreset_mode = resolve_autoreset_mode(autoreset_mode)
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self.scenario = resolve_scenario(
             scenario, overrides, force_desired_n, duration_s, decision_ticks
         )
@@ -361,17 +403,28 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
             if seeds[i] is not None:
                 self._rngs[i], _ = seeding.np_random(seeds[i])
             self._obs[i] = self.sim.reset(i, self._rngs[i])
-        self._needs_reset[:] = False
+        if mask is None:
+            self._needs_reset[:] = False
+        else:  # the others keep their state (an ended one still resets, as in SyncVectorEnv)
+            self._needs_reset[np.asarray(mask, bool)] = False
         # with a reset_mask the others keep running: only the reset ones report
         reported = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
         return self._obs.copy(), _masked(self.sim.reset_info(), reported)
 
     def step(self, actions):
+        if self.autoreset_mode is AutoresetMode.DISABLED and self._needs_reset.any():
+            ended = np.flatnonzero(self._needs_reset).tolist()
+            raise ResetNeeded(
+                f"sub-environments {ended}: their episodes ended and autoreset_mode=DISABLED; "
+                "reset them with reset(options={'reset_mask': mask})"
+            )
         # sub-environments about to be reset do not draw noise, so each one's generator sees
         # exactly what a single environment's would
         obs, reward, terminated, truncated, info = self.sim.step(actions, active=~self._needs_reset)
         if self.max_episode_steps is not None:
             truncated = truncated | (~terminated & (self.sim.step_count >= self.max_episode_steps))
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            return self._step_same(obs, reward, terminated, truncated, info)
         # NEXT_STEP autoreset: sub-environments that ended last step are reset now, and
         # report their reset info (as SyncVectorEnv does)
         resets = np.flatnonzero(self._needs_reset)
@@ -387,6 +440,83 @@ class SoftContactVectorEnv(_SimAccess, VectorEnv):
         self._needs_reset = terminated | truncated
         self._obs[:] = obs  # a partial reset returns the others' latest observations
         return obs, reward, terminated, truncated, _masked(info, np.ones(self.num_envs, bool))
+
+    def _step_same(self, obs, reward, terminated, truncated, info):
+        """SAME_STEP: the ended sub-environments reset now; their last observation and info
+        go to ``final_obs`` / ``final_info`` (SyncVectorEnv's layout: an object array of
+        observations, ``None`` elsewhere, and the batched info with its ``_key`` masks)."""
+        done = terminated | truncated
+        everyone = np.ones(self.num_envs, bool)
+        ends = np.flatnonzero(done)
+        extra: dict[str, Any] = {}
+        if ends.size:
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in ends:
+                final_obs[i] = obs[i].copy()
+            final_info = _masked({k: v.copy() for k, v in info.items()}, done)
+            for i in ends:
+                obs[i] = self.sim.reset(i, self._rngs[i])
+            fresh = self.sim.reset_info(ends)
+            for key, value in info.items():
+                value[ends] = fresh[key]
+            extra = {
+                "final_obs": final_obs,
+                "_final_obs": done.copy(),
+                "final_info": final_info,
+                "_final_info": done.copy(),
+            }
+        self._needs_reset[:] = False
+        self._obs[:] = obs
+        return obs, reward, terminated, truncated, {**_masked(info, everyone), **extra}
+
+
+def make_vector_env(
+    num_envs: int = 1,
+    backend: str = DEFAULT_BACKEND,
+    autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+    **kwargs: Any,
+) -> VectorEnv:
+    """The registered IDs' ``vector_entry_point`` (``gym.make_vec(ID, num_envs)``).
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of sub-environments.
+    backend : {"pybullet", "reduced"}
+        :data:`DEFAULT_BACKEND` (the arm) unless the ID or the call says otherwise, the same
+        default as ``gym.make``. ``"reduced"`` builds the native batched
+        :class:`SoftContactVectorEnv`; ``"pybullet"`` builds gymnasium's ``SyncVectorEnv``
+        of :class:`SoftContactEnv` arms (one physics client each, what
+        ``vectorization_mode="sync"`` gives; ``"async"`` runs them in subprocesses).
+    autoreset_mode : AutoresetMode or str
+        Gymnasium's autoreset mode, for both backends.
+    **kwargs
+        :class:`SoftContactVectorEnv`'s (reduced) or :class:`SoftContactEnv`'s (pybullet)
+        keyword arguments.
+
+    Returns
+    -------
+    gymnasium.vector.VectorEnv
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r}: must be one of {BACKENDS}")
+    mode = resolve_autoreset_mode(autoreset_mode)
+    if backend == "reduced":
+        return SoftContactVectorEnv(
+            num_envs=num_envs, backend=backend, autoreset_mode=mode, **kwargs
+        )
+    if int(num_envs) < 1:
+        raise ValueError(f"num_envs={num_envs}: must be at least 1")
+    if kwargs.pop("max_episode_steps", None) is not None:
+        raise ValueError(
+            "max_episode_steps: the arm ends its episodes after duration_s (pass duration_s)"
+        )
+    from gymnasium.vector import SyncVectorEnv
+
+    def make() -> SoftContactEnv:
+        return SoftContactEnv(backend=backend, **kwargs)
+
+    return SyncVectorEnv([make] * int(num_envs), autoreset_mode=mode)
 
 
 def _masked(info: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
