@@ -28,7 +28,14 @@ from typing import cast
 import numpy as np
 import yaml
 
-__all__ = ["LearnedPolicy", "PREDICT_ROWS", "predict_rows", "read_run_config", "read_normalization"]
+__all__ = [
+    "LearnedPolicy",
+    "PREDICT_ROWS",
+    "load_vecnormalize",
+    "predict_rows",
+    "read_run_config",
+    "read_normalization",
+]
 
 #: the files a finished run folder holds (train.json is written last)
 RUN_FILES = ("model.zip", "vecnormalize.npz", "config.yaml", "train.json")
@@ -103,6 +110,70 @@ def read_normalization(path: str | Path, obs_dim: int) -> dict[str, np.ndarray]:
     if np.any(stats["obs_var"] < 0) or not stats["clip_obs"] > 0 or not stats["epsilon"] > 0:
         raise ValueError(f"{path}: obs_var must be >= 0, clip_obs and epsilon > 0")
     return stats
+
+
+def load_vecnormalize(run_dir: str | Path, venv, training: bool = False):
+    """An SB3 ``VecNormalize`` around ``venv`` with a run folder's observation statistics.
+
+    ``softcontact-train`` saves the statistics as plain arrays (``vecnormalize.npz``: no
+    pickle, so loading a run folder runs no code from it); SB3's ``VecNormalize.load`` reads
+    only its own pickle. This builds the same normaliser from the arrays::
+
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.evaluation import evaluate_policy
+        from stable_baselines3.common.vec_env import DummyVecEnv
+        from agents.policy import load_vecnormalize
+
+        env = DummyVecEnv([lambda: gym.make("SoftContact/Cardiac-Reduced-v0")])
+        venv = load_vecnormalize(run, env)
+        model = PPO.load(f"{run}/model.zip")  # no env=: the bounds are the training scenario's
+        mean_return, _ = evaluate_policy(model, venv, n_eval_episodes=5)
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A ``softcontact-train`` run folder (its ``vecnormalize.npz``).
+    venv : stable_baselines3.common.vec_env.VecEnv
+        The env to normalise; its observation size must be the statistics' (an agent trained
+        with extra features or stacked frames needs the same wrappers, see
+        :class:`LearnedPolicy`).
+    training : bool
+        Whether the statistics keep updating (``False``: evaluation, as the leaderboard).
+
+    Returns
+    -------
+    stable_baselines3.common.vec_env.VecNormalize
+        Observations normalised as in training (``norm_obs``, ``clip_obs``, ``epsilon`` and
+        the running mean, variance and count of the file); rewards are not normalised (the
+        file holds no return statistics: training them again starts from scratch).
+
+    Raises
+    ------
+    ValueError
+        ``run_dir`` is not a folder, or its ``vecnormalize.npz`` is missing, unreadable or
+        does not fit ``venv``'s observation size (the message names the file and the field).
+    """
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    run = Path(run_dir)
+    if not run.is_dir():
+        raise ValueError(f"run_dir={str(run)!r}: no such run folder")
+    path = run / "vecnormalize.npz"
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file (not a softcontact-train run)")
+    stats = read_normalization(path, int(np.prod(venv.observation_space.shape)))
+    norm = VecNormalize(
+        venv,
+        training=training,
+        norm_obs=bool(stats["norm_obs"]),
+        norm_reward=False,
+        clip_obs=float(stats["clip_obs"]),
+        epsilon=float(stats["epsilon"]),
+    )
+    norm.obs_rms.mean = stats["obs_mean"].astype(np.float64)
+    norm.obs_rms.var = stats["obs_var"].astype(np.float64)
+    norm.obs_rms.count = float(stats["obs_count"])
+    return norm
 
 
 def _constant(value: float):
