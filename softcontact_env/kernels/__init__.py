@@ -20,7 +20,8 @@ arm runs its own ticks (with :func:`resolved_rate_into` and :func:`contact_one`)
   use before the compiled step is taken (else the plain-float step runs).
 
 The kernels are cached on disk (``cache=True``): the first use on a machine compiles them
-(about 10-25 s, see docs/performance.md), later processes load them.
+(about 10-25 s, see docs/performance.md), later processes load them. Importing this package
+prints one line on stderr, :data:`COMPILE_NOTICE`, when the cache is cold (once a process).
 
 Modules, by job: :mod:`~softcontact_env.kernels.law` (the contact law, :func:`pairwise_sum`),
 :mod:`~softcontact_env.kernels.step` (the reduced step, :func:`finish_step`,
@@ -29,18 +30,68 @@ Modules, by job: :mod:`~softcontact_env.kernels.law` (the contact law, :func:`pa
 :class:`StepRows`).
 """
 
+import sys
+
 from softcontact_env.kernels.args import StepConsts, StepRows
 from softcontact_env.kernels.arm import contact_one, resolved_rate, resolved_rate_into
 from softcontact_env.kernels.law import LAW_CODES, _law, _modulus_at, pairwise_sum
-from softcontact_env.kernels.step import blas_agrees, finish_step, reduced_step, reduced_step_rows
+from softcontact_env.kernels.step import (
+    _dot,
+    _dot2,
+    blas_agrees,
+    finish_step,
+    reduced_step,
+    reduced_step_rows,
+)
+
+#: the one line on stderr when numba's on-disk cache is cold (:func:`notice_if_cold`)
+COMPILE_NOTICE = "softcontact: compiling kernels (first use, ~20 s)"
+#: the kernels a first step compiles (the others are inlined into them)
+_ENTRY_KERNELS = (reduced_step_rows, finish_step, _dot, _dot2, resolved_rate_into, contact_one)
+
+
+def cache_is_cold() -> bool:
+    """Whether numba's on-disk cache lacks a valid entry for one of the entry kernels (this
+    process will compile it on first use). An unreadable cache counts as warm: the notice
+    is a courtesy, never an error."""
+    try:
+        for kernel in _ENTRY_KERNELS:
+            if kernel.signatures:
+                continue  # compiled or loaded in this process already
+            # the index is empty when missing or stale (numba checks the source's stamp)
+            if not kernel._cache._cache_file._load_index():
+                return True
+    except Exception:
+        return False
+    return False
+
+
+_noticed = False
+
+
+def notice_if_cold(stream=None) -> bool:
+    """Print :data:`COMPILE_NOTICE` on stderr (or ``stream``), once per process, when
+    :func:`cache_is_cold`; returns whether it printed."""
+    global _noticed
+    if _noticed or not cache_is_cold():
+        return False
+    _noticed = True
+    print(COMPILE_NOTICE, file=sys.stderr if stream is None else stream, flush=True)
+    return True
+
+
+notice_if_cold()
 
 __all__ = [
+    "COMPILE_NOTICE",
     "LAW_CODES",
     "StepConsts",
     "StepRows",
     "blas_agrees",
+    "cache_is_cold",
     "contact_one",
     "finish_step",
+    "notice_if_cold",
     "pairwise_sum",
     "reduced_step",
     "reduced_step_rows",

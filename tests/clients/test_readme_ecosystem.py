@@ -1,17 +1,73 @@
-"""The README's ecosystem commands, verbatim, from a folder outside the checkout: the shell
-lines (rl-zoo3 train / enjoy / record_video with the shipped config found through the
-installed package) and the Python block (TorchRL's GymEnv and GymWrapper)."""
+"""The README's ecosystem commands, verbatim, from a folder outside the checkout, on a fresh
+non-editable install: the shell lines (rl-zoo3 train / enjoy / record_video with the shipped
+config found through the installed package) and the Python block (TorchRL's GymEnv and
+GymWrapper).
+
+The fresh install is a wheel built from this tree (``pip wheel --no-deps``, through the
+out-of-tree build backend: the tree stays clean) installed with ``--no-deps`` into a new venv
+whose dependencies come from this interpreter's site-packages (a ``.pth`` line: the
+editable install's path hooks there are not run, so nothing of the checkout is imported).
+"""
 
 import os
 import re
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SECTION = "### Other RL libraries"
+
+
+def _leftovers() -> set[str]:
+    """Build products in the source tree (``build/``, ``*.egg-info``), by name."""
+    return {p.name for p in ROOT.iterdir() if p.name == "build" or p.name.endswith(".egg-info")}
+
+
+@pytest.fixture(scope="module")
+def fresh(tmp_path_factory):
+    """(bin folder, environment) of a fresh non-editable install of this tree."""
+    tmp = tmp_path_factory.mktemp("fresh")
+    before = _leftovers()
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "DISPLAY")}
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check"]
+    wheel = subprocess.run(
+        [*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp / "w"), str(ROOT)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+    assert wheel.returncode == 0, wheel.stderr[-2000:]
+    assert _leftovers() == before  # the build left no build/ nor *.egg-info here
+    base = getattr(sys, "_base_executable", sys.executable)
+    subprocess.run([base, "-m", "venv", str(tmp / "venv")], check=True, timeout=120)
+    venv_bin = tmp / "venv" / ("Scripts" if os.name == "nt" else "bin")
+    purelib = subprocess.run(
+        [
+            str(venv_bin / "python"),
+            "-c",
+            "import sysconfig; print(sysconfig.get_paths()['purelib'])",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    Path(purelib, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    (whl,) = (tmp / "w").glob("softcontact-*.whl")
+    install = subprocess.run(
+        [str(venv_bin / "python"), "-m", "pip", "install", "-q", "--no-deps", str(whl)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+    assert install.returncode == 0, install.stderr[-2000:]
+    env["PATH"] = os.pathsep.join([str(venv_bin), env.get("PATH", "")])
+    return venv_bin, env
 
 
 def _blocks(lang: str) -> list[str]:
@@ -26,13 +82,6 @@ def _commands() -> list[str]:
     return [line for line in lines if line.strip() and not line.lstrip().startswith("#")]
 
 
-def _env() -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
-    # `python` is this interpreter (the venv the package is installed in)
-    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
-    return env
-
-
 def test_the_section_has_the_zoo_commands():
     commands = _commands()
     assert [c.split()[2] for c in commands] == [
@@ -43,15 +92,39 @@ def test_the_section_has_the_zoo_commands():
     assert all("configs/" not in c for c in commands)  # nothing relative to a checkout
 
 
-@pytest.mark.slow  # ~60 s: rl-zoo3 trains one PPO rollout, plays and records the agent
-def test_readme_ecosystem_commands_run_verbatim_outside_the_checkout(tmp_path):
+@pytest.mark.slow  # ~20 s: builds a wheel, installs it into a new venv
+def test_the_fresh_install_is_the_wheel_not_the_checkout(fresh, tmp_path):
+    venv_bin, env = fresh
+    code = "import softcontact_env, importlib.resources as r; print(softcontact_env.__file__)"
+    code += "; print(r.files('softcontact_env.configs'))"
+    out = subprocess.run(
+        [str(venv_bin / "python"), "-c", code],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert str(ROOT) not in out.stdout and str(venv_bin.parent) in out.stdout
+    path = subprocess.run(
+        [str(venv_bin / "softcontact-config-path"), "rl_zoo3_ppo"],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert path.returncode == 0 and path.stdout.strip().startswith(str(venv_bin.parent))
+
+
+@pytest.mark.slow  # ~90 s: rl-zoo3 trains one PPO rollout, plays and records the agent
+def test_readme_ecosystem_commands_run_verbatim_outside_the_checkout(fresh, tmp_path):
     pytest.importorskip("rl_zoo3")
     pytest.importorskip("moviepy")
+    venv_bin, env = fresh
     for command in _commands():
         out = subprocess.run(
             ["bash", "-c", command],
             cwd=tmp_path,
-            env=_env(),
+            env=env,
             capture_output=True,
             text=True,
             timeout=400,
@@ -63,13 +136,14 @@ def test_readme_ecosystem_commands_run_verbatim_outside_the_checkout(tmp_path):
 
 
 @pytest.mark.slow  # ~10 s: imports torchrl, builds a TorchRL env of each kind
-def test_readme_python_block_runs_outside_the_checkout(tmp_path):
+def test_readme_python_block_runs_outside_the_checkout(fresh, tmp_path):
     pytest.importorskip("torchrl")
+    venv_bin, env = fresh
     (block,) = _blocks("python")
     out = subprocess.run(
-        [sys.executable, "-c", block + "\nprint(tenv.batch_size, env.batch_size)\n"],
+        [str(venv_bin / "python"), "-c", block + "\nprint(tenv.batch_size, env.batch_size)\n"],
         cwd=tmp_path,
-        env=_env(),
+        env=env,
         capture_output=True,
         text=True,
         timeout=300,
