@@ -14,6 +14,8 @@ $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	PYTHONWARNINGS=ignore::UserWarning $(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
+	# numba's kernels compiled now, into its on-disk cache, not on a user's first step
+	$(BIN)/python -m softcontact_env.tools.warm
 	touch $(STAMP)
 
 # the leaderboard: trains the agents that are missing (results/agents/), then every policy x

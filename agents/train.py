@@ -488,7 +488,9 @@ def _optimize(args: argparse.Namespace, overrides: dict, command: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="softcontact-train", description=__doc__.splitlines()[0])
+    from softcontact_env.tools.helptext import parser_for
+
+    parser = parser_for("softcontact-train", __doc__)
     parser.add_argument("--algo", required=True, help="an agent of the file (sac, ppo, ...)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(

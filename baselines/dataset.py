@@ -13,7 +13,6 @@ The recorder itself is :func:`softcontact_env.tools.dataset.record_dataset` (any
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 
@@ -30,10 +29,9 @@ def default_dataset_id(env_id: str, policy: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     import softcontact_env
+    from softcontact_env.tools.helptext import parser_for
 
-    parser = argparse.ArgumentParser(
-        prog="softcontact-dataset", description=__doc__.splitlines()[0]
-    )
+    parser = parser_for("softcontact-dataset", __doc__)
     parser.add_argument("--env", default="SoftContact/PulsatingMembrane-v0", help="registered ID")
     parser.add_argument("--policy", default="adaptive_rls", choices=sorted(POLICIES))
     parser.add_argument("--episodes", type=int, default=10)

@@ -35,7 +35,6 @@ tables and figures are written by :mod:`leaderboard.report` (all re-exported her
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import json
 import os
@@ -185,8 +184,15 @@ def with_cli_entries(
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="softcontact-bench", description=__doc__.splitlines()[0])
-    parser.add_argument("--config", default="default", help="default, quick, or a YAML file")
+    from leaderboard.suite import shipped_benchmarks
+    from softcontact_env.tools.helptext import parser_for
+
+    parser = parser_for("softcontact-bench", __doc__)
+    parser.add_argument(
+        "--config",
+        default="default",
+        help=f"a shipped benchmark ({', '.join(shipped_benchmarks())}) or a YAML file",
+    )
     parser.add_argument(
         "--out",
         default="results/leaderboard",

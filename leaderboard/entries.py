@@ -94,6 +94,9 @@ def resolve_policy(spec: str) -> PolicyEntry:
         if not (path / "train.json").is_file():
             raise ValueError(f"policy={spec!r}: no train.json (the training did not finish)")
         return PolicyEntry(f"{hp.get('agent', hp['algo'])}-seed{hp['seed']}", str(path))
+    if ("/" in spec or "\\" in spec) and not path.exists():
+        # a path (module:Class names hold no slash): say so, not "not a reference policy"
+        raise ValueError(f"policy={spec!r}: no such run folder")
     if ":" in spec:
         load_user_policy(spec)  # ValueError if it cannot be imported
         return PolicyEntry(spec)

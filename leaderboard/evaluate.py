@@ -18,13 +18,12 @@ held-out test seeds); ``--seeds 3,7`` plays those. Every episode is one
 policy, scenario, backend, seed and overrides. Writes to ``--out``::
 
     episodes.csv   one row per seed (the metrics of softcontact_env.rollout)
-    summary.json   the settings, every episode, the mean and standard deviation over seeds
+    summary.json   the settings, every episode, the mean and sample standard deviation (ddof=1) over seeds
     trace.png      force and stiffness against time, first seed
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import json
@@ -90,33 +89,47 @@ def evaluate(
 
 
 def _stats(rows: list[dict]) -> tuple[dict, dict]:
-    """Mean and standard deviation over the rows of each numeric column (NaN entries --
-    no contact -- left out; NaN if none is finite)."""
+    """Mean and sample standard deviation (``ddof=1``: the seeds are a sample) over the rows
+    of each numeric column (NaN entries -- no contact -- left out; a NaN mean if none is
+    finite, a NaN deviation below two)."""
     mean, std = {}, {}
     for c in MEAN_COLUMNS:
         v = np.array([r[c] for r in rows], dtype=float)
         v = v[np.isfinite(v)]
         mean[c] = float(np.mean(v)) if v.size else float("nan")
-        std[c] = float(np.std(v)) if v.size else float("nan")
+        std[c] = float(np.std(v, ddof=1)) if v.size > 1 else float("nan")
     mean["unsafe"] = int(sum(bool(r["unsafe"]) for r in rows))
     return mean, std
 
 
-def _fmt(v) -> str:
+def _decimals(values: list) -> int:
+    """One precision for a column of floats: 4 significant digits of its largest finite
+    magnitude (at most 6 decimals, none above 1000)."""
+    finite = [abs(v) for v in values if isinstance(v, float) and np.isfinite(v)]
+    top = max(finite, default=0.0)
+    if top == 0.0:
+        return 3
+    return int(min(6, max(0, 3 - np.floor(np.log10(top)))))
+
+
+def _fmt(v, decimals: int = 3) -> str:
     if isinstance(v, bool) or isinstance(v, (int, np.integer)):
         return str(int(v))
     if isinstance(v, float):
-        return "-" if not np.isfinite(v) else f"{v:.4g}"
+        return "-" if not np.isfinite(v) else f"{v:.{decimals}f}"
     return str(v) or "-"
 
 
 def table(rows: list[dict]) -> str:
-    """The metrics table: one line per seed, then the mean and standard deviation."""
+    """The metrics table: one line per seed, then the mean and the sample standard deviation
+    (``-`` for one seed); one precision per column."""
     cols = ["seed", *EVAL_COLUMNS]
     mean, std = _stats(rows)
-    lines = [[_fmt(r[c]) for c in cols] for r in rows]
-    lines.append(["mean", *[_fmt(mean.get(c, "")) for c in EVAL_COLUMNS]])
-    lines.append(["std", *[_fmt(std.get(c, "")) for c in EVAL_COLUMNS]])
+    cells = [[r[c] for c in cols] for r in rows]
+    cells.append(["mean", *[mean.get(c, "") for c in EVAL_COLUMNS]])
+    cells.append(["std", *[std.get(c, "") for c in EVAL_COLUMNS]])
+    places = [_decimals([line[j] for line in cells]) for j in range(len(cols))]
+    lines = [[_fmt(x, d) for x, d in zip(line, places, strict=True)] for line in cells]
     width = [max(len(c), *(len(line[j]) for line in lines)) for j, c in enumerate(cols)]
     head = "  ".join(c.rjust(w) for c, w in zip(cols, width, strict=True))
     body = ["  ".join(x.rjust(w) for x, w in zip(line, width, strict=True)) for line in lines]
@@ -184,7 +197,9 @@ def _seeds(text: str, scenario: str) -> list[int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="softcontact-eval", description=__doc__.splitlines()[0])
+    from softcontact_env.tools.helptext import parser_for
+
+    parser = parser_for("softcontact-eval", __doc__)
     parser.add_argument(
         "--policy", required=True, help="reference name, module:Class, or a training run folder"
     )

@@ -331,8 +331,17 @@ def episode_seeds(scenario: str, n: int) -> list[int]:
     return list(range(lo, lo + n))
 
 
+def shipped_benchmarks() -> tuple[str, ...]:
+    """The names of the shipped benchmark configs (``configs/benchmark/*.yaml``: ``default``,
+    ``full``, ``quick``, ``stress``), sorted."""
+    folder = resources.files("softcontact_env.configs") / "benchmark"
+    return tuple(
+        sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+    )
+
+
 def load_benchmark(name_or_path: str | Path, **overrides: Any) -> BenchmarkConfig:
-    """A shipped benchmark (``default``, ``quick``) or a YAML file, read by the scenarios'
+    """A shipped benchmark (:func:`shipped_benchmarks`) or a YAML file, read by the scenarios'
     strict typed loader; ``overrides`` are dotted keys applied on top
     (``{"backends.reduced.seeds": 2}``, ``softcontact-bench --set``).
 
@@ -351,7 +360,8 @@ def load_benchmark(name_or_path: str | Path, **overrides: Any) -> BenchmarkConfi
     else:
         res = resources.files("softcontact_env.configs") / "benchmark" / f"{text}.yaml"
         if not res.is_file():
-            raise ValueError(f"config={text!r}: not a shipped benchmark (default, quick)")
+            shipped = ", ".join(shipped_benchmarks())
+            raise ValueError(f"config={text!r}: not a shipped benchmark ({shipped})")
         path, name = Path(str(res)), text
     data = read_yaml_file(path, "config")
     if data is None:

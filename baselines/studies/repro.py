@@ -308,7 +308,9 @@ def update_docs(page: Path, block: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="softcontact-repro", description=__doc__.splitlines()[0])
+    from softcontact_env.tools.helptext import parser_for
+
+    parser = parser_for("softcontact-repro", __doc__)
     parser.add_argument("--out", default="results/paper")
     parser.add_argument("--backend", default="pybullet", choices=["pybullet", "reduced"])
     parser.add_argument("--trials", type=int, default=5)

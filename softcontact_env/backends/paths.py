@@ -41,9 +41,10 @@ def compiled_unusable(backend) -> str | None:
     if terms > 128:
         return f"a tissue of {terms} depth terms (numpy's sums reproduced up to 128)"
     try:
-        from softcontact_env.kernels import blas_agrees
+        from softcontact_env.kernels import blas_agrees, notice_if_cold
     except ImportError:
         return "numba missing"
+    notice_if_cold(backend.name)  # one line on stderr when numba's cache is cold
     lp, bp = backend.physics.control_filter, backend.physics.probe_filter
     rows = -(-backend.ticks // 8) * 8
     key = (rows, lp._h.tobytes(), bp._H.shape, bp._H.tobytes())

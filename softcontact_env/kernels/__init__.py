@@ -20,8 +20,9 @@ arm runs its own ticks (with :func:`resolved_rate_into` and :func:`contact_one`)
   use before the compiled step is taken (else the plain-float step runs).
 
 The kernels are cached on disk (``cache=True``): the first use on a machine compiles them
-(about 10-25 s, see docs/performance.md), later processes load them. Importing this package
-prints one line on stderr, :data:`COMPILE_NOTICE`, when the cache is cold (once a process).
+(about 10-25 s, see docs/performance.md), later processes load them. The first compiled step of a
+process prints one line on stderr, :data:`COMPILE_NOTICE`, when the cache is cold
+(:func:`notice_if_cold`).
 
 Modules, by job: :mod:`~softcontact_env.kernels.law` (the contact law, :func:`pairwise_sum`),
 :mod:`~softcontact_env.kernels.step` (the reduced step, :func:`finish_step`,
@@ -46,16 +47,19 @@ from softcontact_env.kernels.step import (
 
 #: the one line on stderr when numba's on-disk cache is cold (:func:`notice_if_cold`)
 COMPILE_NOTICE = "softcontact: compiling kernels (first use, ~20 s)"
-#: the kernels a first step compiles (the others are inlined into them)
-_ENTRY_KERNELS = (reduced_step_rows, finish_step, _dot, _dot2, resolved_rate_into, contact_one)
+#: the kernels each backend's first compiled step calls (the others are inlined into them)
+ENTRY_KERNELS = {
+    "reduced": (reduced_step_rows, finish_step, _dot, _dot2),
+    "pybullet": (finish_step, resolved_rate, resolved_rate_into, contact_one, _dot, _dot2),
+}
 
 
-def cache_is_cold() -> bool:
-    """Whether numba's on-disk cache lacks a valid entry for one of the entry kernels (this
-    process will compile it on first use). An unreadable cache counts as warm: the notice
-    is a courtesy, never an error."""
+def cache_is_cold(backend: str = "reduced") -> bool:
+    """Whether numba's on-disk cache lacks a valid entry for one of ``backend``'s entry
+    kernels (:data:`ENTRY_KERNELS`: this process will compile it on first use). An unreadable
+    cache counts as warm: the notice is a courtesy, never an error."""
     try:
-        for kernel in _ENTRY_KERNELS:
+        for kernel in ENTRY_KERNELS[backend]:
             if kernel.signatures:
                 continue  # compiled or loaded in this process already
             # the index is empty when missing or stale (numba checks the source's stamp)
@@ -69,21 +73,22 @@ def cache_is_cold() -> bool:
 _noticed = False
 
 
-def notice_if_cold(stream=None) -> bool:
+def notice_if_cold(backend: str = "reduced", stream=None) -> bool:
     """Print :data:`COMPILE_NOTICE` on stderr (or ``stream``), once per process, when
-    :func:`cache_is_cold`; returns whether it printed."""
+    :func:`cache_is_cold` for ``backend``; returns whether it printed. The step path's choice
+    (:func:`softcontact_env.backends.paths.compiled_unusable`) calls it before the first
+    compiled call."""
     global _noticed
-    if _noticed or not cache_is_cold():
+    if _noticed or not cache_is_cold(backend):
         return False
     _noticed = True
     print(COMPILE_NOTICE, file=sys.stderr if stream is None else stream, flush=True)
     return True
 
 
-notice_if_cold()
-
 __all__ = [
     "COMPILE_NOTICE",
+    "ENTRY_KERNELS",
     "LAW_CODES",
     "StepConsts",
     "StepRows",

@@ -82,6 +82,7 @@ def test_eval_a_training_run_folder_with_a_video(tmp_path):
     "extra, message",
     [
         (["--policy", "nope"], "not a reference policy"),
+        (["--policy", "results/agents/nope-seed0"], "no such run folder"),
         (["--policy", "fixed", "--scenario", "nowhere.yaml"], "nowhere.yaml"),
         (["--policy", "fixed", "--seeds", "0"], "--seeds"),
         (["--policy", "fixed", "--seeds", "a,b"], "--seeds"),
