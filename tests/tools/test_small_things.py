@@ -110,3 +110,38 @@ def test_parser_for_keeps_line_breaks():
     parser = parser_for("x", "First line,\nsecond line.")
     assert parser.formatter_class is argparse.RawDescriptionHelpFormatter
     assert "First line,\nsecond line." in parser.format_help()
+
+
+@pytest.mark.parametrize(
+    ("extra", "added"),
+    [
+        ([], ["--env-kwargs", "backend:'pybullet'"]),  # rendering: the arm
+        (["--no-render"], []),  # headless: the env the agent trained on
+        (["--env-kwargs", "backend:'reduced'"], []),  # the user's choice
+    ],
+)
+def test_zoo_shim_enjoy_renders_the_arm(extra, added, monkeypatch):
+    pytest.importorskip("rl_zoo3")
+    import runpy
+
+    from softcontact_env.tools import zoo
+
+    seen = {}
+    monkeypatch.setattr(runpy, "run_module", lambda name, **kw: seen.update(argv=list(sys.argv)))
+    monkeypatch.setattr(sys, "argv", list(sys.argv))
+    base = ["--algo", "ppo", "--env", "SoftContact/StaticCubes-v0", "-f", "logs"]
+    assert zoo.main(["enjoy", *base, *extra]) == 0
+    assert seen["argv"] == ["rl_zoo3.enjoy", *base, *extra, *added]
+
+
+def test_config_path_finds_each_shipped_file_by_name(capsys):
+    from softcontact_env.tools.zoo import config_path, main
+
+    assert config_path("rl_zoo3_ppo").endswith("rl_zoo3_ppo.yml")
+    assert config_path("training/rl_zoo3_ppo.yml") == config_path("rl_zoo3_ppo.yml")
+    assert config_path("benchmark/quick").endswith("quick.yaml")
+    with pytest.raises(ValueError, match="name='nope': no shipped config"):
+        config_path("nope")
+    assert main(["--config-path", "agents"]) == 0
+    assert capsys.readouterr().out.strip().endswith("agents.yaml")
+    assert main(["--config-path", "nope"]) == 2
