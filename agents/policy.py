@@ -23,7 +23,7 @@ import copy
 import json
 import zipfile
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 import yaml
@@ -170,9 +170,10 @@ def load_vecnormalize(run_dir: str | Path, venv, training: bool = False):
         clip_obs=float(stats["clip_obs"]),
         epsilon=float(stats["epsilon"]),
     )
-    norm.obs_rms.mean = stats["obs_mean"].astype(np.float64)
-    norm.obs_rms.var = stats["obs_var"].astype(np.float64)
-    norm.obs_rms.count = float(stats["obs_count"])
+    rms: Any = norm.obs_rms  # a RunningMeanStd (a dict only for dict observations)
+    rms.mean = stats["obs_mean"].astype(np.float64)
+    rms.var = stats["obs_var"].astype(np.float64)
+    rms.count = float(stats["obs_count"])
     return norm
 
 

@@ -32,6 +32,7 @@ Modules, by job: :mod:`~softcontact_env.kernels.law` (the contact law, :func:`pa
 """
 
 import sys
+from typing import Any
 
 from softcontact_env.kernels.args import StepConsts, StepRows
 from softcontact_env.kernels.arm import contact_one, resolved_rate, resolved_rate_into
@@ -48,7 +49,7 @@ from softcontact_env.kernels.step import (
 #: the one line on stderr when numba's on-disk cache is cold (:func:`notice_if_cold`)
 COMPILE_NOTICE = "softcontact: compiling kernels (first use, ~20 s)"
 #: the kernels each backend's first compiled step calls (the others are inlined into them)
-ENTRY_KERNELS = {
+ENTRY_KERNELS: dict[str, tuple[Any, ...]] = {
     "reduced": (reduced_step_rows, finish_step, _dot, _dot2),
     "pybullet": (finish_step, resolved_rate, resolved_rate_into, contact_one, _dot, _dot2),
 }

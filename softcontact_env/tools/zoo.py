@@ -68,7 +68,8 @@ def config_path(name: str) -> str:
     """
     root = resources.files("softcontact_env.configs")
     found: list[str] = []
-    for folder in sorted(p for p in root.iterdir() if p.is_dir() and p.name[0] not in "._"):
+    folders = [p for p in root.iterdir() if p.is_dir() and p.name[0] not in "._"]
+    for folder in sorted(folders, key=lambda p: p.name):
         for item in sorted(folder.iterdir(), key=lambda p: p.name):
             if not item.is_file() or item.name.rsplit(".", 1)[-1] not in ("yaml", "yml"):
                 continue
