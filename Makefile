@@ -19,10 +19,11 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 # the leaderboard: trains the agents that are missing (results/agents/), then every policy x
-# scenario x seed on both backends -> results/leaderboard/, LEADERBOARD.md, docs/leaderboard/
+# scenario x seed on both backends -> results/leaderboard/, LEADERBOARD.md, README.md's short
+# table, docs/leaderboard/
 benchmark: $(STAMP)
 	$(BIN)/softcontact-bench --config default --out results/leaderboard \
-		--markdown LEADERBOARD.md --figures docs/leaderboard
+		--markdown LEADERBOARD.md --readme README.md --figures docs/leaderboard
 
 # the same pipeline in about a minute (2 scenarios, short episodes, a tiny agent)
 benchmark-quick: $(STAMP)

@@ -62,6 +62,8 @@ from leaderboard.episodes import (  # noqa: F401 (re-exported)
     run_episode,
 )
 from leaderboard.report import (  # noqa: F401 (re-exported)
+    README_BEGIN,
+    README_END,
     _agent_digests,
     _agent_table,
     _csv_text,
@@ -71,6 +73,7 @@ from leaderboard.report import (  # noqa: F401 (re-exported)
     markdown,
     ranking,
     read_evaluations,
+    readme_rows,
     score_figure,
     trace_figure,
 )
@@ -94,6 +97,7 @@ from softcontact_env.tools.io import (
     folder_problem,
     hold_folder,
     shell_join,
+    write_marked_block,
     write_text_atomic,
 )
 from softcontact_env.tools.parallel import (  # noqa: F401 (parallel_map re-exported)
@@ -150,6 +154,13 @@ def _preflight_outputs(args) -> list[str]:
     if args.markdown:
         folders.append(("--markdown", Path(args.markdown).parent))
         files.append(("--markdown", Path(args.markdown)))
+    if args.readme:
+        readme = Path(args.readme)
+        if not readme.is_file():
+            return [f"--readme {args.readme}: no such file"]
+        if README_BEGIN not in readme.read_text(errors="replace"):
+            return [f"--readme {args.readme}: has no {README_BEGIN} ... {README_END} block"]
+        files.append(("--readme", readme))
     if args.figures:
         if Path(args.figures).is_file():
             return [f"--figures {args.figures}: is a file, not a folder"]
@@ -187,7 +198,7 @@ def _kept(store: EpisodeStore) -> tuple[int, Path]:
 
 #: the options that change only how the results are computed or where they are written, not
 #: what they are (each takes a value)
-_NOT_RESULT_OPTIONS = ("--jobs", "--ray", "--out", "--markdown", "--figures")
+_NOT_RESULT_OPTIONS = ("--jobs", "--ray", "--out", "--markdown", "--readme", "--figures")
 
 
 def _result_command(argv: list[str]) -> str:
@@ -294,6 +305,14 @@ def _main(argv: list[str] | None = None) -> int:
         metavar="PATH",
         help="the tables as Markdown, their figure links relative to PATH's folder (default: "
         "DIR/LEADERBOARD.md, always written; PATH adds a copy there, '' adds none)",
+    )
+    parser.add_argument(
+        "--readme",
+        default="",
+        metavar="PATH",
+        help="also write the short leaderboard (every policy's score and mean RMSE on each "
+        "backend) between the <!-- leaderboard:begin/end --> markers of PATH ('' none; "
+        "make benchmark: README.md)",
     )
     parser.add_argument(
         "--figures",
@@ -525,6 +544,8 @@ def _run(args, cfg: BenchmarkConfig, tasks, store: EpisodeStore, digest: str, co
         link = os.path.relpath(fig, path.parent) if fig is not None else None
         md = markdown(cfg, summary, agents, command, link, digest, ranks, curves)
         write_text_atomic(path, md + "\n")
+    if args.readme:
+        write_marked_block(args.readme, README_BEGIN, README_END, readme_rows(ranks, command))
     print(md)
     print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
     failures = [r for r in rows if r["failed"]]

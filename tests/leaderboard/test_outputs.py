@@ -99,6 +99,7 @@ def test_make_benchmark_writes_the_committed_leaderboard_as_before():
     for opt, value in (
         ("--out", "results/leaderboard"),
         ("--markdown", "LEADERBOARD.md"),
+        ("--readme", "README.md"),
         ("--figures", "docs/leaderboard"),
     ):
         assert args[args.index(opt) + 1] == value
@@ -119,6 +120,37 @@ def test_the_command_shown_leaves_out_where_and_how_the_results_were_made():
     assert _result_command(argv) == (
         "softcontact-bench --config quick --set settle_s=0.5 --agents-dir d"
     )
+
+
+def test_readme_gets_the_short_leaderboard_between_its_markers_only(tmp_path, capsys):
+    """--readme writes every ranked policy's score and mean RMSE between the markers, the
+    rest of the file byte for byte as it was; a README without the markers stops the run
+    before any episode, in one line."""
+    import json
+
+    readme = tmp_path / "README.md"
+    text = "# x\n\nbefore\n<!-- leaderboard:begin -->\nold\n<!-- leaderboard:end -->\nafter\n"
+    readme.write_text(text)
+    _run(
+        tmp_path, str(tmp_path / "out"), "--markdown", "", "--figures", "", "--readme", str(readme)
+    )
+    new = readme.read_text()
+    head, rest = new.split("<!-- leaderboard:begin -->\n")
+    block, tail = rest.split("<!-- leaderboard:end -->")
+    assert head == "# x\n\nbefore\n" and tail == "\nafter\n"
+    ranks = json.loads((tmp_path / "out" / "summary.json").read_text())["ranking"]
+    fixed = next(e for e in ranks["reduced"] if e["policy"] == "fixed")
+    # (no clairvoyant in the run: no score, "–")
+    assert f"| `fixed` | reference | – | {fixed['mean_rmse_n']:.2f} |" in block
+    assert "old" not in block
+    bare = tmp_path / "bare.md"
+    bare.write_text("# no markers\n")
+    cfg = tmp_path / "tiny.yaml"
+    args = ["--config", str(cfg), "--out", str(tmp_path / "o2"), "--readme", str(bare)]
+    assert main([*args, "--jobs", "1", "--no-progress", "--agents-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert any("--readme" in line and "leaderboard:begin" in line for line in err)
+    assert not (tmp_path / "o2" / "episodes.csv").exists()
 
 
 def test_a_second_run_into_a_held_out_folder_exits_2_naming_the_first(tmp_path, capsys):
