@@ -87,6 +87,37 @@ ppo_sched:
   ent_coef: 5.0380727944402004e-5
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.295866316718203}
 
+# PPO from scratch with what predictive_ff schedules on (td3_ffs's inputs: the feed-forward
+# action, the motion filter's prediction following the agent's actions, the RLS estimate),
+# throughput-first on 256 envs of the batched backend. learning_rate, gamma, gae_lambda,
+# n_epochs, clip_range, ent_coef, log_std_init and net_arch are the best trial (8, validation
+# RMSE 0.356 N at 409 600 steps) of an Optuna study (TPE seeded 0, median pruner; 10 trials of
+# 409 600 steps, 6 complete, 4 pruned, 1 900 s on 2 shared cores; trial 0 was ppo_sched's
+# parameters, 0.392 N): configs/training/studies/ppo_ffs/, from
+#   softcontact-train --algo ppo --optimize --n-trials 10 --n-timesteps 409600 --n-evaluations 4
+#     --n-startup-trials 4 --seed 0 --set n_envs=256 --set n_steps=64 --set batch_size=2048
+#     --set action_mode=gains_ff --set observe_motion=predictive_ff --set observe_estimator=rls
+# (its --hyperparams: this file at the study's commit, a frozen copy). n_envs, n_steps,
+# batch_size were fixed for the study; total_timesteps (1.5x the study's: its curves still
+# fell at 409 600) and eval_freq are ours.
+ppo_ffs:
+  algo: ppo
+  action_mode: gains_ff
+  observe_motion: predictive_ff
+  observe_estimator: rls
+  n_envs: 256
+  total_timesteps: 614400
+  eval_freq: 300
+  n_steps: 64
+  batch_size: 2048
+  learning_rate: 5.573493145296228e-4
+  gamma: 0.9915532303587711
+  gae_lambda: 0.9957956745464952
+  n_epochs: 1
+  clip_range: 0.2
+  ent_coef: 2.7127325644838573e-6
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.549565077145642}
+
 sac:
   total_timesteps: 60000
   learning_starts: 2000
@@ -108,15 +139,17 @@ td3:
 # TD3 from scratch with what predictive_ff schedules on: the feed-forward action (gains_ff), the
 # motion filter's prediction of the target (observe_motion: predictive_ff, following the
 # agent's own actions) and the RLS estimate (observe_estimator). One gradient step per vector
-# step (TD3's block: 4): the per-env reference that computes the features costs most of a step,
-# and measured on seed 0 (python -m agents.ablation's curve format) the validation RMSE fell to
-# 0.36 N by 256 k steps (gradient_steps 4 at 16 envs: 0.35 N at 320 k, at 1.7x the time; 2 at 32
-# envs: 0.94 N at 320 k). Not searched by Optuna yet.
+# step (TD3's block: 4): measured on seed 0 (python -m agents.ablation's curve format) the
+# validation RMSE fell to 0.36 N by 256 k steps (gradient_steps 4 at 16 envs: 0.35 N at 320 k,
+# at 1.7x the time; 2 at 32 envs: 0.94 N at 320 k). actor_output_init 3e-3 (DDPG's): with
+# SB3's init, seed 2 never touched the tissue (validation RMSE = F_d at every evaluation) and
+# seed 3 ended at 0.88 N; with it, 0.65 and 0.77 N at 256 k steps. Not searched by Optuna yet.
 td3_ffs:
   algo: td3
   action_mode: gains_ff
   observe_motion: predictive_ff
   observe_estimator: rls
+  actor_output_init: 3.0e-3
   total_timesteps: 256000
   eval_freq: 4000
   learning_starts: 2000
