@@ -150,3 +150,37 @@ def test_readme_python_block_runs_outside_the_checkout(fresh, tmp_path):
     )
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     assert "torch.Size([64])" in out.stdout
+
+
+#: the client tests run again on the fresh install (each a short real run of the client's code)
+CLIENT_TESTS = ("test_torchrl_skrl.py", "test_cleanrl_style.py", "test_sb3_run_folder.py")
+
+
+@pytest.mark.slow  # ~3 min: TorchRL, skrl, a CleanRL-style loop and plain SB3, fast and slow
+def test_the_client_tests_pass_on_the_fresh_install(fresh, tmp_path):
+    """tests/clients' TorchRL, skrl, CleanRL-style and plain-SB3 tests, every tier, run by the
+    fresh venv's pytest from outside the checkout: ``--import-mode=importlib`` inserts no
+    checkout folder into ``sys.path``, so the package they import is the installed wheel (a
+    plugin line asserts it before any test)."""
+    pytest.importorskip("torchrl")
+    pytest.importorskip("skrl")
+    venv_bin, env = fresh
+    check = tmp_path / "installed_check.py"
+    check.write_text(
+        "import softcontact_env, agents\n"
+        f"assert {str(ROOT)!r} not in softcontact_env.__file__, softcontact_env.__file__\n"
+        f"assert {str(ROOT)!r} not in agents.__file__, agents.__file__\n"
+    )
+    env = {**env, "PYTHONPATH": str(tmp_path)}  # only the check plugin's folder
+    tests = [str(ROOT / "tests" / "clients" / name) for name in CLIENT_TESTS]
+    out = subprocess.run(
+        [str(venv_bin / "python"), "-m", "pytest", "-q", "-p", "no:cacheprovider"]
+        + ["-p", "installed_check", "--import-mode=importlib", "-o", "addopts=", *tests],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+    assert " passed" in out.stdout and "skipped" not in out.stdout, out.stdout[-2000:]
