@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: benchmark benchmark-quick repro test test-slow test-all lint format check-codestyle type perf docs clean-venv
+.PHONY: benchmark benchmark-quick repro test test-slow test-all lint format check-codestyle type mutation perf docs clean-venv
 
 # (PYTHONWARNINGS: setuptools' editable build warns about the flat layout on every install)
 $(STAMP): pyproject.toml constraints.txt
@@ -60,6 +60,11 @@ check-codestyle: $(STAMP)
 # mypy, with a baseline of allowed errors per file that only shrinks (.ci/mypy-baseline.json)
 type: $(STAMP)
 	$(BIN)/python .ci/typecheck.py
+
+# mutation testing of the leaderboard's modules (.ci/mutation.py; about 10 s a mutant, so a
+# sample: docs/development.md, "Mutation testing")
+mutation: $(STAMP)
+	nice -n 10 $(BIN)/python .ci/mutation.py --sample 20 --seed 0 --out mutation.json
 
 perf: $(STAMP)
 	$(BIN)/python -m softcontact_env.perf all
