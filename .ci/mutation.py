@@ -245,14 +245,33 @@ def docstring_lines(source: str) -> set[int]:
     return lines
 
 
+def annotation_spans(source: str) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """Where the type annotations are, ``((line, col), (end_line, end_col))``: the modules
+    say ``from __future__ import annotations``, so a mutated annotation is never evaluated
+    (an equivalent mutant)."""
+    spans = []
+    for node in ast.walk(ast.parse(source)):
+        found = []
+        if isinstance(node, ast.arg | ast.AnnAssign):
+            found.append(node.annotation)
+        elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            found.append(node.returns)
+        for a in found:
+            if a is not None:
+                spans.append(((a.lineno, a.col_offset), (a.end_lineno, a.end_col_offset)))
+    return spans
+
+
 def enumerate_mutants(target: Target) -> list[Mutant]:
-    """Every cosmic-ray mutation of ``target`` inside its functions, docstrings left out."""
+    """Every cosmic-ray mutation of ``target`` inside its functions, docstrings and
+    annotations left out."""
     import cosmic_ray.plugins
     from cosmic_ray.ast import ast_nodes, get_ast
 
     text = (ROOT / target.source).read_text(encoding="utf-8")
     spans = function_spans(text, target.functions)
     docs = docstring_lines(text)
+    annotations = annotation_spans(text)
     module_ast = get_ast(text)
     out = []
     for name in sorted(cosmic_ray.plugins.operator_names()):
@@ -264,8 +283,8 @@ def enumerate_mutants(target: Target) -> list[Mutant]:
             for node in ast_nodes(module_ast)
             for start, _ in operator.mutation_positions(node)
         )
-        for occurrence, (line, _col) in enumerate(positions):
-            if line in docs:
+        for occurrence, (line, col) in enumerate(positions):
+            if line in docs or any(a <= (line, col) < b for a, b in annotations):
                 continue
             where = next((f for f, (a, b) in spans.items() if a <= line <= b), None)
             if where is not None:
@@ -330,12 +349,12 @@ def run_target(
     kept: list[dict] = []
     if previous is not None:
         fields = [f.name for f in dataclasses.fields(Mutant)]
-        chosen = [
-            Mutant(**{f: r[f] for f in fields})
-            for r in previous["rows"]
-            if r["outcome"] == "survived"
-        ]
-        kept = [r for r in previous["rows"] if r["outcome"] != "survived"]
+        scope = set(mutants)
+        rows = [r for r in previous["rows"] if Mutant(**{f: r[f] for f in fields}) in scope]
+        chosen = [Mutant(**{f: r[f] for f in fields}) for r in rows if r["outcome"] == "survived"]
+        kept = [r for r in rows if r["outcome"] != "survived"]
+        if len(rows) < len(previous["rows"]):
+            log(f"{target.name}: {len(previous['rows']) - len(rows)} earlier mutants out of scope")
     elif sample is not None and sample < len(mutants):
         chosen = sorted(
             random.Random(f"{seed}:{target.name}").sample(mutants, sample),

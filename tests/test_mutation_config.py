@@ -46,3 +46,9 @@ def test_the_kill_rate_counts_timeouts_and_incompetent_mutants_as_killed(mutatio
     s = mutation.summary({"target": "x", "source": "x.py", "in_scope": 9, "rows": rows})
     assert (s["run"], s["survived"], s["kill_rate"]) == (4, 1, 0.75)
     assert "| 9 | 4 | 2 | 1 | 1 | 75 % |" in mutation.table([s])
+
+
+def test_annotations_are_left_out(mutation):
+    text = "def f(x: int | None) -> int | None:\n    return x | 1\n"
+    spans = mutation.annotation_spans(text)
+    assert sorted(spans) == [((1, 9), (1, 19)), ((1, 24), (1, 34))]
