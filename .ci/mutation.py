@@ -99,13 +99,31 @@ TARGETS = (
             "Tissue.force",
             "Tissue.law",
         ),
-        ("tests/physics/test_tissue.py",),
+        (
+            "tests/physics/test_tissue.py",
+            "tests/physics/test_tissue_bound.py",
+            # the FEM tables (read, not solved: the solver's tests are deselected)
+            "tests/physics/test_fem.py",
+            # the float path (modulus_at) against the batched one on many terms and the bound
+            "tests/backends/test_fast_paths.py::test_fast_paths_sum_many_depth_terms_in_numpys_order",
+            "tests/backends/test_fast_paths.py::test_fast_paths_agree_where_overlapping_stiff_nodules_hit_the_bound",
+            "-k",
+            "table or not fem",
+        ),
     ),
     Target(
         "task",
         "softcontact_env/task.py",
         ("ForceTrackingTask.scored_ticks", "ForceTrackingTask.reward_terms"),
-        ("tests/env/test_reward_alignment.py", "-k", "not static_cubes"),
+        (
+            "tests/env/test_reward_alignment.py",
+            "tests/env/test_envs_reduced.py",
+            # the batched loop (task.reward_terms) against the single env's float path
+            "tests/backends/test_fast_paths.py",
+            "-k",
+            "(reward or overshoot or contact_loss or rmse or single_reduced or other_step_lengths)"
+            " and not (rmse and static_cubes)",
+        ),
     ),
     Target(
         "rls",
@@ -323,6 +341,10 @@ def run_tests(tree: Path, tests: tuple[str, ...], timeout_s: float | None) -> tu
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
         return "timeout", time.perf_counter() - start
+    except BaseException:  # an interrupt: no test run outlives the driver
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        raise
     return ("passed" if rc == 0 else "failed"), time.perf_counter() - start
 
 
@@ -458,6 +480,10 @@ def main(argv: list[str] | None = None) -> int:
             mutants = enumerate_mutants(t)
             print(f"{t.name}: {len(mutants)} mutants in {len(t.functions) or 'all'} functions")
         return 0
+
+    # SIGTERM unwinds as Ctrl-C does: the test run is killed, the private tree removed
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)

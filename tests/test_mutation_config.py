@@ -27,7 +27,7 @@ def test_every_target_names_functions_and_test_files_that_exist(mutation):
         text = (ROOT / target.source).read_text(encoding="utf-8")
         spans = mutation.function_spans(text, target.functions)
         assert set(spans) == set(target.functions), target.name
-        files = [a for a in target.tests if a.startswith("tests/")]
+        files = [a.split("::")[0] for a in target.tests if a.startswith("tests/")]
         assert files and all((ROOT / f).is_file() for f in files), target.name
 
 
