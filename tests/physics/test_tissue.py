@@ -496,3 +496,76 @@ def test_compiled_contact_law_equals_numpys_bit_for_bit(law):
             f_np, stiff_np = model.force(depth, rate, radii, sample.at(k))
             assert np.array_equal(f, f_np) and np.array_equal(stiff, stiff_np)
         assert (f > 0).any() and (f == 0).any()
+
+
+def test_an_ellipse_has_its_modulus_inside_the_background_outside_and_their_mean_on_its_rim():
+    # size_m are the full axes (20 mm x 10 mm); the edge blends over 2 mm centred on the rim
+    p = PatchConfig(
+        shape="ellipse",
+        center_m=(0.01, 0.0),
+        size_m=(0.02, 0.01),
+        youngs_modulus_pa=2e5,
+        edge_width_m=2e-3,
+    )
+    t = Tissue([TissueConfig(background_youngs_modulus_pa=5e4, patches=(p,))])
+    x = np.array([[0.01, 0.014, 0.01, 0.02, 0.01, 0.035]])
+    y = np.array([[0.0, 0.002, 0.004, 0.0, 0.005, 0.0]])
+    e = t.field(x, y).modulus_pa[0]
+    # the centre and well inside (>= 1 mm from the rim): the patch's own modulus
+    assert e[:3] == pytest.approx([2e5, 2e5, 2e5], rel=1e-12)
+    # on the rim (x = 20 mm on the long axis, y = 5 mm on the short one): half-way
+    assert e[3:5] == pytest.approx([1.25e5, 1.25e5], rel=1e-12)
+    assert e[5] == pytest.approx(5e4, rel=1e-12)
+
+
+def test_two_layers_modulus_at_each_position_of_a_row_is_its_own():
+    # the depth terms of a row of positions (N, K, terms) are summed per position, as for
+    # one position at a time; two layers take the layers-in-sequence path
+    cfg = TissueConfig(
+        background_youngs_modulus_pa=60e3,
+        contact_law="hertz",
+        layers=(
+            LayerConfig(depth_m=3e-3, youngs_modulus_pa=150e3),
+            LayerConfig(depth_m=6e-3, youngs_modulus_pa=400e3),
+        ),
+        nodules=(
+            NoduleConfig(
+                center_m=(0.0, 0.0),
+                radius_m=3e-3,
+                depth_m=2e-3,
+                youngs_modulus_pa=500e3,
+                edge_width_m=2e-3,
+            ),
+        ),
+    )
+    t = Tissue([cfg])
+    x = np.array([[0.0, 0.002, 0.003, 0.01]])
+    depth = np.array([[1e-3, 2e-3, 3e-3, 4e-3]])
+    row, _ = t.modulus(t.field(x, np.zeros_like(x)), depth, R)
+    for k in range(x.shape[1]):
+        one, _ = t.modulus(t.field(x[:, k], np.zeros(1)), depth[:, k], R)
+        assert row[0, k] == pytest.approx(one[0], rel=1e-12)
+
+
+@pytest.mark.parametrize("law", ["linear", "hertz"])
+def test_a_stiff_nodule_under_two_layers_stiffens_the_contact(law):
+    layers = (
+        LayerConfig(depth_m=4e-3, youngs_modulus_pa=120e3),
+        LayerConfig(depth_m=8e-3, youngs_modulus_pa=200e3),
+    )
+    nodule = NoduleConfig(
+        center_m=(0.0, 0.0), radius_m=3e-3, depth_m=1.5e-3, youngs_modulus_pa=600e3
+    )
+    plain, nodular = (
+        Tissue([TissueConfig(background_youngs_modulus_pa=60e3, contact_law=law, **kw)])
+        for kw in ({"layers": layers}, {"layers": layers, "nodules": (nodule,)})
+    )
+    d = np.array([2e-3])
+    e_plain = plain.modulus(_sample(plain), d, R)[0][0]
+    e_nod = nodular.modulus(_sample(nodular), d, R)[0][0]
+    # stiffer than without the nodule, softer than the nodule itself
+    assert e_plain < e_nod < 600e3
+    # and the float path (modulus_at) agrees with the batched one
+    s = _sample(nodular)
+    got = nodular.modulus_at(0, float(s.modulus_pa[0]), s.depth_gain_pa[0], 2e-3, R)[0]
+    assert got == pytest.approx(e_nod, rel=1e-12)
