@@ -107,6 +107,7 @@ TARGETS = (
             # the float path (modulus_at) against the batched one on many terms and the bound
             "tests/backends/test_fast_paths.py::test_fast_paths_sum_many_depth_terms_in_numpys_order",
             "tests/backends/test_fast_paths.py::test_fast_paths_agree_where_overlapping_stiff_nodules_hit_the_bound",
+            "tests/leaderboard/test_reference_numbers.py",
             "-k",
             "table or not fem",
         ),
@@ -120,6 +121,7 @@ TARGETS = (
             "tests/env/test_envs_reduced.py",
             # the batched loop (task.reward_terms) against the single env's float path
             "tests/backends/test_fast_paths.py",
+            "tests/leaderboard/test_reference_numbers.py",
             "-k",
             "(reward or overshoot or contact_loss or rmse or single_reduced or other_step_lengths)"
             " and not (rmse and static_cubes)",
@@ -141,8 +143,10 @@ TARGETS = (
         ),
         (
             "tests/baselines/test_baselines.py",
+            "tests/leaderboard/test_reference_numbers.py",
             "-k",
-            "rls or converges or balanced or excitation or estimate or batch",
+            "rls or converges or balanced or excitation or estimate or batch or stiffness_variance"
+            " or leaderboards",
         ),
     ),
     Target(
@@ -151,8 +155,9 @@ TARGETS = (
         ("FixedGains.act", "AdaptiveStiffness.update_estimate", "AdaptiveStiffness.act"),
         (
             "tests/baselines/test_baselines.py",
+            "tests/leaderboard/test_reference_numbers.py",
             "-k",
-            "adaptive or fixed or every_policy or stiffness",
+            "adaptive or fixed or every_policy or stiffness or leaderboards",
         ),
     ),
     Target(
@@ -168,6 +173,7 @@ TARGETS = (
         (
             "tests/baselines/test_motion_replay.py",
             "tests/baselines/test_compensation.py",
+            "tests/leaderboard/test_reference_numbers.py",
             "-k",
             "not ripple_on_the_arm and not error_budget",
         ),
@@ -192,8 +198,9 @@ TARGETS = (
         (
             "tests/baselines/test_motion_replay.py",
             "tests/baselines/test_compensation.py",
+            "tests/leaderboard/test_reference_numbers.py",
             "-k",
-            "motion or acquisition or feed_forward_episode or inverse or lstsq",
+            "motion or acquisition or feed_forward_episode or inverse or lstsq or leaderboards",
         ),
     ),
     Target(
@@ -209,6 +216,7 @@ TARGETS = (
         (
             "tests/leaderboard/test_seed_runs.py",
             "tests/baselines/test_compensation.py",
+            "tests/leaderboard/test_reference_numbers.py",
             "-k",
             "seed or score or probability or report",
         ),

@@ -420,3 +420,27 @@ def test_k_safe_is_the_episode_tissues_stiffest_probe_stiffness_cached_or_not():
         seen.append(pol.k_safe)
     assert seen[0] != seen[1] and seen[0] == seen[2]
     assert _stiffest_probe.cache_info().hits >= 1
+
+
+@pytest.mark.parametrize("make", [RLSAdaptiveForgetting, RLSExponentialForgetting])
+@pytest.mark.parametrize("noise", [0.002, 0.004])
+def test_stiffness_variance_is_the_spread_of_the_estimate(make, noise):
+    # sigma_K^2 (N/m)^2 after 2 s of a 500 N/m spring with white force noise (N) against the
+    # variance of K_hat over the last second: the uncertainty the schedulers observe
+    disp, force = spring_damper(500.0, 1.0, noise=noise, seed=3)
+    est = make(DT)
+    ks, _ = run(est, disp, force)
+    spread = np.var(ks[1000:])
+    assert 0.5 < spread / float(est.stiffness_variance) < 2.0
+
+
+def test_stiffness_variance_scales_with_the_noise_variance_at_a_fixed_forgetting():
+    # with a fixed lambda, P depends on the displacements only: twice the force noise is
+    # four times the running squared residual, so four times sigma_K^2
+    out = []
+    for noise in (0.002, 0.004):
+        disp, force = spring_damper(500.0, 1.0, noise=noise, seed=3)
+        est = RLSExponentialForgetting(DT)
+        run(est, disp, force)
+        out.append(float(est.stiffness_variance))
+    assert out[1] / out[0] == pytest.approx(4.0, rel=1e-6)
