@@ -409,3 +409,26 @@ def test_acquisition_fits_every_frequency_as_lstsq_does():
         assert abs(res[g] - r) <= 1e-9 * r, g
     # the best frequency is the heartbeat's grid point
     assert abs(grid[int(np.argmin(res[:-1]))] - 1.3) < 0.2 / 3.8 / 4
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_motion_filter_noise_is_the_discretised_continuous_model(periodic):
+    # The trend is a white-jerk model (level, slope, curvature driven by jerk of spectral
+    # density jerk_std^2), the phase a white-acceleration one (phase, rate; rate_std^2) and the
+    # Fourier coefficients random walks (coef_std^2): F = expm(A h) and Q the noise integrated
+    # over one sample, int_0^h expm(A s) L Qc L^T expm(A s)^T ds (Van Loan 1978)
+    from scipy.linalg import expm
+
+    f = FourierMotionEKF(1e-2, harmonics=2, jerk_std_m_s3=0.3, rate_std_rad_s2=0.7)
+    n, h = f.dim, f.dt
+    a = np.zeros((n, n))
+    a[0, 1] = a[1, 2] = a[3, 4] = 1.0
+    qc = np.zeros((n, n))
+    qc[2, 2] = f.jerk_std**2
+    if periodic:
+        qc[4, 4] = f.rate_std**2
+        qc[5:, 5:] = np.eye(n - 5) * f.coef_std**2
+    m = expm(np.block([[-a, qc], [np.zeros((n, n)), a.T]]) * h)
+    want_q = m[n:, n:].T @ m[:n, n:]
+    np.testing.assert_allclose(f._process_noise(periodic), want_q, rtol=1e-9, atol=1e-30)
+    np.testing.assert_allclose(f.ekf.F, expm(a * h), rtol=1e-12, atol=1e-15)
