@@ -167,3 +167,33 @@ def test_budget_table_sums_each_kinds_training_over_its_seeds():
     lines = _budget_lines(agents)
     assert "| `ppo` | 5 | 401408 | 0.50 |" in lines  # 5 x 360 s = 0.5 CPU-h
     assert "| `td3_ffs` | 1 | 256000 | 2.00 |" in lines
+
+
+def test_score_matrix_of_rows_read_back_from_disk_is_the_same():
+    # the report aggregates rows read back from episodes.csv: their strings are new objects
+    # equal to the settings' names, and must select the same episodes
+    import json
+
+    rng = np.random.default_rng(5)
+    rows = _reference("mine", {s: rng.normal(30, 10, len(EPISODES)).tolist() for s in SCENARIOS})
+    back = json.loads(json.dumps(rows))
+    names = ["".join(list(s)) for s in SCENARIOS]  # equal, not the same objects
+    m = score_matrix(back, "".join(list("mine")), "".join(list("reduced")), names)
+    assert m.shape == (len(EPISODES), len(SCENARIOS))
+    assert m.tolist() == score_matrix(rows, "mine", "reduced", SCENARIOS).tolist()
+
+
+def test_aggregate_scores_intervals_are_2000_bootstrap_replications():
+    # the leaderboard's intervals: 2 000 replications (score.py, the report's tables)
+    rng = np.random.default_rng(6)
+    rows = []
+    for name in ("adaptive_rls", "mine"):
+        rows += _reference(name, {s: rng.normal(20, 15, len(EPISODES)).tolist() for s in SCENARIOS})
+    entries = ["adaptive_rls", "mine"]
+
+    def bounds(**kw):
+        mine = aggregate_scores(rows, "reduced", SCENARIOS, entries, **kw)["mine"]
+        return [mine[k] for k in ("iqm_low", "iqm_high", "p_low", "p_high")]
+
+    assert bounds() == bounds(reps=2000)
+    assert bounds() != bounds(reps=2001)
