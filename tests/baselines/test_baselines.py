@@ -444,3 +444,17 @@ def test_stiffness_variance_scales_with_the_noise_variance_at_a_fixed_forgetting
         run(est, disp, force)
         out.append(float(est.stiffness_variance))
     assert out[1] / out[0] == pytest.approx(4.0, rel=1e-6)
+
+
+@pytest.mark.parametrize("make", [RLSAdaptiveForgetting, RLSExponentialForgetting])
+def test_rls_error_is_the_a_priori_force_residual_in_newtons(make):
+    # on a converged 500 N/m spring with white force noise of 4 mN, the a-priori residual
+    # (N) is of the noise's size (sqrt(2) of it measured: the regression sees the noise of
+    # two samples)
+    disp, force = spring_damper(500.0, 1.0, noise=0.004, seed=3)
+    est = make(DT)
+    errors = []
+    for a, b in zip(disp, force, strict=True):
+        est.update(a, b)
+        errors.append(float(est.error))
+    assert 1.0 < np.std(errors[1000:]) / 0.004 < 2.0
