@@ -420,3 +420,41 @@ def test_k_safe_is_the_episode_tissues_stiffest_probe_stiffness_cached_or_not():
         seen.append(pol.k_safe)
     assert seen[0] != seen[1] and seen[0] == seen[2]
     assert _stiffest_probe.cache_info().hits >= 1
+
+
+@pytest.mark.parametrize("make", [RLSAdaptiveForgetting, RLSExponentialForgetting])
+@pytest.mark.parametrize("noise", [0.002, 0.004])
+def test_stiffness_variance_is_the_spread_of_the_estimate(make, noise):
+    # sigma_K^2 (N/m)^2 after 2 s of a 500 N/m spring with white force noise (N) against the
+    # variance of K_hat over the last second: the uncertainty the schedulers observe
+    disp, force = spring_damper(500.0, 1.0, noise=noise, seed=3)
+    est = make(DT)
+    ks, _ = run(est, disp, force)
+    spread = np.var(ks[1000:])
+    assert 0.5 < spread / float(est.stiffness_variance) < 2.0
+
+
+def test_stiffness_variance_scales_with_the_noise_variance_at_a_fixed_forgetting():
+    # with a fixed lambda, P depends on the displacements only: twice the force noise is
+    # four times the running squared residual, so four times sigma_K^2
+    out = []
+    for noise in (0.002, 0.004):
+        disp, force = spring_damper(500.0, 1.0, noise=noise, seed=3)
+        est = RLSExponentialForgetting(DT)
+        run(est, disp, force)
+        out.append(float(est.stiffness_variance))
+    assert out[1] / out[0] == pytest.approx(4.0, rel=1e-6)
+
+
+@pytest.mark.parametrize("make", [RLSAdaptiveForgetting, RLSExponentialForgetting])
+def test_rls_error_is_the_a_priori_force_residual_in_newtons(make):
+    # on a converged 500 N/m spring with white force noise of 4 mN, the a-priori residual
+    # (N) is of the noise's size (sqrt(2) of it measured: the regression sees the noise of
+    # two samples)
+    disp, force = spring_damper(500.0, 1.0, noise=0.004, seed=3)
+    est = make(DT)
+    errors = []
+    for a, b in zip(disp, force, strict=True):
+        est.update(a, b)
+        errors.append(float(est.error))
+    assert 1.0 < np.std(errors[1000:]) / 0.004 < 2.0
