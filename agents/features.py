@@ -19,6 +19,8 @@ observation, every step the step's observation after the action that ran.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
@@ -126,6 +128,7 @@ class VecMotionFeatures(VecEnvWrapper):
         from baselines.estimators import RowBatch, share_estimators
         from softcontact_env.backends.rows import RowEnv
 
+        envs: list[Any]  # RowEnv rows, or the DummyVecEnv's single envs
         if isinstance(venv, BatchedVecEnv):
             envs = [RowEnv(venv.sim, i) for i in range(venv.num_envs)]
             self._batched_env = True
@@ -141,7 +144,7 @@ class VecMotionFeatures(VecEnvWrapper):
         # one batch for the references' RLS estimators (rows that can also step alone)
         alone = all(RowBatch.steps_rows_alone(p.estimator) for p in policies)
         self._batches = share_estimators(policies) if alone and batch_estimators else []
-        layout = envs[0].unwrapped.obs_layout
+        layout = venv.get_attr("obs_layout", [0])[0]
         self._disp, self._force = layout["probe_displacement"], layout["probe_force"]
         self._sent: np.ndarray | None = None
         super().__init__(
