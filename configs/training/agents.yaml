@@ -141,15 +141,16 @@ td3:
 # agent's own actions) and the RLS estimate (observe_estimator). One gradient step per vector
 # step (TD3's block: 4): measured on seed 0 (python -m agents.ablation's curve format) the
 # validation RMSE fell to 0.36 N by 256 k steps (gradient_steps 4 at 16 envs: 0.35 N at 320 k,
-# at 1.7x the time; 2 at 32 envs: 0.94 N at 320 k). actor_output_init 3e-3 (DDPG's): with
-# SB3's init, seed 2 never touched the tissue (validation RMSE = F_d at every evaluation) and
-# seed 3 ended at 0.88 N; with it, 0.65 and 0.77 N at 256 k steps. Not searched by Optuna yet.
+# at 1.7x the time; 2 at 32 envs: 0.94 N at 320 k). Its seeds differ widely: one or two of five
+# learn never to touch the tissue. DDPG's small output layer (--set actor_output_init=0.003)
+# was tried on all 5 seeds and not kept: last validation RMSE 1.29, 8.63 (unsafe), 0.65, 0.77
+# and never touching (5.0 = F_d), where SB3's init gave 0.37, 0.82, never touching, 0.88 and
+# 0.53 (seeds 0-4, session 10 against session 9). Not searched by Optuna yet.
 td3_ffs:
   algo: td3
   action_mode: gains_ff
   observe_motion: predictive_ff
   observe_estimator: rls
-  actor_output_init: 3.0e-3
   total_timesteps: 256000
   eval_freq: 4000
   learning_starts: 2000
