@@ -144,8 +144,9 @@ td3:
 # at 1.7x the time; 2 at 32 envs: 0.94 N at 320 k). Its seeds differ widely: one or two of five
 # learn never to touch the tissue. DDPG's small output layer (--set actor_output_init=0.003)
 # was tried on all 5 seeds and not kept: last validation RMSE 1.29, 8.63 (unsafe), 0.65, 0.77
-# and never touching (5.0 = F_d), where SB3's init gave 0.37, 0.82, never touching, 0.88 and
-# 0.53 (seeds 0-4, session 10 against session 9). Not searched by Optuna yet.
+# and never touching (5.0 = F_d), where SB3's init gives 0.71, 0.46, never touching, 0.83 and
+# 0.48 (seeds 0-4; softcontact-train --algo td3_ffs --seed S [--set actor_output_init=0.003]).
+# Not searched by Optuna yet.
 td3_ffs:
   algo: td3
   action_mode: gains_ff
