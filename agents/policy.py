@@ -118,6 +118,26 @@ def read_normalization(path: str | Path, obs_dim: int) -> dict[str, np.ndarray]:
     return stats
 
 
+def _vecnormalize(venv, stats: dict, training: bool):
+    """An SB3 ``VecNormalize`` of the observations over ``venv`` holding a run's statistics
+    (:func:`read_normalization`'s ``stats``); rewards are not normalised."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    norm = VecNormalize(
+        venv,
+        training=training,
+        norm_obs=bool(stats["norm_obs"]),
+        norm_reward=False,
+        clip_obs=float(stats["clip_obs"]),
+        epsilon=float(stats["epsilon"]),
+    )
+    rms: Any = norm.obs_rms  # a RunningMeanStd (a dict only for dict observations)
+    rms.mean = stats["obs_mean"].astype(np.float64)
+    rms.var = stats["obs_var"].astype(np.float64)
+    rms.count = float(stats["obs_count"])
+    return norm
+
+
 def load_vecnormalize(run_dir: str | Path, venv, training: bool = False):
     """An SB3 ``VecNormalize`` around ``venv`` with a run folder's observation statistics.
 
@@ -159,7 +179,6 @@ def load_vecnormalize(run_dir: str | Path, venv, training: bool = False):
         ``run_dir`` is not a folder, or its ``vecnormalize.npz`` is missing, unreadable or
         does not fit ``venv``'s observation size (the message names the file and the field).
     """
-    from stable_baselines3.common.vec_env import VecNormalize
 
     run = Path(run_dir)
     if not run.is_dir():
@@ -168,18 +187,7 @@ def load_vecnormalize(run_dir: str | Path, venv, training: bool = False):
     if not path.is_file():
         raise ValueError(f"{path}: no such file (not a softcontact-train run)")
     stats = read_normalization(path, int(np.prod(venv.observation_space.shape)))
-    norm = VecNormalize(
-        venv,
-        training=training,
-        norm_obs=bool(stats["norm_obs"]),
-        norm_reward=False,
-        clip_obs=float(stats["clip_obs"]),
-        epsilon=float(stats["epsilon"]),
-    )
-    rms: Any = norm.obs_rms  # a RunningMeanStd (a dict only for dict observations)
-    rms.mean = stats["obs_mean"].astype(np.float64)
-    rms.var = stats["obs_var"].astype(np.float64)
-    rms.count = float(stats["obs_count"])
+    norm = _vecnormalize(venv, stats, training)
     return norm
 
 
@@ -349,7 +357,6 @@ class LearnedPolicy:
             DummyVecEnv,
             VecEnv,
             VecFrameStack,
-            VecNormalize,
         )
         from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
 
@@ -428,17 +435,7 @@ class LearnedPolicy:
         algo_cls = _algo_class(self.algo)
         self.model, stat = _load_model(run / "model.zip", algo_cls, self.algo, hp["policy"], view)
         # the statistics go into an SB3 VecNormalize (a view on env's spaces, never stepped)
-        self._normalizer = VecNormalize(
-            view,
-            training=False,
-            norm_obs=bool(stats["norm_obs"]),
-            norm_reward=False,
-            clip_obs=float(stats["clip_obs"]),
-            epsilon=float(stats["epsilon"]),
-        )
-        self._normalizer.obs_rms.mean = stats["obs_mean"].astype(np.float64)
-        self._normalizer.obs_rms.var = stats["obs_var"].astype(np.float64)
-        self._normalizer.obs_rms.count = float(stats["obs_count"])
+        self._normalizer = _vecnormalize(view, stats, training=False)
         # policies of one run folder (same file) share model calls in act_rows
         self.run_dir = run.resolve()
         self.model_id = (stat.st_mtime_ns, stat.st_size)

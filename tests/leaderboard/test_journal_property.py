@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_reliability_bench import _args
 
 from leaderboard.cli import COLUMNS, main
 
@@ -31,24 +32,6 @@ BAD_NUMBERS = ["-5.0", "nan", "inf", "-inf", "abc", ""]
 #: columns that must be finite and >= 0 (or a fraction): every value of BAD_NUMBERS is
 #: impossible there (a return may be negative: only its non-numbers are)
 NUMBER_COLUMNS = ["rmse_n", "mae_n", "max_overshoot_n", "wall_s", "time_in_band"]
-
-
-def _args(cfg: Path, out: Path) -> list[str]:
-    return [
-        "--config",
-        str(cfg),
-        "--out",
-        str(out),
-        "--agents-dir",
-        str(out.parent / "agents"),
-        "--markdown",
-        "",
-        "--figures",
-        "",
-        "--jobs",
-        "1",
-        "--no-progress",
-    ]
 
 
 def _quiet(args) -> tuple[int, str]:

@@ -89,17 +89,6 @@ POLICIES = textwrap.dedent(
 )
 
 
-@pytest.fixture
-def user_policies(tmp_path, monkeypatch):
-    """A module ``userpol`` of test policies, importable here and in subprocesses."""
-    folder = tmp_path / "pkg"
-    folder.mkdir()
-    (folder / "userpol.py").write_text(POLICIES)
-    monkeypatch.syspath_prepend(str(folder))
-    sys.modules.pop("userpol", None)
-    return folder
-
-
 def _config(tmp_path, policies, seeds=1, extra=""):
     cfg = tmp_path / "bench.yaml"
     cfg.write_text(

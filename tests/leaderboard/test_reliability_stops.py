@@ -10,21 +10,10 @@ import time
 from pathlib import Path
 
 import pytest
-from test_reliability_bench import POLICIES, REPO, _args, _config, _default_signals
+from test_reliability_bench import REPO, _args, _config, _default_signals
 
 from leaderboard.cli import COLUMN_TYPES, COLUMNS
 from leaderboard.store import EpisodeStore
-
-
-@pytest.fixture
-def user_policies(tmp_path, monkeypatch):
-    """test_reliability_bench's module ``userpol``, importable here and in subprocesses."""
-    folder = tmp_path / "pkg"
-    folder.mkdir()
-    (folder / "userpol.py").write_text(POLICIES)
-    monkeypatch.syspath_prepend(str(folder))
-    sys.modules.pop("userpol", None)
-    return folder
 
 
 def _children_of(pid: int) -> set[int]:
