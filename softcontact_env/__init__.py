@@ -29,6 +29,7 @@ SCENARIO_IDS = {
     "SoftContact/PulsatingMembrane-v0": "pulsating_membrane",
     "SoftContact/Cardiac-v0": "cardiac",
     "SoftContact/RandomTissue-v0": "random_tissue",
+    "SoftContact/ArrhythmicHeart-v0": "arrhythmic_heart",
 }
 ENV_IDS = tuple(SCENARIO_IDS)
 

@@ -166,6 +166,17 @@ _DOC_TABLE = """
 
     Everything a real robot measures, nothing else: the ground truth is in ``info``.
 
+    Optional sensing channels (``sensor.imaging``, ``sensor.ecg``; off by default) append
+    components after these, in this order, and never reorder them (an agent of the plain
+    layout reads its part; ``env.unwrapped.obs_layout`` names every slice):
+
+    | name | observation | unit |
+    |---|---|---|
+    | ``imaging_height`` | the last imaging frame that arrived: the surface height under the tool at the frame's time, with the frame's noise | m |
+    | ``imaging_age`` | how long ago that frame was taken (latency + time since it arrived) | s |
+    | ``ecg_since_r`` | time since the last R peak the ECG detector has reported | s |
+    | ``ecg_rr`` | the last reported RR interval (0 before two peaks) | s |
+
     ## Rewards
     Per step, ``reward = reward_tracking + reward_overshoot + reward_action_rate +
     reward_unsafe`` (each in ``info``), aligned with what the leaderboard ranks (the force

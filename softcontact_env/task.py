@@ -290,6 +290,28 @@ class ForceTrackingTask:
         self.layout = obs_layout(mapper.dim, T)
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
         self.obs_dim = high.size
+        #: the size of the observation the step computes; :meth:`extend` appends channels
+        #: read after it (the sensing channels), whose bounds are ``_extra_high``
+        self.core_dim = high.size
+        self._extra_high = np.zeros(0)
+
+    def extend(self, names: tuple[str, ...], high: np.ndarray) -> None:
+        """Append observation components ``names`` with bounds ``+-high`` after the core ones
+        (the layout is extended, never reordered: an agent of the core layout reads its part)."""
+        start = self.obs_dim
+        for j, name in enumerate(names):
+            self.layout[name] = slice(start + j, start + j + 1)
+        self._extra_high = np.concatenate([self._extra_high, np.asarray(high, dtype=float)])
+        full = np.concatenate([self.obs_high, np.asarray(high, dtype=np.float32)])
+        self.obs_high = full.astype(np.float32)
+        self.observation_space = spaces.Box(-self.obs_high, self.obs_high, dtype=np.float32)
+        self.obs_dim = self.obs_high.size
+
+    def clip_extra(self, values: np.ndarray) -> np.ndarray:
+        """Extended components (N, obs_dim - core_dim) as the observation holds them: finite
+        (else 0), inside their bounds, float32."""
+        v = np.where(np.isfinite(values), values, 0.0)
+        return np.minimum(np.maximum(v, -self._extra_high), self._extra_high).astype(np.float32)
 
     # -- observation -----------------------------------------------------------------------
     def observe(

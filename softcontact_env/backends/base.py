@@ -29,6 +29,7 @@ from softcontact_env.backends.paths import STEP_PATHS, choose_step_path, compile
 from softcontact_env.config import ScenarioConfig
 from softcontact_env.physics.contact import ContactPhysics, ContactState, StepPlan
 from softcontact_env.physics.scenarios import draw_tissue
+from softcontact_env.physics.sensing import EcgChannel, ImagingChannel
 from softcontact_env.task import (
     ActionMapper,
     AdmittanceController,
@@ -72,6 +73,16 @@ class Backend(CompiledStep, FloatStep):
             self.physics.probe_filter.gain_bound,
             self.physics.control_filter.gain_bound,
         )
+        # the optional sensing channels, read after each step (their noises drawn at reset)
+        horizon = t.duration_s + 1.0
+        sensor = scenario.sensor
+        self.imaging = (
+            None if sensor.imaging is None else ImagingChannel(sensor.imaging, self.n_envs, horizon)
+        )
+        self.ecg = None if sensor.ecg is None else EcgChannel(sensor.ecg, self.n_envs, horizon)
+        for channel in (self.imaging, self.ecg):
+            if channel is not None:
+                self.task.extend(channel.NAMES, channel.bounds(scenario.motion))
         n = self.n_envs
         self.latency = max(scenario.control_latency_ticks, 1)
         self._delay = np.zeros((n, self.latency))
@@ -168,7 +179,31 @@ class Backend(CompiledStep, FloatStep):
         self.first_contact_s[i] = np.inf
         self.error_integral[i] = 0.0
         self.last_action[i] = 0.0
-        return self.task.initial_observation(1, self.last_action[i : i + 1])[0]
+        obs = self.task.initial_observation(1, self.last_action[i : i + 1])[0]
+        if self.imaging is None and self.ecg is None:
+            return obs
+        if self.imaging is not None:
+            self.imaging.reset(i, rng)
+        if self.ecg is not None:
+            self.ecg.reset(i, rng, self.physics.motion, motion)
+        return np.concatenate([obs, self._read_channels()[i]])
+
+    def _read_channels(self) -> np.ndarray:
+        """The sensing channels' readings at every environment's time (N, obs_dim - core_dim),
+        float32, in the order of the observation."""
+        parts = []
+        if self.imaging is not None:
+            parts.append(self.imaging.read(self.time_s, self.physics.motion, self._lateral_xy))
+        if self.ecg is not None:
+            parts.append(self.ecg.read(self.time_s))
+        return self.task.clip_extra(np.concatenate(parts, axis=1))
+
+    def _lateral_xy(self, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The tool's lateral position (m) at ``time_s`` (N, ...)."""
+        s = self.lateral_distance(time_s)
+        return self._path_start[0] + self._path_dir[0] * s, self._path_start[1] + self._path_dir[
+            1
+        ] * s
 
     def reset_info(self, envs: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The ``info`` of environments just reset (time 0), for the indices ``envs`` (default
@@ -235,6 +270,16 @@ class Backend(CompiledStep, FloatStep):
         Returns ``(obs (N, D), reward (N,), terminated (N,), truncated (N,), info)`` with
         ``info`` a dict of arrays of shape (N,) (and ``(N, T)`` for ``*_ticks`` traces).
         """
+        out = self._step_core(action, active)
+        if self.imaging is None and self.ecg is None:
+            return out
+        obs, *rest = out
+        return (np.concatenate([obs, self._read_channels()], axis=1), *rest)
+
+    def _step_core(
+        self, action: np.ndarray, active: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """:meth:`step` without the sensing channels: the observation's core components."""
         path = self.step_path
         # (at most 128 depth terms for the compiled step: numpy's pairwise sums are
         # reproduced up to 128; checked every step, since a reset may bring another tissue

@@ -236,7 +236,7 @@ class CompiledStep(BackendState):
             np.empty((n, 2, T)),  # band
             np.empty((n, 16)),  # values
             np.empty((n, 6), dtype=bool),  # flags
-            np.empty((n, self.task.obs_dim), dtype=np.float32),  # obs
+            np.empty((n, self.task.core_dim), dtype=np.float32),  # obs
         )
         return self._step_consts(), rows
 

@@ -14,7 +14,9 @@ from softcontact_env.config.codec import convert, from_dict, parse_set, replace,
 from softcontact_env.config.loader import load_scenario, scenario_dir, scenario_names
 from softcontact_env.config.schema import (
     CONTACT_LAWS,
+    EcgConfig,
     FilterConfig,
+    ImagingConfig,
     LayerConfig,
     MotionConfig,
     NoduleConfig,
@@ -40,6 +42,8 @@ __all__ = [
     "ProbeConfig",
     "ToolConfig",
     "SensorConfig",
+    "ImagingConfig",
+    "EcgConfig",
     "FilterConfig",
     "RobotConfig",
     "TaskConfig",

@@ -27,6 +27,8 @@ __all__ = [
     "ProbeConfig",
     "ToolConfig",
     "SensorConfig",
+    "ImagingConfig",
+    "EcgConfig",
     "FilterConfig",
     "RobotConfig",
     "TaskConfig",
@@ -312,6 +314,34 @@ class MotionConfig:
     wave_speed_m_s : float
         0 (default): a standing mode. > 0: the oscillation travels along +x at this speed,
         m/s, ``z_s = phi(x, y) sum A sin(w (t - (x - x_c) / c) + phi_0)``.
+
+    Beat-to-beat variability of the ``physiological`` motion (all off by default; the other
+    kinds ignore them). Each beat keeps the harmonic shape, time-warped to its own interval,
+    and is drawn at every reset (``softcontact_env.physics.heartbeat``; ``docs/physics.md``,
+    "Beat-to-beat motion"):
+
+    rr_sd_fraction : float
+        Standard deviation of the RR interval over its mean (dimensionless, < 0.2). Healthy
+        adults at rest: 0.03-0.06 over a few minutes (SDNN about 30-50 ms at RR 0.8-1 s;
+        Task Force of the ESC and NASPE, Circulation 93:1043, 1996).
+    rr_lf_hf_ratio : float
+        Ratio of the RR variance's low-frequency (Mayer wave) part to its high-frequency part,
+        the respiratory sinus arrhythmia, locked to the breathing. Default 0.5 (ECGSYN,
+        McSharry et al., IEEE TBME 50:289, 2003).
+    rr_lf_hz, rr_lf_width_hz : float
+        Centre and width (standard deviation) of the LF spectral peak, Hz. Default 0.1 and
+        0.01 Hz (ECGSYN).
+    ectopic_rate_per_min : float
+        Premature beats per minute (< 30). Each shortens its interval by
+        ``ectopic_prematurity`` and lengthens the next by the same time (a full compensatory
+        pause).
+    ectopic_prematurity : float
+        The premature interval's shortening as a fraction of the RR interval, in [0, 0.8).
+        Default 0.35 (chosen: a coupling interval of 65 % of the cycle, within the 50-80 % of
+        ventricular premature beats).
+    respiration_interval_sd_fraction, respiration_depth_sd_fraction : float
+        Breath-to-breath coefficients of variation of the breath's duration and depth (< 0.3
+        each). Resting adults: of the order of 0.1-0.3 (Tobin et al., Chest 84:202, 1983).
     """
 
     kind: str = "static"
@@ -329,6 +359,25 @@ class MotionConfig:
     membrane_center_m: tuple[float, float] = (0.042, 0.0)
     membrane_size_m: tuple[float, float] = (0.1, 0.06)
     wave_speed_m_s: float = 0.0
+    rr_sd_fraction: float = 0.0
+    rr_lf_hf_ratio: float = 0.5
+    rr_lf_hz: float = 0.1
+    rr_lf_width_hz: float = 0.01
+    ectopic_rate_per_min: float = 0.0
+    ectopic_prematurity: float = 0.35
+    respiration_interval_sd_fraction: float = 0.0
+    respiration_depth_sd_fraction: float = 0.0
+
+    @property
+    def beat_to_beat(self) -> bool:
+        """Whether the motion varies from beat to beat (a physiological motion with any of
+        the RR, ectopic or breath-to-breath options set)."""
+        return self.kind == "physiological" and bool(
+            self.rr_sd_fraction
+            or self.ectopic_rate_per_min
+            or self.respiration_interval_sd_fraction
+            or self.respiration_depth_sd_fraction
+        )
 
     def max_frequency_hz(self) -> float:
         """Highest frequency present in the motion (with jitter), Hz."""
@@ -336,7 +385,14 @@ class MotionConfig:
             return self.frequency_hz * (1 + self.rate_jitter)
         if self.kind == "physiological":
             n = 1 + len(self.cardiac_harmonics)
-            return max(n * self.cardiac_rate_hz, self.respiration_rate_hz) * (1 + self.rate_jitter)
+            cardiac, breath = n * self.cardiac_rate_hz, self.respiration_rate_hz
+            if self.beat_to_beat:
+                # the shortest RR (1 - 4 sd) (1 - q) and breath 1 - 3 sd of the heartbeat module
+                cardiac /= (1 - 4 * self.rr_sd_fraction) * (
+                    1 - (self.ectopic_prematurity if self.ectopic_rate_per_min else 0.0)
+                )
+                breath /= 1 - 3 * self.respiration_interval_sd_fraction
+            return max(cardiac, breath) * (1 + self.rate_jitter)
         return 0.0
 
     def max_amplitude_m(self) -> float:
@@ -346,7 +402,9 @@ class MotionConfig:
             return self.amplitude_m * j
         if self.kind == "physiological":
             cardiac = self.cardiac_amplitude_m * (1 + sum(abs(h) for h in self.cardiac_harmonics))
-            return (cardiac + self.respiration_amplitude_m) * j
+            # the deepest breath: 1 + 3 sd (the heartbeat module's clip)
+            depth = 1 + 3 * self.respiration_depth_sd_fraction if self.beat_to_beat else 1.0
+            return (cardiac + self.respiration_amplitude_m * depth) * j
         return 0.0
 
     def validate(self, path: str) -> None:
@@ -381,6 +439,28 @@ class MotionConfig:
         for i, v in enumerate(self.membrane_size_m):
             _positive(f"{path}.membrane_size_m[{i}]", v)
         _non_negative(f"{path}.wave_speed_m_s", self.wave_speed_m_s)
+        # beat-to-beat bounds (chosen): beyond them the clipped draws of the heartbeat module
+        # would reach zero or negative intervals
+        for name, hi in (
+            ("rr_sd_fraction", 0.2),
+            ("ectopic_rate_per_min", 30.0),
+            ("ectopic_prematurity", 0.8),
+            ("respiration_interval_sd_fraction", 0.3),
+            ("respiration_depth_sd_fraction", 0.3),
+        ):
+            v = getattr(self, name)
+            _non_negative(f"{path}.{name}", v)
+            if v >= hi:
+                _fail(f"{path}.{name}", v, f"must be < {hi:g}")
+        _non_negative(f"{path}.rr_lf_hf_ratio", self.rr_lf_hf_ratio)
+        _positive(f"{path}.rr_lf_hz", self.rr_lf_hz)
+        _positive(f"{path}.rr_lf_width_hz", self.rr_lf_width_hz)
+        if self.beat_to_beat and (self.cardiac_rate_hz <= 0 or self.respiration_rate_hz <= 0):
+            _fail(
+                f"{path}.cardiac_rate_hz",
+                self.cardiac_rate_hz,
+                "and respiration_rate_hz must be > 0 for beat-to-beat variability",
+            )
 
 
 @dataclass(frozen=True)
@@ -448,6 +528,83 @@ class ToolConfig:
 
 
 @dataclass(frozen=True)
+class ImagingConfig:
+    """An imaging channel (``sensor.imaging``): the surface's height under the tool, measured
+    in frames, as an ultrasound tracker of the tissue's motion gives it.
+
+    Frame ``k`` is taken at ``k / rate_hz`` (the imager runs before the episode starts too) and
+    reaches the policy ``latency_s`` later; between frames the last one is held. Its value is
+    the surface motion ``z_s`` (m, relative to the rest height, the motion's spatial shape
+    included) at the tool's lateral position at the frame's time, plus white Gaussian noise.
+    Defaults from the 3-D ultrasound servoing of Yuen et al. (IEEE T-RO 26:888, 2010; Kesner
+    & Howe, IJRR 30:1214, 2011): 28 Hz volumes, about 0.1 s of acquisition and tracking
+    delay, tracking noise of the order of 0.2 mm.
+
+    Attributes
+    ----------
+    rate_hz : float
+        Frame rate, Hz. Default 28 Hz (chosen within the cited 25-30 Hz).
+    latency_s : float
+        From a frame's acquisition to its arrival, s. Default 0.1 s (within 0.05-0.15 s).
+    noise_std_m : float
+        Standard deviation of each frame's height error, m. Default 0.2 mm (within 0.1-0.3 mm).
+    """
+
+    rate_hz: float = 28.0
+    latency_s: float = 0.1
+    noise_std_m: float = 0.2e-3
+
+    def validate(self, path: str) -> None:
+        _positive(f"{path}.rate_hz", self.rate_hz)
+        if self.rate_hz > 1e4:
+            _fail(f"{path}.rate_hz", self.rate_hz, "must be <= 1e4 Hz")
+        _non_negative(f"{path}.latency_s", self.latency_s)
+        if self.latency_s > DELAY_MAX_S:
+            _fail(f"{path}.latency_s", self.latency_s, f"must be <= {DELAY_MAX_S:g} s")
+        _non_negative(f"{path}.noise_std_m", self.noise_std_m)
+        if self.noise_std_m > AMPLITUDE_MAX_M:
+            _fail(f"{path}.noise_std_m", self.noise_std_m, f"must be <= {AMPLITUDE_MAX_M:g} m")
+
+
+@dataclass(frozen=True)
+class EcgConfig:
+    """An ECG channel (``sensor.ecg``): R-peak events of the heartbeat that moves the surface.
+
+    The R peaks are the times at which the heartbeat's phase starts a beat (the fundamental's
+    phase is a multiple of ``2 pi``; with beat-to-beat variability, the beat schedule's knots).
+    A sinusoidal motion's cycles count as beats; a static surface has none. A peak is known
+    ``detection_delay_s`` after it happens, its time read with a Gaussian error of
+    ``timing_noise_s``. The channel reports the time since the last known peak and the last
+    known RR interval (s).
+
+    Attributes
+    ----------
+    detection_delay_s : float
+        Delay of the R-peak detector, s. Default 0.05 s (chosen: of the order of the
+        filters of the Pan-Tompkins detector, IEEE TBME 32:230, 1985; a real-time detector
+        reports a peak tens of ms after it).
+    timing_noise_s : float
+        Standard deviation of a detected peak's time, s. Default 2 ms (chosen: a few samples
+        at the usual 250-500 Hz ECG rates).
+    """
+
+    detection_delay_s: float = 0.05
+    timing_noise_s: float = 0.002
+
+    def validate(self, path: str) -> None:
+        _non_negative(f"{path}.detection_delay_s", self.detection_delay_s)
+        if self.detection_delay_s > DELAY_MAX_S:
+            _fail(
+                f"{path}.detection_delay_s",
+                self.detection_delay_s,
+                f"must be <= {DELAY_MAX_S:g} s",
+            )
+        _non_negative(f"{path}.timing_noise_s", self.timing_noise_s)
+        if self.timing_noise_s > 0.1:
+            _fail(f"{path}.timing_noise_s", self.timing_noise_s, "must be <= 0.1 s")
+
+
+@dataclass(frozen=True)
 class SensorConfig:
     """Wrist force/torque sensor (ATI Mini45-like), normal axis.
 
@@ -464,14 +621,26 @@ class SensorConfig:
         quantisation: set 0.0625 to see that). 0 disables quantisation.
     saturation_n : float
         Measurement range, +/- N. Default 290 N (Mini45 SI-145-5, Fz). 0 disables saturation.
+    imaging : ImagingConfig or None
+        An imaging channel of the surface's motion (None, the default: no imaging). Its
+        readings extend the observation (``imaging_height``, ``imaging_age``).
+    ecg : EcgConfig or None
+        An ECG channel of R-peak events (None, the default). Its readings extend the
+        observation (``ecg_since_r``, ``ecg_rr``).
     """
 
     bias_n: float = 0.0
     noise_std_n: float = 0.01
     resolution_n: float = 1.0 / 320.0
     saturation_n: float = 290.0
+    imaging: ImagingConfig | None = None
+    ecg: EcgConfig | None = None
 
     def validate(self, path: str) -> None:
+        if self.imaging is not None:
+            self.imaging.validate(f"{path}.imaging")
+        if self.ecg is not None:
+            self.ecg.validate(f"{path}.ecg")
         _finite(f"{path}.bias_n", self.bias_n)
         _non_negative(f"{path}.noise_std_n", self.noise_std_n)
         _non_negative(f"{path}.resolution_n", self.resolution_n)

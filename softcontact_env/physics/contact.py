@@ -99,7 +99,11 @@ class ContactPhysics:
         self.n_envs = n_envs
         fs = 1.0 / scenario.task.dt_s
         self.tissue = Tissue([scenario.tissue] * n_envs)
-        self.motion = SurfaceMotion([scenario.motion] * n_envs)
+        # each reset draws its environment's motion (jitter, beat-to-beat schedules over the
+        # episode, plus a second of margin); until then the nominal one
+        self.motion = SurfaceMotion(
+            [scenario.motion] * n_envs, horizon_s=scenario.task.duration_s + 1.0, nominal=True
+        )
         self.probe = ProbeExcitation(scenario.probe)
         self.sensor = ForceSensor(scenario.sensor)
         f = scenario.filters

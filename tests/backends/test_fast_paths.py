@@ -97,6 +97,18 @@ def test_single_reduced_env_fast_path_equals_the_batched_loop_bit_for_bit(scenar
         assert {"contact", "truncated"} <= ends
 
 
+def test_beat_to_beat_motion_and_sensing_channels_are_the_same_on_every_path():
+    # the warped phases are evaluated per step on the batched loop and for 100 steps at
+    # once on the N = 1 paths; the channels are read after the step on all of them
+    kw = {
+        "duration_s": 1.2,
+        "overrides": {"sensor.imaging": {}, "sensor.ecg": {}, "motion.rate_jitter": 0.1},
+    }
+    slow = _rollout("arrhythmic_heart", "gains_ff", 3, "reference", 150, **kw)
+    for path in ("compiled", "float"):
+        _assert_identical(_rollout("arrhythmic_heart", "gains_ff", 3, path, 150, **kw), slow)
+
+
 @pytest.mark.parametrize("ticks", [7, 50])
 def test_fast_path_equals_the_batched_loop_for_other_step_lengths(ticks):
     # 7 ticks: low-pass windows that are no multiple of 8; 50: the step as long as the latency

@@ -18,6 +18,7 @@ def test_ids_registered():
         "SoftContact/PulsatingMembrane-v0",
         "SoftContact/Cardiac-v0",
         "SoftContact/RandomTissue-v0",
+        "SoftContact/ArrhythmicHeart-v0",
     }
     for env_id in IDS:
         spec = gym.spec(env_id)
