@@ -123,6 +123,13 @@ class FourierMotionEKF:
     bumpless : bool
         Hand over to a newly acquired fundamental without a jump of the estimate (see the
         module docstring); False restarts the filter from the least-squares fit.
+    detection_snr : float
+        The acquisition keeps a fundamental only if its fit explains at least
+        ``detection_snr * K`` times the noise power ``r`` per sample beyond the trend's fit.
+        The default 4 suits samples whose noise is far below the motion (the force's target
+        samples, ~10 um against ~1 mm); an imaging channel's 0.2 mm against a 0.4 mm
+        heartbeat needs a lower one (``imaging_ff``: 0.25, still ~20 times the largest
+        chance fit of pure noise over the grid).
     """
 
     def __init__(
@@ -136,12 +143,14 @@ class FourierMotionEKF:
         coefficient_std_m: float = 1e-5,
         acquire_s: float = 2.0,
         bumpless: bool = True,
+        detection_snr: float = 4.0,
     ):
         for name, v in (
             ("dt", dt),
             ("measurement_std_m", measurement_std_m),
             ("jerk_std_m_s3", jerk_std_m_s3),
             ("acquire_s", acquire_s),
+            ("detection_snr", detection_snr),
         ):
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name}={v!r}: must be a finite number > 0")
@@ -161,6 +170,7 @@ class FourierMotionEKF:
         self.coef_std = float(coefficient_std_m)
         self.acquire_s = float(acquire_s)
         self.bumpless = bool(bumpless)
+        self.detection_snr = float(detection_snr)
         self.dim = 5 + 2 * harmonics
         # the harmonic numbers 1..K (integers, as np.arange gives them)
         self._k = np.arange(1, harmonics + 1)
@@ -295,7 +305,11 @@ class FourierMotionEKF:
                 g = int(np.argmin(np.where(carries, residuals, np.inf)))
                 best = (float(residuals[g]), float(grid[g]), sols[g])
         noise = self.r * len(y)
-        if best is None or base - best[0] < 4.0 * noise * self.harmonics or best[0] > 0.5 * base:
+        if (
+            best is None
+            or base - best[0] < self.detection_snr * noise * self.harmonics
+            or best[0] > 0.5 * base
+        ):
             self.periodic = False
             x = self.ekf.x.ravel().copy()
             x[3:] = 0.0

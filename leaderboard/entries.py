@@ -62,6 +62,28 @@ class PolicyEntry:
         policy = make_policy(self.spec, env)
         return policy, "privileged" if policy.privileged else "reference"
 
+    def channel_overrides(self, scenario, overrides=None) -> dict:
+        """The scenario overrides that add the sensing channels a reference policy reads
+        (its class's ``channel_overrides``, at their defaults) and ``scenario`` with
+        ``overrides`` lacks; ``{}`` for every other policy. A channel the scenario has keeps
+        its settings."""
+        if self.agent_dir is not None or ":" in self.spec:
+            return {}
+        from baselines.policies import POLICIES
+
+        needs = getattr(POLICIES[self.spec], "channel_overrides", {})
+        if not needs:
+            return {}
+        from softcontact_env.config import load_scenario
+
+        sc = load_scenario(scenario, **dict(overrides or {}))
+        out = {}
+        for key, value in needs.items():
+            section, name = key.split(".")
+            if getattr(getattr(sc, section), name) is None:
+                out[key] = value
+        return out
+
     def kind(self) -> str:
         """The kind without building it (for the row of an episode that failed)."""
         if self.agent_dir is not None:

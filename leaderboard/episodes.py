@@ -91,11 +91,14 @@ def _one_line(exc: BaseException) -> str:
 def _make_env(task: EpisodeTask):
     from softcontact_env.envs import SoftContactEnv
 
+    overrides = dict(task.scenario_overrides)
+    # a reference that reads a sensing channel gets it at its defaults if the scenario has none
+    overrides = {**_policy_entry(task).channel_overrides(task.scenario, overrides), **overrides}
     return SoftContactEnv(
         task.scenario,
         backend=task.backend,
         action_mode=_action_mode(task),
-        overrides=dict(task.scenario_overrides),
+        overrides=overrides,
     )
 
 

@@ -86,9 +86,10 @@ def evaluate(
     mode = entry.action_mode()
     rows, first = [], None
     for i, seed in enumerate(tqdm(seeds, desc="episodes", disable=not progress, leave=False)):
-        env = SoftContactEnv(
-            scenario, backend=backend, action_mode=mode, overrides=dict(overrides or {})
-        )
+        # a reference that reads a sensing channel gets it at its defaults if the scenario
+        # has none
+        ov = {**entry.channel_overrides(scenario, overrides), **dict(overrides or {})}
+        env = SoftContactEnv(scenario, backend=backend, action_mode=mode, overrides=ov)
         try:
             policy, kind = entry.build(env)
             result = rollout(env, policy, seed, settle_s=settle_s, trace=i == 0)

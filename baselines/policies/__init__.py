@@ -20,6 +20,10 @@ name                what it does
                     predicted across the loop delay and commanded (``gains_ff``)
 ``predictive_ff_lockin`` the same with the lock-in estimator
 ``clairvoyant``     PRIVILEGED: the task's limit (the exact future target trajectory)
+``imaging_ff``      ``predictive_ff`` whose motion model comes from the imaging channel
+                    (``sensor.imaging``), after Yuen et al. 2010's 3-D ultrasound servoing
+``predictive_ff_ecg`` ``predictive_ff`` with its motion model's phase restarted at each R peak
+                    of the ECG channel (``sensor.ecg``), after Bebek & Cavusoglu 2007
 =================== ===========================================================================
 
 The modules, one job each (every public name is imported here):
@@ -31,6 +35,7 @@ The modules, one job each (every public name is imported here):
 ``feedforward`` the motion-compensating ones (``predictive_ff*``, ``adaptive_rls_ff``) and the
                 reference they rebuild (:class:`ReferenceTracker`)
 ``privileged``  ``oracle`` and ``clairvoyant`` (never ranked), :func:`centred_rate_limit`
+``sensing``     the ones that read the imaging and ECG channels
 ``registry``    :data:`POLICIES` and :func:`make_policy`
 =============== ==================================================================================
 """
@@ -54,6 +59,7 @@ from baselines.policies.feedforward import (
 )
 from baselines.policies.privileged import Clairvoyant, Oracle, centred_rate_limit
 from baselines.policies.registry import POLICIES, make_policy
+from baselines.policies.sensing import EcgGatedFeedForward, ImagingFeedForward
 
 __all__ = [
     "Policy",
@@ -70,6 +76,8 @@ __all__ = [
     "PredictiveFeedForward",
     "AdaptiveFeedForward",
     "PredictiveLockIn",
+    "ImagingFeedForward",
+    "EcgGatedFeedForward",
     "Oracle",
     "Clairvoyant",
     "centred_rate_limit",

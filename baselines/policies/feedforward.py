@@ -266,15 +266,10 @@ class PredictiveFeedForward(AdaptiveStiffness):
                 # r(t_end) = z*_n + z*_hat(t_end + T_lat + tau) - z*_hat(t_n): the level from
                 # the latest sample (no filter lag inside the loop), the motion from the model
                 ahead = self.step_dt + lead
-                target = (
-                    sample
-                    + self.motion.periodic_part(ahead)
-                    - self.motion.periodic_part(0.0)
-                    + self.slope_weight * trend_slope * ahead
-                )
+                target = self._deadbeat_target(sample, ahead, trend_slope)
                 # move a fraction `correction` of the way (the loop's noise and damping): the
                 # rest of the reference follows the predicted motion over the step
-                step_motion = self.motion.periodic_part(ahead) - self.motion.periodic_part(lead)
+                step_motion = self._step_motion(ahead, lead)
                 target = self.correction * target + (1.0 - self.correction) * (
                     self.reference_m + step_motion
                 )
@@ -288,6 +283,21 @@ class PredictiveFeedForward(AdaptiveStiffness):
                 a = self.mapper.from_params(k, self.kp_mult, self.ki_mult, vff)
         self._sent = np.asarray(a, dtype=float)
         return a
+
+    def _deadbeat_target(self, sample: float, ahead_s: float, trend_slope: float) -> float:
+        """The target ``ahead_s`` after the latest sample ``z*_n`` (m): the sample plus the
+        motion the model predicts over ``ahead_s`` (its Fourier part and its trend's slope)."""
+        return (
+            sample
+            + self.motion.periodic_part(ahead_s)
+            - self.motion.periodic_part(0.0)
+            + self.slope_weight * trend_slope * ahead_s
+        )
+
+    def _step_motion(self, ahead_s: float, lead_s: float) -> float:
+        """The motion the model predicts between ``lead_s`` and ``ahead_s`` after the latest
+        sample (m): what the reference follows over the step."""
+        return self.motion.periodic_part(ahead_s) - self.motion.periodic_part(lead_s)
 
 
 class AdaptiveFeedForward(PredictiveFeedForward):

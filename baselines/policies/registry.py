@@ -17,6 +17,7 @@ from baselines.policies.feedforward import (
     PredictiveLockIn,
 )
 from baselines.policies.privileged import Clairvoyant, Oracle
+from baselines.policies.sensing import EcgGatedFeedForward, ImagingFeedForward
 
 __all__ = ["POLICIES", "make_policy"]
 
@@ -34,6 +35,8 @@ POLICIES = {
         Clairvoyant,
         PredictiveFeedForward,
         PredictiveLockIn,
+        ImagingFeedForward,
+        EcgGatedFeedForward,
     )
 }
 

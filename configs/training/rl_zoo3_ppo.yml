@@ -24,3 +24,4 @@ SoftContact/RandomTissue-v0: &ppo
 SoftContact/StaticCubes-v0: *ppo
 SoftContact/PulsatingMembrane-v0: *ppo
 SoftContact/Cardiac-v0: *ppo
+SoftContact/ArrhythmicHeart-v0: *ppo

@@ -21,3 +21,4 @@ SoftContact/RandomTissue-v0: &sac
 SoftContact/StaticCubes-v0: *sac
 SoftContact/PulsatingMembrane-v0: *sac
 SoftContact/Cardiac-v0: *sac
+SoftContact/ArrhythmicHeart-v0: *sac

@@ -23,3 +23,4 @@ SoftContact/RandomTissue-v0: &td3
 SoftContact/StaticCubes-v0: *td3
 SoftContact/PulsatingMembrane-v0: *td3
 SoftContact/Cardiac-v0: *td3
+SoftContact/ArrhythmicHeart-v0: *td3

@@ -55,6 +55,7 @@ def _argv(folder, n_trials=2, n_timesteps=256):
     ]
 
 
+@pytest.mark.slow
 def test_two_trial_study_end_to_end_and_its_best_block_trains(tmp_path, capsys):
     folder = tmp_path / "study"
     assert main(_argv(folder)) == 0

@@ -153,6 +153,7 @@ def test_step_path_is_set_through_gym_make_and_checked():
         SoftContactVectorEnv(num_envs=2, scenario="static_cubes", step_path="float")
 
 
+@pytest.mark.slow
 def test_perf_quick_prints_both_single_env_paths():
     import json
     import subprocess

@@ -239,7 +239,11 @@ def test_bode_figure_written(tmp_path):
 # -- policies ------------------------------------------------------------------------------
 def _episode(policy_name, scenario="static_cubes", seed=0, **env_kw):
     mode = POLICIES[policy_name].action_mode
-    env = SoftContactEnv(scenario, backend="reduced", action_mode=mode, **env_kw)
+    # the channels a sensing reference reads (baselines.policies.sensing)
+    overrides = dict(getattr(POLICIES[policy_name], "channel_overrides", {}))
+    env = SoftContactEnv(
+        scenario, backend="reduced", action_mode=mode, overrides=overrides, **env_kw
+    )
     pol = make_policy(policy_name, env)
     obs, info = env.reset(seed=seed)
     pol.reset(info)

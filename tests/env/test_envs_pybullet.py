@@ -185,6 +185,7 @@ def test_rgb_array_frames():
     assert not np.array_equal(f0, f1)  # the surface moved
 
 
+@pytest.mark.slow
 def test_runs_inside_sb3_subproc_vec_env():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 

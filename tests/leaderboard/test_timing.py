@@ -23,6 +23,7 @@ def test_episode_split_times_the_leaderboard_episode(policy):
     assert split["step_s"] + split["act_s"] < split["wall_s"]
 
 
+@pytest.mark.slow
 def test_cli_prints_the_split_and_the_bound(capsys):
     assert (
         main(
@@ -56,6 +57,7 @@ def test_cli_user_error_is_one_line(argv, match, capsys):
     assert "\n" not in err and match in err
 
 
+@pytest.mark.slow
 def test_cli_cells_times_both_paths_on_equal_rows(capsys):
     assert (
         main(
