@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: benchmark benchmark-quick repro test test-slow test-all lint format check-codestyle type mutation perf docs clean-venv
+.PHONY: benchmark benchmark-full benchmark-quick repro test test-slow test-all lint format check-codestyle type mutation perf docs clean-venv
 
 # (PYTHONWARNINGS: setuptools' editable build warns about the flat layout on every install)
 $(STAMP): pyproject.toml constraints.txt
@@ -24,6 +24,16 @@ $(STAMP): pyproject.toml constraints.txt
 benchmark: $(STAMP)
 	$(BIN)/softcontact-bench --config default --out results/leaderboard \
 		--markdown LEADERBOARD.md --readme README.md --figures docs/leaderboard
+
+# the `full` training budget (10x the timesteps): the agents' run folders are kept in git in
+# runs/full/ (an agent trains only when its folder is missing: hours for all of them; one
+# folder at a time with `softcontact-train --algo A --seed S --budget full --out
+# runs/full/A-seedS`), the tables in docs/leaderboard/full.md. FULL_SET="--set
+# agents.algos=[ppo_ffs]" ranks only the agents trained so far
+FULL_SET ?=
+benchmark-full: $(STAMP)
+	$(BIN)/softcontact-bench --config full --agents-dir runs/full --out results/leaderboard-full \
+		--markdown docs/leaderboard/full.md --figures docs/leaderboard/full $(FULL_SET)
 
 # the same pipeline in about a minute (2 scenarios, short episodes, a tiny agent)
 benchmark-quick: $(STAMP)

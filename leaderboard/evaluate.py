@@ -240,6 +240,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None, help="default results/eval/<policy>_<scenario>")
     parser.add_argument("--video", default=None, metavar="FILE.mp4|gif",
                         help="record the first seed's episode on the PyBullet arm")  # fmt: skip
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one scenario field, a dotted key with a YAML value (repeatable; "
+        "sensor.noise_std_n=0.03, 'sensor.imaging={latency_s: 0.05}')",
+    )
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     command = shell_join(["softcontact-eval", *(argv if argv is not None else sys.argv[1:])])
@@ -256,7 +264,11 @@ def main(argv: list[str] | None = None) -> int:
         if not (np.isfinite(args.settle_s) and args.settle_s >= 0):
             raise ValueError(f"--settle-s={args.settle_s!r}: must be a number of seconds >= 0")
         entry = resolve_policy(args.policy)
-        overrides = {} if args.duration_s is None else {"task.duration_s": args.duration_s}
+        from softcontact_env.config import parse_set
+
+        overrides = parse_set(args.set)
+        if args.duration_s is not None:
+            overrides["task.duration_s"] = args.duration_s
         sc = load_scenario(args.scenario, **overrides)  # ValueError naming a bad file or field
         seeds = _seeds(args.seeds, args.scenario)
         name = Path(args.scenario).stem

@@ -88,6 +88,7 @@ def test_eval_a_training_run_folder_with_a_video(tmp_path):
         (["--policy", "fixed", "--seeds", "a,b"], "--seeds"),
         (["--policy", "fixed", "--video", "x.avi"], "--video"),
         (["--policy", "fixed", "--duration-s", "-1"], "--duration-s"),
+        (["--policy", "fixed", "--set", "sensor.noise_std_n=-1"], "sensor.noise_std_n"),
     ],
 )
 def test_eval_user_errors_are_one_line_exit_2(extra, message, tmp_path):
@@ -100,6 +101,31 @@ def test_eval_user_errors_are_one_line_exit_2(extra, message, tmp_path):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("softcontact-eval: ") and message in lines[0]
+
+
+def test_eval_set_overrides_the_scenario(tmp_path):
+    import json
+
+    from leaderboard.evaluate import main
+
+    argv = ["--policy", "fixed", "--scenario", "static_cubes", "--duration-s", "2.0"]
+    rmse = []
+    for i, extra in enumerate([[], ["--set", "task.force_desired_n=3.0"]]):
+        assert main([*argv, *extra, "--out", str(tmp_path / f"ev{i}"), "--no-progress"]) == 0
+        summary = json.loads((tmp_path / f"ev{i}" / "summary.json").read_text())
+        rmse.append(summary["mean"]["rmse_n"])
+    assert rmse[0] != rmse[1]
+
+
+def test_a_sensing_reference_gets_the_channel_its_scenario_lacks():
+    from leaderboard.entries import PolicyEntry
+
+    assert PolicyEntry("imaging_ff").channel_overrides("cardiac") == {"sensor.imaging": {}}
+    assert PolicyEntry("predictive_ff_ecg").channel_overrides("cardiac") == {"sensor.ecg": {}}
+    # a channel the scenario has keeps its settings; other policies get nothing
+    given = {"sensor.imaging": {"rate_hz": 30.0}}
+    assert PolicyEntry("imaging_ff").channel_overrides("cardiac", given) == {}
+    assert PolicyEntry("predictive_ff").channel_overrides("cardiac") == {}
 
 
 def test_eval_into_a_folder_another_run_holds_exits_2_naming_it(tmp_path, capsys):
