@@ -232,8 +232,8 @@ def with_cli_entries(
     to the config's; with ``scenarios`` (shipped names or YAML paths), those replace the
     config's and the entries ranked are ``policies`` (the config's policies if none) plus
     the score's anchors (:data:`~leaderboard.score.LOW`, ``HIGH``) and the paper's method
-    (``REFERENCE``), without agents and without the stress setting. ``backends`` keeps only
-    those of the config's (their seeds)."""
+    (``REFERENCE``), without agents, the stress setting and the robustness splits.
+    ``backends`` keeps only those of the config's (their seeds)."""
     settings = dict(vars(cfg))
     if scenarios:
         chosen = policies or cfg.policies
@@ -243,6 +243,7 @@ def with_cli_entries(
             policies=list(dict.fromkeys([*anchors, *chosen])),
             agents={},
             stress=None,
+            robustness=[],
             name=f"{cfg.name}+scenarios",
         )
     elif policies:
@@ -339,7 +340,8 @@ def _main(argv: list[str] | None = None) -> int:
         default=[],
         metavar="NAME|FILE.yaml",
         help="rank on these scenarios instead of the config's (repeatable; no agents, no "
-        "stress setting; the score's anchors and the paper's method are always run)",
+        "stress setting, no robustness splits; the score's anchors and the paper's method are "
+        "always run)",
     )
     parser.add_argument(
         "--backend",

@@ -29,10 +29,12 @@ __all__ = [
     "BenchmarkConfig",
     "EpisodeTask",
     "load_benchmark",
+    "load_split",
     "load_user_policy",
     "policy_label",
     "episode_seeds",
     "scenario_label",
+    "shipped_splits",
 ]
 
 BACKENDS = ("reduced", "pybullet")
@@ -170,6 +172,15 @@ class BenchmarkConfig:
         A benchmark (name or YAML) whose scenarios, seeds and overrides are run with this
         benchmark's policies and agents as a safety check: its episodes are reported as
         ``<scenario>@stress``, counted in the ``stress unsafe`` column, never scored.
+    robustness : list of str
+        Held-out splits (:func:`load_split`: a name of ``configs/benchmark/robustness/`` or a
+        benchmark YAML), each run with this benchmark's policies and agents like ``stress``
+        and reported as ``<scenario>@<split>``, its ``scenario_overrides`` applied on top of
+        this benchmark's; each split is scored, and compared with the nominal episodes of the
+        same scenarios and seeds (the ``Robustness`` table). A split lists no policies or
+        agents, has no ``stress`` or ``robustness`` of its own, runs scenarios of this
+        benchmark with at most its seeds, and the splits agree on their scenarios and seeds
+        per backend (one nominal per table).
     name : str
         What the benchmark is reported as (default: the YAML file's stem).
     """
@@ -181,6 +192,7 @@ class BenchmarkConfig:
     scenario_overrides: dict[str, Any] = field(default_factory=dict)
     settle_s: float = 1.0
     stress: str | None = None
+    robustness: list[str] = field(default_factory=list)
     name: str = "custom"
 
     def __post_init__(self):
@@ -226,6 +238,61 @@ class BenchmarkConfig:
                 raise ValueError(f"scenario_overrides: {exc}") from None
         if self.stress is not None:
             load_benchmark(self.stress)  # raises ValueError naming what is wrong
+        self._check_splits()
+
+    def _check_splits(self) -> None:
+        """``ValueError`` naming the entry of ``robustness`` that cannot be run or compared
+        with this benchmark's nominal episodes (the class docstring says what is needed)."""
+        first: dict[str, tuple[str, list[str], int]] = {}  # backend -> (split, scenarios, seeds)
+        names: list[str] = []
+        for i, entry in enumerate(self.robustness):
+            where = f"robustness[{i}]={entry!r}"
+            try:
+                split = load_split(entry)
+            except ValueError as exc:
+                raise ValueError(f"{where}: {exc}") from None
+            if split.policies or split.agents.algos:
+                raise ValueError(
+                    f"{where}: lists policies or agents; a split runs the benchmark's own "
+                    "(leave its policies empty and its agents out)"
+                )
+            if split.stress is not None or split.robustness:
+                raise ValueError(f"{where}: a split has no stress or robustness of its own")
+            if split.name == "stress" or split.name in names:
+                raise ValueError(
+                    f"{where}: is reported as {split.name!r} like the stress setting or "
+                    "another split"
+                )
+            names.append(split.name)
+            for s, label in zip(split.scenarios, split.scenario_labels, strict=True):
+                if label not in self.scenario_labels:
+                    raise ValueError(
+                        f"{where}: scenario {label!r} is not one of the benchmark's "
+                        f"{self.scenario_labels} (its drop compares with their episodes)"
+                    )
+                try:
+                    load_scenario(s, **self._split_overrides(split))
+                except ValueError as exc:
+                    raise ValueError(
+                        f"{where}: its scenario_overrides on the benchmark's: {exc}"
+                    ) from None
+            for b, spec in split.backends.items():
+                if b not in self.backends:
+                    continue  # not run (as stress)
+                if spec.seeds > self.backends[b].seeds:
+                    raise ValueError(
+                        f"{where}: backends.{b}.seeds={spec.seeds} is more than the "
+                        f"benchmark's {self.backends[b].seeds} (the drop compares each episode "
+                        "with the nominal one of its seed); lower it, or set robustness=[]"
+                    )
+                mine = (split.name, split.scenario_labels, spec.seeds)
+                other = first.setdefault(b, mine)
+                if other[1:] != mine[1:]:
+                    raise ValueError(
+                        f"{where}: runs {mine[1]} with {mine[2]} seed(s) on {b}, split "
+                        f"{other[0]!r} {other[1]} with {other[2]}: the splits share one "
+                        "nominal, so they must agree"
+                    )
 
     @property
     def scenario_labels(self) -> list[str]:
@@ -241,21 +308,34 @@ class BenchmarkConfig:
         """A short hash of the settings and of the result ``columns`` (rows computed under
         other settings, or before a metric was added, are not reused)."""
         stress = asdict(load_benchmark(self.stress)) if self.stress is not None else None
+        splits = [asdict(load_split(s)) for s in self.robustness]
         blob = json.dumps(
-            [asdict(self), stress, list(columns)], sort_keys=True, default=str
+            [asdict(self), stress, splits, list(columns)], sort_keys=True, default=str
         ).encode()
         return hashlib.sha1(blob).hexdigest()[:10]
 
     def tasks(self, agents_dir: Path) -> list[EpisodeTask]:
-        """Every episode, policies first, then agents; then the stress setting's."""
-        out = self._tasks(self, agents_dir, None)
+        """Every episode, policies first, then agents; then the stress setting's, then each
+        robustness split's."""
+        out = self._tasks(self, agents_dir, None, self.scenario_overrides)
         if self.stress is not None:
-            out += self._tasks(load_benchmark(self.stress), agents_dir, "stress")
+            stress = load_benchmark(self.stress)
+            out += self._tasks(stress, agents_dir, "stress", stress.scenario_overrides)
+        for entry in self.robustness:
+            split = load_split(entry)
+            out += self._tasks(split, agents_dir, split.name, self._split_overrides(split))
         return out
 
-    def _tasks(self, spec_cfg: BenchmarkConfig, agents_dir: Path, tag: str | None) -> list:
-        """This benchmark's entries on ``spec_cfg``'s scenarios, seeds and overrides."""
-        overrides = tuple(sorted(spec_cfg.scenario_overrides.items()))
+    def _split_overrides(self, split: BenchmarkConfig) -> dict[str, Any]:
+        """A split's episodes are the nominal ones with its overrides on top."""
+        return {**self.scenario_overrides, **split.scenario_overrides}
+
+    def _tasks(
+        self, spec_cfg: BenchmarkConfig, agents_dir: Path, tag: str | None, overrides: dict
+    ) -> list:
+        """This benchmark's entries on ``spec_cfg``'s scenarios and seeds, with
+        ``overrides``."""
+        items = tuple(sorted(overrides.items()))
         entries = [(p, None) for p in self.policies] + [
             (f"{a}-seed{s}", str(agents_dir / f"{a}-seed{s}")) for a, s in self.agent_runs
         ]
@@ -275,7 +355,7 @@ class BenchmarkConfig:
                                 backend,
                                 seed,
                                 run,
-                                overrides,
+                                items,
                                 self.settle_s,
                                 label,
                             )
@@ -288,6 +368,13 @@ class BenchmarkConfig:
         if self.stress is None:
             return []
         return [f"{s}@stress" for s in load_benchmark(self.stress).scenario_labels]
+
+    @property
+    def robustness_splits(self) -> dict[str, list[str]]:
+        """Each robustness split's name and the scenarios it runs (its episodes are reported
+        as ``<scenario>@<name>``), in the order of ``robustness``."""
+        splits = [load_split(entry) for entry in self.robustness]
+        return {split.name: split.scenario_labels for split in splits}
 
 
 def load_user_policy(spec: str):
@@ -363,6 +450,35 @@ def shipped_benchmarks() -> tuple[str, ...]:
     return tuple(
         sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
     )
+
+
+def _splits_folder():
+    return resources.files("softcontact_env.configs") / "benchmark" / "robustness"
+
+
+def shipped_splits() -> tuple[str, ...]:
+    """The names of the shipped robustness splits (``configs/benchmark/robustness/*.yaml``:
+    ``heart_rate_+30``, ``arrhythmic``, ...), sorted."""
+    return tuple(
+        sorted(
+            p.name[: -len(".yaml")] for p in _splits_folder().iterdir() if p.name.endswith(".yaml")
+        )
+    )
+
+
+def load_split(name_or_path: str | Path) -> BenchmarkConfig:
+    """A robustness split (an entry of ``BenchmarkConfig.robustness``): a shipped split
+    (:func:`shipped_splits`) or a benchmark YAML file, reported under its ``name`` (default:
+    the file's stem). ``ValueError`` as :func:`load_benchmark`, or naming the shipped
+    splits."""
+    text = str(name_or_path)
+    if is_scenario_file(text):  # a YAML path
+        return load_benchmark(text)
+    res = _splits_folder() / f"{text}.yaml"
+    if not res.is_file():
+        shipped = ", ".join(shipped_splits())
+        raise ValueError(f"not a shipped split ({shipped}) nor a YAML path")
+    return load_benchmark(str(res))
 
 
 def load_benchmark(name_or_path: str | Path, **overrides: Any) -> BenchmarkConfig:

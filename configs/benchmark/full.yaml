@@ -15,4 +15,5 @@ agents:
   budget: full
 scenario_overrides: {}
 stress: stress
+robustness: [heart_rate_+30, heart_rate_-30, arrhythmic, loop_delay, sensor_noise_x3]
 settle_s: 1.0
