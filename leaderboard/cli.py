@@ -7,7 +7,8 @@ tasks run in parallel processes (``--jobs``). Writes into ``--out`` (``results/l
 
     episodes.csv     one row per episode (the raw results)
     summary.csv      mean, spread and 95 % interval per policy/scenario/backend
-    summary.json     the same, with the ranking and the run's settings
+    summary.json     the same, with the ranking, the robustness splits' table and the
+                     run's settings
     LEADERBOARD.md   the tables (``--markdown PATH`` writes a copy there too)
     figures/*.png    the figures (``--figures DIR`` draws them there instead)
 
@@ -74,6 +75,7 @@ from leaderboard.report import (  # noqa: F401 (re-exported)
     ranking,
     read_evaluations,
     readme_rows,
+    robustness,
     score_figure,
     trace_figure,
 )
@@ -505,6 +507,8 @@ def _run(args, cfg: BenchmarkConfig, tasks, store: EpisodeStore, digest: str, co
         b: ranking(summary, b, cfg.scenario_labels, rows, cfg.stress_scenarios)
         for b in cfg.backends
     }
+    splits = cfg.robustness_splits
+    robust = {b: robustness(rows, b, splits, [e["policy"] for e in ranks[b]]) for b in cfg.backends}
     result = {
         "command": command,
         "config": {
@@ -517,9 +521,11 @@ def _run(args, cfg: BenchmarkConfig, tasks, store: EpisodeStore, digest: str, co
             "scenario_overrides": cfg.scenario_overrides,
             "settle_s": cfg.settle_s,
             "stress": cfg.stress,
+            "robustness": cfg.robustness,
             "score": {"low": LOW, "high": HIGH, "reference": REFERENCE},
         },
         "ranking": ranks,
+        "robustness": robust,
         "summary": summary,
         "agents": agents,
     }
@@ -544,7 +550,7 @@ def _run(args, cfg: BenchmarkConfig, tasks, store: EpisodeStore, digest: str, co
     for path in paths:
         # the figures' links are relative to the folder of the Markdown file that holds them
         link = os.path.relpath(fig, path.parent) if fig is not None else None
-        md = markdown(cfg, summary, agents, command, link, digest, ranks, curves)
+        md = markdown(cfg, summary, agents, command, link, digest, ranks, curves, robust)
         write_text_atomic(path, md + "\n")
     if args.readme:
         write_marked_block(args.readme, README_BEGIN, README_END, readme_rows(ranks, command))

@@ -12,10 +12,11 @@ import numpy as np
 from scipy import stats
 
 from leaderboard.episodes import METRICS, run_episode
-from leaderboard.score import REFERENCE, agent_run, aggregate_scores
+from leaderboard.score import REFERENCE, agent_run, aggregate_scores, iqm_score
 from leaderboard.suite import (
     BenchmarkConfig,
     EpisodeTask,
+    load_split,
 )
 from leaderboard.training import read_train_json
 from softcontact_env.tools.io import atomic_output, code_span
@@ -24,6 +25,8 @@ __all__ = [
     "MIN_TRAINING_SEEDS",
     "aggregate",
     "ranking",
+    "robustness",
+    "robustness_lines",
     "markdown",
     "figure",
     "score_figure",
@@ -139,6 +142,139 @@ def ranking(
     for i, e in enumerate(ranked, 1):
         e["rank"] = i
     return ranked + [e for e in table if e["kind"] == "privileged"]
+
+
+def robustness(
+    rows: list[dict], backend: str, splits: dict[str, list[str]], entries: list[str]
+) -> dict:
+    """The robustness table of one backend: each split's score per entry and its drop from
+    the entry's nominal score.
+
+    A split's score is the ranking's (:func:`leaderboard.score.iqm_score`: the IQM over runs,
+    fixed = 0 and clairvoyant = 100 from the split's own episodes) on its episodes,
+    ``<scenario>@<split>``. The nominal is the same score on the split's scenarios' nominal
+    episodes of the seeds the splits run here, so both see the same tissues (the splits
+    share their scenarios and seeds: :class:`~leaderboard.suite.BenchmarkConfig` checks).
+
+    Parameters
+    ----------
+    rows : list of dict
+        Episode rows with ``policy``, ``kind``, ``scenario``, ``backend``, ``seed``,
+        ``score`` and ``unsafe``: the nominal ones and the splits'.
+    backend : str
+    splits : dict of str to list of str
+        Split name -> the scenarios it runs (``BenchmarkConfig.robustness_splits``).
+    entries : list of str
+        The entries, in the table's order (e.g. the ranking's); those without rows on
+        ``backend`` are left out.
+
+    Returns
+    -------
+    dict
+        ``splits`` (the names with episodes on ``backend``), ``scenarios`` and ``seeds`` (the
+        nominal's) and ``entries``: per entry its ``policy``, ``kind``, ``nominal`` score and
+        ``splits``, per split its ``score``, ``drop`` (nominal - score, points: > 0 is worse
+        under the split), ``unsafe`` and ``episodes``. Empty lists without split episodes.
+    """
+    scored = [dict(r, entry=_entry(r["policy"])) for r in rows if r["backend"] == backend]
+    labels = {name: [f"{s}@{name}" for s in scenarios] for name, scenarios in splits.items()}
+    ran = {name: [r for r in scored if r["scenario"] in labels[name]] for name in splits}
+    ran = {name: rs for name, rs in ran.items() if rs}
+    seeds = sorted({int(r["seed"]) for rs in ran.values() for r in rs})
+    scenarios = list(dict.fromkeys(s for name in ran for s in splits[name]))
+    nominal = [r for r in scored if r["scenario"] in scenarios and int(r["seed"]) in seeds]
+    table = []
+    for e in entries:
+        kinds = [r["kind"] for r in scored if r["entry"] == e]
+        if not (kinds and ran):
+            continue
+        nom = iqm_score(nominal, e, backend, scenarios)
+        cells = {}
+        for name, rs in ran.items():
+            score = iqm_score(rs, e, backend, labels[name])
+            own = [r for r in rs if r["entry"] == e]
+            cells[name] = {
+                "score": score,
+                "drop": nom - score,
+                "unsafe": int(sum(_truthy(r["unsafe"]) for r in own)),
+                "episodes": len(own),
+            }
+        table.append({"policy": e, "kind": kinds[0], "nominal": nom, "splits": cells})
+    return {"splits": list(ran), "scenarios": scenarios, "seeds": seeds, "entries": table}
+
+
+def _points(v: float) -> str:
+    """A score or drop in whole points ("–" if not finite, never "-0")."""
+    if not np.isfinite(v):
+        return "–"
+    text = f"{v:.0f}"
+    return "0" if text == "-0" else text
+
+
+def _setting(value) -> str:
+    """A scenario override's value as its YAML would write it (lists in flow style)."""
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(map(str, value)) + "]"
+    return str(value)
+
+
+def robustness_lines(cfg: BenchmarkConfig, tables: dict[str, dict]) -> list[str]:
+    """LEADERBOARD.md's ``Robustness`` section: what each split moves, then per backend the
+    table of :func:`robustness` (``tables``: backend -> its table); nothing without split
+    episodes."""
+    tables = {b: t for b, t in tables.items() if t["entries"]}
+    if not tables:
+        return []
+    lines = [
+        "## Robustness",
+        "",
+        "Held-out splits (the benchmark's `robustness`; the shipped ones are "
+        "`configs/benchmark/robustness/<split>.yaml`, with their sources), each a scenario "
+        "with some settings moved from the nominal, run by every policy and agent:",
+        "",
+    ]
+    for entry in cfg.robustness:
+        split = load_split(entry)
+        moved = ", ".join(
+            code_span(f"{k}: {_setting(v)}") for k, v in split.scenario_overrides.items()
+        )
+        lines.append(f"- `{split.name}` ({', '.join(split.scenario_labels)}): {moved or 'none'}")
+    lines += [
+        "",
+        "Each cell is the split's score (as above: 0 fixed gains, 100 `clairvoyant`, both from "
+        "the split's own episodes; the IQM over the entry's runs, without an interval) and, in "
+        "parentheses, its **drop** from the nominal, `nominal - split` in points (> 0: worse "
+        "under the split). The nominal is the entry's score on the nominal episodes of the "
+        "same scenarios and seeds, so both see the same tissues. Fewer seeds than the "
+        "nominal tables: read a drop of a few points as noise. Unsafe episodes on a split are "
+        "added to its cell when there are any.",
+        "",
+    ]
+    for backend, table in tables.items():
+        seeds = table["seeds"]
+        span = f"{seeds[0]}" if len(seeds) == 1 else f"{seeds[0]}-{seeds[-1]}"
+        lines += [
+            f"Robustness on `{backend}` ({', '.join(table['scenarios'])}, {len(seeds)} "
+            f"episode seed{'s' if len(seeds) != 1 else ''} per split: {span}):",
+            "",
+            "| policy | kind | nominal | " + " | ".join(f"`{n}`" for n in table["splits"]) + " |",
+            "|" + "---|" * (3 + len(table["splits"])),
+        ]
+        for e in table["entries"]:
+            cells = []
+            for name in table["splits"]:
+                c = e["splits"][name]
+                cell = f"{_points(c['score'])} ({_points(c['drop'])})"
+                if c["unsafe"]:
+                    cell += f", unsafe {c['unsafe']}/{c['episodes']}"
+                cells.append(cell)
+            lines.append(
+                f"| `{e['policy']}` | {e['kind']} | {_points(e['nominal'])} | "
+                + " | ".join(cells)
+                + " |"
+            )
+        lines.append("")
+    return lines
 
 
 def _budget_lines(agents: list[dict]) -> list[str]:
@@ -314,13 +450,16 @@ def markdown(
     digest: str = "",
     ranks: dict[str, list[dict]] | None = None,
     learning_curves: bool = True,
+    robustness_tables: dict[str, dict] | None = None,
 ) -> str:
-    """LEADERBOARD.md: the ranking per backend, the secondary metrics, the agents' training;
-    ``figure_link`` is the RMSE figure's path relative to the Markdown file (the other
-    figures' links are beside it), ``digest`` the run's settings digest, ``ranks`` the
-    rankings per backend (:func:`ranking`; computed from ``summary`` alone if not given),
-    ``learning_curves`` whether the learning-curve figure was drawn
-    (:func:`learning_curve_figure`: not without agents; no link to it if not)."""
+    """LEADERBOARD.md: the ranking per backend, the secondary metrics, the robustness
+    splits, the agents' training; ``figure_link`` is the RMSE figure's path relative to the
+    Markdown file (the other figures' links are beside it), ``digest`` the run's settings
+    digest, ``ranks`` the rankings per backend (:func:`ranking`; computed from ``summary``
+    alone if not given), ``learning_curves`` whether the learning-curve figure was drawn
+    (:func:`learning_curve_figure`: not without agents; no link to it if not),
+    ``robustness_tables`` the splits' tables per backend (:func:`robustness`; none: no
+    Robustness section)."""
     sc = cfg.scenario_labels
     stress = cfg.stress_scenarios
     if ranks is None:
@@ -410,6 +549,7 @@ def markdown(
             ripple = _finite_mean([g["ripple_n_mean"] for g in gs])
             lines.append(f"| `{e['policy']}` | {band:.2f} | {over:.2f} | {ripple:.3f} | {k} |")
         lines.append("")
+    lines += robustness_lines(cfg, robustness_tables or {})
     if agents:
         lines += [
             "## Learned agents",

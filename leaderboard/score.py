@@ -43,6 +43,7 @@ __all__ = [
     "score_matrix",
     "seed_score_matrix",
     "aggregate_scores",
+    "iqm_score",
     "probability_of_improvement",
 ]
 
@@ -182,6 +183,20 @@ def aggregate_scores(
             return _aggregate(rows, backend, scenarios, entries, reference, reps, seed)
     finally:
         np.random.set_state(state)  # noqa: NPY002
+
+
+def iqm_score(rows: list[dict], entry: str, backend: str, scenarios: list[str]) -> float:
+    """The point estimate of :func:`aggregate_scores` without its intervals: the IQM of
+    ``entry``'s runs x ``scenarios`` matrix on ``backend`` (:func:`seed_score_matrix` for a
+    learned entry, :func:`score_matrix` for a reference one), NaN without rows or with a
+    non-finite score. Rows as :func:`aggregate_scores` takes them."""
+    from rliable import metrics
+
+    learned = _is_learned(rows, entry, backend)
+    m = (seed_score_matrix if learned else score_matrix)(rows, entry, backend, scenarios)
+    if not (m.size and np.all(np.isfinite(m))):
+        return float("nan")
+    return float(metrics.aggregate_iqm(m))
 
 
 def probability_of_improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
