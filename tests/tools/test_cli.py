@@ -107,6 +107,14 @@ def test_wheel_ships_the_configs(tmp_path):
     assert "softcontact_env/configs/training/agents.yaml" in names
     for bench in ("default", "quick"):
         assert f"softcontact_env/configs/benchmark/{bench}.yaml" in names
+    for split in (
+        "heart_rate_+30",
+        "heart_rate_-30",
+        "arrhythmic",
+        "loop_delay",
+        "sensor_noise_x3",
+    ):
+        assert f"softcontact_env/configs/benchmark/robustness/{split}.yaml" in names
     for package in ("baselines", "agents", "leaderboard"):
         assert f"{package}/__init__.py" in names
 
