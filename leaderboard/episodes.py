@@ -162,7 +162,15 @@ def preflight(tasks: list[EpisodeTask]) -> list[str]:
                 continue
             seen.add((t.policy, t.backend))
             try:
-                key = (t.backend, _action_mode(t), t.scenario, repr(t.scenario_overrides))
+                # the env the task's episodes run on: its sensing channels included
+                channels = _policy_entry(t).channel_overrides(t.scenario, t.scenario_overrides)
+                key = (
+                    t.backend,
+                    _action_mode(t),
+                    t.scenario,
+                    repr(t.scenario_overrides),
+                    repr(sorted(channels)),
+                )
                 if key not in envs:
                     envs[key] = _make_env(t)
                 _make_policy(t, envs[key])

@@ -65,3 +65,16 @@ def test_detection_threshold_decides_whether_a_noisy_heartbeat_is_acquired(snr, 
     assert f.periodic is periodic
     with pytest.raises(ValueError, match="detection_snr"):
         FourierMotionEKF(dt, detection_snr=0.0)
+
+
+def test_the_preflight_builds_a_sensing_reference_on_an_env_with_its_channel():
+    # the preflight shares one env per backend and scenario among entries: a reference that
+    # reads a channel gets an env that has it, the others one without
+    from leaderboard.episodes import preflight
+    from leaderboard.suite import EpisodeTask
+
+    tasks = [
+        EpisodeTask(policy=p, scenario="cardiac", backend="reduced", seed=0)
+        for p in ("fixed", "predictive_ff", "imaging_ff", "predictive_ff_ecg")
+    ]
+    assert preflight(tasks) == []
