@@ -301,6 +301,15 @@ class LockInEstimator(_Estimator):
         self._fitted = True
 
     @property
+    def window_s(self) -> np.ndarray:
+        """Length of the window the present estimate rests on, s: the clean samples since the
+        gate last restarted the window, in whole periods, at most ``periods`` of them; 0 while
+        fewer than one clean period has been seen (the estimate is then the one held from
+        before). The estimate describes the band-passed channels over the last ``window_s``
+        (:mod:`baselines.mapping` places a sample on the path with it)."""
+        return np.asarray((self._clean // self.period) * self.period * self.dt)
+
+    @property
     def complex_stiffness(self) -> np.ndarray:
         """``H = K + j w C`` (N/m)."""
         if not self._fitted:
