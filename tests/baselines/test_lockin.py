@@ -310,3 +310,16 @@ def test_update_ticks_refuses_samples_of_unequal_length_before_any_update(name):
     with pytest.raises(ValueError, match="delta has 20 samples and force 15"):
         est.update_ticks(np.zeros(20), np.zeros(15))
     assert est.n_updates == 0
+
+
+def test_window_s_is_the_window_the_estimate_rests_on():
+    est = LockInEstimator(DT)
+    assert est.window_s == 0.0
+    t, d, f, _ = _probe_record(1000.0, 2.0, seconds=0.12)
+    for dk, fk in zip(*_bandpassed(d, f), strict=True):
+        est.update(dk, fk)
+    # 120 clean ticks: two whole periods of 50
+    assert est.window_s == pytest.approx(0.1)
+    for dk, fk in zip(*_bandpassed(*_probe_record(1000.0, 2.0, seconds=1.0)[1:3]), strict=True):
+        est.update(dk, fk)
+    assert est.window_s == pytest.approx(est.periods / est.f0)

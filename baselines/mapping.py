@@ -1,0 +1,664 @@
+"""A map of the probe stiffness along the path, with its uncertainty and its edges, built
+from an online estimator's samples (:class:`StiffnessMap`), and the map's metrics
+(:func:`median_relative_error`, :func:`edge_position_error_mm`, :func:`calibration`).
+
+The model is the tissue's own (:mod:`softcontact_env.physics.tissue`): patches of constant
+stiffness joined by edges that are sharp or smooth (the tissue's smoothstep of width ``w``).
+Along the path ``s`` (m), with ``m`` edges at ``b_1 < ... < b_m`` between ``m + 1`` levels
+``K_0 .. K_m`` (N/m)::
+
+    K(s) = K_0 + sum_j (K_j - K_{j-1}) u(s - b_j; w)
+
+``u`` the smoothstep (0 to 1 across ``[-w/2, w/2]``; a step for ``w = 0``): the painter's
+order of the tissue on a line. A stationary Gaussian process would smooth the sharp edges of
+``static_cubes`` and put its uncertainty everywhere; this model has the edges as parameters
+and so their positions, with their own uncertainty, are its output.
+
+Each sample is what an online estimator reports: the stiffness averaged over the stretch of
+path its data came from (a lock-in's window, an RLS's memory), a window of ``l_i`` m centred
+on ``s_i`` (:func:`place_samples` finds both from the estimator's lag). The model of sample
+``i`` is that average, and the estimate is log-normal about it::
+
+    Kbar_i = K_0 + sum_j (K_j - K_{j-1}) A(s_i - b_j; w, l_i),
+    A(x; w, l) = (U(x + l/2) - U(x - l/2)) / l,   U(x) = int_-oo^x u   (A = u for l = 0)
+    log K_hat_i = log Kbar_i + g(t_i) + e_i,   e_i ~ N(0, var_i / K_hat_i^2 + sigma_0^2)
+    g ~ GP(0, sigma_g^2 exp(-|t - t'| / ell))   (within a pass; passes independent)
+
+``var_i`` is the estimator's own variance ((N/m)^2, optional), ``sigma_0`` a white scatter
+beyond it, and ``g`` the estimator's correlated error in time (Ornstein-Uhlenbeck, the
+Matern-1/2 kernel): consecutive estimates share most of their data, and the loop's
+transients and the estimator's bias wander over ~0.1-0.5 s. The noise's three parameters
+are fitted by maximum (marginal) likelihood (Rasmussen & Williams, *Gaussian Processes for
+Machine Learning*, 2006, ch. 5), so the map's uncertainty is the data's, not a guess.
+
+Fit. For each number of edges ``m = 0 .. max_edges``: the best partition of the samples
+into ``m + 1`` constant pieces (optimal partitioning by dynamic programming, Jackson et al.
+2005, IEEE SPL 12:105) starts a generalised least-squares fit of all the parameters under
+the noise's covariance ``C`` (:func:`scipy.optimize.least_squares` on ``L^-1 (y - mu)``,
+``C = L L^T``); ``m`` is the one of least BIC, ``-2 log L + (2 m + 2) log n`` (Schwarz
+1978) among the models whose every edge changes the stiffness by at least ``min_jump``
+(and whose edges are ``min_segment_m`` apart);
+the noise is refitted on the best model's residuals and the selection run again. Then each
+edge's posterior is computed on a grid between its neighbours, the other parameters held (a
+flat prior: where no sample's window covers the edge the likelihood is flat there, and the
+edge is known only to lie in that gap), and the edge put at its posterior mean. The levels
+and the width have the Laplace posterior ``N(theta_hat, (J^T C^-1 J)^-1)``. The 95 % band is
+the 2.5-97.5 % quantiles of ``K(s)`` over draws of the edges (from their grids) and of the
+levels and width (from the Laplace posterior).
+
+Sources for stiffness maps by palpation: Garg et al., CASE 2016 (a GP map and where to
+palpate next); Salman et al., ICRA 2018 (trajectory-optimised palpation for a GP stiffness
+map); Ayvali et al., RA-L 2017 (a GP map with continuous palpation). They map 2-D surfaces
+with a stationary GP; here the path is a line and the patches are piecewise constant, whose
+edges a GP does not localise (``docs/reference-method.md``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg, optimize
+from threadpoolctl import threadpool_limits
+
+from softcontact_env.physics.tissue import smoothstep
+
+__all__ = [
+    "Edge",
+    "StiffnessMap",
+    "window_average",
+    "place_samples",
+    "path_coordinate",
+    "median_relative_error",
+    "edge_position_error_mm",
+    "calibration",
+]
+
+#: below this a sample's window (m) is a point
+_POINT_M = 1e-9
+#: cells of an edge's posterior grid
+_GRID = 400
+
+
+def _vector(name: str, value, size: int | None = None, positive: bool = False) -> np.ndarray:
+    """``value`` as a finite 1-D float array (of ``size`` elements; > 0 with ``positive``),
+    else ``ValueError`` naming ``name``."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: must be a 1-D array of numbers") from None
+    if a.ndim != 1:
+        raise ValueError(f"{name}.shape={a.shape}: must be 1-D")
+    if size is not None and a.size != size:
+        raise ValueError(f"{name} has {a.size} elements: must have {size} (one per sample)")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: must be finite")
+    if positive and not np.all(a > 0):
+        raise ValueError(f"{name}: must be > 0 (a stiffness, N/m)")
+    return a
+
+
+def _antiderivative(x_m: np.ndarray, width_m: np.ndarray) -> np.ndarray:
+    """``U(x) = int_-oo^x u(xi; w) dxi`` (m) of the smoothstep ``u`` of width ``w`` (m)."""
+    w = np.maximum(width_m, 1e-300)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        # t = clip(x / w + 1/2, 0, 1);  U = w (t^3 - t^4 / 2) + max(x - w/2, 0)
+        t = np.clip(x_m / w + 0.5, 0.0, 1.0)
+    return w * t**3 * (1.0 - 0.5 * t) + np.maximum(x_m - 0.5 * width_m, 0.0)
+
+
+def _width_derivative(x_m: np.ndarray, width_m: np.ndarray) -> np.ndarray:
+    """``dU/dw`` (m/m) of :func:`_antiderivative`: ``g(t) = t^3 - t^4/2 - (t - 1/2)(3 t^2 -
+    2 t^3)`` inside the edge, 0 outside it (and for ``w = 0``)."""
+    w = np.maximum(width_m, 1e-300)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        t = np.clip(x_m / w + 0.5, 0.0, 1.0)
+    # U = w t^3 (1 - t/2) + max(x - w/2, 0),  dt/dw = -x / w^2 = -(t - 1/2) / w
+    g = t**3 * (1.0 - 0.5 * t) - (t - 0.5) * t * t * (3.0 - 2.0 * t)
+    return np.where(np.abs(x_m) < 0.5 * width_m, g, 0.0)
+
+
+def _terms(x_m, width_m, window_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`window_average` ``A`` and its derivatives ``dA/dx`` (1/m) and ``dA/dw``
+    (1/m). Arrays broadcast."""
+    x = np.asarray(x_m, dtype=float)
+    w = np.asarray(width_m, dtype=float)
+    ell = np.asarray(window_m, dtype=float)
+    wide = ell > _POINT_M
+    safe = np.where(wide, ell, 1.0)
+    hi, lo = x + 0.5 * safe, x - 0.5 * safe
+    # A = (U(x + l/2) - U(x - l/2)) / l;  dA/dx = (u(x + l/2) - u(x - l/2)) / l
+    avg = (_antiderivative(hi, w) - _antiderivative(lo, w)) / safe
+    d_x = (smoothstep(hi, w) - smoothstep(lo, w)) / safe
+    d_w = (_width_derivative(hi, w) - _width_derivative(lo, w)) / safe
+    # a point (l = 0): A = u(x), with t = clip(x / w + 1/2, 0, 1):
+    # du/dx = 6 t (1 - t) / w,  du/dw = -6 t (1 - t) (t - 1/2) / w
+    wp = np.maximum(w, 1e-300)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        t = np.clip(x / wp + 0.5, 0.0, 1.0)
+        bump = np.where(w > 0, 6.0 * t * (1.0 - t) / wp, 0.0)
+    point = (smoothstep(x, w), bump, -bump * (t - 0.5))
+    return tuple(np.where(wide, a, b) for a, b in zip((avg, d_x, d_w), point, strict=True))
+
+
+def window_average(x_m, width_m, window_m) -> np.ndarray:
+    """The smoothstep of width ``width_m`` (m; 0: a step, 0.5 on the edge) averaged over a
+    window of ``window_m`` (m) centred ``x_m`` (m) past the edge: ``A = (U(x + l/2) - U(x -
+    l/2)) / l``, the smoothstep itself for a window of 0. Arrays broadcast."""
+    return _terms(x_m, width_m, window_m)[0]
+
+
+def place_samples(sample_time_s, window_s, delay_s: float, time_s, path_m):
+    """Where on the path each online estimate comes from: its window's centre (m) and length
+    (m).
+
+    An estimate read at ``t`` rests on the band-passed channels over ``[t - W, t]`` (``W``
+    = ``window_s``, s: a lock-in's :attr:`~baselines.estimators.LockInEstimator.window_s`,
+    or twice an RLS's memory, the boxcar of the same mean age). The linear-phase band-pass
+    delays what it passes by its group delay ``tau_f`` (``delay_s``, s: ``(numtaps - 1) /
+    2`` ticks, 0.1 s for the environments' 201 taps at 1 kHz), so the estimate describes the
+    tissue under the probe over ``[t - tau_f - W, t - tau_f]``: the path between
+    ``s(t - tau_f - W)`` and ``s(t - tau_f)``, with ``s(t)`` interpolated in the probe's
+    recorded positions ``path_m`` (m) at ``time_s`` (s, increasing). At 10 mm/s a lock-in's
+    full 0.4 s window and the band-pass put the centre 3 mm behind the probe.
+    """
+    t = _vector("sample_time_s", sample_time_s)
+    w = _vector("window_s", window_s, t.size)
+    if np.any(w < 0):
+        raise ValueError("window_s: must be >= 0 (s)")
+    if not (np.isfinite(delay_s) and delay_s >= 0):
+        raise ValueError(f"delay_s={delay_s!r}: must be a finite number >= 0 (s)")
+    times = _vector("time_s", time_s)
+    path = _vector("path_m", path_m, times.size)
+    if times.size < 2 or np.any(np.diff(times) <= 0):
+        raise ValueError("time_s: must be increasing, at least 2 samples (s)")
+    # the window's ends on the path: s(t - tau_f - W) and s(t - tau_f)
+    lo = np.interp(t - delay_s - w, times, path)
+    hi = np.interp(t - delay_s, times, path)
+    return 0.5 * (lo + hi), np.abs(hi - lo)
+
+
+def path_coordinate(x_m, y_m, start_m, end_m, tolerance_m: float = 1e-4) -> np.ndarray:
+    """Distance (m) along the straight path from ``start_m`` to ``end_m`` ((x, y), m) of the
+    points ``(x_m, y_m)`` (m): their projection on it. ``ValueError`` for a point farther
+    than ``tolerance_m`` (m) from the path's line (the map is of the path, not the surface)."""
+    x = _vector("x_m", x_m)
+    y = _vector("y_m", y_m, x.size)
+    p0 = np.asarray(start_m, dtype=float)
+    d = np.asarray(end_m, dtype=float) - p0
+    length = float(np.hypot(*d))
+    if p0.shape != (2,) or d.shape != (2,) or not length > 0:
+        raise ValueError(f"start_m={start_m!r}, end_m={end_m!r}: must be two distinct (x, y)")
+    u = d / length
+    dx, dy = x - p0[0], y - p0[1]
+    off = np.abs(dx * u[1] - dy * u[0])
+    if np.any(off > tolerance_m):
+        raise ValueError(
+            f"x_m/y_m: a point lies {off.max():.3g} m off the path, more than "
+            f"tolerance_m={tolerance_m!r}"
+        )
+    return dx * u[0] + dy * u[1]
+
+
+@dataclass(frozen=True)
+class Edge:
+    """An edge of the map: where the stiffness steps (``position_m``, m, the posterior mean;
+    the smoothstep's middle) with its posterior standard deviation ``std_m`` (m), and the
+    levels before and after it along the path (N/m)."""
+
+    position_m: float
+    std_m: float
+    k_before_n_per_m: float
+    k_after_n_per_m: float
+
+
+def _field(log_k: np.ndarray, edges: np.ndarray, width: float, s: np.ndarray, window) -> np.ndarray:
+    """``Kbar`` (N/m) at ``s`` (m) averaged over ``window`` (m) (0: the field itself)."""
+    k = np.exp(log_k)
+    out = np.full(s.shape, k[0])
+    for j, b in enumerate(edges):
+        out = out + (k[j + 1] - k[j]) * window_average(s - b, width, window)
+    return out
+
+
+def _partitions(y, weight, s, max_edges: int, min_segment_m: float) -> list:
+    """The least-squares partitions of the samples (sorted by ``s``) into ``m + 1`` constant
+    pieces, ``m = 0 .. max_edges``, by dynamic programming: the break indices of each (None
+    where none exists). A piece spans at least ``min_segment_m`` (m) of ``s``; a break
+    falls between two distinct positions."""
+    n = y.size
+    s0 = np.concatenate([[0.0], np.cumsum(weight)])
+    s1 = np.concatenate([[0.0], np.cumsum(weight * y)])
+    s2 = np.concatenate([[0.0], np.cumsum(weight * y * y)])
+    cuts = np.concatenate([[0], np.flatnonzero(np.diff(s) > 0) + 1, [n]])
+    i, j = cuts[:, None], cuts[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # the weighted squared error of y[i:j] about its mean
+        cost = s2[j] - s2[i] - (s1[j] - s1[i]) ** 2 / (s0[j] - s0[i])
+    span = s[np.maximum(j - 1, 0)] - s[np.minimum(i, n - 1)]
+    cost = np.where((j > i) & (span >= min_segment_m - 1e-12), np.maximum(cost, 0.0), np.inf)
+    best = cost[0].copy()  # best[c]: samples [0, cuts[c]) in m + 1 pieces
+    back: list[np.ndarray] = []
+    out = [[] if np.isfinite(best[-1]) else None]
+    for _ in range(max_edges):
+        total = best[:, None] + cost
+        arg = np.argmin(total, axis=0)
+        best = total[arg, np.arange(cuts.size)]
+        back.append(arg)
+        if not np.isfinite(best[-1]):
+            out.append(None)
+            continue
+        breaks, c = [], cuts.size - 1
+        for step in reversed(back):
+            c = int(step[c])
+            breaks.append(int(cuts[c]))
+        out.append(sorted(breaks))
+    return out
+
+
+@dataclass
+class _Model:
+    """One fitted model: log-levels (m + 1,), edges (m,), width (m), log-likelihood."""
+
+    log_k: np.ndarray
+    edges: np.ndarray
+    width: float
+    loglik: float
+
+    @property
+    def theta(self) -> np.ndarray:
+        """``[log K_0..log K_m, b_1..b_m, w]`` (``w`` only with an edge)."""
+        return np.concatenate([self.log_k, self.edges, [self.width] if self.edges.size else []])
+
+
+class StiffnessMap:
+    """The probe stiffness along the path from an online estimator's samples (the model and
+    its fit: the module's docstring).
+
+    Parameters
+    ----------
+    s_m : array (n,)
+        Sample positions along the path, m: the centres of the estimator's windows
+        (:func:`place_samples`; :func:`path_coordinate` for (x, y) on a straight path).
+    k_n_per_m : array (n,)
+        The estimates, N/m (> 0).
+    variance : array (n,), optional
+        The estimator's variance of each estimate, (N/m)^2 (None: 0, the fitted noise alone).
+    window_m : array (n,), optional
+        The length of path each estimate averages over, m (None: points).
+    time_s : array (n,), optional
+        When each estimate was read, s, increasing: the estimator's error is correlated in
+        time (None: one sample per unit of time, in the order given).
+    max_edges : int
+        Most edges tried (the BIC picks the number).
+    min_segment_m : float
+        Shortest stretch between two edges, m.
+    min_jump : float
+        Smallest relative change of stiffness an edge makes (default 0.1: 10 %): the
+        online estimators' own slow errors (a lock-in's bias differs by 5-10 % between the
+        probe held still and sliding; the loop's transient after an edge) would otherwise
+        be mapped as patches.
+    max_edge_width_m : float
+        Widest edge, m.
+    draws : int
+        Posterior draws behind :meth:`band`.
+    seed : int
+        Seed of those draws.
+
+    ``ValueError`` naming the argument for arrays of unequal lengths, non-finite values, a
+    stiffness <= 0, a negative variance or window, times that do not increase, or fewer
+    than 3 samples.
+    """
+
+    def __init__(
+        self,
+        s_m,
+        k_n_per_m,
+        variance=None,
+        window_m=None,
+        time_s=None,
+        *,
+        max_edges: int = 12,
+        min_segment_m: float = 1e-3,
+        min_jump: float = 0.1,
+        max_edge_width_m: float = 0.01,
+        draws: int = 400,
+        seed: int = 0,
+    ):
+        if not (isinstance(max_edges, (int, np.integer)) and max_edges >= 0):
+            raise ValueError(f"max_edges={max_edges!r}: must be an integer >= 0")
+        for name, value in (
+            ("min_segment_m", min_segment_m),
+            ("max_edge_width_m", max_edge_width_m),
+        ):
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name}={value!r}: must be a finite number > 0 (m)")
+        if not (isinstance(draws, (int, np.integer)) and draws >= 40):
+            raise ValueError(f"draws={draws!r}: must be an integer >= 40")
+        if not (np.isfinite(min_jump) and min_jump >= 0):
+            raise ValueError(f"min_jump={min_jump!r}: must be a finite number >= 0")
+        self.min_jump = float(min_jump)
+        self.max_edges = int(max_edges)
+        self.min_segment_m = float(min_segment_m)
+        self.max_edge_width_m = float(max_edge_width_m)
+        self.draws = int(draws)
+        self.seed = int(seed)
+        self._data = {key: np.zeros(0) for key in ("s", "k", "var", "win", "t", "pass")}
+        self.update(s_m, k_n_per_m, variance, window_m, time_s)
+
+    # -- data ----------------------------------------------------------------------------
+    def update(self, s_m, k_n_per_m, variance=None, window_m=None, time_s=None) -> StiffnessMap:
+        """Add a pass of samples (the arguments as the constructor's; e.g. the second pass
+        over the path: its errors are independent of the first's) and refit the map on all
+        of them; returns the map."""
+        s = _vector("s_m", s_m)
+        k = _vector("k_n_per_m", k_n_per_m, s.size, positive=True)
+        var = np.zeros(s.size) if variance is None else _vector("variance", variance, s.size)
+        win = np.zeros(s.size) if window_m is None else _vector("window_m", window_m, s.size)
+        t = np.arange(float(s.size)) if time_s is None else _vector("time_s", time_s, s.size)
+        if np.any(var < 0):
+            raise ValueError("variance: must be >= 0 ((N/m)^2)")
+        if np.any(win < 0):
+            raise ValueError("window_m: must be >= 0 (m)")
+        if np.any(np.diff(t) <= 0):
+            raise ValueError("time_s: must increase (s)")
+        n_pass = float(self._data["pass"].max() + 1) if self._data["pass"].size else 0.0
+        if self._data["s"].size + s.size < 3:
+            raise ValueError(f"s_m has {s.size} samples: a map needs at least 3")
+        new = {"s": s, "k": k, "var": var, "win": win, "t": t, "pass": np.full(s.size, n_pass)}
+        self._data = {key: np.concatenate([self._data[key], new[key]]) for key in new}
+        # one BLAS thread: the fit's matrices are small (n of a few hundred), and threads
+        # that contend with other work slow its thousands of Cholesky solves 10-40x
+        with threadpool_limits(limits=1):
+            self._fit()
+        return self
+
+    @property
+    def n_samples(self) -> int:
+        return int(self._data["s"].size)
+
+    # -- the fit -------------------------------------------------------------------------
+    def _mu_jac(self, theta: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """``log Kbar`` of every sample and its Jacobian in ``theta = [log K_0..log K_m,
+        b_1..b_m, w]``."""
+        s, win = self._data["s"], self._data["win"]
+        k = np.exp(theta[: m + 1])
+        edges, width = theta[m + 1 : 2 * m + 1], (theta[-1] if m else 0.0)
+        a, d_x, d_w = _terms(s[None, :] - edges[:, None], width, win[None, :])
+        jump = np.diff(k)[:, None]
+        # Kbar = K_0 + sum_j (K_j - K_{j-1}) A_j  (floored: a trial may cross its own edges)
+        f = np.maximum(k[0] + np.sum(jump * a, axis=0), 1e-300)
+        jac = np.empty((s.size, theta.size))
+        # dKbar/dlog K_j = K_j (A_j - A_{j+1}),  A_0 = 1, A_{m+1} = 0
+        ones = np.ones((1, s.size))
+        levels = np.vstack([ones, a]) - np.vstack([a, 0.0 * ones])
+        jac[:, : m + 1] = (levels * k[:, None]).T
+        # dKbar/db_j = -(K_j - K_{j-1}) dA_j/dx;  dKbar/dw = sum_j (K_j - K_{j-1}) dA_j/dw
+        jac[:, m + 1 : 2 * m + 1] = (-jump * d_x).T
+        if m:
+            jac[:, -1] = np.sum(jump * d_w, axis=0)
+        # d log Kbar = dKbar / Kbar
+        return np.log(f), jac / f[:, None]
+
+    def _cholesky(self, noise: np.ndarray) -> np.ndarray:
+        """``L`` of ``C = L L^T = diag(v_i + sigma_0^2) + sigma_g^2 exp(-|t_i - t_j| / ell)``
+        (within a pass) for ``noise = [log sigma_0, log sigma_g, log ell]``."""
+        sigma0, sigma_g, ell = np.exp(noise)
+        c = sigma_g**2 * np.exp(-self._lag / ell) * self._same
+        c[np.diag_indices_from(c)] += self._v + sigma0**2
+        return linalg.cholesky(c, lower=True)
+
+    def _fit_noise(self, model: _Model, noise: np.ndarray) -> np.ndarray:
+        """The noise's restricted maximum likelihood (REML: the likelihood of the residuals
+        once the model's fitted mean is accounted for, which plain ML's variances fall
+        short of; Patterson & Thompson 1971, Biometrika 58:545) under ``model``, for its
+        levels."""
+        m = model.edges.size
+        mu, jac = self._mu_jac(model.theta, m)
+        resid = self._y - mu
+        # the levels' columns: the mean's linear part (an edge's column is 0 wherever no
+        # sample's window covers it, and would make J^T C^-1 J singular)
+        jac = jac[:, : m + 1]
+
+        def nll(x):
+            chol = self._cholesky(x)
+            z = linalg.solve_triangular(chol, resid, lower=True)
+            jw = linalg.solve_triangular(chol, jac, lower=True)
+            # -log L_REML = r^T C^-1 r / 2 + log det L + log det(J^T C^-1 J) / 2 + const
+            logdet = np.linalg.slogdet(jw.T @ jw)[1]
+            return 0.5 * z @ z + np.sum(np.log(np.diag(chol))) + 0.5 * logdet
+
+        fit = optimize.minimize(nll, noise, method="L-BFGS-B", bounds=self._noise_bounds)
+        return fit.x
+
+    def _fit_model(self, theta0: np.ndarray, m: int, chol: np.ndarray) -> _Model:
+        """Generalised least squares of the model from ``theta0`` under the noise ``L``."""
+        y = self._y
+        s = self._data["s"]
+        lo_y, hi_y = float(y.min()) - 1.0, float(y.max()) + 1.0
+        lower = np.concatenate([np.full(m + 1, lo_y), np.full(m, s.min()), [0.0] if m else []])
+        upper = np.concatenate(
+            [np.full(m + 1, hi_y), np.full(m, s.max()), [self.max_edge_width_m] if m else []]
+        )
+
+        def white(x):
+            return linalg.solve_triangular(chol, x, lower=True)
+
+        # min |L^-1 (y - mu(theta))|^2
+        fit = optimize.least_squares(
+            lambda th: white(y - self._mu_jac(th, m)[0]),
+            np.clip(theta0, lower, upper),
+            jac=lambda th: -white(self._mu_jac(th, m)[1]),
+            bounds=(lower, upper),
+            x_scale="jac",
+            max_nfev=100,
+        )
+        theta = fit.x
+        z = fit.fun
+        # log N(y; mu, C) = -|z|^2 / 2 - log det L - n log(2 pi) / 2
+        loglik = -0.5 * z @ z - np.sum(np.log(np.diag(chol))) - 0.5 * y.size * np.log(2 * np.pi)
+        return _Model(
+            theta[: m + 1], theta[m + 1 : 2 * m + 1], float(theta[-1]) if m else 0.0, loglik
+        )
+
+    def _select(self, starts: list[np.ndarray], chol: np.ndarray) -> tuple[list, _Model]:
+        """Every candidate fitted from its start under the noise ``L``, and the one of least
+        BIC (``-2 log L + p log n``, ``p = 2 m + 2``: the levels, edges and width)."""
+        fits = [self._fit_model(th, (th.size - 1) // 2, chol) for th in starts]
+
+        def bic(model: _Model) -> float:
+            m = model.edges.size
+            if m and np.any(np.diff(model.edges) < self.min_segment_m):
+                return np.inf
+            if m and np.any(np.abs(np.diff(model.log_k)) < np.log1p(self.min_jump)):
+                return np.inf
+            return -2.0 * model.loglik + (2 * m + 2) * np.log(self._y.size)
+
+        return fits, min(fits, key=bic)
+
+    def _fit(self) -> None:
+        d = self._data
+        s, k = d["s"], d["k"]
+        self._y = np.log(k)
+        # var(log K_hat) = var / K_hat^2
+        self._v = d["var"] / (k * k)
+        self._lag = np.abs(d["t"][:, None] - d["t"][None, :])
+        self._same = d["pass"][:, None] == d["pass"][None, :]
+        step = float(np.median(np.diff(d["t"])))
+        span = float(np.ptp(d["t"]))
+        order = np.argsort(s, kind="stable")
+        ys, ss = self._y[order], s[order]
+        # the noise's start: the spread of neighbouring differences (MAD / 0.6745 / sqrt 2)
+        diffs = np.diff(ys)
+        sigma0 = max(float(np.median(np.abs(diffs - np.median(diffs)))) / 0.6745 / np.sqrt(2), 1e-3)
+        noise = np.log([sigma0, sigma0, 5.0 * step])
+        self._noise_bounds = [
+            (np.log(1e-4), 0.0),
+            (np.log(1e-4), 0.0),
+            (np.log(step), np.log(span)),
+        ]
+        weight = 1.0 / (self._v[order] + sigma0**2)
+        starts = []
+        for breaks in _partitions(ys, weight, ss, self.max_edges, self.min_segment_m):
+            if breaks is None:
+                continue
+            bounds = [0, *breaks, ys.size]
+            log_k0 = [
+                np.average(ys[a:b], weights=weight[a:b])
+                for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+            ]
+            edges0 = [0.5 * (ss[b - 1] + ss[b]) for b in breaks]
+            starts.append(np.array([*log_k0, *edges0, *([5e-4] if breaks else [])]))
+        # alternate: the models under the noise, the noise's ML under the best model
+        for _ in range(2):
+            fits, best = self._select(starts, self._cholesky(noise))
+            noise = self._fit_noise(best, noise)
+            starts = [f.theta for f in fits]
+        self._noise = noise
+        self._chol = self._cholesky(noise)
+        self._model = self._fit_model(best.theta, best.edges.size, self._chol)
+        self._edge_posteriors()
+        self._laplace()
+
+    def _edge_posteriors(self) -> None:
+        """Each edge's posterior on a grid between its neighbours (the rest held, a flat
+        prior), in turn; the edge moved to its posterior mean."""
+        model, d, y = self._model, self._data, self._y
+        s, win = d["s"], d["win"]
+        k = np.exp(model.log_k)
+        self._grids = []
+        for j in range(model.edges.size):
+            lo = model.edges[j - 1] if j else s.min()
+            hi = model.edges[j + 1] if j + 1 < model.edges.size else s.max()
+            cell = (hi - lo) / _GRID
+            grid = lo + cell * (np.arange(_GRID) + 0.5)
+            rest = _field(model.log_k, model.edges, model.width, s, win)
+            rest = rest - (k[j + 1] - k[j]) * window_average(s - model.edges[j], model.width, win)
+            trial = rest[:, None] + (k[j + 1] - k[j]) * window_average(
+                s[:, None] - grid[None, :], model.width, win[:, None]
+            )
+            r = y[:, None] - np.log(np.maximum(trial, 1e-300))
+            z = linalg.solve_triangular(self._chol, r, lower=True)
+            # log p(b | rest, y) = -|L^-1 (y - mu(b))|^2 / 2 + const
+            logp = -0.5 * np.sum(z * z, axis=0)
+            p = np.exp(logp - logp.max())
+            p /= p.sum()
+            mean = float(p @ grid)
+            # var = E[(b - mean)^2], at least a grid cell's (uniform within it)
+            std = float(np.sqrt(p @ (grid - mean) ** 2 + cell**2 / 12.0))
+            model.edges[j] = mean
+            self._grids.append((grid, np.cumsum(p), cell, std))
+
+    def _laplace(self) -> None:
+        """The levels' and width's Laplace posterior, and the band's draws."""
+        model = self._model
+        m = model.edges.size
+        full = self._mu_jac(model.theta, m)[1]
+        cols = list(range(m + 1)) + ([2 * m + 1] if m else [])
+        jw = linalg.solve_triangular(self._chol, full[:, cols], lower=True)
+        # Sigma = (J^T C^-1 J)^-1
+        cov = np.linalg.pinv(jw.T @ jw)
+        theta = np.concatenate([model.log_k, [model.width] if m else []])
+        # the noise is estimated, not known: a multivariate t with nu = n_eff - p degrees of
+        # freedom (p = 2 m + 2), n_eff = mean(diag C) 1^T C^-1 1 the samples' worth in
+        # independent ones (the correlated error makes it fewer than n)
+        ones = np.ones(self._y.size)
+        white = linalg.solve_triangular(self._chol, ones, lower=True)
+        n_eff = float(np.mean(np.sum(self._chol**2, axis=1)) * (white @ white))
+        self.dof = max(n_eff - (2 * m + 2), 1.0)
+        rng = np.random.default_rng(self.seed)
+        draws = rng.multivariate_normal(np.zeros(theta.size), cov, size=self.draws, method="eigh")
+        draws = theta + draws / np.sqrt(rng.chisquare(self.dof, self.draws) / self.dof)[:, None]
+        self._draw_log_k = draws[:, : m + 1]
+        self._draw_width = np.clip(draws[:, m + 1], 0.0, self.max_edge_width_m) if m else None
+        edges = np.empty((self.draws, m))
+        for j, (grid, cdf, cell, _) in enumerate(self._grids):
+            # inverse-CDF draws from the grid, uniform within the cell
+            idx = np.minimum(np.searchsorted(cdf, rng.random(self.draws)), grid.size - 1)
+            edges[:, j] = grid[idx] + cell * (rng.random(self.draws) - 0.5)
+        self._draw_edges = edges
+
+    # -- the map -------------------------------------------------------------------------
+    def mean(self, s_m) -> np.ndarray:
+        """The map's stiffness at ``s_m`` (m), N/m: the field at the fitted levels and width
+        and the edges' posterior means."""
+        s = _vector("s_m", s_m)
+        model = self._model
+        return _field(model.log_k, model.edges, model.width, s, 0.0)
+
+    def band(self, s_m, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+        """The central ``level`` credible band of the stiffness at ``s_m`` (m): (low, high),
+        N/m, quantiles over the posterior draws."""
+        s = _vector("s_m", s_m)
+        if not (0 < level < 1):
+            raise ValueError(f"level={level!r}: must lie in (0, 1)")
+        k = np.exp(self._draw_log_k)
+        field = np.repeat(k[:, :1], s.size, axis=1)
+        for j in range(self._model.edges.size):
+            u = smoothstep(s[None, :] - self._draw_edges[:, j : j + 1], self._draw_width[:, None])
+            field = field + (k[:, j + 1 : j + 2] - k[:, j : j + 1]) * u
+        log_f = np.log(np.maximum(field, 1e-300))
+        tail = 0.5 * (1.0 - level)
+        lo, hi = np.quantile(log_f, [tail, 1.0 - tail], axis=0)
+        return np.exp(lo), np.exp(hi)
+
+    def edges(self) -> tuple[Edge, ...]:
+        """The edges along the path, in order."""
+        model = self._model
+        k = np.exp(model.log_k)
+        return tuple(
+            Edge(float(b), post[3], float(k[j]), float(k[j + 1]))
+            for j, (b, post) in enumerate(zip(model.edges, self._grids, strict=True))
+        )
+
+    @property
+    def levels_n_per_m(self) -> np.ndarray:
+        """The stiffness of each piece along the path, N/m."""
+        return np.exp(self._model.log_k)
+
+    @property
+    def edge_width_m(self) -> float:
+        """The fitted width of the edges, m (0: sharp)."""
+        return self._model.width
+
+    @property
+    def noise(self) -> dict[str, float]:
+        """The fitted noise of ``log K_hat``: ``sigma_0`` (white, beyond the estimator's
+        variance), ``sigma_g`` and ``ell`` (the correlated error's size and correlation
+        time, in ``time_s``'s units)."""
+        return dict(zip(("sigma_0", "sigma_g", "ell"), np.exp(self._noise).tolist(), strict=True))
+
+
+# -- metrics -----------------------------------------------------------------------------
+def median_relative_error(stiffness_map: StiffnessMap, s_m, k_true_n_per_m) -> float:
+    """Median over ``s_m`` (m) of ``|K_map / K - 1|`` against the true stiffness (N/m)."""
+    s = _vector("s_m", s_m)
+    k = _vector("k_true_n_per_m", k_true_n_per_m, s.size, positive=True)
+    return float(np.median(np.abs(stiffness_map.mean(s) / k - 1.0)))
+
+
+def edge_position_error_mm(stiffness_map: StiffnessMap, true_edges_m) -> float:
+    """Mean distance (mm) from each true edge (m) to the map's edge matched to it, one to one
+    (the assignment of least total distance, :func:`scipy.optimize.linear_sum_assignment`);
+    infinite when the map has fewer edges than the truth. The map's extra edges are not
+    counted here (compare ``len(map.edges())``)."""
+    from scipy.optimize import linear_sum_assignment
+
+    truth = _vector("true_edges_m", true_edges_m)
+    found = np.array([e.position_m for e in stiffness_map.edges()])
+    if truth.size == 0:
+        return 0.0
+    if found.size < truth.size:
+        return float("inf")
+    dist = np.abs(truth[:, None] - found[None, :])
+    rows, cols = linear_sum_assignment(dist)
+    return float(1e3 * dist[rows, cols].mean())
+
+
+def calibration(stiffness_map: StiffnessMap, s_m, k_true_n_per_m, level: float = 0.95) -> float:
+    """The fraction of the true stiffness (N/m) at ``s_m`` (m) inside the map's ``level``
+    band (:meth:`StiffnessMap.band`)."""
+    s = _vector("s_m", s_m)
+    k = _vector("k_true_n_per_m", k_true_n_per_m, s.size, positive=True)
+    lo, hi = stiffness_map.band(s, level)
+    return float(np.mean((k >= lo) & (k <= hi)))

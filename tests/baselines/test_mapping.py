@@ -1,0 +1,221 @@
+"""The stiffness map (baselines.mapping): a known step field recovered from noiseless
+samples, its 95 % band's coverage on noisy ones, the sample placement, the metrics and the
+checks of the input."""
+
+import numpy as np
+import pytest
+
+from baselines.mapping import (
+    StiffnessMap,
+    calibration,
+    edge_position_error_mm,
+    median_relative_error,
+    path_coordinate,
+    place_samples,
+    window_average,
+)
+from baselines.studies.map_study import true_edges_m
+from softcontact_env.config import load_scenario
+from softcontact_env.physics.tissue import smoothstep
+
+#: a static_cubes-like field along the path: edges (m) and levels (N/m)
+EDGES = np.array([0.015, 0.035, 0.055])
+LEVELS = np.array([800.0, 1600.0, 3200.0, 1200.0])
+LENGTH = 0.07
+#: the tolerance stated for noiseless samples: levels within 0.5 %, edges within 0.05 mm
+#: of the truth from windowed samples (they pin an edge down), within half the spacing
+#: from point samples (an edge between two points is anywhere between them)
+LEVEL_TOL = 0.005
+EDGE_TOL_M = 5e-5
+
+
+def field(s, width=0.0):
+    """The step field at ``s`` (m), N/m (smoothstep edges of ``width`` m)."""
+    k = np.full(np.shape(s), LEVELS[0])
+    for j, b in enumerate(EDGES):
+        k = k + (LEVELS[j + 1] - LEVELS[j]) * smoothstep(np.asarray(s) - b, width)
+    return k
+
+
+def windowed(s, window):
+    """``field`` averaged over windows of ``window`` m centred on ``s`` (fine quadrature)."""
+    offsets = (np.arange(2001) / 2000 - 0.5) * window
+    return field(np.asarray(s)[:, None] + offsets[None, :]).mean(axis=1)
+
+
+def test_window_average_is_the_smoothstep_averaged_over_the_window():
+    x = np.linspace(-4e-3, 4e-3, 81)
+    offsets = (np.arange(4001) / 4000 - 0.5) * 2e-3
+    for width in (0.0, 1e-3, 3e-3):
+        direct = smoothstep(x[:, None] + offsets[None, :], width).mean(axis=1)
+        np.testing.assert_allclose(window_average(x, width, 2e-3), direct, atol=1e-3)
+    # a window of 0 is the smoothstep itself; a step is 0.5 on the edge
+    np.testing.assert_allclose(window_average(x, 3e-3, 0.0), smoothstep(x, 3e-3))
+    assert window_average(0.0, 0.0, 0.0) == 0.5
+
+
+def test_noiseless_point_samples_recover_the_step_field():
+    s = np.linspace(0.0, LENGTH, 141)  # every 0.5 mm
+    smap = StiffnessMap(s, field(s), max_edges=5)
+    edges = smap.edges()
+    assert len(edges) == 3
+    np.testing.assert_allclose(smap.levels_n_per_m, LEVELS, rtol=LEVEL_TOL)
+    spacing = s[1] - s[0]
+    for edge, truth in zip(edges, EDGES, strict=True):
+        # the truth's step is at s >= b: the samples put it in (b - spacing, b]
+        assert abs(edge.position_m - truth) <= spacing / 2 + 1e-9
+        assert edge.std_m <= spacing
+    assert edge_position_error_mm(smap, EDGES) <= 1e3 * spacing / 2 + 1e-6
+    grid = np.linspace(0.0, LENGTH, 701)
+    assert median_relative_error(smap, grid, field(grid)) < 1e-3
+
+
+def test_noiseless_windowed_samples_pin_the_edges_down():
+    # a lock-in's full 4 mm window every 0.2 mm (0.4 s at 10 mm/s, read every 20 ms)
+    s = np.linspace(0.002, LENGTH - 0.002, 331)
+    window = np.full(s.size, 0.004)
+    smap = StiffnessMap(s, windowed(s, 0.004), window_m=window, max_edges=5)
+    np.testing.assert_allclose([e.position_m for e in smap.edges()], EDGES, atol=EDGE_TOL_M)
+    np.testing.assert_allclose(smap.levels_n_per_m, LEVELS, rtol=LEVEL_TOL)
+    assert smap.edge_width_m < 2e-4
+
+
+def _noisy_calibration(draws: int, correlated: bool, seed: int = 7) -> list[float]:
+    """The 95 % band's coverage of the truth on ``draws`` noisy sample sets: 5 % white
+    noise (its variance given), or white plus a 4 % Ornstein-Uhlenbeck error correlated
+    over 5 samples (the lock-in's kind, its variance not given)."""
+    rng = np.random.default_rng(seed)
+    s = np.linspace(0.0, LENGTH, 176)
+    grid = np.linspace(0.0, LENGTH, 701)
+    out = []
+    for d in range(draws):
+        noise = 0.05 * rng.standard_normal(s.size)
+        if correlated:
+            phi = np.exp(-1.0 / 5.0)
+            g = np.empty(s.size)
+            g[0] = 0.04 * rng.standard_normal()
+            for i in range(1, s.size):
+                g[i] = phi * g[i - 1] + 0.04 * np.sqrt(1 - phi**2) * rng.standard_normal()
+            noise = 0.02 * rng.standard_normal(s.size) + g
+        k = field(s) * np.exp(noise)
+        var = None if correlated else (0.05 * k) ** 2
+        smap = StiffnessMap(s, k, variance=var, max_edges=5, seed=d)
+        out.append(calibration(smap, grid, field(grid)))
+    return out
+
+
+def test_the_band_covers_the_truth_on_noisy_samples():
+    cover = _noisy_calibration(draws=3, correlated=False)
+    assert 0.85 <= np.mean(cover) <= 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("correlated", [False, True], ids=["white", "correlated"])
+def test_the_band_covers_the_truth_at_its_stated_rate(correlated):
+    # the stated rate: 90-99 % of the truth inside the 95 % band, over 30 draws
+    cover = _noisy_calibration(draws=30, correlated=correlated)
+    assert 0.90 <= np.mean(cover) <= 0.99, np.round(cover, 3)
+
+
+def test_a_second_pass_narrows_the_edges():
+    rng = np.random.default_rng(3)
+    s = np.linspace(0.0, LENGTH, 141)
+
+    def noisy():
+        return field(s) * np.exp(0.05 * rng.standard_normal(s.size))
+
+    smap = StiffnessMap(s, noisy(), max_edges=4)
+    first = [e.std_m for e in smap.edges()]
+    smap.update(s + 0.25e-3, noisy())
+    assert smap.n_samples == 2 * s.size
+    assert len(smap.edges()) == 3
+    assert np.mean([e.std_m for e in smap.edges()]) < np.mean(first)
+
+
+def test_place_samples_undoes_the_band_pass_delay_and_the_window():
+    # the probe still until 1 s, then 10 mm/s
+    time_s = np.linspace(0.0, 9.0, 451)
+    path = 0.01 * np.clip(time_s - 1.0, 0.0, None)
+    t = np.array([3.0, 5.0, 1.3])
+    centre, length = place_samples(t, [0.4, 0.1, 0.4], 0.1, time_s, path)
+    # the window [t - 0.1 - W, t - 0.1] on the path (the last one starts while still)
+    np.testing.assert_allclose(centre, [0.01 * 1.7, 0.01 * 3.85, 0.01 * 0.2 / 2], atol=1e-12)
+    np.testing.assert_allclose(length, [0.004, 0.001, 0.002], atol=1e-12)
+
+
+def test_path_coordinate_projects_on_the_path():
+    s = path_coordinate([0.005, 0.045], [0.0, 0.0], (0.005, 0.0), (0.075, 0.0))
+    np.testing.assert_allclose(s, [0.0, 0.04])
+    with pytest.raises(ValueError, match="off the path"):
+        path_coordinate([0.01], [0.01], (0.0, 0.0), (0.08, 0.0))
+
+
+def test_true_edges_of_the_shipped_scenarios():
+    cubes = load_scenario("static_cubes")
+    edges = true_edges_m(cubes.tissue, cubes.task.path_start_m, cubes.task.path_end_m)
+    # C1 is the background's modulus: its left side is no edge; C4 ends past the path
+    np.testing.assert_allclose(edges, [0.015, 0.035, 0.055], atol=2e-6)
+    mem = load_scenario("pulsating_membrane")
+    edges = true_edges_m(mem.tissue, mem.task.path_start_m, mem.task.path_end_m)
+    # S5's left edge and S8's right edge sit on the path's ends
+    np.testing.assert_allclose(edges, [0.016, 0.020, 0.036, 0.040, 0.056, 0.060], atol=2e-6)
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(s_m=[0.0, 0.01], k_n_per_m=[1.0, 2.0, 3.0]), "k_n_per_m"),
+        (dict(s_m=[0.0, 0.01, 0.02], k_n_per_m=[1.0, -2.0, 3.0]), "k_n_per_m"),
+        (dict(s_m=[0.0, np.nan, 0.02], k_n_per_m=[1.0, 2.0, 3.0]), "s_m"),
+        (dict(s_m=[0.0, 0.01], k_n_per_m=[1.0, 2.0]), "s_m"),
+        (dict(s_m=[0.0, 0.01, 0.02], k_n_per_m=[1.0, 2.0, 3.0], variance=[1, -1, 1]), "variance"),
+        (dict(s_m=[0.0, 0.01, 0.02], k_n_per_m=[1.0, 2.0, 3.0], window_m=[0, 1]), "window_m"),
+        (dict(s_m=[0.0, 0.01, 0.02], k_n_per_m=[1.0, 2.0, 3.0], time_s=[0, 2, 1]), "time_s"),
+        (dict(s_m=[0.0, 0.01, 0.02], k_n_per_m=[1.0, 2.0, 3.0], max_edges=-1), "max_edges"),
+        (dict(s_m=[0.0, 0.01, 0.02], k_n_per_m=[1.0, 2.0, 3.0], min_jump=-0.1), "min_jump"),
+        (dict(s_m=[[0.0, 0.01, 0.02]], k_n_per_m=[1.0, 2.0, 3.0]), "s_m"),
+    ],
+)
+def test_bad_input_names_the_argument(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        StiffnessMap(**kwargs)
+
+
+def test_bad_metric_and_placement_input_names_the_argument():
+    s = np.linspace(0.0, LENGTH, 41)
+    smap = StiffnessMap(s, field(s), max_edges=3)
+    with pytest.raises(ValueError, match="k_true_n_per_m"):
+        median_relative_error(smap, s, field(s)[:-1])
+    with pytest.raises(ValueError, match="k_true_n_per_m"):
+        calibration(smap, s, -field(s))
+    with pytest.raises(ValueError, match="level"):
+        smap.band(s, level=1.5)
+    with pytest.raises(ValueError, match="true_edges_m"):
+        edge_position_error_mm(smap, [[0.01]])
+    with pytest.raises(ValueError, match="window_s"):
+        place_samples([1.0], [-0.1], 0.1, [0.0, 2.0], [0.0, 0.01])
+    with pytest.raises(ValueError, match="time_s"):
+        place_samples([1.0], [0.1], 0.1, [2.0, 0.0], [0.0, 0.01])
+    with pytest.raises(ValueError, match="delay_s"):
+        place_samples([1.0], [0.1], -0.1, [0.0, 2.0], [0.0, 0.01])
+
+
+def test_edge_error_is_infinite_when_the_map_misses_an_edge():
+    s = np.linspace(0.0, LENGTH, 141)
+    smap = StiffnessMap(s, field(s), max_edges=5)
+    assert edge_position_error_mm(smap, [*EDGES, 0.065]) == np.inf
+    assert edge_position_error_mm(smap, []) == 0.0
+
+
+@pytest.mark.slow
+def test_map_study_on_one_static_cubes_episode():
+    from baselines.studies.map_study import evaluate, record_samples
+
+    rec = record_samples("static_cubes", "adaptive_lockin", seed=0)
+    # the samples lie on the path, behind the probe by the band-pass delay and half a window
+    assert rec["s_m"].min() >= 0.0 and rec["s_m"].max() <= rec["path_length_m"] + 1e-12
+    np.testing.assert_allclose(rec["true_edges_m"], EDGES, atol=2e-6)
+    out = evaluate(rec)
+    assert out["edges"] >= 3
+    assert out["median_error"] < 0.05
+    assert out["edge_error_mm"] < 1.5
