@@ -28,8 +28,9 @@ on ``s_i`` (:func:`place_samples` finds both from the estimator's lag). The mode
 beyond it, and ``g`` the estimator's correlated error in time (Ornstein-Uhlenbeck, the
 Matern-1/2 kernel): consecutive estimates share most of their data, and the loop's
 transients and the estimator's bias wander over ~0.1-0.5 s. The noise's three parameters
-are fitted by maximum (marginal) likelihood (Rasmussen & Williams, *Gaussian Processes for
-Machine Learning*, 2006, ch. 5), so the map's uncertainty is the data's, not a guess.
+are fitted by restricted maximum likelihood (REML; Rasmussen & Williams, *Gaussian Processes
+for Machine Learning*, 2006, ch. 5), ``ell`` at most a tenth of the record (a longer one is an
+offset of every level), so the map's uncertainty is the data's, not a guess.
 
 Fit. For each number of edges ``m = 0 .. max_edges``: the best partition of the samples
 into ``m + 1`` constant pieces (optimal partitioning by dynamic programming, Jackson et al.
@@ -491,11 +492,14 @@ class StiffnessMap:
         # the noise's start: the spread of neighbouring differences (MAD / 0.6745 / sqrt 2)
         diffs = np.diff(ys)
         sigma0 = max(float(np.median(np.abs(diffs - np.median(diffs)))) / 0.6745 / np.sqrt(2), 1e-3)
-        noise = np.log([sigma0, sigma0, 5.0 * step])
+        # ell at most a tenth of the record: an error correlated over the whole of it is an
+        # offset of every level, which the levels themselves are (the two would trade off)
+        ell_max = max(span / 10.0, step)
+        noise = np.log([sigma0, sigma0, min(5.0 * step, ell_max)])
         self._noise_bounds = [
             (np.log(1e-4), 0.0),
             (np.log(1e-4), 0.0),
-            (np.log(step), np.log(span)),
+            (np.log(step), np.log(ell_max)),
         ]
         weight = 1.0 / (self._v[order] + sigma0**2)
         starts = []
@@ -569,7 +573,10 @@ class StiffnessMap:
         rng = np.random.default_rng(self.seed)
         draws = rng.multivariate_normal(np.zeros(theta.size), cov, size=self.draws, method="eigh")
         draws = theta + draws / np.sqrt(rng.chisquare(self.dof, self.draws) / self.dof)[:, None]
-        self._draw_log_k = draws[:, : m + 1]
+        # within the fit's bounds on the levels (the samples' range +- 1 in log): with few
+        # degrees of freedom the t's tails reach past any stiffness
+        lo_y, hi_y = float(self._y.min()) - 1.0, float(self._y.max()) + 1.0
+        self._draw_log_k = np.clip(draws[:, : m + 1], lo_y, hi_y)
         self._draw_width = np.clip(draws[:, m + 1], 0.0, self.max_edge_width_m) if m else None
         edges = np.empty((self.draws, m))
         for j, (grid, cdf, cell, _) in enumerate(self._grids):
