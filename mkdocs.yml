@@ -91,6 +91,7 @@ nav:
       - softcontact_env.rollout: api/rollout.md
       - baselines.policies: api/policies.md
       - baselines.estimators: api/estimators.md
+      - baselines.mapping: api/mapping.md
       - baselines.stability: api/stability.md
       - baselines.scheduling: api/scheduling.md
       - agents.policy: api/agents-policy.md
