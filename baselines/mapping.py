@@ -240,7 +240,7 @@ def _partitions(y, weight, s, max_edges: int, min_segment_m: float) -> list:
     cost = np.where((j > i) & (span >= min_segment_m - 1e-12), np.maximum(cost, 0.0), np.inf)
     best = cost[0].copy()  # best[c]: samples [0, cuts[c]) in m + 1 pieces
     back: list[np.ndarray] = []
-    out = [[] if np.isfinite(best[-1]) else None]
+    out: list[list | None] = [[] if np.isfinite(best[-1]) else None]
     for _ in range(max_edges):
         total = best[:, None] + cost
         arg = np.argmin(total, axis=0)
@@ -577,7 +577,10 @@ class StiffnessMap:
         # degrees of freedom the t's tails reach past any stiffness
         lo_y, hi_y = float(self._y.min()) - 1.0, float(self._y.max()) + 1.0
         self._draw_log_k = np.clip(draws[:, : m + 1], lo_y, hi_y)
-        self._draw_width = np.clip(draws[:, m + 1], 0.0, self.max_edge_width_m) if m else None
+        # (no edges: no width drawn, never read)
+        self._draw_width = (
+            np.clip(draws[:, m + 1], 0.0, self.max_edge_width_m) if m else np.zeros(self.draws)
+        )
         edges = np.empty((self.draws, m))
         for j, (grid, cdf, cell, _) in enumerate(self._grids):
             # inverse-CDF draws from the grid, uniform within the cell

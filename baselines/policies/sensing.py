@@ -53,7 +53,7 @@ class ImagingFeedForward(PredictiveFeedForward):
 
     name = "imaging_ff"
     #: the scenario overrides that give the env what this policy reads (default channels)
-    channel_overrides = {"sensor.imaging": {}}
+    channel_overrides: dict[str, dict] = {"sensor.imaging": {}}
 
     def __init__(
         self,
@@ -138,7 +138,7 @@ class EcgGatedFeedForward(PredictiveFeedForward):
     """
 
     name = "predictive_ff_ecg"
-    channel_overrides = {"sensor.ecg": {}}
+    channel_overrides: dict[str, dict] = {"sensor.ecg": {}}
 
     def __init__(self, env, **kwargs):
         super().__init__(env, **kwargs)

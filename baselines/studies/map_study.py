@@ -73,8 +73,8 @@ def true_edges_m(tissue_config, start_m, end_m, margin_m: float = 5e-4) -> np.nd
             if abs(e[1] / e[0] - 1.0) > 0.05:
                 edges.append(b)
     # two patches that touch share an edge
-    edges = np.sort(edges)
-    return edges[np.concatenate([[True], np.diff(edges) > 1e-5])] if edges.size else edges
+    found = np.sort(edges)
+    return found[np.concatenate([[True], np.diff(found) > 1e-5])] if found.size else found
 
 
 def record_samples(
@@ -108,15 +108,15 @@ def record_samples(
     env = SoftContactEnv(scenario, backend=backend, overrides=overrides)
     try:
         pol = make_policy(policy, env)
-        est = pol.estimator
+        est = pol.estimator  # type: ignore[attr-defined]
         full_s = POLICIES[policy] or est.window * est.dt
         min_window_s = full_s if min_window_s is None else min_window_s
         sc = env.scenario
         # the band-pass's group delay tau_f = (numtaps - 1) / 2 ticks
         delay_s = (sc.filters.probe_numtaps - 1) / 2 * sc.task.dt_s
         steps = {"time": [0.0], "s": [0.0]}
-        raw = {key: [] for key in ("t", "window", "k", "var", "contact")}
-        ticks = {"s_end": [], "k": [], "contact": []}
+        raw: dict[str, list] = {key: [] for key in ("t", "window", "k", "var", "contact")}
+        ticks: dict[str, list] = {"s_end": [], "k": [], "contact": []}
 
         def before(obs, info, action):
             est = pol.estimator
@@ -133,7 +133,7 @@ def record_samples(
             ticks["k"].append(np.asarray(info["stiffness_probe_true_ticks"], float))
 
         rollout(env, pol, seed, before_step=before, after_step=after)
-        tissue = env.unwrapped.tissue_config
+        tissue = env.tissue_config
         task = sc.task
         dt = task.dt_s
     finally:
@@ -224,7 +224,7 @@ def markdown(rows: list[dict]) -> str:
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
         mine = [r for r in rows if r["scenario"] == scenario]
         lines += [line(r, r["seed"]) for r in mine]
-        med = {
+        med: dict[str, float | str] = {
             key: float(np.median([r[key] for r in mine]))
             for key in ("median_error", "edge_error_mm", "calibration", "edges", "true_edges")
         }

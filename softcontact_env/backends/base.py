@@ -273,8 +273,14 @@ class Backend(CompiledStep, FloatStep):
         out = self._step_core(action, active)
         if self.imaging is None and self.ecg is None:
             return out
-        obs, *rest = out
-        return (np.concatenate([obs, self._read_channels()], axis=1), *rest)
+        obs, reward, terminated, truncated, info = out
+        return (
+            np.concatenate([obs, self._read_channels()], axis=1),
+            reward,
+            terminated,
+            truncated,
+            info,
+        )
 
     def _step_core(
         self, action: np.ndarray, active: np.ndarray | None = None

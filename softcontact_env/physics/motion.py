@@ -156,7 +156,7 @@ def _padded(knots: np.ndarray, size: int) -> np.ndarray:
     return np.concatenate([knots, knots[-1] + step * np.arange(1, size - knots.size + 1)])
 
 
-def _phases(knots: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _phases(knots: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`~softcontact_env.physics.heartbeat.phase_at` of W rows at once: knots (W, B),
     times (W, P); the phase (rad) and its rate (rad/s), (W, P) each, and the interval index."""
     w, b = knots.shape
