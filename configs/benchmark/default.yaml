@@ -21,7 +21,7 @@ scenario_overrides: {}
 # unsafe episodes are a column of the leaderboard (configs/benchmark/stress.yaml)
 stress: stress
 # held-out robustness splits (configs/benchmark/robustness/<name>.yaml): random_tissue's test
-# tissues with one setting moved, on fewer seeds (reduced 5, pybullet 2); every policy and
+# tissues with one setting moved, on fewer seeds (5, reduced backend); every policy and
 # agent is scored there and compared with its nominal score on the same seeds (the Robustness
 # table of LEADERBOARD.md)
 robustness: [heart_rate_+30, heart_rate_-30, arrhythmic, loop_delay, sensor_noise_x3]

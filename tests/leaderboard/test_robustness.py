@@ -65,7 +65,8 @@ def test_shipped_splits_load_validate_and_move_what_they_say():
         assert split.name == name and split.scenarios == ["random_tissue"]
         assert split.policies == [] and split.agents.algos == [] and split.stress is None
         # fewer seeds than the nominal on both backends
-        assert set(split.backends) == {"reduced", "pybullet"}
+        # the reduced backend only (the arm's seeds would cost 2.5 min of make benchmark)
+        assert set(split.backends) == {"reduced"}
         for b, spec in split.backends.items():
             assert spec.seeds < default.backends[b].seeds
         load_scenario("random_tissue", **split.scenario_overrides)  # validates
@@ -137,18 +138,18 @@ def test_tasks_run_every_entry_on_each_split_with_its_label_and_overrides(tmp_pa
     # the nominal episodes first, as without splits
     assert tasks[: len(plain)] == plain
     entries = ["fixed", "clairvoyant", "ppo-seed0", "ppo-seed1"]
-    seeds = {b: episode_seeds("random_tissue", n) for b, n in (("reduced", 5), ("pybullet", 2))}
+    seeds = {"reduced": episode_seeds("random_tissue", 5)}
     rest = tasks[len(plain) :]
-    assert len(rest) == len(SPLITS) * len(entries) * (5 + 2)
+    assert len(rest) == len(SPLITS) * len(entries) * 5
     for name in SPLITS:
         mine = [t for t in rest if t.label == f"random_tissue@{name}"]
-        assert len(mine) == len(entries) * (5 + 2)
+        assert len(mine) == len(entries) * 5
         overrides = tuple(sorted(load_split(name).scenario_overrides.items()))
         assert all(t.scenario_overrides == overrides for t in mine)
         assert {t.scenario for t in mine} == {"random_tissue"}
-        for b in ("reduced", "pybullet"):
-            got = {(t.policy, t.seed) for t in mine if t.backend == b}
-            assert got == {(p, s) for p in entries for s in seeds[b]}
+        assert {t.backend for t in mine} == {"reduced"}
+        got = {(t.policy, t.seed) for t in mine}
+        assert got == {(p, s) for p in entries for s in seeds["reduced"]}
         assert {t.agent_dir for t in mine if t.policy == "ppo-seed1"} == {
             str(tmp_path / "ppo-seed1")
         }

@@ -10,7 +10,6 @@
 scenarios: [random_tissue]
 backends:
   reduced: {seeds: 5}
-  pybullet: {seeds: 2}
 policies: []  # the parent benchmark's policies and agents run here
 scenario_overrides:
   random_tissue.motion_kinds: [physiological]

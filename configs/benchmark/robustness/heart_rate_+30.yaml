@@ -9,7 +9,6 @@
 scenarios: [random_tissue]
 backends:
   reduced: {seeds: 5}
-  pybullet: {seeds: 2}
 policies: []  # the parent benchmark's policies and agents run here
 scenario_overrides:
   motion.cardiac_rate_hz: 1.56

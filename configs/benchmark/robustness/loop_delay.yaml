@@ -7,7 +7,6 @@
 scenarios: [random_tissue]
 backends:
   reduced: {seeds: 5}
-  pybullet: {seeds: 2}
 policies: []  # the parent benchmark's policies and agents run here
 scenario_overrides:
   robot.total_delay_s: 0.2

@@ -6,7 +6,6 @@
 scenarios: [random_tissue]
 backends:
   reduced: {seeds: 5}
-  pybullet: {seeds: 2}
 policies: []  # the parent benchmark's policies and agents run here
 scenario_overrides:
   sensor.noise_std_n: 0.03
