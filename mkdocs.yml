@@ -79,6 +79,7 @@ nav:
   - Leaderboard:
       - How it works: leaderboard.md
       - The tables: leaderboard-table.md
+      - The full budget: leaderboard/full.md
   - The paper, reproduced: paper.md
   - Studies: studies.md
   - Performance: performance.md
