@@ -306,9 +306,12 @@ class StiffnessMap:
     seed : int
         Seed of those draws.
 
-    ``ValueError`` naming the argument for arrays of unequal lengths, non-finite values, a
-    stiffness <= 0, a negative variance or window, times that do not increase, or fewer
-    than 3 samples.
+    Raises
+    ------
+    ValueError
+        Naming the argument, for arrays of unequal lengths, non-finite values, a stiffness
+        <= 0, a negative variance or window, times that do not increase, or fewer than 3
+        samples.
     """
 
     def __init__(
