@@ -438,5 +438,6 @@ class FourierMotionEKF:
         c, y = self._model(ahead_s)
         return y - c
 
-    def _trend(self, ahead_s: float) -> float:
+    def trend(self, ahead_s: float = 0.0) -> float:
+        """The trend alone (level, slope, curvature) ``ahead_s`` after the latest sample, m."""
         return self._model(ahead_s)[0]

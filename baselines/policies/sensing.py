@@ -112,7 +112,7 @@ class ImagingFeedForward(PredictiveFeedForward):
             trend = self.slope_weight * trend_slope * ahead_s
         else:
             img = self.imaging
-            trend = img._trend(self._age_s + ahead_s) - img._trend(self._age_s)
+            trend = img.trend(self._age_s + ahead_s) - img.trend(self._age_s)
         return sample + self._periodic_change(0.0, ahead_s) + trend
 
     def _step_motion(self, ahead_s: float, lead_s: float) -> float:

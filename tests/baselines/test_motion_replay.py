@@ -113,7 +113,7 @@ def test_motion_filter_equals_the_reference_path_bit_for_bit():
         for ahead in (0.0, 0.036, 0.056, 0.076, 0.036, -0.0):
             assert _bits(new.predict(ahead)) == _bits(ref.predict(ahead))
             assert _bits(new.periodic_part(ahead)) == _bits(ref.periodic_part(ahead))
-            assert _bits(new._trend(ahead)) == _bits(ref._trend(ahead))
+            assert _bits(new.trend(ahead)) == _bits(ref.trend(ahead))
     assert acquisitions >= 1
 
 
