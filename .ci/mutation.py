@@ -193,7 +193,7 @@ TARGETS = (
             "FourierMotionEKF._model",
             "FourierMotionEKF.predict",
             "FourierMotionEKF.periodic_part",
-            "FourierMotionEKF._trend",
+            "FourierMotionEKF.trend",
         ),
         (
             "tests/baselines/test_motion_replay.py",
