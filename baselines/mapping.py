@@ -69,6 +69,7 @@ __all__ = [
     "StiffnessMap",
     "window_average",
     "place_samples",
+    "SampleRecorder",
     "path_coordinate",
     "median_relative_error",
     "edge_position_error_mm",
@@ -177,6 +178,73 @@ def place_samples(sample_time_s, window_s, delay_s: float, time_s, path_m):
     lo = np.interp(t - delay_s - w, times, path)
     hi = np.interp(t - delay_s, times, path)
     return 0.5 * (lo + hi), np.abs(hi - lo)
+
+
+class SampleRecorder:
+    """An online estimator's samples and the probe's path, recorded step by step, then
+    filtered and placed on the path (:meth:`samples`) for a :class:`StiffnessMap`.
+
+    Per step: :meth:`add` the estimate read at time ``t`` (s) -- ``K_hat`` (N/m), its
+    variance ((N/m)^2), the window it rests on (s) and whether the tool was in contact --
+    and :meth:`add_path` the probe's distance along the path (m) at the step's end.
+    """
+
+    def __init__(self):
+        self._raw: dict[str, list] = {key: [] for key in ("t", "window", "k", "var", "contact")}
+        self._path: dict[str, list] = {"time": [0.0], "s": [0.0]}
+
+    def add(self, time_s, k_n_per_m, variance, window_s, in_contact) -> None:
+        for key, value in zip(
+            ("t", "k", "var", "window", "contact"),
+            (float(time_s), float(k_n_per_m), float(variance), float(window_s), bool(in_contact)),
+            strict=True,
+        ):
+            self._raw[key].append(value)
+
+    def add_path(self, time_s, s_m) -> None:
+        if float(time_s) > self._path["time"][-1]:
+            self._path["time"].append(float(time_s))
+            self._path["s"].append(float(s_m))
+
+    @property
+    def path(self) -> tuple[np.ndarray, np.ndarray]:
+        """The recorded ``(time_s, s_m)`` of the probe (s, m)."""
+        return np.array(self._path["time"]), np.array(self._path["s"])
+
+    def samples(self, delay_s: float, min_window_s: float) -> dict[str, np.ndarray]:
+        """The estimates kept for a map, placed on the path (:func:`place_samples`): those
+        in contact whose window is at least ``min_window_s`` (s) and lies wholly after the
+        first contact (``delay_s``, s: the band-pass's group delay), with ``K_hat > 0`` and a
+        finite variance. Returns ``s_m``, ``window_m``, ``k_n_per_m``, ``variance`` and
+        ``time_s`` (when each was read)."""
+        raw = {key: np.array(value) for key, value in self._raw.items()}
+        t, window, contact = raw["t"], raw["window"], raw["contact"].astype(bool)
+        first = t[np.argmax(contact)] if contact.any() else np.inf
+        keep = (
+            contact
+            & (window >= min_window_s - 1e-9)
+            & (t - delay_s - window >= first)
+            & (raw["k"] > 0)
+            & np.isfinite(raw["var"])
+        )
+        time_s, path_m = self.path
+        if not keep.any() or time_s.size < 2:
+            empty = np.zeros(0)
+            return {
+                "s_m": empty,
+                "window_m": empty,
+                "k_n_per_m": empty,
+                "variance": empty,
+                "time_s": empty,
+            }
+        s_m, window_m = place_samples(t[keep], window[keep], delay_s, time_s, path_m)
+        return {
+            "s_m": s_m,
+            "window_m": window_m,
+            "k_n_per_m": raw["k"][keep],
+            "variance": raw["var"][keep],
+            "time_s": t[keep],
+        }
 
 
 def path_coordinate(x_m, y_m, start_m, end_m, tolerance_m: float = 1e-4) -> np.ndarray:
@@ -380,6 +448,13 @@ class StiffnessMap:
     @property
     def n_samples(self) -> int:
         return int(self._data["s"].size)
+
+    @property
+    def span_m(self) -> tuple[float, float]:
+        """The stretch of path the samples cover, (first, last) position, m: the map does not
+        extrapolate beyond it."""
+        s = self._data["s"]
+        return float(s.min()), float(s.max())
 
     # -- the fit -------------------------------------------------------------------------
     def _mu_jac(self, theta: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
@@ -602,18 +677,24 @@ class StiffnessMap:
     def band(self, s_m, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
         """The central ``level`` credible band of the stiffness at ``s_m`` (m): (low, high),
         N/m, quantiles over the posterior draws."""
-        s = _vector("s_m", s_m)
         if not (0 < level < 1):
             raise ValueError(f"level={level!r}: must lie in (0, 1)")
+        log_f = np.log(np.maximum(self.field_draws(s_m), 1e-300))
+        tail = 0.5 * (1.0 - level)
+        lo, hi = np.quantile(log_f, [tail, 1.0 - tail], axis=0)
+        return np.exp(lo), np.exp(hi)
+
+    def field_draws(self, s_m) -> np.ndarray:
+        """The stiffness at ``s_m`` (m) under each posterior draw of the edges, levels and
+        width, N/m, shape ``(draws, len(s_m))``: what :meth:`band` takes quantiles of, and
+        what a posterior mean of any function of the stiffness averages over."""
+        s = _vector("s_m", s_m)
         k = np.exp(self._draw_log_k)
         field = np.repeat(k[:, :1], s.size, axis=1)
         for j in range(self._model.edges.size):
             u = smoothstep(s[None, :] - self._draw_edges[:, j : j + 1], self._draw_width[:, None])
             field = field + (k[:, j + 1 : j + 2] - k[:, j : j + 1]) * u
-        log_f = np.log(np.maximum(field, 1e-300))
-        tail = 0.5 * (1.0 - level)
-        lo, hi = np.quantile(log_f, [tail, 1.0 - tail], axis=0)
-        return np.exp(lo), np.exp(hi)
+        return field
 
     def edges(self) -> tuple[Edge, ...]:
         """The edges along the path, in order."""

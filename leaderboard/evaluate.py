@@ -63,6 +63,15 @@ OUT_FILES = ("episodes.csv", "summary.json", "trace.png")
 MEAN_COLUMNS = EVAL_COLUMNS[:8]
 
 
+def _extra_columns(rows: list[dict]) -> list[str]:
+    """The metrics a policy reported of its episodes beyond :data:`EVAL_COLUMNS` (its
+    ``episode_metrics()``, e.g. ``mapped_ff``'s ``map_median_error``): the keys every row
+    has, in the first row's order."""
+    # (rmse_all_n: the episode's own metric the table leaves out)
+    known = {"seed", "kind", "rmse_all_n", *EVAL_COLUMNS}
+    return [k for k in rows[0] if k not in known and all(k in r for r in rows)] if rows else []
+
+
 def evaluate(
     entry: PolicyEntry,
     scenario: str,
@@ -111,7 +120,7 @@ def _stats(rows: list[dict]) -> tuple[dict, dict]:
     of each numeric column (NaN entries -- no contact -- left out; a NaN mean if none is
     finite, a NaN deviation below two)."""
     mean, std = {}, {}
-    for c in MEAN_COLUMNS:
+    for c in [*MEAN_COLUMNS, *_extra_columns(rows)]:
         v = np.array([r[c] for r in rows], dtype=float)
         v = v[np.isfinite(v)]
         mean[c] = float(np.mean(v)) if v.size else float("nan")
@@ -141,11 +150,12 @@ def _fmt(v, decimals: int = 3) -> str:
 def table(rows: list[dict]) -> str:
     """The metrics table: one line per seed, then the mean and the sample standard deviation
     (``-`` for one seed); one precision per column."""
-    cols = ["seed", *EVAL_COLUMNS]
+    names = [*EVAL_COLUMNS, *_extra_columns(rows)]
+    cols = ["seed", *names]
     mean, std = _stats(rows)
     cells = [[r[c] for c in cols] for r in rows]
-    cells.append(["mean", *[mean.get(c, "") for c in EVAL_COLUMNS]])
-    cells.append(["std", *[std.get(c, "") for c in EVAL_COLUMNS]])
+    cells.append(["mean", *[mean.get(c, "") for c in names]])
+    cells.append(["std", *[std.get(c, "") for c in names]])
     places = [_decimals([line[j] for line in cells]) for j in range(len(cols))]
     lines = [[_fmt(x, d) for x, d in zip(line, places, strict=True)] for line in cells]
     width = [max(len(c), *(len(line[j]) for line in lines)) for j, c in enumerate(cols)]
@@ -161,7 +171,9 @@ def trace_figure(result, title: str, force_desired_n: float, path: str | Path) -
     changes in the caller's matplotlib state)."""
     from matplotlib.figure import Figure
 
-    t_ticks = (np.arange(result.force_n.size) + 1) * result.dt_s
+    # (a two-pass episode's force is pass 2's, from its start on)
+    t0 = result.force_start_s
+    t_ticks = t0 + (np.arange(result.force_n.size) + 1) * result.dt_s
     fig = Figure(figsize=(8, 4.6))
     ax_f, ax_k = fig.subplots(2, 1, sharex=True)
     ax_f.plot(t_ticks, result.force_n, lw=0.7, color="C0", label="contact force (true)")
@@ -174,7 +186,8 @@ def trace_figure(result, title: str, force_desired_n: float, path: str | Path) -
         t_ticks, result.stiffness_probe_n_per_m, lw=0.7, color="C2", label="probe stiffness (true)"
     )
     tr = result.trace
-    ax_k.step(tr["time_s"], tr["k_hat_n_per_m"], where="post", lw=0.9, color="C3",
+    shown = tr["time_s"] > t0
+    ax_k.step(tr["time_s"][shown], tr["k_hat_n_per_m"][shown], where="post", lw=0.9, color="C3",
               label=r"$\hat K$ (selected by the action)")  # fmt: skip
     ax_k.set_ylabel("stiffness (N/m)")
     ax_k.set_xlabel("time (s)")
@@ -187,7 +200,7 @@ def trace_figure(result, title: str, force_desired_n: float, path: str | Path) -
 
 def _csv(rows: list[dict]) -> str:
     buf = io.StringIO()
-    cols = ["seed", "kind", *EVAL_COLUMNS]
+    cols = ["seed", "kind", *EVAL_COLUMNS, *_extra_columns(rows)]
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n", extrasaction="ignore")
     w.writeheader()
     # floats written exactly (repr) so the file reads back to the same numbers

@@ -67,16 +67,17 @@ def target_trajectory(
     ``sim`` (its drawn motion, phases included) minus the static operating depth ``d*`` (the
     tool-face indentation at which tool + probe, probe at its mean protrusion, press with
     ``F_d``; :func:`operating_stiffness`) at the distance ``s(t)`` travelled along the path
-    (the backend's own path law, which is still until the slide has started). SI units.
+    (the backend's own path law, which is still until the slide has started; both passes of
+    a two-pass episode). SI units.
 
     Returns ``target_m``, ``surface_m``, ``depth_m``, ``distance_m`` (each shaped like
     ``times_s``) and ``stiffness_tool_n_per_m``, ``stiffness_probe_n_per_m`` at ``d*``.
     """
     times = np.asarray(times_s, dtype=float)
     op = operating_stiffness(sim.scenario, sim.tissue_configs[i], points)
-    v = sim.scenario.task.slide_speed_m_s
-    # s(t) = min(v max(t - t_slide, 0), L_path)
-    s = np.minimum(v * np.clip(times - sim.slide_start_s[i], 0.0, None), sim.path_length_m)
+    # s(t): the backend's path law (Backend.lateral_distance; one pass: min(v max(t - t_slide,
+    # 0), L_path)), for environment i
+    s = sim.lateral_distance_env(i, times)
     # z_s = phi(x, y) sum_m A_m sin(w_m t + phi_m) at the tool's position along the path
     x, y = (sim._path_start[k] + sim._path_dir[k] * s for k in (0, 1))
     surface, _ = sim.physics.motion.evaluate_env(i, times, x, y)

@@ -3,6 +3,9 @@ and the tests.
 
 Feed :class:`EpisodeMetrics` every step's ``info`` (single env); :meth:`EpisodeMetrics.summary`
 returns plain floats. Errors are of the *true* contact force against ``F_d``, per 1 kHz tick.
+A two-pass episode (``task.passes: 2``; its ``info`` has ``pass``) is scored on pass 2 alone,
+as a single-pass episode whose trace starts at pass 2's start; pass 1's force is kept apart
+(:attr:`EpisodeMetrics.first_pass_force_trace`).
 """
 
 from __future__ import annotations
@@ -83,15 +86,21 @@ class EpisodeMetrics:
         self.settle_s = settle_s
         self.force: list[np.ndarray] = []
         self.stiffness_probe: list[np.ndarray] = []
+        #: two passes: pass 1's per-tick true force, unscored
+        self.first_pass_force: list[np.ndarray] = []
         self.rewards: list[float] = []
         self.desired = None
         self.unsafe = False
         self.cause = ""
 
     def add(self, reward: float, info: dict) -> None:
-        self.force.append(np.atleast_1d(info["force_true_ticks"]))
-        self.stiffness_probe.append(np.atleast_1d(info["stiffness_probe_true_ticks"]))
         self.rewards.append(float(reward))
+        if int(np.asarray(info.get("pass", 2)).reshape(-1)[0]) == 1:
+            # pass 1 of two: unscored (its safety still counts below)
+            self.first_pass_force.append(np.atleast_1d(info["force_true_ticks"]))
+        else:
+            self.force.append(np.atleast_1d(info["force_true_ticks"]))
+            self.stiffness_probe.append(np.atleast_1d(info["stiffness_probe_true_ticks"]))
         self.desired = float(info["force_desired"])
         if info.get("unsafe"):
             self.unsafe = True
@@ -101,7 +110,13 @@ class EpisodeMetrics:
 
     @property
     def force_trace(self) -> np.ndarray:
+        """The scored per-tick true force (N): the episode's, or pass 2's of two."""
         return np.concatenate(self.force) if self.force else np.zeros(0)
+
+    @property
+    def first_pass_force_trace(self) -> np.ndarray:
+        """Pass 1's per-tick true force of a two-pass episode (N; empty for one pass)."""
+        return np.concatenate(self.first_pass_force) if self.first_pass_force else np.zeros(0)
 
     def summary(self) -> dict[str, float]:
         out = force_metrics(self.force_trace, self.desired or 0.0, self.dt_s, self.settle_s)

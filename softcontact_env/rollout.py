@@ -16,7 +16,9 @@ class)::
 The metrics are those of :class:`softcontact_env.metrics.EpisodeMetrics` (errors of the true
 contact force against ``F_d`` per 1 kHz tick) plus ``k_hat_error``, the median of
 ``|K_hat / K_probe - 1|`` over the steps in contact after first contact + ``settle_s``:
-``K_hat`` the stiffness the action selects, ``K_probe`` the true probe stiffness.
+``K_hat`` the stiffness the action selects, ``K_probe`` the true probe stiffness; and what a
+policy reports of the episode itself (its ``episode_metrics()``, if it has one: floats by
+name, e.g. ``mapped_ff``'s ``map_median_error``).
 """
 
 from __future__ import annotations
@@ -66,6 +68,9 @@ class RolloutResult:
         The true probe stiffness per tick (N/m).
     dt_s : float
         The tick (s).
+    force_start_s : float
+        The time of the tick before ``force_n``'s first (s): 0, or a two-pass episode's
+        pass 2's start (``force_n`` and ``stiffness_probe_n_per_m`` are pass 2's).
     trace : dict of numpy.ndarray or None
         With ``trace=True``, per step: ``time_s`` (end of the step, s), ``action`` (steps x
         action size, as the policy returned it), ``k_hat_n_per_m`` (the stiffness the clipped
@@ -78,6 +83,7 @@ class RolloutResult:
     stiffness_probe_n_per_m: np.ndarray
     dt_s: float
     trace: dict[str, np.ndarray] | None = None
+    force_start_s: float = 0.0
 
 
 @dataclass
@@ -149,7 +155,8 @@ class Rollout:
             if self.after_step is not None:
                 self.after_step(action, obs, reward, info)
             k_true = info["stiffness_probe_true"]
-            if first is None and info["in_contact"]:
+            # (two passes: pass 2's first contact, its start; pass 1 is not scored)
+            if first is None and info["in_contact"] and info.get("pass", 2) != 1:
                 first = info["time"]
             settled = first is not None and info["time"] >= first + self.settle_s
             k_hat = None
@@ -169,6 +176,10 @@ class Rollout:
                 break
         out = metrics.summary()
         out["k_hat_error"] = float(np.median(ratios)) if ratios else float("nan")
+        # a policy's own metrics of the episode (e.g. mapped_ff's map), floats by name
+        extra = getattr(policy, "episode_metrics", None)
+        if callable(extra):
+            out.update({str(k): float(v) for k, v in extra().items()})
         stiffness = metrics.stiffness_probe
         return RolloutResult(
             metrics=out,
@@ -176,6 +187,7 @@ class Rollout:
             stiffness_probe_n_per_m=np.concatenate(stiffness) if stiffness else np.zeros(0),
             dt_s=metrics.dt_s,
             trace={k: np.asarray(v, dtype=float) for k, v in keep.items()} if self.trace else None,
+            force_start_s=metrics.first_pass_force_trace.size * metrics.dt_s,
         )
 
 

@@ -278,7 +278,7 @@ class ForceTrackingTask:
         vb = 10.0 * (scenario.robot.max_speed_m_s + t.ff_velocity_limit_m_s)
         high = np.concatenate(
             [
-                [flp, flp + t.force_desired_n, (flp + t.force_desired_n) * t.duration_s, fb, vb],
+                [flp, flp + t.force_desired_n, (flp + t.force_desired_n) * t.episode_s, fb, vb],
                 np.ones(mapper.dim),
                 np.full(T, max(disp, 1e-9)),
                 np.full(T, fb * probe_gain_bound),
@@ -342,12 +342,20 @@ class ForceTrackingTask:
         return self.observe(trace, np.zeros(n), last_action)
 
     # -- reward ----------------------------------------------------------------------------
-    def scored_ticks(self, times_s: np.ndarray, first_contact_s: np.ndarray) -> np.ndarray:
+    def scored_ticks(
+        self,
+        times_s: np.ndarray,
+        first_contact_s: np.ndarray,
+        scored_from_s: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Which ticks the tracking term scores, shape (N, T): all but the settle window
         ``[t_c, t_c + REWARD_SETTLE_S)`` after the first contact ``t_c`` (s; inf before it),
-        the window the leaderboard's RMSE leaves out too (half a tick of slack for rounding)."""
+        the window the leaderboard's RMSE leaves out too (half a tick of slack for rounding).
+        ``scored_from_s`` (N,) (two passes: pass 2's start ``t_p``, inf before it is known)
+        moves the window's end: ``[t_c, t_p + REWARD_SETTLE_S)`` is left out."""
         t_c = first_contact_s[:, None]
-        return (times_s < t_c) | (times_s >= t_c + (REWARD_SETTLE_S - 0.5 * self.t.dt_s))
+        t_p = t_c if scored_from_s is None else scored_from_s[:, None]
+        return (times_s < t_c) | (times_s >= t_p + (REWARD_SETTLE_S - 0.5 * self.t.dt_s))
 
     def reward_terms(
         self,

@@ -196,6 +196,12 @@ class PredictiveFeedForward(AdaptiveStiffness):
             self.tracker.reset()
         self._sent = None
         self.predicting = False
+        #: act as the paper's adaptive controller (``adaptive_rls`` with this estimator),
+        #: the reference still tracked (a subclass's palpation pass)
+        self.plain = False
+        #: a depth plan along the path, ``d(t)`` (m, the operating depth's change from the
+        #: path's start at time t; None: none, the motion filter's trend follows the depth)
+        self.depth_plan = None
         #: the latest target sample z*_n (m, relative to the reference at reset; None when not
         #: predicting)
         self.last_sample_m: float | None = None
@@ -231,7 +237,7 @@ class PredictiveFeedForward(AdaptiveStiffness):
         force = float(obs[self.layout["force_raw"]][0])
         fd = self.scenario.task.force_desired_n
         in_contact = float(obs[self.layout["force_filtered"]][0]) > self.contact_force_n
-        if not (in_contact and self.contact_time_s >= self.warmup_s):
+        if not (in_contact and self.contact_time_s >= self.warmup_s) or self.plain:
             self.predicting = False
             a = self._action(k_probe)
         else:
@@ -247,14 +253,20 @@ class PredictiveFeedForward(AdaptiveStiffness):
             if self._log_k is None:
                 self._log_k = log_k
             self._log_k += self.stiffness_smoothing * (log_k - self._log_k)
-            k_w = (self.c + 1.0) * float(np.exp(self._log_k))
+            k_w = self._wrist_stiffness((self.c + 1.0) * float(np.exp(self._log_k)))
             # the probe's own 20 Hz share of the raw force, (K_probe - m w^2) a sin(w t)
             # (the probe's command is the instrument's, known to its user)
             force -= (k_probe - self.inertia_n_per_m) * self._probe_offset(self.time_s)
             sample = self._tool_height(self.time_s) + (force - fd) / k_w
             self.last_sample_m = sample
-            self.motion.update(self.time_s, sample)
             lead = self.latency_s + self.lag_s
+            plan = self.depth_plan
+            if plan is not None:
+                # z*_n = z_s(t_n) - d(t_n): the planned depth added back, the motion filter
+                # sees the surface's motion alone, and the plan's depth at each time is taken
+                # off its prediction again below
+                sample = sample + plan(self.time_s)
+            self.motion.update(self.time_s, sample)
             trend_slope = float(self.motion.ekf.x[1, 0])
             if self.level == "pi":
                 # only the predicted motion of the target over the step (at its arrival) is fed
@@ -270,6 +282,10 @@ class PredictiveFeedForward(AdaptiveStiffness):
                 # move a fraction `correction` of the way (the loop's noise and damping): the
                 # rest of the reference follows the predicted motion over the step
                 step_motion = self._step_motion(ahead, lead)
+                if plan is not None:
+                    # r(t_end) = z_s_hat(t_end + T_lat + tau) - d(t_end + T_lat + tau)
+                    target -= plan(self.time_s + ahead)
+                    step_motion -= plan(self.time_s + ahead) - plan(self.time_s + lead)
                 target = self.correction * target + (1.0 - self.correction) * (
                     self.reference_m + step_motion
                 )
@@ -283,6 +299,11 @@ class PredictiveFeedForward(AdaptiveStiffness):
                 a = self.mapper.from_params(k, self.kp_mult, self.ki_mult, vff)
         self._sent = np.asarray(a, dtype=float)
         return a
+
+    def _wrist_stiffness(self, k_w: float) -> float:
+        """The wrist stiffness (N/m) the target sample uses, from the estimate's ``k_w``
+        (a subclass with a map of the tissue may know it better)."""
+        return k_w
 
     def _deadbeat_target(self, sample: float, ahead_s: float, trend_slope: float) -> float:
         """The target ``ahead_s`` after the latest sample ``z*_n`` (m): the sample plus the

@@ -109,7 +109,7 @@ class Clairvoyant(Policy):
     def _make_plan(self) -> None:
         t = self.scenario.task
         t0 = float(self.sim.time_s[0])
-        horizon = t.duration_s + self.latency_s + self.lag_s + 2 * self.step_dt - t0
+        horizon = t.episode_s + self.latency_s + self.lag_s + 2 * self.step_dt - t0
         times = t0 + self.dt * np.arange(int(np.ceil(max(horizon, 0.0) / self.dt)) + 2)
         target = target_trajectory(self.sim, 0, times)["target_m"]
         self._plan_t = times

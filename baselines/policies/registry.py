@@ -16,6 +16,7 @@ from baselines.policies.feedforward import (
     PredictiveFeedForward,
     PredictiveLockIn,
 )
+from baselines.policies.mapped import MappedFeedForward
 from baselines.policies.privileged import Clairvoyant, Oracle
 from baselines.policies.sensing import EcgGatedFeedForward, ImagingFeedForward
 
@@ -37,6 +38,7 @@ POLICIES = {
         PredictiveLockIn,
         ImagingFeedForward,
         EcgGatedFeedForward,
+        MappedFeedForward,
     )
 }
 

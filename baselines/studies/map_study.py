@@ -20,12 +20,12 @@ import sys
 import numpy as np
 
 from baselines.mapping import (
+    SampleRecorder,
     StiffnessMap,
     calibration,
     edge_position_error_mm,
     median_relative_error,
     path_coordinate,
-    place_samples,
 )
 
 __all__ = ["POLICIES", "record_samples", "true_edges_m", "evaluate", "study", "main"]
@@ -114,22 +114,22 @@ def record_samples(
         sc = env.scenario
         # the band-pass's group delay tau_f = (numtaps - 1) / 2 ticks
         delay_s = (sc.filters.probe_numtaps - 1) / 2 * sc.task.dt_s
-        steps = {"time": [0.0], "s": [0.0]}
-        raw: dict[str, list] = {key: [] for key in ("t", "window", "k", "var", "contact")}
-        ticks: dict[str, list] = {"s_end": [], "k": [], "contact": []}
+        recorder = SampleRecorder()
+        ticks: dict[str, list] = {"k": []}
 
         def before(obs, info, action):
             est = pol.estimator
             window = POLICIES[policy]
-            raw["t"].append(float(info["time"]))
-            raw["window"].append(float(est.window_s) if window is None else window)
-            raw["k"].append(float(est.stiffness) + pol.inertia_n_per_m)
-            raw["var"].append(float(est.stiffness_variance))
-            raw["contact"].append(bool(info["in_contact"]))
+            recorder.add(
+                info["time"],
+                float(est.stiffness) + pol.inertia_n_per_m,
+                est.stiffness_variance,
+                float(est.window_s) if window is None else window,
+                info["in_contact"],
+            )
 
         def after(action, obs, reward, info):
-            steps["time"].append(float(info["time"]))
-            steps["s"].append(float(info["lateral_position"]))
+            recorder.add_path(info["time"], info["lateral_position"])
             ticks["k"].append(np.asarray(info["stiffness_probe_true_ticks"], float))
 
         rollout(env, pol, seed, before_step=before, after_step=after)
@@ -138,19 +138,8 @@ def record_samples(
         dt = task.dt_s
     finally:
         env.close()
-    time_s, path_m = np.array(steps["time"]), np.array(steps["s"])
-    t, window = np.array(raw["t"]), np.array(raw["window"])
-    k, var = np.array(raw["k"]), np.array(raw["var"])
-    contact = np.array(raw["contact"])
-    first = t[np.argmax(contact)] if contact.any() else np.inf
-    keep = (
-        contact
-        & (window >= min_window_s - 1e-9)
-        & (t - delay_s - window >= first)
-        & (k > 0)
-        & np.isfinite(var)
-    )
-    s_m, window_m = place_samples(t[keep], window[keep], delay_s, time_s, path_m)
+    samples = recorder.samples(delay_s, min_window_s)
+    time_s, path_m = recorder.path
     # the truth per tick: tick k of a step ending at T is at T - (ticks - 1 - k) dt
     k_true = np.concatenate(ticks["k"])
     n_ticks = ticks["k"][0].size if ticks["k"] else 0
@@ -159,11 +148,7 @@ def record_samples(
     moving = np.flatnonzero((np.diff(tick_s, prepend=0.0) > 0) & (k_true > 0))[::10]
     start, end = task.path_start_m, task.path_end_m
     return {
-        "s_m": s_m,
-        "window_m": window_m,
-        "k_n_per_m": k[keep],
-        "variance": var[keep],
-        "time_s": t[keep],
+        **samples,
         "truth_s_m": tick_s[moving],
         "truth_k_n_per_m": k_true[moving],
         "true_edges_m": true_edges_m(tissue, start, end),

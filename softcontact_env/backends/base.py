@@ -74,7 +74,7 @@ class Backend(CompiledStep, FloatStep):
             self.physics.control_filter.gain_bound,
         )
         # the optional sensing channels, read after each step (their noises drawn at reset)
-        horizon = t.duration_s + 1.0
+        horizon = t.episode_s + 1.0
         sensor = scenario.sensor
         self.imaging = (
             None if sensor.imaging is None else ImagingChannel(sensor.imaging, self.n_envs, horizon)
@@ -83,6 +83,11 @@ class Backend(CompiledStep, FloatStep):
         for channel in (self.imaging, self.ecg):
             if channel is not None:
                 self.task.extend(channel.NAMES, channel.bounds(scenario.motion))
+        #: the two-pass protocol (``task.passes``): the observation's ``pass`` (1 or 2, the
+        #: pass the coming step runs in) after the channels
+        self.passes = t.passes
+        if self.passes == 2:
+            self.task.extend(("pass",), np.array([2.0]))
         n = self.n_envs
         self.latency = max(scenario.control_latency_ticks, 1)
         self._delay = np.zeros((n, self.latency))
@@ -95,6 +100,11 @@ class Backend(CompiledStep, FloatStep):
         self.first_contact_s = np.full(n, np.inf)
         self.error_integral = np.zeros(n)
         self.last_action = np.zeros((n, self.mapper.dim))
+        # two passes: pass 2's start (s; inf until the first contact fixes it), its slide's
+        # start (s) and the step at which the episode is truncated
+        self.pass2_start_s = np.full(n, np.inf)
+        self.slide2_start_s = np.full(n, np.inf)
+        self.end_step = np.full(n, t.max_episode_steps, dtype=np.int64)
         path = np.asarray(t.path_end_m) - np.asarray(t.path_start_m)
         self.path_length_m = float(np.hypot(*path))
         self._path_dir = path / self.path_length_m if self.path_length_m > 0 else np.zeros(2)
@@ -179,8 +189,14 @@ class Backend(CompiledStep, FloatStep):
         self.first_contact_s[i] = np.inf
         self.error_integral[i] = 0.0
         self.last_action[i] = 0.0
+        if self.passes == 2:
+            self.pass2_start_s[i] = np.inf
+            self.slide2_start_s[i] = np.inf
+            # never touched by duration_s: the episode ends there, as a single pass does
+            t = self.scenario.task
+            self.end_step[i] = int(round(t.duration_s / t.step_dt_s))
         obs = self.task.initial_observation(1, self.last_action[i : i + 1])[0]
-        if self.imaging is None and self.ecg is None:
+        if self.task.obs_dim == self.task.core_dim:
             return obs
         if self.imaging is not None:
             self.imaging.reset(i, rng)
@@ -189,14 +205,22 @@ class Backend(CompiledStep, FloatStep):
         return np.concatenate([obs, self._read_channels()[i]])
 
     def _read_channels(self) -> np.ndarray:
-        """The sensing channels' readings at every environment's time (N, obs_dim - core_dim),
-        float32, in the order of the observation."""
+        """The observation's components after the core ones at every environment's time
+        (N, obs_dim - core_dim), float32, in their order: the sensing channels' readings,
+        then (two passes) the pass the coming step runs in."""
         parts = []
         if self.imaging is not None:
             parts.append(self.imaging.read(self.time_s, self.physics.motion, self._lateral_xy))
         if self.ecg is not None:
             parts.append(self.ecg.read(self.time_s))
+        if self.passes == 2:
+            parts.append(self.current_pass(self.time_s)[:, None].astype(float))
         return self.task.clip_extra(np.concatenate(parts, axis=1))
+
+    def current_pass(self, time_s: np.ndarray) -> np.ndarray:
+        """The pass (1 or 2, int) that runs after ``time_s`` (N,), s: 2 from pass 2's start
+        (a decision boundary) on; always 1 with ``task.passes: 1``."""
+        return np.where(time_s >= self.pass2_start_s - 0.5 * self.dt, 2, 1)
 
     def _lateral_xy(self, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The tool's lateral position (m) at ``time_s`` (N, ...)."""
@@ -249,14 +273,38 @@ class Backend(CompiledStep, FloatStep):
         }
         for name in ("tracking", "overshoot", "action_rate", "unsafe"):
             info[f"reward_{name}"] = zero
+        if self.passes == 2:
+            info["pass"] = np.ones(n, dtype=np.int64)
         return {k: v.copy() for k, v in info.items()}
 
     def lateral_distance(self, time_s: np.ndarray) -> np.ndarray:
-        """Distance along the path at ``time_s`` (N, ...), m: still until the slide starts."""
-        v = self.scenario.task.slide_speed_m_s
+        """Distance along the path at ``time_s`` (N, ...), m: still until the slide starts.
+
+        Two passes (``task.passes: 2``): pass 1 slides to the path's end at ``v_1`` and back
+        at ``v_r``, then pass 2 holds at the start until its slide starts, ``t_2``, and slides
+        at ``v``::
+
+            s(t) = clip(min(v_1 tau, L) - v_r max(tau - L / v_1, 0), 0, L),  tau = max(t - t_1, 0)
+            s(t) = min(v max(t - t_2, 0), L)                      (from pass 2's start on)
+        """
+        t = self.scenario.task
+        v = t.slide_speed_m_s
         idx = (slice(None),) + (None,) * (np.ndim(time_s) - 1)
         moving = np.clip(time_s - self.slide_start_s[idx], 0.0, None)
-        return np.minimum(v * moving, self.path_length_m)
+        if self.passes == 1:
+            return np.minimum(v * moving, self.path_length_m)
+        length, v1, vr = self.path_length_m, t.first_pass_speed, t.return_speed_m_s
+        out = np.minimum(v1 * moving, length) - vr * np.maximum(moving - length / v1, 0.0)
+        first = np.clip(out, 0.0, length)
+        second = np.minimum(v * np.clip(time_s - self.slide2_start_s[idx], 0.0, None), length)
+        return np.where(time_s >= self.pass2_start_s[idx] - 0.5 * self.dt, second, first)
+
+    def lateral_distance_env(self, i: int, time_s: np.ndarray) -> np.ndarray:
+        """:meth:`lateral_distance` of environment ``i`` alone at ``time_s`` (any shape), m."""
+        times = np.asarray(time_s, dtype=float)
+        full = np.zeros((self.n_envs,) + times.shape)
+        full[i] = times
+        return self.lateral_distance(full)[i]
 
     def step(
         self, action: np.ndarray, active: np.ndarray | None = None
@@ -271,9 +319,12 @@ class Backend(CompiledStep, FloatStep):
         ``info`` a dict of arrays of shape (N,) (and ``(N, T)`` for ``*_ticks`` traces).
         """
         out = self._step_core(action, active)
-        if self.imaging is None and self.ecg is None:
+        if self.task.obs_dim == self.task.core_dim:
             return out
         obs, reward, terminated, truncated, info = out
+        if self.passes == 2:
+            # the pass the step ran in (its ticks all lie in one: pass 2 starts on a boundary)
+            info["pass"] = self.current_pass(self.time_s - self.ticks * self.dt)
         return (
             np.concatenate([obs, self._read_channels()], axis=1),
             reward,
@@ -309,6 +360,21 @@ class Backend(CompiledStep, FloatStep):
         self._ticks(plan, tr)
         tr.probe_displacement, tr.probe_force = self.physics.probe_channel(plan, tr.force_raw)
         return self._finish_step(tr, a, times, plan)
+
+    def _plan_passes(self, first_now: np.ndarray) -> None:
+        """Fix pass 2's start for the environments that touched first in this step: pass 1
+        ends when the slide back reaches the path's start, ``t_1 + L / v_1 + L / v_r``;
+        pass 2 starts on the next decision boundary, holds ``slide_delay_s`` (rounded up to
+        a boundary) and slides; the episode ends ``duration_s`` after pass 2's start."""
+        t = self.scenario.task
+        h = t.step_dt_s
+        back = self.slide_start_s + t.first_pass_s
+        start = np.ceil(back / h - 1e-9) * h
+        hold = np.ceil(t.slide_delay_s / h - 1e-9) * h
+        self.pass2_start_s = np.where(first_now, start, self.pass2_start_s)
+        self.slide2_start_s = np.where(first_now, start + hold, self.slide2_start_s)
+        end = np.rint(np.where(first_now, start + t.duration_s, 0.0) / h).astype(np.int64)
+        self.end_step = np.where(first_now, end, self.end_step)
 
     def _ticks(self, plan: StepPlan, tr: StepTrace) -> None:
         """The step's T ticks, everything tick by tick, batched over the N environments."""
@@ -355,16 +421,31 @@ class Backend(CompiledStep, FloatStep):
         start = np.ceil((first_time + t.slide_delay_s) / step_dt - 1e-9) * step_dt
         self.slide_start_s = np.where(first_now, np.maximum(start, self.time_s), self.slide_start_s)
         self.first_contact_s = np.where(first_now, first_time, self.first_contact_s)
+        if self.passes == 2 and first_now.any():
+            self._plan_passes(first_now)
         self.had_contact = had[:, -1]
         self.last_contact_s = np.where(np.isfinite(last[:, -1]), last[:, -1], 0.0)
         finite = np.isfinite(tr.force_true).all(1) & np.isfinite(tr.tool_position).all(1)
         over = (tr.force_true > t.force_max_n).any(axis=1)
         unsafe = over | lost.any(axis=1) | ~finite
         terminated = unsafe
-        truncated = ~terminated & (self.step_count >= t.max_episode_steps)
-        scored = self.task.scored_ticks(times, self.first_contact_s)
-        steps_left = (t.max_episode_steps - self.step_count).astype(float)
-        terms = self.task.reward_terms(tr, a, self.last_action, unsafe, scored, steps_left)
+        if self.passes == 1:
+            truncated = ~terminated & (self.step_count >= t.max_episode_steps)
+            scored = self.task.scored_ticks(times, self.first_contact_s)
+            steps_left = (t.max_episode_steps - self.step_count).astype(float)
+            terms = self.task.reward_terms(tr, a, self.last_action, unsafe, scored, steps_left)
+        else:
+            truncated = ~terminated & (self.step_count >= self.end_step)
+            # pass 2 is scored as a single pass whose first contact is pass 2's first tick
+            # (as metrics.force_metrics does on pass 2's trace); of pass 1 only the approach
+            # (before first contact) and the unsafe term count
+            first_tick = self.pass2_start_s + dt
+            scored = self.task.scored_ticks(times, self.first_contact_s, first_tick)
+            steps_left = (self.end_step - self.step_count).astype(float)
+            terms = self.task.reward_terms(tr, a, self.last_action, unsafe, scored, steps_left)
+            second = times[:, 0] > self.pass2_start_s - 0.5 * dt
+            terms["overshoot"] = np.where(second, terms["overshoot"], 0.0)
+            terms["action_rate"] = np.where(second, terms["action_rate"], 0.0)
         reward = sum(terms.values())
         obs = self.task.observe(tr, self.error_integral, a)
         self.last_action = a

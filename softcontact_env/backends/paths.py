@@ -62,6 +62,11 @@ def choose_step_path(backend, requested: str = "auto") -> tuple[str, str]:
     run raises ``ValueError`` saying why."""
     if requested not in STEP_PATHS:
         raise ValueError(f"step_path={requested!r}: must be one of {STEP_PATHS}")
+    if backend.scenario.task.passes != 1:
+        # the fast paths run one pass; the batched loop runs both (Backend.lateral_distance)
+        if requested in ("float", "compiled"):
+            raise ValueError(f"step_path={requested!r}: task.passes=2 runs the batched loop only")
+        return "reference", "reference: task.passes=2 (the fast paths run one pass)"
     n, L, T, rows_max = backend.n_envs, backend.latency, backend.ticks, backend.ROWS_MAX
     if requested == "reference":
         return "reference", "reference: requested (the batched numpy loop)"

@@ -54,6 +54,9 @@ AMPLITUDE_MAX_M = 0.05
 DT_RANGE_S = (1e-6, 0.1)
 DELAY_MAX_S = 10.0
 DURATION_MAX_S = 86400.0
+#: the fastest lateral slide of the two-pass protocol's first pass (chosen: 10x the shipped
+#: 10 mm/s; palpation slides at a few mm/s to a few cm/s)
+LATERAL_SPEED_MAX_M_S = 0.1
 #: most patches a procedural tissue may draw
 PATCHES_MAX = 1000
 
@@ -758,6 +761,23 @@ class TaskConfig:
         Force above ``F_d`` by more than this is penalised, N.
     weight_overshoot, weight_action_rate, weight_unsafe : float
         Reward weights (dimensionless).
+    passes : int
+        How many times the tool runs the path: 1 (default: every shipped table) or 2 (the
+        two-pass protocol, palpate then track). With 2, pass 1 slides from the path's start
+        to its end at ``first_pass_speed_m_s``, then back to the start at
+        ``return_speed_m_s``, unscored (its reward is 0 but for the approach ticks before
+        first contact and the unsafe term: the safety limits hold in both passes); pass 2
+        starts on the next decision boundary, holds ``slide_delay_s`` and slides at
+        ``slide_speed_m_s``, and is scored like a single-pass episode whose first contact is
+        pass 2's start, for ``duration_s``. Only the batched loop (``step_path="reference"``)
+        runs it. See ``docs/two_pass.md``.
+    first_pass_speed_m_s : float or None
+        Pass 1's slide speed, m/s (None: ``slide_speed_m_s``). A slower first pass gives a
+        finer stiffness map (the lock-in estimator's window covers less of the path).
+    return_speed_m_s : float
+        Speed of the slide back to the path's start after pass 1, m/s. Default 20 mm/s
+        (chosen: twice the shipped slide, 4 s for the shipped 80 mm paths). Lateral speeds
+        are at most ``LATERAL_SPEED_MAX_M_S``.
     """
 
     dt_s: float = 1e-3
@@ -780,6 +800,9 @@ class TaskConfig:
     weight_overshoot: float = 1.0
     weight_action_rate: float = 0.01
     weight_unsafe: float = 10.0
+    passes: int = 1
+    first_pass_speed_m_s: float | None = None
+    return_speed_m_s: float = 0.02
 
     @property
     def step_dt_s(self) -> float:
@@ -787,8 +810,42 @@ class TaskConfig:
         return self.dt_s * self.decision_ticks
 
     @property
+    def path_length_m(self) -> float:
+        """Length of the straight path, m."""
+        dx = self.path_end_m[0] - self.path_start_m[0]
+        dy = self.path_end_m[1] - self.path_start_m[1]
+        return float(math.hypot(dx, dy))
+
+    @property
+    def first_pass_speed(self) -> float:
+        """Pass 1's slide speed, m/s (``first_pass_speed_m_s``, else ``slide_speed_m_s``)."""
+        v = self.first_pass_speed_m_s
+        return self.slide_speed_m_s if v is None else float(v)
+
+    @property
+    def first_pass_s(self) -> float:
+        """Pass 1's length after the slide starts (to the end of the path and back), s; 0
+        for a single pass."""
+        if self.passes == 1:
+            return 0.0
+        length = self.path_length_m
+        return length / self.first_pass_speed + length / self.return_speed_m_s
+
+    @property
+    def episode_s(self) -> float:
+        """The longest an episode runs, s: ``duration_s`` for one pass; for two, a contact
+        just before ``duration_s`` (else the episode ends there, never touched), pass 1
+        (``slide_delay_s`` + :attr:`first_pass_s`) and pass 2 (``duration_s``), each start
+        rounded up to a decision boundary."""
+        if self.passes == 1:
+            return self.duration_s
+        return 2.0 * self.duration_s + self.slide_delay_s + self.first_pass_s + 3 * self.step_dt_s
+
+    @property
     def max_episode_steps(self) -> int:
-        return int(round(self.duration_s / self.step_dt_s))
+        """The most decisions an episode has (:attr:`episode_s`; a two-pass episode ends
+        ``duration_s`` after its pass 2 starts, which is sooner)."""
+        return int(round(self.episode_s / self.step_dt_s))
 
     def validate(self, path: str) -> None:
         _positive(f"{path}.dt_s", self.dt_s)
@@ -821,6 +878,31 @@ class TaskConfig:
         _non_negative(f"{path}.overshoot_tolerance_n", self.overshoot_tolerance_n)
         for name in ("weight_overshoot", "weight_action_rate", "weight_unsafe"):
             _non_negative(f"{path}.{name}", getattr(self, name))
+        if not (isinstance(self.passes, int) and not isinstance(self.passes, bool)) or (
+            self.passes not in (1, 2)
+        ):
+            _fail(f"{path}.passes", self.passes, "must be 1 or 2")
+        # pass 1's speeds: moving, and within the lateral speeds the contact model covers
+        for name in ("first_pass_speed_m_s", "return_speed_m_s"):
+            value = getattr(self, name)
+            if value is None and name == "first_pass_speed_m_s":
+                continue
+            _positive(f"{path}.{name}", value)
+            if value > LATERAL_SPEED_MAX_M_S:
+                _fail(f"{path}.{name}", value, f"must be <= {LATERAL_SPEED_MAX_M_S:g} m/s")
+        if self.passes == 2:
+            name = (
+                "first_pass_speed_m_s"
+                if self.first_pass_speed_m_s is not None
+                else "slide_speed_m_s"
+            )
+            _positive(f"{path}.{name}", self.first_pass_speed)
+            if self.path_length_m <= 0.0:
+                _fail(f"{path}.path_end_m", self.path_end_m, "must differ from path_start_m")
+        if self.episode_s > DURATION_MAX_S:
+            _fail(
+                f"{path}.duration_s", self.duration_s, f"two passes must fit {DURATION_MAX_S:g} s"
+            )
 
 
 @dataclass(frozen=True)

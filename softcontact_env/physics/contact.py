@@ -102,7 +102,7 @@ class ContactPhysics:
         # each reset draws its environment's motion (jitter, beat-to-beat schedules over the
         # episode, plus a second of margin); until then the nominal one
         self.motion = SurfaceMotion(
-            [scenario.motion] * n_envs, horizon_s=scenario.task.duration_s + 1.0, nominal=True
+            [scenario.motion] * n_envs, horizon_s=scenario.task.episode_s + 1.0, nominal=True
         )
         self.probe = ProbeExcitation(scenario.probe)
         self.sensor = ForceSensor(scenario.sensor)

@@ -1,0 +1,224 @@
+"""``mapped_ff``: the two-pass protocol's reference (``task.passes: 2``). It palpates on pass 1
+and tracks on pass 2 with a stiffness map (:class:`baselines.mapping.StiffnessMap`) of the
+path, anticipating every stiffness change as ``clairvoyant`` does with the true field.
+Non-privileged: the map comes from its own estimator's samples, and the path law from the
+task's settings and the pass's start, which the observation gives."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from baselines.mapping import SampleRecorder, StiffnessMap
+from baselines.policies.feedforward import PredictiveLockIn
+from baselines.policies.privileged import centred_rate_limit
+
+__all__ = ["MappedFeedForward", "DEPTH_EXPONENTS"]
+
+#: the exponent ``n`` of each contact law's force-depth relation ``F ~ d^n``: at a fixed
+#: force the depth is ``d = n F / K`` (``K = dF/dd``): the flat punch is linear (Sneddon),
+#: Hertz's sphere goes as ``d^(3/2)`` (Hunt-Crossley's elastic part too)
+DEPTH_EXPONENTS = {"linear": 1.0, "hertz": 1.5, "hunt_crossley": 1.5}
+
+
+class MappedFeedForward(PredictiveLockIn):
+    """``predictive_ff_lockin`` plus a stiffness map: palpate on pass 1, anticipate on pass 2.
+
+    **Pass 1** (unscored) is ``predictive_ff_lockin``; every step the lock-in estimate, its
+    variance and window and the probe's distance along the path (``info["lateral_position"]``,
+    the robot's own kinematics) are recorded (:class:`baselines.mapping.SampleRecorder`).
+
+    **At pass 2's start** (the observation's ``pass`` turns 2) the map is fitted on them
+    (:class:`baselines.mapping.StiffnessMap`: piecewise-constant patches, their edges with
+    posteriors, a 95 % band). The path law of pass 2 is known: still for ``slide_delay_s``
+    (rounded up to a step) from pass 2's start ``t_p``, then ``s(t) = min(v (t - t_2), L)``.
+    So the operating depth along pass 2 is planned at every tick: at a fixed force the
+    depth is ``d = n F_d / K_w`` (``n`` the contact law's exponent, :data:`DEPTH_EXPONENTS`;
+    ``K_w = (c + 1) K_map``, the paper's scaling)::
+
+        d(t) = n F_d / ((c + 1) K_map(s(t))) - n F_d / ((c + 1) K_map(0))
+
+    made feasible under the robot's rate limit by centring each jump
+    (:func:`baselines.policies.privileged.centred_rate_limit`, the clairvoyant's), so an
+    edge is met by a ramp that starts before it.
+
+    **Pass 2** is ``predictive_ff_lockin`` with that plan: the motion filter is fed the
+    target sample with the planned depth added back (it sees the surface's motion alone)
+    and the command is the predicted surface minus the planned depth at the command's
+    arrival (:attr:`PredictiveFeedForward.depth_plan`). The target sample's wrist stiffness
+    is the map's at the tool's position where the map is sure (the 95 % band narrower than
+    ``band_limit`` of the mean), the online estimate where it is not.
+
+    With one pass, or when the map cannot be fitted (fewer than 3 samples), it is
+    ``predictive_ff_lockin`` throughout.
+
+    ``map_kwargs`` go to :class:`~baselines.mapping.StiffnessMap`; ``true_map`` (a
+    callable ``s -> K_probe``, N/m) replaces the fitted map, for tests that isolate the
+    anticipation from the map's errors.
+    """
+
+    name = "mapped_ff"
+
+    def __init__(
+        self,
+        env,
+        band_limit: float = 0.3,
+        depth_exponent: float | None = None,
+        map_kwargs: dict | None = None,
+        true_map=None,
+        palpate_plain: bool = True,
+        **kwargs,
+    ):
+        if not (np.isfinite(band_limit) and band_limit > 0):
+            raise ValueError(f"band_limit={band_limit!r}: must be a finite number > 0")
+        law = env.unwrapped.scenario.tissue.contact_law
+        n = DEPTH_EXPONENTS[law] if depth_exponent is None else depth_exponent
+        if not (np.isfinite(n) and n > 0):
+            raise ValueError(f"depth_exponent={depth_exponent!r}: must be a finite number > 0")
+        self.band_limit = float(band_limit)
+        self.depth_exponent = float(n)
+        self.map_kwargs = dict(map_kwargs or {})
+        self.true_map = true_map
+        self.palpate_plain = bool(palpate_plain)
+        super().__init__(env, **kwargs)
+        sc = self.scenario
+        #: the band-pass's group delay, s: (numtaps - 1) / 2 ticks
+        self.delay_s = (sc.filters.probe_numtaps - 1) / 2 * sc.task.dt_s
+        #: the lock-in's full window, s: shorter windows (after a restart) are left out
+        self.min_window_s = float(self.estimator.window * self.estimator.dt)
+        self._pass_slot = self.layout.get("pass")
+
+    def reset(self, info=None):
+        super().reset(info)
+        self.recorder = SampleRecorder()
+        #: the fitted map (None before pass 2, or when it could not be fitted)
+        self.map: StiffnessMap | None = None
+        self.pass_index = 1
+        self._plan_t = np.zeros(0)
+        self._plan_s = np.zeros(0)
+        self._plan_k = np.zeros(0)
+        self._plan_sure = np.zeros(0, dtype=bool)
+
+    def _coming_pass(self, obs) -> int:
+        if self._pass_slot is None:
+            return 1
+        return 2 if float(np.asarray(obs)[self._pass_slot][0]) > 1.5 else 1
+
+    def act(self, obs, info=None):
+        coming = self._coming_pass(obs)
+        if coming == 2 and self.pass_index == 1:
+            self.pass_index = 2
+            self._start_pass_two(float(info["time"]) if info else float(self.time_s))
+        # pass 1 palpates with the paper's adaptive loop: the predictive loop's deadbeat
+        # corrections at the edges bias the lock-in (measured on static_cubes seed 0: a
+        # spurious 3 mm patch at 3x the stiffness after the first edge)
+        self.plain = self.palpate_plain and self.pass_index == 1 and self._pass_slot is not None
+        a = super().act(obs, info)
+        if self.pass_index == 1 and info:
+            est = self.estimator
+            self.recorder.add(
+                info["time"],
+                float(est.stiffness) + self.inertia_n_per_m,
+                est.stiffness_variance,
+                est.window_s,
+                info["in_contact"],
+            )
+            self.recorder.add_path(info["time"], info["lateral_position"])
+        return a
+
+    # -- pass 2 --------------------------------------------------------------------------
+    def _fit_map(self):
+        if self.true_map is not None:
+            return None
+        data = self.recorder.samples(self.delay_s, self.min_window_s)
+        if data["s_m"].size < 3:
+            return None
+        try:
+            return StiffnessMap(
+                data["s_m"],
+                data["k_n_per_m"],
+                variance=data["variance"],
+                window_m=data["window_m"],
+                time_s=data["time_s"],
+                **self.map_kwargs,
+            )
+        except ValueError:
+            return None
+
+    def _start_pass_two(self, start_s: float) -> None:
+        """Fit the map and plan pass 2's depth from its start ``start_s`` (s, the policy's
+        clock: the env's time at pass 2's start)."""
+        self.map = self._fit_map()
+        if self.map is None and self.true_map is None:
+            return
+        t = self.scenario.task
+        h = self.step_dt
+        # pass 2's path law (Backend.lateral_distance): still for slide_delay_s rounded up to
+        # a step, then s = min(v (t - t_2), L)
+        slide = start_s + np.ceil(t.slide_delay_s / h - 1e-9) * h
+        horizon = t.duration_s + self.latency_s + self.lag_s + 2 * h
+        times = start_s + self.dt * np.arange(int(np.ceil(horizon / self.dt)) + 2)
+        s = np.minimum(t.slide_speed_m_s * np.clip(times - slide, 0.0, None), t.path_length_m)
+        # d = n F_d / K_w, K_w = (c + 1) K_map: the change from the path's start
+        depth_per_k = self.depth_exponent * t.force_desired_n / (self.c + 1.0)
+        if self.true_map is not None:
+            k = np.asarray(self.true_map(s), dtype=float)
+            sure = np.ones(s.size, dtype=bool)
+            depth = depth_per_k / k
+        else:
+            # the map's mean (its posterior mean depth over the draws, E[n F_d / K_w], was
+            # worse: 0.63 against 0.47 N on static_cubes seed 0, the edges' posteriors
+            # spread over the stretches no sample's window covers)
+            k = self.map.mean(s)
+            lo, hi = self.map.band(s)
+            sure = (hi - lo) <= self.band_limit * k
+            depth = depth_per_k / k
+        depth = depth - depth[0]
+        # the reference's rate limit per tick, jumps centred (edges anticipated)
+        max_step = self.scenario.robot.max_speed_m_s * self.dt
+        self._plan_t = times
+        self._plan_s = s
+        self._plan_k = k
+        self._plan_sure = sure
+        plan_depth = centred_rate_limit(depth, max_step)
+        # the plan's depth at time t (m); the policy's clock starts at 0 like the env's
+        self.depth_plan = lambda t_s: float(np.interp(t_s, times, plan_depth))
+
+    def _wrist_stiffness(self, k_w: float) -> float:
+        if self.pass_index != 2 or self._plan_t.size == 0:
+            return k_w
+        i = int(np.clip(np.searchsorted(self._plan_t, self.time_s), 0, self._plan_t.size - 1))
+        if not self._plan_sure[i]:
+            return k_w
+        return (self.c + 1.0) * float(self._plan_k[i])
+
+    # -- the map's metrics ------------------------------------------------------------------
+    def episode_metrics(self) -> dict[str, float]:
+        """The map's metrics after an episode (:func:`softcontact_env.rollout.rollout` adds
+        them to the episode's; none without a fitted map), against the probe stiffness of the
+        episode's tissue along the path at the operating depth
+        (:func:`softcontact_env.groundtruth.operating_stiffness`) within the samples' span
+        and the edges of its patches (:func:`baselines.studies.map_study.true_edges_m`):
+        ``map_median_error`` (median ``|K_map / K - 1|``), ``map_edge_error_mm``,
+        ``map_calibration`` (the truth's share inside the 95 % band) and ``map_edges``
+        (found)."""
+        if self.map is None:
+            return {}
+        from baselines.mapping import calibration, edge_position_error_mm, median_relative_error
+        from baselines.studies.map_study import true_edges_m
+        from softcontact_env.groundtruth import operating_stiffness
+
+        sim = self.env.sim
+        tissue = sim.tissue_configs[0]
+        t = self.scenario.task
+        op = operating_stiffness(self.scenario, tissue)
+        first, last = self.map.span_m
+        inside = (op["distance_m"] >= first) & (op["distance_m"] <= last)
+        s, k = op["distance_m"][inside], op["stiffness_probe_n_per_m"][inside]
+        return {
+            "map_median_error": median_relative_error(self.map, s, k),
+            "map_edge_error_mm": edge_position_error_mm(
+                self.map, true_edges_m(tissue, t.path_start_m, t.path_end_m)
+            ),
+            "map_calibration": calibration(self.map, s, k),
+            "map_edges": float(len(self.map.edges())),
+        }
