@@ -196,8 +196,9 @@ class PredictiveFeedForward(AdaptiveStiffness):
             self.tracker.reset()
         self._sent = None
         self.predicting = False
-        #: act as the paper's adaptive controller (``adaptive_rls`` with this estimator),
-        #: the reference still tracked (a subclass's palpation pass)
+        #: act as the paper's adaptive controller (``adaptive_rls`` with this estimator):
+        #: the reference still tracked and the target samples still formed
+        #: (``last_sample_m``), the motion filter not fed (a subclass's palpation pass)
         self.plain = False
         #: a depth plan along the path, ``d(t)`` (m, the operating depth's change from the
         #: path's start at time t; None: none, the motion filter's trend follows the depth)
@@ -237,8 +238,13 @@ class PredictiveFeedForward(AdaptiveStiffness):
         force = float(obs[self.layout["force_raw"]][0])
         fd = self.scenario.task.force_desired_n
         in_contact = float(obs[self.layout["force_filtered"]][0]) > self.contact_force_n
-        if not (in_contact and self.contact_time_s >= self.warmup_s) or self.plain:
+        if not (in_contact and self.contact_time_s >= self.warmup_s):
             self.predicting = False
+            a = self._action(k_probe)
+        elif self.plain:
+            # the paper's loop acts; the target sample is still formed (for a subclass)
+            self.predicting = False
+            self.last_sample_m = self._target_sample(obs, k_probe, force, fd)
             a = self._action(k_probe)
         else:
             if not self.predicting:
@@ -247,17 +253,7 @@ class PredictiveFeedForward(AdaptiveStiffness):
             # z*_n = z(t_n) + (F_n - F_d) / K_w,  K_w = (c + 1) K_probe
             # (under-estimating K_w makes the correction overshoot and, with the loop's delay,
             # ring at ~1 / (2 delay); over-estimating only slows it)
-            # the estimate jitters step to step; the target sample uses it smoothed (in log,
-            # a fraction stiffness_smoothing of the way per step)
-            log_k = float(np.log(k_probe))
-            if self._log_k is None:
-                self._log_k = log_k
-            self._log_k += self.stiffness_smoothing * (log_k - self._log_k)
-            k_w = self._wrist_stiffness((self.c + 1.0) * float(np.exp(self._log_k)))
-            # the probe's own 20 Hz share of the raw force, (K_probe - m w^2) a sin(w t)
-            # (the probe's command is the instrument's, known to its user)
-            force -= (k_probe - self.inertia_n_per_m) * self._probe_offset(self.time_s)
-            sample = self._tool_height(self.time_s) + (force - fd) / k_w
+            sample = self._target_sample(obs, k_probe, force, fd)
             self.last_sample_m = sample
             lead = self.latency_s + self.lag_s
             plan = self.depth_plan
@@ -267,37 +263,62 @@ class PredictiveFeedForward(AdaptiveStiffness):
                 # off its prediction again below
                 sample = sample + plan(self.time_s)
             self.motion.update(self.time_s, sample)
-            trend_slope = float(self.motion.ekf.x[1, 0])
-            if self.level == "pi":
-                # only the predicted motion of the target over the step (at its arrival) is fed
-                # forward; the paper's PI loop corrects the level
-                vff = (
-                    self.motion.periodic_part(lead + self.step_dt) - self.motion.periodic_part(lead)
-                ) / self.step_dt + self.slope_weight * trend_slope
-            else:
-                # r(t_end) = z*_n + z*_hat(t_end + T_lat + tau) - z*_hat(t_n): the level from
-                # the latest sample (no filter lag inside the loop), the motion from the model
-                ahead = self.step_dt + lead
-                target = self._deadbeat_target(sample, ahead, trend_slope)
-                # move a fraction `correction` of the way (the loop's noise and damping): the
-                # rest of the reference follows the predicted motion over the step
-                step_motion = self._step_motion(ahead, lead)
-                if plan is not None:
-                    # r(t_end) = z_s_hat(t_end + T_lat + tau) - d(t_end + T_lat + tau)
-                    target -= plan(self.time_s + ahead)
-                    step_motion -= plan(self.time_s + ahead) - plan(self.time_s + lead)
-                target = self.correction * target + (1.0 - self.correction) * (
-                    self.reference_m + step_motion
-                )
-                vff = (target - self.reference_m) / self.step_dt
-            limit = self.mapper.ff_limit
-            vff = _clip(float(vff), -limit, limit)
-            k = _clip(float(k_probe), *self.k_range)
-            if self.level == "deadbeat":
-                a = self.mapper.from_params(k, self.kp_floor, self.kp_floor, vff)
-            else:
-                a = self.mapper.from_params(k, self.kp_mult, self.ki_mult, vff)
+            a = self._feed_forward(sample, k_probe, lead)
         self._sent = np.asarray(a, dtype=float)
+        return a
+
+    def _target_sample(self, obs, k_probe: float, force: float, fd: float) -> float:
+        """The target sample ``z*_n = z(t_n) + (F_n - F_d) / K_w`` (m) from the raw force
+        ``force`` (N) and the probe stiffness estimate ``k_probe`` (N/m), smoothed in log
+        for ``K_w`` (the class docstring's step 3)."""
+        # the estimate jitters step to step; the target sample uses it smoothed (in log,
+        # a fraction stiffness_smoothing of the way per step)
+        log_k = float(np.log(k_probe))
+        if self._log_k is None:
+            self._log_k = log_k
+        self._log_k += self.stiffness_smoothing * (log_k - self._log_k)
+        k_w = self._wrist_stiffness((self.c + 1.0) * float(np.exp(self._log_k)))
+        # the probe's own 20 Hz share of the raw force, (K_probe - m w^2) a sin(w t)
+        # (the probe's command is the instrument's, known to its user)
+        force -= (k_probe - self.inertia_n_per_m) * self._probe_offset(self.time_s)
+        return self._tool_height(self.time_s) + (force - fd) / k_w
+
+    def _feed_forward(self, sample: float, k_probe: float, lead: float) -> np.ndarray:
+        """The action that commands the reference onto the predicted target (the class
+        docstring's step 4), from the latest target sample ``sample`` (m, with the depth
+        plan's added back if there is one), the probe stiffness estimate (N/m) and the lead
+        ``T_lat + tau`` (s)."""
+        plan = self.depth_plan
+        trend_slope = float(self.motion.ekf.x[1, 0])
+        if self.level == "pi":
+            # only the predicted motion of the target over the step (at its arrival) is fed
+            # forward; the paper's PI loop corrects the level
+            vff = (
+                self.motion.periodic_part(lead + self.step_dt) - self.motion.periodic_part(lead)
+            ) / self.step_dt + self.slope_weight * trend_slope
+        else:
+            # r(t_end) = z*_n + z*_hat(t_end + T_lat + tau) - z*_hat(t_n): the level from
+            # the latest sample (no filter lag inside the loop), the motion from the model
+            ahead = self.step_dt + lead
+            target = self._deadbeat_target(sample, ahead, trend_slope)
+            # move a fraction `correction` of the way (the loop's noise and damping): the
+            # rest of the reference follows the predicted motion over the step
+            step_motion = self._step_motion(ahead, lead)
+            if plan is not None:
+                # r(t_end) = z_s_hat(t_end + T_lat + tau) - d(t_end + T_lat + tau)
+                target -= plan(self.time_s + ahead)
+                step_motion -= plan(self.time_s + ahead) - plan(self.time_s + lead)
+            target = self.correction * target + (1.0 - self.correction) * (
+                self.reference_m + step_motion
+            )
+            vff = (target - self.reference_m) / self.step_dt
+        limit = self.mapper.ff_limit
+        vff = _clip(float(vff), -limit, limit)
+        k = _clip(float(k_probe), *self.k_range)
+        if self.level == "deadbeat":
+            a = self.mapper.from_params(k, self.kp_floor, self.kp_floor, vff)
+        else:
+            a = self.mapper.from_params(k, self.kp_mult, self.ki_mult, vff)
         return a
 
     def _wrist_stiffness(self, k_w: float) -> float:

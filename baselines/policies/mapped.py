@@ -66,6 +66,8 @@ class MappedFeedForward(PredictiveLockIn):
         map_kwargs: dict | None = None,
         true_map=None,
         palpate_plain: bool = True,
+        min_window_s: float | None = None,
+        history_s: float = 6.0,
         **kwargs,
     ):
         if not (np.isfinite(band_limit) and band_limit > 0):
@@ -79,12 +81,20 @@ class MappedFeedForward(PredictiveLockIn):
         self.map_kwargs = dict(map_kwargs or {})
         self.true_map = true_map
         self.palpate_plain = bool(palpate_plain)
+        if not (np.isfinite(history_s) and history_s >= 0):
+            raise ValueError(f"history_s={history_s!r}: must be a finite number >= 0 (s)")
+        #: the motion filter's first data at pass 2's start, s of pass 1 (0: none)
+        self.history_s = float(history_s)
         super().__init__(env, **kwargs)
         sc = self.scenario
         #: the band-pass's group delay, s: (numtaps - 1) / 2 ticks
         self.delay_s = (sc.filters.probe_numtaps - 1) / 2 * sc.task.dt_s
-        #: the lock-in's full window, s: shorter windows (after a restart) are left out
-        self.min_window_s = float(self.estimator.window * self.estimator.dt)
+        #: the shortest window a map sample may rest on, s (default the lock-in's full
+        #: window: shorter ones, after a restart, carry the loop's transient)
+        full = float(self.estimator.window * self.estimator.dt)
+        self.min_window_s = full if min_window_s is None else float(min_window_s)
+        if not (np.isfinite(self.min_window_s) and 0 < self.min_window_s <= full):
+            raise ValueError(f"min_window_s={min_window_s!r}: must lie in (0, {full:g}] s")
         self._pass_slot = self.layout.get("pass")
 
     def reset(self, info=None):
@@ -97,6 +107,8 @@ class MappedFeedForward(PredictiveLockIn):
         self._plan_s = np.zeros(0)
         self._plan_k = np.zeros(0)
         self._plan_sure = np.zeros(0, dtype=bool)
+        #: pass 1's contiguous target samples (t, z*_n): the motion filter's first data
+        self._samples: list[tuple[float, float]] = []
 
     def _coming_pass(self, obs) -> int:
         if self._pass_slot is None:
@@ -123,6 +135,10 @@ class MappedFeedForward(PredictiveLockIn):
                 info["in_contact"],
             )
             self.recorder.add_path(info["time"], info["lateral_position"])
+            if self.last_sample_m is not None:
+                self._samples.append((float(self.time_s), float(self.last_sample_m)))
+            else:
+                self._samples.clear()  # a gap: the motion filter needs a contiguous record
         return a
 
     # -- pass 2 --------------------------------------------------------------------------
@@ -132,6 +148,8 @@ class MappedFeedForward(PredictiveLockIn):
         data = self.recorder.samples(self.delay_s, self.min_window_s)
         if data["s_m"].size < 3:
             return None
+        # (the way there and the way back as two passes of the map, each its own slow
+        # error, changed no RMSE and made the calibration erratic: 80-100 % on seeds 0-2)
         try:
             return StiffnessMap(
                 data["s_m"],
@@ -182,6 +200,33 @@ class MappedFeedForward(PredictiveLockIn):
         plan_depth = centred_rate_limit(depth, max_step)
         # the plan's depth at time t (m); the policy's clock starts at 0 like the env's
         self.depth_plan = lambda t_s: float(np.interp(t_s, times, plan_depth))
+        self._prime_motion(depth_per_k, k_start=float(k[0]))
+
+    def _prime_motion(self, depth_per_k: float, k_start: float) -> None:
+        """Feed the motion filter pass 1's last ``history_s`` of target samples with the
+        map's depth along pass 1's path added back (``z*_n + d(s(t_n))``, the surface's
+        motion alone), so that pass 2 starts with the heartbeat acquired rather than
+        acquiring it in pass 2's first seconds (2 s of data, ``FourierMotionEKF.acquire_s``)."""
+        if not self._samples or self.true_map is not None:
+            return
+        data = np.array(self._samples[-int(round(self.history_s / self.step_dt)) :])
+        time_s, path_m = self.recorder.path
+        s = np.interp(data[:, 0], time_s, path_m)
+        k = self.map.mean(s)
+        surface = data[:, 1] + depth_per_k / k - depth_per_k / k_start
+        self.motion.reset()
+        for t_s, y in zip(data[:, 0].tolist(), surface.tolist(), strict=True):
+            self.motion.update(t_s, y)
+        if not self.motion.periodic:
+            # no heartbeat in pass 1's samples (none there, or the map's errors along the
+            # slide hide it): pass 2's own samples start the filter, as in one pass
+            self.motion.reset()
+            return
+        # a new acquisition (when the residual grows) rests on pass 2's samples alone: pass
+        # 1's carry the map's errors along a faster slide
+        self.motion.buffer.clear()
+        # the parent's act must not restart it
+        self.predicting = True
 
     def _wrist_stiffness(self, k_w: float) -> float:
         if self.pass_index != 2 or self._plan_t.size == 0:

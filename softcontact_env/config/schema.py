@@ -775,9 +775,11 @@ class TaskConfig:
         Pass 1's slide speed, m/s (None: ``slide_speed_m_s``). A slower first pass gives a
         finer stiffness map (the lock-in estimator's window covers less of the path).
     return_speed_m_s : float
-        Speed of the slide back to the path's start after pass 1, m/s. Default 20 mm/s
-        (chosen: twice the shipped slide, 4 s for the shipped 80 mm paths). Lateral speeds
-        are at most ``LATERAL_SPEED_MAX_M_S``.
+        Speed of the slide back to the path's start after pass 1, m/s. Default 10 mm/s
+        (chosen: the shipped slide's speed; the way back palpates too, and meets each edge
+        from its other side: ``mapped_ff`` on static_cubes seeds 0-2 tracked pass 2 with
+        0.43 N against 0.53 N after a 20 mm/s return). Lateral speeds are at most
+        ``LATERAL_SPEED_MAX_M_S``.
     """
 
     dt_s: float = 1e-3
@@ -802,7 +804,7 @@ class TaskConfig:
     weight_unsafe: float = 10.0
     passes: int = 1
     first_pass_speed_m_s: float | None = None
-    return_speed_m_s: float = 0.02
+    return_speed_m_s: float = 0.01
 
     @property
     def step_dt_s(self) -> float:

@@ -176,6 +176,6 @@ def test_the_longest_two_pass_episode_bounds_every_one():
     assert t.episode_s == pytest.approx(
         2 * t.duration_s + t.slide_delay_s + t.first_pass_s + 3 * t.step_dt_s
     )
-    assert t.first_pass_s == pytest.approx(t.path_length_m / 0.005 + t.path_length_m / 0.02)
+    assert t.first_pass_s == pytest.approx(t.path_length_m / 0.005 + t.path_length_m / 0.01)
     one = load_scenario("static_cubes").task
     assert one.episode_s == one.duration_s and one.first_pass_s == 0.0
