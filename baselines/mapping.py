@@ -371,6 +371,10 @@ class StiffnessMap:
         Widest edge, m.
     draws : int
         Posterior draws behind :meth:`band`.
+    bic_patience : int
+        Models are fitted in order of their number of edges, up to ``max_edges``, and the
+        search stops once this many more edges in a row have not lowered the BIC (0: every
+        number is fitted). Default 3.
     seed : int
         Seed of those draws.
 
@@ -396,6 +400,7 @@ class StiffnessMap:
         max_edge_width_m: float = 0.01,
         draws: int = 400,
         seed: int = 0,
+        bic_patience: int = 3,
     ):
         if not (isinstance(max_edges, (int, np.integer)) and max_edges >= 0):
             raise ValueError(f"max_edges={max_edges!r}: must be an integer >= 0")
@@ -415,6 +420,9 @@ class StiffnessMap:
         self.max_edge_width_m = float(max_edge_width_m)
         self.draws = int(draws)
         self.seed = int(seed)
+        if not (isinstance(bic_patience, (int, np.integer)) and bic_patience >= 0):
+            raise ValueError(f"bic_patience={bic_patience!r}: must be an integer >= 0")
+        self.bic_patience = int(bic_patience)
         self._data = {key: np.zeros(0) for key in ("s", "k", "var", "win", "t", "pass")}
         self.update(s_m, k_n_per_m, variance, window_m, time_s)
 
@@ -543,7 +551,6 @@ class StiffnessMap:
     def _select(self, starts: list[np.ndarray], chol: np.ndarray) -> tuple[list, _Model]:
         """Every candidate fitted from its start under the noise ``L``, and the one of least
         BIC (``-2 log L + p log n``, ``p = 2 m + 2``: the levels, edges and width)."""
-        fits = [self._fit_model(th, (th.size - 1) // 2, chol) for th in starts]
 
         def bic(model: _Model) -> float:
             m = model.edges.size
@@ -553,6 +560,17 @@ class StiffnessMap:
                 return np.inf
             return -2.0 * model.loglik + (2 * m + 2) * np.log(self._y.size)
 
+        # in order of the number of edges, stopped once `bic_patience` more edges in a row
+        # have not improved the BIC (each fit costs Cholesky solves of n samples: the
+        # models with many more edges than the path has are the dearest)
+        fits: list[_Model] = []
+        best, since = np.inf, 0
+        for th in sorted(starts, key=lambda th: th.size):
+            fits.append(self._fit_model(th, (th.size - 1) // 2, chol))
+            value = bic(fits[-1])
+            best, since = (value, 0) if value < best else (best, since + 1)
+            if self.bic_patience and since >= self.bic_patience:
+                break
         return fits, min(fits, key=bic)
 
     def _fit(self) -> None:

@@ -68,6 +68,7 @@ class MappedFeedForward(PredictiveLockIn):
         palpate_plain: bool = True,
         min_window_s: float | None = None,
         history_s: float = 6.0,
+        thin: int = 1,
         **kwargs,
     ):
         if not (np.isfinite(band_limit) and band_limit > 0):
@@ -85,6 +86,10 @@ class MappedFeedForward(PredictiveLockIn):
             raise ValueError(f"history_s={history_s!r}: must be a finite number >= 0 (s)")
         #: the motion filter's first data at pass 2's start, s of pass 1 (0: none)
         self.history_s = float(history_s)
+        if not (isinstance(thin, (int, np.integer)) and thin >= 1):
+            raise ValueError(f"thin={thin!r}: must be an integer >= 1")
+        #: the map is fitted on every thin-th estimate
+        self.thin = int(thin)
         super().__init__(env, **kwargs)
         sc = self.scenario
         #: the band-pass's group delay, s: (numtaps - 1) / 2 ticks
@@ -146,6 +151,9 @@ class MappedFeedForward(PredictiveLockIn):
         if self.true_map is not None:
             return None
         data = self.recorder.samples(self.delay_s, self.min_window_s)
+        # every `thin`-th estimate: consecutive ones share nearly all their window's data,
+        # and the fit's cost grows with the cube of their number
+        data = {key: value[:: self.thin] for key, value in data.items()}
         if data["s_m"].size < 3:
             return None
         # (the way there and the way back as two passes of the map, each its own slow

@@ -219,3 +219,27 @@ def test_map_study_on_one_static_cubes_episode():
     assert out["edges"] >= 3
     assert out["median_error"] < 0.05
     assert out["edge_error_mm"] < 1.5
+
+
+def test_the_bic_search_stops_early_with_the_same_map(monkeypatch):
+    # a step field with two edges: patience 3 stops after 5 edges, and picks what fitting
+    # every number up to max_edges picks
+    rng = np.random.default_rng(3)
+    s = np.linspace(0.0, 0.06, 300)
+    truth = np.where(s < 0.02, 300.0, np.where(s < 0.04, 900.0, 450.0))
+    k = truth * np.exp(0.03 * rng.standard_normal(s.size))
+    calls = []
+    fit_model = StiffnessMap._fit_model
+    monkeypatch.setattr(
+        StiffnessMap,
+        "_fit_model",
+        lambda self, th, m, chol: calls.append(m) or fit_model(self, th, m, chol),
+    )
+    full = StiffnessMap(s, k, bic_patience=0, max_edges=8)
+    n_full = len(calls)
+    early = StiffnessMap(s, k, bic_patience=3, max_edges=8)
+    assert max(calls[n_full:]) <= 5 < max(calls[:n_full]) == 8
+    assert len(early.edges()) == len(full.edges()) == 2
+    np.testing.assert_array_equal(early.mean(s), full.mean(s))
+    with pytest.raises(ValueError, match="bic_patience"):
+        StiffnessMap(s, k, bic_patience=-1)
