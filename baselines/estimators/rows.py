@@ -134,6 +134,17 @@ class RowBatch:
         n = len(self.rows)
         return np.broadcast_to(np.asarray(self.batched.stiffness_variance, dtype=float), (n,))
 
+    @property
+    def window_s(self) -> np.ndarray:
+        """Every lock-in row's ``window_s`` after the last step (s, shape (rows,): the window
+        its estimate rests on, :attr:`LockInEstimator.window_s`); ``AttributeError`` for the
+        other estimators, which have none."""
+        if not self._lockin:
+            raise AttributeError(f"{type(self._fresh).__name__} has no window_s")
+        if self.split is not None:
+            return np.array([float(s.window_s) for s in self.split])
+        return np.asarray(self.batched.window_s, dtype=float)
+
     @staticmethod
     def batchable(est) -> bool:
         """True for a single-stream RLS, lock-in or Kalman estimator (what a
@@ -364,3 +375,16 @@ class _BatchRow:
     @property
     def damping(self) -> np.ndarray:
         return self._batch._damping[self._i]
+
+    @property
+    def stiffness_variance(self) -> np.ndarray:
+        """The row's ``stiffness_variance`` after the last step, (N/m)^2: its estimator's bit
+        for bit for the lock-in (element-wise), to rounding for RLS and Kalman rows (the
+        batch's ``w^T P w`` sums in another order)."""
+        return self._batch.stiffness_variance[self._i]
+
+    @property
+    def window_s(self) -> np.ndarray:
+        """The row's lock-in ``window_s`` after the last step, s (``AttributeError`` for an
+        estimator without one)."""
+        return self._batch.window_s[self._i]

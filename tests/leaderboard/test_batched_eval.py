@@ -71,13 +71,22 @@ def _probe_data(rng, ticks: int, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _rows_equal_singles(batch, singles, d, f) -> None:
     """Each row of a stepped RowBatch equals its single estimator run on the same (ticks, rows)
-    samples ``d``, ``f``: the step's worst residual, stiffness, damping and error."""
+    samples ``d``, ``f``: the step's worst residual, stiffness, damping, error and stiffness
+    variance, and a lock-in's window (what ``mapped_ff`` records of its estimator)."""
     for i, single in enumerate(singles):
         worst = single.update_ticks(d[:, i], f[:, i])
         assert batch.rows[i].update_ticks(d[:, i], f[:, i]) == worst
         assert batch.rows[i].stiffness == single.stiffness
         assert batch.rows[i].damping == single.damping
         assert batch.rows[i].error == single.error
+        var = batch.rows[i].stiffness_variance
+        if isinstance(single, LockInEstimator):  # element-wise: bit for bit
+            assert var == single.stiffness_variance
+            assert batch.rows[i].window_s == single.window_s
+        else:  # the batched w^T P w sums in another order: to rounding
+            np.testing.assert_allclose(var, single.stiffness_variance, rtol=1e-12)
+            with pytest.raises(AttributeError):
+                _ = batch.rows[i].window_s
 
 
 @pytest.mark.parametrize("compiled", [True, False])
