@@ -79,7 +79,7 @@ from leaderboard.report import (  # noqa: F401 (re-exported)
     score_figure,
     trace_figure,
 )
-from leaderboard.score import HIGH, LOW, REFERENCE, episode_scores
+from leaderboard.score import HIGH, REFERENCE, episode_scores
 from leaderboard.store import EpisodeStore
 from leaderboard.suite import (
     BACKENDS,
@@ -233,13 +233,14 @@ def with_cli_entries(
     """``cfg`` with the command line's entries: without ``scenarios``, ``policies`` are added
     to the config's; with ``scenarios`` (shipped names or YAML paths), those replace the
     config's and the entries ranked are ``policies`` (the config's policies if none) plus
-    the score's anchors (:data:`~leaderboard.score.LOW`, ``HIGH``) and the paper's method
-    (``REFERENCE``), without agents, the stress setting and the robustness splits.
+    the score's anchors (the config's ``score_low``, :data:`~leaderboard.score.HIGH`) and the
+    paper's method (``REFERENCE``), without agents, the stress setting and the robustness
+    splits.
     ``backends`` keeps only those of the config's (their seeds)."""
     settings = dict(vars(cfg))
     if scenarios:
         chosen = policies or cfg.policies
-        anchors = [p for p in (LOW, REFERENCE, HIGH) if p not in chosen]
+        anchors = [p for p in dict.fromkeys((cfg.score_low, REFERENCE, HIGH)) if p not in chosen]
         settings.update(
             scenarios=list(dict.fromkeys(scenarios)),
             policies=list(dict.fromkeys([*anchors, *chosen])),
@@ -494,7 +495,7 @@ def _run(args, cfg: BenchmarkConfig, tasks, store: EpisodeStore, digest: str, co
     finally:
         store.close()
     rows = [fresh[t.key] if t.key in fresh else done[t.key] for t in tasks]
-    for r, score in zip(rows, episode_scores(rows), strict=True):
+    for r, score in zip(rows, episode_scores(rows, low=cfg.score_low), strict=True):
         r["score"] = score
     # the rows as the file holds them, whether they were run now or reused
     rows = [store.roundtrip(r) for r in rows]
@@ -522,7 +523,7 @@ def _run(args, cfg: BenchmarkConfig, tasks, store: EpisodeStore, digest: str, co
             "settle_s": cfg.settle_s,
             "stress": cfg.stress,
             "robustness": cfg.robustness,
-            "score": {"low": LOW, "high": HIGH, "reference": REFERENCE},
+            "score": {"low": cfg.score_low, "high": HIGH, "reference": REFERENCE},
         },
         "ranking": ranks,
         "robustness": robust,

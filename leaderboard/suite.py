@@ -180,9 +180,17 @@ class BenchmarkConfig:
         same scenarios and seeds (the ``Robustness`` table). A split lists no policies or
         agents, has no ``stress`` or ``robustness`` of its own, runs scenarios of this
         benchmark with at most its seeds, and the splits agree on their scenarios and seeds
-        per backend (one nominal per table).
+        per backend (one nominal per table); a split is scored with this benchmark's
+        ``score_low`` (it sets none of its own).
     name : str
         What the benchmark is reported as (default: the YAML file's stem).
+    score_low : str
+        The entry whose force RMSE is the normalised score's 0 on each scenario, backend and
+        seed (:func:`leaderboard.score.episode_scores`; 100 is ``clairvoyant``): one of
+        ``policies`` or a reference policy's name, never ``clairvoyant``. Default ``fixed``,
+        the paper's fixed gains; the two-pass track (``two_pass.yaml``) uses
+        ``adaptive_rls``, because fixed gains are unsafe there. It changes no episode, only
+        the scores computed from them, so it is not part of :meth:`digest`.
     """
 
     scenarios: list[str]
@@ -194,6 +202,7 @@ class BenchmarkConfig:
     stress: str | None = None
     robustness: list[str] = field(default_factory=list)
     name: str = "custom"
+    score_low: str = "fixed"
 
     def __post_init__(self):
         # the types first (a YAML file can hold anything), with the scenarios' converter
@@ -229,6 +238,7 @@ class BenchmarkConfig:
                     f"policies[{i}]={p!r}: is not one of {sorted(POLICIES)} nor 'module:Class'"
                 )
         self.agents.validate("agents")
+        self._check_score_low()
         if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
             raise ValueError(f"settle_s={self.settle_s!r}: must be a finite number >= 0")
         for s in self.scenarios:  # bad overrides fail here, not in a worker
@@ -239,6 +249,20 @@ class BenchmarkConfig:
         if self.stress is not None:
             load_benchmark(self.stress)  # raises ValueError naming what is wrong
         self._check_splits()
+
+    def _check_score_low(self) -> None:
+        """``ValueError`` naming ``score_low`` unless it is an entry that can anchor 0."""
+        from leaderboard.score import HIGH
+
+        low = self.score_low
+        if low == HIGH:
+            raise ValueError(f"score_low={low!r}: is the score's 100; 0 needs another entry")
+        known = [policy_label(p) for p in self.policies]
+        if low not in known and low not in POLICIES:
+            raise ValueError(
+                f"score_low={low!r}: is not one of the benchmark's policies {known} nor a "
+                f"reference policy {sorted(POLICIES)}"
+            )
 
     def _check_splits(self) -> None:
         """``ValueError`` naming the entry of ``robustness`` that cannot be run or compared
@@ -258,6 +282,11 @@ class BenchmarkConfig:
                 )
             if split.stress is not None or split.robustness:
                 raise ValueError(f"{where}: a split has no stress or robustness of its own")
+            if split.score_low != "fixed":
+                raise ValueError(
+                    f"{where}: score_low={split.score_low!r}: a split is scored with the "
+                    f"benchmark's score_low ({self.score_low!r}); leave it out of the split"
+                )
             if split.name == "stress" or split.name in names:
                 raise ValueError(
                     f"{where}: is reported as {split.name!r} like the stress setting or "
@@ -306,11 +335,12 @@ class BenchmarkConfig:
 
     def digest(self, columns: tuple = ()) -> str:
         """A short hash of the settings and of the result ``columns`` (rows computed under
-        other settings, or before a metric was added, are not reused)."""
-        stress = asdict(load_benchmark(self.stress)) if self.stress is not None else None
-        splits = [asdict(load_split(s)) for s in self.robustness]
+        other settings, or before a metric was added, are not reused); without
+        ``score_low``, which changes no row."""
+        stress = _episode_settings(load_benchmark(self.stress)) if self.stress is not None else None
+        splits = [_episode_settings(load_split(s)) for s in self.robustness]
         blob = json.dumps(
-            [asdict(self), stress, splits, list(columns)], sort_keys=True, default=str
+            [_episode_settings(self), stress, splits, list(columns)], sort_keys=True, default=str
         ).encode()
         return hashlib.sha1(blob).hexdigest()[:10]
 
@@ -375,6 +405,14 @@ class BenchmarkConfig:
         as ``<scenario>@<name>``), in the order of ``robustness``."""
         splits = [load_split(entry) for entry in self.robustness]
         return {split.name: split.scenario_labels for split in splits}
+
+
+def _episode_settings(cfg: BenchmarkConfig) -> dict:
+    """The settings of ``cfg`` an episode's row depends on (what :meth:`BenchmarkConfig.digest`
+    hashes): all but ``score_low``, which only moves the scores computed from the rows."""
+    out = asdict(cfg)
+    del out["score_low"]
+    return out
 
 
 def load_user_policy(spec: str):
