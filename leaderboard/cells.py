@@ -17,6 +17,8 @@ from leaderboard.episodes import (
     _make_env,
     _make_policy,
     _one_line,
+    _with_policy_metrics,
+    reports_episode_metrics,
     run_episode,
 )
 from leaderboard.suite import EpisodeTask, policy_label
@@ -165,10 +167,15 @@ def _cell_rows(tasks: list[EpisodeTask]):
     """The cell's envs and its policies built on them: one batched backend
     (:class:`_BatchedRows`), or one env per row (:class:`_SingleEnvRows`) for a policy that
     reads the simulation's state (``reads_sim``, or one that a :class:`RowEnv` cannot
-    build: it has no state to read)."""
+    build: it has no state to read), or that reports metrics of its own episodes
+    (``episode_metrics()``: ``mapped_ff`` reads its env's ``sim.tissue_configs`` then,
+    which a :class:`RowEnv` does not have; batching bought it nothing anyway, its map's fit
+    dominates: 35 s for a cell of 5 static_cubes seeds against 6.3 s for one episode)."""
     from baselines.policies import POLICIES
 
-    if not getattr(POLICIES.get(tasks[0].policy), "reads_sim", False):
+    name = tasks[0].policy
+    own_env = getattr(POLICIES.get(name), "reads_sim", False) or reports_episode_metrics(name)
+    if not own_env:
         rows = _BatchedRows(tasks)
         try:
             return rows, [_make_policy(t, env) for t, env in zip(tasks, rows.envs, strict=True)]
@@ -188,7 +195,8 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
     a policy that reads the simulation), the policies' side batched: their estimators as
     one :class:`baselines.estimators.RowBatch` (:func:`_share_estimators`), a trained
     agent's rows in one model call (:func:`_act_rows`). Each row is what :func:`run_episode`
-    gives for its task (the loop of :meth:`softcontact_env.rollout.Rollout.run` per row; a
+    gives for its task (the loop of :meth:`softcontact_env.rollout.Rollout.run` per row, the
+    policy's ``episode_metrics()`` after its episode included; a
     row whose episode ended, or whose policy failed, stops, and its estimator row sees its
     last samples again until the last one ends). ``wall_s`` is the cell's wall time over
     its episodes."""
@@ -249,7 +257,8 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
             metrics[i].add(float(reward), info_i)
             # the loop of Rollout.run: k_hat_error over the settled steps in contact
             k_true = info_i["stiffness_probe_true"]
-            if first[i] is None and info_i["in_contact"]:
+            # (two passes: pass 2's first contact, its start; pass 1 is not scored)
+            if first[i] is None and info_i["in_contact"] and info_i.get("pass", 2) != 1:
                 first[i] = info_i["time"]
             settled = first[i] is not None and info_i["time"] >= first[i] + first_task.settle_s
             if k_true > 0 and settled:
@@ -257,6 +266,17 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
                 ratios[i].append(abs(k_hat / k_true - 1.0))
             if bool(term) or bool(trunc):
                 done[i] = True
+    # a policy's own metrics of its episode (mapped_ff's map), as Rollout.run adds them; one
+    # that raises fails its row, as it fails run_episode's episode
+    extras: list[dict] = [{} for _ in range(n)]
+    for i, p in enumerate(policies):
+        report = getattr(p, "episode_metrics", None)
+        if failed[i] or not callable(report):
+            continue
+        try:
+            extras[i] = {str(k): float(v) for k, v in report().items()}
+        except Exception as exc:
+            failed[i] = _one_line(exc)
     cell.close()
     wall = (time.perf_counter() - t0) / n
     nan = float("nan")
@@ -280,7 +300,7 @@ def _run_batched(tasks: list[EpisodeTask]) -> list[dict]:
         )
         row = {c: row.get(c, "" if COLUMN_TYPES.get(c, float) is str else nan) for c in COLUMNS}
         del row["config"]
-        rows.append(row)
+        rows.append(_with_policy_metrics(row, extras[i]))
     return rows
 
 

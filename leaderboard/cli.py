@@ -58,6 +58,7 @@ from leaderboard.episodes import (  # noqa: F401 (re-exported)
     _make_env,
     _make_policy,
     _one_line,
+    episode_columns,
     implausible,
     preflight,
     run_episode,
@@ -412,7 +413,8 @@ def _main(argv: list[str] | None = None) -> int:
             problems = preflight([t for t in tasks if t.agent_dir is not None])
             problems += _preflight_inputs(cfg, agents_dir)
             # rows are reusable only under the same settings, columns and agents
-            digest = cfg.digest(COLUMNS + tuple(_agent_digests(cfg, agents_dir)))
+            columns = episode_columns(cfg.policies)
+            digest = cfg.digest(columns + tuple(_agent_digests(cfg, agents_dir)))
         except ValueError as exc:
             problems = [str(exc)]
     if problems:
@@ -425,7 +427,7 @@ def _main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"softcontact-bench: {exc}", file=sys.stderr)
         return 2
-    store = EpisodeStore(out / "episodes.csv", COLUMNS, COLUMN_TYPES)
+    store = EpisodeStore(out / "episodes.csv", columns, COLUMN_TYPES)
     try:
         return _run(args, cfg, tasks, store, digest, command, t0)
     except OSError as exc:  # a full disk, a folder gone: the episodes on disk are kept
@@ -467,9 +469,12 @@ def _run(args, cfg: BenchmarkConfig, tasks, store: EpisodeStore, digest: str, co
     )
     fresh: dict[tuple, dict] = {}
 
+    # a policy metric (episodes.POLICY_METRICS) is NaN in the rows of the policies without it
+    unreported = {c: float("nan") for c in store.columns if c not in COLUMNS}
+
     def save(task: EpisodeTask, row: dict) -> None:
         # exactly what a resumed run will read back; durable before the next episode lands
-        row = store.roundtrip({**row, "config": digest})
+        row = store.roundtrip({**unreported, **row, "config": digest})
         store.append(row)
         fresh[task.key] = row
 

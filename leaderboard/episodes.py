@@ -19,6 +19,9 @@ __all__ = [
     "METRICS",
     "COLUMNS",
     "COLUMN_TYPES",
+    "POLICY_METRICS",
+    "episode_columns",
+    "reports_episode_metrics",
     "run_episode",
     "preflight",
 ]
@@ -51,6 +54,13 @@ COLUMNS = (
     "failed",
     "config",
 )
+#: the metrics a policy reports of its own episodes (its ``episode_metrics()``, which
+#: :func:`softcontact_env.rollout.rollout` adds to the episode's): ``mapped_ff``'s stiffness
+#: map (``map_median_error``, the median ``|K_map / K - 1|`` along the path;
+#: ``map_edge_error_mm``, mm, infinite when it found fewer edges than the tissue has;
+#: ``map_calibration``, the truth's share inside its 95 % band; ``map_edges``, the edges it
+#: found). A row carries those its policy reported; keys not named here are not kept
+POLICY_METRICS = ("map_median_error", "map_edge_error_mm", "map_calibration", "map_edges")
 #: the type of each episodes.csv column that is not a float
 COLUMN_TYPES = {
     "policy": str,
@@ -64,6 +74,40 @@ COLUMN_TYPES = {
     "failed": str,
     "config": str,
 }
+
+
+def reports_episode_metrics(policy: str) -> bool:
+    """True if the policy entry ``policy`` (a reference's name or ``module:Class``) is a class
+    with an ``episode_metrics()`` method (its rows may carry :data:`POLICY_METRICS`); False
+    for an agent's run or a factory, which cannot be told without building it."""
+    from baselines.policies import POLICIES
+
+    if policy in POLICIES:
+        cls = POLICIES[policy]
+    elif ":" in policy:
+        from leaderboard.suite import load_user_policy
+
+        cls = load_user_policy(policy)
+    else:
+        return False
+    return isinstance(cls, type) and callable(getattr(cls, "episode_metrics", None))
+
+
+def episode_columns(policies) -> tuple[str, ...]:
+    """The columns of episodes.csv for a run of the policy entries ``policies``:
+    :data:`COLUMNS`, and :data:`POLICY_METRICS` after them when one of the entries
+    :func:`reports_episode_metrics` (NaN in the other entries' rows), so a run without such a
+    policy writes the file (and its settings digest) it always did."""
+    if any(reports_episode_metrics(p) for p in policies):
+        return (*COLUMNS, *POLICY_METRICS)
+    return COLUMNS
+
+
+def _with_policy_metrics(row: dict, metrics: dict) -> dict:
+    """``row`` with the :data:`POLICY_METRICS` that ``metrics`` (an episode's) carries, as
+    floats, after its columns."""
+    row.update({k: float(metrics[k]) for k in POLICY_METRICS if k in metrics})
+    return row
 
 
 def _policy_entry(task: EpisodeTask) -> PolicyEntry:
@@ -103,8 +147,9 @@ def _make_env(task: EpisodeTask):
 
 
 def run_episode(task: EpisodeTask, with_trace: bool = False):
-    """One episode; returns its row of ``episodes.csv`` (see :data:`COLUMNS`), and with
-    ``with_trace`` also the per-tick true force (N).
+    """One episode; returns its row of ``episodes.csv`` (see :data:`COLUMNS`, and the
+    :data:`POLICY_METRICS` its policy reported), and with ``with_trace`` also the per-tick
+    true force (N).
 
     ``k_hat_error`` is the median of ``|K_hat / K_probe - 1|`` over the steps in contact
     after the settling time, ``K_hat`` being the stiffness the action selects and ``K_probe``
@@ -144,8 +189,10 @@ def run_episode(task: EpisodeTask, with_trace: bool = False):
         wall_s=time.perf_counter() - t0,
         failed=failed,
     )
+    metrics = row
     row = {c: row.get(c, "" if COLUMN_TYPES.get(c, float) is str else nan) for c in COLUMNS}
     del row["config"]
+    _with_policy_metrics(row, metrics)
     trace = result.force_n if result is not None else np.zeros(0)
     return (row, trace) if with_trace else row
 
@@ -185,7 +232,7 @@ def preflight(tasks: list[EpisodeTask]) -> list[str]:
 def implausible(row: dict) -> str | None:
     """Why a finished, non-failed episode row cannot be true (``None``: it can): a force
     error that is negative or not finite, a fraction outside [0, 1], a step count below 1, a
-    negative time or overshoot. ``--resume`` drops such a row and runs its episode again."""
+    negative time or overshoot, a negative policy metric (:data:`POLICY_METRICS`). ``--resume`` drops such a row and runs its episode again."""
     import math
 
     def num(key: str) -> float:
@@ -207,6 +254,11 @@ def implausible(row: dict) -> str | None:
     for key in ("ripple_n", "k_hat_error", "first_contact_s"):
         v = num(key)
         if v < 0 or v == math.inf:
+            return f"{key}={row.get(key)!r} is negative or infinite"
+    # a policy's own metrics: NaN (not reported) or >= 0; only an edge error may be infinite
+    for key in POLICY_METRICS:
+        v = num(key) if key in row else float("nan")
+        if v < 0 or (v == math.inf and key != "map_edge_error_mm"):
             return f"{key}={row.get(key)!r} is negative or infinite"
     if not math.isfinite(num("return")):
         return f"return={row.get('return')!r} is not finite"

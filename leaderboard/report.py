@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from leaderboard.episodes import METRICS, run_episode
+from leaderboard.episodes import METRICS, POLICY_METRICS, run_episode
 from leaderboard.score import REFERENCE, agent_run, aggregate_scores, iqm_score
 from leaderboard.suite import (
     BenchmarkConfig,
@@ -58,10 +58,16 @@ def _ci95(values: np.ndarray) -> float:
 def aggregate(rows: list[dict]) -> list[dict]:
     """Mean, standard deviation and 95 % interval of each metric per (entry, scenario,
     backend), with the number of episodes and of unsafe ones. Unsafe episodes end early; their
-    force metrics still count (over the time they lasted) and ``unsafe`` says how many."""
+    force metrics still count (over the time they lasted) and ``unsafe`` says how many.
+
+    The :data:`~leaderboard.episodes.POLICY_METRICS` some row carries are aggregated too
+    (NaN where no row of the group has one), over their finite values, and ``<metric>_inf``
+    counts the infinite ones (``map_edge_error_mm``: a map with fewer edges than the
+    tissue); without such rows the summary has the columns it always had."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault((_entry(r["policy"]), r["scenario"], r["backend"]), []).append(r)
+    extra = [m for m in POLICY_METRICS if any(m in r for r in rows)]
     out = []
     for (entry, scenario, backend), rs in groups.items():
         g = {
@@ -74,6 +80,13 @@ def aggregate(rows: list[dict]) -> list[dict]:
         }
         for m in METRICS:
             v = np.array([float(r[m]) for r in rs], dtype=float)
+            v = v[np.isfinite(v)]
+            g[f"{m}_mean"] = float(v.mean()) if v.size else float("nan")
+            g[f"{m}_std"] = float(v.std(ddof=1)) if v.size > 1 else 0.0
+            g[f"{m}_ci95"] = _ci95(v)
+        for m in extra:
+            v = np.array([float(r.get(m, np.nan)) for r in rs], dtype=float)
+            g[f"{m}_inf"] = int(np.isinf(v).sum())
             v = v[np.isfinite(v)]
             g[f"{m}_mean"] = float(v.mean()) if v.size else float("nan")
             g[f"{m}_std"] = float(v.std(ddof=1)) if v.size > 1 else 0.0
@@ -451,6 +464,49 @@ README_BEGIN = "<!-- leaderboard:begin -->"
 README_END = "<!-- leaderboard:end -->"
 
 
+#: the secondary table's columns of a policy's stiffness map (its ``episode_metrics()``), in
+#: order, with their headers
+_MAP_HEADS = {
+    "map_median_error": "map median \\|K_map/K − 1\\|",
+    "map_edge_error_mm": "map edge error (mm)",
+    "map_calibration": "map calibration (95 % band)",
+}
+_MAP_TEXT = (
+    "; and for the entries that fit a stiffness map in pass 1 (`mapped_ff`), the map's median "
+    "|K_map/K − 1| along the path, the mean distance (mm) from each true edge of the tissue's "
+    "patches to the map's edge matched to it (over the episodes whose map found at least as "
+    "many edges as there are; the others are counted in brackets) and its calibration, the "
+    "share of the true stiffness inside its 95 % band (– for an entry without a map)"
+)
+
+
+def _map_columns(groups: list[dict]) -> list[str]:
+    """The map columns (:data:`_MAP_HEADS`) some summary group of ``groups`` has a value of
+    (a finite mean, or an infinite episode): none for a benchmark without a map."""
+    return [
+        m
+        for m in _MAP_HEADS
+        if any(np.isfinite(g.get(f"{m}_mean", np.nan)) or g.get(f"{m}_inf", 0) for g in groups)
+    ]
+
+
+def _map_cell(groups: list[dict], metric: str) -> str:
+    """One entry's map column over its summary ``groups`` (one per scenario): the mean over
+    scenarios of the finite per-scenario means, "–" if none; the edge error with the episodes
+    whose map found too few edges (its ``_inf`` count) in brackets."""
+    v = _finite_mean([g.get(f"{metric}_mean", np.nan) for g in groups])
+    if metric == "map_edge_error_mm":
+        text = "–" if not np.isfinite(v) else f"{v:.2f}"
+        missed = sum(int(g.get(f"{metric}_inf", 0)) for g in groups)
+        if missed:
+            episodes = sum(int(g["episodes"]) for g in groups)
+            text += f" ({missed} of {episodes} found too few edges)"
+        return text
+    if not np.isfinite(v):
+        return "–"
+    return f"{100 * v:.1f} %" if metric == "map_median_error" else f"{100 * v:.0f} %"
+
+
 def readme_rows(ranks: dict[str, list[dict]], command: str) -> str:
     """The README's short leaderboard: every policy of the ranking (the first backend's
     order; privileged last), its kind, score and mean force RMSE on each backend, the cells
@@ -571,14 +627,16 @@ def markdown(
                 "read the rank as provisional.",
                 "",
             ]
+        maps = _map_columns([g for g in summary if g["backend"] == backend and g["scenario"] in sc])
         lines += [
             f"Secondary metrics on `{backend}` (mean over scenarios and episodes): time within "
             "±10 % of F_d, max overshoot (N), force ripple above 5 Hz (RMS, N: chatter of the "
             "gain schedule on top of the probe's own 20 Hz ripple), median |K_hat/K − 1| of the "
-            "selected stiffness.",
+            "selected stiffness" + (_MAP_TEXT if maps else "") + ".",
             "",
-            "| policy | time in band | max overshoot (N) | ripple > 5 Hz (N) | K_hat error |",
-            "|---|---|---|---|---|",
+            "| policy | time in band | max overshoot (N) | ripple > 5 Hz (N) | K_hat error |"
+            + "".join(f" {_MAP_HEADS[m]} |" for m in maps),
+            "|---|---|---|---|---|" + "---|" * len(maps),
         ]
         for e in rank:
             gs = [
@@ -591,7 +649,10 @@ def markdown(
             kerr = [g["k_hat_error_mean"] for g in gs if np.isfinite(g["k_hat_error_mean"])]
             k = f"{100 * np.mean(kerr):.0f} %" if kerr else "–"
             ripple = _finite_mean([g["ripple_n_mean"] for g in gs])
-            lines.append(f"| `{e['policy']}` | {band:.2f} | {over:.2f} | {ripple:.3f} | {k} |")
+            lines.append(
+                f"| `{e['policy']}` | {band:.2f} | {over:.2f} | {ripple:.3f} | {k} |"
+                + "".join(f" {_map_cell(gs, m)} |" for m in maps)
+            )
         lines.append("")
     lines += robustness_lines(cfg, robustness_tables or {})
     if agents:

@@ -1,20 +1,35 @@
-"""A benchmark's own score zero (``score_low``, for the two-pass track): validated, left out of
-the settings digest, used by the scores, the CLI's anchors and the report's texts."""
+"""The leaderboard's two-pass track (``configs/benchmark/two_pass.yaml``): a benchmark's own
+score zero (``score_low``), the policies' own episode metrics (``mapped_ff``'s map) in the
+rows, the store and the secondary table, and a batched cell's two-pass rows equal to
+``rollout``'s."""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
-from leaderboard.cli import with_cli_entries
-from leaderboard.episodes import COLUMNS
+from leaderboard.cells import _cell_rows, _run_batched, _SingleEnvRows
+from leaderboard.cli import main, with_cli_entries
+from leaderboard.episodes import (
+    COLUMN_TYPES,
+    COLUMNS,
+    POLICY_METRICS,
+    episode_columns,
+    implausible,
+    reports_episode_metrics,
+    run_episode,
+)
 from leaderboard.report import aggregate, markdown, ranking, robustness_lines, score_figure
 from leaderboard.score import episode_scores
-from leaderboard.suite import BenchmarkConfig, load_benchmark
+from leaderboard.store import EpisodeStore
+from leaderboard.suite import BenchmarkConfig, EpisodeTask, load_benchmark
 
 #: the track's protocol
 TWO = (("task.first_pass_speed_m_s", 0.005), ("task.passes", 2))
+#: a short two-pass episode: pass 1 at 20 mm/s, 2 s of pass 2
+SHORT_TWO = (("task.duration_s", 2.0), ("task.first_pass_speed_m_s", 0.02), ("task.passes", 2))
 
 
 def _cfg(**kw) -> BenchmarkConfig:
@@ -27,6 +42,7 @@ def _cfg(**kw) -> BenchmarkConfig:
     return BenchmarkConfig(**base)
 
 
+# -- the score's zero ------------------------------------------------------------------------
 def test_score_low_is_fixed_by_default():
     assert _cfg().score_low == "fixed"
     assert load_benchmark("default").score_low == "fixed"
@@ -95,6 +111,7 @@ def test_the_cli_adds_the_configs_own_anchors_to_chosen_scenarios():
     assert default.policies == ["fixed", "adaptive_rls", "clairvoyant", "mapped_ff"]
 
 
+# -- the report --------------------------------------------------------------------------------
 def _full_row(policy: str, seed: int, rmse: float, **extra) -> dict:
     row = {c: float("nan") for c in COLUMNS}
     row.update(
@@ -198,6 +215,147 @@ def test_the_robustness_text_and_score_axis_name_the_score_low(tmp_path, monkeyp
         "normalised score (IQM, 95 % CI): 0 fixed gains, 100 clairvoyant",
         "normalised score (IQM, 95 % CI): 0 adaptive_rls, 100 clairvoyant",
     ]
+
+
+def _secondary(md: str) -> list[str]:
+    lines = md.splitlines()
+    i = next(k for k, x in enumerate(lines) if x.startswith("| policy | time in band"))
+    out = []
+    for x in lines[i:]:
+        if not x.startswith("|"):
+            break
+        out.append(x)
+    return out
+
+
+def test_the_secondary_table_has_the_map_columns_only_with_map_rows():
+    plain = _secondary(_report(_cfg(), _track_rows(False)))
+    assert plain[0] == (
+        "| policy | time in band | max overshoot (N) | ripple > 5 Hz (N) | K_hat error |"
+    )
+    table = _secondary(_report(_cfg(score_low="adaptive_rls"), _track_rows(True)))
+    assert table[0].endswith(
+        "| map median \\|K_map/K − 1\\| | map edge error (mm) | map calibration (95 % band) |"
+    )
+    assert table[1] == "|" + "---|" * 8
+    mapped = next(x for x in table if x.startswith("| `mapped_ff`"))
+    # the means over the finite episodes; the edge error's infinite one counted apart
+    assert mapped.endswith("| 2.5 % | 0.30 (1 of 2 found too few edges) | 95 % |")
+    rls = next(x for x in table if x.startswith("| `adaptive_rls`"))
+    assert rls.endswith("| – | – | – |")
+
+
+def test_aggregate_adds_the_policy_metrics_only_when_rows_carry_them():
+    plain = aggregate(_track_rows(False))
+    assert not any(k.startswith("map_") for g in plain for k in g)
+    summary = aggregate(_track_rows(True))
+    mapped = next(g for g in summary if g["policy"] == "mapped_ff")
+    assert mapped["map_median_error_mean"] == pytest.approx(0.025)
+    assert mapped["map_edge_error_mm_mean"] == pytest.approx(0.3)
+    assert mapped["map_edge_error_mm_inf"] == 1
+    fixed = next(g for g in summary if g["policy"] == "fixed")
+    assert math.isnan(fixed["map_median_error_mean"]) and fixed["map_edge_error_mm_inf"] == 0
+
+
+# -- the rows and the store ----------------------------------------------------------------------
+def test_the_episode_columns_gain_the_policy_metrics_only_with_a_policy_reporting_them():
+    assert reports_episode_metrics("mapped_ff")
+    assert not reports_episode_metrics("fixed")
+    assert episode_columns(load_benchmark("default").policies) == COLUMNS
+    assert episode_columns(["fixed", "mapped_ff"]) == (*COLUMNS, *POLICY_METRICS)
+
+
+def test_the_store_keeps_the_policy_metrics_and_nan_for_the_others(tmp_path):
+    store = EpisodeStore(tmp_path / "episodes.csv", episode_columns(["mapped_ff"]), COLUMN_TYPES)
+    nan = {m: float("nan") for m in POLICY_METRICS}
+    rows = [{**nan, **r} for r in _track_rows(True)]
+    store.start()
+    for r in rows:
+        store.append(r)
+    store.close()
+    back, notes = store.read()
+    assert not notes and len(back) == len(rows)
+    fixed = next(r for r in back if r["policy"] == "fixed")
+    assert all(math.isnan(fixed[m]) for m in POLICY_METRICS)
+    mapped = [r for r in back if r["policy"] == "mapped_ff"]
+    assert [r["map_edge_error_mm"] for r in mapped] == [0.3, math.inf]
+    assert implausible({**mapped[0], "wall_s": 1.0, "return": -1.0}) is None
+    bad = {**mapped[0], "wall_s": 1.0, "return": -1.0, "map_calibration": -0.5}
+    assert "map_calibration" in implausible(bad)
+
+
+# -- a cell's two-pass rows --------------------------------------------------------------------
+def _same(a: dict, b: dict, keys) -> None:
+    for key in keys:
+        x, y = a[key], b[key]
+        if isinstance(x, float) and math.isnan(x):
+            assert isinstance(y, float) and math.isnan(y), key
+        else:
+            assert x == y, (key, x, y)
+
+
+def test_a_policy_reporting_episode_metrics_steps_an_env_per_row():
+    tasks = [EpisodeTask("mapped_ff", "static_cubes", "reduced", s, None, TWO) for s in (0, 1)]
+    rows, built = _cell_rows(tasks)
+    assert type(rows) is _SingleEnvRows and len(built) == 2
+    rows.close()
+
+
+def test_a_batched_two_pass_cell_scores_pass_two_as_run_episode_does():
+    # k_hat_error's window starts at pass 2's first contact, not pass 1's
+    tasks = [
+        EpisodeTask("adaptive_lockin", "static_cubes", "reduced", s, None, SHORT_TWO, 0.5)
+        for s in (0, 1)
+    ]
+    batched = _run_batched(tasks)
+    for row, task in zip(batched, tasks, strict=True):
+        single = run_episode(task)
+        assert not single["failed"] and np.isfinite(single["k_hat_error"])
+        _same(row, single, [c for c in single if c != "wall_s"])
+
+
+def test_a_two_pass_cell_row_of_mapped_ff_equals_run_episodes_with_its_map():
+    task = EpisodeTask("mapped_ff", "static_cubes", "reduced", 0, None, SHORT_TWO, 0.5)
+    (row,) = _run_batched([task])
+    single = run_episode(task)
+    assert not row["failed"] and set(POLICY_METRICS) <= set(row)
+    assert row.keys() == single.keys()
+    _same(row, single, [c for c in single if c != "wall_s"])
+
+
+@pytest.mark.slow  # two full two-pass episodes, ~15 s
+def test_a_leaderboard_cell_row_of_mapped_ff_equals_softcontact_evals():
+    from leaderboard.entries import PolicyEntry
+    from leaderboard.evaluate import evaluate
+
+    (row,) = _run_batched([EpisodeTask("mapped_ff", "static_cubes", "reduced", 0, None, TWO)])
+    (ev,), _ = evaluate(PolicyEntry("mapped_ff"), "static_cubes", "reduced", [0], dict(TWO))
+    keys = [k for k in ev if k not in ("seed", "kind", "rmse_all_n")]
+    assert set(POLICY_METRICS) <= set(keys)
+    _same(row, ev, keys)
+    assert ev["map_edges"] >= 1 and ev["rmse_n"] < 1.0
+
+
+@pytest.mark.slow  # a tiny two-pass benchmark, run then resumed (~40 s)
+def test_a_two_pass_benchmark_writes_the_map_columns_and_resumes(tmp_path, capsys):
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(
+        "scenarios: [static_cubes]\nbackends: {reduced: {seeds: 2}}\n"
+        "policies: [fixed, adaptive_rls, mapped_ff, clairvoyant]\n"
+        "scenario_overrides: {task.passes: 2, task.first_pass_speed_m_s: 0.02, "
+        "task.duration_s: 2.0}\nscore_low: adaptive_rls\nsettle_s: 0.5\n"
+    )
+    out = tmp_path / "lb"
+    args = ["--config", str(cfg), "--out", str(out), "--figures", "", "--no-progress"]
+    assert main([*args, "--jobs", "1"]) == 0
+    first = {p: (out / p).read_bytes() for p in ("episodes.csv", "summary.csv", "LEADERBOARD.md")}
+    header = first["episodes.csv"].decode().splitlines()[0].split(",")
+    assert header == [*COLUMNS, *POLICY_METRICS]
+    assert "map edge error (mm)" in first["LEADERBOARD.md"].decode()
+    capsys.readouterr()
+    assert main([*args, "--jobs", "1", "--resume"]) == 0
+    assert "8 episodes (8 reused)" in capsys.readouterr().out
+    assert {p: (out / p).read_bytes() for p in first} == first
 
 
 def test_a_score_that_rounds_to_zero_is_never_minus_zero():
