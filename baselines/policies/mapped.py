@@ -46,7 +46,9 @@ class MappedFeedForward(PredictiveLockIn):
     and the command is the predicted surface minus the planned depth at the command's
     arrival (:attr:`PredictiveFeedForward.depth_plan`). The target sample's wrist stiffness
     is the map's at the tool's position where the map is sure (the 95 % band narrower than
-    ``band_limit`` of the mean), the online estimate where it is not.
+    ``band_limit`` of the mean, default 1: as wide as the mean), the online estimate where it
+    is not. (A tighter limit, 0.3, switched to the online estimate at the edges of the
+    membrane's patches on the PyBullet arm: pulsating_membrane seed 0, 1.32 N against 0.35 N.)
 
     With one pass, or when the map cannot be fitted (fewer than 3 samples), it is
     ``predictive_ff_lockin`` throughout.
@@ -61,7 +63,7 @@ class MappedFeedForward(PredictiveLockIn):
     def __init__(
         self,
         env,
-        band_limit: float = 0.3,
+        band_limit: float = 1.0,
         depth_exponent: float | None = None,
         map_kwargs: dict | None = None,
         true_map=None,
