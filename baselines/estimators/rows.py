@@ -139,11 +139,12 @@ class RowBatch:
         """Every lock-in row's ``window_s`` after the last step (s, shape (rows,): the window
         its estimate rests on, :attr:`LockInEstimator.window_s`); ``AttributeError`` for the
         other estimators, which have none."""
-        if not self._lockin:
+        est = self.batched
+        if not isinstance(est, LockInEstimator):
             raise AttributeError(f"{type(self._fresh).__name__} has no window_s")
         if self.split is not None:
             return np.array([float(s.window_s) for s in self.split])
-        return np.asarray(self.batched.window_s, dtype=float)
+        return np.asarray(est.window_s, dtype=float)
 
     @staticmethod
     def batchable(est) -> bool:
