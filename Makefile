@@ -20,10 +20,14 @@ $(STAMP): pyproject.toml constraints.txt
 
 # the leaderboard: trains the agents that are missing (results/agents/), then every policy x
 # scenario x seed on both backends -> results/leaderboard/, LEADERBOARD.md, README.md's short
-# table, docs/leaderboard/
+# table, docs/leaderboard/; then the two-pass track (configs/benchmark/two_pass.yaml, the
+# reference policies only, a few minutes) -> results/leaderboard-two-pass/,
+# docs/leaderboard/two_pass.md and its figures in docs/leaderboard/two_pass/
 benchmark: $(STAMP)
 	$(BIN)/softcontact-bench --config default --out results/leaderboard \
 		--markdown LEADERBOARD.md --readme README.md --figures docs/leaderboard
+	$(BIN)/softcontact-bench --config two_pass --out results/leaderboard-two-pass \
+		--markdown docs/leaderboard/two_pass.md --figures docs/leaderboard/two_pass
 
 # the `full` training budget (10x the timesteps): the agents' run folders are kept in git in
 # runs/full/ (an agent trains only when its folder is missing: hours for all of them; one

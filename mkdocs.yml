@@ -80,6 +80,7 @@ nav:
       - How it works: leaderboard.md
       - The tables: leaderboard-table.md
       - The full budget: leaderboard/full.md
+      - The two-pass track: leaderboard/two_pass.md
   - The paper, reproduced: paper.md
   - Studies: studies.md
   - Performance: performance.md

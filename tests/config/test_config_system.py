@@ -223,7 +223,7 @@ def test_bench_cli_runs_with_the_set_settings(tmp_path):
 
 
 # -- the shipped configs load to what their YAML says -----------------------------------------
-@pytest.mark.parametrize("name", ["default", "quick", "full", "stress"])
+@pytest.mark.parametrize("name", ["default", "quick", "full", "stress", "two_pass"])
 def test_shipped_benchmarks_load_to_their_yaml_values(name):
     raw = yaml.safe_load((BENCHMARKS / f"{name}.yaml").read_text())  # plain PyYAML
     cfg = to_dict(load_benchmark(name))

@@ -43,9 +43,16 @@ def _cfg(**kw) -> BenchmarkConfig:
 
 
 # -- the score's zero ------------------------------------------------------------------------
-def test_score_low_is_fixed_by_default():
+def test_score_low_is_fixed_by_default_and_the_two_pass_tracks_is_adaptive_rls():
     assert _cfg().score_low == "fixed"
     assert load_benchmark("default").score_low == "fixed"
+    track = load_benchmark("two_pass")
+    assert track.score_low == "adaptive_rls"
+    assert track.scenario_overrides == {"task.passes": 2, "task.first_pass_speed_m_s": 0.005}
+    assert {"fixed", "adaptive_rls", "predictive_ff", "mapped_ff", "clairvoyant"} <= set(
+        track.policies
+    )
+    assert not (track.agents.algos or track.stress or track.robustness)
 
 
 @pytest.mark.parametrize(
