@@ -81,6 +81,7 @@ nav:
       - The tables: leaderboard-table.md
       - The full budget: leaderboard/full.md
       - The two-pass track: leaderboard/two_pass.md
+      - "The two-pass protocol: palpate, then track": two_pass.md
   - The paper, reproduced: paper.md
   - Studies: studies.md
   - Performance: performance.md

@@ -111,8 +111,10 @@ class Rollout:
     after_step : callable or None
         ``after_step(action, obs, reward, info)`` after each env step.
 
-    After :meth:`run` raised (the policy did, or returned a non-finite action), ``steps``
-    still counts the steps played.
+    Notes
+    -----
+    When :meth:`run` raises (the policy did, or it returned a non-finite action), ``steps``
+    holds the number of steps played.
     """
 
     env: gym.Env

@@ -217,7 +217,7 @@ class MappedFeedForward(PredictiveLockIn):
         map's depth along pass 1's path added back (``z*_n + d(s(t_n))``, the surface's
         motion alone), so that pass 2 starts with the heartbeat acquired rather than
         acquiring it in pass 2's first seconds (2 s of data, ``FourierMotionEKF.acquire_s``)."""
-        if not self._samples or self.true_map is not None:
+        if not self._samples or self.map is None:
             return
         data = np.array(self._samples[-int(round(self.history_s / self.step_dt)) :])
         time_s, path_m = self.recorder.path
@@ -262,8 +262,7 @@ class MappedFeedForward(PredictiveLockIn):
         from baselines.studies.map_study import true_edges_m
         from softcontact_env.groundtruth import operating_stiffness
 
-        sim = self.env.sim
-        tissue = sim.tissue_configs[0]
+        tissue = self.env.tissue_config
         t = self.scenario.task
         op = operating_stiffness(self.scenario, tissue)
         first, last = self.map.span_m
