@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+from test_leaderboard import _row as _episode_row
 
 from leaderboard.cli import main as bench_main
 from leaderboard.cli import with_cli_entries
@@ -178,22 +179,8 @@ def test_the_digest_covers_the_splits_contents(tmp_path):
 
 # -- the table --------------------------------------------------------------------------------
 def _row(policy, scenario, seed, rmse, kind="reference", unsafe=False, backend="reduced"):
-    return {
-        "policy": policy,
-        "kind": kind,
-        "scenario": scenario,
-        "backend": backend,
-        "seed": seed,
-        "rmse_n": rmse,
-        "mae_n": rmse,
-        "max_overshoot_n": 0.0,
-        "time_in_band": 0.5,
-        "ripple_n": 0.01,
-        "k_hat_error": float("nan"),
-        "return": -1.0,
-        "score": float("nan"),
-        "unsafe": unsafe,
-    }
+    # test_leaderboard's episode row, at an episode seed
+    return {**_episode_row(policy, scenario, rmse, unsafe, kind, backend), "seed": seed}
 
 
 NOM, SPLIT = "random_tissue", "random_tissue@delay"
