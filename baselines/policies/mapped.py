@@ -182,7 +182,7 @@ class MappedFeedForward(PredictiveLockIn):
         h = self.step_dt
         # pass 2's path law (Backend.lateral_distance): still for slide_delay_s rounded up to
         # a step, then s = min(v (t - t_2), L)
-        slide = start_s + np.ceil(t.slide_delay_s / h - 1e-9) * h
+        slide = start_s + t.second_pass_hold_s
         horizon = t.duration_s + self.latency_s + self.lag_s + 2 * h
         times = start_s + self.dt * np.arange(int(np.ceil(horizon / self.dt)) + 2)
         s = np.minimum(t.slide_speed_m_s * np.clip(times - slide, 0.0, None), t.path_length_m)

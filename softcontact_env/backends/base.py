@@ -370,7 +370,7 @@ class Backend(CompiledStep, FloatStep):
         h = t.step_dt_s
         back = self.slide_start_s + t.first_pass_s
         start = np.ceil(back / h - 1e-9) * h
-        hold = np.ceil(t.slide_delay_s / h - 1e-9) * h
+        hold = t.second_pass_hold_s
         self.pass2_start_s = np.where(first_now, start, self.pass2_start_s)
         self.slide2_start_s = np.where(first_now, start + hold, self.slide2_start_s)
         end = np.rint(np.where(first_now, start + t.duration_s, 0.0) / h).astype(np.int64)

@@ -834,6 +834,13 @@ class TaskConfig:
         return length / self.first_pass_speed + length / self.return_speed_m_s
 
     @property
+    def second_pass_hold_s(self) -> float:
+        """How long pass 2 holds at the path's start before it slides, s: ``slide_delay_s``
+        rounded up to a decision boundary (the backend's path law and ``mapped_ff``'s plan)."""
+        h = self.step_dt_s
+        return math.ceil(self.slide_delay_s / h - 1e-9) * h
+
+    @property
     def episode_s(self) -> float:
         """The longest an episode runs, s: ``duration_s`` for one pass; for two, a contact
         just before ``duration_s`` (else the episode ends there, never touched), pass 1
