@@ -119,9 +119,21 @@ class VecMotionFeatures(VecEnvWrapper):
     batch_estimators : bool
         Step the references' RLS estimators as one batch (default); False: each its own (the
         former form, for ``python -m softcontact_env.perf train``).
+    residual_scale : float or None
+        None (default): the agent's actions run as they are. A number ``s > 0``: the agent is
+        a residual on its reference (:mod:`agents.residual`): sub-env ``i`` runs
+        ``clip(a_ref_i + s a_i, -1, 1)``, ``a_ref_i`` the action reference ``i`` proposed on
+        the observation the agent sees, and the reference follows that sum. With a zero
+        action every sub-env runs the reference policy alone, bit for bit.
     """
 
-    def __init__(self, venv, reference: str = "predictive_ff", batch_estimators: bool = True):
+    def __init__(
+        self,
+        venv,
+        reference: str = "predictive_ff",
+        batch_estimators: bool = True,
+        residual_scale: float | None = None,
+    ):
         from stable_baselines3.common.vec_env import DummyVecEnv
 
         from agents.vec_env import BatchedVecEnv
@@ -147,6 +159,9 @@ class VecMotionFeatures(VecEnvWrapper):
         layout = venv.get_attr("obs_layout", [0])[0]
         self._disp, self._force = layout["probe_displacement"], layout["probe_force"]
         self._sent: np.ndarray | None = None
+        if residual_scale is not None and not residual_scale > 0:
+            raise ValueError(f"residual_scale={residual_scale!r}: must be > 0")
+        self.residual_scale = residual_scale
         super().__init__(
             venv,
             observation_space=augmented_space(venv.observation_space, MOTION_LOW, MOTION_HIGH),
@@ -172,6 +187,17 @@ class VecMotionFeatures(VecEnvWrapper):
         return VecSchedulingFeatures._append(obs, np.stack(feats))
 
     def step_async(self, actions: np.ndarray) -> None:
+        if self.residual_scale is not None:
+            from agents.residual import residual_sum
+
+            proposed = [m.proposed for m in self.motion]
+            if any(p is None for p in proposed):
+                raise RuntimeError("VecMotionFeatures: step before reset")
+            # a = clip(a_ref + s a_agent, -1, 1); the references follow it (agents.residual)
+            total = residual_sum(np.stack(proposed), actions, self.residual_scale)
+            self._sent = total
+            self.venv.step_async(total.astype(np.float32))
+            return
         # what the envs apply: the action clipped to [-1, 1] as float32 (SoftContactEnv)
         a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0).astype(np.float32)
         self._sent = a.astype(np.float64)

@@ -79,6 +79,7 @@ __all__ = [
     "optimize",
     "sample_on_policy",
     "sample_off_policy",
+    "sample_residual",
     "validation_objective",
 ]
 
@@ -221,6 +222,15 @@ def sample_off_policy(trial: optuna.Trial, fixed: set[str]) -> dict[str, Any]:
         lambda: trial.suggest_categorical("learning_starts", [500, 1000, 2000, 5000, 10000]),
     )
     return out
+
+
+def sample_residual(trial: optuna.Trial, fixed: set[str]) -> dict[str, Any]:
+    """A residual agent's ``residual_scale`` (the agent's action is scaled by it before it
+    is added to its reference's, :mod:`agents.residual`), log-uniform in [0.05, 1], unless
+    ``fixed``."""
+    if "residual_scale" in fixed:
+        return {}
+    return {"residual_scale": trial.suggest_float("residual_scale", 0.05, 1.0, log=True)}
 
 
 #: the search space of each algorithm (:data:`agents.algos.ALGOS`)
@@ -430,7 +440,10 @@ def optimize(
         )
 
     def objective(trial: optuna.Trial) -> float:
-        sampled, rejected = _repair(sample(trial, fixed), base, args.n_timesteps, trial)
+        drawn = sample(trial, fixed)
+        if base["residual"] != "none":  # and the residual's scale
+            drawn.update(sample_residual(trial, fixed))
+        sampled, rejected = _repair(drawn, base, args.n_timesteps, trial)
         trial.set_user_attr("hyperparams", _plain(sampled))
         if rejected is not None:
             trial.set_user_attr("rejected", rejected)

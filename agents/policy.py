@@ -387,8 +387,14 @@ class LearnedPolicy:
                 f"in [1, {MAX_FRAME_STACK}]"
             )
         residual = hp.get("residual", "none")
+        motion = hp.get("observe_motion", "none")
         self.base = None
-        if residual != "none":
+        # a residual on the motion reference it observes: that one policy is its base
+        self._motion_base = residual != "none" and motion == residual
+        self._base_sent: np.ndarray | None = None
+        if self._motion_base:
+            self.residual_scale = float(hp.get("residual_scale", 1.0))
+        elif residual != "none":
             from baselines.policies import make_policy
 
             self.base = make_policy(residual, env)  # raises ValueError naming it
@@ -402,7 +408,6 @@ class LearnedPolicy:
         self._features = None
         self._motion = None
         self._sent: np.ndarray | None = None
-        motion = hp.get("observe_motion", "none")
         if motion != "none":
             from agents.features import augmented_space
             from baselines.scheduling import MOTION_HIGH, MOTION_LOW, MotionFeatures
@@ -410,6 +415,8 @@ class LearnedPolicy:
             # raises ValueError naming an unknown reference or the wrong action mode
             self._motion = MotionFeatures(env, str(motion))
             obs_space = augmented_space(obs_space, MOTION_LOW, MOTION_HIGH)
+            if self._motion_base:
+                self.privileged = bool(self._motion.policy.privileged)
         estimator = hp.get("observe_estimator", "none")
         if estimator != "none":
             from agents.features import augmented_space
@@ -452,6 +459,7 @@ class LearnedPolicy:
         self._fresh = True
         self._state = None
         self._sent = None
+        self._base_sent = None
         if self._features is not None:
             self._features.reset()
         if self._motion is not None:
@@ -482,12 +490,26 @@ class LearnedPolicy:
         return self._normalizer.normalize_obs(o)
 
     def _finish(self, a: np.ndarray, obs: np.ndarray, info: dict | None) -> np.ndarray:
-        """The action sent to the env: the agent's, on top of its reference's (residual)."""
-        self._fresh = False
-        if self.base is not None:
-            from agents.residual import residual_action
+        """The action sent to the env: the agent's, on top of its reference's (residual; the
+        reference follows the sum that ran, :func:`agents.residual.follow`)."""
+        fresh, self._fresh = self._fresh, False
+        if self._motion is not None and self._motion_base:
+            from agents.residual import residual_sum
 
-            a = residual_action(self.base.act(obs, info), a, self.residual_scale)
+            # the motion reference proposed in _model_input; it follows the sum
+            # (VecMotionFeatures with residual_scale)
+            proposed = self._motion.proposed
+            if proposed is None:
+                raise RuntimeError("LearnedPolicy: act before the motion features")
+            total = residual_sum(proposed, a, self.residual_scale)
+            self._sent = total
+            return total.astype(np.float32)
+        if self.base is not None:
+            from agents.residual import follow, residual_sum
+
+            ref = follow(self.base, obs, info, None if fresh else self._base_sent)
+            self._base_sent = residual_sum(ref, a, self.residual_scale)
+            a = self._base_sent.astype(np.float32)
         if self._motion is not None:
             # as the env applies it (VecMotionFeatures.step_async)
             clipped = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0).astype(np.float32)

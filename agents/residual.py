@@ -5,7 +5,15 @@ agent's action is added to a reference policy's action,
 
 so an agent whose output is zero acts exactly like the reference (``baselines.policies``,
 e.g. the paper's ``adaptive_rls`` or ``predictive_ff``). Training starts there: the actor's
-output layer is zeroed (:func:`zero_actor_output`).
+output layer is zeroed (:func:`zero_actor_output`). A reference whose state depends on what
+it commanded (``predictive_ff``'s reference tracker) is told the sum that ran, not its own
+proposal (:func:`follow`): otherwise its model of the tool's depth drifts by the residual's
+integral.
+
+A residual agent that also observes its reference's motion filter (``observe_motion`` set to
+its ``residual`` in ``agents.yaml``) trains on :class:`agents.features.VecMotionFeatures` with
+``residual_scale``: the features and the reference's proposal come from one policy per
+sub-env.
 
 :class:`ResidualEnv` wraps one gymnasium env with its own reference policy, fed from that
 env's observation and info (for users and rl-zoo3). :class:`ResidualVecEnv` is the vectorised
@@ -26,17 +34,38 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper
 __all__ = [
     "ResidualEnv",
     "ResidualVecEnv",
+    "follow",
     "init_actor_output",
     "residual_action",
+    "residual_sum",
     "zero_actor_output",
 ]
 
 
-def residual_action(base: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:
-    """``clip(base + scale * residual, -1, 1)`` as float32."""
+def residual_sum(base: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:
+    """``clip(base + scale * residual, -1, 1)`` in float64: the action the reference is told
+    ran (:func:`follow`); with a zero residual, the reference's own action bit for bit."""
     # a = clip(a_ref + s a_agent, -1, 1)
     a = np.asarray(base, dtype=np.float64) + scale * np.asarray(residual, dtype=np.float64)
-    return np.clip(a, -1.0, 1.0).astype(np.float32)
+    return np.clip(a, -1.0, 1.0)
+
+
+def residual_action(base: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:
+    """``clip(base + scale * residual, -1, 1)`` as float32 (what is sent to the env)."""
+    return residual_sum(base, residual, scale).astype(np.float32)
+
+
+def follow(base, obs, info, sent):
+    """The reference's action on ``obs`` after the action ``sent`` ran (None at a reset):
+    a reference whose state depends on what it commanded (the motion-compensating ones,
+    :meth:`baselines.policies.PredictiveFeedForward.act_after`: its reference tracker rebuilds
+    the commanded depth) follows the residual agent's sum instead of its own proposal, which
+    did not run; the others act on ``obs`` alone. With a zero residual ``sent`` is the
+    reference's own proposal and this is its ``act`` bit for bit."""
+    act_after = getattr(base, "act_after", None)
+    if act_after is None:
+        return base.act(obs, info)
+    return act_after(obs, info, sent)
 
 
 class ResidualEnv(gym.Wrapper):
@@ -55,16 +84,19 @@ class ResidualEnv(gym.Wrapper):
         self.scale = float(scale)
         self._obs = None
         self._info: dict = {}
+        self._sent: np.ndarray | None = None
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
         self.base.reset(info)
-        self._obs, self._info = obs, info
+        self._obs, self._info, self._sent = obs, info, None
         return obs, info
 
     def step(self, action):
-        a = residual_action(self.base.act(self._obs, self._info), action, self.scale)
-        obs, reward, terminated, truncated, info = self.env.step(a)
+        # the reference follows the sum that ran last step (follow), then proposes
+        ref = follow(self.base, self._obs, self._info, self._sent)
+        self._sent = residual_sum(ref, action, self.scale)
+        obs, reward, terminated, truncated, info = self.env.step(self._sent.astype(np.float32))
         self._obs, self._info = obs, info
         return obs, reward, terminated, truncated, info
 
@@ -122,6 +154,8 @@ class ResidualVecEnv(VecEnvWrapper):
         self._force = layout["probe_force"]
         self._obs: np.ndarray | None = None
         self._infos: list[dict] = [{} for _ in range(self.num_envs)]
+        # per sub-env, the action that ran last (None after a reset), as ResidualEnv's
+        self._sent: list[np.ndarray | None] = [None] * self.num_envs
 
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
@@ -130,6 +164,7 @@ class ResidualVecEnv(VecEnvWrapper):
             # (a RowEnv gives its policy the row's tissue; a single env's reset info)
             base.reset(None if self._rows else info)
         self._obs, self._infos = np.array(obs), list(self.reset_infos)
+        self._sent = [None] * self.num_envs
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -138,8 +173,12 @@ class ResidualVecEnv(VecEnvWrapper):
             raise RuntimeError("ResidualVecEnv: step before reset")
         for batch in self._batches:
             batch.step(obs[:, self._disp], obs[:, self._force])
-        ref = np.stack([base.act(obs[i], infos[i]) for i, base in enumerate(self.bases)])
-        self.venv.step_async(residual_action(ref, actions, self.scale))
+        ref = np.stack(
+            [follow(b, obs[i], infos[i], self._sent[i]) for i, b in enumerate(self.bases)]
+        )
+        total = residual_sum(ref, actions, self.scale)
+        self._sent = list(total)
+        self.venv.step_async(total.astype(np.float32))
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
@@ -149,6 +188,7 @@ class ResidualVecEnv(VecEnvWrapper):
             # auto-reset: obs[i] is the reset observation, the reference starts over
             self.bases[i].reset(None if self._rows else self.reset_infos[i])
             self._infos[i] = self.reset_infos[i]
+            self._sent[i] = None
         self._obs = np.array(obs)
         return obs, rewards, dones, infos
 

@@ -348,8 +348,10 @@ _RESIDUAL_PER_ENV = False
 def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     """The SB3 env of a run's settings: the batched reduced backend, or (residual agents) a
     :class:`agents.residual.ResidualVecEnv` over the batched reduced backend, one reference
-    policy per sub-env, their RLS estimators stepped as one batch; with ``observe_motion``, a :class:`agents.features.VecMotionFeatures` over the
-    batched reduced backend; the scheduling features
+    policy per sub-env, their RLS estimators stepped as one batch; with ``observe_motion``, a
+    :class:`agents.features.VecMotionFeatures` over the batched reduced backend (a residual
+    agent that observes its reference: with ``residual_scale``, the same reference acting as
+    its base); the scheduling features
     (``observe_estimator``: :class:`agents.features.VecSchedulingFeatures`); ``VecMonitor``; ``VecFrameStack`` of the last
     ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
     ``domain_randomization``, a ``DummyVecEnv`` of :class:`agents.randomization.DomainRandomizedEnv`
@@ -359,7 +361,17 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     from agents.vec_env import BatchedVecEnv
 
     venv: VecEnv  # the kinds below, then their wrappers
-    if run["residual"] != "none":
+    motion = run.get("observe_motion", "none")
+    if run["residual"] != "none" and motion != "none":
+        # a residual on the motion reference it observes (hyperparams: the same policy): one
+        # reference per row gives both the features and the base action (agents.features)
+        from agents.features import VecMotionFeatures
+
+        plain = BatchedVecEnv(
+            run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys
+        )
+        venv = VecMotionFeatures(plain, motion, residual_scale=run["residual_scale"])
+    elif run["residual"] != "none":
         from agents.residual import ResidualEnv, ResidualVecEnv
         from softcontact_env.envs import SoftContactEnv
 
@@ -387,7 +399,7 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
             )
 
         venv = DummyVecEnv([make_dr for _ in range(n)])
-    elif run.get("observe_motion", "none") != "none":
+    elif motion != "none":
         # one reference policy per row of the batched backend follows the agent's actions,
         # their RLS estimators as one batch (agents.features)
         from agents.features import VecMotionFeatures
@@ -395,7 +407,7 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
         plain = BatchedVecEnv(
             run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys
         )
-        venv = VecMotionFeatures(plain, run["observe_motion"])
+        venv = VecMotionFeatures(plain, motion)
     else:
         venv = BatchedVecEnv(
             run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys

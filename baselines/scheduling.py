@@ -195,6 +195,8 @@ class MotionFeatures:
         self.reference = reference
         self._scale = policy.step_dt * policy.mapper.ff_limit  # h v (m)
         self._v = policy.mapper.ff_limit
+        #: the policy's proposed action after the last call (None before one)
+        self.proposed: np.ndarray | None = None
 
     @property
     def estimator(self):
@@ -209,7 +211,8 @@ class MotionFeatures:
         """The features after the step that returned ``obs``, whose action was ``sent``
         (None at a reset; the action as the env applied it: clipped to [-1, 1]), shape (5,),
         float32."""
-        self.policy.act_after(obs, info, sent)
+        # the reference's own action for the coming step (a residual agent's base)
+        self.proposed = np.asarray(self.policy.act_after(obs, info, sent), dtype=np.float64)
         return self.features()
 
     def features(self) -> np.ndarray:

@@ -241,6 +241,31 @@ residual_sac_predictive_ff:
   gradient_steps: 2
   tau: 0.005
 
+# a residual PPO on predictive_ff that observes what its base schedules on (ppo_ffs's inputs:
+# the motion filter's prediction of its own base, following the sums that ran, and the RLS
+# estimate): throughput-first on 256 batched envs, one base per row, ppo_ffs's hyperparameters
+# (its Optuna study's best trial; not searched for the residual). With its zeroed output layer
+# it starts as predictive_ff bit for bit.
+residual_ppo_predictive_ff:
+  algo: ppo
+  action_mode: gains_ff
+  residual: predictive_ff
+  residual_scale: 0.3
+  observe_motion: predictive_ff
+  observe_estimator: rls
+  n_envs: 256
+  total_timesteps: 614400
+  eval_freq: 300
+  n_steps: 64
+  batch_size: 2048
+  learning_rate: 5.573493145296228e-4
+  gamma: 0.9915532303587711
+  gae_lambda: 0.9957956745464952
+  n_epochs: 1
+  clip_range: 0.2
+  ent_coef: 2.7127325644838573e-6
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.549565077145642}
+
 residual_sac_adaptive_rls:
   algo: sac
   residual: adaptive_rls

@@ -51,6 +51,8 @@ def _episode_return(policy_fn, env, seed):
         ("recurrent_ppo", ON_POLICY),
         ("sac_stack4", OFF_POLICY),
         ("residual_sac_predictive_ff", OFF_POLICY),
+        # a residual on the motion reference it observes: one policy gives both
+        ("residual_ppo_predictive_ff", ON_POLICY),
         ("sac_dr", OFF_POLICY),  # trained on randomised scenarios, evaluated on the nominal
     ],
 )

@@ -156,3 +156,94 @@ def test_residual_timing_refuses_an_agent_without_a_reference(capsys):
     assert main(["--algo", "sac"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["agents.residual_timing: --algo='sac': not a residual agent"]
+
+
+def test_a_predictive_reference_under_a_residual_follows_the_sum_that_ran():
+    """The base's reference tracker rebuilds the admittance reference the env really ran
+    (the sum), not its own proposals: with a constant feed-forward residual the two would part
+    by the residual's integral (over 10 mm here)."""
+    from agents.residual import ResidualEnv
+
+    env = ResidualEnv(
+        SoftContactEnv("cardiac", backend="reduced", action_mode="gains_ff"), "predictive_ff", 0.3
+    )
+    env.reset(seed=3)
+    ctrl = env.unwrapped.sim.controller
+    r0 = float(ctrl.reference_m[0])
+    residual = np.array([0.0, 0.0, 0.0, 0.5], dtype=np.float32)
+    # the residual's own share of the reference: s * 0.5 * v_ff_max * h per step
+    mapper = env.unwrapped.mapper
+    step_dt = env.unwrapped.scenario.task.step_dt_s
+    refs, errors, steps = [], [], 200
+    for k in range(steps):
+        env.step(residual)
+        # the base acted at the start of this step on the last step's result: its tracker
+        # holds the reference after the last step
+        if k >= 1:
+            errors.append(abs(env.base.tracker.reference_m - refs[-1]))
+        refs.append(float(ctrl.reference_m[0]) - r0)
+    share = 0.3 * 0.5 * mapper.ff_limit * step_dt * steps
+    assert share > 0.01
+    # float32 observations and the rate limit's clipping: within 0.1 mm all along
+    assert max(errors) < 1e-4, max(errors)
+
+
+@pytest.mark.parametrize("zero", [True, False])
+def test_a_residual_on_its_motion_reference_rolls_out_like_single_envs(zero):
+    """VecMotionFeatures with residual_scale: rows of the batched backend run
+    clip(a_ref + s a, -1, 1) with a_ref the row's own predictive_ff proposal, which follows
+    that sum; equal to single envs, each with one MotionFeatures shadow, bit for bit across
+    an auto-reset. With zero actions that is predictive_ff alone, bit for bit."""
+    from agents.features import VecMotionFeatures
+    from agents.residual import residual_sum
+    from agents.vec_env import BatchedVecEnv
+    from baselines.policies import make_policy
+    from baselines.scheduling import MotionFeatures
+
+    n, seed, scale = 2, 11, 0.3
+
+    def make():
+        return SoftContactEnv("random_tissue", backend="reduced", action_mode="gains_ff")
+
+    plain = BatchedVecEnv("random_tissue", num_envs=n, action_mode="gains_ff")
+    venv = VecMotionFeatures(plain, "predictive_ff", residual_scale=scale)
+    venv.seed(seed)
+    envs = [make() for _ in range(n)]
+    shadows = [MotionFeatures(e) for e in envs]
+    alone = [make_policy("predictive_ff", e) for e in envs]  # the base on its own
+    obs = venv.reset()
+    singles, feats, infos = [], [], []
+    for i, (e, m, p) in enumerate(zip(envs, shadows, alone, strict=True)):
+        o, info = e.reset(seed=seed + i)
+        m.reset(info)
+        p.reset(info)
+        singles.append(o)
+        infos.append(info)
+        feats.append(m(o, info, None))
+    rng = np.random.default_rng(2)
+    steps = envs[0].unwrapped.scenario.task.max_episode_steps
+    ended = 0
+    for _ in range(steps + 5):
+        a = np.zeros((n, 4), np.float32) if zero else rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+        for i in range(n):
+            expected = np.concatenate([singles[i], feats[i]]).astype(np.float32)
+            assert obs[i].tobytes() == expected.tobytes()
+        obs, _, dones, vinfos = venv.step(a)
+        for i in range(n):
+            total = residual_sum(shadows[i].proposed, a[i], scale)
+            if zero:  # the reference alone proposes the same action
+                own = alone[i].act(singles[i], infos[i])
+                assert np.asarray(own, np.float64).tobytes() == total.tobytes()
+            o, _, te, tr, info = envs[i].step(total.astype(np.float32))
+            f = shadows[i](o, info, total)
+            if te or tr:
+                ended += 1
+                term = vinfos[i]["terminal_observation"]
+                assert term.tobytes() == np.concatenate([o, f]).astype(np.float32).tobytes()
+                o, info = envs[i].reset()
+                shadows[i].reset(info)
+                alone[i].reset(info)
+                f = shadows[i](o, info, None)
+            singles[i], feats[i], infos[i] = o, f, info
+            assert bool(dones[i]) == (te or tr)
+    assert ended == n
