@@ -545,7 +545,7 @@ def _run(args, cfg: BenchmarkConfig, tasks, store: EpisodeStore, digest: str, co
         matplotlib.use("Agg")  # the CLI draws to files (never in library functions)
         figure(cfg, summary, fig)
         score_figure(cfg, ranks, fig.with_name("score.png"))
-        trace_figure(cfg, summary, agents_dir, fig.with_name("traces.png"))
+        trace_figure(cfg, summary, agents_dir, fig.with_name("traces.png"), args.jobs)
         try:
             curves = learning_curve_figure(cfg, agents_dir, fig.with_name("learning_curves.png"))
         except ValueError as exc:  # an agent's evaluations.npz changed since the preflight

@@ -799,10 +799,18 @@ def figure(cfg: BenchmarkConfig, summary: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def trace_figure(cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, path: Path) -> None:
+def _force_trace(task: EpisodeTask) -> np.ndarray:
+    """The true contact force of ``task``'s episode at every tick, N (a worker's task)."""
+    return run_episode(task, with_trace=True)[1]
+
+
+def trace_figure(
+    cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, path: Path, jobs: int = 1
+) -> None:
     """Force against time on each scenario (first episode seed) for the best-ranked learned
     entry, the paper's method and the fixed-gain baseline, on the most faithful backend run
-    (PyBullet if present)."""
+    (PyBullet if present); the episodes run in ``jobs`` processes
+    (:func:`softcontact_env.tools.parallel.parallel_map`)."""
     import matplotlib.pyplot as plt
 
     from leaderboard.suite import episode_seeds
@@ -823,7 +831,9 @@ def trace_figure(cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, pa
             agent = str(agents_dir / name) if entry in runs else None
             overrides = tuple(sorted(cfg.scenario_overrides.items()))
             tasks.append(EpisodeTask(name, scenario, backend, seed, agent, overrides, cfg.settle_s))
-    traces = [run_episode(t, with_trace=True)[1] for t in tasks]
+    from softcontact_env.tools.parallel import parallel_map
+
+    traces = parallel_map(_force_trace, [(t,) for t in tasks], jobs, desc="traces", progress=False)
     n = len(cfg.scenarios)
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.3 * n), sharex=True, squeeze=False)
     dt = 1e-3

@@ -91,16 +91,25 @@ def test_eval_a_training_run_folder_with_a_video(tmp_path):
         (["--policy", "fixed", "--set", "sensor.noise_std_n=-1"], "sensor.noise_std_n"),
     ],
 )
-def test_eval_user_errors_are_one_line_exit_2(extra, message, tmp_path):
+def test_eval_user_errors_are_one_line_exit_2(extra, message, tmp_path, capsys):
+    # in this process (main's return and stderr); the entry point as a process: below
+    assert main([*extra, "--out", str(tmp_path), "--no-progress"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("softcontact-eval: ") and message in lines[0]
+    assert not (tmp_path / "summary.json").exists()
+
+
+def test_eval_user_error_as_a_process_is_one_line_exit_2(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "leaderboard.evaluate", *extra, "--out", str(tmp_path)],
+        [sys.executable, "-m", "leaderboard.evaluate", "--policy", "nope", "--out", str(tmp_path)],
         capture_output=True,
         text=True,
         timeout=120,
     )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("softcontact-eval: ") and message in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("softcontact-eval: ")
+    assert "not a reference policy" in lines[0]
 
 
 def test_eval_set_overrides_the_scenario(tmp_path):

@@ -10,6 +10,9 @@ import re
 import shlex
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 from leaderboard.cli import _result_command, main
 
 REPO = Path(__file__).resolve().parents[2]
@@ -220,3 +223,45 @@ def test_implausible_names_the_first_impossible_field():
         ("first_contact_s", float("inf")), ("return", float("-inf")), ("steps", 0),
     ]:  # fmt: skip
         assert implausible({**good, key: value}).startswith(f"{key}=")
+
+
+@pytest.mark.slow
+def test_the_trace_figure_runs_its_episodes_in_worker_processes(tmp_path, monkeypatch):
+    """trace_figure with 2 jobs draws the same force traces as run_episode gives in this
+    process (spawned workers; the figure is written)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.axes import Axes
+
+    from leaderboard.episodes import run_episode
+    from leaderboard.report import trace_figure
+    from leaderboard.suite import BenchmarkConfig, EpisodeTask, episode_seeds
+
+    cfg = BenchmarkConfig(
+        scenarios=["static_cubes"],
+        backends={"reduced": {"seeds": 1}},
+        policies=["fixed", "adaptive_rls"],
+        scenario_overrides={"task.duration_s": 1.0},
+    )
+    drawn: list[np.ndarray] = []
+    plot = Axes.plot
+    monkeypatch.setattr(
+        Axes,
+        "plot",
+        lambda self, x, y, *a, **k: (drawn.append(np.asarray(y)), plot(self, x, y, *a, **k))[1],
+    )
+    path = tmp_path / "traces.png"
+    trace_figure(cfg, [], tmp_path, path, jobs=2)
+    assert path.stat().st_size > 0
+    seed = episode_seeds("static_cubes", 1)[0]
+    overrides = tuple(sorted(cfg.scenario_overrides.items()))
+    expected = [
+        run_episode(
+            EpisodeTask(p, "static_cubes", "reduced", seed, None, overrides, cfg.settle_s),
+            with_trace=True,
+        )[1]
+        for p in ("adaptive_rls", "fixed")
+    ]
+    assert len(drawn) == 2
+    assert all(np.array_equal(a, b) for a, b in zip(drawn, expected, strict=True))

@@ -142,7 +142,18 @@ def _full_row(policy: str, seed: int, rmse: float, **extra) -> dict:
     return row
 
 
+_REPORTS: dict[str, str] = {}
+
+
 def _report(cfg: BenchmarkConfig, rows: list[dict]) -> str:
+    # each report once per session (the bootstrap of its intervals is ~3 s)
+    key = repr((cfg, rows))
+    if key not in _REPORTS:
+        _REPORTS[key] = _build_report(cfg, rows)
+    return _REPORTS[key]
+
+
+def _build_report(cfg: BenchmarkConfig, rows: list[dict]) -> str:
     for r, s in zip(rows, episode_scores(rows, low=cfg.score_low), strict=True):
         r["score"] = s
     summary = aggregate(rows)
