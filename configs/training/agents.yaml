@@ -241,16 +241,26 @@ residual_sac_predictive_ff:
   gradient_steps: 2
   tau: 0.005
 
-# a residual PPO on predictive_ff that observes what its base schedules on (ppo_ffs's inputs:
-# the motion filter's prediction of its own base, following the sums that ran, and the RLS
-# estimate): throughput-first on 256 batched envs, one base per row, ppo_ffs's hyperparameters
-# (its Optuna study's best trial; not searched for the residual). With its zeroed output layer
-# it starts as predictive_ff bit for bit.
+# A residual PPO on predictive_ff that observes what its base schedules on (ppo_ffs's inputs:
+# the motion filter's prediction of its own base, which follows the sums that ran, and the RLS
+# estimate); throughput-first on 256 batched envs, one base per row. With its zeroed output
+# layer it starts as predictive_ff bit for bit. residual_scale, learning_rate, gamma,
+# gae_lambda, n_epochs, clip_range, ent_coef, log_std_init and net_arch are the best trial (0,
+# validation RMSE 0.226 N at 409 600 steps; predictive_ff: 0.2465 N) of an Optuna study (TPE
+# seeded 0, median pruner; 12 trials of 409 600 steps, 6 complete, 6 pruned, 987 s on 2 shared
+# cores; its trial 0 drew ppo_sched's parameters again, with residual_scale 0.065; every
+# complete trial ended at 0.226-0.256 N): configs/training/studies/residual_ppo_predictive_ff/,
+# from
+#   softcontact-train --algo residual_ppo_predictive_ff --optimize --n-trials 12
+#     --n-timesteps 409600 --n-evaluations 4 --n-startup-trials 4 --seed 0 --set n_envs=256
+#     --set n_steps=64 --set batch_size=2048
+# n_envs, n_steps, batch_size were fixed for the study; total_timesteps and eval_freq are ours
+# (ppo_ffs's).
 residual_ppo_predictive_ff:
   algo: ppo
   action_mode: gains_ff
   residual: predictive_ff
-  residual_scale: 0.3
+  residual_scale: 0.06491242543802528
   observe_motion: predictive_ff
   observe_estimator: rls
   n_envs: 256
@@ -258,13 +268,13 @@ residual_ppo_predictive_ff:
   eval_freq: 300
   n_steps: 64
   batch_size: 2048
-  learning_rate: 5.573493145296228e-4
-  gamma: 0.9915532303587711
-  gae_lambda: 0.9957956745464952
+  learning_rate: 1.8316240381848904e-4
+  gamma: 0.980421102798787
+  gae_lambda: 0.9898398224152409
   n_epochs: 1
   clip_range: 0.2
-  ent_coef: 2.7127325644838573e-6
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.549565077145642}
+  ent_coef: 5.0380727944402004e-5
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.295866316718203}
 
 residual_sac_adaptive_rls:
   algo: sac
