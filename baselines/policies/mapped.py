@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from baselines.mapping import SampleRecorder, StiffnessMap
+from baselines.motion import FourierMotionEKF
 from baselines.policies.feedforward import PredictiveLockIn
 from baselines.policies.privileged import centred_rate_limit
 
@@ -50,6 +51,11 @@ class MappedFeedForward(PredictiveLockIn):
     is not. (A tighter limit, 0.3, switched to the online estimate at the edges of the
     membrane's patches on the PyBullet arm: pulsating_membrane seed 0, 1.32 N against 0.35 N.)
 
+    The motion filter starts pass 2 primed with pass 1's last ``history_s`` of target samples,
+    the map's depth added back. When that finds no heartbeat (the map's depth errors along
+    the faster slide back can be as large as it), a filter fed pass 1's samples as they came
+    takes over if it holds one (``fallback_motion``); else pass 2 acquires from its own.
+
     With one pass, or when the map cannot be fitted (fewer than 3 samples), it is
     ``predictive_ff_lockin`` throughout.
 
@@ -71,6 +77,7 @@ class MappedFeedForward(PredictiveLockIn):
         min_window_s: float | None = None,
         history_s: float = 6.0,
         thin: int = 1,
+        fallback_motion: bool = True,
         **kwargs,
     ):
         if not (np.isfinite(band_limit) and band_limit > 0):
@@ -92,6 +99,8 @@ class MappedFeedForward(PredictiveLockIn):
             raise ValueError(f"thin={thin!r}: must be an integer >= 1")
         #: the map is fitted on every thin-th estimate
         self.thin = int(thin)
+        #: run a motion filter through pass 1 for when the primed one finds no heartbeat
+        self.fallback_motion = bool(fallback_motion)
         super().__init__(env, **kwargs)
         sc = self.scenario
         #: the band-pass's group delay, s: (numtaps - 1) / 2 ticks
@@ -116,6 +125,9 @@ class MappedFeedForward(PredictiveLockIn):
         self._plan_sure = np.zeros(0, dtype=bool)
         #: pass 1's contiguous target samples (t, z*_n): the motion filter's first data
         self._samples: list[tuple[float, float]] = []
+        #: a motion filter fed pass 1's target samples as they come (no map: pass 1 does not
+        #: act on it), the fallback when the primed one finds no heartbeat
+        self._pass_one_motion = FourierMotionEKF(self.step_dt, **self._motion_kwargs)
 
     def _coming_pass(self, obs) -> int:
         if self._pass_slot is None:
@@ -144,8 +156,11 @@ class MappedFeedForward(PredictiveLockIn):
             self.recorder.add_path(info["time"], info["lateral_position"])
             if self.last_sample_m is not None:
                 self._samples.append((float(self.time_s), float(self.last_sample_m)))
+                if self.fallback_motion and self._pass_slot is not None:
+                    self._pass_one_motion.update(float(self.time_s), float(self.last_sample_m))
             else:
                 self._samples.clear()  # a gap: the motion filter needs a contiguous record
+                self._pass_one_motion.reset()
         return a
 
     # -- pass 2 --------------------------------------------------------------------------
@@ -228,10 +243,16 @@ class MappedFeedForward(PredictiveLockIn):
         for t_s, y in zip(data[:, 0].tolist(), surface.tolist(), strict=True):
             self.motion.update(t_s, y)
         if not self.motion.periodic:
-            # no heartbeat in pass 1's samples (none there, or the map's errors along the
-            # slide hide it): pass 2's own samples start the filter, as in one pass
-            self.motion.reset()
-            return
+            # no heartbeat in the primed samples: the map's errors along pass 1's faster
+            # slide back can hide it (their depth errors are as large as the heartbeat; on
+            # cardiac seed 0 the primed filter found none). The filter that ran through pass
+            # 1 on the samples as they came holds it when there is one; else pass 2's own
+            # samples start the filter, as in one pass
+            fallback = self._pass_one_motion
+            if not (self.fallback_motion and fallback.periodic):
+                self.motion.reset()
+                return
+            self.motion = fallback
         # a new acquisition (when the residual grows) rests on pass 2's samples alone: pass
         # 1's carry the map's errors along a faster slide
         self.motion.buffer.clear()

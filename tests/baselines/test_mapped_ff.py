@@ -106,3 +106,21 @@ def test_bad_settings_name_the_argument():
         make_policy("mapped_ff", env, min_window_s=5.0)
     with pytest.raises(ValueError, match="history_s"):
         make_policy("mapped_ff", env, history_s=float("nan"))
+
+
+@pytest.mark.slow  # a two-pass episode's pass 1 on cardiac, ~15 s
+def test_the_filter_that_ran_through_pass_one_takes_over_when_priming_finds_no_heartbeat():
+    """On cardiac seed 0 the map's errors along pass 1's slide back hide the heartbeat from
+    the primed filter; the filter fed pass 1's samples as they came has it, and pass 2 starts
+    with it (without it pass 2 re-acquires from its own samples: 0.51 against 0.40 N)."""
+    held = {}
+    for fallback in (False, True):
+        env = SoftContactEnv("cardiac", backend="reduced", action_mode="gains_ff", overrides=TWO)
+        policy = make_policy("mapped_ff", env, fallback_motion=fallback)
+        _to_pass_two(policy)
+        held[fallback] = policy.motion.periodic
+        if fallback:
+            assert policy.motion is policy._pass_one_motion
+            # it holds the heartbeat's rate (cardiac: 1.2 Hz)
+            assert policy.motion.frequency_hz == pytest.approx(1.2, rel=0.05)
+    assert held == {False: False, True: True}
