@@ -190,8 +190,8 @@ class VecMotionFeatures(VecEnvWrapper):
         if self.residual_scale is not None:
             from agents.residual import residual_sum
 
-            proposed = [m.proposed for m in self.motion]
-            if any(p is None for p in proposed):
+            proposed = [m.proposed for m in self.motion if m.proposed is not None]
+            if len(proposed) != self.num_envs:
                 raise RuntimeError("VecMotionFeatures: step before reset")
             # a = clip(a_ref + s a_agent, -1, 1); the references follow it (agents.residual)
             total = residual_sum(np.stack(proposed), actions, self.residual_scale)
