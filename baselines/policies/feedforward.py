@@ -189,9 +189,13 @@ class PredictiveFeedForward(AdaptiveStiffness):
         self._probe_w = 2.0 * np.pi * probe.frequency_hz
         self._probe_a = probe.amplitude_m
 
+    def new_motion_filter(self):
+        """A fresh motion filter with this policy's settings (one a step)."""
+        return FourierMotionEKF(self.step_dt, **self._motion_kwargs)
+
     def reset(self, info=None):
         super().reset(info)
-        self.motion = FourierMotionEKF(self.step_dt, **self._motion_kwargs)
+        self.motion = self.new_motion_filter()
         if hasattr(self, "tracker"):
             self.tracker.reset()
         self._sent = None

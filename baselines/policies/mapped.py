@@ -9,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 
 from baselines.mapping import SampleRecorder, StiffnessMap
-from baselines.motion import FourierMotionEKF
 from baselines.policies.feedforward import PredictiveLockIn
 from baselines.policies.privileged import centred_rate_limit
 
@@ -127,7 +126,7 @@ class MappedFeedForward(PredictiveLockIn):
         self._samples: list[tuple[float, float]] = []
         #: a motion filter fed pass 1's target samples as they come (no map: pass 1 does not
         #: act on it), the fallback when the primed one finds no heartbeat
-        self._pass_one_motion = FourierMotionEKF(self.step_dt, **self._motion_kwargs)
+        self._pass_one_motion = self.new_motion_filter()
 
     def _coming_pass(self, obs) -> int:
         if self._pass_slot is None:
