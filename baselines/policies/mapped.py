@@ -12,7 +12,13 @@ from baselines.mapping import SampleRecorder, StiffnessMap
 from baselines.policies.feedforward import PredictiveLockIn
 from baselines.policies.privileged import centred_rate_limit
 
-__all__ = ["MappedFeedForward", "DEPTH_EXPONENTS"]
+__all__ = ["MappedFeedForward", "DEPTH_EXPONENTS", "LOCKIN_BIAS_SD"]
+
+#: the spread of the lock-in's relative bias in the paper's loop, the map's ``bias_sd``: it
+#: under-estimates by 2-3 % on the flats (docs/studies.md, "The stiffness map"), a bias no
+#: fit can tell from the levels: without it the band misses the truth wherever that bias
+#: is most of the map's error, as on random_tissue's flats
+LOCKIN_BIAS_SD = 0.02
 
 #: the exponent ``n`` of each contact law's force-depth relation ``F ~ d^n``: at a fixed
 #: force the depth is ``d = n F / K`` (``K = dF/dd``): the flat punch is linear (Sneddon),
@@ -28,8 +34,8 @@ class MappedFeedForward(PredictiveLockIn):
     the robot's own kinematics) are recorded (:class:`baselines.mapping.SampleRecorder`).
 
     **At pass 2's start** (the observation's ``pass`` turns 2) the map is fitted on them
-    (:class:`baselines.mapping.StiffnessMap`: piecewise-constant patches, their edges with
-    posteriors, a 95 % band). The path law of pass 2 is known: still for ``slide_delay_s``
+    (:class:`baselines.mapping.StiffnessMap`: patches of constant stiffness on a smooth part
+    where the BIC wants one, their edges with posteriors, a 95 % band). The path law of pass 2 is known: still for ``slide_delay_s``
     (rounded up to a step) from pass 2's start ``t_p``, then ``s(t) = min(v (t - t_2), L)``.
     So the operating depth along pass 2 is planned at every tick: at a fixed force the
     depth is ``d = n F_d / K_w`` (``n`` the contact law's exponent, :data:`DEPTH_EXPONENTS`;
@@ -58,7 +64,8 @@ class MappedFeedForward(PredictiveLockIn):
     With one pass, or when the map cannot be fitted (fewer than 3 samples), it is
     ``predictive_ff_lockin`` throughout.
 
-    ``map_kwargs`` go to :class:`~baselines.mapping.StiffnessMap`; ``true_map`` (a
+    ``map_kwargs`` go to :class:`~baselines.mapping.StiffnessMap` (``bias_sd`` defaults to
+    :data:`LOCKIN_BIAS_SD`, the lock-in's); ``true_map`` (a
     callable ``s -> K_probe``, N/m) replaces the fitted map, for tests that isolate the
     anticipation from the map's errors.
     """
@@ -87,7 +94,7 @@ class MappedFeedForward(PredictiveLockIn):
             raise ValueError(f"depth_exponent={depth_exponent!r}: must be a finite number > 0")
         self.band_limit = float(band_limit)
         self.depth_exponent = float(n)
-        self.map_kwargs = dict(map_kwargs or {})
+        self.map_kwargs = {"bias_sd": LOCKIN_BIAS_SD, **(map_kwargs or {})}
         self.true_map = true_map
         self.palpate_plain = bool(palpate_plain)
         if not (np.isfinite(history_s) and history_s >= 0):

@@ -110,13 +110,15 @@ def test_bad_settings_name_the_argument():
 
 @pytest.mark.slow  # a two-pass episode's pass 1 on cardiac, ~15 s
 def test_the_filter_that_ran_through_pass_one_takes_over_when_priming_finds_no_heartbeat():
-    """On cardiac seed 0 the map's errors along pass 1's slide back hide the heartbeat from
-    the primed filter; the filter fed pass 1's samples as they came has it, and pass 2 starts
-    with it (without it pass 2 re-acquires from its own samples: 0.51 against 0.40 N)."""
+    """Priming on too little of pass 1 (0.5 s, against the filter's 2 s acquisition) finds
+    no heartbeat; the filter fed pass 1's samples as they came has it, and pass 2 starts with
+    it. (The first map, patches alone, made a staircase of cardiac's smooth field whose depth
+    errors along pass 1's slide back hid the heartbeat from the primed filter on seed 0;
+    with its smooth part the primed filter holds the heartbeat by itself.)"""
     held = {}
     for fallback in (False, True):
         env = SoftContactEnv("cardiac", backend="reduced", action_mode="gains_ff", overrides=TWO)
-        policy = make_policy("mapped_ff", env, fallback_motion=fallback)
+        policy = make_policy("mapped_ff", env, fallback_motion=fallback, history_s=0.5)
         _to_pass_two(policy)
         held[fallback] = policy.motion.periodic
         if fallback:
@@ -124,3 +126,9 @@ def test_the_filter_that_ran_through_pass_one_takes_over_when_priming_finds_no_h
             # it holds the heartbeat's rate (cardiac: 1.2 Hz)
             assert policy.motion.frequency_hz == pytest.approx(1.2, rel=0.05)
     assert held == {False: False, True: True}
+    # with pass 1's last 6 s (the default) the primed filter holds it itself
+    env = SoftContactEnv("cardiac", backend="reduced", action_mode="gains_ff", overrides=TWO)
+    policy = make_policy("mapped_ff", env)
+    _to_pass_two(policy)
+    assert policy.motion.periodic and policy.motion is not policy._pass_one_motion
+    assert policy.motion.frequency_hz == pytest.approx(1.2, rel=0.05)

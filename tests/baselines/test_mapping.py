@@ -132,6 +132,92 @@ def test_a_second_pass_narrows_the_edges():
     assert np.mean([e.std_m for e in smap.edges()]) < np.mean(first)
 
 
+def wave(s):
+    """A smooth field (N/m) no patch describes: two periods of a +-30 % wave in log stiffness
+    over the path, about 700 N/m (cardiac's Gaussian patch and nodule felt through the
+    surface are of this kind)."""
+    return 700.0 * np.exp(0.3 * np.sin(2 * np.pi * np.asarray(s) / 0.035))
+
+
+def _smooth_against_plain(seed: int) -> dict[str, tuple]:
+    """The map with and without its smooth part on one noisy sample set of :func:`wave`:
+    there and back along the path, as pass 1 runs, a sample every 20 ms, 5 % white noise.
+    Per variant: (has a smooth part, median error, calibration, fitted noise)."""
+    rng = np.random.default_rng(seed)
+    there = np.linspace(0.0, LENGTH, 200)
+    s = np.concatenate([there, there[::-1]])
+    t = 0.02 * np.arange(s.size)
+    k = wave(s) * np.exp(0.05 * rng.standard_normal(s.size))
+    grid = np.linspace(0.0, LENGTH, 701)
+    out = {}
+    for name, smooth in (("smooth", True), ("plain", False)):
+        smap = StiffnessMap(s, k, time_s=t, smooth=smooth)
+        out[name] = (
+            smap.has_smooth_part,
+            median_relative_error(smap, grid, wave(grid)),
+            calibration(smap, grid, wave(grid)),
+            smap.noise,
+        )
+    return out
+
+
+def test_the_smooth_part_maps_a_field_the_patches_cannot():
+    # the patches alone make a staircase of it (8 edges); the BIC picks the smooth part, no
+    # edge, which follows it
+    out = _smooth_against_plain(seed=6)
+    assert out["smooth"][0] and not out["plain"][0]
+    names = {"sigma_0", "sigma_g", "ell"}
+    assert set(out["smooth"][3]) == names | {"sigma_h", "lambda_m"}
+    assert 5e-3 <= out["smooth"][3]["lambda_m"] <= 3e-2
+    assert set(out["plain"][3]) == names
+    assert out["smooth"][1] < 0.8 * out["plain"][1], out
+    assert 0.90 <= out["smooth"][2] <= 1.0, out
+
+
+@pytest.mark.slow
+def test_the_smooth_part_maps_smooth_fields_over_seeds():
+    # measured on seeds 6-9: median error 0.6-0.7 % against the staircase's 0.9-3.7 %,
+    # calibration 0.82-1.00 against 0.84-1.00
+    runs = [_smooth_against_plain(seed) for seed in (6, 7, 8, 9)]
+    assert all(r["smooth"][0] for r in runs)
+    smooth, plain = (np.mean([r[name][1] for r in runs]) for name in ("smooth", "plain"))
+    assert smooth < 0.01 and smooth < 0.7 * plain, (smooth, plain)
+    assert 0.85 <= np.mean([r["smooth"][2] for r in runs]) <= 1.0
+
+
+def test_the_smooth_part_leaves_sharp_edges_to_the_patches():
+    # the step field there and back with 3 % noise: the edges are still found, where they are
+    rng = np.random.default_rng(6)
+    there = np.linspace(0.0, LENGTH, 200)
+    s = np.concatenate([there, there[::-1]])
+    k = field(s) * np.exp(0.03 * rng.standard_normal(s.size))
+    smap = StiffnessMap(s, k, time_s=0.02 * np.arange(s.size))
+    assert len(smap.edges()) == 3
+    assert edge_position_error_mm(smap, EDGES) < 0.5
+    grid = np.linspace(0.0, LENGTH, 701)
+    assert median_relative_error(smap, grid, field(grid)) < 0.01
+
+
+def test_the_estimators_bias_widens_the_band_not_the_map():
+    # samples 3 % below the truth (the lock-in's kind of bias): no fit can see it, so the band
+    # holds the truth only once the bias's spread is given
+    rng = np.random.default_rng(8)
+    s = np.linspace(0.0, LENGTH, 176)
+    k = 0.97 * field(s) * np.exp(0.02 * rng.standard_normal(s.size))
+    grid = np.linspace(0.0, LENGTH, 701)
+    blind = StiffnessMap(s, k, max_edges=5, smooth=False)
+    told = StiffnessMap(s, k, max_edges=5, smooth=False, bias_sd=0.03)
+    # (a common offset of every level is in the model's tangent space: the fit moves only
+    # within the least-squares solver's tolerance)
+    np.testing.assert_allclose(told.mean(grid), blind.mean(grid), rtol=5e-3)
+    assert calibration(blind, grid, field(grid)) < 0.5
+    assert calibration(told, grid, field(grid)) > 0.9
+    lo, hi = told.band(grid)
+    # about +-2 bias_sd wider in log than the data's own band
+    widening = np.median(np.log(hi / lo) - np.log(np.divide(*blind.band(grid)[::-1])))
+    assert 2 * 1.5 * 0.03 < widening < 2 * 3.0 * 0.03
+
+
 def test_place_samples_undoes_the_band_pass_delay_and_the_window():
     # the probe still until 1 s, then 10 mm/s
     time_s = np.linspace(0.0, 9.0, 451)
@@ -174,6 +260,15 @@ def test_true_edges_of_the_shipped_scenarios():
         (dict(s_m=[0.0, 0.01, 0.02], k_n_per_m=[1.0, 2.0, 3.0], max_edges=-1), "max_edges"),
         (dict(s_m=[0.0, 0.01, 0.02], k_n_per_m=[1.0, 2.0, 3.0], min_jump=-0.1), "min_jump"),
         (dict(s_m=[[0.0, 0.01, 0.02]], k_n_per_m=[1.0, 2.0, 3.0]), "s_m"),
+        (
+            dict(s_m=[0.0, 0.01, 0.02], k_n_per_m=[1.0, 2.0, 3.0], smooth_length_m=(0.02, 0.01)),
+            "smooth_length_m",
+        ),
+        (
+            dict(s_m=[0.0, 0.01, 0.02], k_n_per_m=[1.0, 2.0, 3.0], smooth_length_m=0.01),
+            "smooth_length_m",
+        ),
+        (dict(s_m=[0.0, 0.01, 0.02], k_n_per_m=[1.0, 2.0, 3.0], bias_sd=-0.01), "bias_sd"),
     ],
 )
 def test_bad_input_names_the_argument(kwargs, name):
@@ -233,7 +328,7 @@ def test_the_bic_search_stops_early_with_the_same_map(monkeypatch):
     monkeypatch.setattr(
         StiffnessMap,
         "_fit_model",
-        lambda self, th, m, chol: calls.append(m) or fit_model(self, th, m, chol),
+        lambda self, th, m, chol, **kw: calls.append(m) or fit_model(self, th, m, chol, **kw),
     )
     full = StiffnessMap(s, k, bic_patience=0, max_edges=8)
     n_full = len(calls)
