@@ -700,10 +700,11 @@ def markdown(
                 f"![learning curves: validation force RMSE against environment steps]({curves})",
                 "",
             ]
+        best = "the best agent" + (" and reference" if _trace_reference(cfg, summary) else "")
         lines += [
             f"![force RMSE per scenario and policy]({figure_link})",
             "",
-            f"![force traces of the best agent, the paper's method and fixed gains]({traces})",
+            f"![force traces of {best}, the paper's method and fixed gains]({traces})",
             "",
         ]
     return "\n".join(lines)
@@ -799,6 +800,23 @@ def figure(cfg: BenchmarkConfig, summary: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+#: the references the trace figure always draws, when the benchmark runs them
+_TRACED = ("clairvoyant", "predictive_ff", "adaptive_rls", "fixed")
+
+
+def _trace_backend(cfg: BenchmarkConfig) -> str:
+    """The trace figure's backend: the most faithful one run (PyBullet if present)."""
+    return "pybullet" if "pybullet" in cfg.backends else next(iter(cfg.backends))
+
+
+def _trace_reference(cfg: BenchmarkConfig, summary: list[dict]) -> list[str]:
+    """The best-ranked reference on the trace figure's backend when it is not one of
+    :data:`_TRACED` (``mapped_ff`` on the two-pass track), else nothing."""
+    rank = ranking(summary, _trace_backend(cfg), cfg.scenario_labels)
+    best = [e["policy"] for e in rank if e["kind"] == "reference"][:1]
+    return [p for p in best if p not in _TRACED]
+
+
 def _force_trace(task: EpisodeTask) -> np.ndarray:
     """The true contact force of ``task``'s episode at every tick, N (a worker's task)."""
     return run_episode(task, with_trace=True)[1]
@@ -808,19 +826,17 @@ def trace_figure(
     cfg: BenchmarkConfig, summary: list[dict], agents_dir: Path, path: Path, jobs: int = 1
 ) -> None:
     """Force against time on each scenario (first episode seed) for the best-ranked learned
-    entry, the paper's method and the fixed-gain baseline, on the most faithful backend run
-    (PyBullet if present); the episodes run in ``jobs`` processes
-    (:func:`softcontact_env.tools.parallel.parallel_map`)."""
+    entry, the best-ranked reference (when it is not drawn anyway), the paper's method and
+    the fixed-gain baseline, on the most faithful backend run (PyBullet if present); the
+    episodes run in ``jobs`` processes (:func:`softcontact_env.tools.parallel.parallel_map`)."""
     import matplotlib.pyplot as plt
 
     from leaderboard.suite import episode_seeds
 
-    backend = "pybullet" if "pybullet" in cfg.backends else next(iter(cfg.backends))
+    backend = _trace_backend(cfg)
     rank = ranking(summary, backend, cfg.scenario_labels)
     learned = [e["policy"] for e in rank if e["kind"] == "learned"][:1]
-    shown = learned + [
-        p for p in ("clairvoyant", "predictive_ff", "adaptive_rls", "fixed") if p in cfg.policies
-    ]
+    shown = learned + _trace_reference(cfg, summary) + [p for p in _TRACED if p in cfg.policies]
     # an agent entry is drawn with its first training seed
     runs = {a: f"{a}-seed{s}" for a, s in reversed(cfg.agent_runs)}
     tasks = []

@@ -265,3 +265,29 @@ def test_the_trace_figure_runs_its_episodes_in_worker_processes(tmp_path, monkey
     ]
     assert len(drawn) == 2
     assert all(np.array_equal(a, b) for a, b in zip(drawn, expected, strict=True))
+
+
+def test_the_trace_figure_adds_the_best_reference_when_it_is_not_drawn_anyway():
+    # the two-pass track's best reference is mapped_ff: drawn; on the single-pass board
+    # predictive_ff leads the references and is drawn anyway
+    from leaderboard.report import _trace_reference
+    from leaderboard.suite import BenchmarkConfig
+
+    def summary(*entries):
+        return [
+            {"backend": "pybullet", "policy": p, "kind": "reference", "scenario": "static_cubes",
+             "unsafe": 0, "episodes": 1, "rmse_n_mean": rmse, "rmse_n_ci95": 0.0}
+            for p, rmse in entries
+        ]  # fmt: skip
+
+    cfg = BenchmarkConfig(
+        scenarios=["static_cubes"],
+        backends={"reduced": {"seeds": 1}, "pybullet": {"seeds": 1}},
+        policies=["fixed", "predictive_ff", "mapped_ff"],
+    )
+    two_pass = summary(("mapped_ff", 0.3), ("predictive_ff", 0.5), ("fixed", 1.2))
+    one_pass = summary(("mapped_ff", 0.6), ("predictive_ff", 0.5), ("fixed", 1.2))
+    assert _trace_reference(cfg, two_pass) == ["mapped_ff"]
+    assert _trace_reference(cfg, one_pass) == []
+    # (the caption names the reference only when there is one: markdown asks the same
+    # function, so the single-pass LEADERBOARD.md keeps its text)
