@@ -609,34 +609,40 @@ class StiffnessMap:
         jac = jac[idx, : m + 1]
 
         def nll(x):
-            parts = self._covariance_parts(x, mats)
-            chol = linalg.cholesky(sum(parts), lower=True)
-            z = linalg.solve_triangular(chol, resid, lower=True)
-            jw = linalg.solve_triangular(chol, jac, lower=True)
-            # -log L_REML = r^T C^-1 r / 2 + log det L + log det(J^T C^-1 J) / 2 + const
-            gram = jw.T @ jw
-            value = 0.5 * z @ z + np.sum(np.log(np.diag(chol))) + 0.5 * np.linalg.slogdet(gram)[1]
-            # its gradient (Rasmussen & Williams 2006, eq. 5.9, with REML's projection):
-            # d/dx_k = tr(W dC/dx_k) / 2 - a^T dC/dx_k a / 2,
-            # a = C^-1 r,  W = C^-1 - B (J^T B)^-1 B^T,  B = C^-1 J
-            inv, info = linalg.lapack.dpotri(chol, lower=1)
-            if info != 0:  # (a factor that just succeeded inverts; kept for safety)
-                raise np.linalg.LinAlgError(f"dpotri failed: info={info}")
-            inv = np.tril(inv) + np.tril(inv, -1).T
-            a = inv @ resid
-            b = inv @ jac
-            w = inv - b @ np.linalg.solve(gram, b.T)
-            # the white part's dC is 2 sigma_0^2 I: its trace and quadratic form directly
-            grad = [np.exp(2.0 * x[0]) * (np.trace(w) - a @ a)]
-            grad += [
-                0.5 * np.vdot(w, d) - 0.5 * a @ (d @ a)
-                for d in self._covariance_derivatives(x, parts, mats)
-            ]
-            return value, np.array(grad)
+            return self._reml(x, resid, jac, mats)
 
         bounds = self._noise_bounds[: noise.size]
         fit = optimize.minimize(nll, noise, jac=True, method="L-BFGS-B", bounds=bounds)
         return fit.x
+
+    def _reml(self, x: np.ndarray, resid: np.ndarray, jac: np.ndarray, mats: dict) -> tuple:
+        """``-log L_REML`` of the noise ``x`` (:meth:`_cholesky`'s) for the residuals
+        ``resid`` of a model whose mean's linear part has the columns ``jac``, over the
+        samples of ``mats`` (:meth:`_matrices`), and its gradient in ``x``."""
+        parts = self._covariance_parts(x, mats)
+        chol = linalg.cholesky(sum(parts), lower=True)
+        z = linalg.solve_triangular(chol, resid, lower=True)
+        jw = linalg.solve_triangular(chol, jac, lower=True)
+        # -log L_REML = r^T C^-1 r / 2 + log det L + log det(J^T C^-1 J) / 2 + const
+        gram = jw.T @ jw
+        value = 0.5 * z @ z + np.sum(np.log(np.diag(chol))) + 0.5 * np.linalg.slogdet(gram)[1]
+        # its gradient (Rasmussen & Williams 2006, eq. 5.9, with REML's projection):
+        # d/dx_k = tr(W dC/dx_k) / 2 - a^T dC/dx_k a / 2,
+        # a = C^-1 r,  W = C^-1 - B (J^T B)^-1 B^T,  B = C^-1 J
+        inv, info = linalg.lapack.dpotri(chol, lower=1)
+        if info != 0:  # (a factor that just succeeded inverts; kept for safety)
+            raise np.linalg.LinAlgError(f"dpotri failed: info={info}")
+        inv = np.tril(inv) + np.tril(inv, -1).T
+        a = inv @ resid
+        b = inv @ jac
+        w = inv - b @ np.linalg.solve(gram, b.T)
+        # the white part's dC is 2 sigma_0^2 I: its trace and quadratic form directly
+        grad = [np.exp(2.0 * x[0]) * (np.trace(w) - a @ a)]
+        grad += [
+            0.5 * np.vdot(w, d) - 0.5 * a @ (d @ a)
+            for d in self._covariance_derivatives(x, parts, mats)
+        ]
+        return value, np.array(grad)
 
     def _matrices(self, idx=None) -> dict[str, np.ndarray]:
         """The samples' (``idx``'s; None: all) variances and pairwise lags, distances and

@@ -185,6 +185,27 @@ def test_the_smooth_part_maps_smooth_fields_over_seeds():
     assert 0.85 <= np.mean([r["smooth"][2] for r in runs]) <= 1.0
 
 
+def test_the_reml_gradient_is_the_likelihoods():
+    # the analytic gradient the noise's fit descends (R&W eq. 5.9 with REML's projection)
+    # against central differences, for all five parameters, windowed samples, two passes
+    rng = np.random.default_rng(9)
+    s = np.linspace(0.002, LENGTH - 0.002, 120)
+    k = wave(s) * np.exp(0.04 * rng.standard_normal(s.size))
+    smap = StiffnessMap(s, k, window_m=np.full(s.size, 0.003), time_s=0.02 * np.arange(s.size))
+    smap.update(s[::-1], k[::-1] * 1.01, window_m=np.full(s.size, 0.004))
+    m = smap._model.edges.size
+    mu, jac = smap._mu_jac(smap._model.theta, m)
+    args = (smap._y - mu, jac[:, : m + 1], smap._matrices())
+    x = np.log([0.03, 0.02, 5.0, 0.1, 0.01])
+    _, grad = smap._reml(x, *args)
+    h = 1e-6
+    numeric = [
+        (smap._reml(x + h * e, *args)[0] - smap._reml(x - h * e, *args)[0]) / (2 * h)
+        for e in np.eye(x.size)
+    ]
+    np.testing.assert_allclose(grad, numeric, rtol=1e-5, atol=1e-6)
+
+
 def test_the_smooth_part_leaves_sharp_edges_to_the_patches():
     # the step field there and back with 3 % noise: the edges are still found, where they are
     rng = np.random.default_rng(6)
