@@ -86,6 +86,7 @@ from threadpoolctl import threadpool_limits
 from softcontact_env.physics.tissue import smoothstep
 
 __all__ = [
+    "restart_edges",
     "Edge",
     "StiffnessMap",
     "window_average",
@@ -201,6 +202,39 @@ def place_samples(sample_time_s, window_s, delay_s: float, time_s, path_m):
     lo = np.interp(t - delay_s - w, times, path)
     hi = np.interp(t - delay_s, times, path)
     return 0.5 * (lo + hi), np.abs(hi - lo)
+
+
+def restart_edges(
+    forward_m, backward_m, forward_speed_m_s, backward_speed_m_s, step_s: float, pair_m=2e-3
+):
+    """Edges (m) and their standard deviations (m) from where an estimator's gate restarted
+    on a path run forward and back: a sharp edge restarts it a detection lag ``D`` after the
+    probe crosses it, in both directions, so a restart at ``s_f`` going forward (speed
+    ``v_f``) and one at ``s_b`` coming back (``v_b``) within ``pair_m`` of it put the edge at
+
+        e = (v_b s_f + v_f s_b) / (v_f + v_b)     (s_f = e + v_f D,  s_b = e - v_b D)
+
+    whatever ``D`` is. Each restart is known to one step (``step_s``): ``sd = v_f v_b
+    step_s / (v_f + v_b)``. Restarts without a partner (a gate that fired on the loop's own
+    transient, a smooth edge seen one way only) give none. Speeds in m/s (> 0), at each
+    restart."""
+    f = _vector("forward_m", forward_m)
+    b = _vector("backward_m", backward_m)
+    vf = np.broadcast_to(np.asarray(forward_speed_m_s, dtype=float), f.shape)
+    vb = np.broadcast_to(np.asarray(backward_speed_m_s, dtype=float), b.shape)
+    if not (np.all(vf > 0) and np.all(vb > 0)):
+        raise ValueError("forward_speed_m_s/backward_speed_m_s: must be > 0 (m/s)")
+    edges, sds = [], []
+    used = np.zeros(b.size, dtype=bool)
+    for i in np.argsort(f):
+        gap = np.where(used, np.inf, np.abs(b - f[i]))
+        if not gap.size or gap.min() > pair_m:
+            continue
+        j = int(np.argmin(gap))
+        used[j] = True
+        edges.append((vb[j] * f[i] + vf[i] * b[j]) / (vf[i] + vb[j]))
+        sds.append(vf[i] * vb[j] * step_s / (vf[i] + vb[j]))
+    return np.array(edges), np.array(sds)
 
 
 class SampleRecorder:
@@ -423,6 +457,14 @@ class StiffnessMap:
         Widest edge, m.
     draws : int
         Posterior draws behind :meth:`band`.
+    edge_hints_m : array, optional
+        Evidence of where edges are, m, independent of the samples (e.g. where an
+        estimator's gate restarted, :func:`restart_edges`): each edge's posterior is
+        multiplied by a normal of ``edge_hint_sd_m`` about the hint nearest to it between
+        its neighbours. Where no sample's window covers an edge (the lock-in's restart gap)
+        the samples' likelihood is flat over the gap and the hint places it.
+    edge_hint_sd_m : float or array
+        The hints' standard deviation, m (default 1e-4).
     bias_sd : float
         The prior standard deviation of the estimator's relative bias (default 0): a
         constant error of every sample's ``log K_hat``, which no fit can tell from the levels
@@ -469,6 +511,8 @@ class StiffnessMap:
         smooth: bool = True,
         smooth_length_m: tuple[float, float] = (5e-3, 3e-2),
         bias_sd: float = 0.0,
+        edge_hints_m=None,
+        edge_hint_sd_m=1e-4,
     ):
         if not (isinstance(max_edges, (int, np.integer)) and max_edges >= 0):
             raise ValueError(f"max_edges={max_edges!r}: must be an integer >= 0")
@@ -504,6 +548,11 @@ class StiffnessMap:
         if not (np.isfinite(bias_sd) and bias_sd >= 0):
             raise ValueError(f"bias_sd={bias_sd!r}: must be a finite number >= 0")
         self.bias_sd = float(bias_sd)
+        hints = np.zeros(0) if edge_hints_m is None else _vector("edge_hints_m", edge_hints_m)
+        sd = np.broadcast_to(np.asarray(edge_hint_sd_m, dtype=float), hints.shape)
+        if not np.all(np.isfinite(sd) & (sd > 0)):
+            raise ValueError(f"edge_hint_sd_m={edge_hint_sd_m!r}: must be finite and > 0 (m)")
+        self.edge_hints_m, self.edge_hint_sd_m = hints, np.array(sd)
         self.smooth = bool(smooth)
         self.smooth_length_m = (low, high)
         self._data = {key: np.zeros(0) for key in ("s", "k", "var", "win", "t", "pass")}
@@ -886,7 +935,8 @@ class StiffnessMap:
 
     def _edge_posteriors(self) -> None:
         """Each edge's posterior on a grid between its neighbours (the rest held, a flat
-        prior), in turn; the edge moved to its posterior mean."""
+        prior, or the nearest of ``edge_hints_m`` between them), in turn; the edge moved to
+        its posterior mean."""
         model, d, y = self._model, self._data, self._y
         s, win = d["s"], d["win"]
         k = np.exp(model.log_k)
@@ -906,6 +956,13 @@ class StiffnessMap:
             z = linalg.solve_triangular(self._chol, r, lower=True)
             # log p(b | rest, y) = -|L^-1 (y - mu(b))|^2 / 2 + const
             logp = -0.5 * np.sum(z * z, axis=0)
+            inside = (self.edge_hints_m > lo) & (self.edge_hints_m < hi)
+            if inside.any():
+                # + log N(b; hint, sd^2) of the hint nearest the edge
+                i = np.flatnonzero(inside)[
+                    np.argmin(np.abs(self.edge_hints_m[inside] - model.edges[j]))
+                ]
+                logp = logp - 0.5 * ((grid - self.edge_hints_m[i]) / self.edge_hint_sd_m[i]) ** 2
             p = np.exp(logp - logp.max())
             p /= p.sum()
             mean = float(p @ grid)

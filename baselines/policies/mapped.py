@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.mapping import SampleRecorder, StiffnessMap
+from baselines.mapping import SampleRecorder, StiffnessMap, restart_edges
 from baselines.policies.feedforward import PredictiveLockIn
 from baselines.policies.privileged import centred_rate_limit
 
@@ -64,6 +64,13 @@ class MappedFeedForward(PredictiveLockIn):
     With one pass, or when the map cannot be fitted (fewer than 3 samples), it is
     ``predictive_ff_lockin`` throughout.
 
+    The map's edges are placed with the lock-in's gate restarts of pass 1 where they pair
+    up forward and back (``restart_hints``; :func:`baselines.mapping.restart_edges`): a
+    sharp edge restarts the gate a detection lag after the probe crosses it, either way, so
+    the two restarts give the edge whatever the lag is (static_cubes: the samples alone leave
+    each edge somewhere in the 3 mm restart gap; the pass back at 10 mm/s has almost no full
+    window near an edge).
+
     ``map_kwargs`` go to :class:`~baselines.mapping.StiffnessMap` (``bias_sd`` defaults to
     :data:`LOCKIN_BIAS_SD`, the lock-in's); ``true_map`` (a
     callable ``s -> K_probe``, N/m) replaces the fitted map, for tests that isolate the
@@ -84,6 +91,7 @@ class MappedFeedForward(PredictiveLockIn):
         history_s: float = 6.0,
         thin: int = 1,
         fallback_motion: bool = True,
+        restart_hints: bool = True,
         **kwargs,
     ):
         if not (np.isfinite(band_limit) and band_limit > 0):
@@ -107,6 +115,8 @@ class MappedFeedForward(PredictiveLockIn):
         self.thin = int(thin)
         #: run a motion filter through pass 1 for when the primed one finds no heartbeat
         self.fallback_motion = bool(fallback_motion)
+        #: place the map's edges with the lock-in's gate restarts of pass 1 (restart_edges)
+        self.restart_hints = bool(restart_hints)
         super().__init__(env, **kwargs)
         sc = self.scenario
         #: the band-pass's group delay, s: (numtaps - 1) / 2 ticks
@@ -134,6 +144,9 @@ class MappedFeedForward(PredictiveLockIn):
         #: a motion filter fed pass 1's target samples as they come (no map: pass 1 does not
         #: act on it), the fallback when the primed one finds no heartbeat
         self._pass_one_motion = self.new_motion_filter()
+        #: pass 1's gate restarts in contact: (time, s) (s, m)
+        self._restarts: list[tuple[float, float]] = []
+        self._last_window: float | None = None
 
     def _coming_pass(self, obs) -> int:
         if self._pass_slot is None:
@@ -152,6 +165,12 @@ class MappedFeedForward(PredictiveLockIn):
         a = super().act(obs, info)
         if self.pass_index == 1 and info:
             est = self.estimator
+            # a restart: the window shorter than the step before's, in contact both times
+            window = float(est.window_s) if info["in_contact"] else None
+            if window is not None and self._last_window is not None:
+                if window < self._last_window - 0.5 * self.step_dt:
+                    self._restarts.append((float(info["time"]), float(info["lateral_position"])))
+            self._last_window = window
             self.recorder.add(
                 info["time"],
                 float(est.stiffness) + self.inertia_n_per_m,
@@ -181,6 +200,9 @@ class MappedFeedForward(PredictiveLockIn):
             return None
         # (the way there and the way back as two passes of the map, each its own slow
         # error, changed no RMSE and made the calibration erratic: 80-100 % on seeds 0-2)
+        kwargs = dict(self.map_kwargs)
+        if self.restart_hints and "edge_hints_m" not in kwargs:
+            kwargs["edge_hints_m"], kwargs["edge_hint_sd_m"] = self._restart_edges()
         try:
             return StiffnessMap(
                 data["s_m"],
@@ -188,10 +210,23 @@ class MappedFeedForward(PredictiveLockIn):
                 variance=data["variance"],
                 window_m=data["window_m"],
                 time_s=data["time_s"],
-                **self.map_kwargs,
+                **kwargs,
             )
         except ValueError:
             return None
+
+    def _restart_edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """Edges from pass 1's gate restarts, paired forward and back
+        (:func:`baselines.mapping.restart_edges`), and their standard deviations (m)."""
+        if not self._restarts:
+            return np.zeros(0), np.zeros(0)
+        time_s, path_m = self.recorder.path
+        t, s = np.array(self._restarts).T
+        # the probe's speed along the path over the step before each restart, m/s
+        h = self.step_dt
+        v = (s - np.interp(t - h, time_s, path_m)) / h
+        fwd, back = v > 0, v < 0
+        return restart_edges(s[fwd], s[back], v[fwd], -v[back], h)
 
     def _start_pass_two(self, start_s: float) -> None:
         """Fit the map and plan pass 2's depth from its start ``start_s`` (s, the policy's

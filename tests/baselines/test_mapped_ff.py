@@ -132,3 +132,19 @@ def test_the_filter_that_ran_through_pass_one_takes_over_when_priming_finds_no_h
     _to_pass_two(policy)
     assert policy.motion.periodic and policy.motion is not policy._pass_one_motion
     assert policy.motion.frequency_hz == pytest.approx(1.2, rel=0.05)
+
+
+@pytest.mark.slow  # two two-pass episodes, ~10 s each
+def test_the_gate_restarts_place_the_cubes_edges():
+    """Pass 1's gate restarts, paired forward and back, put static_cubes' sharp edges within
+    0.1 mm where the samples alone leave each in its 3 mm restart gap (seed 3: the first edge
+    0.5 mm early and 0.58 N on pass 2, measured)."""
+    env = SoftContactEnv("static_cubes", backend="reduced", action_mode="gains_ff", overrides=TWO)
+    m = {
+        hints: rollout(env, make_policy("mapped_ff", env, restart_hints=hints), seed=3).metrics
+        for hints in (False, True)
+    }
+    assert m[True]["map_edges"] == m[False]["map_edges"] == 3
+    assert m[True]["map_edge_error_mm"] < 0.1 < m[False]["map_edge_error_mm"]
+    assert m[True]["rmse_n"] < 0.8 * m[False]["rmse_n"]
+    assert not m[True]["unsafe"]

@@ -12,6 +12,7 @@ from baselines.mapping import (
     median_relative_error,
     path_coordinate,
     place_samples,
+    restart_edges,
     window_average,
 )
 from baselines.studies.map_study import true_edges_m
@@ -237,6 +238,41 @@ def test_the_estimators_bias_widens_the_band_not_the_map():
     # about +-2 bias_sd wider in log than the data's own band
     widening = np.median(np.log(hi / lo) - np.log(np.divide(*blind.band(grid)[::-1])))
     assert 2 * 1.5 * 0.03 < widening < 2 * 3.0 * 0.03
+
+
+def test_restart_edges_solve_out_the_detection_lag():
+    # a gate restarting D after the probe crosses each edge, forward at 5 mm/s and back at
+    # 10 mm/s: the pair gives the edge whatever D is; an unpaired restart gives nothing
+    edges, lag = np.array([0.015, 0.035]), np.array([0.04, 0.07])
+    forward = edges + 0.005 * lag
+    back = np.concatenate([edges - 0.01 * lag, [0.050]])
+    found, sd = restart_edges(forward, back, 0.005, 0.01, step_s=0.02)
+    np.testing.assert_allclose(found, edges, atol=1e-12)
+    # one step's timing of either restart: v_f v_b dt / (v_f + v_b)
+    np.testing.assert_allclose(sd, 0.005 * 0.01 * 0.02 / 0.015)
+    assert restart_edges([0.01], [0.02], 0.005, 0.01, step_s=0.02)[0].size == 0  # > 2 mm apart
+    with pytest.raises(ValueError, match="speed"):
+        restart_edges([0.01], [0.01], 0.0, 0.01, step_s=0.02)
+
+
+def test_an_edge_hint_places_an_edge_the_samples_leave_in_a_gap():
+    # no sample within 1.5 mm of the first edge (the lock-in's restart gap): the samples
+    # leave it anywhere in the gap; a hint of 0.1 mm puts it there
+    rng = np.random.default_rng(4)
+    s = np.linspace(0.0, LENGTH, 281)
+    s = s[np.abs(s - 0.0155) > 0.0015]
+    k = field(s) * np.exp(0.02 * rng.standard_normal(s.size))
+    blind = StiffnessMap(s, k, max_edges=5, smooth=False)
+    told = StiffnessMap(s, k, max_edges=5, smooth=False, edge_hints_m=[0.015], edge_hint_sd_m=1e-4)
+    first = [m.edges()[0] for m in (blind, told)]
+    assert first[0].std_m > 5e-4  # the gap: ~3 mm wide, uniform
+    assert abs(first[1].position_m - 0.015) < 1.5e-4 and first[1].std_m < 1.5e-4
+    # the other edges have no hint between their neighbours: they stay where their samples
+    # put them (within their grid's new cells, about the samples' 0.25 mm spacing)
+    for a, b in zip(blind.edges()[1:], told.edges()[1:], strict=True):
+        assert abs(a.position_m - b.position_m) < 3e-4
+    with pytest.raises(ValueError, match="edge_hint_sd_m"):
+        StiffnessMap(s, k, edge_hints_m=[0.015], edge_hint_sd_m=0.0)
 
 
 def test_place_samples_undoes_the_band_pass_delay_and_the_window():
