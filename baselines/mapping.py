@@ -263,6 +263,16 @@ class SampleRecorder:
             self._path["time"].append(float(time_s))
             self._path["s"].append(float(s_m))
 
+    def restarts(self, min_drop_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Where the estimator's window restarted: the steps in contact whose window is more
+        than ``min_drop_s`` (s) shorter than the step before's, also in contact; their time
+        (s) and the probe's distance along the path then (m)."""
+        window = np.array(self._raw["window"])
+        contact = np.array(self._raw["contact"], dtype=bool)
+        drop = contact[1:] & contact[:-1] & (window[1:] < window[:-1] - min_drop_s)
+        t = np.array(self._raw["t"])[1:][drop]
+        return t, np.interp(t, *self.path)
+
     @property
     def path(self) -> tuple[np.ndarray, np.ndarray]:
         """The recorded ``(time_s, s_m)`` of the probe (s, m)."""

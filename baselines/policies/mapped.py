@@ -35,8 +35,9 @@ class MappedFeedForward(PredictiveLockIn):
 
     **At pass 2's start** (the observation's ``pass`` turns 2) the map is fitted on them
     (:class:`baselines.mapping.StiffnessMap`: patches of constant stiffness on a smooth part
-    where the BIC wants one, their edges with posteriors, a 95 % band). The path law of pass 2 is known: still for ``slide_delay_s``
-    (rounded up to a step) from pass 2's start ``t_p``, then ``s(t) = min(v (t - t_2), L)``.
+    where the BIC wants one, their edges with posteriors, a 95 % band). The path law of pass
+    2 is known: still for ``slide_delay_s`` (rounded up to a step) from pass 2's start
+    ``t_p``, then ``s(t) = min(v (t - t_2), L)``.
     So the operating depth along pass 2 is planned at every tick: at a fixed force the
     depth is ``d = n F_d / K_w`` (``n`` the contact law's exponent, :data:`DEPTH_EXPONENTS`;
     ``K_w = (c + 1) K_map``, the paper's scaling)::
@@ -144,9 +145,6 @@ class MappedFeedForward(PredictiveLockIn):
         #: a motion filter fed pass 1's target samples as they come (no map: pass 1 does not
         #: act on it), the fallback when the primed one finds no heartbeat
         self._pass_one_motion = self.new_motion_filter()
-        #: pass 1's gate restarts in contact: (time, s) (s, m)
-        self._restarts: list[tuple[float, float]] = []
-        self._last_window: float | None = None
 
     def _coming_pass(self, obs) -> int:
         if self._pass_slot is None:
@@ -165,12 +163,6 @@ class MappedFeedForward(PredictiveLockIn):
         a = super().act(obs, info)
         if self.pass_index == 1 and info:
             est = self.estimator
-            # a restart: the window shorter than the step before's, in contact both times
-            window = float(est.window_s) if info["in_contact"] else None
-            if window is not None and self._last_window is not None:
-                if window < self._last_window - 0.5 * self.step_dt:
-                    self._restarts.append((float(info["time"]), float(info["lateral_position"])))
-            self._last_window = window
             self.recorder.add(
                 info["time"],
                 float(est.stiffness) + self.inertia_n_per_m,
@@ -218,10 +210,10 @@ class MappedFeedForward(PredictiveLockIn):
     def _restart_edges(self) -> tuple[np.ndarray, np.ndarray]:
         """Edges from pass 1's gate restarts, paired forward and back
         (:func:`baselines.mapping.restart_edges`), and their standard deviations (m)."""
-        if not self._restarts:
+        t, s = self.recorder.restarts(0.5 * self.step_dt)
+        if not t.size:
             return np.zeros(0), np.zeros(0)
         time_s, path_m = self.recorder.path
-        t, s = np.array(self._restarts).T
         # the probe's speed along the path over the step before each restart, m/s
         h = self.step_dt
         v = (s - np.interp(t - h, time_s, path_m)) / h
