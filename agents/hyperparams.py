@@ -268,13 +268,6 @@ def _check_hyperparams(hp: dict) -> None:
                 f"observe_motion={motion!r}: needs action_mode='gains_ff' "
                 f"(is {hp.get('action_mode')!r})"
             )
-        residual = hp.get("residual", "none")
-        if residual not in ("none", motion):
-            # the features and the residual's base come from one reference per sub-env
-            raise ValueError(
-                f"observe_motion={motion!r}: a residual agent observes its own reference's "
-                f"motion filter (residual={residual!r}: set observe_motion={residual!r})"
-            )
         if hp.get("domain_randomization"):
             raise ValueError(
                 f"observe_motion={motion!r}: not available for domain-randomised agents"

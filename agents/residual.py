@@ -13,7 +13,10 @@ integral.
 A residual agent that also observes its reference's motion filter (``observe_motion`` set to
 its ``residual`` in ``agents.yaml``) trains on :class:`agents.features.VecMotionFeatures` with
 ``residual_scale``: the features and the reference's proposal come from one policy per
-sub-env.
+sub-env. A residual on a reference without a motion filter (the paper's ``adaptive_rls``)
+may observe another reference's (``observe_motion: predictive_ff``): a
+:class:`ResidualVecEnv` over :class:`agents.features.VecMotionFeatures`, whose filters follow
+the sums that ran.
 
 :class:`ResidualEnv` wraps one gymnasium env with its own reference policy, fed from that
 env's observation and info (for users and rl-zoo3). :class:`ResidualVecEnv` is the vectorised
@@ -117,11 +120,14 @@ class ResidualVecEnv(VecEnvWrapper):
 
     Parameters
     ----------
-    venv : BatchedVecEnv or DummyVecEnv
+    venv : BatchedVecEnv or DummyVecEnv, or a VecEnvWrapper of one
         The plain envs: rows of the batched reduced backend (each reference policy built on
         its row, :class:`softcontact_env.backends.rows.RowEnv`: what training uses), or a
         ``DummyVecEnv`` of plain envs (e.g. reduced ``SoftContactEnv``; each reference built
-        on its sub-env).
+        on its sub-env); or those under a wrapper that appends observation columns
+        (:class:`agents.features.VecMotionFeatures` of another reference's motion filter,
+        which then follows the sums that ran): the reference reads the env's own columns
+        (its ``obs_layout``) and ignores the appended ones.
     base : str
         The reference policy.
     scale : float
@@ -134,18 +140,23 @@ class ResidualVecEnv(VecEnvWrapper):
         from baselines.policies import make_policy
         from softcontact_env.backends.rows import RowEnv
 
-        if isinstance(venv, BatchedVecEnv):
-            envs = [RowEnv(venv.sim, i) for i in range(venv.num_envs)]
-        elif isinstance(venv, DummyVecEnv):
-            envs = venv.envs
+        # the plain envs, under the observation wrappers (VecMotionFeatures) if any
+        inner = venv
+        while isinstance(inner, VecEnvWrapper) and not isinstance(inner, ResidualVecEnv):
+            inner = inner.venv
+        if isinstance(inner, BatchedVecEnv):
+            envs = [RowEnv(inner.sim, i) for i in range(inner.num_envs)]
+        elif isinstance(inner, DummyVecEnv):
+            envs = inner.envs
         else:
             raise ValueError(
-                f"venv={type(venv).__name__}: must be a BatchedVecEnv or a DummyVecEnv of plain envs"
+                f"venv={type(venv).__name__}: must be a BatchedVecEnv or a DummyVecEnv of plain "
+                "envs, or a wrapper of one that appends observations (VecMotionFeatures)"
             )
         if not scale > 0:
             raise ValueError(f"residual_scale={scale!r}: must be > 0")
         super().__init__(venv)
-        self._rows = isinstance(venv, BatchedVecEnv)
+        self._rows = isinstance(inner, BatchedVecEnv)
         self.bases = [make_policy(base, env) for env in envs]
         self.scale = float(scale)
         self._batches = share_estimators(self.bases)

@@ -362,7 +362,19 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
 
     venv: VecEnv  # the kinds below, then their wrappers
     motion = run.get("observe_motion", "none")
-    if run["residual"] != "none" and motion != "none":
+    if run["residual"] != "none" and motion not in ("none", run["residual"]):
+        # a residual on one reference (adaptive_rls) that observes another's motion filter:
+        # the filters follow the sums the residual wrapper sends (agents.residual)
+        from agents.features import VecMotionFeatures
+        from agents.residual import ResidualVecEnv
+
+        plain = BatchedVecEnv(
+            run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys
+        )
+        venv = ResidualVecEnv(
+            VecMotionFeatures(plain, motion), run["residual"], run["residual_scale"]
+        )
+    elif run["residual"] != "none" and motion != "none":
         # a residual on the motion reference it observes (hyperparams: the same policy): one
         # reference per row gives both the features and the base action (agents.features)
         from agents.features import VecMotionFeatures

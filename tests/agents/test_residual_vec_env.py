@@ -247,3 +247,69 @@ def test_a_residual_on_its_motion_reference_rolls_out_like_single_envs(zero):
             singles[i], feats[i], infos[i] = o, f, info
             assert bool(dones[i]) == (te or tr)
     assert ended == n
+
+
+@pytest.mark.parametrize("zero", [True, False])
+def test_a_residual_on_the_papers_method_observing_a_motion_filter_rolls_out_like_single_envs(
+    zero,
+):
+    """ResidualVecEnv(adaptive_rls) over VecMotionFeatures(predictive_ff): each row runs
+    clip(a_rls + s a, -1, 1), and its predictive_ff filter follows that sum; equal to single
+    envs with one adaptive_rls and one MotionFeatures shadow each, bit for bit across an
+    auto-reset. With zero actions every row is adaptive_rls alone."""
+    from agents.features import VecMotionFeatures
+    from agents.residual import residual_sum
+    from agents.vec_env import BatchedVecEnv
+    from baselines.policies import make_policy
+    from baselines.scheduling import MotionFeatures
+
+    n, seed, scale = 2, 5, 0.7
+
+    def make():
+        return SoftContactEnv("random_tissue", backend="reduced", action_mode="gains_ff")
+
+    plain = BatchedVecEnv("random_tissue", num_envs=n, action_mode="gains_ff")
+    venv = ResidualVecEnv(VecMotionFeatures(plain, "predictive_ff"), "adaptive_rls", scale)
+    venv.seed(seed)
+    envs = [make() for _ in range(n)]
+    shadows = [MotionFeatures(e) for e in envs]
+    bases = [make_policy("adaptive_rls", e) for e in envs]
+    obs = venv.reset()
+    singles, feats, infos = [], [], []
+    for i, (e, m, b) in enumerate(zip(envs, shadows, bases, strict=True)):
+        o, info = e.reset(seed=seed + i)
+        m.reset(info)
+        b.reset(info)
+        singles.append(o)
+        infos.append(info)
+        feats.append(m(o, info, None))
+    rng = np.random.default_rng(4)
+    steps = envs[0].unwrapped.scenario.task.max_episode_steps
+    ended, moved = 0, 0.0
+    for _ in range(steps + 5):
+        a = np.zeros((n, 4), np.float32) if zero else rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+        for i in range(n):
+            expected = np.concatenate([singles[i], feats[i]]).astype(np.float32)
+            assert obs[i].tobytes() == expected.tobytes()
+        obs, _, dones, vinfos = venv.step(a)
+        for i in range(n):
+            ref = np.asarray(bases[i].act(singles[i], infos[i]), np.float64)
+            total = residual_sum(ref, a[i], scale)
+            if zero:  # the paper's method alone: no feed-forward
+                assert total.tobytes() == ref.tobytes() and ref[3] == 0.0
+            moved = max(moved, abs(float(total[3])))
+            o, _, te, tr, info = envs[i].step(total.astype(np.float32))
+            f = shadows[i](o, info, total.astype(np.float32).astype(np.float64))
+            if te or tr:
+                ended += 1
+                term = vinfos[i]["terminal_observation"]
+                assert term.tobytes() == np.concatenate([o, f]).astype(np.float32).tobytes()
+                o, info = envs[i].reset()
+                shadows[i].reset(info)
+                bases[i].reset(info)
+                f = shadows[i](o, info, None)
+            singles[i], feats[i], infos[i] = o, f, info
+            assert bool(dones[i]) == (te or tr)
+    assert ended == n
+    # the residual did reach the feed-forward coordinate (random actions)
+    assert (moved == 0.0) == zero
