@@ -11,7 +11,7 @@ policies: [fixed, adaptive_rls, adaptive_rls_exp, adaptive_kf, adaptive_lockin, 
 # learned gain-scheduling agents, trained by softcontact-train when their run folder is missing;
 # an agent's runs in the score's interval are its training seeds: 5 (the report marks fewer)
 agents:
-  algos: [ppo, ppo_sched, ppo_ffs, td3, residual_sac_predictive_ff, residual_ppo_predictive_ff]
+  algos: [ppo, ppo_sched, ppo_ffs, td3, residual_ppo_adaptive_rls, residual_ppo_predictive_ff]
   seeds: [0, 1, 2, 3, 4]
   hyperparams: null  # null: the shipped configs/training/agents.yaml
   overrides: {}

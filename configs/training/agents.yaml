@@ -44,6 +44,8 @@ default:
   observe_estimator: none
   # gains_ff agents: with the motion filter's prediction of a motion-compensating reference
   # (predictive_ff, predictive_ff_lockin, adaptive_rls_ff) that follows the agent's actions
+  # (a residual agent's: the sums that ran; equal to its residual, that one reference per
+  # sub-env is both its base and its features)
   observe_motion: none
   eval_freq: 1000
   n_eval_episodes: 8
@@ -275,6 +277,35 @@ residual_ppo_predictive_ff:
   clip_range: 0.2
   ent_coef: 5.0380727944402004e-5
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.295866316718203}
+
+# A residual PPO on the paper's method (adaptive_rls: its gains, no feed-forward) that observes
+# what predictive_ff schedules on (ppo_ffs's inputs: the motion filter's prediction, following
+# the sums that ran, and the RLS estimate): residual RL on the published controller, which has
+# to learn the motion compensation the paper leaves out. One adaptive_rls per row of the
+# batched backend (agents.residual.ResidualVecEnv over agents.features.VecMotionFeatures);
+# with its zeroed output layer it starts as adaptive_rls bit for bit. learning_rate, gamma,
+# gae_lambda, n_epochs, clip_range, ent_coef, log_std_init and net_arch are ppo_ffs's study's
+# (same inputs, same action); residual_scale 1: the feed-forward coordinate needs the whole
+# range, which adaptive_rls leaves at 0.
+residual_ppo_adaptive_rls:
+  algo: ppo
+  action_mode: gains_ff
+  residual: adaptive_rls
+  residual_scale: 1.0
+  observe_motion: predictive_ff
+  observe_estimator: rls
+  n_envs: 256
+  total_timesteps: 614400
+  eval_freq: 300
+  n_steps: 64
+  batch_size: 2048
+  learning_rate: 5.573493145296228e-4
+  gamma: 0.9915532303587711
+  gae_lambda: 0.9957956745464952
+  n_epochs: 1
+  clip_range: 0.2
+  ent_coef: 2.7127325644838573e-6
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.549565077145642}
 
 residual_sac_adaptive_rls:
   algo: sac

@@ -53,6 +53,8 @@ def _episode_return(policy_fn, env, seed):
         ("residual_sac_predictive_ff", OFF_POLICY),
         # a residual on the motion reference it observes: one policy gives both
         ("residual_ppo_predictive_ff", ON_POLICY),
+        # a residual on the paper's method that observes predictive_ff's motion filter
+        ("residual_ppo_adaptive_rls", ON_POLICY),
         ("sac_dr", OFF_POLICY),  # trained on randomised scenarios, evaluated on the nominal
     ],
 )
