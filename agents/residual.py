@@ -140,9 +140,24 @@ class ResidualVecEnv(VecEnvWrapper):
         from baselines.policies import make_policy
         from softcontact_env.backends.rows import RowEnv
 
-        # the plain envs, under the observation wrappers (VecMotionFeatures) if any
+        from agents.features import VecMotionFeatures, VecSchedulingFeatures
+
+        # the plain envs, under the wrappers that only append observation columns, if any
+        # (a normalising or stacking wrapper would change the columns the reference reads)
         inner = venv
-        while isinstance(inner, VecEnvWrapper) and not isinstance(inner, ResidualVecEnv):
+        while isinstance(inner, VecEnvWrapper):
+            if not isinstance(inner, (VecMotionFeatures, VecSchedulingFeatures)):
+                raise ValueError(
+                    f"venv={type(inner).__name__}: a ResidualVecEnv goes under VecNormalize, "
+                    "VecFrameStack and VecMonitor, over the plain envs or a wrapper that "
+                    "appends observations (VecMotionFeatures, VecSchedulingFeatures)"
+                )
+            if getattr(inner, "residual_scale", None) is not None:
+                raise ValueError(
+                    f"residual_scale={inner.residual_scale!r}: this VecMotionFeatures already "
+                    "adds a residual to its own reference; a ResidualVecEnv over it would add "
+                    "a second one"
+                )
             inner = inner.venv
         if isinstance(inner, BatchedVecEnv):
             envs = [RowEnv(inner.sim, i) for i in range(inner.num_envs)]
@@ -150,9 +165,11 @@ class ResidualVecEnv(VecEnvWrapper):
             envs = inner.envs
         else:
             raise ValueError(
-                f"venv={type(venv).__name__}: must be a BatchedVecEnv or a DummyVecEnv of plain "
-                "envs, or a wrapper of one that appends observations (VecMotionFeatures)"
+                f"venv={type(inner).__name__}: must be a BatchedVecEnv or a DummyVecEnv of "
+                "plain envs, or a wrapper of one that appends observations (VecMotionFeatures)"
             )
+        #: the plain envs' VecEnv (its reset infos are the episodes'; a wrapper's stay empty)
+        self._plain = inner
         if not scale > 0:
             raise ValueError(f"residual_scale={scale!r}: must be > 0")
         super().__init__(venv)
@@ -170,7 +187,7 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
-        self.reset_infos = self.venv.reset_infos
+        self.reset_infos = self._plain.reset_infos
         for base, info in zip(self.bases, self.reset_infos, strict=True):
             # (a RowEnv gives its policy the row's tissue; a single env's reset info)
             base.reset(None if self._rows else info)
@@ -193,7 +210,7 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
-        self.reset_infos = self.venv.reset_infos
+        self.reset_infos = self._plain.reset_infos
         self._infos = list(infos)
         for i in np.flatnonzero(dones):
             # auto-reset: obs[i] is the reset observation, the reference starts over

@@ -59,6 +59,12 @@ def main(argv: list[str] | None = None) -> int:
         hp = T.load_hyperparams(args.algo, None, overrides, args.budget)
         if hp["residual"] == "none":
             raise ValueError(f"--algo={args.algo!r}: not a residual agent")
+        if hp.get("observe_motion", "none") != "none":
+            # both paths would train the same ResidualVecEnv / VecMotionFeatures
+            raise ValueError(
+                f"--algo={args.algo!r}: observes a motion filter "
+                f"(observe_motion={hp['observe_motion']!r}), which only the batched path runs"
+            )
         seconds = {}
         with tempfile.TemporaryDirectory() as tmp:
             outs = {}

@@ -351,7 +351,8 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     policy per sub-env, their RLS estimators stepped as one batch; with ``observe_motion``, a
     :class:`agents.features.VecMotionFeatures` over the batched reduced backend (a residual
     agent that observes its reference: with ``residual_scale``, the same reference acting as
-    its base); the scheduling features
+    its base; one that observes another reference's filter: a ``ResidualVecEnv`` over it, the
+    filters following the sums that ran); the scheduling features
     (``observe_estimator``: :class:`agents.features.VecSchedulingFeatures`); ``VecMonitor``; ``VecFrameStack`` of the last
     ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
     ``domain_randomization``, a ``DummyVecEnv`` of :class:`agents.randomization.DomainRandomizedEnv`

@@ -44,8 +44,9 @@ default:
   observe_estimator: none
   # gains_ff agents: with the motion filter's prediction of a motion-compensating reference
   # (predictive_ff, predictive_ff_lockin, adaptive_rls_ff) that follows the agent's actions
-  # (a residual agent's: the sums that ran; equal to its residual, that one reference per
-  # sub-env is both its base and its features)
+  # (a residual agent's: the sums that ran; equal to its residual, one reference per sub-env
+  # is both its base and its features; another reference, e.g. predictive_ff's filter under
+  # a residual on adaptive_rls, runs beside the base)
   observe_motion: none
   eval_freq: 1000
   n_eval_episodes: 8

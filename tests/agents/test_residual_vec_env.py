@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 import yaml
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import agents.train
 from agents.residual import ResidualEnv, ResidualVecEnv
@@ -95,8 +95,26 @@ def test_residual_vec_env_refuses_bad_input():
     mk = lambda: SoftContactEnv("cardiac", backend="reduced")  # noqa: E731
     with pytest.raises(ValueError, match="residual_scale"):
         ResidualVecEnv(DummyVecEnv([mk]), "adaptive_rls", 0.0)
-    with pytest.raises(ValueError, match="BatchedVecEnv or a DummyVecEnv"):
+    with pytest.raises(ValueError, match="venv=ResidualVecEnv: a ResidualVecEnv goes under"):
         ResidualVecEnv(ResidualVecEnv(DummyVecEnv([mk]), "adaptive_rls"), "adaptive_rls")
+    # a normalising wrapper would feed the reference normalised samples
+    with pytest.raises(ValueError, match="venv=VecNormalize"):
+        ResidualVecEnv(VecNormalize(DummyVecEnv([mk])), "adaptive_rls")
+    with pytest.raises(ValueError, match="venv=_NotAVecEnv: must be a BatchedVecEnv or a DummyVecEnv"):
+        ResidualVecEnv(_NotAVecEnv(), "adaptive_rls")
+
+
+class _NotAVecEnv:
+    """Neither a wrapper nor one of the plain vector envs."""
+
+
+def test_residual_vec_env_refuses_a_second_residual():
+    from agents.features import VecMotionFeatures
+
+    mk = lambda: SoftContactEnv("cardiac", backend="reduced", action_mode="gains_ff")  # noqa: E731
+    twice = VecMotionFeatures(DummyVecEnv([mk]), "predictive_ff", residual_scale=0.5)
+    with pytest.raises(ValueError, match=r"residual_scale=0\.5: this VecMotionFeatures already"):
+        ResidualVecEnv(twice, "adaptive_rls")
 
 
 def _short_scenario(tmp_path, duration_s: float) -> str:
@@ -156,6 +174,12 @@ def test_residual_timing_refuses_an_agent_without_a_reference(capsys):
     assert main(["--algo", "sac"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["agents.residual_timing: --algo='sac': not a residual agent"]
+    assert main(["--algo", "residual_ppo_adaptive_rls"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        "agents.residual_timing: --algo='residual_ppo_adaptive_rls': observes a motion filter "
+        "(observe_motion='predictive_ff'), which only the batched path runs"
+    ]
 
 
 def test_a_predictive_reference_under_a_residual_follows_the_sum_that_ran():
@@ -291,14 +315,17 @@ def test_a_residual_on_the_papers_method_observing_a_motion_filter_rolls_out_lik
         for i in range(n):
             expected = np.concatenate([singles[i], feats[i]]).astype(np.float32)
             assert obs[i].tobytes() == expected.tobytes()
-        obs, _, dones, vinfos = venv.step(a)
+        obs, rewards, dones, vinfos = venv.step(a)
         for i in range(n):
             ref = np.asarray(bases[i].act(singles[i], infos[i]), np.float64)
             total = residual_sum(ref, a[i], scale)
             if zero:  # the paper's method alone: no feed-forward
                 assert total.tobytes() == ref.tobytes() and ref[3] == 0.0
-            moved = max(moved, abs(float(total[3])))
-            o, _, te, tr, info = envs[i].step(total.astype(np.float32))
+            o, r, te, tr, info = envs[i].step(total.astype(np.float32))
+            assert np.float32(r) == np.float32(rewards[i])
+            if not (te or tr):  # what the wrapper sent (None again after an auto-reset)
+                assert np.asarray(venv._sent[i]).tobytes() == total.tobytes()
+                moved = max(moved, abs(float(venv._sent[i][3])))
             f = shadows[i](o, info, total.astype(np.float32).astype(np.float64))
             if te or tr:
                 ended += 1
@@ -311,5 +338,5 @@ def test_a_residual_on_the_papers_method_observing_a_motion_filter_rolls_out_lik
             singles[i], feats[i], infos[i] = o, f, info
             assert bool(dones[i]) == (te or tr)
     assert ended == n
-    # the residual did reach the feed-forward coordinate (random actions)
+    # what the wrapper sent reached the feed-forward coordinate (random actions only)
     assert (moved == 0.0) == zero
