@@ -135,12 +135,11 @@ class ResidualVecEnv(VecEnvWrapper):
     """
 
     def __init__(self, venv, base: str, scale: float = 1.0):
+        from agents.features import VecMotionFeatures, VecSchedulingFeatures
         from agents.vec_env import BatchedVecEnv
         from baselines.estimators import share_estimators
         from baselines.policies import make_policy
         from softcontact_env.backends.rows import RowEnv
-
-        from agents.features import VecMotionFeatures, VecSchedulingFeatures
 
         # the plain envs, under the wrappers that only append observation columns, if any
         # (a normalising or stacking wrapper would change the columns the reference reads)

@@ -100,7 +100,9 @@ def test_residual_vec_env_refuses_bad_input():
     # a normalising wrapper would feed the reference normalised samples
     with pytest.raises(ValueError, match="venv=VecNormalize"):
         ResidualVecEnv(VecNormalize(DummyVecEnv([mk])), "adaptive_rls")
-    with pytest.raises(ValueError, match="venv=_NotAVecEnv: must be a BatchedVecEnv or a DummyVecEnv"):
+    with pytest.raises(
+        ValueError, match="venv=_NotAVecEnv: must be a BatchedVecEnv or a DummyVecEnv"
+    ):
         ResidualVecEnv(_NotAVecEnv(), "adaptive_rls")
 
 
