@@ -28,6 +28,8 @@ def force_metrics(
     * ``rmse_n``: RMS error after first contact + ``settle_s`` (the approach transient left
       out); ``rmse_all_n``: RMS error from first contact;
     * ``mae_n``: mean absolute error over the same window as ``rmse_n``;
+    * ``mean_error_n``: mean signed error ``F - F_d`` over that window: a steady bias
+      (negative: the force sits below the set point);
     * ``max_overshoot_n``: ``max(F) - F_d`` after first contact (0 if never above);
     * ``time_in_band``: fraction of the ``rmse_n`` window within +/-10 % of ``F_d``;
     * ``ripple_n``: RMS of the force above ``ripple_hz`` (zero-phase 4th-order Butterworth
@@ -36,7 +38,8 @@ def force_metrics(
     * ``first_contact_s``: time of the first tick with force (NaN if never).
 
     An episode that never touches has no contact window: its ``rmse_n``, ``rmse_all_n`` and
-    ``mae_n`` are ``F_d`` (the error of its zero force at every tick), its overshoot 0.
+    ``mae_n`` are ``F_d`` (the error of its zero force at every tick), its ``mean_error_n``
+    ``-F_d``, its overshoot 0.
     """
     f = np.asarray(force_n, dtype=float)
     contact = np.flatnonzero(f > 0)
@@ -50,6 +53,7 @@ def force_metrics(
             "rmse_n": fd,
             "rmse_all_n": fd,
             "mae_n": fd,
+            "mean_error_n": -float(desired_n),
             "max_overshoot_n": 0.0,
             "time_in_band": 0.0,
             "ripple_n": nan,
@@ -63,6 +67,7 @@ def force_metrics(
         "rmse_n": float(np.sqrt(np.mean(err**2))),
         "rmse_all_n": float(np.sqrt(np.mean(err_all**2))),
         "mae_n": float(np.mean(np.abs(err))),
+        "mean_error_n": float(np.mean(err)),
         "max_overshoot_n": float(max(0.0, err_all.max())),
         "time_in_band": float(np.mean(np.abs(err) <= 0.1 * desired_n)),
         "ripple_n": _ripple(f[k1:], dt_s, ripple_hz),
