@@ -348,7 +348,8 @@ def test_a_leaderboard_cell_row_of_mapped_ff_equals_softcontact_evals():
 
     (row,) = _run_batched([EpisodeTask("mapped_ff", "static_cubes", "reduced", 0, None, TWO)])
     (ev,), _ = evaluate(PolicyEntry("mapped_ff"), "static_cubes", "reduced", [0], dict(TWO))
-    keys = [k for k in ev if k not in ("seed", "kind", "rmse_all_n")]
+    # (the episode's own metrics that the leaderboard's rows do not record)
+    keys = [k for k in ev if k not in ("seed", "kind", "rmse_all_n", "mean_error_n")]
     assert set(POLICY_METRICS) <= set(keys)
     _same(row, ev, keys)
     assert ev["map_edges"] >= 1 and ev["rmse_n"] < 1.0
