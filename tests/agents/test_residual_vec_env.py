@@ -214,6 +214,20 @@ def test_a_predictive_reference_under_a_residual_follows_the_sum_that_ran():
     assert max(errors) < 1e-4, max(errors)
 
 
+def _reset_singles(envs, shadows, policies, seed: int):
+    """Reset each single env (seed + i, as the vector env's rows), its MotionFeatures shadow
+    and its policy; returns the observations, the shadows' features and the infos."""
+    singles, feats, infos = [], [], []
+    for i, (e, m, p) in enumerate(zip(envs, shadows, policies, strict=True)):
+        o, info = e.reset(seed=seed + i)
+        m.reset(info)
+        p.reset(info)
+        singles.append(o)
+        infos.append(info)
+        feats.append(m(o, info, None))
+    return singles, feats, infos
+
+
 @pytest.mark.parametrize("zero", [True, False])
 def test_a_residual_on_its_motion_reference_rolls_out_like_single_envs(zero):
     """VecMotionFeatures with residual_scale: rows of the batched backend run
@@ -238,14 +252,7 @@ def test_a_residual_on_its_motion_reference_rolls_out_like_single_envs(zero):
     shadows = [MotionFeatures(e) for e in envs]
     alone = [make_policy("predictive_ff", e) for e in envs]  # the base on its own
     obs = venv.reset()
-    singles, feats, infos = [], [], []
-    for i, (e, m, p) in enumerate(zip(envs, shadows, alone, strict=True)):
-        o, info = e.reset(seed=seed + i)
-        m.reset(info)
-        p.reset(info)
-        singles.append(o)
-        infos.append(info)
-        feats.append(m(o, info, None))
+    singles, feats, infos = _reset_singles(envs, shadows, alone, seed)
     rng = np.random.default_rng(2)
     steps = envs[0].unwrapped.scenario.task.max_episode_steps
     ended = 0
@@ -301,14 +308,7 @@ def test_a_residual_on_the_papers_method_observing_a_motion_filter_rolls_out_lik
     shadows = [MotionFeatures(e) for e in envs]
     bases = [make_policy("adaptive_rls", e) for e in envs]
     obs = venv.reset()
-    singles, feats, infos = [], [], []
-    for i, (e, m, b) in enumerate(zip(envs, shadows, bases, strict=True)):
-        o, info = e.reset(seed=seed + i)
-        m.reset(info)
-        b.reset(info)
-        singles.append(o)
-        infos.append(info)
-        feats.append(m(o, info, None))
+    singles, feats, infos = _reset_singles(envs, shadows, bases, seed)
     rng = np.random.default_rng(4)
     steps = envs[0].unwrapped.scenario.task.max_episode_steps
     ended, moved = 0, 0.0
