@@ -98,6 +98,7 @@ def _violations():
     return upward, private
 
 
+@pytest.mark.slow
 def test_no_import_runs_upwards():
     upward, _ = _violations()
     assert not upward, "\n".join(upward)

@@ -41,6 +41,7 @@ def _plain_sb3_eval(run, seed0):
     return mean
 
 
+@pytest.mark.slow
 def test_final_eval_return_equals_plain_sb3_evaluate_policy_on_the_saved_seeds(ppo_run):
     info = json.loads((ppo_run / "train.json").read_text())
     seeds = info["eval_seeds"]

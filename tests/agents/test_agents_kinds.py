@@ -47,14 +47,15 @@ def _episode_return(policy_fn, env, seed):
 @pytest.mark.parametrize(
     "agent,sets",
     [
-        ("tqc", OFF_POLICY),
-        ("recurrent_ppo", ON_POLICY),
+        # the heavier kinds (2-5 s each) run in the slow tier
+        pytest.param("tqc", OFF_POLICY, marks=pytest.mark.slow),
+        pytest.param("recurrent_ppo", ON_POLICY, marks=pytest.mark.slow),
         ("sac_stack4", OFF_POLICY),
-        ("residual_sac_predictive_ff", OFF_POLICY),
+        pytest.param("residual_sac_predictive_ff", OFF_POLICY, marks=pytest.mark.slow),
         # a residual on the motion reference it observes: one policy gives both
-        ("residual_ppo_predictive_ff", ON_POLICY),
+        pytest.param("residual_ppo_predictive_ff", ON_POLICY, marks=pytest.mark.slow),
         # a residual on the paper's method that observes predictive_ff's motion filter
-        ("residual_ppo_adaptive_rls", ON_POLICY),
+        pytest.param("residual_ppo_adaptive_rls", ON_POLICY, marks=pytest.mark.slow),
         ("sac_dr", OFF_POLICY),  # trained on randomised scenarios, evaluated on the nominal
     ],
 )

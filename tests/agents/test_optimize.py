@@ -129,6 +129,7 @@ class AlwaysPrune(optuna.pruners.BasePruner):
         return True
 
 
+@pytest.mark.slow
 def test_a_pruned_trial_stops_training_and_is_recorded_as_pruned(tmp_path):
     args = OptimizeArgs("ppo", 1, 256, n_evaluations=2, study_out=tmp_path, overrides=TINY)
     result = optimize(args, pruner=AlwaysPrune())

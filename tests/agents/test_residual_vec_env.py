@@ -128,6 +128,7 @@ def _short_scenario(tmp_path, duration_s: float) -> str:
     return str(path)
 
 
+@pytest.mark.slow
 def test_residual_training_on_the_vec_env_gives_the_former_model_bit_for_bit(tmp_path, monkeypatch):
     import torch
     from stable_baselines3 import SAC

@@ -68,7 +68,11 @@ def _assert_identical(fast, slow):
 
 
 @pytest.mark.parametrize("mode", ["gains", "gains_ff"])
-@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize(
+    # random_tissue's three seeds (3-4 s a mode) run in the slow tier
+    "scenario",
+    [s if s != "random_tissue" else pytest.param(s, marks=pytest.mark.slow) for s in SCENARIOS],
+)
 def test_single_reduced_env_fast_path_equals_the_batched_loop_bit_for_bit(scenario, mode):
     seeds = [0, 7, 1_000_003] if scenario == "random_tissue" else [0]
     ends = set()

@@ -214,6 +214,7 @@ def _bounded(ratio: float) -> bool:
     return (not info["unsafe"]) and np.std(f[-2000:]) < 0.2
 
 
+@pytest.mark.slow
 def test_margins_agree_with_the_reduced_backend_in_time():
     model = LoopModel()
     kp, ki = critically_damped_gains(model)
@@ -373,10 +374,10 @@ def test_balanced_j_adapts_faster_than_identity_after_a_stiffness_step():
     assert identity > 2 * balanced  # J = I: still off by more than 1 % a second later
 
 
-# cardiac (~47 s) runs with `make test-slow`: make test stays under 10 minutes on 2 cores
-@pytest.mark.parametrize(
-    "scenario", ["pulsating_membrane", pytest.param("cardiac", marks=pytest.mark.slow)]
-)
+# whole episodes of both (3-6 s and ~47 s): `make test-slow` runs them, so that `make test`
+# stays under 3 minutes on 2 cores
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["pulsating_membrane", "cardiac"])
 def test_adaptive_rls_ff_feed_forward_beats_no_feed_forward(scenario, capsys):
     """The feed-forward adaptive_rls_ff commands is closer to the velocity of the target it
     must follow (at the command's arrival) than no feed-forward at all, correlates with it,

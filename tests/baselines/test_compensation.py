@@ -217,6 +217,7 @@ def test_probability_of_improvement_is_rliables_bit_for_bit():
         assert got == expected and type(got) is type(expected), (x, y, got, expected)
 
 
+@pytest.mark.slow
 def test_error_budget_switches_each_cause_off_with_the_overrides_it_names():
     rows = error_budget(
         "adaptive_rls",

@@ -105,6 +105,7 @@ def _noisy_calibration(draws: int, correlated: bool, seed: int = 7) -> list[floa
     return out
 
 
+@pytest.mark.slow
 def test_the_band_covers_the_truth_on_noisy_samples():
     cover = _noisy_calibration(draws=3, correlated=False)
     assert 0.85 <= np.mean(cover) <= 1.0
@@ -118,6 +119,7 @@ def test_the_band_covers_the_truth_at_its_stated_rate(correlated):
     assert 0.90 <= np.mean(cover) <= 0.99, np.round(cover, 3)
 
 
+@pytest.mark.slow
 def test_a_second_pass_narrows_the_edges():
     rng = np.random.default_rng(3)
     s = np.linspace(0.0, LENGTH, 141)
@@ -162,6 +164,7 @@ def _smooth_against_plain(seed: int) -> dict[str, tuple]:
     return out
 
 
+@pytest.mark.slow
 def test_the_smooth_part_maps_a_field_the_patches_cannot():
     # the patches alone make a staircase of it (8 edges); the BIC picks the smooth part, no
     # edge, which follows it
@@ -186,6 +189,7 @@ def test_the_smooth_part_maps_smooth_fields_over_seeds():
     assert 0.85 <= np.mean([r["smooth"][2] for r in runs]) <= 1.0
 
 
+@pytest.mark.slow
 def test_the_reml_gradient_is_the_likelihoods():
     # the analytic gradient the noise's fit descends (R&W eq. 5.9 with REML's projection)
     # against central differences, for all five parameters, windowed samples, two passes
@@ -207,6 +211,7 @@ def test_the_reml_gradient_is_the_likelihoods():
     np.testing.assert_allclose(grad, numeric, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_the_smooth_part_leaves_sharp_edges_to_the_patches():
     # the step field there and back with 3 % noise: the edges are still found, where they are
     rng = np.random.default_rng(6)
@@ -255,6 +260,7 @@ def test_restart_edges_solve_out_the_detection_lag():
         restart_edges([0.01], [0.01], 0.0, 0.01, step_s=0.02)
 
 
+@pytest.mark.slow
 def test_an_edge_hint_places_an_edge_the_samples_leave_in_a_gap():
     # no sample within 1.5 mm of the first edge (the lock-in's restart gap): the samples
     # leave it anywhere in the gap; a hint of 0.1 mm puts it there
@@ -373,6 +379,7 @@ def test_map_study_on_one_static_cubes_episode():
     assert out["edge_error_mm"] < 1.5
 
 
+@pytest.mark.slow
 def test_the_bic_search_stops_early_with_the_same_map(monkeypatch):
     # a step field with two edges: patience 3 stops after 5 edges, and picks what fitting
     # every number up to max_edges picks

@@ -30,6 +30,7 @@ def _episode(scenario="static_cubes", policy="adaptive_rls", seed=0, overrides=T
     return env, steps, m
 
 
+@pytest.mark.slow
 def test_the_path_runs_forward_back_then_forward_again():
     env, steps, _ = _episode()
     sim = env.unwrapped.sim
@@ -58,6 +59,7 @@ def test_the_path_runs_forward_back_then_forward_again():
     assert len(steps) < t.max_episode_steps
 
 
+@pytest.mark.slow
 def test_the_observation_and_info_say_which_pass_runs():
     env, steps, _ = _episode()
     sim = env.unwrapped.sim
@@ -74,6 +76,7 @@ def test_the_observation_and_info_say_which_pass_runs():
     assert env.observation_space.contains(steps[-1]["obs"])
 
 
+@pytest.mark.slow
 def test_pass_two_is_scored_like_a_single_pass_episode_that_starts_there():
     # the metric window and the reward see pass 2 only: its metrics are force_metrics of
     # pass 2's trace alone (its first contact the pass's start), its tracking reward the
@@ -134,6 +137,7 @@ def test_two_passes_run_on_the_batched_loop_only():
             SoftContactEnv("static_cubes", backend="reduced", overrides=TWO, step_path=path)
 
 
+@pytest.mark.slow
 def test_a_vector_env_ends_each_sub_env_at_its_own_pass_two():
     # random_tissue: each sub-env its own tissue and motion, so its own first contact and
     # pass 2; each is truncated duration_s after its own pass 2's start

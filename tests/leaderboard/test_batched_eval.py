@@ -456,6 +456,7 @@ def test_run_tasks_batched_equals_one_at_a_time():
     assert not batchable(arm) and cells([*tasks, arm])[-1] == [5]
 
 
+@pytest.mark.slow
 def test_run_cell_rows_of_a_trained_agent_equal_run_episode_rows(tmp_path):
     # a residual agent, briefly trained: one LearnedPolicy per sub-env, its reference
     # policy's RLS estimators in one RowBatch

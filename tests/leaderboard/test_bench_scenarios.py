@@ -70,6 +70,7 @@ def _only_reduced(my_tissue):
     return path
 
 
+@pytest.mark.slow
 def test_bench_ranks_on_a_scenario_file_without_a_config(my_tissue, tmp_path):
     out = tmp_path / "lb"
     argv = ["--config", "quick", "--scenario", str(my_tissue), "--policy", "adaptive_rls_ff"]

@@ -99,6 +99,7 @@ def test_eval_user_errors_are_one_line_exit_2(extra, message, tmp_path, capsys):
     assert not (tmp_path / "summary.json").exists()
 
 
+@pytest.mark.slow
 def test_eval_user_error_as_a_process_is_one_line_exit_2(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "leaderboard.evaluate", "--policy", "nope", "--out", str(tmp_path)],

@@ -102,6 +102,7 @@ def test_probability_of_improvement_of_seeds_is_against_the_references_episode_m
     assert (agg["mine"]["runs"], agg["mine"]["runs_are"]) == (4, "episodes")
 
 
+@pytest.mark.slow
 def test_reference_entries_do_not_depend_on_the_agents_beside_them():
     rng = np.random.default_rng(0)
     refs = []
@@ -183,6 +184,7 @@ def test_score_matrix_of_rows_read_back_from_disk_is_the_same():
     assert m.tolist() == score_matrix(rows, "mine", "reduced", SCENARIOS).tolist()
 
 
+@pytest.mark.slow
 def test_aggregate_scores_intervals_are_2000_bootstrap_replications():
     # the leaderboard's intervals: 2 000 replications (score.py, the report's tables)
     rng = np.random.default_rng(6)

@@ -181,6 +181,7 @@ def _track_rows(with_map: bool) -> list[dict]:
     return rows
 
 
+@pytest.mark.slow
 def test_the_report_names_the_score_low():
     default = _report(_cfg(), _track_rows(False))
     assert "`100 (RMSE_fixed - RMSE) / (RMSE_fixed - RMSE_clairvoyant)`" in default
@@ -198,6 +199,7 @@ def test_the_report_names_the_score_low():
     assert "| 0 [0, 0] | – |" in line
 
 
+@pytest.mark.slow
 def test_the_robustness_text_and_score_axis_name_the_score_low(tmp_path, monkeypatch):
     table = {
         "splits": ["x"],
@@ -319,6 +321,7 @@ def test_a_policy_reporting_episode_metrics_steps_an_env_per_row():
     rows.close()
 
 
+@pytest.mark.slow
 def test_a_batched_two_pass_cell_scores_pass_two_as_run_episode_does():
     # k_hat_error's window starts at pass 2's first contact, not pass 1's
     tasks = [
@@ -332,6 +335,7 @@ def test_a_batched_two_pass_cell_scores_pass_two_as_run_episode_does():
         _same(row, single, [c for c in single if c != "wall_s"])
 
 
+@pytest.mark.slow
 def test_a_two_pass_cell_row_of_mapped_ff_equals_run_episodes_with_its_map():
     task = EpisodeTask("mapped_ff", "static_cubes", "reduced", 0, None, SHORT_TWO, 0.5)
     (row,) = _run_batched([task])

@@ -16,6 +16,7 @@ RATE_HZ, BREATH_HZ = 1.2, 0.25
 HOUR_S = 3600.0
 
 
+@pytest.mark.slow
 def test_rr_process_has_the_configured_mean_spread_and_spectrum():
     sd, ratio = 0.04, 0.5
     s = beat_schedule(

@@ -13,6 +13,7 @@ from baselines.studies import repro
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.slow
 def test_repro_quick_writes_every_table(tmp_path):
     assert repro.main(["--quick", "--trials", "1", "--out", str(tmp_path)]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -51,6 +52,8 @@ def test_update_docs_replaces_only_the_block(tmp_path):
         repro.update_docs(bad, "x")
 
 
+# four processes of 2-4 s each (their imports): the slow tier
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args",
     [
@@ -66,6 +69,7 @@ def test_user_errors_print_one_line_and_exit_non_zero(args, tmp_path):
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
 
 
+@pytest.mark.slow
 def test_perf_prints_json_lines():
     proc = subprocess.run(
         [sys.executable, "-m", "softcontact_env.tools.perf", "core", "--seconds", "0.05"],
@@ -80,6 +84,7 @@ def test_perf_prints_json_lines():
     assert all(set(r) >= {"name", "value", "unit", "N"} for r in rows)
 
 
+@pytest.mark.slow
 def test_wheel_ships_the_configs(tmp_path):
     proc = subprocess.run(
         [

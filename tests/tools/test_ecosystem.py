@@ -62,6 +62,7 @@ def test_pybullet_advertises_human_only_with_a_display(monkeypatch):
         env.close()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="X11 display rule")
 def test_pybullet_human_without_display_raises_before_connecting():
     # in a child process: were PyBullet to try its GUI, it would end that process, not pytest
@@ -184,6 +185,7 @@ def test_native_vector_env_info_has_the_sync_vector_env_structure():
     assert (n_info["time"] == 0.0).all()  # step 6 is the autoreset after 5 steps
 
 
+@pytest.mark.slow
 def test_minari_dataset_records_and_reloads(tmp_path, monkeypatch):
     minari = pytest.importorskip("minari")
     pytest.importorskip("jax")  # minari[create]
@@ -284,6 +286,7 @@ def test_zoo_shim_refuses_an_unknown_script(capsys):
     assert "script='plot'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_record_video_wrapper_writes_an_mp4(tmp_path, monkeypatch):
     pytest.importorskip("moviepy")
     monkeypatch.delenv("DISPLAY", raising=False)
@@ -346,6 +349,7 @@ def _repo_text_files():
             yield root, rel, path.read_text(errors="replace")
 
 
+@pytest.mark.slow
 def test_the_repository_is_self_contained():
     import re
 

@@ -113,6 +113,7 @@ def test_the_train_figure_quick_on_tiny_settings(tmp_path, capsys):
         bench_train(quick=True, hyperparams=str(path), n_envs=(0,))
 
 
+@pytest.mark.slow
 def test_perf_module_imports_no_agents():
     # the layers: perf finds the plugin by name; importing it must not bring agents in
     code = "import sys, softcontact_env.perf; print('agents' in sys.modules)"
