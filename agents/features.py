@@ -112,8 +112,9 @@ class VecMotionFeatures(VecEnvWrapper):
 
     Parameters
     ----------
-    venv : BatchedVecEnv or DummyVecEnv
-        The plain envs.
+    venv : BatchedVecEnv, RandomizedBatchedVecEnv or DummyVecEnv
+        The plain envs (a ``RandomizedBatchedVecEnv``'s references are told its nominal
+        scenario, not their group's draw).
     reference : str
         ``predictive_ff`` (default), ``predictive_ff_lockin`` or ``adaptive_rls_ff``.
     batch_estimators : bool
@@ -136,7 +137,7 @@ class VecMotionFeatures(VecEnvWrapper):
     ):
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        from agents.vec_env import BatchedVecEnv
+        from agents.vec_env import BatchedVecEnv, RandomizedBatchedVecEnv
         from baselines.estimators import RowBatch, share_estimators
         from softcontact_env.backends.rows import RowEnv
 
@@ -144,12 +145,18 @@ class VecMotionFeatures(VecEnvWrapper):
         if isinstance(venv, BatchedVecEnv):
             envs = [RowEnv(venv.sim, i) for i in range(venv.num_envs)]
             self._batched_env = True
+        elif isinstance(venv, RandomizedBatchedVecEnv):
+            # the rows of every group's backend, the references told the nominal scenario
+            nominal = venv.scenario
+            envs = [RowEnv(s, i, nominal) for s in venv.sims for i in range(s.n_envs)]
+            self._batched_env = True
         elif isinstance(venv, DummyVecEnv):
             envs = venv.envs
             self._batched_env = False
         else:
             raise ValueError(
-                f"venv={type(venv).__name__}: must be a BatchedVecEnv or a DummyVecEnv of plain envs"
+                f"venv={type(venv).__name__}: must be a BatchedVecEnv, a "
+                "RandomizedBatchedVecEnv or a DummyVecEnv of plain envs"
             )
         self.motion = [MotionFeatures(env, reference) for env in envs]
         policies = [m.policy for m in self.motion]

@@ -39,6 +39,7 @@ MOTION_REFERENCES = ("predictive_ff", "predictive_ff_lockin", "adaptive_rls_ff")
 RUN_KEYS = (
     "algo",
     "domain_randomization",
+    "domain_randomization_groups",
     "frame_stack",
     "residual",
     "residual_scale",
@@ -141,6 +142,7 @@ class HyperparamBlock:
     residual: str | None = None
     residual_scale: float | None = None
     domain_randomization: dict[str, dict[str, list[float]]] | None = None
+    domain_randomization_groups: int | None = None
     action_noise_std: float | None = None
     observe_estimator: str | None = None
     observe_motion: str | None = None
@@ -257,6 +259,17 @@ def _check_hyperparams(hp: dict) -> None:
             raise ValueError(
                 f"observe_estimator={est!r}: must be 'none' or one of {ESTIMATORS_OBSERVED}"
             )
+    groups = hp.get("domain_randomization_groups")
+    if groups is not None:
+        if isinstance(groups, bool) or not isinstance(groups, int) or groups < 1:
+            raise ValueError(f"domain_randomization_groups={groups!r}: must be an int >= 1")
+        if not hp.get("domain_randomization"):
+            raise ValueError(
+                f"domain_randomization_groups={groups}: needs domain_randomization ranges"
+            )
+        n_envs = hp.get("n_envs")
+        if isinstance(n_envs, int) and n_envs % groups:
+            raise ValueError(f"domain_randomization_groups={groups}: must divide n_envs={n_envs}")
     motion = hp.get("observe_motion", "none")
     if motion != "none":
         if motion not in MOTION_REFERENCES:
@@ -268,9 +281,10 @@ def _check_hyperparams(hp: dict) -> None:
                 f"observe_motion={motion!r}: needs action_mode='gains_ff' "
                 f"(is {hp.get('action_mode')!r})"
             )
-        if hp.get("domain_randomization"):
+        if hp.get("domain_randomization") and not hp.get("domain_randomization_groups"):
             raise ValueError(
-                f"observe_motion={motion!r}: not available for domain-randomised agents"
+                f"observe_motion={motion!r}: domain randomisation with a motion filter needs "
+                "domain_randomization_groups (the batched form)"
             )
     if hp.get("domain_randomization"):
         from agents.randomization import check_ranges

@@ -213,8 +213,10 @@ def build_run(
     n_eval = run["n_eval_episodes"]
     seeds = validation_seeds(cfg, n_eval)
 
-    venv = _vec_env(run, n, (), randomize=True)
-    venv.seed(_train_seed(cfg, args.seed, n))
+    first = _train_seed(cfg, args.seed, n)
+    # (a batched domain randomisation's draws come from the run's first env seed)
+    venv = _vec_env(run, n, (), randomize=True, draw_seed=first)
+    venv.seed(first)
     venv = VecNormalize(venv, **run["normalize"])
     # evaluation on the held-out validation seeds (agents.evaluation), reset to the same
     # seeds every time, observations normalised with the training statistics (synchronised)
@@ -345,7 +347,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
 _RESIDUAL_PER_ENV = False
 
 
-def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
+def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False, draw_seed: int = 0):
     """The SB3 env of a run's settings: the batched reduced backend, or (residual agents) a
     :class:`agents.residual.ResidualVecEnv` over the batched reduced backend, one reference
     policy per sub-env, their RLS estimators stepped as one batch; with ``observe_motion``, a
@@ -356,7 +358,10 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
     (``observe_estimator``: :class:`agents.features.VecSchedulingFeatures`); ``VecMonitor``; ``VecFrameStack`` of the last
     ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
     ``domain_randomization``, a ``DummyVecEnv`` of :class:`agents.randomization.DomainRandomizedEnv`
-    (the evaluation env stays nominal)."""
+    (a draw per episode), or with ``domain_randomization_groups`` an
+    :class:`agents.vec_env.RandomizedBatchedVecEnv` (a draw per group of rows, from
+    ``draw_seed``; with ``observe_motion`` its :class:`agents.features.VecMotionFeatures`
+    references are told the nominal scenario); the evaluation env stays nominal."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecFrameStack, VecMonitor
 
     from agents.vec_env import BatchedVecEnv
@@ -403,6 +408,22 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False):
                 run["scenario"], num_envs=n, action_mode=run["action_mode"], info_keys=info_keys
             )
             venv = ResidualVecEnv(plain, run["residual"], run["residual_scale"])
+    elif randomize and run["domain_randomization"] and run.get("domain_randomization_groups"):
+        from agents.vec_env import RandomizedBatchedVecEnv
+
+        venv = RandomizedBatchedVecEnv(
+            run["scenario"],
+            n,
+            run["action_mode"],
+            run["domain_randomization"],
+            run["domain_randomization_groups"],
+            draw_seed,
+            info_keys,
+        )
+        if motion != "none":
+            from agents.features import VecMotionFeatures
+
+            venv = VecMotionFeatures(venv, motion)
     elif randomize and run["domain_randomization"]:
         from agents.randomization import DomainRandomizedEnv
 

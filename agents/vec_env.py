@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from softcontact_env.backends.reduced import ReducedBackend
 from softcontact_env.config import load_scenario
 
-__all__ = ["BatchedVecEnv"]
+__all__ = ["BatchedVecEnv", "RandomizedBatchedVecEnv"]
 
 
 class BatchedVecEnv(VecEnv):
@@ -124,3 +124,112 @@ class BatchedVecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._indices(indices)]
+
+
+class RandomizedBatchedVecEnv(VecEnv):
+    """Domain randomisation on the batched reduced backend: ``groups`` batched backends side
+    by side (:class:`BatchedVecEnv`, ``num_envs / groups`` rows each), each built once with
+    its own draw of ``ranges`` (:func:`agents.randomization.draw_overrides` from
+    ``np.random.default_rng(draw_seed)``, group after group) and kept for the whole run.
+
+    It is :class:`agents.randomization.DomainRandomizedEnv` (a new draw every episode, one
+    single env per sub-env) at the batched backend's throughput: one draw per group, so
+    ``groups`` draws in all, each seen by ``num_envs / groups`` rows for the whole run. After
+    ``seed(s)`` sub-env ``i`` is seeded ``s + i``, as in a :class:`BatchedVecEnv` of
+    ``num_envs`` rows.
+
+    ``scenario`` (``get_attr("scenario")``) is the nominal scenario: what the estimators and
+    motion filters built on it believe (:class:`agents.features.VecMotionFeatures` builds its
+    references on :attr:`sims` with it), as a controller deployed on a real robot knows its
+    nominal loop delay and bandwidth, not the drawn ones.
+    """
+
+    def __init__(
+        self,
+        scenario: str,
+        num_envs: int,
+        action_mode: str,
+        ranges: dict,
+        groups: int,
+        draw_seed: int,
+        info_keys=(),
+    ):
+        from agents.randomization import check_ranges, draw_overrides
+
+        if isinstance(groups, bool) or not isinstance(groups, int) or groups < 1:
+            raise ValueError(f"domain_randomization_groups={groups!r}: must be an int >= 1")
+        if num_envs % groups:
+            raise ValueError(f"domain_randomization_groups={groups}: must divide n_envs={num_envs}")
+        check_ranges(ranges, scenario)
+        nominal = load_scenario(scenario)
+        rng = np.random.default_rng(draw_seed)
+        self.draws = [draw_overrides(ranges, nominal, rng) for _ in range(groups)]
+        size = num_envs // groups
+        self.groups = [
+            BatchedVecEnv(scenario, size, action_mode, overrides=d, info_keys=info_keys)
+            for d in self.draws
+        ]
+        first = self.groups[0]
+        for g, venv in enumerate(self.groups):
+            if venv.observation_space != first.observation_space:
+                raise ValueError(
+                    f"domain_randomization={ranges!r}: draw {g} ({self.draws[g]}) changes "
+                    "the observation space; randomise fields that leave it alone"
+                )
+        self.sims = [venv.sim for venv in self.groups]
+        self.scenario = nominal
+        self.render_mode = None
+        self._size = size
+        super().__init__(num_envs, first.observation_space, first.action_space)
+
+    @property
+    def obs_layout(self) -> dict[str, slice]:
+        """Where each component sits in the observation (``SoftContactEnv.obs_layout``)."""
+        return self.groups[0].obs_layout
+
+    def _parts(self):
+        for g, venv in enumerate(self.groups):
+            yield slice(g * self._size, (g + 1) * self._size), venv
+
+    def reset(self) -> np.ndarray:
+        seeds = self._seeds
+        parts = []
+        for rows, venv in self._parts():
+            venv._seeds = list(seeds[rows])
+            parts.append(venv.reset())
+        self._reset_seeds()
+        return np.concatenate(parts)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        a = np.asarray(actions)
+        if a.shape[:1] != (self.num_envs,):
+            raise ValueError(f"actions.shape={a.shape}: must start with {self.num_envs}")
+        for rows, venv in self._parts():
+            venv.step_async(a[rows])
+
+    def step_wait(self):
+        obs, rewards, dones, infos = [], [], [], []
+        for _, venv in self._parts():
+            o, r, d, i = venv.step_wait()
+            obs.append(o)
+            rewards.append(r)
+            dones.append(d)
+            infos.extend(i)
+        return np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones), infos
+
+    def close(self) -> None:
+        for venv in self.groups:
+            venv.close()
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
+        method = getattr(self, method_name)
+        return [method(*args, **kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]

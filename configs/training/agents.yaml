@@ -121,6 +121,39 @@ ppo_ffs:
   ent_coef: 2.7127325644838573e-6
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.549565077145642}
 
+# ppo_ffs trained with the robot's loop randomised: at the full budget ppo_ffs times its
+# feed-forward to the reduced backend's exact loop (its RMSE on random_tissue goes 0.18 ->
+# 0.42 N with a 0.08 s instead of 0.1 s delay, where predictive_ff's goes 0.19 -> 0.14 N;
+# docs/agents.md), and the arm's loop is not that loop. 16 groups of 16 rows of the batched
+# backend, each with its own draw of the loop delay, the robot's bandwidth and damping and
+# the sensor noise for the whole run (agents.vec_env.RandomizedBatchedVecEnv); the motion
+# filter and the estimator are told the nominal loop, as on a real robot. Evaluation is on
+# the nominal scenario. ppo_ffs's hyperparameters otherwise; the ranges are ours, chosen to
+# cover the arm's differences (a stiffer joint loop, one more tick of sensor lag).
+ppo_ffs_dr:
+  algo: ppo
+  action_mode: gains_ff
+  observe_motion: predictive_ff
+  observe_estimator: rls
+  n_envs: 256
+  total_timesteps: 614400
+  eval_freq: 300
+  n_steps: 64
+  batch_size: 2048
+  learning_rate: 5.573493145296228e-4
+  gamma: 0.9915532303587711
+  gae_lambda: 0.9957956745464952
+  n_epochs: 1
+  clip_range: 0.2
+  ent_coef: 2.7127325644838573e-6
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.549565077145642}
+  domain_randomization:
+    robot.total_delay_s: {factor: [0.7, 1.3]}
+    robot.natural_frequency_rad_s: {factor: [0.5, 2.0]}
+    robot.damping_ratio: {factor: [0.7, 1.2]}
+    sensor.noise_std_n: {factor: [0.5, 2.0]}
+  domain_randomization_groups: 16
+
 sac:
   total_timesteps: 60000
   learning_starts: 2000

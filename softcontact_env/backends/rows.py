@@ -50,15 +50,17 @@ class RowEnv(gym.Env):
     spaces). It is never stepped itself: the leaderboard's batched cells
     (``leaderboard.cells``) and :class:`agents.vec_env.BatchedVecEnv` step the rows. Its
     ``sim`` is a :class:`RowSim`, no state: a policy that reads the simulation's state
-    (``reads_sim``: ``clairvoyant``) needs an env of its own.
+    (``reads_sim``: ``clairvoyant``) needs an env of its own. ``scenario``: the scenario the
+    policy is told (default the backend's; under domain randomisation the nominal one, see
+    :class:`agents.vec_env.RandomizedBatchedVecEnv`).
     """
 
     backend_name = "reduced"
 
-    def __init__(self, sim, i: int):
+    def __init__(self, sim, i: int, scenario=None):
         self._sim, self._i = sim, i
         self.sim = RowSim(sim)
-        self.scenario = sim.scenario
+        self.scenario = sim.scenario if scenario is None else scenario
         self.mapper = sim.mapper
         self.obs_layout = sim.task.layout
         self.observation_space = sim.task.observation_space

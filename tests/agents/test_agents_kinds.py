@@ -57,6 +57,12 @@ def _episode_return(policy_fn, env, seed):
         # a residual on the paper's method that observes predictive_ff's motion filter
         pytest.param("residual_ppo_adaptive_rls", ON_POLICY, marks=pytest.mark.slow),
         ("sac_dr", OFF_POLICY),  # trained on randomised scenarios, evaluated on the nominal
+        # the batched form: 2 groups of the 4 envs, each its own draw of the loop
+        pytest.param(
+            "ppo_ffs_dr",
+            {**ON_POLICY, "domain_randomization_groups": 2},
+            marks=pytest.mark.slow,
+        ),
     ],
 )
 def test_agent_trains_and_loads_back_as_a_learned_policy_acting_like_the_model(

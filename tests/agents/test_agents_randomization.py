@@ -54,3 +54,102 @@ def test_training_env_of_a_randomised_agent_randomises_and_its_eval_env_does_not
     kinds = venv.get_attr("overrides")
     assert all(set(o) == set(RANGES) for o in kinds) and kinds[0] != kinds[1]
     assert type(_vec_env(run, 2, ()).unwrapped).__name__ == "BatchedVecEnv"
+
+
+# ---- the batched form: a draw per group of rows of the batched backend
+
+DR_FFS = load_hyperparams("ppo_ffs_dr")["domain_randomization"]
+
+
+def _rollout(venv, steps, seed=11):
+    venv.seed(seed)
+    out = [venv.reset()]
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        a = rng.uniform(-1, 1, (venv.num_envs, venv.action_space.shape[0])).astype(np.float32)
+        obs, rew, done, _ = venv.step(a)
+        out.append((obs, rew, done))
+    return out
+
+
+def test_each_group_of_rows_runs_its_own_draw_as_a_batched_env_of_it():
+    from agents.vec_env import BatchedVecEnv, RandomizedBatchedVecEnv
+
+    venv = RandomizedBatchedVecEnv("random_tissue", 6, "gains_ff", DR_FFS, 3, draw_seed=4)
+    nominal = venv.scenario
+    assert nominal.robot.total_delay_s == 0.1  # get_attr("scenario"): the nominal scenario
+    assert len({tuple(sorted(d.items())) for d in venv.draws}) == 3
+    for g, draw in enumerate(venv.draws):
+        delay = draw["robot.total_delay_s"] / nominal.robot.total_delay_s
+        omega = draw["robot.natural_frequency_rad_s"] / nominal.robot.natural_frequency_rad_s
+        assert 0.7 <= delay <= 1.3 and 0.5 <= omega <= 2.0
+        assert venv.sims[g].scenario.robot.total_delay_s == draw["robot.total_delay_s"]
+    # reproducible from draw_seed, another seed another draw
+    again = RandomizedBatchedVecEnv("random_tissue", 6, "gains_ff", DR_FFS, 3, draw_seed=4)
+    assert again.draws == venv.draws
+    other = RandomizedBatchedVecEnv("random_tissue", 6, "gains_ff", DR_FFS, 3, draw_seed=5)
+    assert other.draws != venv.draws
+    # rows 2g, 2g+1 step as a BatchedVecEnv of group g's draw seeded 11 + 2g, bit for bit,
+    # across the automatic resets of the 450-step episodes
+    steps = 460
+    whole = _rollout(venv, steps)
+    for g, draw in enumerate(venv.draws):
+        alone = _rollout(BatchedVecEnv("random_tissue", 2, "gains_ff", draw), 0, 11 + 2 * g)
+        single = BatchedVecEnv("random_tissue", 2, "gains_ff", draw)
+        single.seed(11 + 2 * g)
+        assert np.array_equal(single.reset(), whole[0][2 * g : 2 * g + 2])
+        assert np.array_equal(alone[0], whole[0][2 * g : 2 * g + 2])
+        rng = np.random.default_rng(0)
+        for k in range(steps):
+            a = rng.uniform(-1, 1, (6, 4)).astype(np.float32)
+            obs, rew, done, _ = single.step(a[2 * g : 2 * g + 2])
+            o, r, d = whole[k + 1]
+            rows = slice(2 * g, 2 * g + 2)
+            assert np.array_equal(obs, o[rows]) and np.array_equal(rew, r[rows])
+            assert np.array_equal(done, d[rows])
+    assert any(d.any() for _, _, d in whole[1:])  # the episodes did end and restart
+
+
+def test_motion_filters_over_randomised_groups_are_told_the_nominal_loop():
+    from agents.features import VecMotionFeatures
+    from agents.vec_env import RandomizedBatchedVecEnv
+
+    venv = RandomizedBatchedVecEnv("random_tissue", 4, "gains_ff", DR_FFS, 2, draw_seed=0)
+    feats = VecMotionFeatures(venv)
+    nominal = venv.scenario
+    lag = 2 * nominal.robot.damping_ratio / nominal.robot.natural_frequency_rad_s
+    latency = nominal.control_latency_ticks * nominal.task.dt_s
+    for m in feats.motion:
+        assert m.policy.lag_s == pytest.approx(lag) and m.policy.latency_s == latency
+    # ... while the plants run their draws
+    drawn = [s.scenario.control_latency_ticks for s in venv.sims]
+    assert drawn != [nominal.control_latency_ticks] * 2
+    obs = feats.reset()
+    assert obs.shape == (4, feats.observation_space.shape[0])
+    obs, *_ = feats.step(np.zeros((4, 4), dtype=np.float32))
+    assert np.all(np.isfinite(obs))
+
+
+def test_the_batched_form_trains_on_groups_and_evaluates_on_the_nominal_scenario():
+    from agents.train import RUN_KEYS, _vec_env
+
+    run = {k: v for k, v in load_hyperparams("ppo_ffs_dr").items() if k in RUN_KEYS}
+    train_env = _vec_env(run, 32, (), randomize=True, draw_seed=3)
+    plain = train_env.unwrapped
+    assert type(plain).__name__ == "RandomizedBatchedVecEnv" and len(plain.sims) == 16
+    assert len({s.scenario.robot.total_delay_s for s in plain.sims}) == 16
+    assert type(_vec_env(run, 32, ()).unwrapped).__name__ == "BatchedVecEnv"
+
+
+@pytest.mark.parametrize(
+    "agent, sets, match",
+    [
+        ("ppo_ffs_dr", {"domain_randomization_groups": 3}, "must divide n_envs=256"),
+        ("ppo_ffs_dr", {"domain_randomization_groups": 0}, "domain_randomization_groups=0"),
+        ("ppo_ffs", {"domain_randomization_groups": 4}, "needs domain_randomization ranges"),
+        ("ppo_ffs", {"domain_randomization": DR_FFS}, "needs domain_randomization_groups"),
+    ],
+)
+def test_bad_batched_randomisation_settings_are_value_errors_naming_the_key(agent, sets, match):
+    with pytest.raises(ValueError, match=match):
+        load_hyperparams(agent, None, sets)
