@@ -26,7 +26,12 @@ What it measures, one JSON line per figure (:func:`softcontact_env.tools.perf.em
   batch (what ``softcontact-train`` builds), beside ``..._per_env_env_steps_per_s``, the
   former form (a ``DummyVecEnv`` of single envs, each reference its own estimator), zero
   actions (the tool in contact: the motion filter runs), the same steps in one run, and
-  ``train_motion_features_speedup`` (x), their ratio.
+  ``train_motion_features_speedup`` (x), their ratio;
+* ``train_dr_groups_env_steps_per_s`` (N = 256): the batched domain randomisation's env
+  (:class:`agents.vec_env.RandomizedBatchedVecEnv`, ``ppo_ffs_dr``'s ranges and 16 groups)
+  beside ``train_dr_plain_env_steps_per_s``, one :class:`BatchedVecEnv` of the same N, the
+  same uniform random actions, one after the other, and ``train_dr_groups_over_plain`` (x),
+  their ratio (the cost of the groups' separate steps).
 
 Full mode times enough steps to include one episode end of every environment (all N
 reset in the same step, as in training: 450 steps of 20 ms for the shipped scenario), after
@@ -100,6 +105,7 @@ def bench_train(
             rows += _bench_algo("ppo", n, scenario, quick, hyperparams)
         rows += _bench_algo("sac", None, scenario, quick, hyperparams)
         rows += _bench_motion_features(16, scenario or "random_tissue", quick)
+        rows += _bench_dr_groups(256, 16, scenario or "random_tissue", quick, hyperparams)
     finally:
         torch.set_num_threads(threads)
     return rows
@@ -229,4 +235,37 @@ def _bench_motion_features(n: int, scenario: str, quick: bool) -> list[dict]:
         emit("train_motion_features_env_steps_per_s", steps / rows_s, "env-steps/s", n),
         emit("train_motion_features_per_env_env_steps_per_s", steps / single_s, "env-steps/s", n),
         emit("train_motion_features_speedup", single_s / rows_s, "x", n),
+    ]
+
+
+def _bench_dr_groups(
+    n: int, groups: int, scenario: str, quick: bool, hyperparams: str | None
+) -> list[dict]:
+    """The batched domain randomisation's env against one batched backend of the same size,
+    the same random actions, one after the other (module docstring)."""
+    from agents.hyperparams import load_hyperparams
+    from agents.vec_env import BatchedVecEnv, RandomizedBatchedVecEnv
+
+    ranges = load_hyperparams("ppo_ffs_dr", hyperparams)["domain_randomization"]
+    warm, timed = (5, 10) if quick else (50, 450)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1.0, 1.0, (warm + timed, n, 4)).astype(np.float32)
+
+    def seconds(venv) -> float:
+        venv.seed(0)
+        venv.reset()
+        for a in actions[:warm]:
+            venv.step(a)
+        t0 = time.perf_counter()
+        for a in actions[warm:]:
+            venv.step(a)
+        return time.perf_counter() - t0
+
+    plain_s = seconds(BatchedVecEnv(scenario, n, "gains_ff"))
+    dr_s = seconds(RandomizedBatchedVecEnv(scenario, n, "gains_ff", ranges, groups, 0))
+    steps = n * timed
+    return [
+        emit("train_dr_groups_env_steps_per_s", steps / dr_s, "env-steps/s", n),
+        emit("train_dr_plain_env_steps_per_s", steps / plain_s, "env-steps/s", n),
+        emit("train_dr_groups_over_plain", plain_s / dr_s, "x", n),
     ]

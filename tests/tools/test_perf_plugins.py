@@ -98,9 +98,14 @@ def test_the_train_figure_quick_on_tiny_settings(tmp_path, capsys):
         ("train_motion_features_env_steps_per_s", 16),
         ("train_motion_features_per_env_env_steps_per_s", 16),
         ("train_motion_features_speedup", 16),
+        ("train_dr_groups_env_steps_per_s", 256),
+        ("train_dr_plain_env_steps_per_s", 256),
+        ("train_dr_groups_over_plain", 256),
     ]
     rows_f, single_f, speedup = rows[6:9]
     assert speedup["value"] == pytest.approx(rows_f["value"] / single_f["value"], rel=1e-4)
+    groups, plain, cost = rows[9:12]
+    assert cost["value"] == pytest.approx(groups["value"] / plain["value"], rel=1e-4)
     for k in (0, 3):
         train, bare, ratio = rows[k : k + 3]
         assert train["unit"] == bare["unit"] == "env-steps/s" and ratio["unit"] == "x"
