@@ -378,10 +378,12 @@ def randomization_lines(ranks: dict[str, list[dict]]) -> list[str]:
     lines = [
         "## Domain randomisation (sim-to-sim)",
         "",
-        "Agents trained on the reduced backend with scenario overrides drawn at every training "
-        "reset (sensor noise and bias, loop delay, robot bandwidth, probe amplitude: "
-        "`domain_randomization` in `configs/training/agents.yaml`) beside the same agent "
-        "trained without; the PyBullet arm is unseen by both. Score [95 % interval]:",
+        "Agents trained on the reduced backend with scenario overrides drawn from ranges "
+        "(`domain_randomization` in `configs/training/agents.yaml`: sensor noise and bias, "
+        "loop delay, robot bandwidth and damping, probe amplitude; drawn at every training "
+        "reset, or once per group of rows of the batched backend with "
+        "`domain_randomization_groups`) beside the same agent trained without; the PyBullet "
+        "arm is unseen by both. Score [95 % interval]:",
         "",
         "| agent | " + " | ".join(f"`{b}`" for b in ranks) + " |",
         "|---|" + "---|" * len(ranks),
