@@ -286,6 +286,11 @@ def _check_hyperparams(hp: dict) -> None:
                 f"observe_motion={motion!r}: domain randomisation with a motion filter needs "
                 "domain_randomization_groups (the batched form)"
             )
+    if hp.get("domain_randomization") and not groups and est != "none":
+        raise ValueError(
+            f"observe_estimator={est!r}: domain randomisation with an estimator needs "
+            "domain_randomization_groups (the batched form)"
+        )
     if hp.get("domain_randomization"):
         from agents.randomization import check_ranges
 

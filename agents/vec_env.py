@@ -130,10 +130,11 @@ class RandomizedBatchedVecEnv(VecEnv):
     """Domain randomisation on the batched reduced backend: ``groups`` batched backends side
     by side (:class:`BatchedVecEnv`, ``num_envs / groups`` rows each), each built once with
     its own draw of ``ranges`` (:func:`agents.randomization.draw_overrides` from
-    ``np.random.default_rng(draw_seed)``, group after group) and kept for the whole run.
+    ``np.random.default_rng([1, draw_seed])``, group after group) and kept for the whole run.
 
-    It is :class:`agents.randomization.DomainRandomizedEnv` (a new draw every episode, one
-    single env per sub-env) at the batched backend's throughput: one draw per group, so
+    It stands in for :class:`agents.randomization.DomainRandomizedEnv` (a new draw every
+    episode, one single env per sub-env) at the batched backend's throughput: one draw per
+    group, so
     ``groups`` draws in all, each seen by ``num_envs / groups`` rows for the whole run. After
     ``seed(s)`` sub-env ``i`` is seeded ``s + i``, as in a :class:`BatchedVecEnv` of
     ``num_envs`` rows.
@@ -162,7 +163,9 @@ class RandomizedBatchedVecEnv(VecEnv):
             raise ValueError(f"domain_randomization_groups={groups}: must divide n_envs={num_envs}")
         check_ranges(ranges, scenario)
         nominal = load_scenario(scenario)
-        rng = np.random.default_rng(draw_seed)
+        # a stream of its own: [1, seed] is no integer seed, so no row's rng (seeding.np_random
+        # of an integer) repeats the draws' numbers
+        rng = np.random.default_rng([1, draw_seed])
         self.draws = [draw_overrides(ranges, nominal, rng) for _ in range(groups)]
         size = num_envs // groups
         self.groups = [
@@ -170,8 +173,10 @@ class RandomizedBatchedVecEnv(VecEnv):
             for d in self.draws
         ]
         first = self.groups[0]
+        # the evaluation env's space is the nominal scenario's: every draw must keep it
+        space = BatchedVecEnv(scenario, 1, action_mode).observation_space
         for g, venv in enumerate(self.groups):
-            if venv.observation_space != first.observation_space:
+            if venv.observation_space != space:
                 raise ValueError(
                     f"domain_randomization={ranges!r}: draw {g} ({self.draws[g]}) changes "
                     "the observation space; randomise fields that leave it alone"
@@ -180,7 +185,7 @@ class RandomizedBatchedVecEnv(VecEnv):
         self.scenario = nominal
         self.render_mode = None
         self._size = size
-        super().__init__(num_envs, first.observation_space, first.action_space)
+        super().__init__(num_envs, space, first.action_space)
 
     @property
     def obs_layout(self) -> dict[str, slice]:
@@ -202,8 +207,9 @@ class RandomizedBatchedVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         a = np.asarray(actions)
-        if a.shape[:1] != (self.num_envs,):
-            raise ValueError(f"actions.shape={a.shape}: must start with {self.num_envs}")
+        expected = (self.num_envs, self.action_space.shape[0])
+        if a.shape != expected:
+            raise ValueError(f"actions.shape={a.shape}: must be (num_envs, dim) = {expected}")
         for rows, venv in self._parts():
             venv.step_async(a[rows])
 
@@ -225,7 +231,10 @@ class RandomizedBatchedVecEnv(VecEnv):
         return [getattr(self, attr_name) for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value, indices=None) -> None:
+        # on every group too (info_keys, ...: what a BatchedVecEnv reads of itself)
         setattr(self, attr_name, value)
+        for venv in self.groups:
+            venv.set_attr(attr_name, value)
 
     def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
         method = getattr(self, method_name)
