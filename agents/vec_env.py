@@ -142,7 +142,8 @@ class RandomizedBatchedVecEnv(VecEnv):
     ``scenario`` (``get_attr("scenario")``) is the nominal scenario: what the estimators and
     motion filters built on it believe (:class:`agents.features.VecMotionFeatures` builds its
     references on :attr:`sims` with it), as a controller deployed on a real robot knows its
-    nominal loop delay and bandwidth, not the drawn ones.
+    nominal loop delay and bandwidth, not the drawn ones. ``draws``: the groups' overrides
+    given instead of drawn (one mapping of dotted keys per group).
     """
 
     def __init__(
@@ -154,6 +155,7 @@ class RandomizedBatchedVecEnv(VecEnv):
         groups: int,
         draw_seed: int,
         info_keys=(),
+        draws: Sequence[Mapping[str, float]] | None = None,
     ):
         from agents.randomization import check_ranges, draw_overrides
 
@@ -166,7 +168,12 @@ class RandomizedBatchedVecEnv(VecEnv):
         # a stream of its own: [1, seed] is no integer seed, so no row's rng (seeding.np_random
         # of an integer) repeats the draws' numbers
         rng = np.random.default_rng([1, draw_seed])
-        self.draws = [draw_overrides(ranges, nominal, rng) for _ in range(groups)]
+        if draws is None:
+            self.draws = [draw_overrides(ranges, nominal, rng) for _ in range(groups)]
+        elif len(draws) != groups:
+            raise ValueError(f"draws: {len(draws)} given, must be one per group ({groups})")
+        else:  # given (a grid of loops, one group's draw again): overrides as load_scenario's
+            self.draws = [dict(d) for d in draws]
         size = num_envs // groups
         self.groups = [
             BatchedVecEnv(scenario, size, action_mode, overrides=d, info_keys=info_keys)

@@ -61,15 +61,29 @@ def test_training_env_of_a_randomised_agent_randomises_and_its_eval_env_does_not
 DR_FFS = load_hyperparams("ppo_ffs_dr")["domain_randomization"]
 
 
-def _rollout(venv, steps, seed=11):
+def _rollout(venv, steps, seed=11, rows=None, total=6):
+    """reset(seed) and ``steps`` steps of uniform random actions (drawn for all of
+    ``venv.num_envs`` or, with ``rows``, cut to those rows from actions for ``total`` rows)."""
     venv.seed(seed)
     out = [venv.reset()]
+    assert venv.unwrapped._seeds == [None] * venv.num_envs  # consumed by the reset
     rng = np.random.default_rng(0)
+    n = venv.num_envs if rows is None else total
     for _ in range(steps):
-        a = rng.uniform(-1, 1, (venv.num_envs, venv.action_space.shape[0])).astype(np.float32)
-        obs, rew, done, _ = venv.step(a)
-        out.append((obs, rew, done))
+        a = rng.uniform(-1, 1, (n, venv.action_space.shape[0])).astype(np.float32)
+        out.append(venv.step(a if rows is None else a[rows]))
     return out
+
+
+def _same_steps(whole, alone, rows):
+    assert np.array_equal(alone[0], whole[0][rows])
+    for (o, r, d, infos), (o1, r1, d1, infos1) in zip(whole[1:], alone[1:], strict=True):
+        assert np.array_equal(o[rows], o1) and np.array_equal(r[rows], r1)
+        assert np.array_equal(d[rows], d1)
+        for info, info1 in zip(infos[rows], infos1, strict=True):
+            assert info.keys() == info1.keys()
+            for key in info:
+                assert np.array_equal(info[key], info1[key]), key
 
 
 def test_each_group_of_rows_runs_its_own_draw_as_a_batched_env_of_it():
@@ -84,32 +98,25 @@ def test_each_group_of_rows_runs_its_own_draw_as_a_batched_env_of_it():
         omega = draw["robot.natural_frequency_rad_s"] / nominal.robot.natural_frequency_rad_s
         assert 0.7 <= delay <= 1.3 and 0.5 <= omega <= 2.0
         assert venv.sims[g].scenario.robot.total_delay_s == draw["robot.total_delay_s"]
-    # reproducible from draw_seed, another seed another draw
+    # reproducible from draw_seed, another seed another draw; given draws are run as given
+    given = RandomizedBatchedVecEnv("random_tissue", 6, "gains_ff", DR_FFS, 3, 9, draws=venv.draws)
+    assert given.draws == venv.draws
     again = RandomizedBatchedVecEnv("random_tissue", 6, "gains_ff", DR_FFS, 3, draw_seed=4)
     assert again.draws == venv.draws
     other = RandomizedBatchedVecEnv("random_tissue", 6, "gains_ff", DR_FFS, 3, draw_seed=5)
     assert other.draws != venv.draws
-    # rows 2g, 2g+1 step as a BatchedVecEnv of group g's draw seeded 11 + 2g, bit for bit,
-    # across the automatic resets of the 450-step episodes
+    # rows 2g, 2g+1 step as a BatchedVecEnv of group g's draw seeded 11 + 2g, bit for bit
+    # (infos and terminal observations included), across the resets of the 450-step episodes
     steps = 460
     whole = _rollout(venv, steps)
     for g, draw in enumerate(venv.draws):
-        alone = _rollout(BatchedVecEnv("random_tissue", 2, "gains_ff", draw), 0, 11 + 2 * g)
-        single = BatchedVecEnv("random_tissue", 2, "gains_ff", draw)
-        single.seed(11 + 2 * g)
-        assert np.array_equal(single.reset(), whole[0][2 * g : 2 * g + 2])
-        assert np.array_equal(alone[0], whole[0][2 * g : 2 * g + 2])
-        rng = np.random.default_rng(0)
-        for k in range(steps):
-            a = rng.uniform(-1, 1, (6, 4)).astype(np.float32)
-            obs, rew, done, _ = single.step(a[2 * g : 2 * g + 2])
-            o, r, d = whole[k + 1]
-            rows = slice(2 * g, 2 * g + 2)
-            assert np.array_equal(obs, o[rows]) and np.array_equal(rew, r[rows])
-            assert np.array_equal(done, d[rows])
-    assert any(d.any() for _, _, d in whole[1:])  # the episodes did end and restart
+        rows = slice(2 * g, 2 * g + 2)
+        alone = BatchedVecEnv("random_tissue", 2, "gains_ff", draw)
+        _same_steps(whole, _rollout(alone, steps, 11 + 2 * g, rows), rows)
+    assert any(step[2].any() for step in whole[1:])  # the episodes did end and restart
 
 
+@pytest.mark.slow  # two 455-step rollouts per group with their motion filters (about 5 s)
 def test_motion_filters_over_randomised_groups_are_told_the_nominal_loop():
     from agents.features import VecMotionFeatures
     from agents.vec_env import RandomizedBatchedVecEnv
@@ -124,10 +131,15 @@ def test_motion_filters_over_randomised_groups_are_told_the_nominal_loop():
     # ... while the plants run their draws
     drawn = [s.scenario.control_latency_ticks for s in venv.sims]
     assert drawn != [nominal.control_latency_ticks] * 2
-    obs = feats.reset()
-    assert obs.shape == (4, feats.observation_space.shape[0])
-    obs, *_ = feats.step(np.zeros((4, 4), dtype=np.float32))
-    assert np.all(np.isfinite(obs))
+    # each group's rows with their features: a VecMotionFeatures over a BatchedVecEnv of its
+    # draw whose references are told the nominal scenario, bit for bit, across the resets
+    whole = _rollout(VecMotionFeatures(venv), 455)
+    for g, draw in enumerate(venv.draws):
+        rows = slice(2 * g, 2 * g + 2)
+        one = RandomizedBatchedVecEnv("random_tissue", 2, "gains_ff", DR_FFS, 1, 0, draws=[draw])
+        _same_steps(whole, _rollout(VecMotionFeatures(one), 455, 11 + 2 * g, rows, 4), rows)
+    with pytest.raises(ValueError, match="one per group"):
+        RandomizedBatchedVecEnv("random_tissue", 4, "gains_ff", DR_FFS, 2, 0, draws=[draw])
 
 
 def test_the_batched_form_trains_on_groups_and_evaluates_on_the_nominal_scenario():
@@ -148,6 +160,7 @@ def test_the_batched_form_trains_on_groups_and_evaluates_on_the_nominal_scenario
         ("ppo_ffs_dr", {"domain_randomization_groups": 0}, "domain_randomization_groups=0"),
         ("ppo_ffs", {"domain_randomization_groups": 4}, "needs domain_randomization ranges"),
         ("ppo_ffs", {"domain_randomization": DR_FFS}, "needs domain_randomization_groups"),
+        ("ppo_sched", {"domain_randomization": DR_FFS}, "observe_estimator='rls'"),
     ],
 )
 def test_bad_batched_randomisation_settings_are_value_errors_naming_the_key(agent, sets, match):
