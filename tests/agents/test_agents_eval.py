@@ -78,6 +78,7 @@ def test_budgets_scale_timesteps_and_eval_freq():
         load_hyperparams("sac", budget="nightly")
 
 
+@pytest.mark.slow
 def test_two_evaluations_of_the_same_model_give_the_same_return(tmp_path):
     """The callback alone, twice on a frozen model: the eval env is reseeded each time (SB3's
     EvalCallback would draw new tissues for the second evaluation)."""

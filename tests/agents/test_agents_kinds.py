@@ -47,16 +47,17 @@ def _episode_return(policy_fn, env, seed):
 @pytest.mark.parametrize(
     "agent,sets",
     [
-        # the heavier kinds (2-5 s each) run in the slow tier
+        # every kind trains for 2-5 s: the slow tier
         pytest.param("tqc", OFF_POLICY, marks=pytest.mark.slow),
         pytest.param("recurrent_ppo", ON_POLICY, marks=pytest.mark.slow),
-        ("sac_stack4", OFF_POLICY),
+        pytest.param("sac_stack4", OFF_POLICY, marks=pytest.mark.slow),
         pytest.param("residual_sac_predictive_ff", OFF_POLICY, marks=pytest.mark.slow),
         # a residual on the motion reference it observes: one policy gives both
         pytest.param("residual_ppo_predictive_ff", ON_POLICY, marks=pytest.mark.slow),
         # a residual on the paper's method that observes predictive_ff's motion filter
         pytest.param("residual_ppo_adaptive_rls", ON_POLICY, marks=pytest.mark.slow),
-        ("sac_dr", OFF_POLICY),  # trained on randomised scenarios, evaluated on the nominal
+        # trained on randomised scenarios, evaluated on the nominal
+        pytest.param("sac_dr", OFF_POLICY, marks=pytest.mark.slow),
         # the batched form: 2 groups of the 4 envs, each its own draw of the loop
         pytest.param(
             "ppo_ffs_dr",
@@ -85,6 +86,7 @@ def test_agent_trains_and_loads_back_as_a_learned_policy_acting_like_the_model(
     assert np.array_equal(actions, actions2)
 
 
+@pytest.mark.slow
 def test_a_residual_agent_with_a_zero_residual_acts_exactly_like_its_base_policy(tmp_path):
     from baselines.policies import make_policy
 

@@ -143,6 +143,7 @@ def test_a_pruned_trial_stops_training_and_is_recorded_as_pruned(tmp_path):
     assert "PRUNED" in (tmp_path / "trials.csv").read_text()
 
 
+@pytest.mark.slow
 def test_a_rollout_longer_than_the_budget_is_rejected_without_training(tmp_path):
     overrides = {**TINY, "n_steps": 512}
     args = OptimizeArgs("ppo", 1, 256, n_evaluations=2, study_out=tmp_path, overrides=overrides)

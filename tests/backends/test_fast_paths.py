@@ -335,6 +335,7 @@ def _binds(scenario: str, nodules: list[dict]) -> bool:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", ["cardiac", "static_cubes"])
 def test_fast_paths_sum_many_depth_terms_in_numpys_order(scenario):
     # 1 layer + 9 overlapping nodules under the path's start: the batched loop sums the
@@ -354,6 +355,7 @@ def test_fast_paths_sum_many_depth_terms_in_numpys_order(scenario):
     assert any(row[4]["in_contact"] for row in slow if not isinstance(row[0], str))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", ["cardiac", "static_cubes"])
 def test_fast_paths_agree_where_overlapping_stiff_nodules_hit_the_bound(scenario):
     # 9 wide (12 mm), shallow (2-5.2 mm), stiff (200-440 kPa) nodules overlapping under the

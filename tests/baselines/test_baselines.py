@@ -154,6 +154,7 @@ def test_batched_rls_equals_single_estimators():
 
 
 # -- stability ---------------------------------------------------------------------------
+@pytest.mark.slow
 def test_ideal_estimate_stable_strong_underestimate_unstable():
     kp, ki = critically_damped_gains()
     assert closed_loop_stable(kp, ki, 1.0)
@@ -170,6 +171,7 @@ def test_ideal_estimate_stable_strong_underestimate_unstable():
     assert closed_loop_stable(kp, ki, 20.0)
 
 
+@pytest.mark.slow
 def test_pure_integral_delay_tuning_matches_the_closed_form():
     # s + K_I exp(-s T) has its double real root at K_I T = 1/e; a fast robot and a Pade-4
     # delay approximate that (the no-overshoot criterion sits a few per cent above the

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -20,6 +21,7 @@ finite = st.floats(min_value=-1e-2, max_value=2e-2, allow_nan=False)
 rates = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False)
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, derandomize=True)
 @given(
     law=st.sampled_from(LAWS),

@@ -62,6 +62,7 @@ def test_eval_a_user_class_from_a_yaml_scenario_with_a_seed_list(tmp_path, capsy
     assert summary["mean"]["unsafe"] == sum(e["unsafe"] for e in summary["episodes"])
 
 
+@pytest.mark.slow
 def test_eval_a_training_run_folder_with_a_video(tmp_path):
     import imageio.v2 as imageio
 

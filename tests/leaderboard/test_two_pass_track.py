@@ -248,6 +248,7 @@ def _secondary(md: str) -> list[str]:
     return out
 
 
+@pytest.mark.slow
 def test_the_secondary_table_has_the_map_columns_only_with_map_rows():
     plain = _secondary(_report(_cfg(), _track_rows(False)))
     assert plain[0] == (

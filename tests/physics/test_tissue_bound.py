@@ -102,6 +102,7 @@ def test_the_law_alone_leaves_the_bounds_where_the_bound_binds(soft):
     assert np.array_equal(m1["bounded"], m1["unbounded"])  # one term never leaves them
 
 
+@pytest.mark.slow
 def test_the_bound_never_binds_on_random_tissues_draw():
     # sum of the weights at the corner of draw_tissue's ranges < 1: no tissue random_tissue
     # draws can leave [E_min, E_max] (docs/tissue.md); and a scan of some seeds agrees

@@ -19,6 +19,7 @@ actions = st.lists(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(seq=actions, scenario=st.sampled_from(["static_cubes", "cardiac", "random_tissue"]))
 def test_any_finite_action_sequence_keeps_the_env_finite_and_in_its_spaces(seq, scenario):

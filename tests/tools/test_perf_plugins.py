@@ -69,6 +69,7 @@ def test_unknown_figure_is_refused(capsys):
     assert "invalid choice" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_train_figure_quick_on_tiny_settings(tmp_path, capsys):
     # the figure's rows and their arithmetic, on a copy of the shipped file with small
     # rollouts (the shipped quick figure takes a few seconds)
