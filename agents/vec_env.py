@@ -214,7 +214,7 @@ class RandomizedBatchedVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         a = np.asarray(actions)
-        expected = (self.num_envs, self.action_space.shape[0])
+        expected = (self.num_envs, self.groups[0].sim.mapper.dim)
         if a.shape != expected:
             raise ValueError(f"actions.shape={a.shape}: must be (num_envs, dim) = {expected}")
         for rows, venv in self._parts():
