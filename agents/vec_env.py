@@ -134,8 +134,8 @@ class RandomizedBatchedVecEnv(VecEnv):
 
     It stands in for :class:`agents.randomization.DomainRandomizedEnv` (a new draw every
     episode, one single env per sub-env) at the batched backend's throughput: one draw per
-    group, so
-    ``groups`` draws in all, each seen by ``num_envs / groups`` rows for the whole run. After
+    group, so ``groups`` draws in all, each seen by ``num_envs / groups`` rows for the whole
+    run. After
     ``seed(s)`` sub-env ``i`` is seeded ``s + i``, as in a :class:`BatchedVecEnv` of
     ``num_envs`` rows.
 
@@ -188,7 +188,6 @@ class RandomizedBatchedVecEnv(VecEnv):
                     f"domain_randomization={ranges!r}: draw {g} ({self.draws[g]}) changes "
                     "the observation space; randomise fields that leave it alone"
                 )
-        self.sims = [venv.sim for venv in self.groups]
         self.scenario = nominal
         self.render_mode = None
         self._size = size
@@ -198,6 +197,11 @@ class RandomizedBatchedVecEnv(VecEnv):
     def obs_layout(self) -> dict[str, slice]:
         """Where each component sits in the observation (``SoftContactEnv.obs_layout``)."""
         return self.groups[0].obs_layout
+
+    @property
+    def sims(self) -> list[ReducedBackend]:
+        """The groups' backends, in row order."""
+        return [venv.sim for venv in self.groups]
 
     def _parts(self):
         for g, venv in enumerate(self.groups):
