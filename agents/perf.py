@@ -142,10 +142,10 @@ def _bench_algo(
         timed = 8 if quick else episode
     first_seed = _train_seed(cfg, 0, n)
     venv = VecNormalize(_vec_env(run, n, (), randomize=True), **run["normalize"])
-    venv.seed(first_seed)
     kwargs = dict(hp)
     policy = kwargs.pop("policy")
     model = _algo_class(run["algo"])(policy, venv, seed=0, device="cpu", verbose=0, **kwargs)
+    venv.seed(first_seed)  # the model's constructor seeded it with 0, 1, ... (agents.train)
     update = [0.0]
     if hasattr(model, "train"):
         learner_train = model.train

@@ -250,6 +250,10 @@ def build_run(
         eval_env.close()
         msg = " ".join(str(exc).split())
         raise ValueError(f"{args.algo} hyperparameters: {type(exc).__name__}: {msg}") from None
+    # SB3's constructor seeds the env again, sub-env i with seed + i, which would give
+    # training seeds 0-4 of a 256-env agent 252 of the same tissue streams: the run's own
+    # streams first, first + 1, ... are set again here, for the first reset of learn()
+    model.get_env().seed(first)
     if run["residual"] != "none":
         from agents.residual import zero_actor_output
 

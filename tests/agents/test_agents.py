@@ -257,6 +257,35 @@ def test_training_seeds_stay_inside_the_train_split():
         _train_seed(cfg, hi // 16, 16)
 
 
+def test_a_training_run_resets_on_its_own_seeds_not_the_models():
+    """SB3's constructor seeds the env with ``seed + i``; build_run seeds it again with the
+    run's own streams ``first + i``, so that training seeds 0 and 2 share no tissue stream
+    (they shared all but two of them before the fix)."""
+    from agents.train import TrainArgs, _train_seed, build_run
+    from softcontact_env.config import load_scenario
+
+    sets = {
+        "n_envs": 4,
+        "total_timesteps": 64,
+        "n_steps": 16,
+        "batch_size": 64,
+        "n_eval_episodes": 1,
+    }
+    cfg = load_scenario("random_tissue")
+    pending = {}
+    for seed in (0, 2):
+        r = build_run(TrainArgs("ppo", seed, "/tmp/unused", None, dict(sets)))
+        try:
+            inner = r.model.get_env().unwrapped
+            pending[seed] = list(inner._seeds)
+        finally:
+            r.venv.close()
+            r.eval_env.close()
+        first = _train_seed(cfg, seed, 4)
+        assert pending[seed] == list(range(first, first + 4))
+    assert not set(pending[0]) & set(pending[2])
+
+
 def test_batched_vec_env_refuses_a_step_before_reset():
     # issue 29, item 9: it stepped silently from the state of its construction
     from gymnasium.error import ResetNeeded
