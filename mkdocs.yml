@@ -100,4 +100,5 @@ nav:
       - agents.policy: api/agents-policy.md
       - agents.optimize: api/agents-optimize.md
       - agents.features: api/agents-features.md
+      - agents.integrator: api/agents-integrator.md
       - leaderboard.score: api/score.md

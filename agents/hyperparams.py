@@ -54,6 +54,7 @@ RUN_KEYS = (
     "observe_estimator",
     "observe_motion",
     "actor_output_init",
+    "bias_integrator_s",
 )
 
 
@@ -147,6 +148,7 @@ class HyperparamBlock:
     observe_estimator: str | None = None
     observe_motion: str | None = None
     actor_output_init: float | None = None
+    bias_integrator_s: float | None = None
     # the SB3 / sb3-contrib constructors'
     policy: str | None = None
     learning_rate: float | None = None
@@ -213,6 +215,7 @@ BOUNDS = {
     "action_noise_std": (0.0, math.inf, True, False),
     "residual_scale": (0.0, math.inf, False, False),
     "actor_output_init": (0.0, math.inf, True, False),
+    "bias_integrator_s": (0.0, math.inf, False, False),
     "batch_size": (1, math.inf, True, False),
     "buffer_size": (1, math.inf, True, False),
     "n_steps": (1, math.inf, True, False),
@@ -285,6 +288,18 @@ def _check_hyperparams(hp: dict) -> None:
             raise ValueError(
                 f"observe_motion={motion!r}: domain randomisation with a motion filter needs "
                 "domain_randomization_groups (the batched form)"
+            )
+    tau_b = hp.get("bias_integrator_s")
+    if tau_b is not None:
+        if hp.get("action_mode") != "gains_ff":
+            raise ValueError(
+                f"bias_integrator_s={tau_b!r}: needs action_mode='gains_ff' "
+                f"(is {hp.get('action_mode')!r})"
+            )
+        if hp.get("residual", "none") != "none":
+            raise ValueError(
+                f"bias_integrator_s={tau_b!r}: not available for residual agents "
+                f"(residual={hp['residual']!r})"
             )
     if hp.get("domain_randomization") and not groups and est != "none":
         raise ValueError(

@@ -429,6 +429,13 @@ class LearnedPolicy:
                 base_env.scenario, base_env.obs_layout, str(estimator), 1, force_delay_s(env)
             )
             obs_space = augmented_space(obs_space)
+        self._integrator = None
+        tau_b = hp.get("bias_integrator_s")
+        if tau_b is not None:
+            from agents.integrator import BiasIntegrator
+
+            base_env = env.unwrapped
+            self._integrator = BiasIntegrator(base_env.scenario, base_env.obs_layout, tau_b)
         if self._motion is not None or self._features is not None:
             # the model's spaces: the observation with the features (the view is never stepped)
             view = cast(VecEnv, _SpaceView(view, obs_space))
@@ -462,6 +469,8 @@ class LearnedPolicy:
         self._base_sent = None
         if self._features is not None:
             self._features.reset()
+        if self._integrator is not None:
+            self._integrator.reset(0)
         if self._motion is not None:
             self._motion.reset(info)
         if self.base is not None:
@@ -510,6 +519,9 @@ class LearnedPolicy:
             ref = follow(self.base, obs, info, None if fresh else self._base_sent)
             self._base_sent = residual_sum(ref, a, self.residual_scale)
             a = self._base_sent.astype(np.float32)
+        if self._integrator is not None:
+            # the second integrator's sum, as VecBiasIntegrator sends it (agents.integrator)
+            a = self._integrator.correct(0, obs, a).astype(np.float32)
         if self._motion is not None:
             # as the env applies it (VecMotionFeatures.step_async)
             clipped = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0).astype(np.float32)

@@ -359,7 +359,9 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False, draw_
     agent that observes its reference: with ``residual_scale``, the same reference acting as
     its base; one that observes another reference's filter: a ``ResidualVecEnv`` over it, the
     filters following the sums that ran); the scheduling features
-    (``observe_estimator``: :class:`agents.features.VecSchedulingFeatures`); ``VecMonitor``; ``VecFrameStack`` of the last
+    (``observe_estimator``: :class:`agents.features.VecSchedulingFeatures`); with
+    ``bias_integrator_s``, :class:`agents.integrator.VecBiasIntegrator` on the actions;
+    ``VecMonitor``; ``VecFrameStack`` of the last
     ``frame_stack`` observations when it is > 1. With ``randomize`` and a run's
     ``domain_randomization``, a ``DummyVecEnv`` of :class:`agents.randomization.DomainRandomizedEnv`
     (a draw per episode), or with ``domain_randomization_groups`` an
@@ -454,6 +456,11 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False, draw_
         from agents.features import VecSchedulingFeatures
 
         venv = VecSchedulingFeatures(venv, run["observe_estimator"])
+    if run.get("bias_integrator_s") is not None:
+        # above the features: their filters follow the sums that ran (agents.integrator)
+        from agents.integrator import VecBiasIntegrator
+
+        venv = VecBiasIntegrator(venv, run["bias_integrator_s"])
     venv = VecMonitor(venv)
     if run["frame_stack"] > 1:
         venv = VecFrameStack(venv, run["frame_stack"])

@@ -14,7 +14,9 @@
 # `domain_randomization` (scenario overrides drawn at every training reset, agents/
 # randomization.py; {} = none; evaluation stays on the nominal scenario), `actor_output_init`
 # (a from-scratch agent's actor output layer drawn from U[-x, x], DDPG's 3e-3: its first
-# actions near 0, the middle of every action coordinate; unset: SB3's init).
+# actions near 0, the middle of every action coordinate; unset: SB3's init),
+# `bias_integrator_s` (gains_ff agents: a second force-error integrator on the feed-forward
+# action, time constant in s, agents/integrator.py; unset: none).
 #
 # Keys of the env/run (not passed to SB3): scenario, action_mode, n_envs, total_timesteps,
 # normalize (VecNormalize arguments), eval_freq (env steps per sub-env between evaluations),
@@ -108,6 +110,35 @@ ppo_ffs:
   action_mode: gains_ff
   observe_motion: predictive_ff
   observe_estimator: rls
+  n_envs: 256
+  total_timesteps: 614400
+  eval_freq: 300
+  n_steps: 64
+  batch_size: 2048
+  learning_rate: 5.573493145296228e-4
+  gamma: 0.9915532303587711
+  gae_lambda: 0.9957956745464952
+  n_epochs: 1
+  clip_range: 0.2
+  ent_coef: 2.7127325644838573e-6
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.549565077145642}
+
+# ppo_ffs with a second force-error integrator on its feed-forward (agents.integrator): the
+# incremental PI law turns any mean of the feed-forward velocity into a constant force error
+# (mean(e) = mean(v_ff) / (C K_I)); ppo_ffs's learned feed-forward keeps +0.6 % of its range on
+# average on the reduced backend and +1.5 % on the arm, -0.09 / -0.20 N of mean error at the
+# full budget (docs/agents.md). v_c = -(C K_I / tau_b) int_{contact} (F_d - F) dt, scaled by the
+# gains the agent selects; tau_b = 1 s is ours (added at evaluation to the full-budget ppo_ffs
+# seed 0, trained without it, 0.5 / 1 / 2 s gave 0.155 / 0.160 / 0.176 N on random_tissue's
+# first 5 test seeds, against 0.175 N without). A negative result, not on a board: trained with
+# it (seed 0, default budget) the agent learns to push against it and sits as low as ppo_ffs
+# (-0.23 against -0.25 N), since the reward's overshoot term prices the force it would add.
+ppo_ffs_i2:
+  algo: ppo
+  action_mode: gains_ff
+  observe_motion: predictive_ff
+  observe_estimator: rls
+  bias_integrator_s: 1.0
   n_envs: 256
   total_timesteps: 614400
   eval_freq: 300
