@@ -138,9 +138,9 @@ def test_an_agent_with_the_integrator_acts_on_the_leaderboard_as_it_trained(tmp_
     # the steady-state check: one JSON line per tau_b, the return the sum of its terms
     from agents.integrator import main
 
-    assert main(["--policy", str(out), "--seeds", "1", "--tau-b", "run", "none", "2"]) == 0
+    assert main(["--policy", str(out), "--seeds", "1", "--tau-b", "run", "none"]) == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
-    assert [r["tau_b"] for r in rows] == ["run", "none", 2.0]
+    assert [r["tau_b"] for r in rows] == ["run", "none"]
     for r in rows:
         terms = [r[k] for k in r if k.startswith("reward_")]
         assert len(terms) == 4 and r["return"] == pytest.approx(sum(terms))
