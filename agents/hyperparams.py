@@ -55,7 +55,12 @@ RUN_KEYS = (
     "observe_motion",
     "actor_output_init",
     "bias_integrator_s",
+    "reward_overrides",
 )
+
+#: the task's reward weights an agent may train with instead of its scenario's
+#: (``reward_overrides``; softcontact_env.task.ForceTrackingTask.reward_terms)
+REWARD_FIELDS = ("weight_overshoot", "overshoot_tolerance_n", "weight_action_rate", "weight_unsafe")
 
 
 def agent_names(path: str | os.PathLike | None = None) -> list[str]:
@@ -149,6 +154,7 @@ class HyperparamBlock:
     observe_motion: str | None = None
     actor_output_init: float | None = None
     bias_integrator_s: float | None = None
+    reward_overrides: dict[str, float] | None = None
     # the SB3 / sb3-contrib constructors'
     policy: str | None = None
     learning_rate: float | None = None
@@ -301,6 +307,16 @@ def _check_hyperparams(hp: dict) -> None:
                 f"bias_integrator_s={tau_b!r}: not available for residual agents "
                 f"(residual={hp['residual']!r})"
             )
+    for key, value in (hp.get("reward_overrides") or {}).items():
+        if key not in REWARD_FIELDS:
+            raise ValueError(
+                f"reward_overrides.{key}={value!r}: not a reward weight; must be one of "
+                f"{REWARD_FIELDS}"
+            )
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"reward_overrides.{key}={value!r}: must be a number")
+        if not (_finite(value) and value >= 0):
+            raise ValueError(f"reward_overrides.{key}={value!r}: must be a finite number >= 0")
     if hp.get("domain_randomization") and not groups and est != "none":
         raise ValueError(
             f"observe_estimator={est!r}: domain randomisation with an estimator needs "

@@ -351,6 +351,18 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
 _RESIDUAL_PER_ENV = False
 
 
+def training_scenario(run: dict):
+    """The scenario a run trains and validates on: its ``scenario`` with its
+    ``reward_overrides`` (the task's reward weights, :data:`agents.hyperparams.REWARD_FIELDS`)
+    applied; a :class:`~softcontact_env.config.ScenarioConfig`. The leaderboard evaluates the
+    agent on the shipped scenarios: reward weights change what it learns, not how it is
+    scored."""
+    from softcontact_env.config import load_scenario
+
+    overrides = {f"task.{k}": v for k, v in (run.get("reward_overrides") or {}).items()}
+    return load_scenario(run["scenario"], **overrides)
+
+
 def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False, draw_seed: int = 0):
     """The SB3 env of a run's settings: the batched reduced backend, or (residual agents) a
     :class:`agents.residual.ResidualVecEnv` over the batched reduced backend, one reference
@@ -367,11 +379,15 @@ def _vec_env(run: dict, n: int, info_keys: tuple, randomize: bool = False, draw_
     (a draw per episode), or with ``domain_randomization_groups`` an
     :class:`agents.vec_env.RandomizedBatchedVecEnv` (a draw per group of rows, from
     ``draw_seed``; with ``observe_motion`` its :class:`agents.features.VecMotionFeatures`
-    references are told the nominal scenario); the evaluation env stays nominal."""
+    references are told the nominal scenario); the evaluation env stays nominal. With
+    ``reward_overrides``, every env is built on :func:`training_scenario`."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecFrameStack, VecMonitor
 
     from agents.vec_env import BatchedVecEnv
 
+    if run.get("reward_overrides"):
+        # the agent's own reward weights: the scenario with them, for training and validation
+        run = {**run, "scenario": training_scenario(run)}
     venv: VecEnv  # the kinds below, then their wrappers
     motion = run.get("observe_motion", "none")
     if run["residual"] != "none" and motion not in ("none", run["residual"]):

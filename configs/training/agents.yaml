@@ -16,7 +16,10 @@
 # (a from-scratch agent's actor output layer drawn from U[-x, x], DDPG's 3e-3: its first
 # actions near 0, the middle of every action coordinate; unset: SB3's init),
 # `bias_integrator_s` (gains_ff agents: a second force-error integrator on the feed-forward
-# action, time constant in s, agents/integrator.py; unset: none).
+# action, time constant in s, agents/integrator.py; unset: none), `reward_overrides` (the
+# task's reward weights the agent trains and is validated with instead of its scenario's:
+# weight_overshoot, overshoot_tolerance_n, weight_action_rate, weight_unsafe; the leaderboard
+# scores it on the shipped scenarios all the same).
 #
 # Keys of the env/run (not passed to SB3): scenario, action_mode, n_envs, total_timesteps,
 # normalize (VecNormalize arguments), eval_freq (env steps per sub-env between evaluations),

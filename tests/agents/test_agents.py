@@ -328,3 +328,35 @@ def test_a_run_reproduces_bit_for_bit_at_the_same_seed_and_thread_count(tmp_path
     assert weights[0] == weights[1]
     assert main(["--algo", "ppo", "--threads", "0", "--out", str(tmp_path / "c")]) == 2
     assert "--threads=0" in capsys.readouterr().err
+
+
+def test_reward_overrides_set_the_training_envs_reward_weights_only():
+    """``reward_overrides``: the training and validation envs run the scenario with the
+    agent's reward weights; the shipped scenario keeps its own; bad keys and values are
+    ValueErrors naming the field."""
+    from agents.hyperparams import load_hyperparams
+    from agents.train import TrainArgs, build_run
+    from softcontact_env.config import load_scenario
+
+    sets = {
+        "n_envs": 2,
+        "total_timesteps": 64,
+        "n_steps": 16,
+        "batch_size": 32,
+        "n_eval_episodes": 1,
+        "reward_overrides": {"weight_overshoot": 0.0, "weight_action_rate": 0.5},
+    }
+    r = build_run(TrainArgs("ppo", 0, "/tmp/unused", None, sets))
+    try:
+        for venv in (r.venv, r.eval_env):
+            task = venv.unwrapped.scenario.task
+            assert (task.weight_overshoot, task.weight_action_rate) == (0.0, 0.5)
+    finally:
+        r.venv.close()
+        r.eval_env.close()
+    shipped = load_scenario("random_tissue").task
+    assert (shipped.weight_overshoot, shipped.weight_action_rate) == (1.0, 0.01)
+    with pytest.raises(ValueError, match=r"reward_overrides\.force_max_n"):
+        load_hyperparams("ppo", overrides={"reward_overrides": {"force_max_n": 30.0}})
+    with pytest.raises(ValueError, match=r"reward_overrides\.weight_overshoot=-1"):
+        load_hyperparams("ppo", overrides={"reward_overrides.weight_overshoot": -1.0})
