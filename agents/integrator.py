@@ -150,10 +150,10 @@ class VecBiasIntegrator(VecEnvWrapper):
         super().__init__(venv)
 
     def reset(self) -> np.ndarray:
-        obs = self.venv.reset()
+        obs = np.asarray(self.venv.reset())  # a softcontact env's observation is one array
         for i in range(self.num_envs):
             self.integrator.reset(i)
-        self._obs = np.asarray(obs)
+        self._obs = obs
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -211,12 +211,15 @@ def steady_state(
         if tau_b is None:
             policy._integrator = None
         elif tau_b != "run":
-            policy._integrator = BiasIntegrator(cfg, env.unwrapped.obs_layout, float(tau_b))
+            layout = env.obs_layout
+            policy._integrator = BiasIntegrator(cfg, layout, float(tau_b))
         result = rollout(env, policy, seed=seed, trace=True, after_step=add_terms)
         env.close()
         rmse.append(result.metrics["rmse_n"])
         bias.append(result.metrics["mean_error_n"])
         trace = result.trace
+        if trace is None:  # rollout(..., trace=True) always keeps one
+            raise RuntimeError("agents.integrator: the rollout kept no trace")
         a = np.clip(np.asarray(trace["action"], dtype=float), -1.0, 1.0)
         k_hat, _, ki, vff = mapper.to_params(a)
         force = result.force_n
