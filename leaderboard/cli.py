@@ -238,7 +238,9 @@ def with_cli_entries(
     paper's method (``REFERENCE``), without agents, the stress setting and the robustness
     splits.
     ``backends`` keeps only those of the config's (their seeds)."""
-    settings = dict(vars(cfg))
+    from dataclasses import fields
+
+    settings = {f.name: getattr(cfg, f.name) for f in fields(cfg)}  # not its caches
     if scenarios:
         chosen = policies or cfg.policies
         anchors = [p for p in dict.fromkeys((cfg.score_low, REFERENCE, HIGH)) if p not in chosen]

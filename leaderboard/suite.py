@@ -247,7 +247,7 @@ class BenchmarkConfig:
             except ValueError as exc:
                 raise ValueError(f"scenario_overrides: {exc}") from None
         if self.stress is not None:
-            load_benchmark(self.stress)  # raises ValueError naming what is wrong
+            self.stress_config()  # raises ValueError naming what is wrong
         self._check_splits()
 
     def _check_score_low(self) -> None:
@@ -337,7 +337,8 @@ class BenchmarkConfig:
         """A short hash of the settings and of the result ``columns`` (rows computed under
         other settings, or before a metric was added, are not reused); without
         ``score_low``, which changes no row."""
-        stress = _episode_settings(load_benchmark(self.stress)) if self.stress is not None else None
+        stress_cfg = self.stress_config()
+        stress = _episode_settings(stress_cfg) if stress_cfg is not None else None
         splits = [_episode_settings(load_split(s)) for s in self.robustness]
         blob = json.dumps(
             [_episode_settings(self), stress, splits, list(columns)], sort_keys=True, default=str
@@ -348,8 +349,8 @@ class BenchmarkConfig:
         """Every episode, policies first, then agents; then the stress setting's, then each
         robustness split's."""
         out = self._tasks(self, agents_dir, None, self.scenario_overrides)
-        if self.stress is not None:
-            stress = load_benchmark(self.stress)
+        stress = self.stress_config()
+        if stress is not None:
             out += self._tasks(stress, agents_dir, "stress", stress.scenario_overrides)
         for entry in self.robustness:
             split = load_split(entry)
@@ -392,12 +393,24 @@ class BenchmarkConfig:
                         )
         return out
 
+    def stress_config(self) -> BenchmarkConfig | None:
+        """The stress setting's benchmark (None without one), read once per config: a run
+        reports under the settings it evaluated, and an edit of the YAML files while it runs
+        (``configs/training/agents.yaml``, which the stress benchmark reads too) reaches the
+        next run, not this one's report."""
+        if self.stress is None:
+            return None
+        cached = self.__dict__.get("_stress_cache")
+        if cached is None or cached[0] != self.stress:
+            cached = (self.stress, load_benchmark(self.stress))
+            self.__dict__["_stress_cache"] = cached
+        return cached[1]
+
     @property
     def stress_scenarios(self) -> list[str]:
         """The labels the stress setting's episodes are reported under."""
-        if self.stress is None:
-            return []
-        return [f"{s}@stress" for s in load_benchmark(self.stress).scenario_labels]
+        stress = self.stress_config()
+        return [] if stress is None else [f"{s}@stress" for s in stress.scenario_labels]
 
     @property
     def robustness_splits(self) -> dict[str, list[str]]:

@@ -264,3 +264,23 @@ def test_randomization_lines_pair_each_dr_agent_with_its_plain_twin():
     assert "4 [2, 6], unsafe 2/12, stress unsafe 1/3" in rows[0]
     assert "9 [7, 11], unsafe 0/12" in rows[1]
     assert randomization_lines({"reduced": [e("sac", 1, 0)]}) == []
+
+
+def test_the_stress_setting_is_read_once_per_config(monkeypatch):
+    """A run reports under the stress settings it evaluated: the stress benchmark (which
+    reads the agents' hyperparameter file too) is read when the config is, not again at the
+    report, where an edit of that file during a 56-min run once crashed it."""
+    from leaderboard import suite
+
+    cfg = load_benchmark("default")
+    labels = cfg.stress_scenarios
+    assert labels and all(s.endswith("@stress") for s in labels)
+
+    def read_again(*args, **kwargs):
+        raise AssertionError("the stress benchmark was read again")
+
+    monkeypatch.setattr(suite, "load_benchmark", read_again)
+    assert cfg.stress_scenarios == labels
+    assert cfg.stress_config() is cfg.stress_config()
+    cfg.stress = None  # another setting: nothing cached for it
+    assert cfg.stress_scenarios == [] and cfg.stress_config() is None
