@@ -40,6 +40,14 @@ def _clipped_mean(mu: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     return -norm.cdf(a) + norm.sf(b) + inside
 
 
+def first_evaluation_seed(cfg) -> int:
+    """The first of the leaderboard's evaluation seeds on scenario ``cfg``: a procedural
+    scenario's first held-out test seed, else 0 (``leaderboard.suite.episode_seeds``; that
+    layer is above this one)."""
+    rt = cfg.random_tissue
+    return 0 if rt is None else rt.test_seeds[0]
+
+
 def action_stats(
     run_dir: str, scenario: str = "random_tissue", backend: str = "reduced", seeds: int = 3
 ) -> dict:
@@ -54,9 +62,7 @@ def action_stats(
     if seeds < 1:
         raise ValueError(f"seeds={seeds}: must be >= 1")
     mode = policy_module.LearnedPolicy.action_mode_of(run_dir)
-    # the leaderboard's evaluation seeds (leaderboard.suite.episode_seeds: that layer is above)
-    rt = load_scenario(scenario).random_tissue
-    first = 0 if rt is None else rt.test_seeds[0]
+    first = first_evaluation_seed(load_scenario(scenario))
     seed_list = list(range(first, first + seeds))
     means: list[np.ndarray] = []
     stds: list[np.ndarray] = []

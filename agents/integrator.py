@@ -87,10 +87,7 @@ class BiasIntegrator:
         self._force = obs_layout["force_filtered"].start
         self._integral = obs_layout["force_error_integral"].start
         self._mapper = ActionMapper(scenario, "gains_ff")
-        (k0, k1), (g0, g1) = self._mapper._log_k.tolist(), self._mapper._log_g.tolist()
-        self._k, self._g = (k0, k1 - k0), (g0, g1 - g0)
-        # K_I / (c K_hat) = (K_I,nom / c) exp(log g - log K_hat)
-        self._ki_over_c = t.ki_nominal / scenario.stiffness_scale
+        self._c = scenario.stiffness_scale
         self._v_max = t.ff_velocity_limit_m_s
         #: each row's integral at its first contact (N s; nan before it)
         self.start = np.full(n, np.nan)
@@ -111,10 +108,10 @@ class BiasIntegrator:
         if math.isnan(self.start[i]) and float(np.float32(obs[self._force])) > 0.0:
             self.start[i] = integral
         if not math.isnan(self.start[i]):
-            log_k = self._k[0] + (a[0] + 1.0) * 0.5 * self._k[1]
-            log_g = self._g[0] + (a[2] + 1.0) * 0.5 * self._g[1]
+            # the gains the env applies for a (plain floats, the same in every caller)
+            k_hat, _, ki, _ = self._mapper.to_params_one(a)
             # C K_I = K_I / (c K_hat), m / (N s)
-            cki = self._ki_over_c * math.exp(log_g - log_k)
+            cki = ki / (self._c * k_hat)
             # v_c = -(C K_I / tau_b) int_{t_c} e dt, m/s
             v_c = -cki / self.tau_s * (integral - float(self.start[i]))
             a[3] = min(max(a[3] + v_c / self._v_max, -1.0), 1.0)
@@ -183,6 +180,7 @@ def steady_state(
 ) -> dict:
     """One row of the module's command line (its docstring): ``tau_b`` None (without the
     integrator), ``"run"`` (as trained) or a time constant (s)."""
+    from agents.action_stats import first_evaluation_seed
     from agents.policy import LearnedPolicy
     from softcontact_env.config import load_scenario
     from softcontact_env.envs import SoftContactEnv
@@ -195,8 +193,7 @@ def steady_state(
         raise ValueError(f"policy={run_dir!r}: not a gains_ff agent (no feed-forward)")
     cfg = load_scenario(scenario)
     mapper = ActionMapper(cfg, "gains_ff")
-    rt = cfg.random_tissue  # the leaderboard's evaluation seeds (leaderboard.suite)
-    first = 0 if rt is None else rt.test_seeds[0]
+    first = first_evaluation_seed(cfg)
     rmse, bias, ff, predicted = [], [], [], []
     names = ("reward_tracking", "reward_overshoot", "reward_action_rate", "reward_unsafe")
     terms = dict.fromkeys(names, 0.0)
